@@ -1,0 +1,330 @@
+"""Buffered Voronoi cells for all robots at once.
+
+For positions ``p_1..p_N`` and safety radius ``r_s`` the buffered Voronoi cell
+of robot ``i`` is (spec eq. 6, Zhou et al. 2017)::
+
+    BVC_i = P ∩ { p : (p - (p_i + p_j)/2)^T (p_j - p_i) + r_s ||p_j - p_i|| <= 0, all j != i }
+
+In coordinates relative to ``p_i`` with ``n_ij = (p_j - p_i)/||p_j - p_i||``
+each constraint is ``n_ij . x <= ||p_j - p_i||/2 - r_s``. Only Voronoi
+neighbours can bound the cell (see :mod:`bvcnav.geometry.neighbours`), so the
+kernel clips the workspace polygon ``P`` by the half-planes of those neighbours
+only: O(N log N) per step instead of the spec's O(N^2).
+
+Numerical guard: cells are built with ``r_s + numerical_margin`` (default
+1e-9 m). Rounding then can never let two robots drift below ``2 r_s`` over
+thousands of steps (the background note measured this failure without it).
+
+Empty cells: a cell is empty only when the configuration is not
+collision-free (two robots closer than ``2 (r_s + margin)``, or one robot
+outside ``P`` by more than its clearance). A cell with fewer than 3 vertices or
+no area is reported as empty (``counts[i] == 0``); controllers keep such a robot
+where it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .geometry.neighbours import voronoi_neighbours
+from .geometry.polygon import as_convex_polygon, clip_polygon, closest_point
+
+__all__ = [
+    "Cells",
+    "compute_cells",
+    "buffered_voronoi_cells",
+    "closest_points",
+    "open_plane_bounds",
+    "NUMERICAL_MARGIN",
+]
+
+#: Extra buffer (m) added to r_s when building cells; see the module docstring.
+NUMERICAL_MARGIN = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Cells:
+    """Buffered Voronoi cells of all robots, packed (CSR layout).
+
+    Attributes
+    ----------
+    vertices : (V, 2) float array, m
+        All cells' vertices, CCW within each cell.
+    offsets : (N + 1,) int64 array
+        Cell ``i`` is ``vertices[offsets[i]:offsets[i + 1]]``.
+    neighbour_ptr, neighbour_idx : int64 arrays
+        The candidate-neighbour CSR used to build the cells (a superset of the
+        Voronoi neighbours); also used for O(N) separation checks.
+    """
+
+    vertices: np.ndarray
+    offsets: np.ndarray
+    neighbour_ptr: np.ndarray
+    neighbour_idx: np.ndarray
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def counts(self) -> np.ndarray:
+        """(N,) number of vertices per cell (0 means empty)."""
+        return np.diff(self.offsets)
+
+    def cell(self, i: int) -> np.ndarray:
+        """Vertices ``(K_i, 2)`` of robot ``i``'s cell, CCW."""
+        return self.vertices[self.offsets[i]:self.offsets[i + 1]]
+
+    def as_list(self) -> list[np.ndarray]:
+        """All cells as a list of ``(K_i, 2)`` arrays."""
+        return np.split(self.vertices, self.offsets[1:-1])
+
+
+def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
+    """The clipping box used when there is no workspace.
+
+    The box holds every robot with a margin of ``max(extent, 1 m)`` on each
+    side, where ``extent`` is the larger side of the robots' bounding box. When
+    ``targets`` are given it also holds every disc
+    ``D(target_i, ||target_i - p_i||)``: the closest point of cell ``i`` to its
+    target lies in that disc, so controller results do not depend on the box.
+
+    Parameters
+    ----------
+    points : (N, 2) array, m
+    targets : (N, 2) array, m, optional
+
+    Returns
+    -------
+    (4, 2) CCW box polygon, m
+    """
+    lo = points.min(axis=0)
+    hi = points.max(axis=0)
+    if targets is not None:
+        r = np.linalg.norm(targets - points, axis=1)[:, None]
+        lo = np.minimum(lo, (targets - r).min(axis=0))
+        hi = np.maximum(hi, (targets + r).max(axis=0))
+    margin = max(float((hi - lo).max()), 1.0)
+    lo = lo - margin
+    hi = hi + margin
+    return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
+@njit(cache=True)
+def _cells_kernel(points, nb_ptr, nb_idx, base, radius, cap_ptr, out):
+    """Clip ``base`` by every neighbour's buffered half-plane, for each robot.
+
+    Writes cell i to ``out[cap_ptr[i]:cap_ptr[i] + counts[i]]``; returns counts.
+    """
+    n = points.shape[0]
+    m0 = base.shape[0]
+    maxdeg = 0
+    for i in range(n):
+        d = nb_ptr[i + 1] - nb_ptr[i]
+        if d > maxdeg:
+            maxdeg = d
+    size = m0 + maxdeg + 2
+    ax = np.empty(size)
+    ay = np.empty(size)
+    bx = np.empty(size)
+    by = np.empty(size)
+    counts = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        px = points[i, 0]
+        py = points[i, 1]
+        m = m0
+        for k in range(m0):
+            ax[k] = base[k, 0] - px
+            ay[k] = base[k, 1] - py
+        for e in range(nb_ptr[i], nb_ptr[i + 1]):
+            j = nb_idx[e]
+            dx = points[j, 0] - px
+            dy = points[j, 1] - py
+            dist = np.sqrt(dx * dx + dy * dy)
+            if dist == 0.0:  # coincident robots: no separating half-plane
+                m = 0
+                break
+            nx = dx / dist
+            ny = dy / dist
+            c = 0.5 * dist - radius
+            cut = False
+            for k in range(m):
+                if nx * ax[k] + ny * ay[k] > c:
+                    cut = True
+                    break
+            if not cut:  # neighbour j does not bound the current polygon
+                continue
+            m = clip_polygon(ax, ay, m, nx, ny, c, bx, by)
+            ax, bx = bx, ax
+            ay, by = by, ay
+            if m == 0:
+                break
+        # Drop repeated vertices produced by clipping through a vertex.
+        scale = 0.0
+        for k in range(m):
+            s = abs(ax[k]) + abs(ay[k])
+            if s > scale:
+                scale = s
+        tol = 1e-12 * (1.0 + scale)
+        q = 0
+        for k in range(m):
+            kp = q - 1 if q > 0 else -1
+            if kp >= 0 and abs(ax[k] - bx[kp]) <= tol and abs(ay[k] - by[kp]) <= tol:
+                continue
+            bx[q] = ax[k]
+            by[q] = ay[k]
+            q += 1
+        if q > 1 and abs(bx[0] - bx[q - 1]) <= tol and abs(by[0] - by[q - 1]) <= tol:
+            q -= 1
+        area = 0.0
+        for k in range(q):
+            k2 = k + 1 if k + 1 < q else 0
+            area += bx[k] * by[k2] - bx[k2] * by[k]
+        if q < 3 or area <= 1e-24 * (1.0 + scale * scale):
+            q = 0
+        base_out = cap_ptr[i]
+        for k in range(q):
+            out[base_out + k, 0] = bx[k] + px
+            out[base_out + k, 1] = by[k] + py
+        counts[i] = q
+    return counts
+
+
+def _as_positions(positions) -> np.ndarray:
+    p = np.asarray(positions, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"positions: expected an (N, 2) array, got shape {p.shape}")
+    if len(p) == 0:
+        raise ValueError("positions: need at least one robot")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("positions: must be finite (got NaN or inf)")
+    return p
+
+
+def compute_cells(
+    positions,
+    safety_radius: float,
+    workspace=None,
+    *,
+    bounds: np.ndarray | None = None,
+    numerical_margin: float = NUMERICAL_MARGIN,
+) -> Cells:
+    """Buffered Voronoi cells of all robots, packed for the batched kernels.
+
+    Parameters
+    ----------
+    positions : (N, 2) array_like, m
+    safety_radius : float, m
+        ``r_s``; robots in their own cells stay ``>= 2 r_s`` apart.
+    workspace : (M, 2) array_like, optional
+        Convex polygon ``P`` (CCW or CW). ``None`` means the open plane.
+    bounds : (M, 2) array, optional
+        Clipping polygon (CCW, convex) used when ``workspace`` is None; default
+        :func:`open_plane_bounds` of the positions.
+    numerical_margin : float, m
+        Added to ``r_s`` when building the cells.
+
+    Returns
+    -------
+    Cells
+    """
+    p = _as_positions(positions)
+    if not np.isfinite(safety_radius) or safety_radius < 0:
+        raise ValueError(f"safety_radius: expected a finite number >= 0, got {safety_radius}")
+    if workspace is not None:
+        base = np.asarray(as_convex_polygon(workspace, "workspace"), dtype=float)
+    elif bounds is not None:
+        base = np.asarray(bounds, dtype=float)
+    else:
+        base = open_plane_bounds(p)
+    nb_ptr, nb_idx = voronoi_neighbours(p)
+    cap = len(base) + np.diff(nb_ptr)
+    cap_ptr = np.zeros(len(p) + 1, dtype=np.int64)
+    cap_ptr[1:] = np.cumsum(cap)
+    out = np.empty((int(cap_ptr[-1]), 2))
+    counts = _cells_kernel(p, nb_ptr, nb_idx, base, float(safety_radius + numerical_margin), cap_ptr, out)
+    offsets = np.zeros(len(p) + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum(counts)
+    # Compact the capacity layout into a dense CSR (vectorised gather).
+    starts = np.repeat(cap_ptr[:-1], counts)
+    local = np.arange(int(offsets[-1])) - np.repeat(offsets[:-1], counts)
+    vertices = out[starts + local]
+    return Cells(vertices, offsets, nb_ptr, nb_idx)
+
+
+def buffered_voronoi_cells(
+    positions,
+    safety_radius: float,
+    workspace=None,
+    *,
+    numerical_margin: float = NUMERICAL_MARGIN,
+) -> list[np.ndarray]:
+    """Buffered Voronoi cells (spec eq. 6) of all robots.
+
+    Parameters
+    ----------
+    positions : (N, 2) array_like, m
+        Robot positions; should be collision-free (pairwise >= 2 r_s).
+    safety_radius : float, m
+        ``r_s`` >= 0.
+    workspace : (M, 2) array_like, optional
+        Convex polygon, CCW or CW. ``None`` means the open plane; the cells
+        are then clipped to :func:`open_plane_bounds` (the robots' bounding box
+        grown by ``max(extent, 1 m)`` on every side).
+    numerical_margin : float, m
+        Cells are built with ``r_s + numerical_margin`` (default 1e-9 m).
+
+    Returns
+    -------
+    list of N arrays, each ``(K_i, 2)``, vertices in CCW order, m. An empty
+    ``(0, 2)`` array means the cell is empty, which happens only if the
+    configuration is not collision-free.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cells = buffered_voronoi_cells(np.array([[0.0, 0.0], [2.0, 0.0]]), 0.5)
+    >>> round(float(cells[0][:, 0].max()), 6)  # the bisector x = 1, moved back by r_s
+    0.5
+    """
+    return compute_cells(positions, safety_radius, workspace, numerical_margin=numerical_margin).as_list()
+
+
+@njit(cache=True)
+def _closest_points_kernel(vertices, offsets, targets, out):
+    n = offsets.shape[0] - 1
+    inside = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        a = offsets[i]
+        k = offsets[i + 1] - a
+        if k == 0:
+            out[i, 0] = np.nan
+            out[i, 1] = np.nan
+            continue
+        x, y, ins = closest_point(vertices[a:a + k, 0], vertices[a:a + k, 1], k, targets[i, 0], targets[i, 1])
+        out[i, 0] = x
+        out[i, 1] = y
+        inside[i] = ins
+    return inside
+
+
+def closest_points(cells: Cells, targets) -> tuple[np.ndarray, np.ndarray]:
+    """Point of each robot's cell closest to its target.
+
+    Parameters
+    ----------
+    cells : Cells
+    targets : (N, 2) array, m
+
+    Returns
+    -------
+    points : (N, 2) array, m; NaN rows for empty cells
+    inside : (N,) bool, whether the target already lies in the cell
+    """
+    t = np.ascontiguousarray(targets, dtype=float)
+    out = np.empty_like(t)
+    inside = _closest_points_kernel(cells.vertices, cells.offsets, t, out)
+    return out, inside

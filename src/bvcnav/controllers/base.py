@@ -1,0 +1,78 @@
+"""The controller interface every controller implements.
+
+A controller maps one snapshot (all positions, all targets, all cells) to all
+robots' next positions. Every robot decides from the same snapshot, then all
+move (the two-phase step of RVO2). BVC controllers (``uses_cells = True``)
+must return next positions inside each robot's current cell; the simulator
+checks separation and the workspace every step and reports any violation.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..cells import Cells
+from ..scenarios.model import Scenario
+
+__all__ = ["Controller", "StepInput", "StepOutput"]
+
+
+@dataclass(frozen=True, eq=False)
+class StepInput:
+    """What a controller sees at one step.
+
+    Attributes
+    ----------
+    positions : (N, 2) float array, m
+    targets : (N, 2) float array, m
+        Current target point of each robot (from the navigation layer).
+    cells : Cells or None
+        Buffered Voronoi cells of ``positions`` (None if the controller does
+        not use cells).
+    step : int
+        Step index, from 0.
+    """
+
+    positions: np.ndarray
+    targets: np.ndarray
+    cells: Cells | None
+    step: int
+
+
+@dataclass(frozen=True, eq=False)
+class StepOutput:
+    """A controller's decision for one step.
+
+    Attributes
+    ----------
+    positions : (N, 2) float array, m
+        Next positions ``p + u dt``.
+    solver_failures : int
+        Robots whose optimiser failed this step and used the safe fallback.
+    projections : int
+        Robots whose planned step left the cell and was projected back.
+    """
+
+    positions: np.ndarray
+    solver_failures: int = 0
+    projections: int = 0
+
+
+class Controller(ABC):
+    """Base class: ``__init__`` stores options, ``reset`` sees the scenario."""
+
+    #: Registered name, e.g. ``"geometric"``.
+    name: str = ""
+    #: Whether the simulator must compute buffered Voronoi cells for it.
+    uses_cells: bool = True
+
+    def reset(self, scenario: Scenario) -> None:
+        """Prepare for a new run of ``scenario`` (allocate solvers, etc.)."""
+        self.scenario = scenario
+
+    @abstractmethod
+    def step(self, inp: StepInput) -> StepOutput:
+        """Next positions of all robots."""

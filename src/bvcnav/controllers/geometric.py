@@ -1,0 +1,90 @@
+"""The geometric ("greedy") BVC controller (Zhou et al. 2017, Algorithm 1).
+
+Each step robot i moves from ``p_i`` toward ``g*_i``, the point of its
+buffered Voronoi cell closest to its current target, by at most
+``max_speed * dt``. The cell is convex and contains ``p_i``, so the whole
+segment lies in the cell: the step is safe (Theorem 1 of Zhou). If rounding
+left ``p_i`` a hair outside its cell, the capped step is projected back into
+the cell. A robot with an empty cell stays where it is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..geometry.polygon import closest_point
+from .base import Controller, StepInput, StepOutput
+
+__all__ = ["GeometricController", "geometric_step"]
+
+
+@njit(cache=True)
+def _geometric_kernel(vertices, offsets, positions, targets, max_step, out):
+    n = positions.shape[0]
+    projected = 0
+    for i in range(n):
+        a = offsets[i]
+        k = offsets[i + 1] - a
+        px = positions[i, 0]
+        py = positions[i, 1]
+        if k == 0:  # empty cell: the only safe move is none
+            out[i, 0] = px
+            out[i, 1] = py
+            continue
+        xs = vertices[a:a + k, 0]
+        ys = vertices[a:a + k, 1]
+        cx, cy, _ = closest_point(xs, ys, k, targets[i, 0], targets[i, 1])
+        dx = cx - px
+        dy = cy - py
+        dist = np.sqrt(dx * dx + dy * dy)
+        if dist > max_step:
+            s = max_step / dist
+            dx *= s
+            dy *= s
+        qx = px + dx
+        qy = py + dy
+        # p_i outside its own cell (rounding): pull the step back in.
+        _, _, p_inside = closest_point(xs, ys, k, px, py)
+        if not p_inside:
+            qx, qy, q_inside = closest_point(xs, ys, k, qx, qy)
+            if not q_inside:
+                projected += 1
+        out[i, 0] = qx
+        out[i, 1] = qy
+    return projected
+
+
+def geometric_step(cells, positions, targets, max_step: float):
+    """One geometric-controller step for all robots.
+
+    Parameters
+    ----------
+    cells : Cells
+        Cells of ``positions``.
+    positions, targets : (N, 2) arrays, m
+    max_step : float, m
+        ``max_speed * dt``.
+
+    Returns
+    -------
+    next_positions : (N, 2) array, m
+    projections : int
+        Robots that started outside their cell and were projected into it.
+    """
+    out = np.empty_like(positions)
+    projected = _geometric_kernel(cells.vertices, cells.offsets, np.ascontiguousarray(positions),
+                                  np.ascontiguousarray(targets), float(max_step), out)
+    return out, int(projected)
+
+
+class GeometricController(Controller):
+    """Move to the closest point of the cell to the target, speed-capped. No options."""
+
+    name = "geometric"
+    uses_cells = True
+
+    def step(self, inp: StepInput) -> StepOutput:
+        sc = self.scenario
+        nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, sc.max_speed * sc.dt)
+        return StepOutput(nxt, projections=proj)

@@ -1,0 +1,107 @@
+"""Voronoi neighbours of a point set, as a CSR adjacency.
+
+Why this is exact: the buffered Voronoi cell is the Voronoi cell eroded by a
+disc of radius r_s, and erosion distributes over intersection, so only the
+half-planes of Voronoi (Delaunay) neighbours can bound a buffered cell
+(``../shared/notes/bvc-background.md``). Any *superset* of the Voronoi
+neighbours gives the same cell; we never return a subset.
+
+Degenerate inputs handled here:
+
+* ``N <= SMALL_N``: all pairs (cheap in the compiled kernel, and immune to
+  Qhull's degeneracies for N <= 3).
+* all robots on one line: Qhull refuses; the Voronoi cells are slabs bounded
+  only by the two neighbours along the line, found by sorting.
+* duplicate or near-duplicate points, which Qhull silently drops ("coplanar"):
+  each dropped point inherits the neighbours of the vertex it was merged into,
+  plus that vertex, so its cell is computed (and comes out empty: two robots at
+  one spot are not collision-free).
+* co-circular points: Qhull returns a valid (fan) triangulation, a superset of
+  what is needed; the CSR layout keeps memory linear even for a fan.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError
+
+__all__ = ["voronoi_neighbours", "SMALL_N"]
+
+#: Below this many robots, every pair is a candidate (faster than Qhull).
+SMALL_N = 48
+
+
+def _all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    idx = np.arange(n)
+    indices = np.broadcast_to(idx, (n, n))[~np.eye(n, dtype=bool)].reshape(n, n - 1)
+    indptr = np.arange(0, n * (n - 1) + 1, n - 1, dtype=np.int64) if n > 1 else np.zeros(n + 1, np.int64)
+    return indptr, indices.ravel().astype(np.int64)
+
+
+def _collinear(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Chain neighbours for points on one line (sorted along the line)."""
+    n = len(points)
+    centred = points - points.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    order = np.argsort(centred @ vt[0], kind="stable")
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    # Duplicates along the line share a projection: give each point its two
+    # chain neighbours on both sides plus any equal-projection points via a
+    # window of 2 (duplicates give empty cells anyway).
+    prev_ = np.where(rank > 0, order[np.maximum(rank - 1, 0)], -1)
+    next_ = np.where(rank < n - 1, order[np.minimum(rank + 1, n - 1)], -1)
+    nb = np.stack([prev_, next_], axis=1)
+    counts = (nb >= 0).sum(axis=1)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    indptr[1:] = np.cumsum(counts)
+    return indptr, nb[nb >= 0].astype(np.int64)
+
+
+def voronoi_neighbours(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate neighbours that bound each robot's Voronoi cell.
+
+    Parameters
+    ----------
+    points : (N, 2) float array, m
+
+    Returns
+    -------
+    indptr : (N + 1,) int64
+        Robot ``i``'s neighbours are ``indices[indptr[i]:indptr[i + 1]]``.
+    indices : (E,) int64
+        A superset of the Voronoi neighbours of every robot (symmetric).
+    """
+    points = np.asarray(points, dtype=float)
+    n = len(points)
+    if n <= SMALL_N:
+        return _all_pairs(n)
+    try:
+        tri = Delaunay(points)
+    except QhullError:
+        centred = points - points.mean(axis=0)
+        sv = np.linalg.svd(centred, compute_uv=False)
+        if sv[1] <= 1e-12 * max(sv[0], 1e-300):
+            return _collinear(points)
+        return _all_pairs(n)  # any other Qhull failure: slow but exact
+    indptr, indices = tri.vertex_neighbor_vertices
+    indptr = indptr.astype(np.int64)
+    indices = indices.astype(np.int64)
+    if len(tri.coplanar):
+        indptr, indices = _add_coplanar(n, indptr, indices, tri.coplanar)
+    return indptr, indices
+
+
+def _add_coplanar(n, indptr, indices, coplanar):
+    """Give each point Qhull dropped the neighbours of the vertex it merged into."""
+    lists = [set(indices[indptr[i]:indptr[i + 1]].tolist()) for i in range(n)]
+    for point, _facet, vertex in coplanar:
+        lists[point] |= lists[vertex] | {int(vertex)}
+        lists[point].discard(int(point))
+        for j in list(lists[point]):
+            lists[j].add(int(point))
+    counts = np.fromiter((len(s) for s in lists), dtype=np.int64, count=n)
+    new_ptr = np.zeros(n + 1, dtype=np.int64)
+    new_ptr[1:] = np.cumsum(counts)
+    new_idx = np.fromiter((j for s in lists for j in sorted(s)), dtype=np.int64, count=int(new_ptr[-1]))
+    return new_ptr, new_idx

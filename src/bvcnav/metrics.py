@@ -1,0 +1,101 @@
+"""Metrics of a run: pure functions of arrays.
+
+Definitions (keys of ``SimulationResult.metrics``):
+
+``n_robots``
+    N.
+``success``
+    True when every robot ended within ``goal_tolerance`` of its goal.
+``reached``, ``deadlocked``, ``timed_out``
+    Robots per final status (``reached`` / ``deadlock`` / ``timeout``).
+``steps``
+    Simulation steps run (T); the run stops as soon as all robots are home.
+``makespan_s``
+    ``steps * dt`` when the run succeeded, else None.
+``min_distance``
+    Smallest centre-to-centre distance over all pairs and all T+1 recorded
+    configurations, m. Safe runs have ``min_distance >= 2 * safety_radius``.
+``collisions``
+    Pair-steps closer than ``2 * safety_radius - 1e-9`` m, over all T+1
+    configurations.
+``workspace_violations``
+    Robot-steps whose centre lies more than 1e-9 m outside the workspace.
+``path_length_total``
+    Sum over robots of the travelled polyline length, m.
+``path_length_ratio``
+    ``path_length_total`` / sum of straight-line start-goal distances (>= 1
+    for successful runs; 1 is a straight line for everyone).
+``mean_step_ms``
+    Mean wall time of one step (cells + navigation + controller), ms.
+``deadlock_events``
+    Times a robot became flagged (stuck or without progress).
+``robots_ever_stuck``
+    Robots flagged at least once.
+``solver_failures``, ``projections``
+    Robot-steps where an optimiser failed and fell back to a safe step, or
+    where a planned step was projected back into its cell.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .geometry.polygon import points_in_polygon
+
+__all__ = ["COLLISION_TOL", "separation", "workspace_violations", "path_lengths"]
+
+#: A pair closer than ``2 r_s - COLLISION_TOL`` counts as a collision (m).
+COLLISION_TOL = 1e-9
+
+
+def separation(positions: np.ndarray, threshold: float, neighbour_ptr=None, neighbour_idx=None) -> tuple[float, int]:
+    """Minimum pairwise distance and number of pairs closer than ``threshold``.
+
+    Parameters
+    ----------
+    positions : (N, 2) array, m
+    threshold : float, m
+    neighbour_ptr, neighbour_idx : CSR arrays, optional
+        A superset of the Delaunay graph of ``positions`` (as in
+        :class:`bvcnav.Cells`). The nearest neighbour of every point is a
+        Delaunay neighbour, so the minimum over these edges is exact; only when
+        it falls below ``threshold`` is a k-d tree built to count all pairs.
+
+    Returns
+    -------
+    min_distance : float, m (inf for one robot)
+    n_close : int
+    """
+    n = len(positions)
+    if n < 2:
+        return float("inf"), 0
+    if neighbour_ptr is not None:
+        rows = np.repeat(np.arange(n), np.diff(neighbour_ptr))
+        d = np.linalg.norm(positions[neighbour_idx] - positions[rows], axis=1)
+        dmin = float(d.min()) if len(d) else float("inf")
+        if dmin >= threshold:
+            return dmin, 0
+        tree = cKDTree(positions)
+    else:
+        tree = cKDTree(positions)
+        dd, _ = tree.query(positions, k=2)
+        dmin = float(dd[:, 1].min())
+        if dmin >= threshold:
+            return dmin, 0
+    pairs = tree.query_pairs(threshold, output_type="ndarray")
+    return dmin, int(len(pairs))
+
+
+def workspace_violations(positions: np.ndarray, workspace: np.ndarray | None, tol: float = COLLISION_TOL) -> int:
+    """Robots whose centre lies outside the convex workspace by more than ``tol``."""
+    if workspace is None:
+        return 0
+    return int((~points_in_polygon(positions, workspace, tol)).sum())
+
+
+def path_lengths(trajectory: np.ndarray) -> np.ndarray:
+    """(N,) travelled length of each robot, m, for a ``(T+1, N, 2)`` trajectory."""
+    if len(trajectory) < 2:
+        return np.zeros(trajectory.shape[1])
+    return np.linalg.norm(np.diff(trajectory, axis=0), axis=2).sum(axis=0)

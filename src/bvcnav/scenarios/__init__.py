@@ -1,0 +1,17 @@
+"""Scenarios: the immutable :class:`Scenario`, built-in generators and the TOML loader."""
+
+from .builtin import BUILTINS, circle, intersection, random
+from .loader import load_scenario, scenario_from_dict
+from .model import CenterRegion, Scenario, ScenarioError
+
+__all__ = [
+    "Scenario",
+    "CenterRegion",
+    "ScenarioError",
+    "load_scenario",
+    "scenario_from_dict",
+    "intersection",
+    "circle",
+    "random",
+    "BUILTINS",
+]

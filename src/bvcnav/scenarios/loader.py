@@ -1,0 +1,116 @@
+"""Scenario files (TOML).
+
+Schema (``name`` and ``[[robots]]`` are required; the other top-level keys
+default to the values shown; any key not listed here is an error)::
+
+    name = "head_on"          # string
+    dt = 0.2                  # s
+    safety_radius = 0.2       # m; robots must stay >= 2*safety_radius apart
+    max_speed = 1.0           # m/s
+    goal_tolerance = 0.05     # m
+    max_steps = 2000
+    [workspace]               # optional; convex polygon, CCW or CW
+    polygon = [[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]]
+    [center]                  # optional; two-phase navigation
+    position = [0.0, 0.0]
+    radius = 1.0
+    [[robots]]                # one table per robot; start and goal required
+    start = [-5.0, 0.0]
+    goal = [5.0, 0.0]
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from .model import CenterRegion, Scenario, ScenarioError, _vector
+
+__all__ = ["load_scenario", "scenario_from_dict"]
+
+_TOP_KEYS = {"name", "dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps", "workspace", "center", "robots"}
+_REQUIRED = ("name", "robots")
+
+
+def _unknown(table: dict, allowed: set[str], prefix: str) -> None:
+    extra = sorted(set(table) - allowed)
+    if extra:
+        where = f"{prefix}." if prefix else ""
+        raise ScenarioError(f"{where}{extra[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+
+
+def _table(value, field: str) -> dict:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{field}: expected a table, got {type(value).__name__}")
+    return value
+
+
+def scenario_from_dict(data: dict) -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML document.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the field, e.g. ``robots[3].start: expected 2 numbers, got 3``.
+    """
+    _unknown(data, _TOP_KEYS, "")
+    for key in _REQUIRED:
+        if key not in data:
+            raise ScenarioError(f"{key}: missing required key")
+    robots = data["robots"]
+    if not isinstance(robots, list) or not robots:
+        raise ScenarioError("robots: expected at least one [[robots]] table")
+    starts, goals = [], []
+    for i, robot in enumerate(robots):
+        robot = _table(robot, f"robots[{i}]")
+        _unknown(robot, {"start", "goal"}, f"robots[{i}]")
+        for key, dest in (("start", starts), ("goal", goals)):
+            if key not in robot:
+                raise ScenarioError(f"robots[{i}].{key}: missing required key")
+            dest.append(_vector(robot[key], f"robots[{i}].{key}"))
+    kwargs = {k: data[k] for k in ("dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps") if k in data}
+    if "workspace" in data:
+        ws = _table(data["workspace"], "workspace")
+        _unknown(ws, {"polygon"}, "workspace")
+        if "polygon" not in ws:
+            raise ScenarioError("workspace.polygon: missing required key")
+        poly = ws["polygon"]
+        if not isinstance(poly, list) or not all(isinstance(v, list) for v in poly):
+            raise ScenarioError("workspace.polygon: expected a list of [x, y] pairs")
+        kwargs["workspace"] = [_vector(v, f"workspace.polygon[{k}]") for k, v in enumerate(poly)]
+    if "center" in data:
+        c = _table(data["center"], "center")
+        _unknown(c, {"position", "radius"}, "center")
+        for key in ("position", "radius"):
+            if key not in c:
+                raise ScenarioError(f"center.{key}: missing required key")
+        kwargs["center"] = CenterRegion(_vector(c["position"], "center.position"), c["radius"])
+    return Scenario(name=data["name"], starts=starts, goals=goals, **kwargs)
+
+
+def load_scenario(path) -> Scenario:
+    """Load and validate a scenario TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        For a missing or unreadable file, bad TOML, or any invalid field.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML ({exc})") from None
+    return scenario_from_dict(data)

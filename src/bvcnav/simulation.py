@@ -1,0 +1,226 @@
+"""``simulate``: run a scenario with a controller and return a :class:`SimulationResult`.
+
+One step, for all robots at once::
+
+    targets = navigator.targets(p)                    # center / goal / detour
+    cells   = compute_cells(p, r_s, workspace)        # if the controller uses cells
+    p_next  = controller.step(p, targets, cells)      # every robot from the same snapshot
+    check separation and workspace of p_next          # counted, never hidden
+    navigator.update(p, p_next)                       # phases, stalls, detours
+
+The run ends when every robot is within ``goal_tolerance`` of its goal or
+after ``max_steps`` steps.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .cells import Cells, compute_cells, open_plane_bounds
+from .controllers import Controller, StepInput, make_controller
+from .metrics import COLLISION_TOL, path_lengths, separation, workspace_violations
+from .navigation import DeadlockOptions, Navigator
+from .scenarios.model import Scenario
+
+__all__ = ["simulate", "SimulationResult", "STATUSES"]
+
+#: Final per-robot statuses.
+STATUSES = ("reached", "deadlock", "timeout")
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Everything a run produced.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    controller : str
+        Controller name.
+    positions : (T+1, N, 2) float array, m
+        Positions at every step, from the starts.
+    status : (N,) array of str
+        ``reached``, ``deadlock`` or ``timeout`` per robot.
+    metrics : dict
+        See :mod:`bvcnav.metrics` for the definitions.
+    targets : (T, N, 2) float array, m
+        The target point each robot aimed at in each step.
+    flagged_counts : (T,) int array
+        Robots flagged stuck or without progress after each step.
+    step_times : (T,) float array, s
+        Wall time of each step.
+    cells : list of Cells or None
+        Cells of every step (``record_cells=True``), ``cells[t]`` for ``positions[t]``.
+    """
+
+    scenario: Scenario
+    controller: str
+    positions: np.ndarray
+    status: np.ndarray
+    metrics: dict
+    targets: np.ndarray
+    flagged_counts: np.ndarray
+    step_times: np.ndarray
+    cells: list[Cells] | None = None
+    options: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        """Number of steps run, T."""
+        return len(self.positions) - 1
+
+    @property
+    def times(self) -> np.ndarray:
+        """(T+1,) time of each recorded configuration, s."""
+        return np.arange(len(self.positions)) * self.scenario.dt
+
+
+def _deadlock_options(deadlock) -> DeadlockOptions:
+    if deadlock is None:
+        return DeadlockOptions()
+    if isinstance(deadlock, DeadlockOptions):
+        return deadlock
+    if isinstance(deadlock, dict):
+        valid = DeadlockOptions.__dataclass_fields__
+        for key in deadlock:
+            if key not in valid:
+                raise ValueError(f"deadlock: unknown option {key!r} (valid options: {', '.join(valid)})")
+        return DeadlockOptions(**deadlock)
+    raise ValueError(f"deadlock: expected DeadlockOptions or dict, got {type(deadlock).__name__}")
+
+
+def simulate(
+    scenario: Scenario,
+    controller: str | Controller = "geometric",
+    *,
+    max_steps: int | None = None,
+    record_cells: bool = False,
+    deadlock: DeadlockOptions | dict | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    **options,
+) -> SimulationResult:
+    """Run ``scenario`` with a controller.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller : str or Controller
+        A registered name (see :func:`bvcnav.controllers.available_controllers`)
+        or a controller instance.
+    max_steps : int, optional
+        Overrides ``scenario.max_steps``.
+    record_cells : bool
+        Keep the cells of every step in the result (for pictures).
+    deadlock : DeadlockOptions or dict, optional
+        Deadlock detection / right-hand rule settings.
+    progress : callable(step, max_steps), optional
+        Called after every step (progress bars).
+    **options
+        Controller options (an unknown option raises ``ValueError``).
+
+    Returns
+    -------
+    SimulationResult
+
+    Examples
+    --------
+    >>> from bvcnav import scenarios, simulate
+    >>> result = simulate(scenarios.intersection())
+    >>> bool(result.metrics["success"]), result.metrics["min_distance"] >= 0.4
+    (True, True)
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+    ctrl = make_controller(controller, **options) if isinstance(controller, str) else controller
+    nav_options = _deadlock_options(deadlock)
+    limit = scenario.max_steps if max_steps is None else int(max_steps)
+    if limit < 0:
+        raise ValueError(f"max_steps: expected an integer >= 0, got {max_steps}")
+    ctrl.reset(scenario)
+    nav = Navigator(scenario, nav_options)
+    rs = scenario.safety_radius
+    threshold = 2 * rs - COLLISION_TOL
+
+    p = np.array(scenario.starts, dtype=float)
+    traj = [p]
+    targets_log, flagged_log, times = [], [], []
+    cells_log: list[Cells] | None = [] if record_cells else None
+    min_dist, collisions = separation(p, threshold)
+    violations = workspace_violations(p, scenario.workspace)
+    failures = projections = 0
+
+    for step in range(limit):
+        if nav.reached(p).all():
+            break
+        t0 = time.perf_counter()
+        targets = nav.targets(p)
+        cells = None
+        if ctrl.uses_cells or record_cells:
+            bounds = None if scenario.workspace is not None else open_plane_bounds(p, targets)
+            cells = compute_cells(p, rs, scenario.workspace, bounds=bounds)
+        out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, step))
+        p_next = np.asarray(out.positions, dtype=float)
+        nav.update(p, p_next)
+        times.append(time.perf_counter() - t0)
+
+        d, c = separation(p_next, threshold)
+        min_dist = min(min_dist, d)
+        collisions += c
+        violations += workspace_violations(p_next, scenario.workspace)
+        failures += out.solver_failures
+        projections += out.projections
+        targets_log.append(targets)
+        flagged_log.append(int(nav.flagged.sum()))
+        if cells_log is not None:
+            cells_log.append(cells)
+        traj.append(p_next)
+        p = p_next
+        if progress is not None:
+            progress(step + 1, limit)
+
+    positions = np.stack(traj)
+    reached = nav.reached(p)
+    status = np.where(reached, "reached", np.where(nav.flagged, "deadlock", "timeout")).astype("<U8")
+    if cells_log is not None:
+        bounds = None if scenario.workspace is not None else open_plane_bounds(p, nav.targets(p))
+        cells_log.append(compute_cells(p, rs, scenario.workspace, bounds=bounds))
+    steps = len(positions) - 1
+    lengths = path_lengths(positions)
+    straight = float(np.linalg.norm(scenario.goals - scenario.starts, axis=1).sum())
+    success = bool(reached.all())
+    metrics = {
+        "n_robots": scenario.n_robots,
+        "success": success,
+        "reached": int(reached.sum()),
+        "deadlocked": int((status == "deadlock").sum()),
+        "timed_out": int((status == "timeout").sum()),
+        "steps": steps,
+        "makespan_s": steps * scenario.dt if success else None,
+        "min_distance": float(min_dist),
+        "collisions": int(collisions),
+        "workspace_violations": int(violations),
+        "path_length_total": float(lengths.sum()),
+        "path_length_ratio": float(lengths.sum() / straight) if straight > 0 else 1.0,
+        "mean_step_ms": float(np.mean(times) * 1e3) if times else 0.0,
+        "deadlock_events": int(nav.deadlock_events),
+        "robots_ever_stuck": int(nav.ever_stuck.sum()),
+        "solver_failures": int(failures),
+        "projections": int(projections),
+    }
+    empty = np.empty((0, scenario.n_robots, 2))
+    return SimulationResult(
+        scenario=scenario,
+        controller=ctrl.name or type(ctrl).__name__,
+        positions=positions,
+        status=status,
+        metrics=metrics,
+        targets=np.stack(targets_log) if targets_log else empty,
+        flagged_counts=np.array(flagged_log, dtype=np.int64),
+        step_times=np.array(times),
+        cells=cells_log,
+        options={"controller_options": dict(options), "deadlock": nav_options},
+    )
