@@ -57,3 +57,5 @@ def make_controller(name: str, **options) -> Controller:
 
 
 register_controller("geometric", GeometricController)
+from .mpc import MPCController  # noqa: E402
+register_controller("mpc", MPCController)

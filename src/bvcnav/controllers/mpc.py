@@ -1,0 +1,491 @@
+"""Model-predictive BVC controller (Zhou et al. 2017, Problem 1; spec eq. 9).
+
+Notation (per robot; ``p`` position, ``v`` velocity, ``u`` input, ``g`` target)::
+
+    minimise   sum_{t=1}^{T-1} q ||p_t - g||^2 + qf ||p_T - g||^2 + sum_{t=0}^{T-1} r ||u_t||^2
+    subject to x_{t+1} = A_d x_t + B_d u_t,        x_0 = current state
+               A_cell p_t <= b_cell - margin,       t = 1..T   (the current cell)
+               u_t in the speed (or acceleration) octagon
+               [double integrator] v_t in the speed octagon, v_T = 0
+
+``single_integrator``: ``x = p``, ``u`` = velocity, ``p_{t+1} = p_t + dt u_t``.
+``double_integrator``: ``x = (p, v)``, ``u`` = acceleration,
+``p_{t+1} = p_t + dt v_t + dt^2/2 u_t``, ``v_{t+1} = v_t + dt u_t``.
+The ``t = 0`` state term of eq. (9) is a constant and is dropped.
+
+Speed limit: the regular octagon inscribed in the disc ``||u|| <= max_speed``
+(``|d_j . u| <= max_speed cos(pi/8)`` for the 4 directions ``d_j`` at 45
+degrees). It is a subset of the disc, loses at most 7.6 % of the speed
+(versus 29 % for the inscribed box ``|u_x|, |u_y| <= max_speed/sqrt(2)``), and
+costs 4 rows per stage. For the double integrator the executed step is
+``dt (v_0 + v_1)/2``, an average of two octagon points, hence also within
+``max_speed dt``. The executed step is finally capped at ``max_speed dt``
+(guarding against solver tolerance).
+
+The QP is written in coordinates relative to the robot's current position,
+so OSQP's relative tolerances act on metres of motion, not on the workspace
+size. Every cell is padded to ``K`` half-planes (padded rows ``(1, 0) . p <=
++inf``), so the sparsity pattern never changes: each step only updates ``q``,
+``l``, ``u`` and the values of ``A`` and warm-starts from the shifted previous
+plan. ``K`` grows (and the solver is rebuilt) only when a cell has more edges.
+
+Safety: the executed position must lie in the current cell (half-plane test,
+tolerance 1e-9 m); otherwise it is projected to the cell's closest point and
+counted in ``projections``. When OSQP does not return ``solved`` (or returns
+``solved inaccurate`` with a plan violating the cell by more than 1e-6 m),
+the robot takes the geometric controller's step (single integrator) or brakes
+at ``max_accel`` (double integrator; projected into the cell if needed), and is
+counted in ``solver_failures``. A robot with an empty cell stays put.
+
+Solver layouts (``layout``): ``"batched"`` stacks all robots into one
+block-diagonal OSQP problem; ``"per_robot"`` keeps one OSQP workspace per
+robot. See ``docs/controllers.md`` for measured times.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from ..cells import closest_points
+from .base import Controller, StepInput, StepOutput
+from .geometric import geometric_step
+from .halfplanes import HalfPlanes, cell_halfplanes, max_violation
+
+__all__ = ["MPCController", "QPLayout", "build_qp_layout", "qp_vectors", "DYNAMICS", "LAYOUTS"]
+
+DYNAMICS = ("single_integrator", "double_integrator")
+LAYOUTS = ("batched", "per_robot")
+
+_C = 1.0 / math.sqrt(2.0)
+#: Normals of the 4 two-sided octagon rows, 45 degrees apart.
+OCTAGON_DIRS = np.array([[1.0, 0.0], [_C, _C], [0.0, 1.0], [-_C, _C]])
+#: Apothem / circumradius of the regular octagon.
+OCTAGON_APOTHEM = math.cos(math.pi / 8)
+
+_SOLVED = osqp.SolverStatus.OSQP_SOLVED.value
+_SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE.value
+#: A plan from an inaccurate solve is used only if it violates the cell by less (m).
+_INACCURATE_TOL = 1e-6
+#: Inside-cell tolerance of the executed position (m).
+INSIDE_TOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class QPLayout:
+    """Fixed sparsity pattern of one robot's QP (variables ``z``, rows ``A z``).
+
+    ``z = [x_1, .., x_T, u_0, .., u_{T-1}]`` (``nx`` then 2 entries per stage).
+    Rows: dynamics (``T nx``), cell (``T K``), input octagon (``4 T``) and, for
+    the double integrator, velocity octagon (``4 T``; the ``t = T`` rows have
+    bounds 0, i.e. ``v_T = 0``).
+
+    Attributes
+    ----------
+    horizon, n_rows_cell, nx : int
+        T, K and the state size (2 or 4).
+    n, m : int
+        Number of variables and of constraint rows.
+    rows, cols : (nnz,) int arrays
+        Structural entries (COO), all nonzero.
+    fixed : (nnz,) float array
+        Values of the entries that do not depend on the cell.
+    cell_entry, cell_src : int arrays
+        Entries ``cell_entry`` take ``A_cell.reshape(K * 2)[cell_src]``.
+    csc_perm : (nnz,) int array
+        COO entry stored at each CSC data position (OSQP's ``Ax`` order).
+    P_diag : (n,) float array
+        Diagonal of the cost Hessian (OSQP's ``P``; cost ``z'Pz/2 + q'z``).
+    """
+
+    horizon: int
+    n_rows_cell: int
+    nx: int
+    n: int
+    m: int
+    rows: np.ndarray
+    cols: np.ndarray
+    fixed: np.ndarray
+    cell_entry: np.ndarray
+    cell_src: np.ndarray
+    csc_perm: np.ndarray
+    P_diag: np.ndarray
+
+    def ix(self, t: int) -> int:
+        """Index in ``z`` of ``x_t`` (``t`` from 1)."""
+        return (t - 1) * self.nx
+
+    def iu(self, t: int) -> int:
+        """Index in ``z`` of ``u_t`` (``t`` from 0)."""
+        return self.horizon * self.nx + 2 * t
+
+    def marker_matrix(self, offset: int = 0) -> sp.coo_matrix:
+        """COO matrix whose entry ``e`` holds ``e + 1 + offset`` (to track order)."""
+        data = np.arange(len(self.rows), dtype=float) + 1.0 + offset
+        return sp.coo_matrix((data, (self.rows, self.cols)), shape=(self.m, self.n))
+
+
+def _dynamics(dt: float, nx: int) -> tuple[np.ndarray, np.ndarray]:
+    if nx == 2:
+        return np.eye(2), dt * np.eye(2)
+    Ad = np.eye(4)
+    Ad[0, 2] = Ad[1, 3] = dt
+    Bd = np.zeros((4, 2))
+    Bd[0, 0] = Bd[1, 1] = 0.5 * dt * dt
+    Bd[2, 0] = Bd[3, 1] = dt
+    return Ad, Bd
+
+
+def build_qp_layout(horizon: int, n_rows_cell: int, dt: float, dynamics: str, q: float, r: float,
+                    qf: float) -> QPLayout:
+    """The fixed QP pattern of one robot (see :class:`QPLayout`)."""
+    T, K = int(horizon), int(n_rows_cell)
+    nx = 2 if dynamics == "single_integrator" else 4
+    Ad, Bd = _dynamics(dt, nx)
+    n = T * (nx + 2)
+    rows: list[int] = []
+    cols: list[int] = []
+    vals: list[float] = []
+    src: list[int] = []
+
+    def add(r_, c_, v_, s_=-1):
+        rows.append(r_)
+        cols.append(c_)
+        vals.append(v_)
+        src.append(s_)
+
+    ix = lambda t: (t - 1) * nx  # noqa: E731
+    iu = lambda t: T * nx + 2 * t  # noqa: E731
+    # dynamics: x_{t+1} - A_d x_t - B_d u_t = (A_d x_0 for t = 0, else 0)
+    for t in range(T):
+        for a in range(nx):
+            row = t * nx + a
+            add(row, ix(t + 1) + a, 1.0)
+            if t > 0:
+                for c in range(nx):
+                    if Ad[a, c] != 0.0:
+                        add(row, ix(t) + c, -Ad[a, c])
+            for c in range(2):
+                if Bd[a, c] != 0.0:
+                    add(row, iu(t) + c, -Bd[a, c])
+    base = T * nx
+    # cell: A_cell[k] . p_t <= b_k   (t = 1..T)
+    for t in range(1, T + 1):
+        for k in range(K):
+            for d in range(2):
+                add(base + (t - 1) * K + k, ix(t) + d, 1.0, 2 * k + d)
+    base += T * K
+    # input octagon
+    for t in range(T):
+        for j, (dx, dy) in enumerate(OCTAGON_DIRS):
+            if dx != 0.0:
+                add(base + 4 * t + j, iu(t), dx)
+            if dy != 0.0:
+                add(base + 4 * t + j, iu(t) + 1, dy)
+    base += 4 * T
+    if nx == 4:  # velocity octagon on v_1..v_T
+        for t in range(1, T + 1):
+            for j, (dx, dy) in enumerate(OCTAGON_DIRS):
+                if dx != 0.0:
+                    add(base + 4 * (t - 1) + j, ix(t) + 2, dx)
+                if dy != 0.0:
+                    add(base + 4 * (t - 1) + j, ix(t) + 3, dy)
+        base += 4 * T
+    m = base
+    rows_a = np.array(rows, dtype=np.int64)
+    cols_a = np.array(cols, dtype=np.int64)
+    src_a = np.array(src, dtype=np.int64)
+    marker = sp.coo_matrix((np.arange(len(rows_a), dtype=float) + 1.0, (rows_a, cols_a)), shape=(m, n)).tocsc()
+    csc_perm = marker.data.astype(np.int64) - 1
+    if len(csc_perm) != len(rows_a):
+        raise AssertionError("duplicate entries in the QP pattern")
+    P_diag = np.zeros(n)
+    for t in range(1, T + 1):
+        P_diag[ix(t):ix(t) + 2] = 2.0 * (qf if t == T else q)
+    P_diag[T * nx:] = 2.0 * r
+    return QPLayout(T, K, nx, n, m, rows_a, cols_a, np.array(vals), np.nonzero(src_a >= 0)[0],
+                    src_a[src_a >= 0], csc_perm, P_diag)
+
+
+def qp_vectors(layout: QPLayout, hp: HalfPlanes, positions, velocities, targets, dt: float,
+               max_speed: float, max_accel: float, cell_margin: float):
+    """Per-robot QP data in coordinates relative to each robot's position.
+
+    Parameters
+    ----------
+    layout : QPLayout
+    hp : HalfPlanes with ``K == layout.n_rows_cell``
+    positions, velocities, targets : (N, 2) arrays (m, m/s, m)
+    dt, max_speed, max_accel, cell_margin : float
+
+    Returns
+    -------
+    q : (N, n) linear cost
+    lo, hi : (N, m) row bounds
+    Ax : (N, nnz) values of ``A`` in OSQP's CSC order
+    """
+    T, K, nx = layout.horizon, layout.n_rows_cell, layout.nx
+    N = len(positions)
+    g = targets - positions
+    q = np.zeros((N, layout.n))
+    # q_w ||p - g||^2 = p' (P/2) p - (P g)' p + const, with P = 2 q_w
+    qx = np.zeros((N, T, nx))
+    qx[:, :, :2] = -layout.P_diag[: T * nx].reshape(T, nx)[None, :, :2] * g[:, None, :]
+    q[:, : T * nx] = qx.reshape(N, -1)
+    lo = np.empty((N, layout.m))
+    hi = np.empty((N, layout.m))
+    # dynamics rows: equality, t = 0 block = A_d x_0 with x_0 = (0, v_0)
+    dyn = np.zeros((N, T, nx))
+    if nx == 4:
+        dyn[:, 0, :2] = dt * velocities
+        dyn[:, 0, 2:] = velocities
+    lo[:, : T * nx] = dyn.reshape(N, -1)
+    hi[:, : T * nx] = dyn.reshape(N, -1)
+    base = T * nx
+    b_rel = hp.b - np.einsum("nkd,nd->nk", hp.A, positions) - cell_margin
+    b_rel = np.where(hp.mask, b_rel, np.inf)
+    lo[:, base: base + T * K] = -np.inf
+    hi[:, base: base + T * K] = np.tile(b_rel, (1, T))
+    base += T * K
+    umax = (max_speed if nx == 2 else max_accel) * OCTAGON_APOTHEM
+    lo[:, base: base + 4 * T] = -umax
+    hi[:, base: base + 4 * T] = umax
+    base += 4 * T
+    if nx == 4:
+        vmax = max_speed * OCTAGON_APOTHEM
+        lo[:, base: base + 4 * T] = -vmax
+        hi[:, base: base + 4 * T] = vmax
+        lo[:, base + 4 * (T - 1): base + 4 * T] = 0.0  # v_T = 0
+        hi[:, base + 4 * (T - 1): base + 4 * T] = 0.0
+    vals = np.broadcast_to(layout.fixed, (N, len(layout.fixed))).copy()
+    vals[:, layout.cell_entry] = hp.A.reshape(N, K * 2)[:, layout.cell_src]
+    return q, lo, hi, vals[:, layout.csc_perm]
+
+
+def _osqp_settings(max_iter, eps_abs, eps_rel, polish, adaptive_rho):
+    return dict(verbose=False, max_iter=int(max_iter), eps_abs=float(eps_abs), eps_rel=float(eps_rel),
+                polishing=bool(polish), warm_starting=True, adaptive_rho=bool(adaptive_rho))
+
+
+class MPCController(Controller):
+    """BVC model-predictive controller solved with OSQP.
+
+    Parameters
+    ----------
+    horizon : int
+        T, planning steps (spec: 20).
+    q, r, qf : float
+        Weights ``Q = q I``, ``R = r I``, ``Q_f = qf I``.
+    dynamics : {"single_integrator", "double_integrator"}
+    max_accel : float, m/s^2
+        Acceleration bound (double integrator only).
+    layout : {"batched", "per_robot"}
+        One block-diagonal OSQP problem for all robots, or one per robot.
+    cell_margin : float, m
+        The plan is kept this far inside the cell, so that OSQP's tolerance
+        rarely puts the executed point outside (it would be projected).
+    max_iter, eps_abs, eps_rel, polish, adaptive_rho
+        OSQP settings.
+    """
+
+    name = "mpc"
+    uses_cells = True
+
+    def __init__(self, *, horizon: int = 20, q: float = 1.0, r: float = 0.1, qf: float = 10.0,
+                 dynamics: str = "single_integrator", max_accel: float = 2.0, layout: str = "batched",
+                 cell_margin: float = 1e-5, max_iter: int = 4000, eps_abs: float = 1e-5,
+                 eps_rel: float = 1e-5, polish: bool = False, adaptive_rho: bool = True):
+        self.horizon = horizon
+        self.q = q
+        self.r = r
+        self.qf = qf
+        self.dynamics = dynamics
+        self.max_accel = max_accel
+        self.layout = layout
+        self.cell_margin = cell_margin
+        self.max_iter = max_iter
+        self.eps_abs = eps_abs
+        self.eps_rel = eps_rel
+        self.polish = polish
+        self.adaptive_rho = adaptive_rho
+
+    # ------------------------------------------------------------------ setup
+    def _validate(self):
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics: expected one of {', '.join(DYNAMICS)}, got {self.dynamics!r}")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout: expected one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        if int(self.horizon) != self.horizon or self.horizon < 1:
+            raise ValueError(f"horizon: expected an integer >= 1, got {self.horizon!r}")
+        for name in ("q", "qf", "r"):
+            if not (getattr(self, name) >= 0):
+                raise ValueError(f"{name}: expected a number >= 0, got {getattr(self, name)!r}")
+        if not self.r > 0 and not self.q > 0:
+            raise ValueError("q, r: at least one must be > 0 (hint: r=0.1)")
+        if not self.max_accel > 0:
+            raise ValueError(f"max_accel: expected a number > 0, got {self.max_accel!r}")
+        if not self.cell_margin >= 0:
+            raise ValueError(f"cell_margin: expected a number >= 0, got {self.cell_margin!r}")
+
+    def reset(self, scenario) -> None:
+        super().reset(scenario)
+        self._validate()
+        n = scenario.n_robots
+        self.velocities = np.zeros((n, 2))
+        self._K = 0
+        self._solvers = None
+        self._z = None
+        #: Wall time spent inside OSQP at each step (s); divide by N per robot.
+        self.solve_times: list[float] = []
+
+    def _build(self, K: int, n: int):
+        sc = self.scenario
+        self._K = K
+        self._qp = build_qp_layout(self.horizon, K, sc.dt, self.dynamics, self.q, self.r, self.qf)
+        L = self._qp
+        settings = _osqp_settings(self.max_iter, self.eps_abs, self.eps_rel, self.polish, self.adaptive_rho)
+        A1 = L.marker_matrix().tocsc()
+        A1.data = L.fixed[L.csc_perm].copy()
+        P1 = sp.diags(L.P_diag, format="csc")
+        zero_l = np.full(L.m, -np.inf)
+        zero_u = np.full(L.m, np.inf)
+        if self.layout == "batched":
+            A = sp.block_diag([A1] * n, format="csc")
+            P = sp.block_diag([P1] * n, format="csc")
+            # block_diag keeps every block's CSC order, so OSQP's Ax is the
+            # per-robot values concatenated; checked here once.
+            mk = sp.block_diag([L.marker_matrix(i * len(L.rows)).tocsc() for i in range(n)], format="csc")
+            expect = (np.arange(n)[:, None] * len(L.rows) + L.csc_perm[None, :] + 1).ravel()
+            if not np.array_equal(mk.data.astype(np.int64), expect):
+                raise AssertionError("unexpected CSC order of the block-diagonal QP")
+            s = osqp.OSQP()
+            s.setup(P, np.zeros(L.n * n), A, np.tile(zero_l, n), np.tile(zero_u, n), **settings)
+            self._solvers = [s]
+        else:
+            self._solvers = []
+            for _ in range(n):
+                s = osqp.OSQP()
+                # OSQP may keep (and scale) the arrays it is given: one copy each
+                s.setup(P1.copy(), np.zeros(L.n), A1.copy(), zero_l.copy(), zero_u.copy(), **settings)
+                self._solvers.append(s)
+        self._z = None
+
+    # ------------------------------------------------------------------- step
+    def step(self, inp: StepInput) -> StepOutput:
+        sc = self.scenario
+        p = np.asarray(inp.positions, dtype=float)
+        tg = np.asarray(inp.targets, dtype=float)
+        cells = inp.cells
+        n = len(p)
+        dt = sc.dt
+        max_step = sc.max_speed * dt
+        counts = cells.counts
+        K = max(int(counts.max()) if n else 0, 4)
+        if self._solvers is None or K > self._K:
+            self._build(max(K + 2, 8), n)
+        L = self._qp
+        hp = cell_halfplanes(cells, self._K)
+        q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, sc.max_speed, self.max_accel,
+                                   self.cell_margin)
+        # empty cells: the robot stays put; give its block a trivially feasible problem
+        lo[hp.empty] = np.where(np.isfinite(lo[hp.empty]), 0.0, -np.inf)
+        hi[hp.empty] = np.where(np.isfinite(hi[hp.empty]), 0.0, np.inf)
+
+        zshift = None
+        if self._z is not None:
+            zshift = _shift_plan(self._z, L)
+        t0 = time.perf_counter()
+        z = np.full((n, L.n), np.nan)
+        ok = np.zeros(n, dtype=bool)
+        if self.layout == "batched":
+            s = self._solvers[0]
+            s.update(q=q.ravel().copy(), l=lo.ravel().copy(), u=hi.ravel().copy(), Ax=Ax.ravel().copy())
+            if zshift is not None:
+                s.warm_start(x=zshift.ravel().copy())
+            res = s.solve(raise_error=False)
+            st = res.info.status_val
+            if st in (_SOLVED, _SOLVED_INACCURATE) and res.x is not None:
+                z = np.asarray(res.x).reshape(n, L.n).copy()
+                ok[:] = True if st == _SOLVED else self._plan_ok(z, hp, p)
+        else:
+            inacc = np.zeros(n, dtype=bool)
+            for i, s in enumerate(self._solvers):
+                if hp.empty[i]:
+                    continue
+                # copies: osqp-python 1.1.3 misreads row views of a 2-D array
+                # (it ignores their offset), giving silently wrong solutions
+                s.update(q=q[i].copy(), l=lo[i].copy(), u=hi[i].copy(), Ax=Ax[i].copy())
+                if zshift is not None:
+                    s.warm_start(x=zshift[i].copy())
+                res = s.solve(raise_error=False)
+                st = res.info.status_val
+                if st in (_SOLVED, _SOLVED_INACCURATE) and res.x is not None:
+                    z[i] = res.x
+                    ok[i] = True
+                    inacc[i] = st == _SOLVED_INACCURATE
+            if inacc.any():
+                ok &= self._plan_ok(np.nan_to_num(z), hp, p) | ~inacc
+        self.solve_times.append(time.perf_counter() - t0)
+        ok &= ~hp.empty & np.isfinite(z).all(axis=1)
+
+        nx = L.nx
+        p1 = p + np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1):L.ix(1) + 2]), 0.0)
+        v1 = np.zeros((n, 2))
+        if nx == 4:
+            v1 = np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1) + 2:L.ix(1) + 4]), 0.0)
+        failed = ~ok & ~hp.empty
+        if failed.any():
+            if nx == 2:
+                fb, _ = geometric_step(cells, p, tg, max_step)
+                p1[failed] = fb[failed]
+            else:
+                # brake as hard as allowed: v_1 = v_0 - dt a, ||a|| <= max_accel
+                v0 = self.velocities[failed]
+                dv = np.linalg.norm(v0, axis=1, keepdims=True)
+                cut = np.minimum(dv, self.max_accel * dt)
+                a = -v0 / np.maximum(dv, 1e-300) * (cut / dt)
+                p1[failed] = p[failed] + dt * v0 + 0.5 * dt * dt * a
+                v1[failed] = v0 + dt * a
+        p1[hp.empty] = p[hp.empty]
+        v1[hp.empty] = 0.0
+
+        # never exceed max_speed * dt (solver tolerance), then the cell check
+        d = p1 - p
+        dist = np.linalg.norm(d, axis=1)
+        over = dist > max_step
+        p1[over] = p[over] + d[over] * (max_step / dist[over])[:, None]
+        outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
+        if outside.any():
+            cp, _ = closest_points(cells, p1)
+            p1[outside] = cp[outside]
+        self.velocities = v1
+        self._z = np.where(ok[:, None], z, 0.0)
+        return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
+
+    def _plan_ok(self, z, hp, p):
+        """Per robot: planned positions violate the cell by at most 1e-6 m."""
+        L = self._qp
+        rel = z[:, : L.horizon * L.nx].reshape(len(p), L.horizon, L.nx)[:, :, :2]
+        viol = max_violation(hp, rel + p[:, None, :])
+        return np.nan_to_num(viol, nan=np.inf).max(axis=1) <= _INACCURATE_TOL
+
+
+def _shift_plan(z: np.ndarray, L: QPLayout) -> np.ndarray:
+    """Previous plans advanced one stage (last state repeated, last input 0).
+
+    The plans are relative to the previous position; re-centre them on the
+    new one (``x_1`` of the old plan) so they stay a good warm start.
+    """
+    n = len(z)
+    T, nx = L.horizon, L.nx
+    x = z[:, : T * nx].reshape(n, T, nx)
+    u = z[:, T * nx:].reshape(n, T, 2)
+    xs = np.concatenate([x[:, 1:], x[:, -1:]], axis=1).copy()
+    xs[:, :, :2] -= x[:, :1, :2]
+    us = np.concatenate([u[:, 1:], np.zeros((n, 1, 2))], axis=1)
+    return np.concatenate([xs.reshape(n, -1), us.reshape(n, -1)], axis=1)
