@@ -1,0 +1,174 @@
+"""The drawn scene of one step: workspace, center region, cells, robots, trails.
+
+:class:`SceneArtists` creates every matplotlib artist once and
+:meth:`SceneArtists.update` only changes their data, so a snapshot and every
+frame of an animation are drawn by the same code, and an animation frame costs
+one ``set_verts`` / ``set_offsets`` / ``set_segments`` per collection.
+
+Robots are discs of the true radius ``r_s`` in data units (an
+``EllipseCollection`` with ``units="xy"``: unlike markers it scales with the
+axes, and unlike a ``PatchCollection`` of ``Circle`` patches its centres can be
+moved with ``set_offsets``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
+from matplotlib.colors import hsv_to_rgb
+from matplotlib.patches import Circle, Polygon
+
+from ..cells import Cells, compute_cells, open_plane_bounds
+
+__all__ = ["robot_colors", "view_box", "cells_at", "SceneArtists"]
+
+_GOLDEN = 0.6180339887498949
+
+
+def robot_colors(n: int) -> np.ndarray:
+    """(n, 3) RGB colours; consecutive robots (neighbours on a circle) get far-apart hues.
+
+    Hue ``i * 0.618 mod 1`` (golden-ratio stepping), with saturation and value
+    varied in a short cycle so that many robots stay distinguishable.
+    """
+    i = np.arange(n)
+    hsv = np.stack([(i * _GOLDEN) % 1.0, 0.55 + 0.2 * (i % 3) / 2, 0.95 - 0.15 * (i % 2)], axis=1)
+    return hsv_to_rgb(hsv)
+
+
+def view_box(result) -> np.ndarray:
+    """Axis limits ``[[xmin, ymin], [xmax, ymax]]`` (m) that show the whole run.
+
+    The workspace's bounding box when there is one; otherwise the bounding box
+    of all positions, goals and the center region, grown by
+    ``max(5 % of the extent, 4 r_s, 0.5 m)`` on every side.
+    """
+    sc = result.scenario
+    if sc.workspace is not None:
+        pts = np.asarray(sc.workspace)
+        margin = 0.02 * float(np.ptp(pts, axis=0).max())
+    else:
+        parts = [np.asarray(result.positions).reshape(-1, 2), sc.goals]
+        if sc.center is not None:
+            c, r = sc.center.position, sc.center.radius
+            parts.append(np.array([c - r, c + r]))
+        pts = np.concatenate(parts)
+        margin = max(0.05 * float(np.ptp(pts, axis=0).max()), 4 * sc.safety_radius, 0.5)
+    return np.array([pts.min(axis=0) - margin, pts.max(axis=0) + margin])
+
+
+def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
+    """The cells of ``result.positions[step]``: recorded ones, or recomputed.
+
+    Parameters
+    ----------
+    result : SimulationResult
+    step : int
+        0 <= step <= T.
+    view : (2, 2) array, m, optional
+        ``[[xmin, ymin], [xmax, ymax]]``; in the open plane the cells are
+        clipped to ``open_plane_bounds(positions, goals)`` intersected with this
+        box (default :func:`view_box`), so every polygon is bounded and drawable.
+
+    Returns
+    -------
+    Cells
+    """
+    if result.cells is not None and len(result.cells) == len(result.positions):
+        return result.cells[step]
+    sc = result.scenario
+    p = np.asarray(result.positions[step], dtype=float)
+    if sc.workspace is not None:
+        return compute_cells(p, sc.safety_radius, sc.workspace)
+    view = view_box(result) if view is None else np.asarray(view, dtype=float)
+    box = open_plane_bounds(p, sc.goals)
+    lo = np.maximum(box[0], view[0])
+    hi = np.minimum(box[2], view[1])
+    bounds = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    return compute_cells(p, sc.safety_radius, None, bounds=bounds)
+
+
+class SceneArtists:
+    """All artists of one step of ``result`` on ``ax``; :meth:`update` moves them to another step.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    result : SimulationResult
+    view : (2, 2) array, m, optional
+        Axis limits (default :func:`view_box`).
+    show_cells, show_trails : bool
+    trail_steps : int, optional
+        Draw only the last ``trail_steps`` steps of each path (default: all).
+    """
+
+    def __init__(self, ax, result, view=None, *, show_cells: bool = True, show_trails: bool = True,
+                 trail_steps: int | None = None):
+        self.trail_steps = trail_steps
+        sc = result.scenario
+        self.ax = ax
+        self.result = result
+        self.view = view_box(result) if view is None else np.asarray(view, dtype=float)
+        n = sc.n_robots
+        self.colors = robot_colors(n)
+        # Line widths and marker sizes shrink with the number of robots.
+        small = n > 30
+        ax.set_aspect("equal")
+        ax.set_xlim(self.view[0, 0], self.view[1, 0])
+        ax.set_ylim(self.view[0, 1], self.view[1, 1])
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        if sc.workspace is not None:
+            ax.add_patch(Polygon(sc.workspace, closed=True, fill=False, edgecolor="black", linewidth=1.5, zorder=1))
+        if sc.center is not None:
+            ax.add_patch(Circle(sc.center.position, sc.center.radius, facecolor=(0.5, 0.5, 0.5, 0.12),
+                                edgecolor="0.25", linestyle="--", linewidth=1.2, zorder=4))
+        self.cells = None
+        if show_cells:
+            self.cells = PolyCollection([], facecolors=np.column_stack([self.colors, np.full(n, 0.35)]),
+                                        edgecolors=np.column_stack([self.colors * 0.6, np.full(n, 0.9)]),
+                                        linewidths=0.5 if small else 1.0, zorder=2)
+            ax.add_collection(self.cells)
+        self.trails = None
+        if show_trails:
+            self.trails = LineCollection([], colors=self.colors * 0.8, linewidths=0.6 if small else 1.2,
+                                         alpha=0.8, zorder=3)
+            ax.add_collection(self.trails)
+        ms = 10 if small else 40
+        ax.scatter(sc.starts[:, 0], sc.starts[:, 1], s=ms, facecolors="none", edgecolors=self.colors * 0.8,
+                   linewidths=0.8, marker="o", zorder=5, label="start")
+        ax.scatter(sc.goals[:, 0], sc.goals[:, 1], s=ms * 1.5, c=self.colors * 0.7, marker="x",
+                   linewidths=1.0 if small else 1.8, zorder=5, label="goal")
+        d = 2 * sc.safety_radius
+        self.robots = EllipseCollection(np.full(n, d), np.full(n, d), np.zeros(n), units="xy",
+                                        offsets=np.asarray(sc.starts), offset_transform=ax.transData,
+                                        facecolors=self.colors, edgecolors="black",
+                                        linewidths=0.3 if small else 0.8, zorder=6)
+        ax.add_collection(self.robots)
+        self.title = ax.set_title("")
+
+    def update(self, step: int, cells: Cells | None = None) -> list:
+        """Show ``positions[step]`` (and trails up to it); returns the changed artists.
+
+        Parameters
+        ----------
+        step : int
+            0 <= step <= T.
+        cells : Cells, optional
+            The cells to draw; default :func:`cells_at`.
+        """
+        pos = np.asarray(self.result.positions)
+        p = pos[step]
+        self.robots.set_offsets(p)
+        changed = [self.robots, self.title]
+        if self.cells is not None:
+            cells = cells_at(self.result, step, self.view) if cells is None else cells
+            self.cells.set_verts(cells.as_list())
+            changed.append(self.cells)
+        if self.trails is not None:
+            first = 0 if self.trail_steps is None else max(0, step - self.trail_steps)
+            self.trails.set_segments(list(pos[first: step + 1].transpose(1, 0, 2)) if step > first else [])
+            changed.append(self.trails)
+        sc = self.result.scenario
+        self.title.set_text(f"{sc.name}: t = {step * sc.dt:.1f} s (step {step}/{len(pos) - 1})")
+        return changed
