@@ -180,11 +180,11 @@ def _render(result, out: Path, *, gif: bool, show_progress: bool) -> dict[str, f
     timings = {}
     t0 = time.perf_counter()
     with atomic_path(out / "snapshots.png") as tmp:
-        viz.snapshots_figure(result).savefig(tmp)
+        viz.save_png(viz.snapshots_figure(result), tmp)
     timings["snapshots.png"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     with atomic_path(out / "final.png") as tmp:
-        viz.trajectories_figure(result).savefig(tmp)
+        viz.save_png(viz.trajectories_figure(result), tmp)
     timings["final.png"] = time.perf_counter() - t0
     if gif:
         t0 = time.perf_counter()

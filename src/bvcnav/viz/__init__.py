@@ -31,6 +31,7 @@ from .scene import SceneArtists, cells_at, robot_colors, view_box
 
 __all__ = [
     "plot_snapshot",
+    "save_png",
     "plot_trajectories",
     "snapshots_figure",
     "trajectories_figure",
@@ -90,7 +91,19 @@ def frame_steps(result, max_frames: int = 150) -> np.ndarray:
     return np.unique(np.linspace(0, last, min(last + 1, max_frames)).round().astype(int))
 
 
-def plot_snapshot(result, step: int, ax=None, *, show_cells: bool = True, view=None):
+def _zoom_view(result, step: int, view: np.ndarray) -> np.ndarray | None:
+    """A square box around the densest 80 % of robots at ``step`` when they crowd a small part of ``view``."""
+    p = np.asarray(result.positions[step])
+    lo, hi = np.quantile(p, 0.1, axis=0), np.quantile(p, 0.9, axis=0)
+    extent = float((hi - lo).max())
+    if result.scenario.n_robots <= 30 or extent > 0.3 * float((view[1] - view[0]).min()):
+        return None
+    half = 0.5 * extent + max(0.15 * extent, 4 * result.scenario.safety_radius)
+    mid = 0.5 * (lo + hi)
+    return np.array([mid - half, mid + half])
+
+
+def plot_snapshot(result, step: int, ax=None, *, show_cells: bool = True, view=None, zoom="auto"):
     """Draw the configuration at ``step``: cells, robots, trajectories so far.
 
     Shows the workspace outline, the center region (dashed), each robot's
@@ -108,6 +121,10 @@ def plot_snapshot(result, step: int, ax=None, *, show_cells: bool = True, view=N
     show_cells : bool
     view : (2, 2) array, m, optional
         Axis limits ``[[xmin, ymin], [xmax, ymax]]``; default :func:`view_box`.
+    zoom : "auto" or bool
+        Add an inset magnifying the robots when more than 30 of them crowd
+        less than 30 % of the view (e.g. all in the center region); ``"auto"``
+        does so only then, False never.
 
     Returns
     -------
@@ -115,7 +132,19 @@ def plot_snapshot(result, step: int, ax=None, *, show_cells: bool = True, view=N
     """
     step = _check_step(result, step)
     ax = _new_axes() if ax is None else ax
-    SceneArtists(ax, result, view, show_cells=show_cells).update(step)
+    scene = SceneArtists(ax, result, view, show_cells=show_cells)
+    scene.update(step)
+    inset_view = _zoom_view(result, step, scene.view) if zoom else None
+    if inset_view is not None:
+        inset = ax.inset_axes([0.0, 0.0, 0.46, 0.46], zorder=10)
+        zoomed = SceneArtists(inset, result, inset_view, show_cells=show_cells, show_trails=False)
+        zoomed.update(step)
+        zoomed.title.set_text("")
+        inset.set_xlabel("")
+        inset.set_ylabel("")
+        inset.tick_params(labelleft=False, labelbottom=False, direction="in")
+        inset.set_facecolor("white")
+        ax.indicate_inset_zoom(inset, edgecolor="0.2")
     return ax
 
 
@@ -149,6 +178,39 @@ def plot_trajectories(result, ax=None, *, view=None):
     scene.title.set_text(f"{result.scenario.name}: trajectories, {last} steps ({summary})")
     ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
     return ax
+
+
+def save_png(fig, path, *, colors: int | None = 256) -> Path:
+    """Save ``fig`` as PNG, by default reduced to a ``colors``-colour palette (about 4x smaller).
+
+    The figures are flat colours and translucent polygons, so a 256-colour
+    palette without dithering is visually lossless. ``colors=None`` keeps RGBA.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure
+    path : str or Path
+    colors : int or None
+
+    Returns
+    -------
+    Path
+    """
+    import io
+
+    from PIL import Image
+
+    path = Path(path)
+    if colors is None:
+        fig.savefig(path, format="png")
+        return path
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    with Image.open(buf) as im:
+        rgb = im.convert("RGB")
+    rgb.quantize(colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+        path, format="PNG", optimize=True)
+    return path
 
 
 def snapshots_figure(result, steps=None, *, dpi: int = 100, panel_size: float = 5.0):

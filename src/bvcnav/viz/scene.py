@@ -131,8 +131,8 @@ class SceneArtists:
             ax.add_collection(self.cells)
         self.trails = None
         if show_trails:
-            self.trails = LineCollection([], colors=self.colors * 0.8, linewidths=0.6 if small else 1.2,
-                                         alpha=0.8, zorder=3)
+            self.trails = LineCollection([], colors=self.colors * 0.8, linewidths=0.45 if small else 1.2,
+                                         alpha=0.6 if small else 0.8, zorder=3)
             ax.add_collection(self.trails)
         ms = 10 if small else 40
         ax.scatter(sc.starts[:, 0], sc.starts[:, 1], s=ms, facecolors="none", edgecolors=self.colors * 0.8,
