@@ -163,13 +163,13 @@ def _scenario(args) -> Scenario:
     return scenario
 
 
-def _progress_bar(total: int, enabled: bool):
+def _progress_bar(total: int, enabled: bool, unit: str = "step"):
     """A tqdm bar on stderr that appears only after 1 s; None when disabled."""
     if not enabled:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="step", file=sys.stderr, delay=1.0, dynamic_ncols=True, leave=False)
+    return tqdm(total=total, unit=unit, file=sys.stderr, delay=1.0, dynamic_ncols=True, leave=False)
 
 
 def _render(result, out: Path, *, gif: bool, show_progress: bool) -> dict[str, float]:
@@ -189,7 +189,7 @@ def _render(result, out: Path, *, gif: bool, show_progress: bool) -> dict[str, f
     if gif:
         t0 = time.perf_counter()
         frames = len(viz.frame_steps(result))
-        bar = _progress_bar(frames, show_progress)
+        bar = _progress_bar(frames, show_progress, unit="frame")
         if bar is not None:
             bar.set_description("animation.gif")
         try:
