@@ -141,6 +141,15 @@ class Navigator:
         """(N,) bool, robots currently stuck or without progress."""
         return self.stuck | self.no_progress
 
+    def final_status(self, positions: np.ndarray) -> np.ndarray:
+        """(N,) str status at the end of a run: reached, deadlock or timeout."""
+        reached = self.reached(positions)
+        return np.where(reached, "reached", np.where(self.flagged, "deadlock", "timeout")).astype("<U8")
+
+    def metrics(self) -> dict:
+        """Deadlock metrics of the run so far (``deadlock_events``, ``robots_ever_stuck``)."""
+        return {"deadlock_events": int(self.deadlock_events), "robots_ever_stuck": int(self.ever_stuck.sum())}
+
     def update(self, before: np.ndarray, after: np.ndarray) -> None:
         """Advance phases, stall counters and detours after one step.
 

@@ -184,7 +184,7 @@ def simulate(
 
     positions = np.stack(traj)
     reached = nav.reached(p)
-    status = np.where(reached, "reached", np.where(nav.flagged, "deadlock", "timeout")).astype("<U8")
+    status = nav.final_status(p)
     if cells_log is not None:
         bounds = None if scenario.workspace is not None else open_plane_bounds(p, nav.targets(p))
         cells_log.append(compute_cells(p, rs, scenario.workspace, bounds=bounds))
@@ -206,8 +206,7 @@ def simulate(
         "path_length_total": float(lengths.sum()),
         "path_length_ratio": float(lengths.sum() / straight) if straight > 0 else 1.0,
         "mean_step_ms": float(np.mean(times) * 1e3) if times else 0.0,
-        "deadlock_events": int(nav.deadlock_events),
-        "robots_ever_stuck": int(nav.ever_stuck.sum()),
+        **nav.metrics(),
         "solver_failures": int(failures),
         "projections": int(projections),
     }
