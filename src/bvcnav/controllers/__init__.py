@@ -59,3 +59,5 @@ def make_controller(name: str, **options) -> Controller:
 register_controller("geometric", GeometricController)
 from .mpc import MPCController  # noqa: E402
 register_controller("mpc", MPCController)
+from .ilqr import ILQRController  # noqa: E402
+register_controller("ilqr", ILQRController)

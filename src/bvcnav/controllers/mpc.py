@@ -297,9 +297,9 @@ class MPCController(Controller):
     uses_cells = True
 
     def __init__(self, *, horizon: int = 20, q: float = 1.0, r: float = 0.1, qf: float = 10.0,
-                 dynamics: str = "single_integrator", max_accel: float = 2.0, layout: str = "batched",
-                 cell_margin: float = 1e-5, max_iter: int = 4000, eps_abs: float = 1e-5,
-                 eps_rel: float = 1e-5, polish: bool = False, adaptive_rho: bool = True):
+                 dynamics: str = "single_integrator", max_accel: float = 2.0, layout: str = "per_robot",
+                 cell_margin: float = 1e-5, max_iter: int = 4000, eps_abs: float = 1e-3,
+                 eps_rel: float = 1e-3, polish: bool = True, adaptive_rho: bool = True):
         self.horizon = horizon
         self.q = q
         self.r = r

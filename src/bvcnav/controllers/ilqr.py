@@ -1,0 +1,371 @@
+"""iLQR BVC controller with a log barrier (the spec's section II-C), batched over robots.
+
+Notation (per robot; all arrays carry a leading robot axis N)::
+
+    x_t  (2,)  position, t = 0..T      u_t (2,) velocity, t = 0..T-1
+    x_{t+1} = x_t + dt u_t             (f_x = I, f_u = dt I)
+    s_{t,k} = b_k - a_k . x_t          slack of cell half-plane k
+    w_t     = 1 - ||u_t||^2 / v^2      slack of the speed disc ||u_t|| < v
+
+    J = sum_{t=0}^{T-1} [ q ||x_t - g||^2 + r ||u_t||^2 - mu log w_t ]
+        + sum_{t=1}^{T-1} -mu sum_k log s_{t,k}
+        + qf ||x_T - g||^2 - mu sum_k log s_{T,k}
+
+This is spec eq. (9) with the cell and speed constraints turned into log
+barriers (plain iLQR has no inequality constraints). Each iLQR iteration runs
+a backward pass for the gains ``K_t, k_t`` and a forward pass with a line
+search on ``alpha`` (per robot, all candidate ``alpha`` rolled out at once);
+only strictly feasible trajectories are accepted, so every iterate stays in
+the open cell. ``mu`` is decreased over a short schedule (a barrier method).
+The dynamics are linear and the barrier cost is convex, so iLQR is Newton's
+method here. All robots are solved together with batched numpy arrays; the
+only Python loops run over the horizon and the iterations.
+
+Safety: the executed position is checked against the cell (tolerance
+1e-9 m) and projected into it if needed (``projections``); a robot without a
+strictly feasible starting trajectory takes the geometric step
+(``solver_failures``); an empty cell means stay put.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..cells import closest_points
+from .base import Controller, StepInput, StepOutput
+from .geometric import geometric_step
+from .halfplanes import HalfPlanes, cell_halfplanes, max_violation
+
+__all__ = ["ILQRController", "BarrierProblem", "stage_derivatives", "trajectory_cost", "ilqr_solve", "ILQRResult"]
+
+INSIDE_TOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class BarrierProblem:
+    """The barrier problem of all robots (see the module docstring).
+
+    Attributes
+    ----------
+    A : (N, K, 2), b : (N, K), mask : (N, K)
+        Cell half-planes (padded rows masked out).
+    x0, goal : (N, 2) arrays, m
+    dt, v_max, q, r, qf, mu : float
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    mask: np.ndarray
+    x0: np.ndarray
+    goal: np.ndarray
+    dt: float
+    v_max: float
+    q: float
+    r: float
+    qf: float
+    mu: float
+
+    def with_mu(self, mu: float) -> "BarrierProblem":
+        return BarrierProblem(self.A, self.b, self.mask, self.x0, self.goal, self.dt, self.v_max, self.q,
+                              self.r, self.qf, mu)
+
+
+@dataclass(frozen=True, eq=False)
+class ILQRResult:
+    """Outcome of :func:`ilqr_solve`.
+
+    Attributes
+    ----------
+    x : (N, T+1, 2) states, m;  u : (N, T, 2) inputs, m/s
+    cost : (N,) barrier cost J
+    iterations : int
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    cost: np.ndarray
+    iterations: int
+
+
+def _slacks(pb: BarrierProblem, x):
+    """Cell slacks ``s (..., N, T, K)`` for states ``x (..., N, T, 2)`` (padded rows = inf)."""
+    s = pb.b[:, None, :] - np.einsum("nkd,...ntd->...ntk", pb.A, x)
+    return np.where(pb.mask[:, None, :], s, np.inf)
+
+
+def rollout(x0, u, dt):
+    """States ``(..., N, T+1, 2)`` of ``x_{t+1} = x_t + dt u_t`` from ``x0 (N, 2)``."""
+    steps = np.cumsum(dt * u, axis=-2)
+    x0b = np.broadcast_to(x0[..., None, :], steps.shape[:-2] + (1, 2))
+    return np.concatenate([x0b, x0[..., None, :] + steps], axis=-2)
+
+
+def trajectory_cost(pb: BarrierProblem, x, u):
+    """Barrier cost J per robot; ``inf`` where the trajectory is not strictly feasible.
+
+    Parameters
+    ----------
+    pb : BarrierProblem
+    x : (..., N, T+1, 2), u : (..., N, T, 2)
+
+    Returns
+    -------
+    (..., N) float array
+    """
+    d = x - pb.goal[:, None, :]
+    dd = np.einsum("...td,...td->...t", d, d)
+    J = pb.q * dd[..., :-1].sum(-1) + pb.qf * dd[..., -1] + pb.r * np.einsum("...td,...td->...", u, u)
+    w = 1.0 - np.einsum("...td,...td->...t", u, u) / pb.v_max**2
+    s = _slacks(pb, x[..., 1:, :])
+    feasible = (w > 0).all(-1) & (s > 0).all(axis=(-1, -2))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logs = np.where(pb.mask[:, None, :], np.log(np.where(s > 0, s, 1.0)), 0.0).sum(axis=(-1, -2))
+        logw = np.log(np.where(w > 0, w, 1.0)).sum(-1)
+    J = J - pb.mu * (logs + logw)
+    return np.where(feasible, J, np.inf)
+
+
+def stage_derivatives(pb: BarrierProblem, x, u):
+    """Derivatives of the stage costs along a trajectory.
+
+    Parameters
+    ----------
+    pb : BarrierProblem
+    x : (N, T+1, 2), u : (N, T, 2); must be strictly feasible.
+
+    Returns
+    -------
+    lx : (N, T+1, 2), lxx : (N, T+1, 2, 2)
+        Of the state terms (``t = 0`` has no barrier; ``t = T`` is terminal).
+    lu : (N, T, 2), luu : (N, T, 2, 2)
+    """
+    N, T1, _ = x.shape
+    wq = np.full(T1, pb.q)
+    wq[-1] = pb.qf
+    eye = np.eye(2)
+    lx = 2.0 * wq[None, :, None] * (x - pb.goal[:, None, :])
+    lxx = np.broadcast_to(2.0 * wq[None, :, None, None] * eye, (N, T1, 2, 2)).copy()
+    s = _slacks(pb, x[:, 1:, :])                          # (N, T, K)
+    inv = np.where(pb.mask[:, None, :], 1.0 / s, 0.0)
+    # -mu log(b - a.x): gradient mu a / s, Hessian mu a a^T / s^2
+    lx[:, 1:] += pb.mu * np.einsum("ntk,nkd->ntd", inv, pb.A)
+    lxx[:, 1:] += pb.mu * np.einsum("ntk,nkd,nke->ntde", inv * inv, pb.A, pb.A)
+    V2 = pb.v_max**2
+    w = 1.0 - np.einsum("ntd,ntd->nt", u, u) / V2
+    gu = (2.0 / V2) * u                                  # gradient of (1 - w)
+    lu = 2.0 * pb.r * u + pb.mu * gu / w[..., None]
+    luu = (2.0 * pb.r + pb.mu * (2.0 / V2) / w)[..., None, None] * eye \
+        + pb.mu * np.einsum("ntd,nte->ntde", gu, gu) / (w * w)[..., None, None]
+    return lx, lxx, lu, luu
+
+
+def _backward(pb: BarrierProblem, x, u, reg: float):
+    """Gains ``k (N, T, 2)``, ``K (N, T, 2, 2)`` and expected-decrease terms."""
+    lx, lxx, lu, luu = stage_derivatives(pb, x, u)
+    N, T, _ = u.shape
+    dt = pb.dt
+    k = np.empty((N, T, 2))
+    K = np.empty((N, T, 2, 2))
+    d1 = np.zeros(N)
+    d2 = np.zeros(N)
+    Vx = lx[:, T]
+    Vxx = lxx[:, T]
+    eye = np.eye(2)
+    for t in range(T - 1, -1, -1):
+        Qx = lx[:, t] + Vx
+        Qu = lu[:, t] + dt * Vx
+        Qxx = lxx[:, t] + Vxx
+        Quu = luu[:, t] + dt * dt * Vxx + reg * eye
+        Qux = dt * Vxx
+        Qinv = np.linalg.inv(Quu)
+        kt = -np.einsum("nij,nj->ni", Qinv, Qu)
+        Kt = -Qinv @ Qux
+        k[:, t] = kt
+        K[:, t] = Kt
+        d1 += np.einsum("ni,ni->n", kt, Qu)
+        d2 += 0.5 * np.einsum("ni,nij,nj->n", kt, Quu, kt)
+        KtT = np.swapaxes(Kt, 1, 2)
+        Vx = Qx + np.einsum("nij,nj->ni", KtT, Qu) + np.einsum("nji,nj->ni", Qux, kt) \
+            + np.einsum("nij,njk,nk->ni", KtT, Quu, kt)
+        Vxx = Qxx + KtT @ Quu @ Kt + KtT @ Qux + np.swapaxes(Qux, 1, 2) @ Kt
+        Vxx = 0.5 * (Vxx + np.swapaxes(Vxx, 1, 2))
+    return k, K, d1, d2
+
+
+_ALPHAS = 0.5 ** np.arange(10)
+
+
+def _forward(pb: BarrierProblem, x, u, k, K):
+    """Roll out ``u + alpha k + K (x' - x)`` for all ``alpha`` at once.
+
+    Returns states ``(A, N, T+1, 2)``, inputs ``(A, N, T, 2)`` and costs ``(A, N)``.
+    """
+    nA = len(_ALPHAS)
+    N, T, _ = u.shape
+    xs = np.empty((nA, N, T + 1, 2))
+    us = np.empty((nA, N, T, 2))
+    xs[:, :, 0] = pb.x0
+    a = _ALPHAS[:, None, None]
+    for t in range(T):
+        dx = xs[:, :, t] - x[None, :, t]
+        ut = u[None, :, t] + a * k[None, :, t] + np.einsum("nij,anj->ani", K[:, t], dx)
+        us[:, :, t] = ut
+        xs[:, :, t + 1] = xs[:, :, t] + pb.dt * ut
+    return xs, us, trajectory_cost(pb, xs, us)
+
+
+def ilqr_solve(pb: BarrierProblem, u_init, *, mu_schedule=(1e-1, 1e-2, 1e-3), iters_per_mu: int = 8,
+               tol: float = 1e-7, reg: float = 1e-9) -> ILQRResult:
+    """iLQR on the barrier problem for all robots at once.
+
+    Parameters
+    ----------
+    pb : BarrierProblem (its ``mu`` is replaced by the schedule)
+    u_init : (N, T, 2) strictly feasible initial inputs, m/s
+    mu_schedule : sequence of float
+        Barrier weights, decreasing.
+    iters_per_mu : int
+        iLQR iterations per barrier weight (stops early when the expected
+        decrease of every robot is below ``tol``).
+
+    Returns
+    -------
+    ILQRResult
+    """
+    u = np.array(u_init, dtype=float)
+    x = rollout(pb.x0, u, pb.dt)
+    it = 0
+    J = None
+    for mu in mu_schedule:
+        p = pb.with_mu(mu)
+        J = trajectory_cost(p, x, u)
+        for _ in range(iters_per_mu):
+            it += 1
+            k, K, d1, d2 = _backward(p, x, u, reg)
+            xs, us, Js = _forward(p, x, u, k, K)
+            expected = -(_ALPHAS[:, None] * d1[None] + _ALPHAS[:, None] ** 2 * d2[None])  # >= 0
+            accept = Js <= J[None] - 1e-4 * np.maximum(expected, 0.0)
+            first = np.argmax(accept, axis=0)
+            has = accept[first, np.arange(len(J))]
+            idx = np.arange(len(J))
+            x = np.where(has[:, None, None], xs[first, idx], x)
+            u = np.where(has[:, None, None], us[first, idx], u)
+            J = np.where(has, Js[first, idx], J)
+            if np.all(np.abs(d1) < tol):
+                break
+    return ILQRResult(x, u, J, it)
+
+
+def interior_inputs(cells, hp: HalfPlanes, x0, horizon: int, dt: float, v_max: float):
+    """Strictly feasible initial inputs: head for the cell's vertex centroid at half speed.
+
+    Returns
+    -------
+    u : (N, T, 2) m/s
+    """
+    counts = cells.counts
+    nz = counts > 0
+    sums = np.zeros((len(counts), 2))
+    if nz.any():
+        sums[nz] = np.add.reduceat(cells.vertices[: cells.offsets[-1]], cells.offsets[:-1][nz], axis=0)
+    c = np.where(nz[:, None], sums / np.maximum(counts, 1)[:, None], x0)
+    d = c - x0
+    dist = np.linalg.norm(d, axis=1)
+    rho = np.where(dist > 0, 0.5 * v_max * dt / np.maximum(dist, 1e-300), 1.0)
+    lam = np.minimum(1.0, np.arange(horizon + 1)[None, :] * rho[:, None])   # (N, T+1)
+    x = x0[:, None, :] + lam[..., None] * d[:, None, :]
+    return np.diff(x, axis=1) / dt
+
+
+class ILQRController(Controller):
+    """BVC iLQR controller (log-barrier cell and speed constraints), batched over robots.
+
+    Parameters
+    ----------
+    horizon : int
+        T (spec: 20).
+    q, r, qf : float
+        Weights of spec eq. (9).
+    mu_schedule : tuple of float
+        Barrier weights, decreasing.
+    iters_per_mu : int
+        iLQR iterations per barrier weight.
+    speed_fraction : float
+        The barrier keeps ``||u|| < speed_fraction * max_speed``.
+    """
+
+    name = "ilqr"
+    uses_cells = True
+
+    def __init__(self, *, horizon: int = 20, q: float = 1.0, r: float = 0.1, qf: float = 10.0,
+                 mu_schedule: tuple = (1e-1, 1e-2, 1e-3), iters_per_mu: int = 6, speed_fraction: float = 1.0):
+        self.horizon = horizon
+        self.q = q
+        self.r = r
+        self.qf = qf
+        self.mu_schedule = mu_schedule
+        self.iters_per_mu = iters_per_mu
+        self.speed_fraction = speed_fraction
+
+    def reset(self, scenario) -> None:
+        super().reset(scenario)
+        if int(self.horizon) != self.horizon or self.horizon < 1:
+            raise ValueError(f"horizon: expected an integer >= 1, got {self.horizon!r}")
+        if not (0 < self.speed_fraction <= 1):
+            raise ValueError(f"speed_fraction: expected a number in (0, 1], got {self.speed_fraction!r}")
+        mus = tuple(float(m) for m in self.mu_schedule)
+        if not mus or min(mus) <= 0:
+            raise ValueError(f"mu_schedule: expected positive numbers, got {self.mu_schedule!r}")
+        self._u = None
+        self.solve_times: list[float] = []
+
+    def step(self, inp: StepInput) -> StepOutput:
+        sc = self.scenario
+        p = np.asarray(inp.positions, dtype=float)
+        tg = np.asarray(inp.targets, dtype=float)
+        cells = inp.cells
+        n = len(p)
+        dt = sc.dt
+        T = int(self.horizon)
+        vmax = sc.max_speed * self.speed_fraction
+        hp = cell_halfplanes(cells)
+        pb = BarrierProblem(hp.A, hp.b, hp.mask, p, tg, dt, vmax, self.q, self.r, self.qf, self.mu_schedule[0])
+        t0 = time.perf_counter()
+        u0 = interior_inputs(cells, hp, p, T, dt, vmax)
+        if self._u is not None and self._u.shape == u0.shape:
+            # warm start: the previous plan advanced one stage, if still strictly feasible
+            uw = np.concatenate([self._u[:, 1:], np.zeros((n, 1, 2))], axis=1)
+            feas = np.isfinite(trajectory_cost(pb, rollout(p, uw, dt), uw))
+            u0 = np.where(feas[:, None, None], uw, u0)
+        usable = np.isfinite(trajectory_cost(pb, rollout(p, u0, dt), u0)) & ~hp.empty
+        u0 = np.where(usable[:, None, None], u0, 0.0)
+        # robots without a strictly feasible start are solved on a dummy problem and replaced
+        A = np.where(usable[:, None, None], hp.A, np.array([1.0, 0.0]))
+        b = np.where(usable[:, None], hp.b, np.inf)
+        mask = hp.mask & usable[:, None]
+        mask[~usable, 0] = True
+        b[~usable, 0] = p[~usable, 0] + 1.0
+        pb = BarrierProblem(A, b, mask, p, tg, dt, vmax, self.q, self.r, self.qf, self.mu_schedule[0])
+        res = ilqr_solve(pb, u0, mu_schedule=self.mu_schedule, iters_per_mu=int(self.iters_per_mu))
+        self.solve_times.append(time.perf_counter() - t0)
+        ok = usable & np.isfinite(res.cost) & np.isfinite(res.x).all(axis=(1, 2))
+        p1 = np.where(ok[:, None], res.x[:, 1], p)
+        failed = ~ok & ~hp.empty
+        if failed.any():
+            fb, _ = geometric_step(cells, p, tg, sc.max_speed * dt)
+            p1[failed] = fb[failed]
+        p1[hp.empty] = p[hp.empty]
+        d = p1 - p
+        dist = np.linalg.norm(d, axis=1)
+        max_step = sc.max_speed * dt
+        over = dist > max_step
+        p1[over] = p[over] + d[over] * (max_step / dist[over])[:, None]
+        outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
+        if outside.any():
+            cp, _ = closest_points(cells, p1)
+            p1[outside] = cp[outside]
+        self._u = np.where(ok[:, None, None], res.u, 0.0)
+        return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
