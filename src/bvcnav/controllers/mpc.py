@@ -260,8 +260,11 @@ def qp_vectors(layout: QPLayout, hp: HalfPlanes, positions, velocities, targets,
         vmax = max_speed * OCTAGON_APOTHEM
         lo[:, base: base + 4 * T] = -vmax
         hi[:, base: base + 4 * T] = vmax
-        lo[:, base + 4 * (T - 1): base + 4 * T] = 0.0  # v_T = 0
-        hi[:, base + 4 * (T - 1): base + 4 * T] = 0.0
+        # v_T = 0 through the two axis rows only (4 zero rows for 2 unknowns
+        # would be a degenerate active set, on which OSQP's polishing fails)
+        last = base + 4 * (T - 1) + np.array([0, 2])
+        lo[:, last] = 0.0
+        hi[:, last] = 0.0
     vals = np.broadcast_to(layout.fixed, (N, len(layout.fixed))).copy()
     vals[:, layout.cell_entry] = hp.A.reshape(N, K * 2)[:, layout.cell_src]
     return q, lo, hi, vals[:, layout.csc_perm]
@@ -290,7 +293,11 @@ class MPCController(Controller):
         The plan is kept this far inside the cell, so that OSQP's tolerance
         rarely puts the executed point outside (it would be projected).
     max_iter, eps_abs, eps_rel, polish, adaptive_rho
-        OSQP settings.
+        OSQP settings. The defaults (loose ``eps`` 1e-3 plus polishing) were
+        the fastest setting that kept projections rare (docs/controllers.md).
+    refine : bool
+        ``per_robot`` layout only: when polishing fails and the plan leaves
+        the cell, continue the solve with 100x tighter tolerances.
     """
 
     name = "mpc"
@@ -298,8 +305,8 @@ class MPCController(Controller):
 
     def __init__(self, *, horizon: int = 20, q: float = 1.0, r: float = 0.1, qf: float = 10.0,
                  dynamics: str = "single_integrator", max_accel: float = 2.0, layout: str = "per_robot",
-                 cell_margin: float = 1e-5, max_iter: int = 4000, eps_abs: float = 1e-3,
-                 eps_rel: float = 1e-3, polish: bool = True, adaptive_rho: bool = True):
+                 cell_margin: float = 1e-3, max_iter: int = 4000, eps_abs: float = 1e-3,
+                 eps_rel: float = 1e-3, polish: bool = True, adaptive_rho: bool = True, refine: bool = False):
         self.horizon = horizon
         self.q = q
         self.r = r
@@ -313,6 +320,7 @@ class MPCController(Controller):
         self.eps_rel = eps_rel
         self.polish = polish
         self.adaptive_rho = adaptive_rho
+        self.refine = refine
 
     # ------------------------------------------------------------------ setup
     def _validate(self):
@@ -342,6 +350,8 @@ class MPCController(Controller):
         self._z = None
         #: Wall time spent inside OSQP at each step (s); divide by N per robot.
         self.solve_times: list[float] = []
+        #: Solves re-run with tighter tolerances (``refine``).
+        self.refinements = 0
 
     def _build(self, K: int, n: int):
         sc = self.scenario
@@ -424,6 +434,15 @@ class MPCController(Controller):
                     s.warm_start(x=zshift[i].copy())
                 res = s.solve(raise_error=False)
                 st = res.info.status_val
+                if (self.refine and st in (_SOLVED, _SOLVED_INACCURATE) and res.info.status_polish != 1
+                        and self._plan_violation(res.x, hp, i, p[i]) > 0.0):
+                    # polishing failed and the plan leaves the (unshrunk) cell:
+                    # continue ADMM from this iterate with 100x tighter tolerances
+                    s.update_settings(eps_abs=self.eps_abs * 1e-2, eps_rel=self.eps_rel * 1e-2)
+                    res = s.solve(raise_error=False)
+                    s.update_settings(eps_abs=self.eps_abs, eps_rel=self.eps_rel)
+                    st = res.info.status_val
+                    self.refinements += 1
                 if st in (_SOLVED, _SOLVED_INACCURATE) and res.x is not None:
                     z[i] = res.x
                     ok[i] = True
@@ -465,7 +484,23 @@ class MPCController(Controller):
             p1[outside] = cp[outside]
         self.velocities = v1
         self._z = np.where(ok[:, None], z, 0.0)
+        #: (N, T, 2) planned positions p_1..p_T of the last step (NaN where the solver failed).
+        self.last_plan = np.where(ok[:, None, None],
+                                  p[:, None, :] + np.nan_to_num(z[:, : L.horizon * nx]).reshape(n, L.horizon, nx)[:, :, :2],
+                                  np.nan)
+        #: (N, T, 2) planned velocities v_1..v_T (double integrator; zeros otherwise).
+        self.last_plan_velocities = np.zeros_like(self.last_plan)
+        if nx == 4:
+            self.last_plan_velocities = np.where(
+                ok[:, None, None], np.nan_to_num(z[:, : L.horizon * nx]).reshape(n, L.horizon, nx)[:, :, 2:], np.nan)
         return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
+
+    def _plan_violation(self, zi, hp, i, pi):
+        """Largest cell violation (m) of robot ``i``'s planned positions ``zi``."""
+        L = self._qp
+        rel = np.asarray(zi)[: L.horizon * L.nx].reshape(L.horizon, L.nx)[:, :2]
+        s = (rel + pi) @ hp.A[i].T - hp.b[i]
+        return float(np.max(np.where(hp.mask[i], s, -np.inf)))
 
     def _plan_ok(self, z, hp, p):
         """Per robot: planned positions violate the cell by at most 1e-6 m."""
