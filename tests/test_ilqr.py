@@ -1,0 +1,136 @@
+"""iLQR barrier controller: derivatives vs finite differences, optima, scenarios."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from bvcnav import compute_cells, scenarios, simulate
+from bvcnav.cells import open_plane_bounds
+from bvcnav.controllers.halfplanes import cell_halfplanes
+from bvcnav.controllers.ilqr import (
+    BarrierProblem,
+    ilqr_solve,
+    interior_inputs,
+    rollout,
+    stage_derivatives,
+    trajectory_cost,
+)
+from bvcnav.geometry.polygon import polygon_halfplanes
+
+RS = 0.2
+DT = 0.2
+
+
+def _problem(T=6, mu=1e-2, targets=None, v_max=1.0):
+    p = np.array([[0.0, 0.0], [1.0, 0.6], [-0.2, 1.2], [1.5, -0.9]])
+    g = np.array([[3.0, 2.5], [0.4, 0.5], [-2.0, 0.1], [1.2, -1.0]]) if targets is None else targets
+    cells = compute_cells(p, RS, bounds=open_plane_bounds(p, g))
+    hp = cell_halfplanes(cells)
+    pb = BarrierProblem(hp.A, hp.b, hp.mask, p, g, DT, v_max, 1.0, 0.1, 10.0, mu)
+    u0 = interior_inputs(cells, hp, p, T, DT, v_max)
+    return pb, u0, cells
+
+
+def test_interior_start_is_strictly_feasible():
+    pb, u0, _ = _problem()
+    assert np.isfinite(trajectory_cost(pb, rollout(pb.x0, u0, DT), u0)).all()
+
+
+def test_stage_derivatives_match_finite_differences():
+    pb, u0, _ = _problem(mu=0.05)
+    rng = np.random.default_rng(0)
+    u = u0 + 0.05 * rng.standard_normal(u0.shape)
+    x = rollout(pb.x0, u, DT)
+    assert np.isfinite(trajectory_cost(pb, x, u)).all()
+    lx, lxx, lu, luu = stage_derivatives(pb, x, u)
+    h = 1e-6
+    for t in range(x.shape[1]):
+        for d in range(2):
+            e = np.zeros_like(x)
+            e[:, t, d] = h
+            fd = (trajectory_cost(pb, x + e, u) - trajectory_cost(pb, x - e, u)) / (2 * h)
+            np.testing.assert_allclose(lx[:, t, d], fd, rtol=1e-5, atol=1e-6)
+            gp = stage_derivatives(pb, x + e, u)[0][:, t]
+            gm = stage_derivatives(pb, x - e, u)[0][:, t]
+            np.testing.assert_allclose(lxx[:, t, :, d], (gp - gm) / (2 * h), rtol=1e-5, atol=1e-5)
+    for t in range(u.shape[1]):
+        for d in range(2):
+            e = np.zeros_like(u)
+            e[:, t, d] = h
+            fd = (trajectory_cost(pb, x, u + e) - trajectory_cost(pb, x, u - e)) / (2 * h)
+            np.testing.assert_allclose(lu[:, t, d], fd, rtol=1e-5, atol=1e-6)
+            gp = stage_derivatives(pb, x, u + e)[2][:, t]
+            gm = stage_derivatives(pb, x, u - e)[2][:, t]
+            np.testing.assert_allclose(luu[:, t, :, d], (gp - gm) / (2 * h), rtol=1e-5, atol=1e-5)
+
+
+def test_unconstrained_limit_matches_lq_optimum():
+    # targets well inside the cells and a huge speed limit: the barriers are
+    # negligible and the optimum is the LQ solution of a linear system in u
+    g = np.array([[0.1, 0.05], [0.95, 0.55], [-0.15, 1.1], [1.45, -0.85]])
+    T = 6
+    pb, u0, _ = _problem(T=T, targets=g, v_max=50.0)
+    res = ilqr_solve(pb, u0, mu_schedule=(1e-3, 1e-6, 1e-9), iters_per_mu=10)
+    L = np.tril(np.ones((T, T)))
+    w = np.full(T, 1.0)
+    w[-1] = 10.0
+    # J(u) = sum_t w_t ||x0 + dt L u - g||^2 + r ||u||^2 per axis
+    H = DT**2 * L.T @ np.diag(w) @ L + 0.1 * np.eye(T)
+    for i in range(len(g)):
+        rhs = DT * L.T @ np.diag(w) @ (g[i] - pb.x0[i])[None, :].repeat(T, 0)
+        u_star = np.linalg.solve(H, rhs)
+        np.testing.assert_allclose(res.u[i], u_star, atol=1e-5)
+
+
+def test_matches_constrained_reference():
+    T = 6
+    pb, u0, cells = _problem(T=T)
+    res = ilqr_solve(pb, u0, mu_schedule=(1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6), iters_per_mu=15)
+    i = 0  # robot 0's target (3, 2.5) lies outside its cell: the cell constraint is active
+    A, b = polygon_halfplanes(cells.cell(i))
+    Lm = np.tril(np.ones((T, T)))
+
+    def pos(u):
+        return pb.x0[i] + DT * Lm @ u.reshape(T, 2)
+
+    def cost(u):
+        w = np.full(T, 1.0)
+        w[-1] = 10.0
+        return float(np.sum(w * np.sum((pos(u) - pb.goal[i]) ** 2, 1)) + 0.1 * np.sum(u**2))
+
+    cons = [{"type": "ineq", "fun": lambda u: (b[None] - pos(u) @ A.T).ravel()},
+            {"type": "ineq", "fun": lambda u: 1.0 - np.sum(u.reshape(T, 2) ** 2, 1)}]
+    ref = minimize(cost, np.zeros(2 * T), method="SLSQP", constraints=cons, options={"ftol": 1e-12, "maxiter": 500})
+    assert ref.success
+    np.testing.assert_allclose(res.x[i, 1:], pos(ref.x), atol=2e-3)
+    # the barrier keeps every iterate strictly inside
+    assert ((b[None] - res.x[i, 1:] @ A.T) > 0).all()
+
+
+def test_batched_equals_one_at_a_time():
+    pb, u0, _ = _problem()
+    full = ilqr_solve(pb, u0)
+    for i in range(len(pb.x0)):
+        sub = BarrierProblem(pb.A[i:i + 1], pb.b[i:i + 1], pb.mask[i:i + 1], pb.x0[i:i + 1], pb.goal[i:i + 1],
+                             DT, pb.v_max, pb.q, pb.r, pb.qf, pb.mu)
+        one = ilqr_solve(sub, u0[i:i + 1])
+        np.testing.assert_allclose(one.x[0], full.x[i], atol=1e-9)
+
+
+def test_cost_never_increases():
+    pb, u0, _ = _problem()
+    J0 = trajectory_cost(pb.with_mu(1e-1), rollout(pb.x0, u0, DT), u0)
+    res = ilqr_solve(pb, u0, mu_schedule=(1e-1,), iters_per_mu=5)
+    assert (res.cost <= J0 + 1e-12).all()
+
+
+@pytest.mark.parametrize("opts", [{}, {"horizon": 10, "iters_per_mu": 3}])
+def test_ilqr_runs_intersection(opts):
+    res = simulate(scenarios.intersection(), "ilqr", **opts)
+    assert res.metrics["success"]
+    assert res.metrics["min_distance"] >= 0.4
+    assert res.metrics["collisions"] == 0
+    v = np.linalg.norm(np.diff(res.positions, axis=0), axis=2) / res.scenario.dt
+    assert v.max() <= res.scenario.max_speed + 1e-9
