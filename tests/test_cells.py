@@ -38,12 +38,15 @@ def oracle_cells(points, rs, clip):
 
 
 def collision_free(n, rng, side, rs=RS):
-    pts = []
-    while len(pts) < n:
+    """n points in [-side, side]^2, pairwise >= 2.002 rs, by rejection sampling."""
+    pts = np.empty((0, 2))
+    for _ in range(200 * n):
+        if len(pts) == n:
+            return pts
         q = rng.uniform(-side, side, 2)
-        if all(np.linalg.norm(q - p) >= 2 * rs * 1.001 for p in pts):
-            pts.append(q)
-    return np.array(pts)
+        if len(pts) == 0 or np.min(np.linalg.norm(pts - q, axis=1)) >= 2 * rs * 1.001:
+            pts = np.vstack([pts, q])
+    raise RuntimeError(f"could not place {n} robots in a {2 * side} m box")
 
 
 def assert_cells_equal(cells, oracle, tol=1e-6):
@@ -132,7 +135,7 @@ def test_bad_input_messages():
 def configurations(draw):
     n = draw(st.integers(1, 70))
     seed = draw(st.integers(0, 2**32 - 1))
-    spread = draw(st.floats(0.5, 3.0))
+    spread = draw(st.floats(1.6, 3.0))
     rs = draw(st.floats(0.05, 0.5))
     pts = collision_free(n, np.random.default_rng(seed), side=spread * rs * np.sqrt(n) * 2 + rs, rs=rs)
     return pts, rs

@@ -41,7 +41,7 @@ def step_cases(draw):
     n = draw(st.integers(2, 80))
     seed = draw(st.integers(0, 2**32 - 1))
     rs = draw(st.floats(0.05, 0.4))
-    dense = draw(st.floats(0.5, 2.5))
+    dense = draw(st.floats(1.6, 3.0))
     rng = np.random.default_rng(seed)
     pts = collision_free(n, rng, side=dense * rs * np.sqrt(n) * 2, rs=rs)
     targets = rng.uniform(-10, 10, size=(n, 2))

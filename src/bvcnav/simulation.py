@@ -149,7 +149,10 @@ def simulate(
     traj = [p]
     targets_log, flagged_log, times = [], [], []
     cells_log: list[Cells] | None = [] if record_cells else None
-    min_dist, collisions = separation(p, threshold)
+    # Separation of each configuration is measured once: from the next step's
+    # neighbour graph when cells are computed (exact, O(N)), else a k-d tree.
+    min_dist, collisions = np.inf, 0
+    measured = False  # whether the separation of p has been counted
     violations = workspace_violations(p, scenario.workspace)
     failures = projections = 0
 
@@ -162,14 +165,17 @@ def simulate(
         if ctrl.uses_cells or record_cells:
             bounds = None if scenario.workspace is not None else open_plane_bounds(p, targets)
             cells = compute_cells(p, rs, scenario.workspace, bounds=bounds)
+            d, c = separation(p, threshold, cells.neighbour_ptr, cells.neighbour_idx)
+            min_dist, collisions, measured = min(min_dist, d), collisions + c, True
+        if not measured:
+            d, c = separation(p, threshold)
+            min_dist, collisions = min(min_dist, d), collisions + c
         out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, step))
         p_next = np.asarray(out.positions, dtype=float)
         nav.update(p, p_next)
         times.append(time.perf_counter() - t0)
 
-        d, c = separation(p_next, threshold)
-        min_dist = min(min_dist, d)
-        collisions += c
+        measured = False
         violations += workspace_violations(p_next, scenario.workspace)
         failures += out.solver_failures
         projections += out.projections
@@ -182,6 +188,9 @@ def simulate(
         if progress is not None:
             progress(step + 1, limit)
 
+    if not measured:
+        d, c = separation(p, threshold)
+        min_dist, collisions = min(min_dist, d), collisions + c
     positions = np.stack(traj)
     reached = nav.reached(p)
     status = nav.final_status(p)
