@@ -15,6 +15,7 @@ from .controllers import available_controllers, make_controller, register_contro
 from .navigation import DeadlockOptions
 from .scenarios import CenterRegion, Scenario, ScenarioError, load_scenario
 from .simulation import SimulationResult, simulate
+from .shield import safe_velocities
 
 __all__ = [
     "__version__",
@@ -33,4 +34,5 @@ __all__ = [
     "available_controllers",
     "make_controller",
     "register_controller",
+    "safe_velocities",
 ]

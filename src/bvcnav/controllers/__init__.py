@@ -61,3 +61,4 @@ from .mpc import MPCController  # noqa: E402
 register_controller("mpc", MPCController)
 from .ilqr import ILQRController  # noqa: E402
 register_controller("ilqr", ILQRController)
+from . import baselines as _baselines  # noqa: F401,E402  (registers orca, cbf, apf, straight and X+shield)

@@ -1,0 +1,96 @@
+"""Baseline controllers (straight, apf, cbf, orca) and their shielded versions."""
+
+import numpy as np
+import pytest
+
+from bvcnav import Scenario, make_controller, scenarios, simulate
+from bvcnav.controllers.baselines import u_goal
+
+BASELINES = ["straight", "apf", "cbf", "orca"]
+
+
+def head_on(gap: float = 4.0) -> Scenario:
+    """Two robots swapping places on a line: the hard symmetric case."""
+    return Scenario(name="head_on", starts=[[-gap / 2, 0.0], [gap / 2, 0.0]],
+                    goals=[[gap / 2, 0.0], [-gap / 2, 0.0]], max_steps=80)
+
+
+def _need(name):
+    if name.startswith("orca"):
+        pytest.importorskip("pyrvo")
+
+
+def test_u_goal_caps_speed_and_stops_on_target():
+    p = np.array([[0.0, 0.0], [0.0, 0.0]])
+    g = np.array([[10.0, 0.0], [0.05, 0.0]])
+    u = u_goal(p, g, 1.0, 0.2)
+    np.testing.assert_allclose(u, [[1.0, 0.0], [0.25, 0.0]])
+    np.testing.assert_allclose(p + u * 0.2, [[0.2, 0.0], [0.05, 0.0]])  # lands on the near target
+
+
+@pytest.mark.parametrize("name", BASELINES + [b + "+shield" for b in BASELINES])
+def test_baselines_progress_on_intersection(name):
+    _need(name)
+    sc = scenarios.intersection()
+    r = simulate(sc, name, max_steps=15)
+    assert r.steps == 15
+    moved = np.linalg.norm(r.positions[-1] - r.positions[0], axis=1)
+    assert np.all(moved > 0.5 * 15 * sc.max_speed * sc.dt)  # all robots make real progress
+    speeds = np.linalg.norm(np.diff(r.positions, axis=0), axis=2) / sc.dt
+    assert speeds.max() <= sc.max_speed * (1 + 1e-6)
+    assert r.metrics["collisions"] == 0
+
+
+def test_straight_head_on_collides():
+    r = simulate(head_on(), "straight")
+    assert r.metrics["collisions"] > 0
+    assert r.metrics["min_distance"] < 0.4
+
+
+def test_straight_shield_head_on_never_collides():
+    r = simulate(head_on(), "straight+shield")
+    assert r.metrics["collisions"] == 0
+    assert r.metrics["min_distance"] >= 0.4 - 1e-9
+
+
+@pytest.mark.parametrize("name", ["cbf", "apf"])
+def test_avoiding_baselines_keep_head_on_pair_apart(name):
+    r = simulate(head_on(), name)
+    assert r.metrics["collisions"] == 0
+
+
+def test_orca_head_on_pair():
+    pytest.importorskip("pyrvo")
+    r = simulate(head_on(), "orca", max_steps=200)
+    assert r.metrics["collisions"] == 0
+    assert r.metrics["min_distance"] >= 0.4 - 1e-3  # RVO2 works in single precision
+    assert r.metrics["success"]  # ORCA's asymmetric resolution passes a pure head-on pair
+
+
+def test_orca_deterministic():
+    pytest.importorskip("pyrvo")
+    sc = scenarios.circle(n=8, radius=3.0, seed=1, max_steps=40)
+    a = simulate(sc, "orca").positions
+    b = simulate(sc, "orca").positions
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name,option", [("cbf", {"gamma": -1.0}), ("apf", {"influence": 0}),
+                                         ("orca", {"max_neighbors": 0})])
+def test_bad_options_raise(name, option):
+    _need(name)
+    with pytest.raises(ValueError, match=list(option)[0]):
+        simulate(head_on(), name, **option)
+
+
+def test_unknown_option_lists_valid_ones():
+    with pytest.raises(ValueError, match="valid options: gamma, range"):
+        make_controller("cbf+shield", horizon=3)
+
+
+def test_missing_pyrvo_message(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pyrvo", None)
+    with pytest.raises(ImportError, match=r"pip install bvcnav\[orca\]"):
+        simulate(head_on(), "orca", max_steps=1)
