@@ -270,9 +270,10 @@ def qp_vectors(layout: QPLayout, hp: HalfPlanes, positions, velocities, targets,
     return q, lo, hi, vals[:, layout.csc_perm]
 
 
-def _osqp_settings(max_iter, eps_abs, eps_rel, polish, adaptive_rho):
+def _osqp_settings(max_iter, eps_abs, eps_rel, polish, adaptive_rho, check_termination=25):
     return dict(verbose=False, max_iter=int(max_iter), eps_abs=float(eps_abs), eps_rel=float(eps_rel),
-                polishing=bool(polish), warm_starting=True, adaptive_rho=bool(adaptive_rho))
+                polishing=bool(polish), warm_starting=True, adaptive_rho=bool(adaptive_rho),
+                check_termination=int(check_termination))
 
 
 class MPCController(Controller):
@@ -306,7 +307,8 @@ class MPCController(Controller):
     def __init__(self, *, horizon: int = 20, q: float = 1.0, r: float = 0.1, qf: float = 10.0,
                  dynamics: str = "single_integrator", max_accel: float = 2.0, layout: str = "per_robot",
                  cell_margin: float = 1e-3, max_iter: int = 4000, eps_abs: float = 1e-3,
-                 eps_rel: float = 1e-3, polish: bool = True, adaptive_rho: bool = True, refine: bool = False):
+                 eps_rel: float = 1e-3, polish: bool = True, adaptive_rho: bool = True, refine: bool = False,
+                 check_termination: int = 25, shift_warm_start: bool = False):
         self.horizon = horizon
         self.q = q
         self.r = r
@@ -321,6 +323,8 @@ class MPCController(Controller):
         self.polish = polish
         self.adaptive_rho = adaptive_rho
         self.refine = refine
+        self.check_termination = check_termination
+        self.shift_warm_start = shift_warm_start
 
     # ------------------------------------------------------------------ setup
     def _validate(self):
@@ -350,6 +354,8 @@ class MPCController(Controller):
         self._z = None
         #: Wall time spent inside OSQP at each step (s); divide by N per robot.
         self.solve_times: list[float] = []
+        #: Wall time of each single-robot update + solve (``per_robot`` layout), s.
+        self.robot_solve_times: list[float] = []
         #: Solves re-run with tighter tolerances (``refine``).
         self.refinements = 0
 
@@ -358,7 +364,8 @@ class MPCController(Controller):
         self._K = K
         self._qp = build_qp_layout(self.horizon, K, sc.dt, self.dynamics, self.q, self.r, self.qf)
         L = self._qp
-        settings = _osqp_settings(self.max_iter, self.eps_abs, self.eps_rel, self.polish, self.adaptive_rho)
+        settings = _osqp_settings(self.max_iter, self.eps_abs, self.eps_rel, self.polish, self.adaptive_rho,
+                                  self.check_termination)
         A1 = L.marker_matrix().tocsc()
         A1.data = L.fixed[L.csc_perm].copy()
         P1 = sp.diags(L.P_diag, format="csc")
@@ -406,9 +413,11 @@ class MPCController(Controller):
         lo[hp.empty] = np.where(np.isfinite(lo[hp.empty]), 0.0, -np.inf)
         hi[hp.empty] = np.where(np.isfinite(hi[hp.empty]), 0.0, np.inf)
 
-        zshift = None
-        if self._z is not None:
-            zshift = _shift_plan(self._z, L)
+        # Warm start: OSQP reuses the previous (x, y) of each workspace. The plan
+        # is relative to the robot, so the unshifted previous plan is already a
+        # close guess; shifting x by one stage (``_shift_plan``) measured worse
+        # (mean 201 vs 178 iterations on circle(n=100)) because y stays unshifted.
+        zshift = _shift_plan(self._z, L) if (self.shift_warm_start and self._z is not None) else None
         t0 = time.perf_counter()
         z = np.full((n, L.n), np.nan)
         ok = np.zeros(n, dtype=bool)
@@ -427,6 +436,7 @@ class MPCController(Controller):
             for i, s in enumerate(self._solvers):
                 if hp.empty[i]:
                     continue
+                ti = time.perf_counter()
                 # copies: osqp-python 1.1.3 misreads row views of a 2-D array
                 # (it ignores their offset), giving silently wrong solutions
                 s.update(q=q[i].copy(), l=lo[i].copy(), u=hi[i].copy(), Ax=Ax[i].copy())
@@ -447,6 +457,7 @@ class MPCController(Controller):
                     z[i] = res.x
                     ok[i] = True
                     inacc[i] = st == _SOLVED_INACCURATE
+                self.robot_solve_times.append(time.perf_counter() - ti)
             if inacc.any():
                 ok &= self._plan_ok(np.nan_to_num(z), hp, p) | ~inacc
         self.solve_times.append(time.perf_counter() - t0)

@@ -1,0 +1,158 @@
+"""Benchmark of the optimisation-based BVC controllers (issue 5).
+
+Part 1, solver timing on ``circle(n=100)`` (T = 20, single integrator): every
+step of an MPC run is also solved by the batched-layout MPC and by the
+geometric controller on the *same* snapshot, so the three are compared on
+identical inputs. Reported: the median (and IQR) OSQP time of one robot's
+update + solve, the 100-robot controller step time of each, and ratios to the
+geometric step.
+
+Part 2, a table on ``intersection()`` and ``circle(n=100)`` for geometric,
+mpc, mpc (double integrator, intersection only by default) and ilqr: success,
+collisions, makespan, path-length ratio, mean squared jerk (see
+:func:`bvcnav.smoothness.smoothness`) and per-robot solve time (controller
+time per step / N, median).
+
+Run::
+
+    python benchmarks/mpc_bench.py               # both parts (several minutes)
+    python benchmarks/mpc_bench.py --quick       # fewer steps, for a smoke run
+    python benchmarks/mpc_bench.py --markdown out.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from bvcnav import scenarios, simulate
+from bvcnav.controllers import Controller, StepInput, StepOutput, make_controller
+from bvcnav.controllers.geometric import geometric_step
+from bvcnav.smoothness import smoothness
+
+
+def _stats(x):
+    x = np.asarray(x, dtype=float)
+    q1, med, q3 = np.percentile(x, [25, 50, 75])
+    return med, q3 - q1
+
+
+class _Timed(Controller):
+    """Wraps a controller; times its step and, on the same input, the comparison controllers."""
+
+    def __init__(self, inner, shadows=()):
+        self.inner = inner
+        self.shadows = list(shadows)
+        self.name = inner.name
+        self.uses_cells = True
+        self.step_times: list[float] = []
+        self.shadow_times: list[list[float]] = [[] for _ in self.shadows]
+        self.geo_times: list[float] = []
+
+    def reset(self, scenario):
+        super().reset(scenario)
+        self.inner.reset(scenario)
+        for s in self.shadows:
+            s.reset(scenario)
+
+    def step(self, inp: StepInput) -> StepOutput:
+        sc = self.scenario
+        t0 = time.perf_counter()
+        geometric_step(inp.cells, inp.positions, inp.targets, sc.max_speed * sc.dt)
+        self.geo_times.append(time.perf_counter() - t0)
+        for s, log in zip(self.shadows, self.shadow_times):
+            t0 = time.perf_counter()
+            s.step(inp)
+            log.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        out = self.inner.step(inp)
+        self.step_times.append(time.perf_counter() - t0)
+        return out
+
+
+def solver_timing(max_steps: int) -> list[str]:
+    sc = scenarios.circle(n=100)
+    mpc = make_controller("mpc")
+    batched = make_controller("mpc", layout="batched")
+    timed = _Timed(mpc, [batched])
+    simulate(sc, timed, max_steps=max_steps)
+    skip = 3  # first steps include setup
+    per_robot = np.array(mpc.robot_solve_times[skip * sc.n_robots:]) * 1e3
+    step = np.array(timed.step_times[skip:]) * 1e3
+    bstep = np.array(timed.shadow_times[0][skip:]) * 1e3
+    geo = np.array(timed.geo_times[skip:]) * 1e3
+    lines = [
+        f"circle(n=100), T=20, single integrator, {len(step)} steps timed (after {skip} warm-up steps)",
+        "",
+        "| quantity | median | IQR | / geometric step |",
+        "|---|---|---|---|",
+    ]
+    g_med, g_iqr = _stats(geo)
+    for label, data in [
+        ("MPC one-robot OSQP update+solve (per_robot layout), ms", per_robot),
+        ("MPC 100-robot step, per_robot layout (default), ms", step),
+        ("MPC 100-robot step, batched block-diagonal layout, ms", bstep),
+        ("geometric 100-robot step, ms", geo),
+    ]:
+        med, iqr = _stats(data)
+        lines.append(f"| {label} | {med:.3f} | {iqr:.3f} | {med / g_med:.0f}x |")
+    lines.append("")
+    lines.append(f"per_robot layout: p90 one-robot solve {np.percentile(per_robot, 90):.3f} ms, "
+                 f"max {per_robot.max():.2f} ms; refinements {mpc.refinements}")
+    return lines
+
+
+def _row(sc_name, sc, label, ctrl_name, opts, max_steps):
+    ctrl = make_controller(ctrl_name, **opts)
+    timed = _Timed(ctrl)
+    t0 = time.perf_counter()
+    res = simulate(sc, timed, max_steps=max_steps)
+    wall = time.perf_counter() - t0
+    m = res.metrics
+    sm = smoothness(res.positions, sc.dt)
+    per_robot_ms = np.median(timed.step_times) / sc.n_robots * 1e3
+    mk = f"{m['makespan_s']:.1f}" if m["makespan_s"] is not None else f"- ({m['reached']}/{m['n_robots']} reached)"
+    return (f"| {sc_name} | {label} | {m['success']} | {m['collisions']} | {m['min_distance']:.4f} | {mk} | "
+            f"{m['path_length_ratio']:.3f} | {sm['mean_sq_jerk']:.2f} | {per_robot_ms:.3f} | "
+            f"{m['solver_failures']} | {m['projections']} | {wall:.0f} |")
+
+
+def scenario_table(max_steps: int | None, circle_double: bool) -> list[str]:
+    lines = [
+        "| scenario | controller | success | collisions | min distance (m) | makespan (s) | path length ratio | "
+        "mean sq. jerk (m²/s⁶) | per-robot time (ms) | solver failures | projections | wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    runs = [("geometric", "geometric", {}), ("mpc", "mpc", {}),
+            ("mpc double integrator", "mpc", {"dynamics": "double_integrator"}), ("ilqr", "ilqr", {})]
+    for sc_name, sc in [("intersection", scenarios.intersection()), ("circle(n=100)", scenarios.circle(n=100))]:
+        for label, name, opts in runs:
+            if sc_name.startswith("circle") and "dynamics" in opts and not circle_double:
+                continue
+            lines.append(_row(sc_name, sc, label, name, opts, max_steps))
+            print(lines[-1], flush=True)
+    return lines
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="few steps (smoke run)")
+    ap.add_argument("--timing-steps", type=int, default=60, help="circle(n=100) steps for part 1")
+    ap.add_argument("--circle-double", action="store_true", help="also run the double integrator on circle(n=100)")
+    ap.add_argument("--skip-table", action="store_true")
+    ap.add_argument("--markdown", help="also write the output to this file")
+    args = ap.parse_args(argv)
+    steps = 10 if args.quick else args.timing_steps
+    out = solver_timing(steps)
+    print("\n".join(out), flush=True)
+    if not args.skip_table:
+        out += ["", *scenario_table(30 if args.quick else None, args.circle_double)]
+    if args.markdown:
+        with open(args.markdown, "w") as fh:
+            fh.write("\n".join(out) + "\n")
+
+
+if __name__ == "__main__":
+    main()
