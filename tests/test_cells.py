@@ -107,18 +107,42 @@ def test_degenerate_inputs(name, points):
         assert Polygon(c).buffer(1e-9).contains(shapely.Point(p))
 
 
-def test_delaunay_path_is_used_and_exact_for_large_n():
+BACKENDS = ["qhull", "triangle"]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_delaunay_backends_prune_and_stay_exact_for_large_n(backend):
     pts = collision_free(SMALL_N * 4, np.random.default_rng(11), side=7)
-    ptr, idx = voronoi_neighbours(pts)
+    ptr, idx = voronoi_neighbours(pts, backend)
     assert np.diff(ptr).mean() < 8  # pruned: not all pairs
     b = open_plane_bounds(pts)
-    assert_cells_equal(buffered_voronoi_cells(pts, RS), oracle_cells(pts, RS, box(*b[0], *b[2])))
+    cells = compute_cells(pts, RS, neighbours=backend).as_list()
+    assert_cells_equal(cells, oracle_cells(pts, RS, box(*b[0], *b[2])))
 
 
-def test_duplicate_robots_get_empty_cells():
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("kind", ["collinear", "perfect circle", "grid"])
+def test_delaunay_backends_on_degenerate_inputs_match_all_pairs(backend, kind):
+    n = 150
+    if kind == "collinear":
+        pts = np.stack([np.linspace(-40, 40, n), np.full(n, 2.0)], axis=1)
+    elif kind == "perfect circle":
+        a = 2 * np.pi * np.arange(n) / n
+        pts = 30 * np.stack([np.cos(a), np.sin(a)], axis=1)
+    else:
+        pts = np.stack(np.meshgrid(np.arange(15.0), np.arange(10.0)), -1).reshape(-1, 2)
+    fast = compute_cells(pts, RS, neighbours=backend)
+    ref = compute_cells(pts, RS, neighbours="all_pairs")
+    assert np.array_equal(fast.counts, ref.counts)
+    for a, b in zip(fast.as_list(), ref.as_list()):  # same polygon, maybe another first vertex
+        assert shapely.hausdorff_distance(Polygon(a), Polygon(b)) < 1e-9
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_duplicate_robots_get_empty_cells(backend):
     pts = collision_free(SMALL_N + 20, np.random.default_rng(5), side=6)
     pts = np.vstack([pts, pts[3]])
-    cells = buffered_voronoi_cells(pts, RS)
+    cells = compute_cells(pts, RS, neighbours=backend).as_list()
     assert len(cells[3]) == 0 and len(cells[-1]) == 0
 
 

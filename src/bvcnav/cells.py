@@ -211,6 +211,7 @@ def compute_cells(
     *,
     bounds: np.ndarray | None = None,
     numerical_margin: float = NUMERICAL_MARGIN,
+    neighbours: str = "auto",
 ) -> Cells:
     """Buffered Voronoi cells of all robots, packed for the batched kernels.
 
@@ -226,6 +227,9 @@ def compute_cells(
         :func:`open_plane_bounds` of the positions.
     numerical_margin : float, m
         Added to ``r_s`` when building the cells.
+    neighbours : {"auto", "triangle", "qhull", "all_pairs"}
+        Neighbour backend (:func:`bvcnav.geometry.voronoi_neighbours`); all
+        give the same cells.
 
     Returns
     -------
@@ -240,7 +244,7 @@ def compute_cells(
         base = np.asarray(bounds, dtype=float)
     else:
         base = open_plane_bounds(p)
-    nb_ptr, nb_idx = voronoi_neighbours(p)
+    nb_ptr, nb_idx = voronoi_neighbours(p, neighbours)
     cap = len(base) + np.diff(nb_ptr)
     cap_ptr = np.zeros(len(p) + 1, dtype=np.int64)
     cap_ptr[1:] = np.cumsum(cap)

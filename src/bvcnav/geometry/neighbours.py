@@ -16,16 +16,38 @@ Degenerate inputs handled here:
   each dropped point inherits the neighbours of the vertex it was merged into,
   plus that vertex, so its cell is computed (and comes out empty: two robots at
   one spot are not collision-free).
-* co-circular points: Qhull returns a valid (fan) triangulation, a superset of
-  what is needed; the CSR layout keeps memory linear even for a fan.
+* co-circular points: any triangulation of them is a superset of what is
+  needed; the CSR layout keeps memory linear even for Qhull's fan.
+
+Backends: Shewchuk's Triangle (``pip install bvcnav[fast]``, the ``triangle``
+package; robust predicates, divide and conquer, about 5x faster than Qhull at
+N = 10,000 and unbothered by perfect circles) when installed, else
+``scipy.spatial.Delaunay`` (Qhull). Both give the exact Delaunay graph. Note
+Triangle's own licence: free for research and private use; commercial use
+needs the author's permission.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import Delaunay, QhullError
+from numba import njit
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
-__all__ = ["voronoi_neighbours", "SMALL_N"]
+try:  # optional accelerator (extra "fast")
+    import triangle as _triangle
+except ImportError:  # pragma: no cover - depends on the environment
+    _triangle = None
+
+__all__ = ["voronoi_neighbours", "SMALL_N", "BACKENDS", "default_backend"]
+
+#: Neighbour backends accepted by :func:`voronoi_neighbours`.
+BACKENDS = ("auto", "triangle", "qhull", "all_pairs")
+
+
+def default_backend() -> str:
+    """The backend ``"auto"`` resolves to here: ``triangle`` if installed, else ``qhull``."""
+    return "triangle" if _triangle is not None else "qhull"
+
 
 #: Below this many robots, every pair is a candidate (faster than Qhull).
 SMALL_N = 48
@@ -58,12 +80,73 @@ def _collinear(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return indptr, nb[nb >= 0].astype(np.int64)
 
 
-def voronoi_neighbours(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@njit(cache=True)
+def _csr_from_edges(n, edges):
+    """Symmetric CSR adjacency from an (E, 2) list of unique undirected edges."""
+    deg = np.zeros(n, dtype=np.int64)
+    for e in range(edges.shape[0]):
+        deg[edges[e, 0]] += 1
+        deg[edges[e, 1]] += 1
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        ptr[i + 1] = ptr[i] + deg[i]
+    fill = ptr[:-1].copy()
+    idx = np.empty(ptr[n], dtype=np.int64)
+    for e in range(edges.shape[0]):
+        a = edges[e, 0]
+        b = edges[e, 1]
+        idx[fill[a]] = b
+        fill[a] += 1
+        idx[fill[b]] = a
+        fill[b] += 1
+    return ptr, idx
+
+
+def _collinear_or_all_pairs(points):
+    centred = points - points.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    if sv[1] <= 1e-12 * max(sv[0], 1e-300):
+        return _collinear(points)
+    return _all_pairs(len(points))  # any other failure: slow but exact
+
+
+def _triangle_neighbours(points):
+    n = len(points)
+    out = _triangle.triangulate({"vertices": points}, "Qe")
+    if "edges" not in out or len(out["edges"]) == 0:
+        return _collinear_or_all_pairs(points)
+    edges = np.ascontiguousarray(out["edges"], dtype=np.int64)
+    ptr, idx = _csr_from_edges(n, edges)
+    lonely = np.flatnonzero(np.diff(ptr) == 0)
+    if len(lonely):  # duplicates Triangle ignored: merge each into its twin
+        others = np.setdiff1d(np.arange(n), lonely)
+        _, nearest = cKDTree(points[others]).query(points[lonely])
+        merged = np.stack([lonely, others[nearest]], axis=1)
+        ptr, idx = _add_coplanar(n, ptr, idx, np.column_stack([merged[:, 0], merged[:, 0], merged[:, 1]]))
+    return ptr, idx
+
+
+def _qhull_neighbours(points):
+    try:
+        tri = Delaunay(points)
+    except QhullError:
+        return _collinear_or_all_pairs(points)
+    indptr, indices = tri.vertex_neighbor_vertices
+    indptr = indptr.astype(np.int64)
+    indices = indices.astype(np.int64)
+    if len(tri.coplanar):
+        indptr, indices = _add_coplanar(len(points), indptr, indices, tri.coplanar)
+    return indptr, indices
+
+
+def voronoi_neighbours(points: np.ndarray, backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
     """Candidate neighbours that bound each robot's Voronoi cell.
 
     Parameters
     ----------
     points : (N, 2) float array, m
+    backend : {"auto", "triangle", "qhull", "all_pairs"}
+        ``auto`` uses all pairs for N <= SMALL_N, else :func:`default_backend`.
 
     Returns
     -------
@@ -74,22 +157,15 @@ def voronoi_neighbours(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     points = np.asarray(points, dtype=float)
     n = len(points)
-    if n <= SMALL_N:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "triangle" and _triangle is None:
+        raise ValueError("backend: 'triangle' needs the optional extra: pip install bvcnav[fast]")
+    if backend == "all_pairs" or n <= 3 or (backend == "auto" and n <= SMALL_N):
         return _all_pairs(n)
-    try:
-        tri = Delaunay(points)
-    except QhullError:
-        centred = points - points.mean(axis=0)
-        sv = np.linalg.svd(centred, compute_uv=False)
-        if sv[1] <= 1e-12 * max(sv[0], 1e-300):
-            return _collinear(points)
-        return _all_pairs(n)  # any other Qhull failure: slow but exact
-    indptr, indices = tri.vertex_neighbor_vertices
-    indptr = indptr.astype(np.int64)
-    indices = indices.astype(np.int64)
-    if len(tri.coplanar):
-        indptr, indices = _add_coplanar(n, indptr, indices, tri.coplanar)
-    return indptr, indices
+    if backend == "triangle" or (backend == "auto" and _triangle is not None):
+        return _triangle_neighbours(points)
+    return _qhull_neighbours(points)
 
 
 def _add_coplanar(n, indptr, indices, coplanar):
