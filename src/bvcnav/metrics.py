@@ -27,6 +27,10 @@ Definitions (keys of ``SimulationResult.metrics``):
     for successful runs; 1 is a straight line for everyone).
 ``mean_step_ms``
     Mean wall time of one step (cells + navigation + controller), ms.
+``mean_sq_accel``, ``mean_sq_jerk``
+    Mean over robots and steps of the squared norm of the finite-difference
+    acceleration (m^2/s^4) and jerk (m^2/s^6) of the positions
+    (:func:`bvcnav.smoothness.smoothness`).
 ``deadlock_events``
     Times a robot became flagged (stuck or without progress).
 ``robots_ever_stuck``

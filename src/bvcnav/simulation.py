@@ -25,6 +25,7 @@ from .controllers import Controller, StepInput, make_controller
 from .metrics import COLLISION_TOL, path_lengths, separation, workspace_violations
 from .navigation import DeadlockOptions, Navigator
 from .scenarios.model import Scenario
+from .smoothness import smoothness
 
 __all__ = ["simulate", "SimulationResult", "STATUSES"]
 
@@ -215,6 +216,7 @@ def simulate(
         "path_length_total": float(lengths.sum()),
         "path_length_ratio": float(lengths.sum() / straight) if straight > 0 else 1.0,
         "mean_step_ms": float(np.mean(times) * 1e3) if times else 0.0,
+        **smoothness(positions, scenario.dt),
         **nav.metrics(),
         "solver_failures": int(failures),
         "projections": int(projections),
