@@ -14,6 +14,7 @@ after ``max_steps`` steps.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -80,6 +81,15 @@ class SimulationResult:
         return np.arange(len(self.positions)) * self.scenario.dt
 
 
+@functools.cache
+def _warm_up() -> None:
+    """Load (or compile) the numba kernels once per process, outside the step timing."""
+    from .controllers.geometric import geometric_step
+
+    p = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    geometric_step(compute_cells(p, 0.1), p, p[::-1], 0.1)
+
+
 def _deadlock_options(deadlock) -> DeadlockOptions:
     if deadlock is None:
         return DeadlockOptions()
@@ -141,6 +151,7 @@ def simulate(
     limit = scenario.max_steps if max_steps is None else int(max_steps)
     if limit < 0:
         raise ValueError(f"max_steps: expected an integer >= 0, got {max_steps}")
+    _warm_up()
     ctrl.reset(scenario)
     nav = Navigator(scenario, nav_options)
     rs = scenario.safety_radius
