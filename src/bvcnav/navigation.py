@@ -1,33 +1,75 @@
 """Navigation layer: which point each robot aims at this step.
 
 Independent of the controller (geometric, MPC, ...): it only chooses target
-points, never touches cells or buffers, so Lemma 1 / Theorem 1 of Zhou still
-guarantee safety whatever it decides.
+points, never touches cells or buffers. Every BVC controller moves a robot to
+a point of its own buffered Voronoi cell whatever the target, so Lemma 1 /
+Theorem 1 of Zhou et al. (2017) guarantee safety whatever this layer decides.
+Deadlock resolution therefore only ever *moves targets*; it never shrinks or
+skews the buffer (that would void Lemma 1).
 
+Notation: ``p_i`` position, ``g_i`` goal, ``n_i`` nominal target (centre of
+the center region in phase 1, else ``g_i``), ``d_i = ||n_i - p_i||``,
+``u_i = (n_i - p_i) / d_i`` the nominal heading, ``v = max_speed``,
+``dt`` the step, ``r_s`` the safety radius, ``R(a)`` the rotation by ``a``.
+
+Navigation
+----------
 * **Two-phase navigation** (spec II-A, II-D): with a center region ``C``, a
   robot targets ``C``'s centre until ``||p - c|| <= r_center``, then its goal
   (sticky; robots starting inside C go straight to their goals).
-* **Stall detection**: a robot not within ``goal_tolerance`` of its goal is
-  *stalled* in a step where it moved less than ``stall_speed_fraction *
-  max_speed * dt``. After ``stall_steps`` consecutive stalled steps it is
-  flagged *stuck* (a deadlock).
-* **No-progress (livelock) detection**: a robot whose distance to its
-  nominal target has not improved by ``progress_tolerance`` for
-  ``progress_window`` steps is flagged too, so oscillation without progress is
-  caught like a standstill. A run that ends with such a robot reports it as
-  ``deadlock``; other unfinished robots are ``timeout``.
-* **Right-hand rule** (spec III, Zhou III-D): a stuck robot detours to its
-  right for ``detour_steps`` steps: its target becomes its nominal target
-  rotated clockwise about the robot by ``detour_angle_deg``. Every robot
-  turns the same way, so two robots blocking each other slide past each
-  other's right side.
+
+Detection (per robot, per step; robots within ``goal_tolerance`` of their goal
+are never flagged)
+----------
+* **Stalled**: the robot moved less than ``stall_speed_fraction * v * dt`` in
+  a step. After ``stall_steps`` consecutive stalled steps it is *stuck*.
+* **No progress (livelock)**: its best distance to ``n_i`` has not improved by
+  ``progress_tolerance`` for ``progress_window`` steps. A robot oscillating
+  back and forth (moving, so never "stalled") is caught by this rule.
+* ``flagged = stuck | no_progress``. ``deadlock_events`` counts the
+  transitions not-flagged -> flagged, ``robots_ever_stuck`` the robots
+  flagged at least once. At the end of a run an unfinished robot that is
+  flagged is ``deadlock``, any other unfinished robot ``timeout``.
+
+Resolution (applied when a robot becomes flagged and has no detour running;
+each part can be turned off in :class:`DeadlockOptions`)
+----------
+* **Right-hand rule** (``right_hand``; Zhou III-D, Zhu & Alonso-Mora): for
+  ``detour_steps`` steps the target becomes ``p_i + R(-a) (n_i - p_i)``
+  (rotated clockwise by ``a = detour_angle_deg``), recomputed every step.
+  Everyone turns the same way, so two robots blocking each other slide past
+  each other's right side and a symmetric ring starts to circulate.
+  *Escalation*: the k-th consecutive attempt without progress lasts
+  ``detour_steps * min(k, max_escalation)`` steps, and after
+  ``flip_after`` failed attempts the side alternates (a wall or a parked
+  cluster on the right would otherwise block the detour forever).
+* **Vertex rule** (``vertex_rule``; Zhou III-D): a stuck robot sitting at a
+  vertex of its cell (within ``vertex_tolerance``) aims along the adjacent
+  cell edge on its detour side (clockwise along the CCW boundary = right):
+  the target is ``p_i + d_i e`` with ``e`` the unit edge direction, held for
+  the detour. The cell is recomputed from the positions
+  (:func:`bvcnav.compute_cells`) only in steps where a detour starts.
+* **Yielding by priority** (``yield_parked``, ``priority``): when robot ``i``
+  is flagged, neighbours ``j`` ahead of it (``(p_j - p_i).u_i > 0``,
+  ``||p_j - p_i|| <= yield_radius``, lateral offset ``< yield_radius``) of
+  lower priority step aside: for ``yield_steps`` steps their target is the
+  temporary waypoint ``p_j + yield_distance * s * perp(u_i)``, ``s`` the side
+  of ``i``'s path ``j`` is on (exactly on the path: ``i``'s left, since ``i``
+  detours right). Robots parked at their goal have the lowest priority
+  (``yield_parked``); with ``priority`` moving robots are ranked by
+  remaining distance to the goal (farther goes first), ties broken by
+  index (a deterministic symmetry breaker).
+
+Everything is vectorised over robots; the only Python loops run over the few
+robots that start a detour in a step.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .scenarios.model import Scenario
 
@@ -42,14 +84,35 @@ class DeadlockOptions:
     ----------
     right_hand : bool
         Enable the right-hand-rule detour.
+    vertex_rule : bool
+        A stuck robot at a vertex of its cell aims along the adjacent edge.
+    yield_parked : bool
+        Robots parked at their goal step aside for a flagged robot they block.
+    priority : bool
+        Moving robots of lower priority (closer to their goal, then higher
+        index) step aside for a flagged robot they block.
     stall_speed_fraction : float
         A step shorter than this fraction of ``max_speed * dt`` is a stall.
     stall_steps : int
         Consecutive stalled steps before a robot is flagged stuck.
     detour_steps : int
-        Steps a flagged robot keeps its rightward target.
+        Steps a flagged robot keeps its detour target (first attempt).
     detour_angle_deg : float
         Clockwise rotation of the target direction during a detour, degrees.
+    max_escalation : int
+        The k-th consecutive failed attempt lasts ``detour_steps *
+        min(k, max_escalation)`` steps (1 disables escalation).
+    flip_after : int
+        Failed attempts on one side before the detour side alternates
+        (0: always right).
+    vertex_tolerance : float, m
+        A robot this close to a vertex of its cell is "at the vertex".
+    yield_radius : float, m
+        Neighbours within this distance ahead of a flagged robot may yield.
+    yield_distance : float, m
+        Sideways length of a yield waypoint.
+    yield_steps : int
+        Steps a yielding robot keeps its waypoint.
     progress_window : int
         Steps without progress after which a robot counts as deadlocked.
     progress_tolerance : float, m
@@ -58,18 +121,49 @@ class DeadlockOptions:
     """
 
     right_hand: bool = True
+    vertex_rule: bool = False
+    yield_parked: bool = True
+    priority: bool = False
+    resolve_livelock: bool = False
     stall_speed_fraction: float = 0.1
     stall_steps: int = 10
     detour_steps: int = 10
     detour_angle_deg: float = 90.0
+    max_escalation: int = 4
+    flip_after: int = 2
+    vertex_tolerance: float = 1e-3
+    yield_radius: float = 1.0
+    yield_distance: float = 0.8
+    yield_steps: int = 15
     progress_window: int = 50
     progress_tolerance: float = 1e-3
 
     def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type == "bool" and not isinstance(v, (bool, np.bool_)):
+                raise ValueError(f"deadlock.{f.name}: expected true or false, got {v!r}")
         if self.stall_steps < 1 or self.detour_steps < 0:
             raise ValueError("deadlock: stall_steps must be >= 1 and detour_steps >= 0")
         if not 0 < self.stall_speed_fraction < 1:
             raise ValueError(f"deadlock.stall_speed_fraction: expected a number in (0, 1), got {self.stall_speed_fraction}")
+        for name in ("max_escalation", "progress_window"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"deadlock.{name}: expected an integer >= 1, got {getattr(self, name)}")
+        for name in ("flip_after", "yield_steps", "vertex_tolerance", "yield_radius", "yield_distance",
+                     "progress_tolerance"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
+
+    @property
+    def resolution(self) -> bool:
+        """Whether any resolution part is on."""
+        return self.right_hand or self.vertex_rule or self.yield_parked or self.priority
+
+
+def _rotation(angle_rad: float) -> np.ndarray:
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, -s], [s, c]])
 
 
 class Navigator:
@@ -90,14 +184,22 @@ class Navigator:
             self.goal_phase = self._in_center(scenario.starts)
         self.stall_count = np.zeros(n, dtype=np.int64)
         self.detour_left = np.zeros(n, dtype=np.int64)
+        self.rotating = np.zeros(n, dtype=bool)  # detour rotates the target (right-hand rule)
+        self.detour_side = np.ones(n, dtype=np.int64)  # +1 right (clockwise), -1 left
+        self.attempts = np.zeros(n, dtype=np.int64)  # consecutive detours without progress
+        self.waypoint = np.full((n, 2), np.nan)  # held detour / yield waypoint (NaN: none)
+        self.yield_left = np.zeros(n, dtype=np.int64)
         self.ever_stuck = np.zeros(n, dtype=bool)
         self._reached = np.zeros(n, dtype=bool)
         self.deadlock_events = 0
+        self.yield_events = 0
+        self.vertex_detours = 0
         self.step = 0
         self.best_distance = np.linalg.norm(scenario.starts - self.nominal_targets(), axis=1)
         self.last_progress = np.zeros(n, dtype=np.int64)
         a = np.deg2rad(options.detour_angle_deg)
-        self._rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # clockwise
+        self._rot_right = _rotation(-a)
+        self._rot_left = _rotation(a)
 
     def _in_center(self, positions: np.ndarray) -> np.ndarray:
         c = self.scenario.center
@@ -111,14 +213,26 @@ class Navigator:
         return np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
 
     def targets(self, positions: np.ndarray) -> np.ndarray:
-        """(N, 2) target points for this step, m."""
+        """(N, 2) target points for this step, m.
+
+        Yielding robots aim at their waypoint; detouring robots at their
+        vertex-rule waypoint if they hold one, else at the nominal target
+        rotated about themselves to their detour side; all others at the
+        nominal target.
+        """
         nominal = self.nominal_targets()
-        detour = self.detour_left > 0
-        if not detour.any():
+        detour = (self.detour_left > 0) & self.rotating
+        yielding = self.yield_left > 0
+        if not (detour.any() or yielding.any()):
             return nominal
         out = nominal.copy()
-        rel = nominal[detour] - positions[detour]
-        out[detour] = positions[detour] + rel @ self._rot.T
+        rel = nominal - positions
+        right = detour & (self.detour_side > 0)
+        left = detour & (self.detour_side < 0)
+        out[right] = positions[right] + rel[right] @ self._rot_right.T
+        out[left] = positions[left] + rel[left] @ self._rot_left.T
+        held = ((self.detour_left > 0) | yielding) & ~np.isnan(self.waypoint[:, 0])
+        out[held] = self.waypoint[held]
         return out
 
     def reached(self, positions: np.ndarray) -> np.ndarray:
@@ -151,7 +265,7 @@ class Navigator:
         return {"deadlock_events": int(self.deadlock_events), "robots_ever_stuck": int(self.ever_stuck.sum())}
 
     def update(self, before: np.ndarray, after: np.ndarray) -> None:
-        """Advance phases, stall counters and detours after one step.
+        """Advance phases, detection counters, detours and yields after one step.
 
         Parameters
         ----------
@@ -166,21 +280,110 @@ class Navigator:
             switched = self._in_center(after) & ~self.goal_phase
             self.goal_phase |= switched
             self.best_distance[switched] = np.inf
-        dist = np.linalg.norm(after - self.nominal_targets(), axis=1)
+        nominal = self.nominal_targets()
+        dist = np.linalg.norm(after - nominal, axis=1)
         improved = dist < self.best_distance - opt.progress_tolerance
         self.best_distance = np.where(improved, dist, self.best_distance)
-        self.last_progress = np.where(improved | self._reached, self.step, self.last_progress)
+        progressed = improved | self._reached
+        self.last_progress = np.where(progressed, self.step, self.last_progress)
+        # Progress since the last attempt means the last detour worked.
+        self.attempts[progressed & (self.detour_left == 0)] = 0
         was_flagged = self.flagged
         moved = np.linalg.norm(after - before, axis=1)
-        stalled = (moved < opt.stall_speed_fraction * sc.max_speed * sc.dt) & ~self.reached(after)
+        # A yielding robot waiting at its waypoint is where it was sent: not stalled.
+        stalled = (moved < opt.stall_speed_fraction * sc.max_speed * sc.dt) & ~self._reached & (self.yield_left == 0)
         self.stall_count = np.where(stalled, self.stall_count + 1, 0)
         self.detour_left = np.maximum(self.detour_left - 1, 0)
-        now_stuck = self.stuck
+        self.yield_left = np.maximum(self.yield_left - 1, 0)
+        self.waypoint[(self.detour_left == 0) & (self.yield_left == 0)] = np.nan
         flagged = self.flagged
         self.deadlock_events += int((flagged & ~was_flagged).sum())
         self.ever_stuck |= flagged
-        if opt.right_hand:
-            start = now_stuck & (self.detour_left == 0)
-            self.detour_left[start] = opt.detour_steps
-            # A detour gives the robot a fresh chance before it is flagged again.
-            self.stall_count[start] = 0
+        if not opt.resolution:
+            return
+        trigger = flagged if opt.resolve_livelock else self.stuck
+        start = trigger & (self.detour_left == 0) & (self.yield_left == 0)
+        if start.any():
+            self._start_resolution(np.flatnonzero(start), after, nominal, dist)
+
+    # ------------------------------------------------------------ resolution
+
+    def _start_resolution(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
+        """Start detours for flagged robots ``idx`` and make blockers yield."""
+        sc = self.scenario
+        opt = self.options
+        # A fresh chance before a robot is flagged stuck again.
+        self.stall_count[idx] = 0
+        self.attempts[idx] += 1
+        k = np.minimum(self.attempts[idx], opt.max_escalation)
+        self.detour_left[idx] = max(opt.detour_steps, 1) * k
+        self.rotating[idx] = opt.right_hand
+        if opt.flip_after > 0:
+            # attempts 1..f on the right, f+1..2f on the left, ...
+            self.detour_side[idx] = np.where(((self.attempts[idx] - 1) // opt.flip_after) % 2 == 0, 1, -1)
+        if opt.vertex_rule:
+            self._vertex_waypoints(idx, p, nominal, dist)
+        if opt.yield_parked or opt.priority:
+            self._make_blockers_yield(idx, p, nominal, dist)
+
+    def _vertex_waypoints(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
+        from .cells import compute_cells, open_plane_bounds  # cells import navigation's package; keep lazy
+
+        sc = self.scenario
+        bounds = None if sc.workspace is not None else open_plane_bounds(p, nominal)
+        cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds)
+        for i in idx:
+            poly = cells.cell(int(i))
+            m = len(poly)
+            if m < 3:
+                continue
+            gap = np.linalg.norm(poly - p[i], axis=1)
+            v = int(np.argmin(gap))
+            if gap[v] > self.options.vertex_tolerance:
+                continue
+            # CCW boundary: the previous vertex is clockwise = to the robot's right
+            # when it faces out of the cell; the next vertex is to its left.
+            step = -1 if self.detour_side[i] > 0 else 1
+            for k in range(1, m):
+                w = poly[(v + step * k) % m]
+                e = w - p[i]
+                length = np.linalg.norm(e)
+                if length > 1e-6:
+                    break
+            else:
+                continue
+            reach = max(dist[i], sc.max_speed * sc.dt * self.options.detour_steps)
+            self.waypoint[i] = p[i] + e / length * reach
+            self.vertex_detours += 1
+
+    def _make_blockers_yield(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
+        opt = self.options
+        remaining = np.linalg.norm(p - self.scenario.goals, axis=1)
+        tree = cKDTree(p)
+        for i, near in zip(idx, tree.query_ball_point(p[idx], opt.yield_radius)):
+            if dist[i] <= 0:
+                continue
+            u = (nominal[i] - p[i]) / dist[i]
+            for j in near:
+                if j == i or self.yield_left[j] > 0 or self.detour_left[j] > 0:
+                    continue
+                if self._reached[j]:
+                    if not opt.yield_parked:
+                        continue
+                elif not opt.priority:
+                    continue
+                elif (remaining[j], -j) >= (remaining[i], -i):  # j has priority over i
+                    continue
+                off = p[j] - p[i]
+                ahead = off @ u
+                lateral = u[0] * off[1] - u[1] * off[0]  # > 0: j left of i's path
+                if ahead <= 0 or abs(lateral) >= opt.yield_radius:
+                    continue
+                side = 1.0 if lateral >= 0 else -1.0
+                perp = np.array([-u[1], u[0]]) * side
+                self.waypoint[j] = p[j] + opt.yield_distance * perp
+                self.yield_left[j] = opt.yield_steps
+                self.stall_count[j] = 0
+                self.last_progress[j] = self.step
+                self.best_distance[j] = np.inf
+                self.yield_events += 1
