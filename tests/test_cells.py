@@ -194,3 +194,17 @@ def test_cells_equivariant_under_rigid_motion_and_permutation(conf, angle, tx, t
     for k, i in enumerate(perm):
         a, b = Polygon(move(base[i])), Polygon(moved[k])
         assert a.symmetric_difference(b).area <= 1e-7 * max(1.0, a.area)
+
+
+def test_per_robot_base_polygons_clip_each_cell_separately():
+    pts = collision_free(60, np.random.default_rng(21), side=5)
+    left = np.array([[-20.0, -20], [0.5, -20], [0.5, 20], [-20, 20]])
+    right = np.array([[-0.5, -20.0], [20, -20], [20, 20], [-0.5, 20]])
+    use_left = pts[:, 0] < 0
+    verts = np.concatenate([left if u else right for u in use_left])
+    offsets = np.arange(0, 4 * len(pts) + 1, 4)
+    cells = compute_cells(pts, RS, base_polygons=(verts, offsets)).as_list()
+    for i, (u, c) in enumerate(zip(use_left, cells)):
+        region = Polygon(left if u else right)
+        ref = oracle_cells(pts, RS, region)[i]
+        assert_cells_equal([c], [ref])

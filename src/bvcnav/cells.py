@@ -114,19 +114,20 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
 
 
 @njit(cache=True)
-def _cells_kernel(points, nb_ptr, nb_idx, base, radius, cap_ptr, out):
-    """Clip ``base`` by every neighbour's buffered half-plane, for each robot.
+def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out):
+    """Clip each robot's base polygon by every neighbour's buffered half-plane.
 
+    Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
+    (CCW, convex; robots may share one polygon).
     Writes cell i to ``out[cap_ptr[i]:cap_ptr[i] + counts[i]]``; returns counts.
     """
     n = points.shape[0]
-    m0 = base.shape[0]
     maxdeg = 0
     for i in range(n):
-        d = nb_ptr[i + 1] - nb_ptr[i]
+        d = nb_ptr[i + 1] - nb_ptr[i] + base_count[i]
         if d > maxdeg:
             maxdeg = d
-    size = m0 + maxdeg + 2
+    size = maxdeg + 2
     ax = np.empty(size)
     ay = np.empty(size)
     bx = np.empty(size)
@@ -135,10 +136,11 @@ def _cells_kernel(points, nb_ptr, nb_idx, base, radius, cap_ptr, out):
     for i in range(n):
         px = points[i, 0]
         py = points[i, 1]
-        m = m0
-        for k in range(m0):
-            ax[k] = base[k, 0] - px
-            ay[k] = base[k, 1] - py
+        b0 = base_start[i]
+        m = base_count[i]
+        for k in range(m):
+            ax[k] = base[b0 + k, 0] - px
+            ay[k] = base[b0 + k, 1] - py
         for e in range(nb_ptr[i], nb_ptr[i + 1]):
             j = nb_idx[e]
             dx = points[j, 0] - px
@@ -212,6 +214,7 @@ def compute_cells(
     bounds: np.ndarray | None = None,
     numerical_margin: float = NUMERICAL_MARGIN,
     neighbours: str = "auto",
+    base_polygons: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Cells:
     """Buffered Voronoi cells of all robots, packed for the batched kernels.
 
@@ -230,6 +233,11 @@ def compute_cells(
     neighbours : {"auto", "triangle", "qhull", "all_pairs"}
         Neighbour backend (:func:`bvcnav.geometry.voronoi_neighbours`); all
         give the same cells.
+    base_polygons : (vertices (V, 2), offsets (N + 1,)), optional
+        A convex CCW starting polygon per robot (CSR), replacing ``workspace``
+        and ``bounds``: robot i's cell is clipped from
+        ``vertices[offsets[i]:offsets[i + 1]]``. Used for non-convex
+        workspaces (the convex region holding each robot) and obstacles.
 
     Returns
     -------
@@ -238,18 +246,31 @@ def compute_cells(
     p = _as_positions(positions)
     if not np.isfinite(safety_radius) or safety_radius < 0:
         raise ValueError(f"safety_radius: expected a finite number >= 0, got {safety_radius}")
-    if workspace is not None:
-        base = np.asarray(as_convex_polygon(workspace, "workspace"), dtype=float)
-    elif bounds is not None:
-        base = np.asarray(bounds, dtype=float)
+    n = len(p)
+    if base_polygons is not None:
+        base = np.ascontiguousarray(base_polygons[0], dtype=float)
+        base_ptr = np.asarray(base_polygons[1], dtype=np.int64)
+        if base_ptr.shape != (n + 1,):
+            raise ValueError(f"base_polygons: expected offsets of shape ({n + 1},), got {base_ptr.shape}")
+        base_start = np.ascontiguousarray(base_ptr[:-1])
+        base_count = np.diff(base_ptr)
     else:
-        base = open_plane_bounds(p)
+        if workspace is not None:
+            base = np.asarray(as_convex_polygon(workspace, "workspace"), dtype=float)
+        elif bounds is not None:
+            base = np.asarray(bounds, dtype=float)
+        else:
+            base = open_plane_bounds(p)
+        base = np.ascontiguousarray(base)
+        base_start = np.zeros(n, dtype=np.int64)  # every robot shares one polygon
+        base_count = np.full(n, len(base), dtype=np.int64)
     nb_ptr, nb_idx = voronoi_neighbours(p, neighbours)
-    cap = len(base) + np.diff(nb_ptr)
-    cap_ptr = np.zeros(len(p) + 1, dtype=np.int64)
-    cap_ptr[1:] = np.cumsum(cap)
+    cap_ptr = np.zeros(n + 1, dtype=np.int64)
+    cap_ptr[1:] = np.cumsum(base_count + np.diff(nb_ptr))
     out = np.empty((int(cap_ptr[-1]), 2))
-    counts = _cells_kernel(p, nb_ptr, nb_idx, base, float(safety_radius + numerical_margin), cap_ptr, out)
+    counts = _cells_kernel(
+        p, nb_ptr, nb_idx, base, base_start, base_count, float(safety_radius + numerical_margin), cap_ptr, out
+    )
     offsets = np.zeros(len(p) + 1, dtype=np.int64)
     offsets[1:] = np.cumsum(counts)
     # Compact the capacity layout into a dense CSR (vectorised gather).
