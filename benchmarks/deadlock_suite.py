@@ -8,8 +8,8 @@ Usage::
 
 Each scenario runs twice with the geometric controller: with the default
 :class:`bvcnav.DeadlockOptions` (resolution on) and with every resolution part
-off (``right_hand=False, vertex_rule=False, priority=False``; detection stays
-on). Two worker processes at most.
+off (``right_hand=False, vertex_rule=False, yield_parked=False,
+priority=False``; detection stays on). Two worker processes at most.
 
 Columns: ``success`` (all robots within goal_tolerance), ``steps`` (steps run),
 ``makespan`` (steps * dt, s, successful runs only), ``min dist`` (smallest
@@ -37,8 +37,7 @@ HERE = Path(__file__).resolve().parent
 SCENARIO_DIR = HERE / "scenarios"
 
 #: Options of the "without resolution" column: detection only.
-NO_RESOLUTION = {k: False for k in ("right_hand", "vertex_rule", "priority", "preventive")
-                 if k in DeadlockOptions.__dataclass_fields__}
+NO_RESOLUTION = dict(right_hand=False, vertex_rule=False, yield_parked=False, priority=False)
 
 
 # ---------------------------------------------------------------- scenario generation

@@ -274,6 +274,7 @@ class Navigator:
         """
         sc = self.scenario
         opt = self.options
+        was_flagged = self.flagged
         self.step += 1
         self._reached = self.reached(after)
         if sc.center is not None:
@@ -288,7 +289,6 @@ class Navigator:
         self.last_progress = np.where(progressed, self.step, self.last_progress)
         # Progress since the last attempt means the last detour worked.
         self.attempts[progressed & (self.detour_left == 0)] = 0
-        was_flagged = self.flagged
         moved = np.linalg.norm(after - before, axis=1)
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
         stalled = (moved < opt.stall_speed_fraction * sc.max_speed * sc.dt) & ~self._reached & (self.yield_left == 0)
