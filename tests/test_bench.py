@@ -39,7 +39,7 @@ def test_small_suite_results(reference):
         ("circle6", "geometric", "0"), ("circle6", "geometric", "1"), ("circle6", "straight", "0")]
     with open(reference / "results.csv") as f:
         header = next(csv.reader(f))
-    assert header[:4] == ["scenario", "controller", "seed", "N"] and header[-1] == "wall_time_s"
+    assert header[:4] == ["scenario", "controller", "seed", "N"] and header[-2:] == ["wall_time_s", "cpu_time_s"]
     for key in ("success", "collisions", "min_distance", "mean_step_ms", "deadlocked"):
         assert key in header
     # The checks are real: geometric never collides, straight does on the circle.
@@ -131,6 +131,17 @@ def test_optional_controller_is_skipped():
     with pytest.raises(ScenarioError, match="deterministic"):
         suite_from_dict({"name": "x", "scenarios": [{"builtin": "intersection", "seeds": [1]}],
                          "controllers": [{"name": "geometric"}]})
+
+
+def test_only_restricts_a_controller_to_some_scenarios():
+    suite = suite_from_dict({"name": "x", "seeds": [0, 1],
+                             "scenarios": [{"builtin": "intersection"}, {"builtin": "random", "params": {"n": 4}}],
+                             "controllers": [{"name": "geometric"}, {"name": "apf", "only": ["intersection"]}]})
+    assert [r.run_id for r in suite.runs()] == [
+        "intersection__geometric__s0", "intersection__apf__s0", "random__geometric__s0", "random__geometric__s1"]
+    with pytest.raises(ScenarioError, match=r"controllers\[1\].only\[0\]: no scenario labelled 'nope'"):
+        suite_from_dict({"name": "x", "scenarios": [{"builtin": "intersection"}],
+                         "controllers": [{"name": "geometric"}, {"name": "apf", "only": ["nope"]}]})
 
 
 def test_cli_bench_end_to_end(tmp_path, capsys):

@@ -10,7 +10,7 @@ A record is written with a temporary file and ``os.replace`` as soon as its run
 finishes, so an interrupted bench loses at most the runs in flight; with
 ``resume=True`` every run whose record exists is skipped. Runs are
 deterministic given (scenario, seed, controller); only the timing columns
-(``wall_time_s``, ``mean_step_ms``) differ between repetitions.
+(``wall_time_s``, ``cpu_time_s``, ``mean_step_ms``) differ between repetitions.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from .suite import RunSpec, Suite
 __all__ = ["run_one", "run_suite", "BenchResult", "TIMING_COLUMNS", "read_records", "write_results_csv"]
 
 #: Columns that measure time and so differ between otherwise identical runs.
-TIMING_COLUMNS = ("wall_time_s", "mean_step_ms")
+TIMING_COLUMNS = ("wall_time_s", "cpu_time_s", "mean_step_ms")
 #: Leading columns of results.csv; metric columns follow, then ``wall_time_s``.
 ID_COLUMNS = ("scenario", "controller", "seed", "N")
 
@@ -75,9 +75,11 @@ def run_one(spec: RunSpec) -> dict:
     from ..simulation import simulate
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     scenario = spec.scenario.build(spec.seed)
     result = simulate(scenario, spec.controller.name, **spec.controller.options)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     return {
         "run_id": spec.run_id,
         "scenario": spec.scenario.label,
@@ -86,6 +88,7 @@ def run_one(spec: RunSpec) -> dict:
         "N": scenario.n_robots,
         "metrics": {k: _plain(v) for k, v in result.metrics.items()},
         "wall_time_s": wall,
+        "cpu_time_s": cpu,
     }
 
 
@@ -119,7 +122,7 @@ def _cell(value) -> str:
 
 
 def write_results_csv(records: list[dict], path: Path) -> None:
-    """One row per run: ids, every metric key (first-seen order), wall time."""
+    """One row per run: ids, every metric key (first-seen order), wall and CPU time."""
     keys: list[str] = []
     for r in records:
         for k in r["metrics"]:
@@ -127,11 +130,18 @@ def write_results_csv(records: list[dict], path: Path) -> None:
                 keys.append(k)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow([*ID_COLUMNS, *keys, "wall_time_s"])
+    w.writerow([*ID_COLUMNS, *keys, "wall_time_s", "cpu_time_s"])
     for r in records:
         w.writerow([r["scenario"], r["controller"], r["seed"], r["N"],
-                    *[_cell(r["metrics"].get(k)) for k in keys], _cell(r["wall_time_s"])])
+                    *[_cell(r["metrics"].get(k)) for k in keys], _cell(r["wall_time_s"]),
+                    _cell(r.get("cpu_time_s"))])
     _write_atomic(path, buf.getvalue())
+
+
+def _ignore_sigint() -> None:  # pool initializer: Ctrl-C is handled by the parent
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _iter_local(todo: list[RunSpec], workers: int):
@@ -140,19 +150,20 @@ def _iter_local(todo: list[RunSpec], workers: int):
             yield run_one(spec)
         return
     import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     # spawn: workers must not inherit threads (tqdm, dask) or numba state.
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx)
+    pool = ctx.Pool(min(workers, len(todo)), initializer=_ignore_sigint)
+    finished = False
     try:
-        pending = {pool.submit(run_one, spec) for spec in todo}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                yield fut.result()
+        yield from pool.imap_unordered(run_one, todo, chunksize=1)
+        finished = True
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if finished:
+            pool.close()
+        else:  # interrupted or failed: stop the runs in flight now, records so far are kept
+            pool.terminate()
+        pool.join()
 
 
 def _iter_dask(todo: list[RunSpec], scheduler):
@@ -223,6 +234,10 @@ def run_suite(
     runs_dir.mkdir(parents=True, exist_ok=True)
     done = {p.stem for p in existing}
     todo = [spec for spec in runs if spec.run_id not in done]
+    # Largest scenarios first, so the slowest runs do not trail at the end of
+    # the pool (the records are re-ordered into grid order for results.csv).
+    sizes = {spec.scenario.label: spec.scenario.build(spec.seed).n_robots for spec in todo}
+    todo.sort(key=lambda spec: -sizes[spec.scenario.label])
     source = _iter_dask(todo, scheduler) if scheduler is not None else _iter_local(todo, workers)
     ran = 0
     try:

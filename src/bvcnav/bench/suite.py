@@ -19,6 +19,7 @@ Schema (see docs/bench.md; any key not listed is an error naming it)::
     label = "orca_th5"           # optional unique label (default: name)
     options = { time_horizon = 5.0 }
     optional = false             # true: silently skip if the name is not registered
+    only = ["intersection"]      # optional: run this controller on these scenario labels only
 
 Seeds are passed to built-ins that take a ``seed`` argument (circle, random);
 scenario files and seedless built-ins (intersection) are deterministic and run
@@ -40,7 +41,7 @@ __all__ = ["Suite", "ScenarioSpec", "ControllerSpec", "RunSpec", "load_suite", "
 
 _TOP = {"name", "seeds", "max_steps", "scenarios", "controllers"}
 _SCEN = {"label", "builtin", "file", "params", "seeds", "max_steps"}
-_CTRL = {"name", "label", "options", "optional"}
+_CTRL = {"name", "label", "options", "optional", "only"}
 _LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
 
 
@@ -77,6 +78,7 @@ class ControllerSpec:
     label: str
     name: str
     options: dict
+    only: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -103,7 +105,8 @@ class Suite:
 
     def runs(self) -> list[RunSpec]:
         """Every run, ordered by scenario, then controller, then seed."""
-        return [RunSpec(s, c, seed) for s in self.scenarios for c in self.controllers for seed in s.seeds]
+        return [RunSpec(s, c, seed) for s in self.scenarios for c in self.controllers
+                if c.only is None or s.label in c.only for seed in s.seeds]
 
 
 def _err(msg: str) -> ScenarioError:
@@ -242,7 +245,16 @@ def suite_from_dict(data: dict, base_dir: Path | str = ".") -> Suite:
             make_controller(name, **options)
         except ValueError as exc:
             raise _err(f"{where}.options: {exc}") from None
-        controllers.append(ControllerSpec(_label(t.get("label", name), f"{where}.label"), name, options))
+        only = None
+        if "only" in t:
+            labels = [sc.label for sc in scenarios]
+            if not isinstance(t["only"], list) or not t["only"]:
+                raise _err(f"{where}.only: expected a non-empty list of scenario labels, got {t['only']!r}")
+            for k2, lab in enumerate(t["only"]):
+                if lab not in labels:
+                    raise _err(f"{where}.only[{k2}]: no scenario labelled {lab!r} (labels: {', '.join(labels)})")
+            only = tuple(t["only"])
+        controllers.append(ControllerSpec(_label(t.get("label", name), f"{where}.label"), name, options, only))
     if not controllers:
         raise _err("controllers: every controller is optional and none is registered")
     _unique([c.label for c in controllers], "controllers", "label")

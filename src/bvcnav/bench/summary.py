@@ -15,7 +15,8 @@ deadlock / timeout rates; mean collision count (robot pairs closer than
 ``2 r_s``, summed over steps); the smallest minimum distance of any run; mean
 makespan of the successful runs; mean path-length ratio (travelled / straight
 line); mean squared jerk if the runs report ``mean_sq_jerk``; mean ms per step
-(all robots); mean wall time per run.
+(all robots); mean wall and CPU time per run (CPU time is the fairer
+number on a shared machine).
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def _group(rows, key):
 def _table(rows: list[dict], first: str, key) -> list[str]:
     jerk = any(r.get("mean_sq_jerk") is not None for r in rows)
     head = [first, "runs", "success", "collision", "deadlock", "timeout", "collisions", "min dist m",
-            "makespan s", "path ratio", *(["mean sq jerk"] if jerk else []), "ms/step", "wall s"]
+            "makespan s", "path ratio", *(["mean sq jerk"] if jerk else []), "ms/step", "wall s", "cpu s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, group in _group(rows, key).items():
         n = len(group)
@@ -107,6 +108,7 @@ def _table(rows: list[dict], first: str, key) -> list[str]:
             *([_fmt(_mean([r.get("mean_sq_jerk") for r in group]), ".3g")] if jerk else []),
             _fmt(_mean([r.get("mean_step_ms") for r in group]), ".2f"),
             _fmt(_mean([r.get("wall_time_s") for r in group]), ".1f"),
+            _fmt(_mean([r.get("cpu_time_s") for r in group]), ".1f"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
