@@ -204,7 +204,6 @@ def test_per_robot_base_polygons_clip_each_cell_separately():
     verts = np.concatenate([left if u else right for u in use_left])
     offsets = np.arange(0, 4 * len(pts) + 1, 4)
     cells = compute_cells(pts, RS, base_polygons=(verts, offsets)).as_list()
-    for i, (u, c) in enumerate(zip(use_left, cells)):
-        region = Polygon(left if u else right)
-        ref = oracle_cells(pts, RS, region)[i]
-        assert_cells_equal([c], [ref])
+    ref_left, ref_right = oracle_cells(pts, RS, Polygon(left)), oracle_cells(pts, RS, Polygon(right))
+    expected = [ref_left[i] if u else ref_right[i] for i, u in enumerate(use_left)]
+    assert_cells_equal(cells, expected)
