@@ -1,0 +1,137 @@
+"""Per-step time at scale: bvcnav vs ORCA (RVO2's C++ core through pyrvo).
+
+For each N and scene (circle: the spec's circle scaled to keep its spacing;
+random: 2 m^2 per robot in a box) it times, in the same process and run:
+
+* ``bvcnav``: one step = exact buffered Voronoi cells + geometric controller
+  (``compute_cells`` + ``geometric_step``), from the start configuration;
+* ``orca do_step``: ``RVOSimulator.do_step()`` alone (agents already added,
+  preferred velocities set);
+* ``orca + python``: what a Python user pays per step: set every agent's
+  preferred velocity, ``do_step``, read every position back.
+
+and the whole 100-robot circle (``simulate(circle())``, start to success,
+numba compilation excluded and reported separately).
+
+Usage::
+
+    python benchmarks/scaling.py [--sizes 100 1000 10000 100000] [--repeats 5]
+
+Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from bvcnav import compute_cells, scenarios, simulate
+from bvcnav.cells import open_plane_bounds
+from bvcnav.controllers.geometric import geometric_step
+from bvcnav.geometry.neighbours import default_backend
+
+
+def scene(kind, n):
+    if kind == "circle":
+        return scenarios.circle(n, radius=20.0 * max(1.0, n / 100), seed=0)
+    return scenarios.random(n, seed=0)
+
+
+def median(fn, repeats):
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def bvcnav_step_time(sc, repeats):
+    p = np.array(sc.starts)
+
+    def step():
+        bounds = None if sc.workspace is not None else open_plane_bounds(p, sc.goals)
+        cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds)
+        return geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
+
+    step()
+    return median(step, repeats)
+
+
+def orca_times(sc, repeats):
+    import pyrvo
+
+    p = np.array(sc.starts)
+    n = len(p)
+    sim = pyrvo.RVOSimulator(sc.dt, 4 * sc.safety_radius * 2, 10, 2.0, 2.0, sc.safety_radius, sc.max_speed)
+    for x, y in p:
+        sim.add_agent((float(x), float(y)))
+    d = sc.goals - p
+    pref = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12) * sc.max_speed
+    for k in range(n):
+        sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
+    sim.do_step()
+    bare = median(sim.do_step, repeats)
+
+    def with_python():
+        for k in range(n):
+            sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
+        sim.do_step()
+        return [sim.get_agent_position(k) for k in range(n)]
+
+    return bare, median(with_python, repeats)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000, 100000])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    try:
+        import pyrvo  # noqa: F401
+
+        have_orca = True
+    except ImportError:
+        have_orca = False
+    cpu = subprocess.run(["sh", "-c", "lscpu | grep 'Model name' | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
+    print(f"machine: {cpu or platform.machine()}, {platform.python_version()}, neighbour backend: {default_backend()}")
+    rows = []
+    for kind in ("circle", "random"):
+        for n in args.sizes:
+            sc = scene(kind, n)
+            reps = args.repeats if n <= 10000 else max(3, args.repeats // 2)
+            ours = bvcnav_step_time(sc, reps)
+            bare = py = float("nan")
+            if have_orca:
+                bare, py = orca_times(sc, reps)
+            rows.append((kind, n, ours, bare, py))
+            print(f"{kind} N={n}: bvcnav {ours * 1e3:.2f} ms, orca do_step {bare * 1e3:.2f} ms, orca+python {py * 1e3:.2f} ms",
+                  flush=True)
+    print()
+    print("| scene | N | bvcnav step (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) | bvcnav / do_step | bvcnav / (ORCA + loop) |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for kind, n, ours, bare, py in rows:
+        print(f"| {kind} | {n:,} | {ours * 1e3:.2f} | {bare * 1e3:.2f} | {py * 1e3:.2f} | {ours / bare:.2f} | {ours / py:.2f} |")
+
+    # whole 100-robot circle, compilation excluded (first call loads/compiles the kernels)
+    t0 = time.perf_counter()
+    simulate(scenarios.circle(), max_steps=1)
+    warm = time.perf_counter() - t0
+    runs = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        res = simulate(scenarios.circle())
+        runs.append(time.perf_counter() - t0)
+    print()
+    print(f"circle(n=100) start to success: median {np.median(runs):.3f} s over 3 runs "
+          f"(success={res.metrics['success']}, steps={res.metrics['steps']}); first call incl. kernel load {warm:.3f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
