@@ -27,6 +27,7 @@ from .metrics import COLLISION_TOL, path_lengths, separation, workspace_violatio
 from .navigation import DeadlockOptions, Navigator
 from .scenarios.model import Scenario
 from .smoothness import smoothness
+from .workspace import workspace_of
 
 __all__ = ["simulate", "SimulationResult", "STATUSES"]
 
@@ -104,6 +105,23 @@ def _deadlock_options(deadlock) -> DeadlockOptions:
     raise ValueError(f"deadlock: expected DeadlockOptions or dict, got {type(deadlock).__name__}")
 
 
+def _attach_router(nav: Navigator, scenario: Scenario, ws):
+    """Route robots through regions / around obstacles: the router supplies the nominal targets.
+
+    Interim hook until :class:`Navigator` delegates to a router itself: the
+    navigator's ``nominal_targets`` becomes the router's current waypoints
+    (deadlock detours still rotate them), and progress is measured towards them.
+    """
+    if ws is None or not (scenario.regions or scenario.obstacles):
+        return None
+    from .routing import Router
+
+    router = Router(scenario, workspace=ws)
+    nav.nominal_targets = router.targets
+    nav.best_distance = np.linalg.norm(np.asarray(scenario.starts) - router.targets(), axis=1)
+    return router
+
+
 def simulate(
     scenario: Scenario,
     controller: str | Controller = "geometric",
@@ -156,6 +174,20 @@ def simulate(
     nav = Navigator(scenario, nav_options)
     rs = scenario.safety_radius
     threshold = 2 * rs - COLLISION_TOL
+    # Regions / obstacles / erosion (issue 6): per-robot base polygons, a router
+    # for the nominal targets, and violations checked on the whole disc.
+    ws = workspace_of(scenario)
+    router = _attach_router(nav, scenario, ws)
+
+    def cells_of(p, targets):
+        if ws is not None:
+            base = ws.base_polygons(p, None if router is None else router.region)
+            return compute_cells(p, rs, base_polygons=base)
+        bounds = None if scenario.workspace is not None else open_plane_bounds(p, targets)
+        return compute_cells(p, rs, scenario.workspace, bounds=bounds)
+
+    def count_violations(p):
+        return workspace_violations(p, scenario.workspace) if ws is None else ws.count_violations(p)
 
     p = np.array(scenario.starts, dtype=float)
     traj = [p]
@@ -165,7 +197,7 @@ def simulate(
     # neighbour graph when cells are computed (exact, O(N)), else a k-d tree.
     min_dist, collisions = np.inf, 0
     measured = False  # whether the separation of p has been counted
-    violations = workspace_violations(p, scenario.workspace)
+    violations = count_violations(p)
     failures = projections = 0
 
     for step in range(limit):
@@ -175,8 +207,7 @@ def simulate(
         targets = nav.targets(p)
         cells = None
         if ctrl.uses_cells or record_cells:
-            bounds = None if scenario.workspace is not None else open_plane_bounds(p, targets)
-            cells = compute_cells(p, rs, scenario.workspace, bounds=bounds)
+            cells = cells_of(p, targets)
             d, c = separation(p, threshold, cells.neighbour_ptr, cells.neighbour_idx)
             min_dist, collisions, measured = min(min_dist, d), collisions + c, True
         if not measured:
@@ -184,11 +215,14 @@ def simulate(
             min_dist, collisions = min(min_dist, d), collisions + c
         out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, step))
         p_next = np.asarray(out.positions, dtype=float)
+        if router is not None:
+            switched = router.update(p_next)
+            nav.best_distance[switched] = np.inf  # a new waypoint: progress restarts
         nav.update(p, p_next)
         times.append(time.perf_counter() - t0)
 
         measured = False
-        violations += workspace_violations(p_next, scenario.workspace)
+        violations += count_violations(p_next)
         failures += out.solver_failures
         projections += out.projections
         targets_log.append(targets)
@@ -207,8 +241,7 @@ def simulate(
     reached = nav.reached(p)
     status = nav.final_status(p)
     if cells_log is not None:
-        bounds = None if scenario.workspace is not None else open_plane_bounds(p, nav.targets(p))
-        cells_log.append(compute_cells(p, rs, scenario.workspace, bounds=bounds))
+        cells_log.append(cells_of(p, nav.targets(p)))
     steps = len(positions) - 1
     lengths = path_lengths(positions)
     straight = float(np.linalg.norm(scenario.goals - scenario.starts, axis=1).sum())

@@ -178,3 +178,7 @@ def random(
 
 #: Built-in scenario generators by name.
 BUILTINS = {"intersection": intersection, "circle": circle, "random": random}
+
+from .corridors import bottleneck, cross, cross_convex, obstacles  # noqa: E402 (corridors imports model only)
+
+BUILTINS.update({"cross": cross, "cross_convex": cross_convex, "bottleneck": bottleneck, "obstacles": obstacles})

@@ -11,6 +11,12 @@ default to the values shown; any key not listed here is an error)::
     max_steps = 2000
     [workspace]               # optional; convex polygon, CCW or CW
     polygon = [[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]]
+    # or, instead of polygon, a non-convex workspace as a union of convex regions:
+    # regions = [[[x, y], ...], [[x, y], ...]]
+    # erode = true            # whole robot disc inside (default: true with regions
+    #                         # or obstacles, false for a plain polygon: spec eq. 2)
+    [[obstacles]]             # optional, repeatable; a convex static obstacle
+    polygon = [[1.0, 1.0], [2.0, 1.0], [1.5, 2.0]]
     [center]                  # optional; two-phase navigation
     position = [0.0, 0.0]
     radius = 1.0
@@ -28,7 +34,8 @@ from .model import CenterRegion, Scenario, ScenarioError, _vector
 
 __all__ = ["load_scenario", "scenario_from_dict"]
 
-_TOP_KEYS = {"name", "dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps", "workspace", "center", "robots"}
+_TOP_KEYS = {"name", "dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps", "workspace", "center", "robots",
+             "obstacles"}
 _REQUIRED = ("name", "robots")
 
 
@@ -43,6 +50,12 @@ def _table(value, field: str) -> dict:
     if not isinstance(value, dict):
         raise ScenarioError(f"{field}: expected a table, got {type(value).__name__}")
     return value
+
+
+def _polygon(poly, field: str) -> list:
+    if not isinstance(poly, list) or not all(isinstance(v, list) for v in poly):
+        raise ScenarioError(f"{field}: expected a list of [x, y] pairs")
+    return [_vector(v, f"{field}[{k}]") for k, v in enumerate(poly)]
 
 
 def scenario_from_dict(data: dict) -> Scenario:
@@ -71,13 +84,32 @@ def scenario_from_dict(data: dict) -> Scenario:
     kwargs = {k: data[k] for k in ("dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps") if k in data}
     if "workspace" in data:
         ws = _table(data["workspace"], "workspace")
-        _unknown(ws, {"polygon"}, "workspace")
-        if "polygon" not in ws:
-            raise ScenarioError("workspace.polygon: missing required key")
-        poly = ws["polygon"]
-        if not isinstance(poly, list) or not all(isinstance(v, list) for v in poly):
-            raise ScenarioError("workspace.polygon: expected a list of [x, y] pairs")
-        kwargs["workspace"] = [_vector(v, f"workspace.polygon[{k}]") for k, v in enumerate(poly)]
+        _unknown(ws, {"polygon", "regions", "erode"}, "workspace")
+        if "polygon" not in ws and "regions" not in ws:
+            raise ScenarioError("workspace.polygon: missing required key (or give workspace.regions)")
+        if "polygon" in ws:
+            kwargs["workspace"] = _polygon(ws["polygon"], "workspace.polygon")
+        if "regions" in ws:
+            regions = ws["regions"]
+            if not isinstance(regions, list) or not regions:
+                raise ScenarioError("workspace.regions: expected a list of polygons (lists of [x, y] pairs)")
+            kwargs["regions"] = [_polygon(r, f"workspace.regions[{k}]") for k, r in enumerate(regions)]
+        if "erode" in ws:
+            if not isinstance(ws["erode"], bool):
+                raise ScenarioError(f"workspace.erode: expected true or false, got {ws['erode']!r}")
+            kwargs["erode"] = ws["erode"]
+    if "obstacles" in data:
+        obstacles = data["obstacles"]
+        if not isinstance(obstacles, list) or not obstacles:
+            raise ScenarioError("obstacles: expected one or more [[obstacles]] tables")
+        polys = []
+        for k, ob in enumerate(obstacles):
+            ob = _table(ob, f"obstacles[{k}]")
+            _unknown(ob, {"polygon"}, f"obstacles[{k}]")
+            if "polygon" not in ob:
+                raise ScenarioError(f"obstacles[{k}].polygon: missing required key")
+            polys.append(_polygon(ob["polygon"], f"obstacles[{k}].polygon"))
+        kwargs["obstacles"] = polys
     if "center" in data:
         c = _table(data["center"], "center")
         _unknown(c, {"position", "radius"}, "center")

@@ -109,6 +109,83 @@ def _check_separation(points: np.ndarray, safety_radius: float, kind: str) -> No
         )
 
 
+def _polygons(value, field: str) -> tuple:
+    if isinstance(value, np.ndarray) and value.ndim == 2:
+        raise ScenarioError(f"{field}: expected a list of polygons, got one (M, 2) array")
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ScenarioError(f"{field}: expected a non-empty list of polygons, got {type(value).__name__}")
+    out = []
+    for k, poly in enumerate(value):
+        try:
+            out.append(as_convex_polygon(poly, field.format(k)))
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
+    return tuple(out)
+
+
+def _check_workspace_model(sc: "Scenario", set_) -> None:
+    """Validate regions / obstacles / erode (see :mod:`bvcnav.workspace`)."""
+    from ..workspace import Workspace, intersect_convex
+
+    if sc.regions is not None:
+        if sc.workspace is not None:
+            raise ScenarioError("workspace.regions: give either workspace.polygon or workspace.regions, not both")
+        set_("regions", _polygons(sc.regions, "workspace.regions[{}]"))
+    if sc.obstacles is not None:
+        set_("obstacles", _polygons(sc.obstacles, "obstacles[{}].polygon"))
+        if sc.workspace is None and sc.regions is None:
+            raise ScenarioError("obstacles: need a bounded workspace (workspace.polygon or workspace.regions)")
+    if sc.erode is None:
+        set_("erode", sc.regions is not None or sc.obstacles is not None)
+    elif not isinstance(sc.erode, (bool, np.bool_)):
+        raise ScenarioError(f"workspace.erode: expected true or false, got {sc.erode!r}")
+    set_("erode", bool(sc.erode))
+    if sc.erode and sc.workspace is None and sc.regions is None:
+        raise ScenarioError("workspace.erode: needs workspace.polygon or workspace.regions")
+    if sc.regions is None and sc.obstacles is None and not sc.erode:
+        return
+    if sc.center is not None and (sc.regions is not None or sc.obstacles is not None):
+        raise ScenarioError("center: not supported with workspace.regions or obstacles "
+                            "(routing through the regions replaces the two-phase strategy)")
+    regions = sc.regions if sc.regions is not None else (sc.workspace,)
+    field = "workspace.regions" if sc.regions is not None else "workspace.polygon"
+    margin = sc.safety_radius if sc.erode else 0.0
+    ws = Workspace.build(regions, sc.obstacles or (), margin)
+    for k, free in enumerate(ws.free_regions):
+        if len(free) == 0:
+            where = f"{field}[{k}]" if sc.regions is not None else field
+            raise ScenarioError(f"{where}: too thin to hold a robot of safety_radius {sc.safety_radius:g} m")
+    # The eroded regions must form one connected overlap graph.
+    n = ws.n_regions
+    seen = {0}
+    frontier = [0]
+    while frontier:
+        a = frontier.pop()
+        for b in range(n):
+            if b not in seen and len(intersect_convex(ws.free_regions[a], ws.free_regions[b])):
+                seen.add(b)
+                frontier.append(b)
+    if len(seen) < n:
+        k = min(set(range(n)) - seen)
+        eroded = " after erosion by safety_radius" if margin > 0 else ""
+        raise ScenarioError(f"workspace.regions[{k}]: does not overlap the rest of the workspace{eroded} "
+                            "(the union must be connected)")
+    fit = " (eroded by safety_radius: the whole robot disc must fit)" if margin > 0 else ""
+    where = "every region of workspace.regions" if sc.regions is not None else "workspace.polygon"
+    for kind, pts in (("start", sc.starts), ("goal", sc.goals)):
+        out = np.flatnonzero(~ws.in_regions(pts, GEOMETRY_TOL).any(axis=1))
+        if len(out):
+            i = int(out[0])
+            raise ScenarioError(f"robots[{i}].{kind}: {pts[i].tolist()} is outside {where}{fit}")
+        if ws.obstacles:
+            dist, _ = ws.obstacle_distances(pts)
+            bad = dist < margin - GEOMETRY_TOL
+            if bad.any():
+                i, j = (int(x) for x in np.argwhere(bad)[0])
+                how = "inside" if dist[i, j] < 0 else f"within safety_radius ({dist[i, j]:.3g} m) of"
+                raise ScenarioError(f"robots[{i}].{kind}: {how} obstacles[{j}]")
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A multi-robot navigation task (immutable; validated on construction).
@@ -130,6 +207,16 @@ class Scenario:
         Convex polygon (stored CCW); None is the open plane.
     center : CenterRegion or None
         Two-phase navigation: robots first enter this disc, then head to goals.
+    regions : tuple of (M_k, 2) float arrays or None
+        A non-convex workspace as a union of convex polygons (stored CCW);
+        exclusive with ``workspace``. The union (after erosion) must be
+        connected through overlaps. See :mod:`bvcnav.workspace`.
+    obstacles : tuple of (E_j, 2) float arrays or None
+        Static convex obstacles (stored CCW); need ``workspace`` or ``regions``.
+    erode : bool or None
+        Keep the whole robot disc inside (regions eroded and obstacles grown
+        by ``r_s``). None means True with ``regions`` or ``obstacles`` and
+        False otherwise (the spec's centres-only eq. 2); stored as a bool.
 
     Raises
     ------
@@ -147,6 +234,9 @@ class Scenario:
     max_steps: int = 2000
     workspace: np.ndarray | None = None
     center: CenterRegion | None = None
+    regions: tuple | None = None
+    obstacles: tuple | None = None
+    erode: bool | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -181,6 +271,7 @@ class Scenario:
                 raise ScenarioError("center: expected a CenterRegion")
             if self.workspace is not None and not points_in_polygon(self.center.position[None], self.workspace, GEOMETRY_TOL)[0]:
                 raise ScenarioError(f"center.position: {self.center.position.tolist()} is outside the workspace polygon")
+        _check_workspace_model(self, set_)
         _check_separation(starts, self.safety_radius, "start")
         _check_separation(goals, self.safety_radius, "goal")
 

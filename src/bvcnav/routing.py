@@ -1,0 +1,272 @@
+"""Global routes through a union of convex regions around convex obstacles.
+
+The local layer (:mod:`bvcnav.workspace`, buffered Voronoi cells) keeps robots
+safe but is greedy: a robot whose goal lies in another arm of a cross, or
+behind an obstacle, would press against a wall. The router gives each robot a
+polyline of waypoints whose every leg lies in *one* convex region and misses
+every obstacle, and tells the simulator which region is the robot's base
+polygon.
+
+Roadmap
+-------
+Nodes: the robots' starts and goals; one *portal* per pair of overlapping
+regions, the centroid of the overlap of the two eroded regions
+``R_a' ∩ R_b'`` (the region adjacency graph has an edge where this overlap
+has positive area); and the corners of every obstacle offset outwards by
+``margin + clearance`` (mitered) that lie in the free space. Two nodes are
+joined when some eroded region holds both (so the segment stays in that
+convex region) and the segment misses every obstacle offset by
+``margin + clearance / 2`` (a visibility graph). Edge weight: length. Each
+robot follows a shortest path (Dijkstra, :func:`scipy.sparse.csgraph.dijkstra`)
+from its start to its goal; a leg remembers the region that holds it.
+
+Following
+---------
+Robot ``i`` on leg ``k`` aims at waypoint ``w_k`` and uses region ``r_k`` as
+its base polygon. It moves on to leg ``k + 1`` when it lies inside
+``r_{k+1}`` (for a portal: it is inside the overlap) and either is within
+``reach`` of ``w_k`` or sees ``w_{k+1}`` (the segment misses the obstacles
+grown by ``margin``). Switching keeps the robot inside its new base polygon,
+so safety (module :mod:`bvcnav.workspace`) holds across the switch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from .workspace import Workspace, intersect_convex, offset_polygon, polygon_halfplanes, segments_clear, workspace_of
+
+__all__ = ["Router", "Roadmap", "build_roadmap", "region_graph"]
+
+
+def _centroid(poly: np.ndarray) -> np.ndarray:
+    """Area centroid of a CCW polygon (m)."""
+    x, y = poly[:, 0], poly[:, 1]
+    x2, y2 = np.roll(x, -1), np.roll(y, -1)
+    cr = x * y2 - x2 * y
+    a = cr.sum() / 2
+    if abs(a) < 1e-15:
+        return poly.mean(axis=0)
+    return np.array([((x + x2) * cr).sum(), ((y + y2) * cr).sum()]) / (6 * a)
+
+
+def region_graph(ws: Workspace) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """Overlapping pairs of eroded regions and their portals.
+
+    Returns
+    -------
+    edges : list of (a, b) with a < b
+    portals : (E, 2) array, m; centroid of ``R_a' ∩ R_b'``
+    """
+    edges, portals = [], []
+    for a in range(ws.n_regions):
+        for b in range(a + 1, ws.n_regions):
+            ov = intersect_convex(ws.free_regions[a], ws.free_regions[b])
+            if len(ov):
+                edges.append((a, b))
+                portals.append(_centroid(ov))
+    return edges, np.array(portals).reshape(-1, 2)
+
+
+def _inflated(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndarray]:
+    """Padded half-planes of the obstacles offset by ``margin + extra``."""
+    k = len(ws.obstacles)
+    if k == 0:
+        return np.zeros((0, 1, 2)), np.zeros((0, 1))
+    e = max(len(o) for o in ws.obstacles)
+    A = np.zeros((k, e, 2))
+    b = np.ones((k, e))
+    for j, o in enumerate(ws.obstacles):
+        a, c = polygon_halfplanes(o)
+        A[j, :len(o)] = a
+        b[j, :len(o)] = c + ws.margin + extra
+    return A, b
+
+
+class Roadmap:
+    """Static part of the visibility roadmap (portals and obstacle corners).
+
+    Attributes
+    ----------
+    nodes : (M, 2) array, m
+    weights : (M, M) array, m; ``inf`` where not connected
+    leg_region : (M, M) int array; a region holding both nodes (-1: none)
+    """
+
+    def __init__(self, ws: Workspace, clearance: float):
+        self.ws = ws
+        self.clearance = float(clearance)
+        _, portals = region_graph(ws)
+        corners = [offset_polygon(o, ws.margin + clearance) for o in ws.obstacles]
+        pts = np.concatenate([portals] + corners + [np.zeros((0, 2))])
+        self.block_A, self.block_b = _inflated(ws, 0.5 * clearance)
+        if len(pts):
+            ok = ws.in_regions(pts).any(axis=1) & ~self._blocked_points(pts)
+            pts = pts[ok]
+        self.nodes = pts
+        self.weights, self.leg_region = self.connect(pts, pts)
+        np.fill_diagonal(self.weights, np.inf)
+
+    def _blocked_points(self, pts: np.ndarray) -> np.ndarray:
+        if self.block_A.shape[0] == 0:
+            return np.zeros(len(pts), dtype=bool)
+        s = np.einsum("kej,nj->nke", self.block_A, pts) - self.block_b[None]
+        return (s.max(axis=2) < 0).any(axis=1)
+
+    def connect(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Visibility weights and leg regions between point sets ``a (P, 2)`` and ``b (Q, 2)``.
+
+        Returns
+        -------
+        weights : (P, Q) array, m (inf: not connected)
+        region : (P, Q) int array, -1 where not connected
+        """
+        ia = self.ws.in_regions(a)
+        ib = self.ws.in_regions(b)
+        common = ia[:, None, :] & ib[None, :, :]  # (P, Q, L)
+        region = np.where(common.any(axis=2), np.argmax(common, axis=2), -1)
+        P, Q = len(a), len(b)
+        weights = np.full((P, Q), np.inf)
+        cand = np.flatnonzero(region.ravel() >= 0)
+        if len(cand):
+            pa = a[cand // Q]
+            pb = b[cand % Q]
+            clear = segments_clear(pa, pb, self.block_A, self.block_b)
+            w = weights.ravel()
+            w[cand[clear]] = np.linalg.norm(pb[clear] - pa[clear], axis=1)
+            weights = w.reshape(P, Q)
+        region = np.where(np.isfinite(weights), region, -1)
+        return weights, region
+
+
+def build_roadmap(ws: Workspace, clearance: float) -> Roadmap:
+    """The static roadmap of a workspace (see the module docstring)."""
+    return Roadmap(ws, clearance)
+
+
+class Router:
+    """Waypoint routes for every robot of a scenario; vectorised following.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Must have ``regions`` or ``obstacles`` (see :func:`bvcnav.workspace.workspace_of`).
+    clearance : float, m, optional
+        Extra distance of obstacle-corner waypoints beyond ``margin``;
+        default ``max(r_s, 0.1)``.
+    reach : float, m, optional
+        A waypoint counts as reached within this distance; default
+        ``max(max_speed * dt, goal_tolerance)``.
+
+    Attributes
+    ----------
+    region : (N,) int array
+        Base region of each robot for this step.
+    leg : (N,) int array
+        Index of the waypoint each robot is aiming at.
+    routes : list of (m_i, 2) arrays
+        Waypoints of each robot (the last is its goal).
+    """
+
+    def __init__(self, scenario, *, clearance: float | None = None, reach: float | None = None,
+                 workspace: Workspace | None = None):
+        ws = workspace_of(scenario) if workspace is None else workspace
+        if ws is None:
+            raise ValueError("scenario: the router needs workspace.regions or obstacles")
+        self.ws = ws
+        self.scenario = scenario
+        rs = scenario.safety_radius
+        self.clearance = max(rs, 0.1) if clearance is None else float(clearance)
+        self.reach = max(scenario.max_speed * scenario.dt, scenario.goal_tolerance) if reach is None else float(reach)
+        self.roadmap = build_roadmap(ws, self.clearance)
+        self.routes, self.leg_regions = self._plan(np.asarray(scenario.starts), np.asarray(scenario.goals))
+        n = scenario.n_robots
+        self.leg = np.zeros(n, dtype=np.int64)
+        m = max(len(r) for r in self.routes)
+        # Padded (N, m) tables of waypoints and regions for vectorised following.
+        self._wp = np.array([np.vstack([r, np.repeat(r[-1:], m - len(r), axis=0)]) for r in self.routes])
+        self._reg = np.array([np.concatenate([g, np.repeat(g[-1:], m - len(g))]) for g in self.leg_regions])
+        self._last = np.array([len(r) - 1 for r in self.routes], dtype=np.int64)
+        self.region = self._reg[np.arange(n), 0].copy()
+
+    # ------------------------------------------------------------ planning
+
+    def _plan(self, starts: np.ndarray, goals: np.ndarray):
+        rm = self.roadmap
+        M = len(rm.nodes)
+        n = len(starts)
+        w_sn, r_sn = rm.connect(starts, rm.nodes)  # (N, M)
+        w_ng, r_ng = rm.connect(rm.nodes, goals)  # (M, N)
+        w_sg, r_sg = rm.connect(starts, goals)
+        direct = np.diag(w_sg).copy()
+        direct_reg = np.diag(r_sg).copy()
+        if M:
+            w = np.where(np.isfinite(rm.weights), rm.weights, 0.0)
+            dist, pred = dijkstra(csr_matrix(w), directed=False, return_predecessors=True)
+        routes, regions = [], []
+        for i in range(n):
+            best = direct[i]
+            path = None
+            if M:
+                # cost via nodes a -> ... -> b: start-a + D(a, b) + b-goal
+                total = w_sn[i][:, None] + dist + w_ng[:, i][None, :]
+                a, b = np.unravel_index(np.argmin(total), total.shape)
+                if total[a, b] < best:
+                    best = total[a, b]
+                    path = [b]
+                    while path[-1] != a:
+                        path.append(pred[a, path[-1]])
+                    path = path[::-1]
+            if not np.isfinite(best):
+                raise ValueError(f"robots[{i}]: no route from start to goal in the workspace "
+                                 "(is the free space connected?)")
+            if path is None:
+                routes.append(goals[i][None].copy())
+                regions.append(np.array([direct_reg[i]]))
+                continue
+            pts = [rm.nodes[k] for k in path] + [goals[i]]
+            regs = [r_sn[i, path[0]]] + [rm.leg_region[path[k], path[k + 1]] for k in range(len(path) - 1)]
+            regs.append(r_ng[path[-1], i])
+            routes.append(np.array(pts))
+            regions.append(np.array(regs, dtype=np.int64))
+        return routes, regions
+
+    # ----------------------------------------------------------- following
+
+    def targets(self, positions=None) -> np.ndarray:
+        """(N, 2) current waypoint of each robot, m."""
+        return self._wp[np.arange(len(self.leg)), self.leg]
+
+    def update(self, positions) -> np.ndarray:
+        """Advance the legs of robots that may move on; returns the (N,) bool mask of switches.
+
+        Parameters
+        ----------
+        positions : (N, 2) array, m (after the step)
+        """
+        p = np.asarray(positions, dtype=float)
+        n = len(p)
+        rows = np.arange(n)
+        switched = np.zeros(n, dtype=bool)
+        inside = self.ws.in_regions(p)
+        A, b = _inflated(self.ws, 0.0)
+        for _ in range(self._wp.shape[1]):
+            can = self.leg < self._last
+            if not can.any():
+                break
+            nxt = np.minimum(self.leg + 1, self._last)
+            in_next = inside[rows, self._reg[rows, nxt]]
+            near = np.linalg.norm(p - self._wp[rows, self.leg], axis=1) <= self.reach
+            idx = np.flatnonzero(can & in_next & ~near)
+            sees = np.zeros(n, dtype=bool)
+            if len(idx):
+                sees[idx] = segments_clear(p[idx], self._wp[idx, nxt[idx]], A, b)
+            move = can & in_next & (near | sees)
+            if not move.any():
+                break
+            self.leg[move] += 1
+            switched |= move
+        self.region = self._reg[rows, self.leg]
+        return switched

@@ -1,0 +1,508 @@
+"""Workspaces beyond one convex polygon: unions of convex regions and static obstacles.
+
+Notation: ``r_s`` safety radius; ``m`` the *margin*, ``m = r_s`` when the
+workspace is eroded (the whole robot disc must stay inside) and ``m = 0`` for
+the spec's centres-only constraint (eq. 2). ``R_1..R_L`` convex regions (CCW),
+``O_1..O_K`` convex obstacles (CCW). Half-plane form of a convex polygon:
+``A x <= b`` with outward unit normals ``A``.
+
+Free space
+----------
+The robot centre must stay in ``F = (R_1' ∪ ... ∪ R_L') \\ (O_1^m ∪ ... ∪ O_K^m)``
+where ``R' = {x : A x <= b - m}`` is the region eroded by ``m`` (exact for a
+convex polygon: erosion by a disc moves every edge inwards by ``m``) and
+``O^m = {x : dist(x, O) < m}`` the obstacle grown by the disc of radius ``m``.
+The centres of robots in ``F`` have their whole disc inside ``R_1 ∪ ... ∪ R_L``
+and outside every obstacle.
+
+Per-robot base polygon
+----------------------
+Robot ``i``, assigned to region ``R_{k_i}`` (it must lie in ``R_{k_i}'``),
+starts its buffered Voronoi cell from the convex polygon::
+
+    B_i = R_{k_i}' ∩ H_i1 ∩ ... ∩ H_iK,
+    H_ij = {x : n_ij . (x - q_ij) >= m},   q_ij = closest point of O_j to p_i,
+                                           n_ij = (p_i - q_ij) / ||p_i - q_ij||.
+
+``O_j`` is convex, so it lies in ``{n_ij . (x - q_ij) <= 0}`` and every point
+of ``H_ij`` is at least ``m`` from ``O_j``: ``H_ij`` excludes the grown obstacle
+``O_j^m``, and it contains ``p_i`` whenever ``||p_i - q_ij|| >= m``. ``H_ij`` is
+the supporting line of ``O_j^m`` at its point closest to ``p_i`` (Zhou et
+al.'s obstacle constraint for a disc robot). ``B_i ∩ BVC_i`` is convex and
+contains ``p_i``, so a controller that moves robots inside their cells keeps
+every centre in ``F`` and every pair ``>= 2 r_s`` apart.
+
+All functions are vectorised over robots (padded ``(K, E, 2)`` obstacle
+arrays); the clipping runs in one numba kernel over all robots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .geometry.polygon import as_convex_polygon, clip_polygon, polygon_area, polygon_halfplanes
+
+__all__ = [
+    "Workspace",
+    "workspace_of",
+    "erode_polygon",
+    "offset_polygon",
+    "intersect_convex",
+    "halfplane_intersection",
+    "segments_clear",
+]
+
+#: Tolerance (m) of the inside tests.
+TOL = 1e-9
+
+
+# ---------------------------------------------------------------- polygons
+
+
+def _clip_numpy(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
+    """Clip a convex CCW polygon ``(M, 2)`` by ``n . x <= c`` (Sutherland-Hodgman)."""
+    if len(poly) == 0:
+        return poly
+    s = poly @ n - c
+    out = []
+    m = len(poly)
+    for k in range(m):
+        k2 = (k + 1) % m
+        if s[k] <= 0:
+            out.append(poly[k])
+        if (s[k] <= 0) != (s[k2] <= 0):
+            t = s[k] / (s[k] - s[k2])
+            out.append(poly[k] + t * (poly[k2] - poly[k]))
+    return np.array(out, dtype=float).reshape(-1, 2)
+
+
+def _clean(poly: np.ndarray) -> np.ndarray:
+    """Drop repeated vertices; empty ``(0, 2)`` if fewer than 3 remain or no area."""
+    if len(poly) == 0:
+        return np.zeros((0, 2))
+    scale = 1.0 + float(np.abs(poly).max())
+    keep = np.linalg.norm(poly - np.roll(poly, 1, axis=0), axis=1) > 1e-12 * scale
+    poly = poly[keep] if keep.any() else poly[:1]
+    if len(poly) < 3 or polygon_area(poly) <= 1e-18 * scale * scale:
+        return np.zeros((0, 2))
+    return poly
+
+
+def halfplane_intersection(A: np.ndarray, b: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """The convex polygon ``{x in box : A x <= b}``.
+
+    Parameters
+    ----------
+    A : (M, 2) array
+    b : (M,) array, m
+    box : (V, 2) CCW convex polygon that bounds the result, m
+
+    Returns
+    -------
+    (K, 2) CCW polygon, m; ``(0, 2)`` when empty or degenerate.
+    """
+    poly = np.asarray(box, dtype=float)
+    for n, c in zip(np.asarray(A, float), np.asarray(b, float)):
+        poly = _clip_numpy(poly, n, c)
+        if len(poly) == 0:
+            break
+    return _clean(poly)
+
+
+def erode_polygon(vertices, distance: float) -> np.ndarray:
+    """Convex polygon eroded by a disc: every edge moved inwards by ``distance``.
+
+    Parameters
+    ----------
+    vertices : (M, 2) CCW convex polygon, m
+    distance : float, m, >= 0
+
+    Returns
+    -------
+    (K, 2) CCW polygon ``{x : dist(x, complement) >= distance}``, m; ``(0, 2)``
+    if the polygon is too thin.
+
+    Examples
+    --------
+    >>> sq = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    >>> erode_polygon(sq, 0.5).min(axis=0).tolist(), erode_polygon(sq, 0.5).max(axis=0).tolist()
+    ([0.5, 0.5], [1.5, 1.5])
+    """
+    v = np.asarray(vertices, dtype=float)
+    A, b = polygon_halfplanes(v)
+    return halfplane_intersection(A, b - distance, v)
+
+
+def offset_polygon(vertices, distance: float) -> np.ndarray:
+    """Convex polygon with every edge moved outwards by ``distance`` (mitered corners).
+
+    The result contains the disc-grown polygon ``{x : dist(x, P) <= distance}``.
+
+    Parameters
+    ----------
+    vertices : (M, 2) CCW convex polygon, m
+    distance : float, m, >= 0
+
+    Returns
+    -------
+    (M, 2) CCW polygon, m
+    """
+    v = np.asarray(vertices, dtype=float)
+    A, b = polygon_halfplanes(v)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    # Miter vertices lie within distance / sin(half the sharpest turn); a generous box.
+    pad = 1e3 * (distance + float((hi - lo).max()))
+    box = np.array([[lo[0] - pad, lo[1] - pad], [hi[0] + pad, lo[1] - pad], [hi[0] + pad, hi[1] + pad],
+                    [lo[0] - pad, hi[1] + pad]])
+    return halfplane_intersection(A, b + distance, box)
+
+
+def intersect_convex(p, q) -> np.ndarray:
+    """Intersection of two convex CCW polygons, ``(K, 2)`` CCW or ``(0, 2)``."""
+    q = np.asarray(q, dtype=float)
+    if len(q) == 0 or len(p) == 0:
+        return np.zeros((0, 2))
+    A, b = polygon_halfplanes(q)
+    return halfplane_intersection(A, b, p)
+
+
+def _pad_halfplanes(polys) -> tuple[np.ndarray, np.ndarray]:
+    """Padded half-plane form: ``A (K, E, 2)``, ``b (K, E)``; padding rows are ``0 . x <= 1``."""
+    k = len(polys)
+    e = max((len(p) for p in polys), default=1)
+    A = np.zeros((k, e, 2))
+    b = np.ones((k, e))
+    for j, p in enumerate(polys):
+        a, c = polygon_halfplanes(p)
+        A[j, :len(p)] = a
+        b[j, :len(p)] = c
+    return A, b
+
+
+def _pad_vertices(polys) -> tuple[np.ndarray, np.ndarray]:
+    """Padded vertices ``(K, E, 2)`` (padding repeats the last vertex) and counts ``(K,)``."""
+    k = len(polys)
+    e = max((len(p) for p in polys), default=1)
+    V = np.zeros((k, e, 2))
+    counts = np.zeros(k, dtype=np.int64)
+    for j, p in enumerate(polys):
+        V[j, :len(p)] = p
+        V[j, len(p):] = p[-1]
+        counts[j] = len(p)
+    return V, counts
+
+
+def segments_clear(a: np.ndarray, b: np.ndarray, A: np.ndarray, c: np.ndarray, eps: float = 1e-9) -> np.ndarray:
+    """Whether each segment ``a -> b`` misses every convex polygon ``A x <= c`` (Cyrus-Beck).
+
+    A segment that only touches a polygon's boundary (overlap of parametric
+    length ``<= eps``) counts as clear.
+
+    Parameters
+    ----------
+    a, b : (S, 2) arrays, m
+    A : (K, E, 2) outward normals; c : (K, E) offsets (padding rows ``0 . x <= 1``)
+
+    Returns
+    -------
+    (S,) bool
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if A.shape[0] == 0 or len(a) == 0:
+        return np.ones(len(a), dtype=bool)
+    d = b - a
+    na = np.einsum("kej,sj->ske", A, a)  # (S, K, E)
+    nd = np.einsum("kej,sj->ske", A, d)
+    rhs = c[None] - na  # t * nd <= rhs
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = rhs / nd
+    t_hi = np.where(nd > 0, t, np.inf).min(axis=2)
+    t_lo = np.where(nd < 0, t, -np.inf).max(axis=2)
+    parallel_out = ((nd == 0) & (rhs < 0)).any(axis=2)
+    lo = np.maximum(t_lo, 0.0)
+    hi = np.minimum(t_hi, 1.0)
+    length = np.linalg.norm(d, axis=1)[:, None]
+    hit = (hi - lo) * np.maximum(length, 1e-300) > eps
+    hit &= ~parallel_out
+    return ~hit.any(axis=1)
+
+
+# ------------------------------------------------------------- the kernel
+
+
+@njit(cache=True)
+def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_ptr, out):
+    """Robot i's base polygon: its region clipped by its K obstacle half-planes.
+
+    ``hp_n (N, K, 2)``, ``hp_c (N, K)`` encode ``n . x <= c``; writes to
+    ``out[cap_ptr[i]:]`` and returns the vertex counts.
+    """
+    n = region_index.shape[0]
+    k_obs = hp_c.shape[1]
+    size = 0
+    for r in range(reg_count.shape[0]):
+        if reg_count[r] > size:
+            size = reg_count[r]
+    size += k_obs + 2
+    ax = np.empty(size)
+    ay = np.empty(size)
+    bx = np.empty(size)
+    by = np.empty(size)
+    counts = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        r = region_index[i]
+        if r < 0:
+            continue
+        m = reg_count[r]
+        s = reg_start[r]
+        for k in range(m):
+            ax[k] = regions[s + k, 0]
+            ay[k] = regions[s + k, 1]
+        for j in range(k_obs):
+            nx = hp_n[i, j, 0]
+            ny = hp_n[i, j, 1]
+            c = hp_c[i, j]
+            cut = False
+            for k in range(m):
+                if nx * ax[k] + ny * ay[k] > c:
+                    cut = True
+                    break
+            if not cut:  # obstacle j is no constraint inside this polygon
+                continue
+            m = clip_polygon(ax, ay, m, nx, ny, c, bx, by)
+            ax, bx = bx, ax
+            ay, by = by, ay
+            if m == 0:
+                break
+        o = cap_ptr[i]
+        for k in range(m):
+            out[o + k, 0] = ax[k]
+            out[o + k, 1] = ay[k]
+        counts[i] = m
+    return counts
+
+
+# ------------------------------------------------------------- Workspace
+
+
+@dataclass(frozen=True, eq=False)
+class Workspace:
+    """A union of convex regions minus convex obstacles, for disc robots.
+
+    Build with :meth:`Workspace.build` (or :func:`workspace_of` for a
+    scenario); fields are derived arrays.
+
+    Attributes
+    ----------
+    regions : tuple of (M_k, 2) CCW arrays, m
+        The regions as given.
+    obstacles : tuple of (E_j, 2) CCW arrays, m
+    margin : float, m
+        ``r_s`` when eroded, else 0.
+    free_regions : tuple of (M_k', 2) CCW arrays, m
+        The regions eroded by ``margin`` (where centres may be).
+    """
+
+    regions: tuple
+    obstacles: tuple
+    margin: float
+    free_regions: tuple
+    _reg_vertices: np.ndarray
+    _reg_start: np.ndarray
+    _reg_count: np.ndarray
+    _reg_A: np.ndarray
+    _reg_b: np.ndarray
+    _obs_V: np.ndarray
+    _obs_count: np.ndarray
+    _obs_A: np.ndarray
+    _obs_b: np.ndarray
+
+    @classmethod
+    def build(cls, regions, obstacles=(), margin: float = 0.0) -> "Workspace":
+        """Validate-free constructor from convex polygons (validation lives in Scenario).
+
+        Parameters
+        ----------
+        regions : sequence of (M, 2) array_like convex polygons, m
+        obstacles : sequence of (E, 2) array_like convex polygons, m
+        margin : float, m
+        """
+        regs = tuple(np.asarray(as_convex_polygon(r, f"regions[{k}]"), float) for k, r in enumerate(regions))
+        obs = tuple(np.asarray(as_convex_polygon(o, f"obstacles[{k}]"), float) for k, o in enumerate(obstacles))
+        margin = float(margin)
+        free = tuple(erode_polygon(r, margin) if margin > 0 else r for r in regs)
+        counts = np.array([len(f) for f in free], dtype=np.int64)
+        start = np.zeros(len(free), dtype=np.int64)
+        start[1:] = np.cumsum(counts)[:-1]
+        verts = np.concatenate([f for f in free] + [np.zeros((0, 2))])
+        nonempty = [f for f in free if len(f)]
+        rA, rb = _pad_halfplanes(nonempty) if nonempty else (np.zeros((0, 1, 2)), np.zeros((0, 1)))
+        # Empty eroded regions can hold nobody: an impossible constraint 0 . x <= -1.
+        A = np.zeros((len(free), rA.shape[1], 2))
+        B = np.full((len(free), rA.shape[1]), -1.0)
+        idx = [k for k, f in enumerate(free) if len(f)]
+        A[idx], B[idx] = rA, rb
+        oV, oc = _pad_vertices(obs)
+        oA, ob = _pad_halfplanes(obs)
+        return cls(regs, obs, margin, free, np.ascontiguousarray(verts), start, counts, A, B,
+                   oV, oc, oA, ob)
+
+    @property
+    def n_regions(self) -> int:
+        return len(self.regions)
+
+    # ----------------------------------------------------------- queries
+
+    def in_regions(self, points, tol: float = TOL) -> np.ndarray:
+        """(N, L) bool: centre ``points[i]`` lies in eroded region ``k`` (within ``tol``)."""
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        s = np.einsum("kej,nj->nke", self._reg_A, p) - self._reg_b[None]
+        return np.all(s <= tol, axis=2)
+
+    def obstacle_distances(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance from each point to each obstacle, and the closest points.
+
+        Parameters
+        ----------
+        points : (N, 2) array, m
+
+        Returns
+        -------
+        distance : (N, K) array, m; negative inside (minus the depth to the nearest edge)
+        closest : (N, K, 2) array, m; closest boundary point of obstacle k
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        k = len(self.obstacles)
+        if k == 0:
+            return np.zeros((len(p), 0)), np.zeros((len(p), 0, 2))
+        V = self._obs_V  # (K, E, 2)
+        W = np.roll(V, -1, axis=1)
+        # Close each padded ring: the edge after the last real vertex goes back to vertex 0.
+        last = self._obs_count - 1
+        W[np.arange(k), last] = V[:, 0]
+        e = W - V
+        ll = np.einsum("kej,kej->ke", e, e)
+        rel = p[:, None, None, :] - V[None]  # (N, K, E, 2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = np.where(ll > 0, np.einsum("nkej,kej->nke", rel, e) / ll, 0.0)
+        lam = np.clip(lam, 0.0, 1.0)
+        q = V[None] + lam[..., None] * e[None]
+        d2 = np.sum((p[:, None, None, :] - q) ** 2, axis=3)
+        best = np.argmin(d2, axis=2)  # (N, K)
+        closest = np.take_along_axis(q, best[..., None, None], axis=2)[:, :, 0]
+        dist = np.sqrt(np.take_along_axis(d2, best[..., None], axis=2)[..., 0])
+        s = np.einsum("kej,nj->nke", self._obs_A, p) - self._obs_b[None]
+        depth = s.max(axis=2)  # <= 0 inside
+        inside = depth <= 0
+        dist = np.where(inside, depth, dist)
+        return dist, closest
+
+    def obstacle_halfplanes(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Separating half-planes ``n . x <= c`` of every obstacle, per robot.
+
+        Each excludes the obstacle grown by ``margin`` and contains the robot
+        when it is at least ``margin`` from the obstacle (module docstring).
+
+        Parameters
+        ----------
+        points : (N, 2) array, m
+
+        Returns
+        -------
+        n : (N, K, 2) unit normals; c : (N, K) offsets, m
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        dist, q = self.obstacle_distances(p)
+        if dist.shape[1] == 0:
+            return np.zeros((len(p), 0, 2)), np.zeros((len(p), 0))
+        away = p[:, None, :] - q
+        norm = np.linalg.norm(away, axis=2)
+        # On or inside the obstacle the direction is undefined: use the outward
+        # normal of the edge the robot is nearest to (deepest violated face).
+        s = np.einsum("kej,nj->nke", self._obs_A, p) - self._obs_b[None]
+        face = np.argmax(s, axis=2)
+        face_n = self._obs_A[np.arange(self._obs_A.shape[0])[None, :], face]  # (N, K, 2)
+        small = norm <= 1e-12
+        u = np.where(small[..., None], face_n, away / np.where(small, 1.0, norm)[..., None])
+        # n_ij . (x - q_ij) >= m   <=>   (-n_ij) . x <= -n_ij . q_ij - m
+        c = -np.einsum("nkj,nkj->nk", u, q) - self.margin
+        return -u, c
+
+    def assign_regions(self, points, preferred=None) -> np.ndarray:
+        """(N,) int: a region holding each point (``preferred`` where it does), -1 if none."""
+        inside = self.in_regions(points)
+        first = np.where(inside.any(axis=1), np.argmax(inside, axis=1), -1)
+        if preferred is None:
+            return first
+        pref = np.asarray(preferred, dtype=np.int64)
+        ok = (pref >= 0) & inside[np.arange(len(pref)), np.clip(pref, 0, None)]
+        return np.where(ok, pref, first)
+
+    def base_polygons(self, points, region_index=None) -> tuple[np.ndarray, np.ndarray]:
+        """Per-robot convex starting polygons for :func:`bvcnav.compute_cells`.
+
+        Parameters
+        ----------
+        points : (N, 2) array, m
+        region_index : (N,) int array, optional
+            Region of each robot (default: the first eroded region holding it).
+            A robot outside its region gets the first region that holds it.
+
+        Returns
+        -------
+        vertices : (V, 2) array, m; offsets : (N + 1,) int64 (CSR; empty for a
+        robot in no region)
+        """
+        p = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
+        reg = self.assign_regions(p, region_index)
+        hp_n, hp_c = self.obstacle_halfplanes(p)
+        count = np.where(reg >= 0, self._reg_count[np.clip(reg, 0, None)], 0) + hp_c.shape[1]
+        cap = np.zeros(len(p) + 1, dtype=np.int64)
+        cap[1:] = np.cumsum(count)
+        out = np.empty((int(cap[-1]), 2))
+        counts = _base_kernel(self._reg_vertices, self._reg_start, self._reg_count, reg.astype(np.int64),
+                              np.ascontiguousarray(hp_n), np.ascontiguousarray(hp_c), cap, out)
+        offsets = np.zeros(len(p) + 1, dtype=np.int64)
+        offsets[1:] = np.cumsum(counts)
+        starts = np.repeat(cap[:-1], counts)
+        local = np.arange(int(offsets[-1])) - np.repeat(offsets[:-1], counts)
+        return out[starts + local], offsets
+
+    def violations(self, points, tol: float = TOL) -> np.ndarray:
+        """(N,) bool: centre outside every eroded region or within ``margin`` of an obstacle.
+
+        With ``margin = r_s`` this checks the whole robot disc.
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        bad = ~self.in_regions(p, tol).any(axis=1)
+        if self.obstacles:
+            dist, _ = self.obstacle_distances(p)
+            bad |= (dist < self.margin - tol).any(axis=1)
+        return bad
+
+    def count_violations(self, points, tol: float = TOL) -> int:
+        """Number of robots violating the workspace (see :meth:`violations`)."""
+        return int(self.violations(points, tol).sum())
+
+
+def uses_workspace_model(scenario) -> bool:
+    """Whether a scenario needs :class:`Workspace` (regions, obstacles or erosion)."""
+    return bool(getattr(scenario, "regions", None) or getattr(scenario, "obstacles", None)
+                or (getattr(scenario, "erode", False) and scenario.workspace is not None))
+
+
+def workspace_of(scenario) -> Workspace | None:
+    """The :class:`Workspace` of a scenario, or None for the spec's convex / open workspace.
+
+    Regions are ``scenario.regions`` or the convex ``scenario.workspace``;
+    the margin is ``r_s`` when ``scenario.erode`` is set.
+    """
+    if not uses_workspace_model(scenario):
+        return None
+    regions = scenario.regions if scenario.regions else (scenario.workspace,)
+    margin = scenario.safety_radius if scenario.erode else 0.0
+    return Workspace.build(regions, scenario.obstacles or (), margin)
