@@ -59,6 +59,13 @@ def test_avoiding_baselines_keep_head_on_pair_apart(name):
     assert r.metrics["collisions"] == 0
 
 
+def test_cbf_margin_absorbs_solver_tolerance():
+    sc = scenarios.circle(n=32, radius=4 * 32 / 16, perturbation=0.0, center_radius=None, max_steps=150)
+    r = simulate(sc, "cbf", margin=1e-6)
+    assert r.metrics["collisions"] == 0
+    assert r.metrics["min_distance"] >= 0.4
+
+
 def test_orca_head_on_pair():
     pytest.importorskip("pyrvo")
     r = simulate(head_on(), "orca", max_steps=200)
@@ -84,7 +91,7 @@ def test_bad_options_raise(name, option):
 
 
 def test_unknown_option_lists_valid_ones():
-    with pytest.raises(ValueError, match="valid options: gamma, range"):
+    with pytest.raises(ValueError, match="valid options: gamma, range, margin"):
         make_controller("cbf+shield", horizon=3)
 
 

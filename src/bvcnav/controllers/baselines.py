@@ -161,14 +161,20 @@ class CBFController(Controller):
     range : float, m, optional
         Pairs closer than this get a constraint; default
         ``2 r_s + 2 v_max dt + 0.5`` (every pair that could meet in one step, plus slack).
+    margin : float, m
+        Extra separation in the barrier, ``h = ||p_i - p_j||^2 - (2 r_s + margin)^2``.
+        The default 0 is the textbook barrier: OSQP's tolerance then leaves
+        violations of ~1e-8 m, which the simulator counts; 1e-6 absorbs them.
     """
 
     name = "cbf"
     uses_cells = False
 
-    def __init__(self, gamma: float | None = None, range: float | None = None):  # noqa: A002 (option name)
+    def __init__(self, gamma: float | None = None, range: float | None = None,  # noqa: A002 (option name)
+                 margin: float = 0.0):
         self.gamma = gamma
         self.range = range
+        self.margin = margin
 
     def reset(self, scenario) -> None:
         super().reset(scenario)
@@ -176,6 +182,8 @@ class CBFController(Controller):
             value = getattr(self, key)
             if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
                 raise ValueError(f"controller 'cbf': option {key}: expected a number > 0, got {value!r}")
+        if isinstance(self.margin, bool) or not isinstance(self.margin, (int, float)) or self.margin < 0:
+            raise ValueError(f"controller 'cbf': option margin: expected a number >= 0, got {self.margin!r}")
         sc = scenario
         self._gamma = 1.0 / sc.dt if self.gamma is None else float(self.gamma)
         self._range = (2 * sc.safety_radius + 2 * sc.max_speed * sc.dt + 0.5) if self.range is None else float(self.range)
@@ -194,7 +202,7 @@ class CBFController(Controller):
         i, j = pairs[:, 0], pairs[:, 1]
         m = len(pairs)
         d = p[i] - p[j]
-        h = (d**2).sum(axis=1) - (2 * sc.safety_radius) ** 2
+        h = (d**2).sum(axis=1) - (2 * sc.safety_radius + self.margin) ** 2
         # Pair rows: -2 d^T u_i + 2 d^T u_j <= gamma h.
         rows = np.repeat(np.arange(m), 4)
         cols = np.stack([2 * i, 2 * i + 1, 2 * j, 2 * j + 1], axis=1).ravel()
