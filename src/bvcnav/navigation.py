@@ -17,6 +17,11 @@ Navigation
 * **Two-phase navigation** (spec II-A, II-D): with a center region ``C``, a
   robot targets ``C``'s centre until ``||p - c|| <= r_center``, then its goal
   (sticky; robots starting inside C go straight to their goals).
+* **Routes** (issue 6): with ``workspace.regions`` or ``obstacles`` the
+  nominal target is the robot's current waypoint from a
+  :class:`bvcnav.routing.Router` (through region overlaps, around obstacles);
+  the router advances in :meth:`Navigator.update` and its ``region`` is the
+  robot's base polygon. Progress restarts at each new waypoint.
 
 Detection (per robot, per step; robots within ``goal_tolerance`` of their goal
 are never flagged)
@@ -173,11 +178,19 @@ class Navigator:
     ----------
     scenario : Scenario
     options : DeadlockOptions
+    router : Router, optional
+        Waypoint router; by default one is built when the scenario has
+        ``regions`` or ``obstacles`` (:mod:`bvcnav.routing`), else None.
     """
 
-    def __init__(self, scenario: Scenario, options: DeadlockOptions):
+    def __init__(self, scenario: Scenario, options: DeadlockOptions, router=None):
         self.scenario = scenario
         self.options = options
+        if router is None and (getattr(scenario, "regions", None) or getattr(scenario, "obstacles", None)):
+            from .routing import Router  # routing imports workspace only; keep the import local
+
+            router = Router(scenario)
+        self.router = router
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
         if scenario.center is not None:
@@ -206,8 +219,10 @@ class Navigator:
         return np.linalg.norm(positions - c.position, axis=1) <= c.radius
 
     def nominal_targets(self) -> np.ndarray:
-        """(N, 2) the center (phase 1) or goal (phase 2) of each robot, m."""
+        """(N, 2) the route waypoint, else the center (phase 1) or goal (phase 2) of each robot, m."""
         sc = self.scenario
+        if self.router is not None:
+            return self.router.targets()
         if sc.center is None:
             return np.asarray(sc.goals)
         return np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
@@ -281,6 +296,8 @@ class Navigator:
             switched = self._in_center(after) & ~self.goal_phase
             self.goal_phase |= switched
             self.best_distance[switched] = np.inf
+        if self.router is not None:
+            self.best_distance[self.router.update(after)] = np.inf  # a new waypoint
         nominal = self.nominal_targets()
         dist = np.linalg.norm(after - nominal, axis=1)
         improved = dist < self.best_distance - opt.progress_tolerance
@@ -330,8 +347,12 @@ class Navigator:
         from .cells import compute_cells, open_plane_bounds  # cells import navigation's package; keep lazy
 
         sc = self.scenario
-        bounds = None if sc.workspace is not None else open_plane_bounds(p, nominal)
-        cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds)
+        if self.router is not None:
+            base = self.router.ws.base_polygons(p, self.router.region)
+            cells = compute_cells(p, sc.safety_radius, base_polygons=base)
+        else:
+            bounds = None if sc.workspace is not None else open_plane_bounds(p, nominal)
+            cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds)
         for i in idx:
             poly = cells.cell(int(i))
             m = len(poly)

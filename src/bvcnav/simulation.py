@@ -105,23 +105,6 @@ def _deadlock_options(deadlock) -> DeadlockOptions:
     raise ValueError(f"deadlock: expected DeadlockOptions or dict, got {type(deadlock).__name__}")
 
 
-def _attach_router(nav: Navigator, scenario: Scenario, ws):
-    """Route robots through regions / around obstacles: the router supplies the nominal targets.
-
-    Interim hook until :class:`Navigator` delegates to a router itself: the
-    navigator's ``nominal_targets`` becomes the router's current waypoints
-    (deadlock detours still rotate them), and progress is measured towards them.
-    """
-    if ws is None or not (scenario.regions or scenario.obstacles):
-        return None
-    from .routing import Router
-
-    router = Router(scenario, workspace=ws)
-    nav.nominal_targets = router.targets
-    nav.best_distance = np.linalg.norm(np.asarray(scenario.starts) - router.targets(), axis=1)
-    return router
-
-
 def simulate(
     scenario: Scenario,
     controller: str | Controller = "geometric",
@@ -176,8 +159,8 @@ def simulate(
     threshold = 2 * rs - COLLISION_TOL
     # Regions / obstacles / erosion (issue 6): per-robot base polygons, a router
     # for the nominal targets, and violations checked on the whole disc.
-    ws = workspace_of(scenario)
-    router = _attach_router(nav, scenario, ws)
+    router = nav.router  # set by the navigator when the scenario has regions / obstacles
+    ws = router.ws if router is not None else workspace_of(scenario)
 
     def cells_of(p, targets):
         if ws is not None:
@@ -215,10 +198,7 @@ def simulate(
             min_dist, collisions = min(min_dist, d), collisions + c
         out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, step))
         p_next = np.asarray(out.positions, dtype=float)
-        if router is not None:
-            switched = router.update(p_next)
-            nav.best_distance[switched] = np.inf  # a new waypoint: progress restarts
-        nav.update(p, p_next)
+        nav.update(p, p_next)  # also advances the router's waypoints and regions
         times.append(time.perf_counter() - t0)
 
         measured = False

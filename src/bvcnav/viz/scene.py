@@ -19,6 +19,7 @@ from matplotlib.colors import hsv_to_rgb
 from matplotlib.patches import Circle, Polygon
 
 from ..cells import Cells, compute_cells, open_plane_bounds
+from ..workspace import workspace_of
 
 __all__ = ["robot_colors", "view_box", "cells_at", "SceneArtists"]
 
@@ -44,8 +45,8 @@ def view_box(result) -> np.ndarray:
     ``max(5 % of the extent, 4 r_s, 0.5 m)`` on every side.
     """
     sc = result.scenario
-    if sc.workspace is not None:
-        pts = np.asarray(sc.workspace)
+    if sc.workspace is not None or sc.regions:
+        pts = np.asarray(sc.workspace) if sc.workspace is not None else np.concatenate(sc.regions)
         margin = 0.02 * float(np.ptp(pts, axis=0).max())
     else:
         parts = [np.asarray(result.positions).reshape(-1, 2), sc.goals]
@@ -78,6 +79,9 @@ def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
         return result.cells[step]
     sc = result.scenario
     p = np.asarray(result.positions[step], dtype=float)
+    ws = workspace_of(sc)
+    if ws is not None:  # regions / obstacles: each robot in the first region that holds it
+        return compute_cells(p, sc.safety_radius, base_polygons=ws.base_polygons(p))
     if sc.workspace is not None:
         return compute_cells(p, sc.safety_radius, sc.workspace)
     view = view_box(result) if view is None else np.asarray(view, dtype=float)
@@ -86,6 +90,44 @@ def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
     hi = np.minimum(box[2], view[1])
     bounds = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
     return compute_cells(p, sc.safety_radius, None, bounds=bounds)
+
+
+def draw_workspace_model(ax, scenario) -> None:
+    """Regions (light fill, thin outlines: overlaps show darker) and obstacles (grey, with the
+    ``r_s`` grown outline when eroded) of a scenario; nothing for the spec's convex workspace."""
+    regions = scenario.regions or ()
+    for k, r in enumerate(regions):
+        ax.add_patch(Polygon(r, closed=True, facecolor=(0.2, 0.4, 0.8, 0.07), edgecolor=(0.1, 0.2, 0.5, 0.8),
+                             linewidth=1.0, zorder=1, label="regions" if k == 0 else None))
+    if scenario.erode and scenario.workspace is None:
+        ws = workspace_of(scenario)
+        for r in ws.free_regions:
+            if len(r):
+                ax.add_patch(Polygon(r, closed=True, fill=False, edgecolor=(0.1, 0.2, 0.5, 0.35),
+                                     linestyle=":", linewidth=0.8, zorder=1))
+    for k, o in enumerate(scenario.obstacles or ()):
+        ax.add_patch(Polygon(o, closed=True, facecolor="0.45", edgecolor="0.15", linewidth=0.8, zorder=2.5,
+                             label="obstacles" if k == 0 else None))
+        if scenario.erode:
+            ring = _grown_outline(o, scenario.safety_radius)
+            ax.add_patch(Polygon(ring, closed=True, fill=False, edgecolor="0.3", linestyle=":", linewidth=0.8,
+                                 zorder=2.5))
+
+
+def _grown_outline(poly: np.ndarray, r: float, arc_points: int = 8) -> np.ndarray:
+    """Outline of a CCW convex polygon grown by a disc of radius r (edges moved out, round corners)."""
+    v = np.asarray(poly, dtype=float)
+    e = np.roll(v, -1, axis=0) - v
+    nrm = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
+    out = []
+    for k in range(len(v)):
+        a0 = np.arctan2(*nrm[k - 1][::-1])
+        a1 = np.arctan2(*nrm[k][::-1])
+        if a1 < a0:
+            a1 += 2 * np.pi
+        for a in np.linspace(a0, a1, arc_points):
+            out.append(v[k] + r * np.array([np.cos(a), np.sin(a)]))
+    return np.array(out)
 
 
 class SceneArtists:
@@ -120,6 +162,7 @@ class SceneArtists:
         ax.set_ylabel("y [m]")
         if sc.workspace is not None:
             ax.add_patch(Polygon(sc.workspace, closed=True, fill=False, edgecolor="black", linewidth=1.5, zorder=1))
+        draw_workspace_model(ax, sc)
         if sc.center is not None:
             ax.add_patch(Circle(sc.center.position, sc.center.radius, facecolor=(0.5, 0.5, 0.5, 0.12),
                                 edgecolor="0.25", linestyle="--", linewidth=1.2, zorder=4))
