@@ -94,6 +94,29 @@ def test_interrupted_bench_resumes_without_rerunning(small_suite, reference, tmp
         assert json.loads((tmp_path / "runs" / f"{run_id}.json").read_text())["run_id"] == run_id
 
 
+def test_killed_bench_process_resumes(small_suite, reference, tmp_path):
+    """SIGKILL a real `bvcnav bench` mid-way; --resume completes it identically."""
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "bvcnav.cli", "bench", str(SMALL), "--workers", "1",
+                             "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and len(list((out / "runs").glob("*.json"))) < 2:
+            time.sleep(0.02)
+    finally:
+        proc.kill()
+        proc.wait()
+    kept = {p.name for p in (out / "runs").glob("*.json")}
+    assert 2 <= len(kept) < 8, "the bench finished before it was killed: nothing was tested"
+    res = run_suite(small_suite, out, workers=1, resume=True, summary=False)
+    assert res.ran == 8 - len(kept)
+    assert _rows(out / "results.csv") == _rows(reference / "results.csv")
+
+
 BAD = [
     ('name = "x"\nbogus = 1\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "geometric"\n',
      "bogus: unknown key"),

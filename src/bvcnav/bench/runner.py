@@ -232,6 +232,8 @@ def run_suite(
         raise ValueError(f"--out: {out} already holds {len(existing)} finished runs; "
                          f"pass --resume to continue them, or choose another --out")
     runs_dir.mkdir(parents=True, exist_ok=True)
+    for stale in runs_dir.glob(".*.tmp"):  # a record half-written when a bench was killed
+        stale.unlink(missing_ok=True)
     done = {p.stem for p in existing}
     todo = [spec for spec in runs if spec.run_id not in done]
     # Largest scenarios first, so the slowest runs do not trail at the end of
