@@ -41,6 +41,18 @@ def test_baselines_progress_on_intersection(name):
     assert r.metrics["collisions"] == 0
 
 
+@pytest.mark.parametrize("builtin", sorted(scenarios.BUILTINS))
+@pytest.mark.parametrize("name", ["orca", "cbf", "orca+shield", "apf+shield"])
+def test_every_builtin_smoke_runs(builtin, name):
+    _need(name)
+    sc = scenarios.BUILTINS[builtin]()
+    r = simulate(sc, name, max_steps=5)
+    assert r.steps == 5 and np.isfinite(r.positions).all()
+    assert np.linalg.norm(r.positions[-1] - r.positions[0], axis=1).max() > 0  # somebody moved
+    if name.endswith("+shield"):  # the shield keeps the BVC guarantee in every workspace model
+        assert r.metrics["collisions"] == 0 and r.metrics["workspace_violations"] == 0
+
+
 def test_straight_head_on_collides():
     r = simulate(head_on(), "straight")
     assert r.metrics["collisions"] > 0

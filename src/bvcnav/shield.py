@@ -110,13 +110,15 @@ class ShieldedController(Controller):
         out = self.base.step(StepInput(inp.positions, inp.targets, None, inp.step))
         desired = np.asarray(out.positions, dtype=float)
         cells = inp.cells
-        if self.scenario.workspace is None:
+        sc = self.scenario
+        open_plane = sc.workspace is None and not getattr(sc, "regions", None) and not getattr(sc, "obstacles", None)
+        if open_plane:
             # The simulator clips to open_plane_bounds(p, targets); the closest
             # point to q_i lies in D(q_i, ||q_i - p_i||): rebuild if a disc sticks out.
             box = open_plane_bounds(inp.positions, inp.targets)
             r = np.linalg.norm(desired - inp.positions, axis=1)[:, None]
             if np.any(desired - r < box[0]) or np.any(desired + r > box[2]):
-                cells = compute_cells(inp.positions, self.scenario.safety_radius, None,
+                cells = compute_cells(inp.positions, sc.safety_radius, None,
                                       bounds=open_plane_bounds(inp.positions, desired))
         q, projected = shielded_positions(cells, inp.positions, desired)
         return StepOutput(q, solver_failures=out.solver_failures, projections=projected)

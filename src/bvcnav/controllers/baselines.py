@@ -40,8 +40,10 @@ collision. Each one can be wrapped by the BVC shield (``"NAME+shield"``, see
     Optimal reciprocal collision avoidance via RVO2's C++ core (``pyrvo``,
     optional extra ``bvcnav[orca]``). Agents get the scenario's radius
     ``r_s`` and ``v_max`` and the goal-seeking velocity as preferred velocity;
-    a workspace polygon is added as an RVO2 bounding obstacle. RVO2 computes in
-    single precision.
+    a workspace polygon is added as an RVO2 bounding obstacle and static
+    obstacles as RVO2 obstacles; the boundary of a union of regions is not
+    modelled (the router's waypoints keep robots inside; any violation is
+    counted). RVO2 computes in single precision.
 """
 
 from __future__ import annotations
@@ -269,9 +271,16 @@ class ORCAController(Controller):
                                  sc.safety_radius, sc.max_speed)
         for x, y in sc.starts:
             sim.add_agent((float(x), float(y)))
+        walls = False
         if sc.workspace is not None:
             # RVO2: vertices in clockwise order make a bounding ("negative") obstacle.
             sim.add_obstacle([(float(x), float(y)) for x, y in sc.workspace[::-1]])
+            walls = True
+        for poly in getattr(sc, "obstacles", None) or ():
+            # Static obstacles are stored CCW, RVO2's order for a solid obstacle.
+            sim.add_obstacle([(float(x), float(y)) for x, y in poly])
+            walls = True
+        if walls:
             sim.process_obstacles()
         self._sim = sim
         self._last = None
