@@ -119,7 +119,8 @@ def _row(sc_name, sc, label, ctrl_name, opts, max_steps):
             f"{m['solver_failures']} | {m['projections']} | {wall:.0f} |")
 
 
-def scenario_table(max_steps: int | None, circle_double: bool) -> list[str]:
+def scenario_table(max_steps: int | None, circle_double: bool, circle_steps: int | None = None,
+                   only: str | None = None) -> list[str]:
     lines = [
         "| scenario | controller | success | collisions | min distance (m) | makespan (s) | path length ratio | "
         "mean sq. jerk (m²/s⁶) | per-robot time (ms) | solver failures | projections | wall (s) |",
@@ -131,7 +132,10 @@ def scenario_table(max_steps: int | None, circle_double: bool) -> list[str]:
         for label, name, opts in runs:
             if sc_name.startswith("circle") and "dynamics" in opts and not circle_double:
                 continue
-            lines.append(_row(sc_name, sc, label, name, opts, max_steps))
+            if only is not None and f"{sc_name}:{label}" != only:
+                continue
+            cap = circle_steps if (sc_name.startswith("circle") and circle_steps) else max_steps
+            lines.append(_row(sc_name, sc, label, name, opts, cap))
             print(lines[-1], flush=True)
     return lines
 
@@ -142,13 +146,19 @@ def main(argv=None):
     ap.add_argument("--timing-steps", type=int, default=60, help="circle(n=100) steps for part 1")
     ap.add_argument("--circle-double", action="store_true", help="also run the double integrator on circle(n=100)")
     ap.add_argument("--skip-table", action="store_true")
+    ap.add_argument("--skip-timing", action="store_true")
+    ap.add_argument("--circle-steps", type=int, default=1500,
+                    help="step cap for circle(n=100) runs (the scenario allows 5000)")
+    ap.add_argument("--only", help='one table row, e.g. "circle(n=100):ilqr"')
     ap.add_argument("--markdown", help="also write the output to this file")
     args = ap.parse_args(argv)
     steps = 10 if args.quick else args.timing_steps
-    out = solver_timing(steps)
-    print("\n".join(out), flush=True)
+    out = []
+    if not args.skip_timing:
+        out = solver_timing(steps)
+        print("\n".join(out), flush=True)
     if not args.skip_table:
-        out += ["", *scenario_table(30 if args.quick else None, args.circle_double)]
+        out += ["", *scenario_table(30 if args.quick else None, args.circle_double, args.circle_steps, args.only)]
     if args.markdown:
         with open(args.markdown, "w") as fh:
             fh.write("\n".join(out) + "\n")

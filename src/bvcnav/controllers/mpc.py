@@ -495,15 +495,13 @@ class MPCController(Controller):
             p1[outside] = cp[outside]
         self.velocities = v1
         self._z = np.where(ok[:, None], z, 0.0)
+        states = np.nan_to_num(z[:, : L.horizon * nx]).reshape(n, L.horizon, nx)
         #: (N, T, 2) planned positions p_1..p_T of the last step (NaN where the solver failed).
-        self.last_plan = np.where(ok[:, None, None],
-                                  p[:, None, :] + np.nan_to_num(z[:, : L.horizon * nx]).reshape(n, L.horizon, nx)[:, :, :2],
-                                  np.nan)
+        self.last_plan = np.where(ok[:, None, None], p[:, None, :] + states[:, :, :2], np.nan)
         #: (N, T, 2) planned velocities v_1..v_T (double integrator; zeros otherwise).
         self.last_plan_velocities = np.zeros_like(self.last_plan)
         if nx == 4:
-            self.last_plan_velocities = np.where(
-                ok[:, None, None], np.nan_to_num(z[:, : L.horizon * nx]).reshape(n, L.horizon, nx)[:, :, 2:], np.nan)
+            self.last_plan_velocities = np.where(ok[:, None, None], states[:, :, 2:], np.nan)
         return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
 
     def _plan_violation(self, zi, hp, i, pi):
