@@ -103,7 +103,8 @@ def _free_configuration(ws: Workspace, n: int, rs: float, rng) -> np.ndarray:
     return np.array(pts)
 
 
-@pytest.mark.parametrize("make", [cross, bottleneck, obstacles, lambda: obstacles(erode=False)])
+@pytest.mark.parametrize("make", [cross, bottleneck, obstacles, lambda: obstacles(erode=False)],
+                         ids=["cross", "bottleneck", "obstacles", "obstacles-centres-only"])
 @given(seed=st.integers(0, 10**6), n=st.integers(1, 25), reach=st.floats(0.05, 3.0))
 @settings(max_examples=25, deadline=None)
 def test_one_step_stays_in_free_space(make, seed, n, reach):
@@ -160,6 +161,47 @@ def test_cross_router_goes_through_the_middle():
             assert len(route) == 2 and np.allclose(route[0], 0.0)
         else:
             assert len(route) == 1
+
+
+def test_robots_switch_regions_only_inside_the_overlap():
+    """Over a whole run every robot stays inside its current base region (so its cell is inside it)."""
+    from bvcnav.navigation import DeadlockOptions, Navigator
+
+    sc = cross()
+    nav = Navigator(sc, DeadlockOptions())
+    ws = nav.router.ws
+    p = np.array(sc.starts)
+    rows = np.arange(sc.n_robots)
+    used = set()
+    for _ in range(400):
+        if nav.reached(p).all():
+            break
+        region = nav.router.region.copy()
+        assert ws.in_regions(p)[rows, region].all()
+        used |= set(zip(rows.tolist(), region.tolist()))
+        cells = compute_cells(p, sc.safety_radius, base_polygons=ws.base_polygons(p, region))
+        for i in rows:  # cell i lies in robot i's region
+            assert ws.in_regions(cells.cell(i), 1e-7)[:, region[i]].all()
+        nxt, _ = geometric_step(cells, p, nav.targets(p), sc.max_speed * sc.dt)
+        nav.update(p, nxt)
+        p = nxt
+    assert nav.reached(p).all()
+    # Turning robots used both bars, straight ones only their own.
+    turning = [i for i in rows if abs(sc.starts[i] @ sc.goals[i]) < 1e-9]
+    assert all({(i, 0), (i, 1)} <= used for i in turning)
+
+
+def test_cli_runs_a_builtin_with_regions(tmp_path):
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bvcnav.cli import main
+
+    assert main(["run", "bottleneck", "--out", str(tmp_path / "b"), "--no-gif", "--quiet"]) == 0
+    metrics = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert metrics["success"] and metrics["collisions"] == 0 and metrics["workspace_violations"] == 0
 
 
 def test_obstacle_routes_are_visible_legs():
