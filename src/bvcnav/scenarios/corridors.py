@@ -39,6 +39,11 @@ def cross_regions(width: float = 3.0, arm: float = 8.0) -> tuple[np.ndarray, np.
     return _box(-arm, -h, arm, h), _box(-h, -arm, h, arm)
 
 
+def _no_seed(seed, name: str) -> None:
+    if seed is not None:
+        raise ScenarioError(f"seed: the {name} scenario has no randomness")
+
+
 def _cross_robots(width: float, arm: float, per_arm: int, safety_radius: float):
     """Starts and goals: slot j of arm a goes to slot j of arm (a + j + 1) mod 4."""
     if per_arm < 1 or per_arm > 3:
@@ -78,6 +83,8 @@ def cross(
     goal_tolerance: float = 0.05,
     max_steps: int = 2000,
     erode: bool = True,
+    n: int | None = None,
+    seed=None,
 ) -> Scenario:
     """A 4-arm corridor intersection as the union of two convex bars.
 
@@ -96,11 +103,20 @@ def cross(
         Robots per arm (1 to 3).
     erode : bool
         Keep the whole robot disc inside the corridors.
+    n : int, optional
+        Total robots (4, 8 or 12), instead of ``per_arm`` (for ``bvcnav run --n``).
+    seed : None
+        Accepted for the CLI; the scenario has no randomness.
 
     Returns
     -------
     Scenario
     """
+    _no_seed(seed, "cross")
+    if n is not None:
+        if n not in (4, 8, 12):
+            raise ScenarioError(f"n: the cross takes 4, 8 or 12 robots (1 to 3 per arm), got {n}")
+        per_arm = n // 4
     starts, goals = _cross_robots(width, arm, per_arm, safety_radius)
     return Scenario(name="cross", starts=starts, goals=goals, dt=dt, safety_radius=safety_radius,
                     max_speed=max_speed, goal_tolerance=goal_tolerance, max_steps=max_steps,
@@ -118,18 +134,25 @@ def cross_convex(
     max_speed: float = 1.0,
     goal_tolerance: float = 0.05,
     max_steps: int = 2000,
+    n: int | None = None,
+    seed=None,
 ) -> Scenario:
     """The :func:`cross` robots with the spec's model: convex hull of the cross + a center region.
 
     Centres-only workspace constraint (spec eq. 2) and two-phase navigation
     through a disc of ``center_radius`` at the origin. Robots may leave the
     true cross (cut corners); :func:`bvcnav.workspace.Workspace.violations`
-    on :func:`cross_regions` counts it.
+    on :func:`cross_regions` counts it. ``n`` and ``seed`` as in :func:`cross`.
 
     Returns
     -------
     Scenario
     """
+    _no_seed(seed, "cross_convex")
+    if n is not None:
+        if n not in (4, 8, 12):
+            raise ScenarioError(f"n: the cross takes 4, 8 or 12 robots (1 to 3 per arm), got {n}")
+        per_arm = n // 4
     starts, goals = _cross_robots(width, arm, per_arm, safety_radius)
     pts = np.concatenate(cross_regions(width, arm))
     hull = pts[ConvexHull(pts).vertices]
@@ -150,18 +173,27 @@ def bottleneck(
     goal_tolerance: float = 0.05,
     max_steps: int = 3000,
     erode: bool = True,
+    n: int | None = None,
+    seed=None,
 ) -> Scenario:
     """Two groups swap rooms through one doorway.
 
     Rooms ``[-(d + room), -d] x [-room/2, room/2]`` and its mirror, joined by
     the door region ``[-d - 0.5, d + 0.5] x [-door_width/2, door_width/2]``
     (``d = door_length / 2``). ``per_side`` robots start in a column in each
-    room and go to the mirrored column of the other room.
+    room and go to the mirrored column of the other room. ``n`` (even)
+    gives the total instead of ``per_side`` (for ``bvcnav run --n``); the
+    scenario has no randomness (``seed`` must be None).
 
     Returns
     -------
     Scenario
     """
+    _no_seed(seed, "bottleneck")
+    if n is not None:
+        if n < 2 or n % 2:
+            raise ScenarioError(f"n: the bottleneck takes an even number of robots >= 2, got {n}")
+        per_side = n // 2
     d = door_length / 2
     h = room / 2
     left = _box(-d - room, -h, -d, h)
