@@ -36,7 +36,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .workspace import Workspace, intersect_convex, offset_polygon, polygon_halfplanes, segments_clear, workspace_of
+from .geometry.polygon import polygon_halfplanes
+from .workspace import Workspace, intersect_convex, offset_polygon, segments_clear, workspace_of
 
 __all__ = ["Router", "Roadmap", "build_roadmap", "region_graph"]
 

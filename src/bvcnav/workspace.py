@@ -48,6 +48,7 @@ from .geometry.polygon import as_convex_polygon, clip_polygon, polygon_area, pol
 __all__ = [
     "Workspace",
     "workspace_of",
+    "uses_workspace_model",
     "erode_polygon",
     "offset_polygon",
     "intersect_convex",
