@@ -228,6 +228,17 @@ def test_builtin_runs_safely_to_success(name):
     assert _disc_inside(ws, result.positions[:: max(1, result.steps // 40)].reshape(-1, 2)).all()
 
 
+def test_regions_and_obstacles_together():
+    from bvcnav.scenarios.corridors import _box
+
+    obs = (_box(2.6, -0.3, 3.3, 0.4), _box(-0.4, -3.4, 0.3, -2.7), _box(-3.3, 0.5, -2.6, 1.2))
+    sc = cross().replace(obstacles=obs, name="cross_obstacles")
+    result = simulate(sc)
+    m = result.metrics
+    assert m["success"] and m["collisions"] == 0 and m["workspace_violations"] == 0
+    assert _disc_inside(workspace_of(sc), result.positions[::5].reshape(-1, 2)).all()
+
+
 def test_spec_convex_model_cuts_corners_and_regions_do_not():
     true_cross = Workspace.build(cross_regions(), (), 0.0)
     convex = simulate(cross_convex())

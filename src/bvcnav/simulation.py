@@ -89,6 +89,10 @@ def _warm_up() -> None:
 
     p = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     geometric_step(compute_cells(p, 0.1), p, p[::-1], 0.1)
+    from .workspace import Workspace
+
+    box = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
+    Workspace.build([box], [box * 0.1 + 1.5], 0.1).base_polygons(p)
 
 
 def _deadlock_options(deadlock) -> DeadlockOptions:

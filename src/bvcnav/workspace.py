@@ -287,6 +287,60 @@ def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_pt
     return counts
 
 
+@njit(cache=True)
+def _obstacle_kernel(points, V, counts, A, b, dist, closest, normal):
+    """Per robot i and obstacle j: signed distance, closest boundary point and the
+    unit direction obstacle -> robot (outward normal of the nearest face when the
+    robot is on or inside the obstacle)."""
+    n = points.shape[0]
+    k = V.shape[0]
+    for i in range(n):
+        px = points[i, 0]
+        py = points[i, 1]
+        for j in range(k):
+            m = counts[j]
+            best = np.inf
+            qx = V[j, 0, 0]
+            qy = V[j, 0, 1]
+            depth = -np.inf
+            face = 0
+            for e in range(m):
+                e2 = e + 1 if e + 1 < m else 0
+                x1 = V[j, e, 0]
+                y1 = V[j, e, 1]
+                ex = V[j, e2, 0] - x1
+                ey = V[j, e2, 1] - y1
+                ll = ex * ex + ey * ey
+                lam = 0.0
+                if ll > 0.0:
+                    lam = ((px - x1) * ex + (py - y1) * ey) / ll
+                    lam = min(max(lam, 0.0), 1.0)
+                cx = x1 + lam * ex
+                cy = y1 + lam * ey
+                d2 = (px - cx) * (px - cx) + (py - cy) * (py - cy)
+                if d2 < best:
+                    best = d2
+                    qx = cx
+                    qy = cy
+                s = A[j, e, 0] * px + A[j, e, 1] * py - b[j, e]
+                if s > depth:
+                    depth = s
+                    face = e
+            closest[i, j, 0] = qx
+            closest[i, j, 1] = qy
+            d = np.sqrt(best)
+            if depth <= 0.0:
+                dist[i, j] = depth
+            else:
+                dist[i, j] = d
+            if depth <= 0.0 or d <= 1e-12:
+                normal[i, j, 0] = A[j, face, 0]
+                normal[i, j, 1] = A[j, face, 1]
+            else:
+                normal[i, j, 0] = (px - qx) / d
+                normal[i, j, 1] = (py - qy) / d
+
+
 # ------------------------------------------------------------- Workspace
 
 
@@ -364,6 +418,17 @@ class Workspace:
         s = np.einsum("kej,nj->nke", self._reg_A, p) - self._reg_b[None]
         return np.all(s <= tol, axis=2)
 
+    def _obstacle_geometry(self, points):
+        p = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
+        k = len(self.obstacles)
+        if k == 0:
+            return p, np.zeros((len(p), 0)), np.zeros((len(p), 0, 2)), np.zeros((len(p), 0, 2))
+        dist = np.empty((len(p), k))
+        closest = np.empty((len(p), k, 2))
+        normal = np.empty((len(p), k, 2))
+        _obstacle_kernel(p, self._obs_V, self._obs_count, self._obs_A, self._obs_b, dist, closest, normal)
+        return p, dist, closest, normal
+
     def obstacle_distances(self, points) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance from each point to each obstacle, and the closest points.
 
@@ -376,30 +441,7 @@ class Workspace:
         distance : (N, K) array, m; negative inside (minus the depth to the nearest edge)
         closest : (N, K, 2) array, m; closest boundary point of obstacle k
         """
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
-        k = len(self.obstacles)
-        if k == 0:
-            return np.zeros((len(p), 0)), np.zeros((len(p), 0, 2))
-        V = self._obs_V  # (K, E, 2)
-        W = np.roll(V, -1, axis=1)
-        # Close each padded ring: the edge after the last real vertex goes back to vertex 0.
-        last = self._obs_count - 1
-        W[np.arange(k), last] = V[:, 0]
-        e = W - V
-        ll = np.einsum("kej,kej->ke", e, e)
-        rel = p[:, None, None, :] - V[None]  # (N, K, E, 2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lam = np.where(ll > 0, np.einsum("nkej,kej->nke", rel, e) / ll, 0.0)
-        lam = np.clip(lam, 0.0, 1.0)
-        q = V[None] + lam[..., None] * e[None]
-        d2 = np.sum((p[:, None, None, :] - q) ** 2, axis=3)
-        best = np.argmin(d2, axis=2)  # (N, K)
-        closest = np.take_along_axis(q, best[..., None, None], axis=2)[:, :, 0]
-        dist = np.sqrt(np.take_along_axis(d2, best[..., None], axis=2)[..., 0])
-        s = np.einsum("kej,nj->nke", self._obs_A, p) - self._obs_b[None]
-        depth = s.max(axis=2)  # <= 0 inside
-        inside = depth <= 0
-        dist = np.where(inside, depth, dist)
+        _, dist, closest, _ = self._obstacle_geometry(points)
         return dist, closest
 
     def obstacle_halfplanes(self, points) -> tuple[np.ndarray, np.ndarray]:
@@ -416,19 +458,9 @@ class Workspace:
         -------
         n : (N, K, 2) unit normals; c : (N, K) offsets, m
         """
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
-        dist, q = self.obstacle_distances(p)
-        if dist.shape[1] == 0:
-            return np.zeros((len(p), 0, 2)), np.zeros((len(p), 0))
-        away = p[:, None, :] - q
-        norm = np.linalg.norm(away, axis=2)
-        # On or inside the obstacle the direction is undefined: use the outward
-        # normal of the edge the robot is nearest to (deepest violated face).
-        s = np.einsum("kej,nj->nke", self._obs_A, p) - self._obs_b[None]
-        face = np.argmax(s, axis=2)
-        face_n = self._obs_A[np.arange(self._obs_A.shape[0])[None, :], face]  # (N, K, 2)
-        small = norm <= 1e-12
-        u = np.where(small[..., None], face_n, away / np.where(small, 1.0, norm)[..., None])
+        _, _, q, u = self._obstacle_geometry(points)
+        # u is the unit direction from the obstacle to the robot (on or inside the
+        # obstacle: the outward normal of the nearest face).
         # n_ij . (x - q_ij) >= m   <=>   (-n_ij) . x <= -n_ij . q_ij - m
         c = -np.einsum("nkj,nkj->nk", u, q) - self.margin
         return -u, c
