@@ -126,3 +126,21 @@ def test_load_result_rejects_missing_and_foreign_files(tmp_path):
     np.savez(tmp_path / "trajectory.npz", positions=np.zeros((2, 1, 2)))
     with pytest.raises(ValueError, match="missing key 'format_version'"):
         load_result(tmp_path)
+
+
+def test_regions_and_obstacles_round_trip(tmp_path):
+    """A saved run of a non-convex workspace re-renders with its regions and obstacles."""
+    from bvcnav import scenarios, simulate
+    from bvcnav.io import load_result, save_result
+
+    for sc in (scenarios.BUILTINS["cross"](), scenarios.BUILTINS["obstacles"](n=6, seed=1)):
+        res = simulate(sc, max_steps=3)
+        save_result(res, tmp_path / sc.name)
+        back = load_result(tmp_path / sc.name).scenario
+        assert back.erode == sc.erode
+        for key in ("regions", "obstacles"):
+            ours, theirs = getattr(sc, key), getattr(back, key)
+            assert (ours is None) == (theirs is None)
+            if ours is not None:
+                assert len(ours) == len(theirs)
+                assert all(np.allclose(a, b) for a, b in zip(ours, theirs))

@@ -47,6 +47,12 @@ SCENARIO is a TOML file (see docs/cli.md for the format) or a built-in:
                  radius is 20 m for N <= 100 and 20*N/100 m above, so the
                  spacing between neighbours stays that of the spec
   random         N robots (default 50) with random starts and goals in a box
+  cross          a 4-arm corridor cross as a union of convex regions; N = 4, 8
+                 or 12 robots (default 12), each going to another arm
+  cross_convex   the same cross as the spec models it: its convex hull plus a
+                 center region (robots may cut corners)
+  bottleneck     two groups swap rooms through a doorway (N even, default 10)
+  obstacles      N robots (default 30) cross a seeded field of convex obstacles
 
 Files written to DIR (default out/<scenario name>/):
   trajectory.npz  trajectory.csv  snapshots.png  final.png  animation.gif
@@ -278,7 +284,7 @@ def _add_run_parser(sub) -> None:
     p = sub.add_parser("run", help="simulate a scenario and write results and pictures",
                        description="Simulate SCENARIO and write metrics, trajectories and pictures to DIR.",
                        epilog=_RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", metavar="SCENARIO", help="TOML file or built-in name (intersection, circle, random)")
+    p.add_argument("scenario", metavar="SCENARIO", help="TOML file or built-in name (" + ", ".join(BUILTINS) + ")")
     p.add_argument("--controller", default="geometric", metavar="NAME",
                    help=f"controller (default geometric; available: {', '.join(available_controllers())})")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",

@@ -29,6 +29,11 @@ max_steps           () int
 workspace           (M, 2)          m, only when the scenario has one
 center_position     (2,)            m, only when the scenario has a center region
 center_radius       ()              m, idem
+regions_vertices    (V, 2)          m, all regions' vertices (union-of-regions workspaces)
+regions_offsets     (R+1,) int      region k is ``regions_vertices[o[k]:o[k+1]]``
+obstacles_vertices  (V, 2)          m, likewise for static obstacles
+obstacles_offsets   (O+1,) int
+erode               () bool         whether the workspace is eroded by r_s
 scenario            () str          scenario name
 controller          () str          controller name
 controller_options  () str          JSON object
@@ -202,6 +207,12 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
     if sc.center is not None:
         arrays["center_position"] = np.asarray(sc.center.position, dtype=float)
         arrays["center_radius"] = np.float64(sc.center.radius)
+    for key in ("regions", "obstacles"):  # lists of polygons, stored flat + offsets
+        polys = getattr(sc, key, None)
+        if polys is not None:
+            arrays[f"{key}_vertices"] = np.concatenate([np.asarray(q, dtype=float) for q in polys])
+            arrays[f"{key}_offsets"] = np.cumsum([0] + [len(q) for q in polys]).astype(np.int64)
+    arrays["erode"] = np.bool_(getattr(sc, "erode", False))
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
@@ -321,6 +332,13 @@ def load_result(path) -> SimulationResult:
     center = None
     if "center_position" in saved:
         center = CenterRegion(saved["center_position"], float(saved["center_radius"]))
+    polygons = {}
+    for key in ("regions", "obstacles"):
+        if f"{key}_vertices" in saved:
+            v, o = saved[f"{key}_vertices"], saved[f"{key}_offsets"]
+            polygons[key] = [v[a:b] for a, b in zip(o[:-1], o[1:])]
+    if "erode" in saved:
+        polygons["erode"] = bool(saved["erode"])
     scenario = Scenario(
         name=str(saved["scenario"]),
         starts=saved["starts"],
@@ -332,6 +350,7 @@ def load_result(path) -> SimulationResult:
         max_steps=int(saved["max_steps"]),
         workspace=saved.get("workspace"),
         center=center,
+        **polygons,
     )
     n = scenario.n_robots
     positions = saved["positions"]

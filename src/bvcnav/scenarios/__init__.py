@@ -1,6 +1,7 @@
 """Scenarios: the immutable :class:`Scenario`, built-in generators and the TOML loader."""
 
 from .builtin import BUILTINS, circle, intersection, random
+from .corridors import bottleneck, cross, cross_convex, obstacles
 from .loader import load_scenario, scenario_from_dict
 from .model import CenterRegion, Scenario, ScenarioError
 
@@ -13,5 +14,9 @@ __all__ = [
     "intersection",
     "circle",
     "random",
+    "cross",
+    "cross_convex",
+    "bottleneck",
+    "obstacles",
     "BUILTINS",
 ]
