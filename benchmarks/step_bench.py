@@ -27,6 +27,7 @@ from shapely.ops import nearest_points
 from bvcnav import compute_cells, scenarios
 from bvcnav.cells import open_plane_bounds
 from bvcnav.controllers.geometric import geometric_step
+from bvcnav.geometry.neighbours import default_backend
 
 
 def scene(kind: str, n: int):
@@ -37,9 +38,9 @@ def scene(kind: str, n: int):
     return sc
 
 
-def bvcnav_step(sc, p):
+def bvcnav_step(sc, p, neighbours="auto"):
     bounds = None if sc.workspace is not None else open_plane_bounds(p, sc.goals)
-    cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds)
+    cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbours=neighbours)
     nxt, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
     return nxt
 
@@ -88,6 +89,7 @@ def main():
             p = np.array(sc.starts)
             bvcnav_step(sc, p)  # compile / warm up
             med, iqr = time_median(lambda: bvcnav_step(sc, p), args.repeats)
+            qhull, _ = time_median(lambda: bvcnav_step(sc, p, "qhull"), args.repeats)
             region = Polygon(sc.workspace if sc.workspace is not None else open_plane_bounds(p, sc.goals))
             sample = np.arange(n) if n <= 100 else np.random.default_rng(0).choice(n, args.spec_sample, replace=False)
             t0 = time.perf_counter()
@@ -95,13 +97,14 @@ def main():
                 spec_robot(i, p, sc.goals, sc.safety_radius, region)
             spec = (time.perf_counter() - t0) * n / len(sample)
             note = "" if n <= 100 else f" (sample of {len(sample)}, scaled)"
-            rows.append((kind, n, med * 1e3, iqr * 1e3, spec * 1e3, spec / med, note))
+            rows.append((kind, n, med * 1e3, iqr * 1e3, qhull * 1e3, spec * 1e3, spec / med, note))
             print(f"{kind:7s} N={n:6d}: bvcnav {med * 1e3:9.3f} ms (IQR {iqr * 1e3:.3f}), spec {spec * 1e3:12.1f} ms{note}, ratio {spec / med:9.0f}x", flush=True)
     print()
-    print("| scene | N | bvcnav step, median ms (IQR) | spec's method (shapely, all pairs) ms | speed-up |")
-    print("|---|---:|---:|---:|---:|")
-    for kind, n, med, iqr, spec, ratio, note in rows:
-        print(f"| {kind} | {n:,} | {med:.2f} ({iqr:.2f}) | {spec:,.0f}{note} | {ratio:,.0f}x |")
+    print(f"| scene | N | bvcnav step, median ms (IQR), {default_backend()} | bvcnav, qhull backend, ms "
+          "| spec's method (shapely, all pairs) ms | speed-up |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for kind, n, med, iqr, qhull, spec, ratio, note in rows:
+        print(f"| {kind} | {n:,} | {med:.2f} ({iqr:.2f}) | {qhull:.2f} | {spec:,.0f}{note} | {ratio:,.0f}x |")
 
 
 if __name__ == "__main__":
