@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from .geometry.neighbours import voronoi_neighbours
-from .geometry.polygon import as_convex_polygon, clip_polygon, closest_point
+from .geometry.polygon import as_convex_polygon, closest_point
 
 __all__ = [
     "Cells",
@@ -83,6 +83,21 @@ class Cells:
         return np.split(self.vertices, self.offsets[1:-1])
 
 
+@njit(cache=True)
+def _extent_kernel(points, targets):
+    """Bounding box of the points and of every disc D(target_i, |target_i - p_i|)."""
+    lo = np.full(2, np.inf)
+    hi = np.full(2, -np.inf)
+    for i in range(points.shape[0]):
+        dx = targets[i, 0] - points[i, 0]
+        dy = targets[i, 1] - points[i, 1]
+        r = np.sqrt(dx * dx + dy * dy)
+        for a in range(2):
+            lo[a] = min(lo[a], points[i, a], targets[i, a] - r)
+            hi[a] = max(hi[a], points[i, a], targets[i, a] + r)
+    return lo, hi
+
+
 def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
     """The clipping box used when there is no workspace.
 
@@ -101,16 +116,48 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
     -------
     (4, 2) CCW box polygon, m
     """
-    lo = points.min(axis=0)
-    hi = points.max(axis=0)
-    if targets is not None:
-        r = np.linalg.norm(targets - points, axis=1)[:, None]
-        lo = np.minimum(lo, (targets - r).min(axis=0))
-        hi = np.maximum(hi, (targets + r).max(axis=0))
+    p = np.ascontiguousarray(points, dtype=float)
+    t = p if targets is None else np.ascontiguousarray(targets, dtype=float)
+    lo, hi = _extent_kernel(p, t)
     margin = max(float((hi - lo).max()), 1.0)
     lo = lo - margin
     hi = hi + margin
     return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
+@njit(cache=True, inline="always")
+def _clip_buffer(buf, src, m, nx, ny, c):
+    """Clip polygon ``buf[src, :, :m]`` by ``nx*x + ny*y <= c`` into ``buf[1 - src]``.
+
+    Sutherland-Hodgman on a convex polygon; returns the new vertex count.
+    (A parity buffer instead of swapping arrays keeps the hot loop free of
+    reference counting.)
+    """
+    dst = 1 - src
+    q = 0
+    for k in range(m):
+        k2 = k + 1 if k + 1 < m else 0
+        x1 = buf[src, 0, k]
+        y1 = buf[src, 1, k]
+        x2 = buf[src, 0, k2]
+        y2 = buf[src, 1, k2]
+        s1 = nx * x1 + ny * y1 - c
+        s2 = nx * x2 + ny * y2 - c
+        if s1 <= 0.0:
+            buf[dst, 0, q] = x1
+            buf[dst, 1, q] = y1
+            q += 1
+            if s2 > 0.0:
+                t = s1 / (s1 - s2)
+                buf[dst, 0, q] = x1 + t * (x2 - x1)
+                buf[dst, 1, q] = y1 + t * (y2 - y1)
+                q += 1
+        elif s2 <= 0.0:
+            t = s1 / (s1 - s2)
+            buf[dst, 0, q] = x1 + t * (x2 - x1)
+            buf[dst, 1, q] = y1 + t * (y2 - y1)
+            q += 1
+    return q
 
 
 @njit(cache=True)
@@ -118,8 +165,9 @@ def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
     """Clip each robot's base polygon by every neighbour's buffered half-plane.
 
     Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
-    (CCW, convex; robots may share one polygon).
-    Writes cell i to ``out[cap_ptr[i]:cap_ptr[i] + counts[i]]``; returns counts.
+    (CCW, convex; robots may share one polygon), in coordinates relative to
+    ``p_i``. Writes cell i to ``out[cap_ptr[i]:cap_ptr[i] + counts[i]]``;
+    returns counts.
     """
     n = points.shape[0]
     maxdeg = 0
@@ -127,20 +175,17 @@ def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
         d = nb_ptr[i + 1] - nb_ptr[i] + base_count[i]
         if d > maxdeg:
             maxdeg = d
-    size = maxdeg + 2
-    ax = np.empty(size)
-    ay = np.empty(size)
-    bx = np.empty(size)
-    by = np.empty(size)
+    buf = np.empty((2, 2, maxdeg + 2))
     counts = np.zeros(n, dtype=np.int64)
     for i in range(n):
         px = points[i, 0]
         py = points[i, 1]
         b0 = base_start[i]
         m = base_count[i]
+        src = 0
         for k in range(m):
-            ax[k] = base[b0 + k, 0] - px
-            ay[k] = base[b0 + k, 1] - py
+            buf[0, 0, k] = base[b0 + k, 0] - px
+            buf[0, 1, k] = base[b0 + k, 1] - py
         for e in range(nb_ptr[i], nb_ptr[i + 1]):
             j = nb_idx[e]
             dx = points[j, 0] - px
@@ -154,45 +199,59 @@ def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
             c = 0.5 * dist - radius
             cut = False
             for k in range(m):
-                if nx * ax[k] + ny * ay[k] > c:
+                if nx * buf[src, 0, k] + ny * buf[src, 1, k] > c:
                     cut = True
                     break
             if not cut:  # neighbour j does not bound the current polygon
                 continue
-            m = clip_polygon(ax, ay, m, nx, ny, c, bx, by)
-            ax, bx = bx, ax
-            ay, by = by, ay
+            m = _clip_buffer(buf, src, m, nx, ny, c)
+            src = 1 - src
             if m == 0:
                 break
         # Drop repeated vertices produced by clipping through a vertex.
         scale = 0.0
         for k in range(m):
-            s = abs(ax[k]) + abs(ay[k])
+            s = abs(buf[src, 0, k]) + abs(buf[src, 1, k])
             if s > scale:
                 scale = s
         tol = 1e-12 * (1.0 + scale)
+        o = cap_ptr[i]
         q = 0
         for k in range(m):
-            kp = q - 1 if q > 0 else -1
-            if kp >= 0 and abs(ax[k] - bx[kp]) <= tol and abs(ay[k] - by[kp]) <= tol:
+            x = buf[src, 0, k] + px
+            y = buf[src, 1, k] + py
+            if q > 0 and abs(x - out[o + q - 1, 0]) <= tol and abs(y - out[o + q - 1, 1]) <= tol:
                 continue
-            bx[q] = ax[k]
-            by[q] = ay[k]
+            out[o + q, 0] = x
+            out[o + q, 1] = y
             q += 1
-        if q > 1 and abs(bx[0] - bx[q - 1]) <= tol and abs(by[0] - by[q - 1]) <= tol:
+        if q > 1 and abs(out[o, 0] - out[o + q - 1, 0]) <= tol and abs(out[o, 1] - out[o + q - 1, 1]) <= tol:
             q -= 1
-        area = 0.0
+        area = 0.0  # twice the signed area, relative to p_i for accuracy
         for k in range(q):
             k2 = k + 1 if k + 1 < q else 0
-            area += bx[k] * by[k2] - bx[k2] * by[k]
+            area += (out[o + k, 0] - px) * (out[o + k2, 1] - py) - (out[o + k2, 0] - px) * (out[o + k, 1] - py)
         if q < 3 or area <= 1e-24 * (1.0 + scale * scale):
             q = 0
-        base_out = cap_ptr[i]
-        for k in range(q):
-            out[base_out + k, 0] = bx[k] + px
-            out[base_out + k, 1] = by[k] + py
         counts[i] = q
     return counts
+
+
+@njit(cache=True)
+def _compact_kernel(out, cap_ptr, counts):
+    """Gather the cells from their capacity slots into a dense CSR layout."""
+    n = counts.shape[0]
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        offsets[i + 1] = offsets[i] + counts[i]
+    vertices = np.empty((offsets[n], 2))
+    for i in range(n):
+        a = cap_ptr[i]
+        b = offsets[i]
+        for k in range(counts[i]):
+            vertices[b + k, 0] = out[a + k, 0]
+            vertices[b + k, 1] = out[a + k, 1]
+    return vertices, offsets
 
 
 def _as_positions(positions) -> np.ndarray:
@@ -271,12 +330,7 @@ def compute_cells(
     counts = _cells_kernel(
         p, nb_ptr, nb_idx, base, base_start, base_count, float(safety_radius + numerical_margin), cap_ptr, out
     )
-    offsets = np.zeros(len(p) + 1, dtype=np.int64)
-    offsets[1:] = np.cumsum(counts)
-    # Compact the capacity layout into a dense CSR (vectorised gather).
-    starts = np.repeat(cap_ptr[:-1], counts)
-    local = np.arange(int(offsets[-1])) - np.repeat(offsets[:-1], counts)
-    vertices = out[starts + local]
+    vertices, offsets = _compact_kernel(out, cap_ptr, counts)
     return Cells(vertices, offsets, nb_ptr, nb_idx)
 
 
