@@ -43,6 +43,7 @@ Definitions (keys of ``SimulationResult.metrics``):
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from .geometry.polygon import points_in_polygon
@@ -51,6 +52,21 @@ __all__ = ["COLLISION_TOL", "separation", "workspace_violations", "path_lengths"
 
 #: A pair closer than ``2 r_s - COLLISION_TOL`` counts as a collision (m).
 COLLISION_TOL = 1e-9
+
+
+@njit(cache=True)
+def _min_edge_length(points, ptr, idx):
+    """Shortest edge of a CSR neighbour graph, m."""
+    best = np.inf
+    for i in range(points.shape[0]):
+        for e in range(ptr[i], ptr[i + 1]):
+            j = idx[e]
+            dx = points[j, 0] - points[i, 0]
+            dy = points[j, 1] - points[i, 1]
+            d = dx * dx + dy * dy
+            if d < best:
+                best = d
+    return np.sqrt(best)
 
 
 def separation(positions: np.ndarray, threshold: float, neighbour_ptr=None, neighbour_idx=None) -> tuple[float, int]:
@@ -75,9 +91,7 @@ def separation(positions: np.ndarray, threshold: float, neighbour_ptr=None, neig
     if n < 2:
         return float("inf"), 0
     if neighbour_ptr is not None:
-        rows = np.repeat(np.arange(n), np.diff(neighbour_ptr))
-        d = np.linalg.norm(positions[neighbour_idx] - positions[rows], axis=1)
-        dmin = float(d.min()) if len(d) else float("inf")
+        dmin = _min_edge_length(np.ascontiguousarray(positions, dtype=float), neighbour_ptr, neighbour_idx)
         if dmin >= threshold:
             return dmin, 0
         tree = cKDTree(positions)
