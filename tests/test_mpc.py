@@ -71,14 +71,16 @@ def _reference_plan(p0, g, cell, T, dt, vmax, q, r, qf):
     return positions(res.x)
 
 
+@pytest.mark.parametrize("solver", ["osqp", "daqp"])
 @pytest.mark.parametrize("target", [[3.0, 2.5], [0.3, -0.2], [-2.0, 0.1]])
-def test_mpc_matches_dense_reference(target):
+def test_mpc_matches_dense_reference(target, solver):
     # robot 0 between two neighbours; its cell constrains the plan for some targets
     p = [[0.0, 0.0], [1.0, 0.6], [-0.2, 1.2]]
     t = [target, [1.0, 0.6], [-0.2, 1.2]]
     sc, cells, t = _snapshot(p, t)
     T = 5
-    ctrl, out = _one_step("mpc", sc, cells, t, horizon=T, eps_abs=1e-8, eps_rel=1e-8, cell_margin=0.0, polish=True)
+    ctrl, out = _one_step("mpc", sc, cells, t, horizon=T, eps_abs=1e-8, eps_rel=1e-8, cell_margin=0.0, polish=True,
+                          solver=solver)
     ref = _reference_plan(np.array(p[0]), np.array(target), cells.cell(0), T, sc.dt, sc.max_speed, 1.0, 0.1, 10.0)
     np.testing.assert_allclose(ctrl.last_plan[0], ref, atol=1e-4)
     np.testing.assert_allclose(out.positions[0], ref[0], atol=1e-4)
@@ -91,9 +93,56 @@ def test_layouts_agree(layout):
     p = sc.starts
     cells = compute_cells(p, sc.safety_radius, sc.workspace,
                           bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals))
-    _, a = _one_step("mpc", sc, cells, layout=layout, eps_abs=1e-7, eps_rel=1e-7)
-    _, b = _one_step("mpc", sc, cells, layout="per_robot", eps_abs=1e-7, eps_rel=1e-7)
+    _, a = _one_step("mpc", sc, cells, layout=layout, eps_abs=1e-7, eps_rel=1e-7, solver="osqp")
+    _, b = _one_step("mpc", sc, cells, layout="per_robot", eps_abs=1e-7, eps_rel=1e-7, solver="osqp")
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-5)
+
+
+def _crowded(seed, n=12, spread=1.6):
+    """Robots packed near each other with scattered targets (cells bind the plans)."""
+    rng = np.random.default_rng(seed)
+    pts = []
+    while len(pts) < n:
+        c = rng.uniform(-spread, spread, 2)
+        if all(np.linalg.norm(c - q) >= 2 * RS + 0.02 for q in pts):
+            pts.append(c)
+    p = np.array(pts)
+    return _snapshot(p, -p + rng.normal(0.0, 0.5, p.shape))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_daqp_agrees_with_osqp(seed):
+    sc, cells, t = _crowded(seed)
+    a, oa = _one_step("mpc", sc, cells, t, solver="daqp", horizon=20)
+    b, ob = _one_step("mpc", sc, cells, t, solver="osqp", horizon=20, eps_abs=1e-9, eps_rel=1e-9, max_iter=200000)
+    assert oa.solver_failures == ob.solver_failures == 0
+    # the cell binds somewhere in the plans (otherwise this would test little)
+    hp = cell_halfplanes(cells)
+    from bvcnav.controllers.halfplanes import max_violation
+    assert (max_violation(hp, a.last_plan).max(axis=1) > -2e-3).sum() >= 3
+    np.testing.assert_allclose(a.last_inputs[:, :2], (b.last_plan[:, 0] - sc.starts) / sc.dt, atol=1e-4)
+    np.testing.assert_allclose(a.last_plan, b.last_plan, atol=1e-4)
+    np.testing.assert_allclose(oa.positions, ob.positions, atol=1e-4)
+
+
+def test_daqp_is_default_for_single_integrator_only():
+    sc = scenarios.intersection()
+    for opts, backend in [({}, "daqp"), ({"dynamics": "double_integrator"}, "osqp"), ({"solver": "osqp"}, "osqp")]:
+        ctrl = make_controller("mpc", **opts)
+        ctrl.reset(sc)
+        assert ctrl.backend == backend
+    ctrl = make_controller("mpc", solver="daqp", dynamics="double_integrator")
+    with pytest.raises(ValueError, match="supports only"):
+        ctrl.reset(sc)
+    ctrl = make_controller("mpc", solver="qpoases")
+    with pytest.raises(ValueError, match="solver: expected one of"):
+        ctrl.reset(sc)
+
+
+def test_daqp_hot_start_matches_cold_start():
+    sc = scenarios.circle(n=12)
+    res = [simulate(sc, "mpc", hot_start=hs, max_steps=25) for hs in (True, False)]
+    np.testing.assert_allclose(res[0].positions, res[1].positions, atol=1e-6)
 
 
 @st.composite
@@ -111,11 +160,22 @@ def configurations(draw):
 
 
 @settings(max_examples=25, deadline=None)
-@given(configurations(), st.sampled_from(["single_integrator", "double_integrator"]))
-def test_one_mpc_step_is_safe(conf, dynamics):
+@given(configurations(), st.sampled_from([("single_integrator", "daqp"), ("single_integrator", "osqp"),
+                                          ("double_integrator", "osqp")]))
+def test_one_mpc_step_is_safe(conf, case):
+    dynamics, solver = case
     p, t = conf
     sc, cells, t = _snapshot(p, t)
-    _, out = _one_step("mpc", sc, cells, t, dynamics=dynamics, horizon=8)
+    _, out = _one_step("mpc", sc, cells, t, dynamics=dynamics, horizon=8, solver=solver)
+    _assert_safe(sc, cells, out.positions)
+
+
+@settings(max_examples=25, deadline=None)
+@given(configurations())
+def test_one_daqp_step_is_safe_at_full_horizon(conf):
+    p, t = conf
+    sc, cells, t = _snapshot(p, t)
+    _, out = _one_step("mpc", sc, cells, t, solver="daqp", horizon=20)
     _assert_safe(sc, cells, out.positions)
 
 
@@ -133,11 +193,38 @@ def test_solver_failure_falls_back_to_geometric_step():
     p = sc.starts
     cells = compute_cells(p, sc.safety_radius, sc.workspace,
                           bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals))
-    _, out = _one_step("mpc", sc, cells, max_iter=1, polish=False, eps_abs=1e-9, eps_rel=1e-9)
+    _, out = _one_step("mpc", sc, cells, max_iter=1, polish=False, eps_abs=1e-9, eps_rel=1e-9, solver="osqp")
     assert out.solver_failures == 6
     geo, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
     np.testing.assert_allclose(out.positions, geo)
-    res = simulate(scenarios.intersection(), "mpc", max_iter=1, polish=False, max_steps=30)
+    res = simulate(scenarios.intersection(), "mpc", max_iter=1, polish=False, max_steps=30, solver="osqp")
+    assert res.metrics["solver_failures"] > 0
+    assert res.metrics["collisions"] == 0
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_infeasible_qp_falls_back_and_is_counted(solver):
+    # a margin larger than any cell: every shrunk cell is empty, every QP infeasible
+    sc = scenarios.random(6, seed=1)
+    p = sc.starts
+    cells = compute_cells(p, sc.safety_radius, sc.workspace,
+                          bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals))
+    ctrl, out = _one_step("mpc", sc, cells, cell_margin=1e3, solver=solver)
+    assert out.solver_failures == 6
+    geo, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
+    np.testing.assert_allclose(out.positions, geo)
+    assert np.isnan(ctrl.last_plan).all()
+    if solver == "daqp":
+        assert (ctrl._dense.exitflags < 0).all()
+
+
+def test_daqp_iteration_limit_falls_back():
+    sc, cells, t = _crowded(0)
+    ctrl, out = _one_step("mpc", sc, cells, t, solver="daqp", daqp_iter_limit=1)
+    assert out.solver_failures > 0
+    assert out.solver_failures == int((ctrl._dense.exitflags < 1).sum())
+    _assert_safe(sc, cells, out.positions)
+    res = simulate(scenarios.intersection(), "mpc", daqp_iter_limit=2, max_steps=30)
     assert res.metrics["solver_failures"] > 0
     assert res.metrics["collisions"] == 0
 
@@ -186,7 +273,8 @@ def test_empty_cell_stays_put():
         _assert_safe(sc, cells, out.positions)
 
 
-@pytest.mark.parametrize("opts", [{}, {"dynamics": "double_integrator"}, {"layout": "batched"}])
+@pytest.mark.parametrize("opts", [{}, {"solver": "osqp"}, {"dynamics": "double_integrator"},
+                                  {"solver": "osqp", "layout": "batched"}])
 def test_mpc_runs_intersection(opts):
     res = simulate(scenarios.intersection(), "mpc", **opts)
     assert res.metrics["success"]

@@ -37,9 +37,15 @@ the robot takes the geometric controller's step (single integrator) or brakes
 at ``max_accel`` (double integrator; projected into the cell if needed), and is
 counted in ``solver_failures``. A robot with an empty cell stays put.
 
-Solver layouts (``layout``): ``"batched"`` stacks all robots into one
-block-diagonal OSQP problem; ``"per_robot"`` keeps one OSQP workspace per
-robot. See ``docs/controllers.md`` for measured times.
+Solvers (``solver``): ``"daqp"`` (default for the single integrator) solves
+the condensed QP in the inputs only (2T variables, dense) with the dual
+active-set solver DAQP, one workspace per robot hot-started from the previous
+step's active set (:mod:`bvcnav.controllers.mpc_dense`); the double integrator
+uses OSQP only. ``"osqp"`` solves the sparse QP above with OSQP (ADMM); its
+layouts (``layout``): ``"batched"`` stacks all robots into one block-diagonal
+OSQP problem; ``"per_robot"`` keeps one OSQP workspace per robot. With DAQP a
+solve counts as failed when its exit flag is < 1 (infeasible, iteration limit,
+cycling, ...). See ``docs/controllers.md`` for measured times.
 """
 
 from __future__ import annotations
@@ -56,11 +62,13 @@ from ..cells import closest_points
 from .base import Controller, StepInput, StepOutput
 from .geometric import geometric_step
 from .halfplanes import HalfPlanes, cell_halfplanes, max_violation
+from .mpc_dense import CondensedSingleIntegrator
 
-__all__ = ["MPCController", "QPLayout", "build_qp_layout", "qp_vectors", "DYNAMICS", "LAYOUTS"]
+__all__ = ["MPCController", "QPLayout", "build_qp_layout", "qp_vectors", "DYNAMICS", "LAYOUTS", "SOLVERS"]
 
 DYNAMICS = ("single_integrator", "double_integrator")
 LAYOUTS = ("batched", "per_robot")
+SOLVERS = ("daqp", "osqp")
 
 _C = 1.0 / math.sqrt(2.0)
 #: Normals of the 4 two-sided octagon rows, 45 degrees apart.
@@ -277,7 +285,7 @@ def _osqp_settings(max_iter, eps_abs, eps_rel, polish, adaptive_rho, check_termi
 
 
 class MPCController(Controller):
-    """BVC model-predictive controller solved with OSQP.
+    """BVC model-predictive controller solved with DAQP (condensed QP) or OSQP.
 
     Parameters
     ----------
@@ -288,8 +296,16 @@ class MPCController(Controller):
     dynamics : {"single_integrator", "double_integrator"}
     max_accel : float, m/s^2
         Acceleration bound (double integrator only).
+    solver : {"daqp", "osqp"}, optional
+        QP backend. Default: ``"daqp"`` for the single integrator (condensed
+        dense QP, dual active set, hot-started), ``"osqp"`` for the double
+        integrator (the only backend it supports).
+    daqp_iter_limit : int
+        DAQP active-set iteration limit (a solve reaching it is a failure).
+    hot_start : bool
+        DAQP: start each robot's solve from its previous active set.
     layout : {"batched", "per_robot"}
-        One block-diagonal OSQP problem for all robots, or one per robot.
+        OSQP: one block-diagonal problem for all robots, or one per robot.
     cell_margin : float, m
         The plan is kept this far inside the cell, so that OSQP's tolerance
         rarely puts the executed point outside (it would be projected).
@@ -308,7 +324,11 @@ class MPCController(Controller):
                  dynamics: str = "single_integrator", max_accel: float = 2.0, layout: str = "per_robot",
                  cell_margin: float = 1e-3, max_iter: int = 4000, eps_abs: float = 1e-3,
                  eps_rel: float = 1e-3, polish: bool = True, adaptive_rho: bool = True, refine: bool = False,
-                 check_termination: int = 25, shift_warm_start: bool = False):
+                 check_termination: int = 25, shift_warm_start: bool = False, solver: str | None = None,
+                 daqp_iter_limit: int = 1000, hot_start: bool = True):
+        self.solver = solver
+        self.daqp_iter_limit = daqp_iter_limit
+        self.hot_start = hot_start
         self.horizon = horizon
         self.q = q
         self.r = r
@@ -330,6 +350,10 @@ class MPCController(Controller):
     def _validate(self):
         if self.dynamics not in DYNAMICS:
             raise ValueError(f"dynamics: expected one of {', '.join(DYNAMICS)}, got {self.dynamics!r}")
+        if self.solver is not None and self.solver not in SOLVERS:
+            raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        if self.solver == "daqp" and self.dynamics != "single_integrator":
+            raise ValueError("solver: 'daqp' supports only dynamics='single_integrator' (hint: solver='osqp')")
         if self.layout not in LAYOUTS:
             raise ValueError(f"layout: expected one of {', '.join(LAYOUTS)}, got {self.layout!r}")
         if int(self.horizon) != self.horizon or self.horizon < 1:
@@ -347,6 +371,8 @@ class MPCController(Controller):
     def reset(self, scenario) -> None:
         super().reset(scenario)
         self._validate()
+        #: the backend in use ("daqp" or "osqp")
+        self.backend = self.solver or ("daqp" if self.dynamics == "single_integrator" else "osqp")
         n = scenario.n_robots
         self.velocities = np.zeros((n, 2))
         self._K = 0
@@ -364,6 +390,13 @@ class MPCController(Controller):
         self._K = K
         self._qp = build_qp_layout(self.horizon, K, sc.dt, self.dynamics, self.q, self.r, self.qf)
         L = self._qp
+        self._z = None
+        if self.backend == "daqp":
+            self._dense = CondensedSingleIntegrator(self.horizon, sc.dt, self.q, self.r, self.qf, K, n,
+                                                    sc.max_speed * OCTAGON_APOTHEM, self.daqp_iter_limit,
+                                                    self.hot_start)
+            self._solvers = []
+            return
         settings = _osqp_settings(self.max_iter, self.eps_abs, self.eps_rel, self.polish, self.adaptive_rho,
                                   self.check_termination)
         A1 = L.marker_matrix().tocsc()
@@ -406,6 +439,8 @@ class MPCController(Controller):
         if self._solvers is None or K > self._K:
             self._build(max(K + 2, 8), n)
         L = self._qp
+        if self.backend == "daqp":
+            return self._step_daqp(inp, p, tg, cells, n, dt, max_step)
         hp = cell_halfplanes(cells, self._K)
         q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, sc.max_speed, self.max_accel,
                                    self.cell_margin)
@@ -502,6 +537,38 @@ class MPCController(Controller):
         self.last_plan_velocities = np.zeros_like(self.last_plan)
         if nx == 4:
             self.last_plan_velocities = np.where(ok[:, None, None], states[:, :, 2:], np.nan)
+        return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
+
+    def _step_daqp(self, inp, p, tg, cells, n, dt, max_step):
+        """One step with the condensed DAQP backend (single integrator)."""
+        D = self._dense
+        T = self.horizon
+        hp = cell_halfplanes(cells, self._K)
+        t0 = time.perf_counter()
+        u, ok = D.solve(hp, p, tg, self.cell_margin, self.robot_solve_times)
+        self.solve_times.append(time.perf_counter() - t0)
+        ok &= ~hp.empty & np.isfinite(u).all(axis=1)
+        uu = np.nan_to_num(u).reshape(n, T, 2)
+        rel = dt * np.cumsum(uu, axis=1)                              # p_1..p_T - p_0
+        p1 = p + np.where(ok[:, None], rel[:, 0], 0.0)
+        failed = ~ok & ~hp.empty
+        if failed.any():
+            fb, _ = geometric_step(cells, p, tg, max_step)
+            p1[failed] = fb[failed]
+        p1[hp.empty] = p[hp.empty]
+        d = p1 - p
+        dist = np.linalg.norm(d, axis=1)
+        over = dist > max_step
+        p1[over] = p[over] + d[over] * (max_step / dist[over])[:, None]
+        outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
+        if outside.any():
+            cp, _ = closest_points(cells, p1)
+            p1[outside] = cp[outside]
+        self.velocities = np.zeros((n, 2))
+        self.last_plan = np.where(ok[:, None, None], p[:, None, :] + rel, np.nan)
+        self.last_plan_velocities = np.zeros_like(self.last_plan)
+        #: (N, 2T) inputs of the last step (DAQP backend; NaN where not solved)
+        self.last_inputs = np.where(ok[:, None], u, np.nan)
         return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
 
     def _plan_violation(self, zi, hp, i, pi):

@@ -1,0 +1,189 @@
+"""Condensed (dense) single-integrator MPC QP, solved with DAQP.
+
+The single-integrator MPC of :mod:`bvcnav.controllers.mpc` in the inputs only.
+With ``u = (u_0, .., u_{T-1})`` (2T) and positions relative to the robot,
+``p_t - p_0 = dt sum_{s<t} u_s``, i.e. ``P = S u`` with
+``S = dt kron(tril(1_{T x T}), I_2)``::
+
+    minimise   (S u - G)' W (S u - G) + r u'u          W = diag(q, .., q, qf) (x) I_2
+             = u' (S'WS + r I) u - 2 G' W S u + const  G = (g - p_0) repeated T times
+    subject to A_cell (S u)_t <= b_cell - A_cell p_0 - margin     t = 1..T  (T K rows)
+               |u_{t,x}|, |u_{t,y}| <= v_max cos(pi/8)            (simple bounds, 2T)
+               |(u_{t,x} +- u_{t,y}) / sqrt 2| <= v_max cos(pi/8) (diagonal octagon rows, 2T)
+
+DAQP's form is ``min u'Hu/2 + f'u``, so ``H = 2 (S'WS + r I)`` and
+``f = -2 S'W G``. DAQP works on the LDP form ``v = R u`` (``H = R'R``), and
+re-deriving it from a new constraint matrix (``A R^-1``, per robot, per step)
+cost 10x the solve itself. The controller therefore hands DAQP the problem
+already in that form: ``H = I``, ``f_v = R^-T f``, rows ``A R^-1``. ``R^-1``,
+``S R^-1`` and the octagon rows ``[I; D] R^-1`` are fixed for a run; each step
+only the cell rows ``A_cell (S R^-1)_t`` (an ``(N, T, K, 2T)`` einsum for all
+robots at once), their bounds and ``f_v`` change. One ``daqp.Model`` workspace
+per robot keeps its active set between steps: ``Model.update`` without
+``sense`` starts the next solve from the previous step's working set (a hot
+start). A solve that fails from the hot start is retried once from an empty
+working set.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # optional at import time: OSQP remains usable without it
+    import daqp
+except ImportError:  # pragma: no cover - depends on the environment
+    daqp = None
+
+from .halfplanes import HalfPlanes
+
+__all__ = ["CondensedSingleIntegrator", "condensed_matrices"]
+
+#: Stand-in for an infinite bound (DAQP treats |b| >= 1e30 as absent).
+_INF = 1e30
+_C = 1.0 / math.sqrt(2.0)
+
+
+def condensed_matrices(horizon: int, dt: float, q: float, r: float, qf: float):
+    """``S`` (2T, 2T), ``H`` (2T, 2T) and ``F`` (2T, 2) with ``f = F (g - p_0)``."""
+    T = int(horizon)
+    L = np.tril(np.ones((T, T)))
+    S = dt * np.kron(L, np.eye(2))
+    w = np.full(T, float(q))
+    w[-1] = qf
+    W = np.kron(np.diag(w), np.eye(2))
+    H = 2.0 * (S.T @ W @ S + r * np.eye(2 * T))
+    H = 0.5 * (H + H.T)
+    F = -2.0 * S.T @ W @ np.kron(np.ones((T, 1)), np.eye(2))
+    return S, H, F
+
+
+class CondensedSingleIntegrator:
+    """Per-robot DAQP workspaces of the condensed single-integrator QP.
+
+    Parameters
+    ----------
+    horizon, dt, q, r, qf : MPC parameters (see :class:`~bvcnav.controllers.mpc.MPCController`)
+    n_rows_cell : int
+        K, cell rows per stage (padded rows get an infinite bound).
+    n_robots : int
+    umax : float
+        Octagon apothem ``max_speed cos(pi/8)``.
+    iter_limit : int
+        DAQP active-set iteration limit.
+    hot_start : bool
+        Keep each robot's working set between steps.
+    """
+
+    def __init__(self, horizon: int, dt: float, q: float, r: float, qf: float, n_rows_cell: int, n_robots: int,
+                 umax: float, iter_limit: int = 1000, hot_start: bool = True):
+        if daqp is None:
+            raise ImportError("solver='daqp' needs the daqp package (pip install daqp)")
+        T, K = int(horizon), int(n_rows_cell)
+        self.T, self.K, self.n = T, K, int(n_robots)
+        self.dt = float(dt)
+        self.hot_start = bool(hot_start)
+        self.S, self.H, self.F = condensed_matrices(T, dt, q, r, qf)
+        self.umax = float(umax)
+        # octagon rows of each stage: (1, 0), (0, 1), (c, c), (-c, c)
+        D = np.zeros((4 * T, 2 * T))
+        for t in range(T):
+            D[4 * t, 2 * t] = 1.0
+            D[4 * t + 1, 2 * t + 1] = 1.0
+            D[4 * t + 2, 2 * t:2 * t + 2] = (_C, _C)
+            D[4 * t + 3, 2 * t:2 * t + 2] = (-_C, _C)
+        self.D = D
+        R = np.linalg.cholesky(self.H).T                  # H = R'R, R upper triangular
+        self.Rinv = np.linalg.solve(R, np.eye(2 * T))
+        self.Fv = self.Rinv.T @ self.F                    # f_v = Fv (g - p_0)
+        self.SR = (self.S @ self.Rinv).reshape(T, 2, 2 * T)
+        self.Iv = np.eye(2 * T)
+        self.m_fix = 4 * T
+        self.m_cell = T * K
+        self.mA = self.m_fix + self.m_cell
+        self._A = np.empty((self.n, self.mA, 2 * T))
+        self._A[:, : self.m_fix] = (D @ self.Rinv)[None]
+        self._A_cell = self._A[:, self.m_fix:].reshape(self.n, T, K, 2 * T)   # a view (einsum writes here)
+        if not np.shares_memory(self._A_cell, self._A):
+            raise AssertionError("cell-row view of the constraint buffer is a copy")
+        self.settings = {"iter_limit": int(iter_limit)}
+        self._models: list = [None] * self.n
+        #: active-set iterations of the last solve of each robot
+        self.iterations = np.zeros(self.n, dtype=np.int64)
+        #: DAQP exit flag of the last solve of each robot (0: not solved)
+        self.exitflags = np.zeros(self.n, dtype=np.int64)
+
+    def problem_data(self, hp: HalfPlanes, positions: np.ndarray, targets: np.ndarray, cell_margin: float):
+        """Batched per-step LDP data: ``f_v (N, 2T)``, rows ``A R^-1 (N, mA, 2T)``, ``bu, bl (N, mA)``.
+
+        Row order: the ``4T`` octagon rows (fixed), then the cell rows of
+        ``p_1..p_T`` (``K`` each). The returned ``A`` is an internal buffer
+        (DAQP copies what it is given).
+        """
+        T, K = self.T, self.K
+        N = len(positions)
+        fv = (targets - positions) @ self.Fv.T
+        A = self._A
+        np.einsum("nkd,tdj->ntkj", hp.A, self.SR, out=self._A_cell)
+        b_rel = hp.b - np.einsum("nkd,nd->nk", hp.A, positions) - cell_margin
+        b_rel = np.where(hp.mask, np.minimum(b_rel, _INF), _INF)
+        bu = np.empty((N, self.mA))
+        bl = np.empty_like(bu)
+        bu[:, : self.m_fix] = self.umax
+        bl[:, : self.m_fix] = -self.umax
+        bu[:, self.m_fix:] = np.tile(b_rel, (1, T))
+        bl[:, self.m_fix:] = -_INF
+        return fv, A, bu, bl
+
+    def solve(self, hp: HalfPlanes, positions: np.ndarray, targets: np.ndarray, cell_margin: float,
+              robot_times: list | None = None):
+        """Solve every non-empty robot's QP.
+
+        Returns
+        -------
+        u : (N, 2T) inputs ``u = R^-1 v`` (NaN where not solved)
+        ok : (N,) bool, DAQP exit flag >= 1
+        """
+        import time
+
+        f, A, bu, bl = self.problem_data(hp, positions, targets, cell_margin)
+        N = len(positions)
+        u = np.full((N, 2 * self.T), np.nan)
+        ok = np.zeros(N, dtype=bool)
+        self.iterations[:] = 0
+        self.exitflags[:] = 0
+        for i in range(N):
+            if hp.empty[i]:
+                continue
+            ti = time.perf_counter()
+            x, flag, iters = self._solve_one(i, f[i], A[i], bu[i], bl[i])
+            self.iterations[i] = iters
+            self.exitflags[i] = flag
+            if flag >= 1:
+                u[i] = self.Rinv @ x
+                ok[i] = True
+            if robot_times is not None:
+                robot_times.append(time.perf_counter() - ti)
+        return u, ok
+
+    def _solve_one(self, i, f, A, bu, bl):
+        m = self._models[i]
+        iters = 0
+        if m is not None and self.hot_start:
+            m.update(f=f, A=A, bupper=bu, blower=bl)
+            x, _, flag, info = m.solve()
+            iters = info["iterations"]
+            if flag >= 1:
+                return np.array(x), flag, iters
+        # first solve, cold start, or retry of a failed hot start from an empty working set
+        m = daqp.Model()
+        m.settings = self.settings
+        flag = m.setup(self.Iv, f, A, bu, bl, np.zeros(len(bu), dtype=np.int32))
+        flag = flag[0] if isinstance(flag, tuple) else flag
+        if flag < 0:
+            self._models[i] = None
+            return None, int(flag), iters
+        x, _, flag, info = m.solve()
+        self._models[i] = m
+        return np.array(x), int(flag), iters + info["iterations"]
