@@ -1,11 +1,13 @@
 """Benchmark of the optimisation-based BVC controllers (issue 5).
 
 Part 1, solver timing on ``circle(n=100)`` (T = 20, single integrator): every
-step of an MPC run is also solved by the batched-layout MPC and by the
-geometric controller on the *same* snapshot, so the three are compared on
-identical inputs. Reported: the median (and IQR) OSQP time of one robot's
-update + solve, the 100-robot controller step time of each, and ratios to the
-geometric step.
+step of a run of the default MPC (``solver="daqp"``, condensed QP) is also
+solved by the OSQP backend (``solver="osqp"``, per-robot layout; optionally the
+batched layout too) and by the geometric controller on the *same* snapshot, so
+the backends are compared on identical inputs. Reported, for the first
+``--timing-steps`` steps and (with ``--timing-steps 0``) for the whole run: the
+median (and IQR) time of one robot's QP update + solve, the 100-robot
+controller step time of each, and ratios to the geometric step.
 
 Part 2, a table on ``intersection()`` and ``circle(n=100)`` for geometric,
 mpc, mpc (double integrator, intersection only by default) and ilqr: success,
@@ -17,6 +19,7 @@ Run::
 
     python benchmarks/mpc_bench.py               # both parts (several minutes)
     python benchmarks/mpc_bench.py --quick       # fewer steps, for a smoke run
+    python benchmarks/mpc_bench.py --skip-table --timing-steps 0   # timing over a whole circle run
     python benchmarks/mpc_bench.py --markdown out.md
 """
 
@@ -72,35 +75,62 @@ class _Timed(Controller):
         return out
 
 
-def solver_timing(max_steps: int) -> list[str]:
-    sc = scenarios.circle(n=100)
-    mpc = make_controller("mpc")
-    batched = make_controller("mpc", layout="batched")
-    timed = _Timed(mpc, [batched])
-    simulate(sc, timed, max_steps=max_steps)
-    skip = 3  # first steps include setup
-    per_robot = np.array(mpc.robot_solve_times[skip * sc.n_robots:]) * 1e3
-    step = np.array(timed.step_times[skip:]) * 1e3
-    bstep = np.array(timed.shadow_times[0][skip:]) * 1e3
-    geo = np.array(timed.geo_times[skip:]) * 1e3
-    lines = [
-        f"circle(n=100), T=20, single integrator, {len(step)} steps timed (after {skip} warm-up steps)",
-        "",
-        "| quantity | median | IQR | / geometric step |",
-        "|---|---|---|---|",
-    ]
-    g_med, g_iqr = _stats(geo)
-    for label, data in [
-        ("MPC one-robot OSQP update+solve (per_robot layout), ms", per_robot),
-        ("MPC 100-robot step, per_robot layout (default), ms", step),
-        ("MPC 100-robot step, batched block-diagonal layout, ms", bstep),
-        ("geometric 100-robot step, ms", geo),
-    ]:
-        med, iqr = _stats(data)
+def _timing_table(title, sl, geo, series):
+    lines = [title, "", "| quantity | median | IQR | / geometric step |", "|---|---|---|---|"]
+    g_med, _ = _stats(geo[sl])
+    for label, data in series:
+        med, iqr = _stats(data[sl] if data.ndim == 1 else data[sl].ravel())
         lines.append(f"| {label} | {med:.3f} | {iqr:.3f} | {med / g_med:.0f}x |")
-    lines.append("")
-    lines.append(f"per_robot layout: p90 one-robot solve {np.percentile(per_robot, 90):.3f} ms, "
-                 f"max {per_robot.max():.2f} ms; refinements {mpc.refinements}")
+    return lines
+
+
+def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60) -> list[str]:
+    """Time the default MPC and the backends on identical snapshots of one run."""
+    sc = scenarios.circle(n=100)
+    n = sc.n_robots
+    mpc = make_controller("mpc")                       # default: DAQP for the single integrator
+    shadows = {"osqp": make_controller("mpc", solver="osqp")}
+    if batched:
+        shadows["batched"] = make_controller("mpc", solver="osqp", layout="batched")
+    timed = _Timed(mpc, list(shadows.values()))
+    res = simulate(sc, timed, max_steps=max_steps)
+    skip = 3  # first steps include setup
+    steps = len(timed.step_times)
+
+    def per_robot(ctrl):
+        t = np.array(ctrl.robot_solve_times) * 1e3
+        if len(t) == steps * n:   # every robot solved at every step: keep the step structure
+            return t.reshape(steps, n)
+        return None
+
+    geo = np.array(timed.geo_times) * 1e3
+    series = []
+    pr = per_robot(mpc)
+    pro = per_robot(shadows["osqp"])
+    if pr is not None:
+        series.append((f"MPC one-robot DAQP update+solve (default, backend {mpc.backend}), ms", pr))
+    if pro is not None:
+        series.append(("MPC one-robot OSQP update+solve (solver=osqp, per_robot), ms", pro))
+    series.append(("MPC 100-robot step, DAQP (default), ms", np.array(timed.step_times) * 1e3))
+    series.append(("MPC 100-robot step, OSQP per_robot, ms", np.array(timed.shadow_times[0]) * 1e3))
+    if batched:
+        series.append(("MPC 100-robot step, OSQP batched block-diagonal, ms", np.array(timed.shadow_times[1]) * 1e3))
+    series.append(("geometric 100-robot step, ms", geo))
+    m = res.metrics
+    lines = []
+    windows = [(f"steps {skip}-{min(window, steps) - 1}", slice(skip, min(window, steps)))]
+    if steps > window:
+        windows.append((f"steps {skip}-{steps - 1} (whole run)", slice(skip, steps)))
+    for label, sl in windows:
+        lines += _timing_table(f"circle(n=100), T=20, single integrator, {label}, {sl.stop - sl.start} steps timed",
+                               sl, geo, series)
+        lines.append("")
+    for label, data in series[:2]:
+        d = data[skip:].ravel()
+        lines.append(f"{label}: p90 {np.percentile(d, 90):.3f} ms, max {d.max():.2f} ms")
+    lines.append(f"run ({steps} steps, default MPC drives): success {m['success']}, collisions {m['collisions']}, "
+                 f"solver failures {m['solver_failures']}, projections {m['projections']}; "
+                 f"DAQP max iterations at the last step {int(mpc._dense.iterations.max()) if mpc.backend == 'daqp' else '-'}")
     return lines
 
 
@@ -126,7 +156,7 @@ def scenario_table(max_steps: int | None, circle_double: bool, circle_steps: int
         "mean sq. jerk (m²/s⁶) | per-robot time (ms) | solver failures | projections | wall (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    runs = [("geometric", "geometric", {}), ("mpc", "mpc", {}),
+    runs = [("geometric", "geometric", {}), ("mpc", "mpc", {}), ("mpc solver=osqp", "mpc", {"solver": "osqp"}),
             ("mpc double integrator", "mpc", {"dynamics": "double_integrator"}), ("ilqr", "ilqr", {})]
     for sc_name, sc in [("intersection", scenarios.intersection()), ("circle(n=100)", scenarios.circle(n=100))]:
         for label, name, opts in runs:
@@ -143,7 +173,9 @@ def scenario_table(max_steps: int | None, circle_double: bool, circle_steps: int
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="few steps (smoke run)")
-    ap.add_argument("--timing-steps", type=int, default=60, help="circle(n=100) steps for part 1")
+    ap.add_argument("--timing-steps", type=int, default=60,
+                    help="circle(n=100) steps for part 1 (0: the whole run)")
+    ap.add_argument("--batched", action="store_true", help="part 1: also time the OSQP batched layout")
     ap.add_argument("--circle-double", action="store_true", help="also run the double integrator on circle(n=100)")
     ap.add_argument("--skip-table", action="store_true")
     ap.add_argument("--skip-timing", action="store_true")
@@ -155,7 +187,7 @@ def main(argv=None):
     steps = 10 if args.quick else args.timing_steps
     out = []
     if not args.skip_timing:
-        out = solver_timing(steps)
+        out = solver_timing(steps or None, args.batched)
         print("\n".join(out), flush=True)
     if not args.skip_table:
         out += ["", *scenario_table(30 if args.quick else None, args.circle_double, args.circle_steps, args.only)]
