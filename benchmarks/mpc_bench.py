@@ -129,8 +129,12 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
         d = data[skip:].ravel()
         lines.append(f"{label}: p90 {np.percentile(d, 90):.3f} ms, max {d.max():.2f} ms")
     lines.append(f"run ({steps} steps, default MPC drives): success {m['success']}, collisions {m['collisions']}, "
-                 f"solver failures {m['solver_failures']}, projections {m['projections']}; "
-                 f"DAQP max iterations at the last step {int(mpc._dense.iterations.max()) if mpc.backend == 'daqp' else '-'}")
+                 f"solver failures {m['solver_failures']}, projections {m['projections']}")
+    if mpc.backend == "daqp" and mpc.daqp_iterations:
+        it = np.concatenate(mpc.daqp_iterations[skip:])
+        it = it[it > 0]
+        lines.append(f"DAQP active-set iterations per robot-solve (hot start): median {np.median(it):.0f}, "
+                     f"p90 {np.percentile(it, 90):.0f}, p99 {np.percentile(it, 99):.0f}, max {it.max()}")
     return lines
 
 

@@ -384,6 +384,8 @@ class MPCController(Controller):
         self.robot_solve_times: list[float] = []
         #: Solves re-run with tighter tolerances (``refine``).
         self.refinements = 0
+        #: DAQP backend: (N,) active-set iterations of every step (0 for robots not solved).
+        self.daqp_iterations: list[np.ndarray] = []
 
     def _build(self, K: int, n: int):
         sc = self.scenario
@@ -547,6 +549,7 @@ class MPCController(Controller):
         t0 = time.perf_counter()
         u, ok = D.solve(hp, p, tg, self.cell_margin, self.robot_solve_times)
         self.solve_times.append(time.perf_counter() - t0)
+        self.daqp_iterations.append(D.iterations.copy())
         ok &= ~hp.empty & np.isfinite(u).all(axis=1)
         uu = np.nan_to_num(u).reshape(n, T, 2)
         rel = dt * np.cumsum(uu, axis=1)                              # p_1..p_T - p_0
