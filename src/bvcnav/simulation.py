@@ -180,10 +180,10 @@ def simulate(
     traj = [p]
     targets_log, flagged_log, times = [], [], []
     cells_log: list[Cells] | None = [] if record_cells else None
-    # Separation of each configuration is measured once: from the next step's
-    # neighbour graph when cells are computed (exact, O(N)), else a k-d tree.
+    # Separation of each configuration is measured once, at the start of the step
+    # that moves it on: from the cells' neighbour graph when cells are computed
+    # (exact, O(N)), else with a k-d tree; the final configuration after the loop.
     min_dist, collisions = np.inf, 0
-    measured = False  # whether the separation of p has been counted
     violations = count_violations(p)
     failures = projections = 0
 
@@ -196,16 +196,14 @@ def simulate(
         if ctrl.uses_cells or record_cells:
             cells = cells_of(p, targets)
             d, c = separation(p, threshold, cells.neighbour_ptr, cells.neighbour_idx)
-            min_dist, collisions, measured = min(min_dist, d), collisions + c, True
-        if not measured:
+        else:
             d, c = separation(p, threshold)
-            min_dist, collisions = min(min_dist, d), collisions + c
+        min_dist, collisions = min(min_dist, d), collisions + c
         out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, step))
         p_next = np.asarray(out.positions, dtype=float)
         nav.update(p, p_next)  # also advances the router's waypoints and regions
         times.append(time.perf_counter() - t0)
 
-        measured = False
         violations += count_violations(p_next)
         failures += out.solver_failures
         projections += out.projections
@@ -218,9 +216,8 @@ def simulate(
         if progress is not None:
             progress(step + 1, limit)
 
-    if not measured:
-        d, c = separation(p, threshold)
-        min_dist, collisions = min(min_dist, d), collisions + c
+    d, c = separation(p, threshold)
+    min_dist, collisions = min(min_dist, d), collisions + c
     positions = np.stack(traj)
     reached = nav.reached(p)
     status = nav.final_status(p)
