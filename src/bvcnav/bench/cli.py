@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..cli import _positive_int
+
 __all__ = ["add_parser"]
 
 _EPILOG = """\
@@ -26,16 +28,6 @@ examples:
   bvcnav bench benchmarks/suites/standard.toml --out out/std --resume
   bvcnav bench benchmarks/suites/standard.toml --scheduler tcp://10.0.0.5:8786
 """
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
 
 
 def _cmd_bench(args) -> int:
