@@ -274,6 +274,7 @@ def compute_cells(
     numerical_margin: float = NUMERICAL_MARGIN,
     neighbours: str = "auto",
     base_polygons: tuple[np.ndarray, np.ndarray] | None = None,
+    neighbour_graph: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Cells:
     """Buffered Voronoi cells of all robots, packed for the batched kernels.
 
@@ -297,6 +298,11 @@ def compute_cells(
         and ``bounds``: robot i's cell is clipped from
         ``vertices[offsets[i]:offsets[i + 1]]``. Used for non-convex
         workspaces (the convex region holding each robot) and obstacles.
+    neighbour_graph : (ptr (N + 1,), idx (E,)), optional
+        Precomputed candidate neighbours (CSR), e.g. from
+        :class:`bvcnav.geometry.kinetic.KineticDelaunay`; must hold every Voronoi
+        neighbour that can bound a cell inside the clipping region. Replaces
+        ``neighbours``.
 
     Returns
     -------
@@ -323,7 +329,10 @@ def compute_cells(
         base = np.ascontiguousarray(base)
         base_start = np.zeros(n, dtype=np.int64)  # every robot shares one polygon
         base_count = np.full(n, len(base), dtype=np.int64)
-    nb_ptr, nb_idx = voronoi_neighbours(p, neighbours)
+    if neighbour_graph is None:
+        nb_ptr, nb_idx = voronoi_neighbours(p, neighbours)
+    else:
+        nb_ptr, nb_idx = (np.asarray(a, dtype=np.int64) for a in neighbour_graph)
     cap_ptr = np.zeros(n + 1, dtype=np.int64)
     cap_ptr[1:] = np.cumsum(base_count + np.diff(nb_ptr))
     out = np.empty((int(cap_ptr[-1]), 2))

@@ -22,6 +22,8 @@ from typing import Callable
 import numpy as np
 
 from .cells import Cells, compute_cells, open_plane_bounds
+from .geometry.kinetic import KineticDelaunay
+from .geometry.neighbours import SMALL_N, default_backend
 from .controllers import Controller, StepInput, make_controller
 from .metrics import COLLISION_TOL, path_lengths, separation, workspace_violations
 from .navigation import DeadlockOptions, Navigator
@@ -93,6 +95,26 @@ def _warm_up() -> None:
 
     box = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
     Workspace.build([box], [box * 0.1 + 1.5], 0.1).base_polygons(p)
+    if default_backend() == "triangle":
+        grid = np.stack(np.meshgrid(np.arange(8.0), np.arange(8.0)), -1).reshape(-1, 2)
+        grid += np.random.default_rng(0).uniform(-0.1, 0.1, grid.shape)
+        kd = KineticDelaunay()
+        for shift in (0.0, 0.01):
+            kd.neighbours(grid + shift, grid.min(axis=0), grid.max(axis=0), 0.1)
+
+
+def _kinetic_delaunay(neighbours: str, n: int):
+    """A KineticDelaunay for this run, or None when the static path is used."""
+    choices = ("auto", "kinetic", "triangle", "qhull", "all_pairs")
+    if neighbours not in choices:
+        raise ValueError(f"neighbours: expected one of {', '.join(choices)}, got {neighbours!r}")
+    if neighbours not in ("auto", "kinetic"):
+        return None
+    if default_backend() != "triangle":
+        if neighbours == "kinetic":
+            raise ValueError("neighbours: 'kinetic' needs the optional extra: pip install bvcnav[fast]")
+        return None
+    return KineticDelaunay() if n > SMALL_N else None
 
 
 def _deadlock_options(deadlock) -> DeadlockOptions:
@@ -117,6 +139,7 @@ def simulate(
     record_cells: bool = False,
     deadlock: DeadlockOptions | dict | None = None,
     progress: Callable[[int, int], None] | None = None,
+    neighbours: str = "auto",
     **options,
 ) -> SimulationResult:
     """Run ``scenario`` with a controller.
@@ -135,6 +158,11 @@ def simulate(
         Deadlock detection / right-hand rule settings.
     progress : callable(step, max_steps), optional
         Called after every step (progress bars).
+    neighbours : {"auto", "kinetic", "triangle", "qhull", "all_pairs"}
+        How each step finds the Voronoi neighbours. ``auto``: repair the last
+        step's Delaunay triangulation (:class:`bvcnav.geometry.kinetic.KineticDelaunay`)
+        when Triangle is installed and N > 48, else as
+        :func:`bvcnav.geometry.voronoi_neighbours`. All give the same cells.
     **options
         Controller options (an unknown option raises ``ValueError``).
 
@@ -166,12 +194,24 @@ def simulate(
     router = nav.router  # set by the navigator when the scenario has regions / obstacles
     ws = router.ws if router is not None else workspace_of(scenario)
 
+    kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
+
+    def graph(p, region):
+        """Kinetic Delaunay neighbours for cells clipped to ``region`` (or None: static)."""
+        if kinetic is None:
+            return None
+        return kinetic.neighbours(p, region.min(axis=0), region.max(axis=0), rs)
+
     def cells_of(p, targets):
         if ws is not None:
             base = ws.base_polygons(p, None if router is None else router.region)
-            return compute_cells(p, rs, base_polygons=base)
-        bounds = None if scenario.workspace is not None else open_plane_bounds(p, targets)
-        return compute_cells(p, rs, scenario.workspace, bounds=bounds)
+            return compute_cells(p, rs, base_polygons=base, neighbour_graph=graph(p, base[0]))
+        static = "auto" if neighbours in ("auto", "kinetic") else neighbours
+        if scenario.workspace is not None:
+            return compute_cells(p, rs, scenario.workspace, neighbours=static,
+                                 neighbour_graph=graph(p, scenario.workspace))
+        bounds = open_plane_bounds(p, targets)
+        return compute_cells(p, rs, bounds=bounds, neighbours=static, neighbour_graph=graph(p, bounds))
 
     def count_violations(p):
         return workspace_violations(p, scenario.workspace) if ws is None else ws.count_violations(p)

@@ -1,0 +1,363 @@
+"""Kinetic Delaunay neighbours: repair last step's triangulation instead of rebuilding it.
+
+Robots move a fraction of their spacing per step, so the Delaunay
+triangulation changes little between steps. :class:`KineticDelaunay` keeps the
+triangulation (triangles and their neighbours) of the robots plus four far
+*sentinel* points, and each step
+
+1. moves the vertices to the new positions and untangles triangles that
+   inverted (a vertex crossed an edge) by flipping that edge when both new
+   triangles are positively oriented (Shewchuk's orient2d with its static
+   error bound: only a *certain* sign counts);
+2. restores the Delaunay property with Lawson edge flips: an edge whose
+   opposite vertex is certainly inside the circumcircle is flipped, until no
+   edge is (incircle with its static error bound);
+3. returns the robot-robot edges as a CSR adjacency.
+
+If a triangle inverted, a sign was uncertain (near-degenerate, e.g. a perfect
+circle), robots left the region the sentinels cover, or a flip budget ran out,
+the step falls back to a full rebuild with Shewchuk's Triangle, which is exact.
+So the result is always the Delaunay graph (or, for degenerate inputs, a
+Delaunay graph), exactly as :func:`bvcnav.geometry.voronoi_neighbours`.
+
+Why the sentinels do not change the cells: they sit at ``10 rho`` from the
+centre ``c`` of a disc ``X = D(c, rho)`` that holds every robot and the
+clipping region grown by ``r_s``. Every point of ``X`` is then closer to some
+robot than to any sentinel, so inside ``X`` the Voronoi diagram of robots plus
+sentinels equals that of the robots alone. ``X`` is convex, so a robot's cell
+restricted to ``X`` is bounded by robot-robot Delaunay edges only, and the
+buffered cells, which lie in ``X``, are unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["KineticDelaunay"]
+
+_EPS = 2.0**-53
+_CCW_BOUND = (3.0 + 16.0 * _EPS) * _EPS
+_ICC_BOUND = (10.0 + 96.0 * _EPS) * _EPS
+
+
+@njit(cache=True, inline="always")
+def _orient(pts, a, b, c):
+    """(sign, certain) of orient2d(a, b, c): > 0 when a, b, c turn left."""
+    acx = pts[a, 0] - pts[c, 0]
+    bcx = pts[b, 0] - pts[c, 0]
+    acy = pts[a, 1] - pts[c, 1]
+    bcy = pts[b, 1] - pts[c, 1]
+    left = acx * bcy
+    right = acy * bcx
+    det = left - right
+    bound = _CCW_BOUND * (abs(left) + abs(right))
+    return det, abs(det) > bound
+
+
+@njit(cache=True, inline="always")
+def _incircle(pts, a, b, c, d):
+    """(det, certain): det > 0 when d lies inside the circle through CCW a, b, c."""
+    adx = pts[a, 0] - pts[d, 0]
+    bdx = pts[b, 0] - pts[d, 0]
+    cdx = pts[c, 0] - pts[d, 0]
+    ady = pts[a, 1] - pts[d, 1]
+    bdy = pts[b, 1] - pts[d, 1]
+    cdy = pts[c, 1] - pts[d, 1]
+    bdxcdy = bdx * cdy
+    cdxbdy = cdx * bdy
+    cdxady = cdx * ady
+    adxcdy = adx * cdy
+    adxbdy = adx * bdy
+    bdxady = bdx * ady
+    alift = adx * adx + ady * ady
+    blift = bdx * bdx + bdy * bdy
+    clift = cdx * cdx + cdy * cdy
+    det = alift * (bdxcdy - cdxbdy) + blift * (cdxady - adxcdy) + clift * (adxbdy - bdxady)
+    perm = (abs(bdxcdy) + abs(cdxbdy)) * alift + (abs(cdxady) + abs(adxcdy)) * blift + (abs(adxbdy) + abs(bdxady)) * clift
+    return det, abs(det) > _ICC_BOUND * perm
+
+
+@njit(cache=True, inline="always")
+def _flip(tri, nbr, t, k, t2, k2):
+    """Flip the edge opposite vertex k of t (shared with t2, opposite its vertex k2).
+
+    With t = (a, b, c) and d the far vertex of t2, edge bc becomes ad:
+    t = (a, b, d), t2 = (a, d, c); neighbour links are kept consistent.
+    """
+    a = tri[t, k]
+    b = tri[t, (k + 1) % 3]
+    c = tri[t, (k + 2) % 3]
+    d = tri[t2, k2]
+    n_ab = nbr[t, (k + 2) % 3]
+    n_ca = nbr[t, (k + 1) % 3]
+    n_bd = nbr[t2, (k2 + 1) % 3]
+    n_dc = nbr[t2, (k2 + 2) % 3]
+    tri[t, 0] = a
+    tri[t, 1] = b
+    tri[t, 2] = d
+    nbr[t, 0] = n_bd
+    nbr[t, 1] = t2
+    nbr[t, 2] = n_ab
+    tri[t2, 0] = a
+    tri[t2, 1] = d
+    tri[t2, 2] = c
+    nbr[t2, 0] = n_dc
+    nbr[t2, 1] = n_ca
+    nbr[t2, 2] = t
+    if n_bd >= 0:
+        for q in range(3):
+            if nbr[n_bd, q] == t2:
+                nbr[n_bd, q] = t
+    if n_ca >= 0:
+        for q in range(3):
+            if nbr[n_ca, q] == t:
+                nbr[n_ca, q] = t2
+
+
+@njit(cache=True, inline="always")
+def _opposite(nbr, t, k):
+    """(t2, k2): the triangle across edge k of t and the index of t in it (-1 if none)."""
+    t2 = nbr[t, k]
+    if t2 < 0:
+        return -1, -1
+    for k2 in range(3):
+        if nbr[t2, k2] == t:
+            return t2, k2
+    return -1, -1
+
+
+@njit(cache=True)
+def _untangle(pts, tri, nbr, max_flips):
+    """Flip edges of inverted triangles while a flip makes both triangles positive.
+
+    Returns the number of triangles still not certainly positive (0 = valid).
+    """
+    nt = tri.shape[0]
+    flips = 0
+    changed = True
+    while changed:
+        changed = False
+        bad = 0
+        for t in range(nt):
+            det, sure = _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2])
+            if det > 0.0 and sure:
+                continue
+            bad += 1
+            for k in range(3):
+                t2, k2 = _opposite(nbr, t, k)
+                if t2 < 0:
+                    continue
+                a = tri[t, k]
+                b = tri[t, (k + 1) % 3]
+                c = tri[t, (k + 2) % 3]
+                d = tri[t2, k2]
+                d1, s1 = _orient(pts, a, b, d)
+                d2, s2 = _orient(pts, a, d, c)
+                if d1 > 0.0 and s1 and d2 > 0.0 and s2:
+                    _flip(tri, nbr, t, k, t2, k2)
+                    flips += 1
+                    changed = True
+                    break
+            if flips > max_flips:
+                return bad
+        if bad == 0:
+            return 0
+    return bad
+
+
+@njit(cache=True)
+def _repair(pts, tri, nbr, max_flips):
+    """Untangle, then Lawson flips, in place. Returns 0 on success, 1 if a rebuild is needed.
+
+    Success means every triangle is certainly positively oriented and every edge
+    certainly locally Delaunay, i.e. the triangulation is Delaunay.
+    """
+    nt = tri.shape[0]
+    if _untangle(pts, tri, nbr, max_flips) != 0:
+        return 1
+    stack = np.empty((3 * nt + 4 * max_flips + 4, 2), dtype=np.int64)
+    top = 0
+    for t in range(nt):
+        for k in range(3):
+            if nbr[t, k] > t:  # each interior edge once
+                stack[top, 0] = t
+                stack[top, 1] = k
+                top += 1
+    flips = 0
+    while top > 0:
+        top -= 1
+        t = stack[top, 0]
+        k = stack[top, 1]
+        t2, k2 = _opposite(nbr, t, k)
+        if t2 < 0:
+            if nbr[t, k] >= 0:  # inconsistent links (cannot happen): rebuild
+                return 1
+            continue
+        a = tri[t, k]
+        b = tri[t, (k + 1) % 3]
+        c = tri[t, (k + 2) % 3]
+        d = tri[t2, k2]
+        det, sure = _incircle(pts, a, b, c, d)
+        if not sure:
+            return 1
+        if det <= 0.0:
+            continue
+        flips += 1
+        if flips > max_flips:
+            return 1
+        _flip(tri, nbr, t, k, t2, k2)
+        # a flip in a convex quad keeps both triangles positive; check in floating point
+        d1, s1 = _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2])
+        d2, s2 = _orient(pts, tri[t2, 0], tri[t2, 1], tri[t2, 2])
+        if not (d1 > 0.0 and s1 and d2 > 0.0 and s2):
+            return 1
+        # The four outer edges of the quad may now be non-Delaunay.
+        stack[top, 0] = t
+        stack[top, 1] = 0
+        stack[top + 1, 0] = t
+        stack[top + 1, 1] = 2
+        stack[top + 2, 0] = t2
+        stack[top + 2, 1] = 0
+        stack[top + 3, 0] = t2
+        stack[top + 3, 1] = 1
+        top += 4
+    return 0
+
+
+@njit(cache=True)
+def _robot_csr(n, tri):
+    """Symmetric CSR of robot-robot edges (vertices >= n are sentinels)."""
+    deg = np.zeros(n, dtype=np.int64)
+    nt = tri.shape[0]
+    # each undirected edge appears in one or two triangles: count it from the
+    # triangle where it runs with a < b, or from its only triangle
+    for t in range(nt):
+        for k in range(3):
+            a = tri[t, k]
+            b = tri[t, (k + 1) % 3]
+            if a < n and b < n and a < b:
+                deg[a] += 1
+                deg[b] += 1
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        ptr[i + 1] = ptr[i] + deg[i]
+    idx = np.empty(ptr[n], dtype=np.int64)
+    fill = ptr[:-1].copy()
+    for t in range(nt):
+        for k in range(3):
+            a = tri[t, k]
+            b = tri[t, (k + 1) % 3]
+            if a < n and b < n and a < b:
+                idx[fill[a]] = b
+                fill[a] += 1
+                idx[fill[b]] = a
+                fill[b] += 1
+    return ptr, idx
+
+
+class KineticDelaunay:
+    """Delaunay neighbours of moving robots, repaired step to step.
+
+    Parameters
+    ----------
+    max_flip_fraction : float
+        Rebuild instead of flipping when more than this fraction of N edges
+        would flip in one step.
+    max_halvings : int
+        Levels of motion splitting tried before a rebuild.
+
+    Attributes
+    ----------
+    rebuilds, repairs : int
+        How many steps needed a full rebuild / were repaired by flips.
+    """
+
+    def __init__(self, max_flip_fraction: float = 0.5, max_halvings: int = 4):
+        self.max_flip_fraction = max_flip_fraction
+        self.max_halvings = max_halvings
+        self._tri = None
+        self.rebuilds = 0
+        self.repairs = 0
+
+    def _covered(self, points, region_lo, region_hi, margin):
+        lo = np.minimum(points.min(axis=0), region_lo) - margin
+        hi = np.maximum(points.max(axis=0), region_hi) + margin
+        corners = np.array([[lo[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]], [hi[0], lo[1]]])
+        return bool(np.all(np.linalg.norm(corners - self._centre, axis=1) <= self._rho)), lo, hi
+
+    def _rebuild(self, points, lo, hi):
+        import triangle  # the fast extra; KineticDelaunay is only used when it is installed
+
+        self._centre = 0.5 * (lo + hi)
+        # 2x slack so that a few steps of motion do not force a rebuild
+        self._rho = float(np.linalg.norm(hi - lo)) + 1.0
+        far = 10.0 * self._rho
+        sentinels = self._centre + far * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+        pts = np.vstack([points, sentinels])
+        out = triangle.triangulate({"vertices": pts}, "Qn")
+        tri = np.ascontiguousarray(out["triangles"], dtype=np.int64)
+        used = np.zeros(len(pts), dtype=bool)
+        used[tri.ravel()] = True
+        if not used.all():  # a duplicate robot Triangle ignored: not for this class
+            self._tri = None
+            return None
+        self._tri = tri
+        self._nbr = np.ascontiguousarray(out["neighbors"], dtype=np.int64)
+        self._sentinels = sentinels
+        self._points = points
+        self.rebuilds += 1
+        return _robot_csr(len(points), self._tri)
+
+    def neighbours(self, points, region_lo, region_hi, margin):
+        """CSR Delaunay neighbours of ``points`` (robot-robot edges only).
+
+        Parameters
+        ----------
+        points : (N, 2) array, m
+        region_lo, region_hi : (2,) arrays, m
+            Corners of the box the cells will be clipped to.
+        margin : float, m
+            Safety radius (the box is grown by it for the coverage test).
+
+        Returns
+        -------
+        (ptr, idx) or None when a full rebuild could not handle the input
+        (duplicate robots): the caller then uses the static path.
+        """
+        p = np.ascontiguousarray(points, dtype=float)
+        if self._tri is None or len(p) + 4 != self._npts:
+            self._npts = len(p) + 4
+            lo = np.minimum(p.min(axis=0), region_lo) - margin
+            hi = np.maximum(p.max(axis=0), region_hi) + margin
+            return self._rebuild(p, lo, hi)
+        covered, lo, hi = self._covered(p, region_lo, region_hi, margin)
+        if not covered:
+            return self._rebuild(p, lo, hi)
+        budget = max(16, int(self.max_flip_fraction * len(p)))
+        result = self._advance(self._points, p, self._tri, self._nbr, budget, self.max_halvings)
+        if result is None:
+            return self._rebuild(p, lo, hi)
+        tri, nbr = result
+        self._tri, self._nbr = tri, nbr
+        self._points = p
+        self.repairs += 1
+        return _robot_csr(len(p), tri)
+
+    def _advance(self, old, new, tri, nbr, budget, halvings):
+        """Repaired (tri, nbr) for positions ``new``, or None.
+
+        A vertex that crosses several edges in one step cannot be untangled by
+        single flips; the motion is then split in halves (at most ``halvings``
+        levels), each half repaired in turn, so that crossings come one at a time.
+        """
+        t, n_ = tri.copy(), nbr.copy()
+        if _repair(np.vstack([new, self._sentinels]), t, n_, budget) == 0:
+            return t, n_
+        if halvings == 0:
+            return None
+        mid = 0.5 * (old + new)
+        half = self._advance(old, mid, tri, nbr, budget, halvings - 1)
+        if half is None:
+            return None
+        return self._advance(mid, new, half[0], half[1], budget, halvings - 1)

@@ -1,0 +1,87 @@
+"""Kinetic Delaunay neighbours give the same cells as a fresh triangulation, step after step."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bvcnav import compute_cells, scenarios
+from bvcnav.cells import open_plane_bounds
+from bvcnav.controllers.geometric import geometric_step
+from bvcnav.geometry.kinetic import KineticDelaunay
+
+pytest.importorskip("triangle")
+
+
+def same_cells(a, b, tol=1e-9):
+    assert np.array_equal(a.counts, b.counts)
+    for i in range(a.n_robots):
+        x, y = np.sort(a.cell(i), axis=0), np.sort(b.cell(i), axis=0)
+        assert np.allclose(x, y, atol=tol), f"cell {i} differs"
+
+
+def run_and_compare(sc, steps, jitter=0.0, seed=0):
+    """Move robots with the geometric controller; compare kinetic vs fresh cells every step."""
+    rng = np.random.default_rng(seed)
+    kd = KineticDelaunay()
+    p = np.array(sc.starts)
+    for _ in range(steps):
+        if sc.workspace is not None:
+            region, bounds = sc.workspace, None
+        else:
+            bounds = open_plane_bounds(p, sc.goals)
+            region = bounds
+        graph = kd.neighbours(p, region.min(axis=0), region.max(axis=0), sc.safety_radius)
+        fast = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbour_graph=graph)
+        ref = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbours="triangle")
+        same_cells(fast, ref)
+        # a crowd that really crosses: targets = goals plus a random push
+        targets = sc.goals + rng.normal(scale=jitter, size=p.shape)
+        p, _ = geometric_step(ref, p, targets, sc.max_speed * sc.dt)
+    return kd
+
+
+@pytest.mark.parametrize(
+    "sc,steps",
+    [
+        (scenarios.random(400, seed=2), 80),
+        (scenarios.circle(300, radius=60.0, seed=1), 80),
+        (scenarios.circle(64, radius=12.8, perturbation=0.0, center_radius=None), 60),
+    ],
+    ids=["random-400", "circle-300", "symmetric-64"],
+)
+def test_kinetic_cells_equal_fresh_cells_over_a_run(sc, steps):
+    kd = run_and_compare(sc, steps, jitter=0.3)
+    assert kd.repairs + kd.rebuilds == steps
+    assert kd.repairs > 0  # the repair path really ran
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31), st.integers(60, 300), st.floats(0.05, 1.0))
+def test_kinetic_matches_fresh_on_random_crowds(seed, n, jitter):
+    sc = scenarios.random(n, seed=seed)
+    run_and_compare(sc, 12, jitter=jitter, seed=seed)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: scenarios.obstacles(n=80, seed=2),
+        lambda: scenarios.random(150, seed=5),
+        lambda: scenarios.circle(120, radius=24.0),
+    ],
+    ids=["obstacles-80 (base polygons)", "random-150 (workspace)", "circle-120 (open plane)"],
+)
+def test_simulate_with_kinetic_neighbours_matches_static(make):
+    """Same run with both neighbour paths: identical to rounding for the first steps, and safe."""
+    from bvcnav import simulate
+
+    sc = make()
+    assert sc.n_robots > 48  # above SMALL_N, so the kinetic path is used
+
+    a = simulate(sc, neighbours="kinetic", max_steps=25)
+    b = simulate(sc, neighbours="triangle", max_steps=25)
+    assert np.allclose(a.positions, b.positions, atol=1e-6)
+    full = simulate(sc, neighbours="kinetic")
+    assert full.metrics["success"] and full.metrics["collisions"] == 0
+    assert full.metrics["workspace_violations"] == 0
