@@ -4,7 +4,10 @@ For each N and scene (circle: the spec's circle scaled to keep its spacing;
 random: 2 m^2 per robot in a box) it times, in the same process and run:
 
 * ``bvcnav``: one step = exact buffered Voronoi cells + geometric controller
-  (``compute_cells`` + ``geometric_step``), from the start configuration;
+  (``compute_cells`` + ``geometric_step``), timed over consecutive steps of a
+  real run from the start configuration (robots move every step), with the
+  kinetic Delaunay neighbours that ``simulate`` uses ("kinetic") and with a
+  fresh triangulation every step ("fresh");
 * ``orca do_step``: ``RVOSimulator.do_step()`` alone (agents already added,
   preferred velocities set);
 * ``orca + python``: what a Python user pays per step: set every agent's
@@ -15,7 +18,7 @@ numba compilation excluded and reported separately).
 
 Usage::
 
-    python benchmarks/scaling.py [--sizes 100 1000 10000 100000] [--repeats 5]
+    python benchmarks/scaling.py [--sizes 100 1000 10000 100000] [--steps 10]
 
 Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
 """
@@ -51,19 +54,30 @@ def median(fn, repeats):
     return float(np.median(ts))
 
 
-def bvcnav_step_time(sc, repeats):
-    p = np.array(sc.starts)
+def bvcnav_step_times(sc, steps):
+    """Median step time over ``steps`` consecutive steps: (kinetic, fresh)."""
+    from bvcnav.geometry.kinetic import KineticDelaunay
 
-    def step():
-        bounds = None if sc.workspace is not None else open_plane_bounds(p, sc.goals)
-        cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds)
-        return geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
+    out = []
+    for kinetic in (True, False):
+        p = np.array(sc.starts)
+        kd = KineticDelaunay() if kinetic else None
+        ts = []
+        for k in range(steps + 1):
+            t0 = time.perf_counter()
+            region = sc.workspace if sc.workspace is not None else open_plane_bounds(p, sc.goals)
+            bounds = None if sc.workspace is not None else region
+            graph = kd.neighbours(p, region.min(axis=0), region.max(axis=0), sc.safety_radius) if kd else None
+            cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbour_graph=graph)
+            p, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
+            if k:  # the first step builds the triangulation from scratch
+                ts.append(time.perf_counter() - t0)
+        out.append(float(np.median(ts)))
+    return out
 
-    step()
-    return median(step, repeats)
 
-
-def orca_times(sc, repeats):
+def orca_times(sc, steps):
+    """Median over consecutive steps of RVO2's do_step, alone and with the Python loop."""
     import pyrvo
 
     p = np.array(sc.starts)
@@ -71,26 +85,32 @@ def orca_times(sc, repeats):
     sim = pyrvo.RVOSimulator(sc.dt, 4 * sc.safety_radius * 2, 10, 2.0, 2.0, sc.safety_radius, sc.max_speed)
     for x, y in p:
         sim.add_agent((float(x), float(y)))
-    d = sc.goals - p
-    pref = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12) * sc.max_speed
-    for k in range(n):
-        sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
-    sim.do_step()
-    bare = median(sim.do_step, repeats)
 
-    def with_python():
+    def set_pref():
+        q = np.array([sim.get_agent_position(k).to_tuple() for k in range(n)], dtype=float)
+        d = sc.goals - q
+        pref = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12) * sc.max_speed
         for k in range(n):
             sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
-        sim.do_step()
-        return [sim.get_agent_position(k) for k in range(n)]
 
-    return bare, median(with_python, repeats)
+    set_pref()
+    sim.do_step()
+    bare, loop = [], []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        set_pref()
+        t1 = time.perf_counter()
+        sim.do_step()
+        t2 = time.perf_counter()
+        bare.append(t2 - t1)
+        loop.append(t2 - t0)
+    return float(np.median(bare)), float(np.median(loop))
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000, 100000])
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=10, help="consecutive steps timed per scene")
     args = ap.parse_args()
     try:
         import pyrvo  # noqa: F401
@@ -104,19 +124,21 @@ def main():
     for kind in ("circle", "random"):
         for n in args.sizes:
             sc = scene(kind, n)
-            reps = args.repeats if n <= 10000 else max(3, args.repeats // 2)
-            ours = bvcnav_step_time(sc, reps)
+            steps = args.steps if n <= 10000 else max(3, args.steps // 3)
+            kin, fresh = bvcnav_step_times(sc, steps)
             bare = py = float("nan")
             if have_orca:
-                bare, py = orca_times(sc, reps)
-            rows.append((kind, n, ours, bare, py))
-            print(f"{kind} N={n}: bvcnav {ours * 1e3:.2f} ms, orca do_step {bare * 1e3:.2f} ms, orca+python {py * 1e3:.2f} ms",
-                  flush=True)
+                bare, py = orca_times(sc, steps)
+            rows.append((kind, n, kin, fresh, bare, py))
+            print(f"{kind} N={n}: bvcnav {kin * 1e3:.2f} ms (fresh {fresh * 1e3:.2f}), orca do_step {bare * 1e3:.2f} ms, "
+                  f"orca+python {py * 1e3:.2f} ms", flush=True)
     print()
-    print("| scene | N | bvcnav step (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) | bvcnav / do_step | bvcnav / (ORCA + loop) |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    for kind, n, ours, bare, py in rows:
-        print(f"| {kind} | {n:,} | {ours * 1e3:.2f} | {bare * 1e3:.2f} | {py * 1e3:.2f} | {ours / bare:.2f} | {ours / py:.2f} |")
+    print("| scene | N | bvcnav step, kinetic (ms) | bvcnav step, fresh triangulation (ms) | ORCA do_step (ms) "
+          "| ORCA + Python loop (ms) | bvcnav / do_step | bvcnav / (ORCA + loop) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for kind, n, kin, fresh, bare, py in rows:
+        print(f"| {kind} | {n:,} | {kin * 1e3:.2f} | {fresh * 1e3:.2f} | {bare * 1e3:.2f} | {py * 1e3:.2f} "
+              f"| {kin / bare:.2f} | {kin / py:.2f} |")
 
     # whole 100-robot circle, compilation excluded (first call loads/compiles the kernels)
     t0 = time.perf_counter()

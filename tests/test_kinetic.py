@@ -32,6 +32,7 @@ def run_and_compare(sc, steps, jitter=0.0, seed=0):
             bounds = open_plane_bounds(p, sc.goals)
             region = bounds
         graph = kd.neighbours(p, region.min(axis=0), region.max(axis=0), sc.safety_radius)
+        # None: repairs backed off, the caller triangulates afresh (tested elsewhere)
         fast = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbour_graph=graph)
         ref = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbours="triangle")
         same_cells(fast, ref)
@@ -42,18 +43,20 @@ def run_and_compare(sc, steps, jitter=0.0, seed=0):
 
 
 @pytest.mark.parametrize(
-    "sc,steps",
+    "sc,steps,repaired",
     [
-        (scenarios.random(400, seed=2), 80),
-        (scenarios.circle(300, radius=60.0, seed=1), 80),
-        (scenarios.circle(64, radius=12.8, perturbation=0.0, center_radius=None), 60),
+        (scenarios.random(400, seed=2), 80, True),
+        (scenarios.circle(300, radius=60.0, seed=1), 80, True),
+        # perfectly co-circular: incircle signs are uncertain, so it rebuilds / falls back
+        (scenarios.circle(64, radius=12.8, perturbation=0.0, center_radius=None), 60, False),
     ],
     ids=["random-400", "circle-300", "symmetric-64"],
 )
-def test_kinetic_cells_equal_fresh_cells_over_a_run(sc, steps):
+def test_kinetic_cells_equal_fresh_cells_over_a_run(sc, steps, repaired):
     kd = run_and_compare(sc, steps, jitter=0.3)
-    assert kd.repairs + kd.rebuilds == steps
-    assert kd.repairs > 0  # the repair path really ran
+    assert kd.repairs + kd.rebuilds + kd.static_steps == steps
+    if repaired:
+        assert kd.repairs > steps // 2  # the repair path really ran
 
 
 @settings(max_examples=15, deadline=None)

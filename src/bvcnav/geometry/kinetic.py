@@ -14,13 +14,17 @@ triangulation (triangles and their neighbours) of the robots plus four far
    edge is (incircle with its static error bound);
 3. returns the robot-robot edges as a CSR adjacency.
 
-If a triangle inverted, a sign was uncertain (near-degenerate, e.g. a perfect
-circle), robots left the region the sentinels cover, or a flip budget ran out,
-the step falls back to a full rebuild with Shewchuk's Triangle, which is exact.
+If a triangle stays inverted (after splitting the motion into halves), a sign
+was uncertain (near-degenerate, e.g. a perfect circle, or a far sentinel), robots
+left the region the sentinels cover, or a flip budget ran out, the step falls
+back to a full rebuild with Shewchuk's Triangle, which is exact; after a failure
+repairs are skipped for 1, 3, 7, ... 32 steps (the caller then uses the ordinary
+static triangulation), so a scene that keeps failing costs about what a fresh
+triangulation every step costs.
 So the result is always the Delaunay graph (or, for degenerate inputs, a
 Delaunay graph), exactly as :func:`bvcnav.geometry.voronoi_neighbours`.
 
-Why the sentinels do not change the cells: they sit at ``10 rho`` from the
+Why the sentinels do not change the cells: they sit at ``4.2 rho`` from the
 centre ``c`` of a disc ``X = D(c, rho)`` that holds every robot and the
 clipping region grown by ``r_s``. Every point of ``X`` is then closer to some
 robot than to any sentinel, so inside ``X`` the Voronoi diagram of robots plus
@@ -168,14 +172,16 @@ def _untangle(pts, tri, nbr, max_flips):
 
 @njit(cache=True)
 def _repair(pts, tri, nbr, max_flips):
-    """Untangle, then Lawson flips, in place. Returns 0 on success, 1 if a rebuild is needed.
+    """Untangle, then Lawson flips, in place. Returns 0 on success, > 0 if a rebuild is needed
+    (1 inverted triangle left, 2 uncertain incircle, 3 flip budget, 4 a flip
+    did not give two certainly positive triangles, 5 inconsistent links).
 
     Success means every triangle is certainly positively oriented and every edge
     certainly locally Delaunay, i.e. the triangulation is Delaunay.
     """
     nt = tri.shape[0]
     if _untangle(pts, tri, nbr, max_flips) != 0:
-        return 1
+        return 1  # a triangle stays inverted
     stack = np.empty((3 * nt + 4 * max_flips + 4, 2), dtype=np.int64)
     top = 0
     for t in range(nt):
@@ -192,7 +198,7 @@ def _repair(pts, tri, nbr, max_flips):
         t2, k2 = _opposite(nbr, t, k)
         if t2 < 0:
             if nbr[t, k] >= 0:  # inconsistent links (cannot happen): rebuild
-                return 1
+                return 5
             continue
         a = tri[t, k]
         b = tri[t, (k + 1) % 3]
@@ -200,18 +206,18 @@ def _repair(pts, tri, nbr, max_flips):
         d = tri[t2, k2]
         det, sure = _incircle(pts, a, b, c, d)
         if not sure:
-            return 1
+            return 2  # near-cocircular: let the robust triangulator decide
         if det <= 0.0:
             continue
         flips += 1
         if flips > max_flips:
-            return 1
+            return 3
         _flip(tri, nbr, t, k, t2, k2)
         # a flip in a convex quad keeps both triangles positive; check in floating point
         d1, s1 = _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2])
         d2, s2 = _orient(pts, tri[t2, 0], tri[t2, 1], tri[t2, 2])
         if not (d1 > 0.0 and s1 and d2 > 0.0 and s2):
-            return 1
+            return 4
         # The four outer edges of the quad may now be non-Delaunay.
         stack[top, 0] = t
         stack[top, 1] = 0
@@ -269,16 +275,20 @@ class KineticDelaunay:
 
     Attributes
     ----------
-    rebuilds, repairs : int
-        How many steps needed a full rebuild / were repaired by flips.
+    rebuilds, repairs, static_steps : int
+        Steps that rebuilt the triangulation / were repaired by flips / were
+        left to the caller's static path while repairs were backed off.
     """
 
     def __init__(self, max_flip_fraction: float = 0.5, max_halvings: int = 4):
         self.max_flip_fraction = max_flip_fraction
         self.max_halvings = max_halvings
         self._tri = None
+        self._skip = 0
+        self._backoff = 0
         self.rebuilds = 0
         self.repairs = 0
+        self.static_steps = 0
 
     def _covered(self, points, region_lo, region_hi, margin):
         lo = np.minimum(points.min(axis=0), region_lo) - margin
@@ -292,7 +302,7 @@ class KineticDelaunay:
         self._centre = 0.5 * (lo + hi)
         # 2x slack so that a few steps of motion do not force a rebuild
         self._rho = float(np.linalg.norm(hi - lo)) + 1.0
-        far = 10.0 * self._rho
+        far = 3.0 * self._rho  # sentinels at 4.2 rho > 3 rho from the centre (see module docstring)
         sentinels = self._centre + far * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
         pts = np.vstack([points, sentinels])
         out = triangle.triangulate({"vertices": pts}, "Qn")
@@ -322,8 +332,9 @@ class KineticDelaunay:
 
         Returns
         -------
-        (ptr, idx) or None when a full rebuild could not handle the input
-        (duplicate robots): the caller then uses the static path.
+        (ptr, idx), or None: the caller then uses the static path
+        (:func:`bvcnav.geometry.voronoi_neighbours`), while repairs are backed
+        off after failures or for inputs a rebuild cannot handle (duplicates).
         """
         p = np.ascontiguousarray(points, dtype=float)
         if self._tri is None or len(p) + 4 != self._npts:
@@ -334,10 +345,20 @@ class KineticDelaunay:
         covered, lo, hi = self._covered(p, region_lo, region_hi, margin)
         if not covered:
             return self._rebuild(p, lo, hi)
+        if self._skip > 0:  # repairs failed recently: let the caller triangulate afresh
+            self._skip -= 1
+            if self._skip == 0:
+                return self._rebuild(p, lo, hi)  # a base for repairs from the next step on
+            self.static_steps += 1
+            return None
         budget = max(16, int(self.max_flip_fraction * len(p)))
         result = self._advance(self._points, p, self._tri, self._nbr, budget, self.max_halvings)
         if result is None:
+            # back off: skip 1, 2, 4, ... 32 steps of repair attempts after failures
+            self._backoff = min(2 * self._backoff + 1, 32)
+            self._skip = self._backoff
             return self._rebuild(p, lo, hi)
+        self._backoff = 0
         tri, nbr = result
         self._tri, self._nbr = tri, nbr
         self._points = p
@@ -352,9 +373,10 @@ class KineticDelaunay:
         levels), each half repaired in turn, so that crossings come one at a time.
         """
         t, n_ = tri.copy(), nbr.copy()
-        if _repair(np.vstack([new, self._sentinels]), t, n_, budget) == 0:
+        code = _repair(np.vstack([new, self._sentinels]), t, n_, budget)
+        if code == 0:
             return t, n_
-        if halvings == 0:
+        if halvings == 0 or code != 1:  # only tangles get better with smaller moves
             return None
         mid = 0.5 * (old + new)
         half = self._advance(old, mid, tri, nbr, budget, halvings - 1)
