@@ -6,8 +6,8 @@ random: 2 m^2 per robot in a box) it times, in the same process and run:
 * ``bvcnav``: one step = exact buffered Voronoi cells + geometric controller
   (``compute_cells`` + ``geometric_step``), timed over consecutive steps of a
   real run from the start configuration (robots move every step), with the
-  kinetic Delaunay neighbours that ``simulate`` uses ("kinetic") and with a
-  fresh triangulation every step ("fresh");
+  default fresh triangulation every step and with the kinetic Delaunay
+  neighbours (``simulate(..., neighbours="kinetic")``);
 * ``orca do_step``: ``RVOSimulator.do_step()`` alone (agents already added,
   preferred velocities set);
 * ``orca + python``: what a Python user pays per step: set every agent's
@@ -133,12 +133,12 @@ def main():
             print(f"{kind} N={n}: bvcnav {kin * 1e3:.2f} ms (fresh {fresh * 1e3:.2f}), orca do_step {bare * 1e3:.2f} ms, "
                   f"orca+python {py * 1e3:.2f} ms", flush=True)
     print()
-    print("| scene | N | bvcnav step, kinetic (ms) | bvcnav step, fresh triangulation (ms) | ORCA do_step (ms) "
-          "| ORCA + Python loop (ms) | bvcnav / do_step | bvcnav / (ORCA + loop) |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("| scene | N | bvcnav step (ms) | with `neighbours=\"kinetic\"` (ms) | ORCA do_step (ms) "
+          "| ORCA + Python loop (ms) | bvcnav / do_step | bvcnav / (ORCA + loop) | kinetic / do_step |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for kind, n, kin, fresh, bare, py in rows:
-        print(f"| {kind} | {n:,} | {kin * 1e3:.2f} | {fresh * 1e3:.2f} | {bare * 1e3:.2f} | {py * 1e3:.2f} "
-              f"| {kin / bare:.2f} | {kin / py:.2f} |")
+        print(f"| {kind} | {n:,} | {fresh * 1e3:.2f} | {kin * 1e3:.2f} | {bare * 1e3:.2f} | {py * 1e3:.2f} "
+              f"| {fresh / bare:.2f} | {fresh / py:.2f} | {kin / bare:.2f} |")
 
     # whole 100-robot circle, compilation excluded (first call loads/compiles the kernels)
     t0 = time.perf_counter()

@@ -108,12 +108,10 @@ def _kinetic_delaunay(neighbours: str, n: int):
     choices = ("auto", "kinetic", "triangle", "qhull", "all_pairs")
     if neighbours not in choices:
         raise ValueError(f"neighbours: expected one of {', '.join(choices)}, got {neighbours!r}")
-    if neighbours not in ("auto", "kinetic"):
+    if neighbours != "kinetic":
         return None
     if default_backend() != "triangle":
-        if neighbours == "kinetic":
-            raise ValueError("neighbours: 'kinetic' needs the optional extra: pip install bvcnav[fast]")
-        return None
+        raise ValueError("neighbours: 'kinetic' needs the optional extra: pip install bvcnav[fast]")
     return KineticDelaunay() if n > SMALL_N else None
 
 
@@ -159,10 +157,14 @@ def simulate(
     progress : callable(step, max_steps), optional
         Called after every step (progress bars).
     neighbours : {"auto", "kinetic", "triangle", "qhull", "all_pairs"}
-        How each step finds the Voronoi neighbours. ``auto``: repair the last
-        step's Delaunay triangulation (:class:`bvcnav.geometry.kinetic.KineticDelaunay`)
-        when Triangle is installed and N > 48, else as
-        :func:`bvcnav.geometry.voronoi_neighbours`. All give the same cells.
+        How each step finds the Voronoi neighbours: ``auto`` and the backend
+        names triangulate afresh every step
+        (:func:`bvcnav.geometry.voronoi_neighbours`); ``kinetic`` repairs the
+        last step's triangulation instead
+        (:class:`bvcnav.geometry.kinetic.KineticDelaunay`, needs the ``fast``
+        extra; about 35% faster on dense moving crowds of 1,000-10,000 robots,
+        no faster on the circle, see the README). All give the same cells, up
+        to rounding.
     **options
         Controller options (an unknown option raises ``ValueError``).
 
@@ -206,7 +208,7 @@ def simulate(
         if ws is not None:
             base = ws.base_polygons(p, None if router is None else router.region)
             return compute_cells(p, rs, base_polygons=base, neighbour_graph=graph(p, base[0]))
-        static = "auto" if neighbours in ("auto", "kinetic") else neighbours
+        static = "auto" if neighbours == "kinetic" else neighbours
         if scenario.workspace is not None:
             return compute_cells(p, rs, scenario.workspace, neighbours=static,
                                  neighbour_graph=graph(p, scenario.workspace))
