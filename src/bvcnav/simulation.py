@@ -95,12 +95,6 @@ def _warm_up() -> None:
 
     box = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
     Workspace.build([box], [box * 0.1 + 1.5], 0.1).base_polygons(p)
-    if default_backend() == "triangle":
-        grid = np.stack(np.meshgrid(np.arange(8.0), np.arange(8.0)), -1).reshape(-1, 2)
-        grid += np.random.default_rng(0).uniform(-0.1, 0.1, grid.shape)
-        kd = KineticDelaunay()
-        for shift in (0.0, 0.01):
-            kd.neighbours(grid + shift, grid.min(axis=0), grid.max(axis=0), 0.1)
 
 
 def _kinetic_delaunay(neighbours: str, n: int):
@@ -112,7 +106,20 @@ def _kinetic_delaunay(neighbours: str, n: int):
         return None
     if default_backend() != "triangle":
         raise ValueError("neighbours: 'kinetic' needs the optional extra: pip install bvcnav[fast]")
-    return KineticDelaunay() if n > SMALL_N else None
+    if n <= SMALL_N:
+        return None
+    _warm_up_kinetic()
+    return KineticDelaunay()
+
+
+@functools.cache
+def _warm_up_kinetic() -> None:
+    """Load (or compile) the kinetic Delaunay kernels once, outside the step timing."""
+    grid = np.stack(np.meshgrid(np.arange(8.0), np.arange(8.0)), -1).reshape(-1, 2)
+    grid += np.random.default_rng(0).uniform(-0.1, 0.1, grid.shape)
+    kd = KineticDelaunay()
+    for shift in (0.0, 0.01):
+        kd.neighbours(grid + shift, grid.min(axis=0), grid.max(axis=0), 0.1)
 
 
 def _deadlock_options(deadlock) -> DeadlockOptions:
