@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from .geometry.neighbours import voronoi_neighbours
-from .geometry.polygon import as_convex_polygon, closest_point
+from .geometry.polygon import as_convex_polygon, clip_buffer, closest_point, cuts
 
 __all__ = [
     "Cells",
@@ -125,41 +125,6 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
     return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
 
 
-@njit(cache=True, inline="always")
-def _clip_buffer(buf, src, m, nx, ny, c):
-    """Clip polygon ``buf[src, :, :m]`` by ``nx*x + ny*y <= c`` into ``buf[1 - src]``.
-
-    Sutherland-Hodgman on a convex polygon; returns the new vertex count.
-    (A parity buffer instead of swapping arrays keeps the hot loop free of
-    reference counting.)
-    """
-    dst = 1 - src
-    q = 0
-    for k in range(m):
-        k2 = k + 1 if k + 1 < m else 0
-        x1 = buf[src, 0, k]
-        y1 = buf[src, 1, k]
-        x2 = buf[src, 0, k2]
-        y2 = buf[src, 1, k2]
-        s1 = nx * x1 + ny * y1 - c
-        s2 = nx * x2 + ny * y2 - c
-        if s1 <= 0.0:
-            buf[dst, 0, q] = x1
-            buf[dst, 1, q] = y1
-            q += 1
-            if s2 > 0.0:
-                t = s1 / (s1 - s2)
-                buf[dst, 0, q] = x1 + t * (x2 - x1)
-                buf[dst, 1, q] = y1 + t * (y2 - y1)
-                q += 1
-        elif s2 <= 0.0:
-            t = s1 / (s1 - s2)
-            buf[dst, 0, q] = x1 + t * (x2 - x1)
-            buf[dst, 1, q] = y1 + t * (y2 - y1)
-            q += 1
-    return q
-
-
 @njit(cache=True)
 def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out):
     """Clip each robot's base polygon by every neighbour's buffered half-plane.
@@ -197,14 +162,9 @@ def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
             nx = dx / dist
             ny = dy / dist
             c = 0.5 * dist - radius
-            cut = False
-            for k in range(m):
-                if nx * buf[src, 0, k] + ny * buf[src, 1, k] > c:
-                    cut = True
-                    break
-            if not cut:  # neighbour j does not bound the current polygon
+            if not cuts(buf, src, m, nx, ny, c):  # neighbour j does not bound the polygon
                 continue
-            m = _clip_buffer(buf, src, m, nx, ny, c)
+            m = clip_buffer(buf, src, m, nx, ny, c)
             src = 1 - src
             if m == 0:
                 break

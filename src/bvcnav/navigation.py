@@ -327,7 +327,6 @@ class Navigator:
 
     def _start_resolution(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         """Start detours for flagged robots ``idx`` and make blockers yield."""
-        sc = self.scenario
         opt = self.options
         # A fresh chance before a robot is flagged stuck again.
         self.stall_count[idx] = 0

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .geometry.polygon import as_convex_polygon, clip_polygon, polygon_area, polygon_halfplanes
+from .geometry.polygon import as_convex_polygon, clip_buffer, cuts, polygon_area, polygon_halfplanes
 
 __all__ = [
     "Workspace",
@@ -249,10 +249,7 @@ def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_pt
         if reg_count[r] > size:
             size = reg_count[r]
     size += k_obs + 2
-    ax = np.empty(size)
-    ay = np.empty(size)
-    bx = np.empty(size)
-    by = np.empty(size)
+    buf = np.empty((2, 2, size))
     counts = np.zeros(n, dtype=np.int64)
     for i in range(n):
         r = region_index[i]
@@ -260,29 +257,24 @@ def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_pt
             continue
         m = reg_count[r]
         s = reg_start[r]
+        src = 0
         for k in range(m):
-            ax[k] = regions[s + k, 0]
-            ay[k] = regions[s + k, 1]
+            buf[0, 0, k] = regions[s + k, 0]
+            buf[0, 1, k] = regions[s + k, 1]
         for j in range(k_obs):
             nx = hp_n[i, j, 0]
             ny = hp_n[i, j, 1]
             c = hp_c[i, j]
-            cut = False
-            for k in range(m):
-                if nx * ax[k] + ny * ay[k] > c:
-                    cut = True
-                    break
-            if not cut:  # obstacle j is no constraint inside this polygon
+            if not cuts(buf, src, m, nx, ny, c):  # obstacle j is no constraint here
                 continue
-            m = clip_polygon(ax, ay, m, nx, ny, c, bx, by)
-            ax, bx = bx, ax
-            ay, by = by, ay
+            m = clip_buffer(buf, src, m, nx, ny, c)
+            src = 1 - src
             if m == 0:
                 break
         o = cap_ptr[i]
         for k in range(m):
-            out[o + k, 0] = ax[k]
-            out[o + k, 1] = ay[k]
+            out[o + k, 0] = buf[src, 0, k]
+            out[o + k, 1] = buf[src, 1, k]
         counts[i] = m
     return counts
 

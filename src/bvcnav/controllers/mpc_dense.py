@@ -121,7 +121,7 @@ class CondensedSingleIntegrator:
         ``p_1..p_T`` (``K`` each). The returned ``A`` is an internal buffer
         (DAQP copies what it is given).
         """
-        T, K = self.T, self.K
+        T = self.T
         N = len(positions)
         fv = (targets - positions) @ self.Fv.T
         A = self._A

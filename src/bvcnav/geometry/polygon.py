@@ -4,7 +4,7 @@ Notation: a convex polygon is an ``(M, 2)`` array of vertices in
 counter-clockwise (CCW) order. Its half-plane form is ``A p <= b`` with one
 row per edge, ``A (M, 2)`` the outward unit normals and ``b (M,)`` offsets.
 
-The scalar kernels (``clip_polygon``, ``closest_point``) are numba-compiled and
+The scalar kernels (``cuts``, ``clip_buffer``, ``closest_point``) are numba-compiled and
 are called from the batched kernels in :mod:`bvcnav.cells` and the
 controllers; they never mutate their inputs.
 """
@@ -133,36 +133,48 @@ def points_in_polygon(points: np.ndarray, vertices: np.ndarray, tol: float = 0.0
 
 
 @njit(cache=True, inline="always")
-def clip_polygon(xs, ys, n, nx, ny, c, out_x, out_y):
-    """Clip polygon ``(xs, ys)[:n]`` by ``nx*x + ny*y <= c`` (Sutherland-Hodgman).
+def cuts(buf, src, m, nx, ny, c):
+    """Whether ``nx*x + ny*y <= c`` cuts polygon ``buf[src, :, :m]`` (some vertex outside)."""
+    for k in range(m):
+        if nx * buf[src, 0, k] + ny * buf[src, 1, k] > c:
+            return True
+    return False
 
-    Writes the result to ``out_x, out_y`` and returns its vertex count. The
-    input must be convex; the output is convex and keeps the orientation.
+
+@njit(cache=True, inline="always")
+def clip_buffer(buf, src, m, nx, ny, c):
+    """Clip polygon ``buf[src, :, :m]`` by ``nx*x + ny*y <= c`` into ``buf[1 - src]``.
+
+    Sutherland-Hodgman on a convex polygon (the output is convex and keeps the
+    orientation); returns the new vertex count. ``buf`` is a ``(2, 2, size)``
+    parity buffer (polygon, x/y, vertex): alternating halves instead of swapping
+    arrays keeps the hot loops free of reference counting.
     """
-    m = 0
-    for k in range(n):
-        k2 = k + 1 if k + 1 < n else 0
-        x1 = xs[k]
-        y1 = ys[k]
-        x2 = xs[k2]
-        y2 = ys[k2]
+    dst = 1 - src
+    q = 0
+    for k in range(m):
+        k2 = k + 1 if k + 1 < m else 0
+        x1 = buf[src, 0, k]
+        y1 = buf[src, 1, k]
+        x2 = buf[src, 0, k2]
+        y2 = buf[src, 1, k2]
         s1 = nx * x1 + ny * y1 - c
         s2 = nx * x2 + ny * y2 - c
         if s1 <= 0.0:
-            out_x[m] = x1
-            out_y[m] = y1
-            m += 1
+            buf[dst, 0, q] = x1
+            buf[dst, 1, q] = y1
+            q += 1
             if s2 > 0.0:
                 t = s1 / (s1 - s2)
-                out_x[m] = x1 + t * (x2 - x1)
-                out_y[m] = y1 + t * (y2 - y1)
-                m += 1
+                buf[dst, 0, q] = x1 + t * (x2 - x1)
+                buf[dst, 1, q] = y1 + t * (y2 - y1)
+                q += 1
         elif s2 <= 0.0:
             t = s1 / (s1 - s2)
-            out_x[m] = x1 + t * (x2 - x1)
-            out_y[m] = y1 + t * (y2 - y1)
-            m += 1
-    return m
+            buf[dst, 0, q] = x1 + t * (x2 - x1)
+            buf[dst, 1, q] = y1 + t * (y2 - y1)
+            q += 1
+    return q
 
 
 @njit(cache=True)
