@@ -27,10 +27,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .geometry.neighbours import voronoi_neighbours
 from .geometry.polygon import as_convex_polygon, clip_buffer, closest_point, cuts
+from .threads import n_chunks
 
 __all__ = [
     "Cells",
@@ -126,74 +127,98 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
 
 
 @njit(cache=True)
-def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out):
-    """Clip each robot's base polygon by every neighbour's buffered half-plane.
+def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf):
+    """Clip robot i's base polygon by every neighbour's buffered half-plane.
 
     Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
     (CCW, convex; robots may share one polygon), in coordinates relative to
-    ``p_i``. Writes cell i to ``out[cap_ptr[i]:cap_ptr[i] + counts[i]]``;
-    returns counts.
+    ``p_i``. Writes the cell to ``out[cap_ptr[i]:]`` and returns its vertex
+    count (0 = empty). ``buf`` is a scratch parity buffer (2, 2, >= degree + base + 2).
     """
-    n = points.shape[0]
+    px = points[i, 0]
+    py = points[i, 1]
+    b0 = base_start[i]
+    m = base_count[i]
+    src = 0
+    for k in range(m):
+        buf[0, 0, k] = base[b0 + k, 0] - px
+        buf[0, 1, k] = base[b0 + k, 1] - py
+    for e in range(nb_ptr[i], nb_ptr[i + 1]):
+        j = nb_idx[e]
+        dx = points[j, 0] - px
+        dy = points[j, 1] - py
+        dist = np.sqrt(dx * dx + dy * dy)
+        if dist == 0.0:  # coincident robots: no separating half-plane
+            m = 0
+            break
+        nx = dx / dist
+        ny = dy / dist
+        c = 0.5 * dist - radius
+        if not cuts(buf, src, m, nx, ny, c):  # neighbour j does not bound the polygon
+            continue
+        m = clip_buffer(buf, src, m, nx, ny, c)
+        src = 1 - src
+        if m == 0:
+            break
+    # Drop repeated vertices produced by clipping through a vertex.
+    scale = 0.0
+    for k in range(m):
+        s = abs(buf[src, 0, k]) + abs(buf[src, 1, k])
+        if s > scale:
+            scale = s
+    tol = 1e-12 * (1.0 + scale)
+    o = cap_ptr[i]
+    q = 0
+    for k in range(m):
+        x = buf[src, 0, k] + px
+        y = buf[src, 1, k] + py
+        if q > 0 and abs(x - out[o + q - 1, 0]) <= tol and abs(y - out[o + q - 1, 1]) <= tol:
+            continue
+        out[o + q, 0] = x
+        out[o + q, 1] = y
+        q += 1
+    if q > 1 and abs(out[o, 0] - out[o + q - 1, 0]) <= tol and abs(out[o, 1] - out[o + q - 1, 1]) <= tol:
+        q -= 1
+    area = 0.0  # twice the signed area, relative to p_i for accuracy
+    for k in range(q):
+        k2 = k + 1 if k + 1 < q else 0
+        area += (out[o + k, 0] - px) * (out[o + k2, 1] - py) - (out[o + k2, 0] - px) * (out[o + k, 1] - py)
+    if q < 3 or area <= 1e-24 * (1.0 + scale * scale):
+        q = 0
+    return q
+
+
+@njit(cache=True)
+def _max_degree(nb_ptr, base_count):
     maxdeg = 0
-    for i in range(n):
+    for i in range(base_count.shape[0]):
         d = nb_ptr[i + 1] - nb_ptr[i] + base_count[i]
         if d > maxdeg:
             maxdeg = d
-    buf = np.empty((2, 2, maxdeg + 2))
+    return maxdeg
+
+
+@njit(cache=True)
+def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out):
+    """All cells, one thread; returns the (N,) vertex counts (see :func:`_clip_cell`)."""
+    n = points.shape[0]
+    buf = np.empty((2, 2, _max_degree(nb_ptr, base_count) + 2))
     counts = np.zeros(n, dtype=np.int64)
     for i in range(n):
-        px = points[i, 0]
-        py = points[i, 1]
-        b0 = base_start[i]
-        m = base_count[i]
-        src = 0
-        for k in range(m):
-            buf[0, 0, k] = base[b0 + k, 0] - px
-            buf[0, 1, k] = base[b0 + k, 1] - py
-        for e in range(nb_ptr[i], nb_ptr[i + 1]):
-            j = nb_idx[e]
-            dx = points[j, 0] - px
-            dy = points[j, 1] - py
-            dist = np.sqrt(dx * dx + dy * dy)
-            if dist == 0.0:  # coincident robots: no separating half-plane
-                m = 0
-                break
-            nx = dx / dist
-            ny = dy / dist
-            c = 0.5 * dist - radius
-            if not cuts(buf, src, m, nx, ny, c):  # neighbour j does not bound the polygon
-                continue
-            m = clip_buffer(buf, src, m, nx, ny, c)
-            src = 1 - src
-            if m == 0:
-                break
-        # Drop repeated vertices produced by clipping through a vertex.
-        scale = 0.0
-        for k in range(m):
-            s = abs(buf[src, 0, k]) + abs(buf[src, 1, k])
-            if s > scale:
-                scale = s
-        tol = 1e-12 * (1.0 + scale)
-        o = cap_ptr[i]
-        q = 0
-        for k in range(m):
-            x = buf[src, 0, k] + px
-            y = buf[src, 1, k] + py
-            if q > 0 and abs(x - out[o + q - 1, 0]) <= tol and abs(y - out[o + q - 1, 1]) <= tol:
-                continue
-            out[o + q, 0] = x
-            out[o + q, 1] = y
-            q += 1
-        if q > 1 and abs(out[o, 0] - out[o + q - 1, 0]) <= tol and abs(out[o, 1] - out[o + q - 1, 1]) <= tol:
-            q -= 1
-        area = 0.0  # twice the signed area, relative to p_i for accuracy
-        for k in range(q):
-            k2 = k + 1 if k + 1 < q else 0
-            area += (out[o + k, 0] - px) * (out[o + k2, 1] - py) - (out[o + k2, 0] - px) * (out[o + k, 1] - py)
-        if q < 3 or area <= 1e-24 * (1.0 + scale * scale):
-            q = 0
-        counts[i] = q
+        counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf)
+    return counts
+
+
+@njit(cache=True, parallel=True)
+def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, chunks):
+    """:func:`_cells_kernel` over ``chunks`` contiguous blocks of robots, one per thread."""
+    n = points.shape[0]
+    size = _max_degree(nb_ptr, base_count) + 2
+    counts = np.zeros(n, dtype=np.int64)
+    for c in prange(chunks):
+        buf = np.empty((2, 2, size))
+        for i in range(c * n // chunks, (c + 1) * n // chunks):
+            counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf)
     return counts
 
 
@@ -296,9 +321,9 @@ def compute_cells(
     cap_ptr = np.zeros(n + 1, dtype=np.int64)
     cap_ptr[1:] = np.cumsum(base_count + np.diff(nb_ptr))
     out = np.empty((int(cap_ptr[-1]), 2))
-    counts = _cells_kernel(
-        p, nb_ptr, nb_idx, base, base_start, base_count, float(safety_radius + numerical_margin), cap_ptr, out
-    )
+    args = (p, nb_ptr, nb_idx, base, base_start, base_count, float(safety_radius + numerical_margin), cap_ptr, out)
+    chunks = n_chunks(n)
+    counts = _cells_kernel(*args) if chunks == 1 else _cells_kernel_threaded(*args, chunks)
     vertices, offsets = _compact_kernel(out, cap_ptr, counts)
     return Cells(vertices, offsets, nb_ptr, nb_idx)
 

@@ -138,10 +138,15 @@ def write_results_csv(records: list[dict], path: Path) -> None:
     _write_atomic(path, buf.getvalue())
 
 
-def _ignore_sigint() -> None:  # pool initializer: Ctrl-C is handled by the parent
+def _ignore_sigint() -> None:
+    """Pool initializer: Ctrl-C is handled by the parent; one kernel thread per worker
+    (the workers already use every core)."""
     import signal
 
+    from ..threads import set_threads
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    set_threads(1)
 
 
 def _iter_local(todo: list[RunSpec], workers: int):

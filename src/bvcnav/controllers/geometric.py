@@ -11,47 +11,65 @@ the cell. A robot with an empty cell stays where it is.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..geometry.polygon import closest_point
+from ..threads import n_chunks
 from .base import Controller, StepInput, StepOutput
 
 __all__ = ["GeometricController", "geometric_step"]
 
 
 @njit(cache=True)
+def _geometric_one(i, vertices, offsets, positions, targets, max_step, out):
+    """Robot i's capped step toward its cell's closest point; returns 1 if it was projected."""
+    a = offsets[i]
+    k = offsets[i + 1] - a
+    px = positions[i, 0]
+    py = positions[i, 1]
+    if k == 0:  # empty cell: the only safe move is none
+        out[i, 0] = px
+        out[i, 1] = py
+        return 0
+    xs = vertices[a:a + k, 0]
+    ys = vertices[a:a + k, 1]
+    cx, cy, _ = closest_point(xs, ys, k, targets[i, 0], targets[i, 1])
+    dx = cx - px
+    dy = cy - py
+    dist = np.sqrt(dx * dx + dy * dy)
+    if dist > max_step:
+        s = max_step / dist
+        dx *= s
+        dy *= s
+    qx = px + dx
+    qy = py + dy
+    projected = 0
+    # p_i outside its own cell (rounding): pull the step back in.
+    _, _, p_inside = closest_point(xs, ys, k, px, py)
+    if not p_inside:
+        qx, qy, q_inside = closest_point(xs, ys, k, qx, qy)
+        if not q_inside:
+            projected = 1
+    out[i, 0] = qx
+    out[i, 1] = qy
+    return projected
+
+
+@njit(cache=True)
 def _geometric_kernel(vertices, offsets, positions, targets, max_step, out):
+    projected = 0
+    for i in range(positions.shape[0]):
+        projected += _geometric_one(i, vertices, offsets, positions, targets, max_step, out)
+    return projected
+
+
+@njit(cache=True, parallel=True)
+def _geometric_kernel_threaded(vertices, offsets, positions, targets, max_step, out, chunks):
     n = positions.shape[0]
     projected = 0
-    for i in range(n):
-        a = offsets[i]
-        k = offsets[i + 1] - a
-        px = positions[i, 0]
-        py = positions[i, 1]
-        if k == 0:  # empty cell: the only safe move is none
-            out[i, 0] = px
-            out[i, 1] = py
-            continue
-        xs = vertices[a:a + k, 0]
-        ys = vertices[a:a + k, 1]
-        cx, cy, _ = closest_point(xs, ys, k, targets[i, 0], targets[i, 1])
-        dx = cx - px
-        dy = cy - py
-        dist = np.sqrt(dx * dx + dy * dy)
-        if dist > max_step:
-            s = max_step / dist
-            dx *= s
-            dy *= s
-        qx = px + dx
-        qy = py + dy
-        # p_i outside its own cell (rounding): pull the step back in.
-        _, _, p_inside = closest_point(xs, ys, k, px, py)
-        if not p_inside:
-            qx, qy, q_inside = closest_point(xs, ys, k, qx, qy)
-            if not q_inside:
-                projected += 1
-        out[i, 0] = qx
-        out[i, 1] = qy
+    for c in prange(chunks):
+        for i in range(c * n // chunks, (c + 1) * n // chunks):
+            projected += _geometric_one(i, vertices, offsets, positions, targets, max_step, out)
     return projected
 
 
@@ -73,8 +91,10 @@ def geometric_step(cells, positions, targets, max_step: float):
         Robots that started outside their cell and were projected into it.
     """
     out = np.empty_like(positions)
-    projected = _geometric_kernel(cells.vertices, cells.offsets, np.ascontiguousarray(positions),
-                                  np.ascontiguousarray(targets), float(max_step), out)
+    args = (cells.vertices, cells.offsets, np.ascontiguousarray(positions), np.ascontiguousarray(targets),
+            float(max_step), out)
+    chunks = n_chunks(len(out))
+    projected = _geometric_kernel(*args) if chunks == 1 else _geometric_kernel_threaded(*args, chunks)
     return out, int(projected)
 
 
