@@ -43,20 +43,19 @@ def run_and_compare(sc, steps, jitter=0.0, seed=0):
 
 
 @pytest.mark.parametrize(
-    "sc,steps,repaired",
+    "sc,steps",
     [
-        (scenarios.random(400, seed=2), 80, True),
-        (scenarios.circle(300, radius=60.0, seed=1), 80, True),
-        # perfectly co-circular: incircle signs are uncertain, so it rebuilds / falls back
-        (scenarios.circle(64, radius=12.8, perturbation=0.0, center_radius=None), 60, False),
+        (scenarios.random(400, seed=2), 80),
+        (scenarios.circle(300, radius=60.0, seed=1), 80),
+        # perfectly co-circular: every incircle sign is near zero; exact predicates decide them
+        (scenarios.circle(64, radius=12.8, perturbation=0.0, center_radius=None), 60),
     ],
     ids=["random-400", "circle-300", "symmetric-64"],
 )
-def test_kinetic_cells_equal_fresh_cells_over_a_run(sc, steps, repaired):
+def test_kinetic_cells_equal_fresh_cells_over_a_run(sc, steps):
     kd = run_and_compare(sc, steps, jitter=0.3)
     assert kd.repairs + kd.rebuilds + kd.static_steps == steps
-    if repaired:
-        assert kd.repairs > steps // 2  # the repair path really ran
+    assert kd.repairs > steps // 2  # the repair path really ran
 
 
 @settings(max_examples=15, deadline=None)
@@ -88,3 +87,26 @@ def test_simulate_with_kinetic_neighbours_matches_static(make):
     full = simulate(sc, neighbours="kinetic")
     assert full.metrics["success"] and full.metrics["collisions"] == 0
     assert full.metrics["workspace_violations"] == 0
+
+
+def test_threaded_repair_of_a_large_crowd_matches_fresh_cells():
+    """Above the threading threshold the triangle classification runs in parallel."""
+    from bvcnav.threads import PARALLEL_MIN_N
+
+    kd = run_and_compare(scenarios.random(PARALLEL_MIN_N + 1000, seed=3), 6, jitter=0.3, seed=3)
+    assert kd.repairs >= 4
+
+
+def test_threaded_and_serial_triangle_flags_agree():
+    from bvcnav.geometry.kinetic import _flags_kernel, _flags_kernel_threaded
+
+    sc = scenarios.random(3000, seed=4)
+    kd = KineticDelaunay()
+    p = np.array(sc.starts)
+    lo, hi = sc.workspace.min(axis=0), sc.workspace.max(axis=0)
+    kd.neighbours(p, lo, hi, sc.safety_radius)
+    moved = np.vstack([p + np.random.default_rng(4).normal(scale=0.3, size=p.shape), kd._sentinels])
+    serial = _flags_kernel(moved, kd._tri, kd._nbr)
+    threaded = _flags_kernel_threaded(moved, kd._tri, kd._nbr, 2)
+    assert np.array_equal(serial, threaded)
+    assert (serial & 1).any() and (serial & 14).any()  # the move inverted some triangles and broke some edges

@@ -126,7 +126,7 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
     return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
 def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf):
     """Clip robot i's base polygon by every neighbour's buffered half-plane.
 

@@ -20,7 +20,7 @@ from .base import Controller, StepInput, StepOutput
 __all__ = ["GeometricController", "geometric_step"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
 def _geometric_one(i, vertices, offsets, positions, targets, max_step, out):
     """Robot i's capped step toward its cell's closest point; returns 1 if it was projected."""
     a = offsets[i]

@@ -1,28 +1,32 @@
 """Kinetic Delaunay neighbours: repair last step's triangulation instead of rebuilding it.
 
 Robots move a fraction of their spacing per step, so the Delaunay
-triangulation changes little between steps. :class:`KineticDelaunay` keeps the
-triangulation (triangles and their neighbours) of the robots plus four far
-*sentinel* points, and each step
+triangulation changes little between steps (about 16 of 29,000 edges per step
+on the 10,000-robot circle, 1,700 on a dense random crowd). :class:`KineticDelaunay`
+keeps the triangulation (triangles and their neighbours) of the robots plus
+four far *sentinel* points, and each step
 
-1. moves the vertices to the new positions and untangles triangles that
-   inverted (a vertex crossed an edge) by flipping that edge when both new
-   triangles are positively oriented (Shewchuk's orient2d with its static
-   error bound: only a *certain* sign counts);
-2. restores the Delaunay property with Lawson edge flips: an edge whose
-   opposite vertex is certainly inside the circumcircle is flipped, until no
-   edge is (incircle with its static error bound);
-3. returns the robot-robot edges as a CSR adjacency.
+1. moves the vertices to the new positions and classifies every triangle in
+   one pass (multi-threaded for large N): inverted, and which of its edges are
+   not locally Delaunay;
+2. untangles inverted triangles (a vertex crossed an edge) by flipping an edge
+   when both new triangles are positively oriented;
+3. restores the Delaunay property with Lawson edge flips from the flagged
+   edges until every edge is locally Delaunay;
+4. returns the robot-robot edges as a CSR adjacency.
 
-If a triangle stays inverted (after splitting the motion into halves), a sign
-was uncertain (near-degenerate, e.g. a perfect circle, or a far sentinel), robots
-left the region the sentinels cover, or a flip budget ran out, the step falls
-back to a full rebuild with Shewchuk's Triangle, which is exact; after a failure
-repairs are skipped for 1, 3, 7, ... 32 steps (the caller then uses the ordinary
-static triangulation), so a scene that keeps failing costs about what a fresh
-triangulation every step costs.
-So the result is always the Delaunay graph (or, for degenerate inputs, a
-Delaunay graph), exactly as :func:`bvcnav.geometry.voronoi_neighbours`.
+Every sign is exact (:mod:`bvcnav.geometry.predicates`: Shewchuk's filters
+with an exact expansion fallback), so near-co-circular robots (a perfect
+circle) and tests against the far sentinels are decided, not guessed, and a
+repaired triangulation is a Delaunay triangulation of the new positions.
+
+If a triangle stays inverted after splitting the motion into halves (several
+edge crossings at once), robots left the region the sentinels cover, or a flip
+budget ran out, the step falls back to a full rebuild with Shewchuk's Triangle;
+after a failure repairs are skipped for 1, 3, 7, ... 32 steps (the caller then
+uses the ordinary static triangulation), so a scene that keeps failing costs
+about what a fresh triangulation every step costs. So the result is always a
+Delaunay graph, exactly as :func:`bvcnav.geometry.voronoi_neighbours`.
 
 Why the sentinels do not change the cells: they sit at ``4.2 rho`` from the
 centre ``c`` of a disc ``X = D(c, rho)`` that holds every robot and the
@@ -36,9 +40,14 @@ buffered cells, which lie in ``X``, are unchanged.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from ..threads import n_chunks
+from .predicates import incircle_exact, orient2d_exact
 
 __all__ = ["KineticDelaunay"]
+
+
 
 _EPS = 2.0**-53
 _CCW_BOUND = (3.0 + 16.0 * _EPS) * _EPS
@@ -47,7 +56,11 @@ _ICC_BOUND = (10.0 + 96.0 * _EPS) * _EPS
 
 @njit(cache=True, inline="always")
 def _orient(pts, a, b, c):
-    """(sign, certain) of orient2d(a, b, c): > 0 when a, b, c turn left."""
+    """Exact sign of orient2d(a, b, c): > 0 when a, b, c turn left.
+
+    Shewchuk's static filter inline (the hot path), the exact expansion stage
+    of :func:`bvcnav.geometry.predicates.orient2d_exact` when it is not conclusive.
+    """
     acx = pts[a, 0] - pts[c, 0]
     bcx = pts[b, 0] - pts[c, 0]
     acy = pts[a, 1] - pts[c, 1]
@@ -55,13 +68,14 @@ def _orient(pts, a, b, c):
     left = acx * bcy
     right = acy * bcx
     det = left - right
-    bound = _CCW_BOUND * (abs(left) + abs(right))
-    return det, abs(det) > bound
+    if abs(det) > _CCW_BOUND * (abs(left) + abs(right)):
+        return det
+    return orient2d_exact(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1])
 
 
 @njit(cache=True, inline="always")
 def _incircle(pts, a, b, c, d):
-    """(det, certain): det > 0 when d lies inside the circle through CCW a, b, c."""
+    """Exact sign of incircle: > 0 when d lies strictly inside the circle through CCW a, b, c."""
     adx = pts[a, 0] - pts[d, 0]
     bdx = pts[b, 0] - pts[d, 0]
     cdx = pts[c, 0] - pts[d, 0]
@@ -79,7 +93,9 @@ def _incircle(pts, a, b, c, d):
     clift = cdx * cdx + cdy * cdy
     det = alift * (bdxcdy - cdxbdy) + blift * (cdxady - adxcdy) + clift * (adxbdy - bdxady)
     perm = (abs(bdxcdy) + abs(cdxbdy)) * alift + (abs(cdxady) + abs(adxcdy)) * blift + (abs(adxbdy) + abs(bdxady)) * clift
-    return det, abs(det) > _ICC_BOUND * perm
+    if abs(det) > _ICC_BOUND * perm:
+        return det
+    return incircle_exact(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1], pts[d, 0], pts[d, 1])
 
 
 @njit(cache=True, inline="always")
@@ -132,22 +148,81 @@ def _opposite(nbr, t, k):
 
 
 @njit(cache=True)
-def _untangle(pts, tri, nbr, max_flips):
-    """Flip edges of inverted triangles while a flip makes both triangles positive.
+def _flag_triangles(pts, tri, nbr, flags, lo, hi):
+    """Classify triangles ``lo..hi-1`` into ``flags``.
 
-    Returns the number of triangles still not certainly positive (0 = valid).
+    Bit 0: the triangle is not positively oriented (its edges are not tested);
+    bit 1 + k: its edge k, shared with a higher-numbered triangle, is not
+    locally Delaunay.
+    """
+    for t in range(lo, hi):
+        if _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) <= 0.0:
+            flags[t] = 1
+            continue
+        f = 0
+        for k in range(3):
+            if nbr[t, k] > t:
+                t2, k2 = _opposite(nbr, t, k)
+                if _incircle(pts, tri[t, k], tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], tri[t2, k2]) > 0.0:
+                    f |= 2 << k
+        flags[t] = f
+
+
+@njit(cache=True)
+def _flags_kernel(pts, tri, nbr):
+    """:func:`_flag_triangles` of every triangle, one thread."""
+    flags = np.zeros(tri.shape[0], dtype=np.uint8)
+    _flag_triangles(pts, tri, nbr, flags, 0, tri.shape[0])
+    return flags
+
+
+@njit(cache=True, parallel=True)
+def _flags_kernel_threaded(pts, tri, nbr, chunks):
+    """:func:`_flags_kernel` over ``chunks`` blocks of triangles, one per thread."""
+    nt = tri.shape[0]
+    flags = np.zeros(nt, dtype=np.uint8)
+    for c in prange(chunks):
+        _flag_triangles(pts, tri, nbr, flags, c * nt // chunks, (c + 1) * nt // chunks)
+    return flags
+
+
+@njit(cache=True)
+def _push_triangle(stack, top, t):
+    for k in range(3):
+        stack[top, 0] = t
+        stack[top, 1] = k
+        top += 1
+    return top
+
+
+@njit(cache=True)
+def _repair(pts, tri, nbr, flags, max_flips):
+    """Untangle, then Lawson flips, in place, starting from :func:`_triangle_flags`.
+
+    Returns 0 on success, > 0 if a rebuild or a smaller move is needed (1 a
+    triangle stays inverted, 3 flip budget, 5 inconsistent links). All signs are
+    exact (:mod:`bvcnav.geometry.predicates`), so success means every triangle
+    is positively oriented and every edge locally Delaunay: the triangulation is
+    Delaunay.
     """
     nt = tri.shape[0]
+    bad = np.flatnonzero(flags & 1)
+    stack = np.empty((3 * nt + 6 * max_flips + 6, 2), dtype=np.int64)
+    top = 0
     flips = 0
-    changed = True
-    while changed:
-        changed = False
-        bad = 0
-        for t in range(nt):
-            det, sure = _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2])
-            if det > 0.0 and sure:
+    # 1. untangle: flip an edge of an inverted triangle when both new triangles are positive
+    remaining = bad.shape[0]
+    while remaining > 0:
+        progress = False
+        remaining = 0
+        for q in range(bad.shape[0]):
+            t = bad[q]
+            if t < 0:
                 continue
-            bad += 1
+            if _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) > 0.0:
+                bad[q] = -1  # fixed by a neighbour's flip
+                continue
+            fixed = False
             for k in range(3):
                 t2, k2 = _opposite(nbr, t, k)
                 if t2 < 0:
@@ -156,41 +231,33 @@ def _untangle(pts, tri, nbr, max_flips):
                 b = tri[t, (k + 1) % 3]
                 c = tri[t, (k + 2) % 3]
                 d = tri[t2, k2]
-                d1, s1 = _orient(pts, a, b, d)
-                d2, s2 = _orient(pts, a, d, c)
-                if d1 > 0.0 and s1 and d2 > 0.0 and s2:
+                if _orient(pts, a, b, d) > 0.0 and _orient(pts, a, d, c) > 0.0:
                     _flip(tri, nbr, t, k, t2, k2)
                     flips += 1
-                    changed = True
+                    if flips > max_flips:
+                        return 3
+                    top = _push_triangle(stack, top, t)
+                    top = _push_triangle(stack, top, t2)
+                    progress = True
+                    fixed = True
                     break
-            if flips > max_flips:
-                return bad
-        if bad == 0:
-            return 0
-    return bad
-
-
-@njit(cache=True)
-def _repair(pts, tri, nbr, max_flips):
-    """Untangle, then Lawson flips, in place. Returns 0 on success, > 0 if a rebuild is needed
-    (1 inverted triangle left, 2 uncertain incircle, 3 flip budget, 4 a flip
-    did not give two certainly positive triangles, 5 inconsistent links).
-
-    Success means every triangle is certainly positively oriented and every edge
-    certainly locally Delaunay, i.e. the triangulation is Delaunay.
-    """
-    nt = tri.shape[0]
-    if _untangle(pts, tri, nbr, max_flips) != 0:
-        return 1  # a triangle stays inverted
-    stack = np.empty((3 * nt + 4 * max_flips + 4, 2), dtype=np.int64)
-    top = 0
+            if fixed:
+                # t is now positive; t2 too, but t2 may have been in the bad list:
+                # the orientation re-check at the top of the loop handles that
+                bad[q] = -1
+            else:
+                remaining += 1
+        if not progress and remaining > 0:
+            return 1  # a triangle stays inverted
+    # 2. Lawson flips from every edge that is not locally Delaunay
     for t in range(nt):
-        for k in range(3):
-            if nbr[t, k] > t:  # each interior edge once
-                stack[top, 0] = t
-                stack[top, 1] = k
-                top += 1
-    flips = 0
+        f = flags[t]
+        if f & 14:
+            for k in range(3):
+                if f & (2 << k):
+                    stack[top, 0] = t
+                    stack[top, 1] = k
+                    top += 1
     while top > 0:
         top -= 1
         t = stack[top, 0]
@@ -200,24 +267,14 @@ def _repair(pts, tri, nbr, max_flips):
             if nbr[t, k] >= 0:  # inconsistent links (cannot happen): rebuild
                 return 5
             continue
-        a = tri[t, k]
-        b = tri[t, (k + 1) % 3]
-        c = tri[t, (k + 2) % 3]
-        d = tri[t2, k2]
-        det, sure = _incircle(pts, a, b, c, d)
-        if not sure:
-            return 2  # near-cocircular: let the robust triangulator decide
-        if det <= 0.0:
+        if _incircle(pts, tri[t, k], tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], tri[t2, k2]) <= 0.0:
             continue
         flips += 1
         if flips > max_flips:
             return 3
+        # t and t2 are positive and d is inside the circle of t: the quad is
+        # strictly convex, so both new triangles are positive
         _flip(tri, nbr, t, k, t2, k2)
-        # a flip in a convex quad keeps both triangles positive; check in floating point
-        d1, s1 = _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2])
-        d2, s2 = _orient(pts, tri[t2, 0], tri[t2, 1], tri[t2, 2])
-        if not (d1 > 0.0 and s1 and d2 > 0.0 and s2):
-            return 4
         # The four outer edges of the quad may now be non-Delaunay.
         stack[top, 0] = t
         stack[top, 1] = 0
@@ -232,19 +289,35 @@ def _repair(pts, tri, nbr, max_flips):
 
 
 @njit(cache=True)
+def _bounding_box(points):
+    """(lo, hi) corners of the points' bounding box (numpy's axis-0 min/max is slow)."""
+    lo = points[0].copy()
+    hi = points[0].copy()
+    for i in range(1, points.shape[0]):
+        for a in range(2):
+            v = points[i, a]
+            if v < lo[a]:
+                lo[a] = v
+            elif v > hi[a]:
+                hi[a] = v
+    return lo, hi
+
+
+@njit(cache=True)
 def _robot_csr(n, tri):
-    """Symmetric CSR of robot-robot edges (vertices >= n are sentinels)."""
+    """Symmetric CSR of robot-robot edges (vertices >= n are sentinels).
+
+    The sentinels surround every robot, so each robot-robot edge is interior and
+    appears once in each direction (a -> b in one triangle, b -> a in the other):
+    every directed half-edge adds its head to its tail's list.
+    """
     deg = np.zeros(n, dtype=np.int64)
     nt = tri.shape[0]
-    # each undirected edge appears in one or two triangles: count it from the
-    # triangle where it runs with a < b, or from its only triangle
     for t in range(nt):
         for k in range(3):
             a = tri[t, k]
-            b = tri[t, (k + 1) % 3]
-            if a < n and b < n and a < b:
+            if a < n and tri[t, (k + 1) % 3] < n:
                 deg[a] += 1
-                deg[b] += 1
     ptr = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
         ptr[i + 1] = ptr[i] + deg[i]
@@ -254,11 +327,9 @@ def _robot_csr(n, tri):
         for k in range(3):
             a = tri[t, k]
             b = tri[t, (k + 1) % 3]
-            if a < n and b < n and a < b:
+            if a < n and b < n:
                 idx[fill[a]] = b
                 fill[a] += 1
-                idx[fill[b]] = a
-                fill[b] += 1
     return ptr, idx
 
 
@@ -291,8 +362,9 @@ class KineticDelaunay:
         self.static_steps = 0
 
     def _covered(self, points, region_lo, region_hi, margin):
-        lo = np.minimum(points.min(axis=0), region_lo) - margin
-        hi = np.maximum(points.max(axis=0), region_hi) + margin
+        plo, phi = _bounding_box(points)
+        lo = np.minimum(plo, region_lo) - margin
+        hi = np.maximum(phi, region_hi) + margin
         corners = np.array([[lo[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]], [hi[0], lo[1]]])
         return bool(np.all(np.linalg.norm(corners - self._centre, axis=1) <= self._rho)), lo, hi
 
@@ -339,8 +411,9 @@ class KineticDelaunay:
         p = np.ascontiguousarray(points, dtype=float)
         if self._tri is None or len(p) + 4 != self._npts:
             self._npts = len(p) + 4
-            lo = np.minimum(p.min(axis=0), region_lo) - margin
-            hi = np.maximum(p.max(axis=0), region_hi) + margin
+            plo, phi = _bounding_box(p)
+            lo = np.minimum(plo, region_lo) - margin
+            hi = np.maximum(phi, region_hi) + margin
             return self._rebuild(p, lo, hi)
         covered, lo, hi = self._covered(p, region_lo, region_hi, margin)
         if not covered:
@@ -373,7 +446,10 @@ class KineticDelaunay:
         levels), each half repaired in turn, so that crossings come one at a time.
         """
         t, n_ = tri.copy(), nbr.copy()
-        code = _repair(np.vstack([new, self._sentinels]), t, n_, budget)
+        pts = np.vstack([new, self._sentinels])
+        chunks = n_chunks(len(new))
+        flags = _flags_kernel(pts, t, n_) if chunks == 1 else _flags_kernel_threaded(pts, t, n_, chunks)
+        code = _repair(pts, t, n_, flags, budget)
         if code == 0:
             return t, n_
         if halvings == 0 or code != 1:  # only tangles get better with smaller moves
