@@ -31,12 +31,14 @@ import subprocess
 import sys
 import time
 
+import numba
 import numpy as np
 
 from bvcnav import compute_cells, scenarios, simulate
 from bvcnav.cells import open_plane_bounds
 from bvcnav.controllers.geometric import geometric_step
 from bvcnav.geometry.neighbours import default_backend
+from bvcnav.threads import set_threads
 
 
 def scene(kind, n):
@@ -54,26 +56,31 @@ def median(fn, repeats):
     return float(np.median(ts))
 
 
-def bvcnav_step_times(sc, steps):
-    """Median step time over ``steps`` consecutive steps: (kinetic, fresh)."""
+def bvcnav_step_times(sc, steps, kinetic, threads):
+    """Median time of ``steps`` consecutive steps of a moving run.
+
+    ``kinetic``: neighbours from :class:`KineticDelaunay` (repaired every step)
+    instead of a fresh triangulation; ``threads``: kernel threads (1 = serial).
+    """
     from bvcnav.geometry.kinetic import KineticDelaunay
 
-    out = []
-    for kinetic in (True, False):
+    set_threads(threads)
+    try:
         p = np.array(sc.starts)
         kd = KineticDelaunay() if kinetic else None
         ts = []
-        for k in range(steps + 1):
+        for k in range(steps + 2):
             t0 = time.perf_counter()
             region = sc.workspace if sc.workspace is not None else open_plane_bounds(p, sc.goals)
             bounds = None if sc.workspace is not None else region
             graph = kd.neighbours(p, region.min(axis=0), region.max(axis=0), sc.safety_radius) if kd else None
             cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbour_graph=graph)
             p, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
-            if k:  # the first step builds the triangulation from scratch
+            if k >= 2:  # step 0 builds the triangulation, step 1 loads the repair kernels
                 ts.append(time.perf_counter() - t0)
-        out.append(float(np.median(ts)))
-    return out
+    finally:
+        set_threads(None)
+    return float(np.median(ts))
 
 
 def orca_times(sc, steps):
@@ -120,25 +127,30 @@ def main():
         have_orca = False
     cpu = subprocess.run(["sh", "-c", "lscpu | grep 'Model name' | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
     print(f"machine: {cpu or platform.machine()}, {platform.python_version()}, neighbour backend: {default_backend()}")
+    threads = numba.config.NUMBA_NUM_THREADS
     rows = []
     for kind in ("circle", "random"):
         for n in args.sizes:
             sc = scene(kind, n)
             steps = args.steps if n <= 10000 else max(3, args.steps // 3)
-            kin, fresh = bvcnav_step_times(sc, steps)
+            kin = bvcnav_step_times(sc, steps, kinetic=True, threads=threads)
+            kin1 = bvcnav_step_times(sc, steps, kinetic=True, threads=1)
+            fresh = bvcnav_step_times(sc, steps, kinetic=False, threads=threads)
             bare = py = float("nan")
             if have_orca:
                 bare, py = orca_times(sc, steps)
-            rows.append((kind, n, kin, fresh, bare, py))
-            print(f"{kind} N={n}: bvcnav {kin * 1e3:.2f} ms (fresh {fresh * 1e3:.2f}), orca do_step {bare * 1e3:.2f} ms, "
-                  f"orca+python {py * 1e3:.2f} ms", flush=True)
+            rows.append((kind, n, kin, kin1, fresh, bare, py))
+            print(f"{kind} N={n}: kinetic {kin * 1e3:.2f} ms ({threads} threads), {kin1 * 1e3:.2f} ms (1 thread), "
+                  f"fresh {fresh * 1e3:.2f} ms; orca do_step {bare * 1e3:.2f} ms, orca+python {py * 1e3:.2f} ms",
+                  flush=True)
     print()
-    print("| scene | N | bvcnav step (ms) | with `neighbours=\"kinetic\"` (ms) | ORCA do_step (ms) "
-          "| ORCA + Python loop (ms) | bvcnav / do_step | bvcnav / (ORCA + loop) | kinetic / do_step |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for kind, n, kin, fresh, bare, py in rows:
-        print(f"| {kind} | {n:,} | {fresh * 1e3:.2f} | {kin * 1e3:.2f} | {bare * 1e3:.2f} | {py * 1e3:.2f} "
-              f"| {fresh / bare:.2f} | {fresh / py:.2f} | {kin / bare:.2f} |")
+    print(f"| scene | N | bvcnav step, kinetic, {threads} threads (ms) | kinetic, 1 thread (ms) "
+          f"| fresh triangulation, {threads} threads (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) "
+          "| bvcnav / do_step | 1 thread / do_step | fresh / do_step | bvcnav / (ORCA + loop) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for kind, n, kin, kin1, fresh, bare, py in rows:
+        print(f"| {kind} | {n:,} | {kin * 1e3:.2f} | {kin1 * 1e3:.2f} | {fresh * 1e3:.2f} | {bare * 1e3:.2f} "
+              f"| {py * 1e3:.2f} | {kin / bare:.2f} | {kin1 / bare:.2f} | {fresh / bare:.2f} | {kin / py:.2f} |")
 
     # whole 100-robot circle, compilation excluded (first call loads/compiles the kernels)
     t0 = time.perf_counter()

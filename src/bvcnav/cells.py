@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit, prange
 
 from .geometry.neighbours import voronoi_neighbours
-from .geometry.polygon import as_convex_polygon, clip_buffer, closest_point, cuts
+from .geometry.polygon import as_convex_polygon, clip_buffer, closest_point
 from .threads import n_chunks
 
 __all__ = [
@@ -133,7 +133,7 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
     Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
     (CCW, convex; robots may share one polygon), in coordinates relative to
     ``p_i``. Writes the cell to ``out[cap_ptr[i]:]`` and returns its vertex
-    count (0 = empty). ``buf`` is a scratch parity buffer (2, 2, >= degree + base + 2).
+    count (0 = empty). ``buf`` is a scratch parity buffer (2, 3, >= degree + base + 2).
     """
     px = points[i, 0]
     py = points[i, 1]
@@ -154,9 +154,10 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
         nx = dx / dist
         ny = dy / dist
         c = 0.5 * dist - radius
-        if not cuts(buf, src, m, nx, ny, c):  # neighbour j does not bound the polygon
+        q = clip_buffer(buf, src, m, nx, ny, c)
+        if q < 0:  # neighbour j does not bound the polygon
             continue
-        m = clip_buffer(buf, src, m, nx, ny, c)
+        m = q
         src = 1 - src
         if m == 0:
             break
@@ -202,7 +203,7 @@ def _max_degree(nb_ptr, base_count):
 def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out):
     """All cells, one thread; returns the (N,) vertex counts (see :func:`_clip_cell`)."""
     n = points.shape[0]
-    buf = np.empty((2, 2, _max_degree(nb_ptr, base_count) + 2))
+    buf = np.empty((2, 3, _max_degree(nb_ptr, base_count) + 2))
     counts = np.zeros(n, dtype=np.int64)
     for i in range(n):
         counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf)
@@ -216,7 +217,7 @@ def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count,
     size = _max_degree(nb_ptr, base_count) + 2
     counts = np.zeros(n, dtype=np.int64)
     for c in prange(chunks):
-        buf = np.empty((2, 2, size))
+        buf = np.empty((2, 3, size))
         for i in range(c * n // chunks, (c + 1) * n // chunks):
             counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf)
     return counts

@@ -29,9 +29,10 @@ from .metrics import COLLISION_TOL, path_lengths, separation, workspace_violatio
 from .navigation import DeadlockOptions, Navigator
 from .scenarios.model import Scenario
 from .smoothness import smoothness
+from .threads import PARALLEL_MIN_N, use_threads
 from .workspace import workspace_of
 
-__all__ = ["simulate", "SimulationResult", "STATUSES"]
+__all__ = ["simulate", "SimulationResult", "STATUSES", "KINETIC_MIN_N"]
 
 #: Final per-robot statuses.
 STATUSES = ("reached", "deadlock", "timeout")
@@ -97,19 +98,39 @@ def _warm_up() -> None:
     Workspace.build([box], [box * 0.1 + 1.5], 0.1).base_polygons(p)
 
 
+#: From this many robots on, ``neighbours="auto"`` repairs last step's
+#: triangulation (kinetic) instead of triangulating afresh, when the ``fast``
+#: extra (Triangle) is installed.
+KINETIC_MIN_N = 1000
+
+
 def _kinetic_delaunay(neighbours: str, n: int):
     """A KineticDelaunay for this run, or None when the static path is used."""
     choices = ("auto", "kinetic", "triangle", "qhull", "all_pairs")
     if neighbours not in choices:
         raise ValueError(f"neighbours: expected one of {', '.join(choices)}, got {neighbours!r}")
-    if neighbours != "kinetic":
-        return None
-    if default_backend() != "triangle":
+    if neighbours == "kinetic" and default_backend() != "triangle":
         raise ValueError("neighbours: 'kinetic' needs the optional extra: pip install bvcnav[fast]")
-    if n <= SMALL_N:
+    auto = neighbours == "auto" and default_backend() == "triangle" and n >= KINETIC_MIN_N
+    if not (neighbours == "kinetic" or auto) or n <= SMALL_N:
         return None
     _warm_up_kinetic()
     return KineticDelaunay()
+
+
+@functools.cache
+def _warm_up_threads() -> None:
+    """Load (or compile) the multi-threaded kernels once, for runs of >= PARALLEL_MIN_N robots."""
+    from .controllers.geometric import geometric_step
+
+    side = int(np.ceil(np.sqrt(PARALLEL_MIN_N)))
+    grid = np.stack(np.meshgrid(np.arange(float(side)), np.arange(float(side))), -1).reshape(-1, 2)
+    grid += np.random.default_rng(0).uniform(-0.1, 0.1, grid.shape)
+    kd = KineticDelaunay() if default_backend() == "triangle" else None
+    for shift in (0.0, 0.01):
+        p = grid + shift
+        graph = kd.neighbours(p, p.min(axis=0), p.max(axis=0), 0.1) if kd else None
+        geometric_step(compute_cells(p, 0.1, neighbour_graph=graph), p, p[::-1], 0.1)
 
 
 @functools.cache
@@ -164,14 +185,14 @@ def simulate(
     progress : callable(step, max_steps), optional
         Called after every step (progress bars).
     neighbours : {"auto", "kinetic", "triangle", "qhull", "all_pairs"}
-        How each step finds the Voronoi neighbours: ``auto`` and the backend
-        names triangulate afresh every step
-        (:func:`bvcnav.geometry.voronoi_neighbours`); ``kinetic`` repairs the
-        last step's triangulation instead
+        How each step finds the Voronoi neighbours. ``kinetic`` repairs the
+        last step's triangulation with exact edge flips
         (:class:`bvcnav.geometry.kinetic.KineticDelaunay`, needs the ``fast``
-        extra; about 35% faster on dense moving crowds of 1,000-10,000 robots,
-        no faster on the circle, see the README). All give the same cells, up
-        to rounding.
+        extra); the backend names triangulate afresh every step
+        (:func:`bvcnav.geometry.voronoi_neighbours`); ``auto`` is ``kinetic``
+        from :data:`KINETIC_MIN_N` robots on when the ``fast`` extra is
+        installed, else a fresh triangulation. All give the same cells, up to
+        rounding.
     **options
         Controller options (an unknown option raises ``ValueError``).
 
@@ -204,6 +225,8 @@ def simulate(
     ws = router.ws if router is not None else workspace_of(scenario)
 
     kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
+    if use_threads(scenario.n_robots):
+        _warm_up_threads()
 
     def graph(p, region):
         """Kinetic Delaunay neighbours for cells clipped to ``region`` (or None: static)."""

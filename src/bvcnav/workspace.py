@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .geometry.polygon import as_convex_polygon, clip_buffer, cuts, polygon_area, polygon_halfplanes
+from .geometry.polygon import as_convex_polygon, clip_buffer, polygon_area, polygon_halfplanes
 
 __all__ = [
     "Workspace",
@@ -249,7 +249,7 @@ def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_pt
         if reg_count[r] > size:
             size = reg_count[r]
     size += k_obs + 2
-    buf = np.empty((2, 2, size))
+    buf = np.empty((2, 3, size))
     counts = np.zeros(n, dtype=np.int64)
     for i in range(n):
         r = region_index[i]
@@ -265,9 +265,10 @@ def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_pt
             nx = hp_n[i, j, 0]
             ny = hp_n[i, j, 1]
             c = hp_c[i, j]
-            if not cuts(buf, src, m, nx, ny, c):  # obstacle j is no constraint here
+            q = clip_buffer(buf, src, m, nx, ny, c)
+            if q < 0:  # obstacle j is no constraint here
                 continue
-            m = clip_buffer(buf, src, m, nx, ny, c)
+            m = q
             src = 1 - src
             if m == 0:
                 break

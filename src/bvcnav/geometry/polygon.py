@@ -4,7 +4,7 @@ Notation: a convex polygon is an ``(M, 2)`` array of vertices in
 counter-clockwise (CCW) order. Its half-plane form is ``A p <= b`` with one
 row per edge, ``A (M, 2)`` the outward unit normals and ``b (M,)`` offsets.
 
-The scalar kernels (``cuts``, ``clip_buffer``, ``closest_point``) are numba-compiled and
+The scalar kernels (``clip_buffer``, ``closest_point``) are numba-compiled and
 are called from the batched kernels in :mod:`bvcnav.cells` and the
 controllers; they never mutate their inputs.
 """
@@ -133,47 +133,46 @@ def points_in_polygon(points: np.ndarray, vertices: np.ndarray, tol: float = 0.0
 
 
 @njit(cache=True, inline="always")
-def cuts(buf, src, m, nx, ny, c):
-    """Whether ``nx*x + ny*y <= c`` cuts polygon ``buf[src, :, :m]`` (some vertex outside)."""
-    for k in range(m):
-        if nx * buf[src, 0, k] + ny * buf[src, 1, k] > c:
-            return True
-    return False
-
-
-@njit(cache=True, inline="always")
 def clip_buffer(buf, src, m, nx, ny, c):
-    """Clip polygon ``buf[src, :, :m]`` by ``nx*x + ny*y <= c`` into ``buf[1 - src]``.
+    """Clip polygon ``buf[src, :2, :m]`` by ``nx*x + ny*y <= c`` into ``buf[1 - src]``.
 
     Sutherland-Hodgman on a convex polygon (the output is convex and keeps the
-    orientation); returns the new vertex count. ``buf`` is a ``(2, 2, size)``
-    parity buffer (polygon, x/y, vertex): alternating halves instead of swapping
-    arrays keeps the hot loops free of reference counting.
+    orientation). ``buf`` is a ``(2, 3, size)`` parity buffer (polygon; x, y and
+    the signed distance scratch row; vertex): alternating halves instead of
+    swapping arrays keeps the hot loops free of reference counting.
+
+    Returns
+    -------
+    int
+        The new vertex count, or -1 when no vertex is outside: the half-plane
+        does not cut the polygon and nothing was written (keep ``src``).
     """
+    outside = False
+    for k in range(m):  # signed distances once; most neighbours decide here
+        s = nx * buf[src, 0, k] + ny * buf[src, 1, k] - c
+        buf[src, 2, k] = s
+        if s > 0.0:
+            outside = True
+    if not outside:
+        return -1
     dst = 1 - src
     q = 0
+    s1 = buf[src, 2, 0]
     for k in range(m):
         k2 = k + 1 if k + 1 < m else 0
+        s2 = buf[src, 2, k2]
         x1 = buf[src, 0, k]
         y1 = buf[src, 1, k]
-        x2 = buf[src, 0, k2]
-        y2 = buf[src, 1, k2]
-        s1 = nx * x1 + ny * y1 - c
-        s2 = nx * x2 + ny * y2 - c
         if s1 <= 0.0:
             buf[dst, 0, q] = x1
             buf[dst, 1, q] = y1
             q += 1
-            if s2 > 0.0:
-                t = s1 / (s1 - s2)
-                buf[dst, 0, q] = x1 + t * (x2 - x1)
-                buf[dst, 1, q] = y1 + t * (y2 - y1)
-                q += 1
-        elif s2 <= 0.0:
+        if (s1 <= 0.0) != (s2 <= 0.0):  # the edge crosses the line
             t = s1 / (s1 - s2)
-            buf[dst, 0, q] = x1 + t * (x2 - x1)
-            buf[dst, 1, q] = y1 + t * (y2 - y1)
+            buf[dst, 0, q] = x1 + t * (buf[src, 0, k2] - x1)
+            buf[dst, 1, q] = y1 + t * (buf[src, 1, k2] - y1)
             q += 1
+        s1 = s2
     return q
 
 
