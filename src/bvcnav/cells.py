@@ -378,7 +378,7 @@ def _closest_points_kernel(vertices, offsets, targets, out):
             out[i, 0] = np.nan
             out[i, 1] = np.nan
             continue
-        x, y, ins = closest_point(vertices[a:a + k, 0], vertices[a:a + k, 1], k, targets[i, 0], targets[i, 1])
+        x, y, ins = closest_point(vertices, a, k, targets[i, 0], targets[i, 1])
         out[i, 0] = x
         out[i, 1] = y
         inside[i] = ins

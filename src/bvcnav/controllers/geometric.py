@@ -31,9 +31,7 @@ def _geometric_one(i, vertices, offsets, positions, targets, max_step, out):
         out[i, 0] = px
         out[i, 1] = py
         return 0
-    xs = vertices[a:a + k, 0]
-    ys = vertices[a:a + k, 1]
-    cx, cy, _ = closest_point(xs, ys, k, targets[i, 0], targets[i, 1])
+    cx, cy, _ = closest_point(vertices, a, k, targets[i, 0], targets[i, 1])
     dx = cx - px
     dy = cy - py
     dist = np.sqrt(dx * dx + dy * dy)
@@ -45,9 +43,9 @@ def _geometric_one(i, vertices, offsets, positions, targets, max_step, out):
     qy = py + dy
     projected = 0
     # p_i outside its own cell (rounding): pull the step back in.
-    _, _, p_inside = closest_point(xs, ys, k, px, py)
+    _, _, p_inside = closest_point(vertices, a, k, px, py)
     if not p_inside:
-        qx, qy, q_inside = closest_point(xs, ys, k, qx, qy)
+        qx, qy, q_inside = closest_point(vertices, a, k, qx, qy)
         if not q_inside:
             projected = 1
     out[i, 0] = qx

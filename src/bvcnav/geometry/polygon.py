@@ -177,42 +177,46 @@ def clip_buffer(buf, src, m, nx, ny, c):
 
 
 @njit(cache=True)
-def closest_point(xs, ys, n, tx, ty):
-    """Point of a CCW convex polygon ``(xs, ys)[:n]`` closest to ``(tx, ty)``.
+def closest_point(vertices, start, n, tx, ty):
+    """Point of the CCW convex polygon ``vertices[start:start + n]`` closest to ``(tx, ty)``.
 
     Uses a half-plane inside test and the standard clamped segment projection
     ``lambda = (g - g1).(g2 - g1) / |g2 - g1|^2`` (not the spec's eq. 7).
-    Returns ``(x, y, inside)``; ``n`` must be >= 1.
+    Returns ``(x, y, inside)``; ``n`` must be >= 1. Takes the packed array and
+    a start index rather than slices: slicing in the per-robot loops would pay
+    reference counting on every call.
     """
     inside = True
     for k in range(n):
         k2 = k + 1 if k + 1 < n else 0
-        ex = xs[k2] - xs[k]
-        ey = ys[k2] - ys[k]
-        if ex * (ty - ys[k]) - ey * (tx - xs[k]) < 0.0:
+        ex = vertices[start + k2, 0] - vertices[start + k, 0]
+        ey = vertices[start + k2, 1] - vertices[start + k, 1]
+        if ex * (ty - vertices[start + k, 1]) - ey * (tx - vertices[start + k, 0]) < 0.0:
             inside = False
             break
     if inside:
         return tx, ty, True
     best = np.inf
-    bx = xs[0]
-    by = ys[0]
+    bx = vertices[start, 0]
+    by = vertices[start, 1]
     for k in range(n):
         k2 = k + 1 if k + 1 < n else 0
-        x1 = xs[k]
-        y1 = ys[k]
-        ex = xs[k2] - x1
-        ey = ys[k2] - y1
+        x1 = vertices[start + k, 0]
+        y1 = vertices[start + k, 1]
+        ex = vertices[start + k2, 0] - x1
+        ey = vertices[start + k2, 1] - y1
         ll = ex * ex + ey * ey
-        lam = 0.0
-        if ll > 0.0:
-            lam = ((tx - x1) * ex + (ty - y1) * ey) / ll
-            if lam < 0.0:
-                lam = 0.0
-            elif lam > 1.0:
-                lam = 1.0
-        px = x1 + lam * ex
-        py = y1 + lam * ey
+        num = (tx - x1) * ex + (ty - y1) * ey  # lambda * ll; divide only inside the edge
+        if num <= 0.0 or ll <= 0.0:
+            px = x1
+            py = y1
+        elif num >= ll:
+            px = vertices[start + k2, 0]
+            py = vertices[start + k2, 1]
+        else:
+            lam = num / ll
+            px = x1 + lam * ex
+            py = y1 + lam * ey
         d = (px - tx) * (px - tx) + (py - ty) * (py - ty)
         if d < best:
             best = d
