@@ -99,11 +99,32 @@ def _incircle(pts, a, b, c, d):
 
 
 @njit(cache=True, inline="always")
-def _flip(tri, nbr, t, k, t2, k2):
+def _save(journal, top, tri, nbr, t):
+    """Append triangle t's vertices and links to the undo journal."""
+    journal[top, 0] = t
+    for q in range(3):
+        journal[top, 1 + q] = tri[t, q]
+        journal[top, 4 + q] = nbr[t, q]
+    return top + 1
+
+
+@njit(cache=True)
+def _rollback(tri, nbr, journal, top):
+    """Undo every journaled change, newest first: back to the state before the repair."""
+    for r in range(top - 1, -1, -1):
+        t = journal[r, 0]
+        for q in range(3):
+            tri[t, q] = journal[r, 1 + q]
+            nbr[t, q] = journal[r, 4 + q]
+
+
+@njit(cache=True, inline="always")
+def _flip(tri, nbr, t, k, t2, k2, journal, top):
     """Flip the edge opposite vertex k of t (shared with t2, opposite its vertex k2).
 
     With t = (a, b, c) and d the far vertex of t2, edge bc becomes ad:
-    t = (a, b, d), t2 = (a, d, c); neighbour links are kept consistent.
+    t = (a, b, d), t2 = (a, d, c); neighbour links are kept consistent. The
+    four triangles it writes are journaled first; returns the new journal top.
     """
     a = tri[t, k]
     b = tri[t, (k + 1) % 3]
@@ -113,6 +134,12 @@ def _flip(tri, nbr, t, k, t2, k2):
     n_ca = nbr[t, (k + 1) % 3]
     n_bd = nbr[t2, (k2 + 1) % 3]
     n_dc = nbr[t2, (k2 + 2) % 3]
+    top = _save(journal, top, tri, nbr, t)
+    top = _save(journal, top, tri, nbr, t2)
+    if n_bd >= 0:
+        top = _save(journal, top, tri, nbr, n_bd)
+    if n_ca >= 0:
+        top = _save(journal, top, tri, nbr, n_ca)
     tri[t, 0] = a
     tri[t, 1] = b
     tri[t, 2] = d
@@ -133,6 +160,7 @@ def _flip(tri, nbr, t, k, t2, k2):
         for q in range(3):
             if nbr[n_ca, q] == t:
                 nbr[n_ca, q] = t2
+    return top
 
 
 @njit(cache=True, inline="always")
@@ -187,6 +215,32 @@ def _flags_kernel_threaded(pts, tri, nbr, chunks):
 
 
 @njit(cache=True)
+def _inverted(pts, tri):
+    """(T,) bool: triangles that are not positively oriented."""
+    out = np.zeros(tri.shape[0], dtype=np.bool_)
+    for t in range(tri.shape[0]):
+        out[t] = _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) <= 0.0
+    return out
+
+
+@njit(cache=True)
+def _reflag_near(pts, tri, nbr, moved, flags):
+    """Re-classify (:func:`_flag_triangles`) the triangles that touch a ``moved`` vertex
+    and their neighbours (whose edge tests see the moved vertex); others keep ``flags``."""
+    nt = tri.shape[0]
+    touch = np.zeros(nt, dtype=np.bool_)
+    for t in range(nt):
+        touch[t] = moved[tri[t, 0]] or moved[tri[t, 1]] or moved[tri[t, 2]]
+    for t in range(nt):
+        near = touch[t]
+        for k in range(3):
+            if nbr[t, k] >= 0 and touch[nbr[t, k]]:
+                near = True
+        if near:
+            _flag_triangles(pts, tri, nbr, flags, t, t + 1)
+
+
+@njit(cache=True)
 def _push_triangle(stack, top, t):
     for k in range(3):
         stack[top, 0] = t
@@ -200,7 +254,8 @@ def _repair(pts, tri, nbr, flags, max_flips):
     """Untangle, then Lawson flips, in place, starting from :func:`_triangle_flags`.
 
     Returns 0 on success, > 0 if a rebuild or a smaller move is needed (1 a
-    triangle stays inverted, 3 flip budget, 5 inconsistent links). All signs are
+    triangle stays inverted, 3 flip budget, 5 inconsistent links); on failure
+    every flip is undone (journal), so ``tri, nbr`` are as before the call. All signs are
     exact (:mod:`bvcnav.geometry.predicates`), so success means every triangle
     is positively oriented and every edge locally Delaunay: the triangulation is
     Delaunay.
@@ -210,6 +265,8 @@ def _repair(pts, tri, nbr, flags, max_flips):
     stack = np.empty((3 * nt + 6 * max_flips + 6, 2), dtype=np.int64)
     top = 0
     flips = 0
+    journal = np.empty((4 * max_flips + 8, 7), dtype=np.int64)
+    jtop = 0
     # 1. untangle: flip an edge of an inverted triangle when both new triangles are positive
     remaining = bad.shape[0]
     while remaining > 0:
@@ -232,9 +289,10 @@ def _repair(pts, tri, nbr, flags, max_flips):
                 c = tri[t, (k + 2) % 3]
                 d = tri[t2, k2]
                 if _orient(pts, a, b, d) > 0.0 and _orient(pts, a, d, c) > 0.0:
-                    _flip(tri, nbr, t, k, t2, k2)
+                    jtop = _flip(tri, nbr, t, k, t2, k2, journal, jtop)
                     flips += 1
                     if flips > max_flips:
+                        _rollback(tri, nbr, journal, jtop)
                         return 3
                     top = _push_triangle(stack, top, t)
                     top = _push_triangle(stack, top, t2)
@@ -248,6 +306,7 @@ def _repair(pts, tri, nbr, flags, max_flips):
             else:
                 remaining += 1
         if not progress and remaining > 0:
+            _rollback(tri, nbr, journal, jtop)
             return 1  # a triangle stays inverted
     # 2. Lawson flips from every edge that is not locally Delaunay
     for t in range(nt):
@@ -265,16 +324,18 @@ def _repair(pts, tri, nbr, flags, max_flips):
         t2, k2 = _opposite(nbr, t, k)
         if t2 < 0:
             if nbr[t, k] >= 0:  # inconsistent links (cannot happen): rebuild
+                _rollback(tri, nbr, journal, jtop)
                 return 5
             continue
         if _incircle(pts, tri[t, k], tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], tri[t2, k2]) <= 0.0:
             continue
         flips += 1
         if flips > max_flips:
+            _rollback(tri, nbr, journal, jtop)
             return 3
         # t and t2 are positive and d is inside the circle of t: the quad is
         # strictly convex, so both new triangles are positive
-        _flip(tri, nbr, t, k, t2, k2)
+        jtop = _flip(tri, nbr, t, k, t2, k2, journal, jtop)
         # The four outer edges of the quad may now be non-Delaunay.
         stack[top, 0] = t
         stack[top, 1] = 0
@@ -425,37 +486,70 @@ class KineticDelaunay:
             self.static_steps += 1
             return None
         budget = max(16, int(self.max_flip_fraction * len(p)))
-        result = self._advance(self._points, p, self._tri, self._nbr, budget, self.max_halvings)
-        if result is None:
+        if not self._advance(self._points, p, self._tri, self._nbr, budget, self.max_halvings):
             # back off: skip 1, 2, 4, ... 32 steps of repair attempts after failures
             self._backoff = min(2 * self._backoff + 1, 32)
             self._skip = self._backoff
             return self._rebuild(p, lo, hi)
         self._backoff = 0
-        tri, nbr = result
-        self._tri, self._nbr = tri, nbr
         self._points = p
         self.repairs += 1
-        return _robot_csr(len(p), tri)
+        return _robot_csr(len(p), self._tri)
 
     def _advance(self, old, new, tri, nbr, budget, halvings):
-        """Repaired (tri, nbr) for positions ``new``, or None.
+        """Repair ``tri, nbr`` in place for positions ``new``; False if that failed
+        (they are then unchanged: :func:`_repair` undoes its flips).
 
         A vertex that crosses several edges in one step cannot be untangled by
-        single flips; the motion is then split in halves (at most ``halvings``
-        levels), each half repaired in turn, so that crossings come one at a time.
+        single flips. Then the vertices of the inverted triangles are *held*
+        at their old positions while everything else is repaired, and brought
+        to their new positions in halved moves (at most ``halvings`` levels),
+        re-testing only the triangles around them, so that crossings come one
+        at a time and no further pass over all triangles is needed.
         """
-        t, n_ = tri.copy(), nbr.copy()
+        n = len(new)
         pts = np.vstack([new, self._sentinels])
-        chunks = n_chunks(len(new))
-        flags = _flags_kernel(pts, t, n_) if chunks == 1 else _flags_kernel_threaded(pts, t, n_, chunks)
-        code = _repair(pts, t, n_, flags, budget)
+        chunks = n_chunks(n)
+        flags = _flags_kernel(pts, tri, nbr) if chunks == 1 else _flags_kernel_threaded(pts, tri, nbr, chunks)
+        code = _repair(pts, tri, nbr, flags, budget)
         if code == 0:
-            return t, n_
+            return True
         if halvings == 0 or code != 1:  # only tangles get better with smaller moves
-            return None
-        mid = 0.5 * (old + new)
-        half = self._advance(old, mid, tri, nbr, budget, halvings - 1)
-        if half is None:
-            return None
-        return self._advance(mid, new, half[0], half[1], budget, halvings - 1)
+            return False
+        # Hold every vertex of an inverted triangle, until holding creates no new
+        # inverted triangle (holding all of them gives last step's valid state).
+        held = np.zeros(n + len(self._sentinels), dtype=np.bool_)
+        inverted = (flags & 1).astype(np.bool_)
+        while inverted.any():
+            held[tri[inverted].ravel()] = True
+            held[n:] = False  # sentinels do not move
+            start = np.where(held[:n, None], old, new)
+            pts = np.vstack([start, self._sentinels])
+            inverted = _inverted(pts, tri)
+        _reflag_near(pts, tri, nbr, held, flags)
+        saved = tri.copy(), nbr.copy()  # the held moves may fail after this repair succeeded
+        if _repair(pts, tri, nbr, flags, budget) != 0 or not self._bring_in(start, new, held, tri, nbr, budget,
+                                                                            halvings):
+            tri[:], nbr[:] = saved
+            return False
+        return True
+
+    def _bring_in(self, cur, target, held, tri, nbr, budget, halvings):
+        """Move the ``held`` vertices from ``cur`` to ``target`` (the others are
+        there already), repairing ``tri, nbr`` in place; False if that failed."""
+        pts = np.vstack([target, self._sentinels])
+        flags = np.zeros(len(tri), dtype=np.uint8)
+        _reflag_near(pts, tri, nbr, held, flags)
+        code = _repair(pts, tri, nbr, flags, budget)
+        if code == 0:
+            return True
+        if halvings == 0 or code != 1:
+            return False
+        mid = np.where(held[:len(target), None], 0.5 * (cur + target), target)
+        # the second half starts from the first half's result: undo both if it fails
+        saved = tri.copy(), nbr.copy()
+        if self._bring_in(cur, mid, held, tri, nbr, budget, halvings - 1) and \
+                self._bring_in(mid, target, held, tri, nbr, budget, halvings - 1):
+            return True
+        tri[:], nbr[:] = saved
+        return False
