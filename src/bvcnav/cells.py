@@ -161,31 +161,35 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
         src = 1 - src
         if m == 0:
             break
-    # Drop repeated vertices produced by clipping through a vertex.
+    # Drop repeated vertices produced by clipping through a vertex (in place,
+    # relative to p_i, where the buffer is hot), then check the area.
     scale = 0.0
     for k in range(m):
         s = abs(buf[src, 0, k]) + abs(buf[src, 1, k])
         if s > scale:
             scale = s
     tol = 1e-12 * (1.0 + scale)
-    o = cap_ptr[i]
     q = 0
     for k in range(m):
-        x = buf[src, 0, k] + px
-        y = buf[src, 1, k] + py
-        if q > 0 and abs(x - out[o + q - 1, 0]) <= tol and abs(y - out[o + q - 1, 1]) <= tol:
+        x = buf[src, 0, k]
+        y = buf[src, 1, k]
+        if q > 0 and abs(x - buf[src, 0, q - 1]) <= tol and abs(y - buf[src, 1, q - 1]) <= tol:
             continue
-        out[o + q, 0] = x
-        out[o + q, 1] = y
+        buf[src, 0, q] = x
+        buf[src, 1, q] = y
         q += 1
-    if q > 1 and abs(out[o, 0] - out[o + q - 1, 0]) <= tol and abs(out[o, 1] - out[o + q - 1, 1]) <= tol:
+    if q > 1 and abs(buf[src, 0, 0] - buf[src, 0, q - 1]) <= tol and abs(buf[src, 1, 0] - buf[src, 1, q - 1]) <= tol:
         q -= 1
-    area = 0.0  # twice the signed area, relative to p_i for accuracy
+    area = 0.0  # twice the signed area
     for k in range(q):
         k2 = k + 1 if k + 1 < q else 0
-        area += (out[o + k, 0] - px) * (out[o + k2, 1] - py) - (out[o + k2, 0] - px) * (out[o + k, 1] - py)
+        area += buf[src, 0, k] * buf[src, 1, k2] - buf[src, 0, k2] * buf[src, 1, k]
     if q < 3 or area <= 1e-24 * (1.0 + scale * scale):
-        q = 0
+        return 0
+    o = cap_ptr[i]
+    for k in range(q):
+        out[o + k, 0] = buf[src, 0, k] + px
+        out[o + k, 1] = buf[src, 1, k] + py
     return q
 
 
