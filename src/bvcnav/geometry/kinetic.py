@@ -43,59 +43,22 @@ import numpy as np
 from numba import njit, prange
 
 from ..threads import n_chunks
-from .predicates import incircle_exact, orient2d_exact
+from .predicates import incircle, orient2d
 
 __all__ = ["KineticDelaunay"]
 
 
 
-_EPS = 2.0**-53
-_CCW_BOUND = (3.0 + 16.0 * _EPS) * _EPS
-_ICC_BOUND = (10.0 + 96.0 * _EPS) * _EPS
-
-
 @njit(cache=True, inline="always")
 def _orient(pts, a, b, c):
-    """Exact sign of orient2d(a, b, c): > 0 when a, b, c turn left.
-
-    Shewchuk's static filter inline (the hot path), the exact expansion stage
-    of :func:`bvcnav.geometry.predicates.orient2d_exact` when it is not conclusive.
-    """
-    acx = pts[a, 0] - pts[c, 0]
-    bcx = pts[b, 0] - pts[c, 0]
-    acy = pts[a, 1] - pts[c, 1]
-    bcy = pts[b, 1] - pts[c, 1]
-    left = acx * bcy
-    right = acy * bcx
-    det = left - right
-    if abs(det) > _CCW_BOUND * (abs(left) + abs(right)):
-        return det
-    return orient2d_exact(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1])
+    """Exact sign of orient2d(a, b, c): > 0 when a, b, c turn left."""
+    return orient2d(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1])
 
 
 @njit(cache=True, inline="always")
 def _incircle(pts, a, b, c, d):
     """Exact sign of incircle: > 0 when d lies strictly inside the circle through CCW a, b, c."""
-    adx = pts[a, 0] - pts[d, 0]
-    bdx = pts[b, 0] - pts[d, 0]
-    cdx = pts[c, 0] - pts[d, 0]
-    ady = pts[a, 1] - pts[d, 1]
-    bdy = pts[b, 1] - pts[d, 1]
-    cdy = pts[c, 1] - pts[d, 1]
-    bdxcdy = bdx * cdy
-    cdxbdy = cdx * bdy
-    cdxady = cdx * ady
-    adxcdy = adx * cdy
-    adxbdy = adx * bdy
-    bdxady = bdx * ady
-    alift = adx * adx + ady * ady
-    blift = bdx * bdx + bdy * bdy
-    clift = cdx * cdx + cdy * cdy
-    det = alift * (bdxcdy - cdxbdy) + blift * (cdxady - adxcdy) + clift * (adxbdy - bdxady)
-    perm = (abs(bdxcdy) + abs(cdxbdy)) * alift + (abs(cdxady) + abs(adxcdy)) * blift + (abs(adxbdy) + abs(bdxady)) * clift
-    if abs(det) > _ICC_BOUND * perm:
-        return det
-    return incircle_exact(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1], pts[d, 0], pts[d, 1])
+    return incircle(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1], pts[d, 0], pts[d, 1])
 
 
 @njit(cache=True, inline="always")
@@ -118,7 +81,7 @@ def _rollback(tri, nbr, journal, top):
             nbr[t, q] = journal[r, 4 + q]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _flip(tri, nbr, t, k, t2, k2, journal, top):
     """Flip the edge opposite vertex k of t (shared with t2, opposite its vertex k2).
 

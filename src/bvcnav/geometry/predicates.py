@@ -34,8 +34,10 @@ when every nonzero coordinate has magnitude at least ``2**-485`` (about
 products are multiples of ``2**-1074``), and magnitude at most about ``1e150``
 (orient2d) or ``1e75`` (incircle, whose terms are of degree 4).
 
-All four functions are numba-compiled for float64 arguments and can be called
-from Python and from other ``@njit`` code.
+All four functions are numba-compiled on first use (not at import: the exact
+stage takes seconds to compile, and only the kinetic neighbours need it), are
+meant for float64 arguments, and can be called from Python and from other
+``@njit`` code.
 """
 
 from __future__ import annotations
@@ -50,8 +52,6 @@ _SPLITTER = 2.0**27 + 1.0
 _CCW_BOUND_A = (3.0 + 16.0 * _EPS) * _EPS
 _ICC_BOUND_A = (10.0 + 96.0 * _EPS) * _EPS
 
-_SIG6 = "float64(float64, float64, float64, float64, float64, float64)"
-_SIG8 = "float64(float64, float64, float64, float64, float64, float64, float64, float64)"
 
 
 # --- error-free transformations ------------------------------------------------
@@ -251,7 +251,7 @@ _INCIRCLE_WS = 12 + 3 * 512 + 1024 + 1536
 # --- orient2d -----------------------------------------------------------------
 
 
-@njit(_SIG6, cache=True)
+@njit(cache=True)
 def orient2d_exact(ax, ay, bx, by, cx, cy):
     """Exact stage of :func:`orient2d`, no filter.
 
@@ -270,7 +270,7 @@ def orient2d_exact(ax, ay, bx, by, cx, cy):
     return _estimate(w, 8, n)
 
 
-@njit(_SIG6, cache=True)
+@njit(cache=True)
 def orient2d(ax, ay, bx, by, cx, cy):
     """Orientation of the triangle ``a, b, c`` with an exact sign.
 
@@ -309,7 +309,7 @@ def orient2d(ax, ay, bx, by, cx, cy):
 # --- incircle -----------------------------------------------------------------
 
 
-@njit(_SIG8, cache=True)
+@njit(cache=True)
 def incircle_exact(ax, ay, bx, by, cx, cy, dx, dy):
     """Exact stage of :func:`incircle`, no filter.
 
@@ -344,7 +344,7 @@ def incircle_exact(ax, ay, bx, by, cx, cy, dx, dy):
     return _estimate(w, det, n)
 
 
-@njit(_SIG8, cache=True)
+@njit(cache=True)
 def incircle(ax, ay, bx, by, cx, cy, dx, dy):
     """Position of ``d`` relative to the circle through ``a, b, c``, with an exact sign.
 
