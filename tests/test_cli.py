@@ -138,6 +138,7 @@ def test_bad_toml_is_one_line_naming_the_field_and_writes_nothing(tmp_path):
         (["run", "intersection", "--n", "5"], "--n: the intersection scenario is fixed"),
         (["run", "random", "--n", "0"], "argument --n: expected an integer >= 1, got 0"),
         (["run", "random", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+        (["run", "random", "--threads", "0"], "argument --threads: expected an integer >= 1, got 0"),
         (["run", "missing.toml"], "missing.toml: cannot read scenario file"),
         (["render", "nowhere"], "no such file"),
         ([], "required: COMMAND"),
@@ -251,3 +252,26 @@ def test_bench_subcommand_hook_dispatches_to_its_func(monkeypatch, capsys):
     assert main(["bench"]) == 0 and len(calls) == 1
     assert main(["bench", "--fail"]) == 2
     assert _error_line(capsys) == "bvcnav: error: suite: unknown suite 'x'"
+
+
+def test_threads_option_runs_serially_and_gives_the_same_run(tmp_path):
+    """--threads 1 and the default give identical trajectories (threads never change results)."""
+    import json
+
+    import numba
+    import numpy as np
+
+    from bvcnav import threads
+
+    runs = []
+    for extra in (["--threads", "1"], []):
+        out = tmp_path / str(len(runs))
+        assert main(["run", "random", "--n", "2100", "--max-steps", "3", "--no-gif", "--quiet", "--out", str(out),
+                     *extra]) in (0, 1)
+        runs.append(np.load(out / "trajectory.npz")["positions"])
+    assert np.array_equal(runs[0], runs[1])
+    assert runs[0].shape[0] == 4 and not np.array_equal(runs[0][0], runs[0][-1])  # robots moved
+    metrics = json.loads((tmp_path / "0" / "metrics.json").read_text())
+    assert metrics["collisions"] == 0
+    if numba.config.NUMBA_NUM_THREADS > 1:
+        assert threads.use_threads(threads.PARALLEL_MIN_N)  # restored after the serial run

@@ -16,6 +16,7 @@ from .navigation import DeadlockOptions
 from .scenarios import CenterRegion, Scenario, ScenarioError, load_scenario
 from .simulation import SimulationResult, simulate
 from .shield import safe_velocities
+from .threads import set_threads
 
 __all__ = [
     "__version__",
@@ -35,4 +36,5 @@ __all__ = [
     "make_controller",
     "register_controller",
     "safe_velocities",
+    "set_threads",
 ]

@@ -245,14 +245,20 @@ def _cmd_run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out: {out} exists and is not a directory")
 
+    from .threads import set_threads
+
     show_progress = not args.quiet and sys.stderr.isatty()
     bar = _progress_bar(scenario.max_steps, show_progress)
     if bar is not None:
         bar.set_description(scenario.name)
     try:
+        if args.threads is not None:
+            set_threads(args.threads)
         result = simulate(scenario, args.controller,
                           progress=None if bar is None else lambda k, n: bar.update(k - bar.n), **options)
     finally:
+        if args.threads is not None:
+            set_threads(None)
         if bar is not None:
             bar.close()
 
@@ -293,6 +299,8 @@ def _add_run_parser(sub) -> None:
     p.add_argument("--seed", type=_int, metavar="S", help="random seed of a built-in (circle, random; default 0)")
     p.add_argument("--n", type=_positive_int, metavar="N", help="number of robots of a built-in (circle, random)")
     p.add_argument("--max-steps", type=_positive_int, metavar="K", help="override the scenario's max_steps")
+    p.add_argument("--threads", type=_positive_int, metavar="T",
+                   help="kernel threads for runs of >= 2,048 robots (default: all cores)")
     p.add_argument("--no-gif", action="store_true", help="skip animation.gif (the slowest file)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=_cmd_run)
