@@ -5,11 +5,11 @@ random: 2 m^2 per robot in a box) it times, in the same process and run:
 
 * ``bvcnav``: one step = exact buffered Voronoi cells + geometric controller
   (``compute_cells`` + ``geometric_step``), timed over consecutive steps of a
-  real run from the start configuration (robots move every step), with the
-  default fresh triangulation every step and with the kinetic Delaunay
-  neighbours (``simulate(..., neighbours="kinetic")``);
+  real run from the start configuration (robots move every step): with the
+  kinetic Delaunay neighbours (what ``simulate`` uses from 1,000 robots) on
+  all cores and on one thread, and with a fresh triangulation every step;
 * ``orca do_step``: ``RVOSimulator.do_step()`` alone (agents already added,
-  preferred velocities set);
+  preferred velocities set; pyrvo's build of RVO2 is single-threaded);
 * ``orca + python``: what a Python user pays per step: set every agent's
   preferred velocity, ``do_step``, read every position back.
 
@@ -18,7 +18,7 @@ numba compilation excluded and reported separately).
 
 Usage::
 
-    python benchmarks/scaling.py [--sizes 100 1000 10000 100000] [--steps 10]
+    python benchmarks/scaling.py [--sizes 100 1000 10000 100000] [--steps 10] [--plot docs/scaling.png]
 
 Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
 """
@@ -114,10 +114,37 @@ def orca_times(sc, steps):
     return float(np.median(bare)), float(np.median(loop))
 
 
+def plot(rows, threads, path):
+    """Step time against N, one panel per scene, log-log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    series = [(2, f"bvcnav, kinetic, {threads} threads", "C0", "-"), (3, "bvcnav, kinetic, 1 thread", "C0", "--"),
+              (4, "bvcnav, fresh triangulation", "C2", ":"), (5, "ORCA do_step (C++)", "C3", "-"),
+              (6, "ORCA + Python loop", "C3", "--")]
+    for ax, kind in zip(axes, ("circle", "random")):
+        sel = [r for r in rows if r[0] == kind]
+        n = [r[1] for r in sel]
+        for col, label, colour, style in series:
+            ax.loglog(n, [r[col] * 1e3 for r in sel], style, color=colour, marker="o", ms=3, label=label)
+        ax.set_title(f"{kind}: time per step")
+        ax.set_xlabel("robots N")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("ms per step (median)")
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000, 100000])
     ap.add_argument("--steps", type=int, default=10, help="consecutive steps timed per scene")
+    ap.add_argument("--plot", metavar="PNG", help="also draw step time against N (e.g. docs/scaling.png)")
     args = ap.parse_args()
     try:
         import pyrvo  # noqa: F401
@@ -151,6 +178,9 @@ def main():
     for kind, n, kin, kin1, fresh, bare, py in rows:
         print(f"| {kind} | {n:,} | {kin * 1e3:.2f} | {kin1 * 1e3:.2f} | {fresh * 1e3:.2f} | {bare * 1e3:.2f} "
               f"| {py * 1e3:.2f} | {kin / bare:.2f} | {kin1 / bare:.2f} | {fresh / bare:.2f} | {kin / py:.2f} |")
+
+    if args.plot:
+        plot(rows, threads, args.plot)
 
     # whole 100-robot circle, compilation excluded (first call loads/compiles the kernels)
     t0 = time.perf_counter()
