@@ -110,3 +110,23 @@ def test_threaded_and_serial_triangle_flags_agree():
     threaded = _flags_kernel_threaded(moved, kd._tri, kd._nbr, 2)
     assert np.array_equal(serial, threaded)
     assert (serial & 1).any() and (serial & 14).any()  # the move inverted some triangles and broke some edges
+
+
+def test_neighbour_lists_are_the_delaunay_graph_of_robots_and_sentinels():
+    import triangle
+
+    sc = scenarios.random(500, seed=7)
+    p = np.array(sc.starts)
+    kd = KineticDelaunay()
+    lo, hi = sc.workspace.min(axis=0), sc.workspace.max(axis=0)
+    kd.neighbours(p, lo, hi, sc.safety_radius)
+    q = p + np.random.default_rng(7).normal(scale=0.2, size=p.shape)  # one repaired step
+    ptr, idx = kd.neighbours(q, lo, hi, sc.safety_radius)
+    assert kd.repairs == 1
+    edges = triangle.triangulate({"vertices": np.vstack([q, kd._sentinels])}, "Qe")["edges"]
+    edges = edges[(edges < len(q)).all(axis=1)]
+    ref = {(min(a, b), max(a, b)) for a, b in edges.tolist()}
+    rows = np.repeat(np.arange(len(q)), np.diff(ptr))
+    got = {(min(a, b), max(a, b)) for a, b in zip(rows.tolist(), idx.tolist())}
+    assert got == ref
+    assert len(idx) == 2 * len(ref)  # symmetric, no duplicates
