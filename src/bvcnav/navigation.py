@@ -76,6 +76,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .geometry.vectors import distances
 from .scenarios.model import Scenario
 
 __all__ = ["DeadlockOptions", "Navigator"]
@@ -193,6 +194,7 @@ class Navigator:
         self.router = router
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
+        self._nominal = None  # cached center/goal targets, reset when a robot switches phase
         if scenario.center is not None:
             self.goal_phase = self._in_center(scenario.starts)
         self.stall_count = np.zeros(n, dtype=np.int64)
@@ -208,7 +210,7 @@ class Navigator:
         self.yield_events = 0
         self.vertex_detours = 0
         self.step = 0
-        self.best_distance = np.linalg.norm(scenario.starts - self.nominal_targets(), axis=1)
+        self.best_distance = distances(scenario.starts, self.nominal_targets())
         self.last_progress = np.zeros(n, dtype=np.int64)
         a = np.deg2rad(options.detour_angle_deg)
         self._rot_right = _rotation(-a)
@@ -216,7 +218,7 @@ class Navigator:
 
     def _in_center(self, positions: np.ndarray) -> np.ndarray:
         c = self.scenario.center
-        return np.linalg.norm(positions - c.position, axis=1) <= c.radius
+        return distances(positions, c.position) <= c.radius
 
     def nominal_targets(self) -> np.ndarray:
         """(N, 2) the route waypoint, else the center (phase 1) or goal (phase 2) of each robot, m."""
@@ -225,7 +227,9 @@ class Navigator:
             return self.router.targets()
         if sc.center is None:
             return np.asarray(sc.goals)
-        return np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
+        if self._nominal is None:
+            self._nominal = np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
+        return self._nominal
 
     def targets(self, positions: np.ndarray) -> np.ndarray:
         """(N, 2) target points for this step, m.
@@ -253,7 +257,7 @@ class Navigator:
     def reached(self, positions: np.ndarray) -> np.ndarray:
         """(N,) bool, robots within goal_tolerance of their goals."""
         sc = self.scenario
-        return np.linalg.norm(positions - sc.goals, axis=1) <= sc.goal_tolerance
+        return distances(positions, sc.goals) <= sc.goal_tolerance
 
     @property
     def stuck(self) -> np.ndarray:
@@ -294,19 +298,21 @@ class Navigator:
         self._reached = self.reached(after)
         if sc.center is not None:
             switched = self._in_center(after) & ~self.goal_phase
-            self.goal_phase |= switched
+            if switched.any():
+                self.goal_phase |= switched
+                self._nominal = None
             self.best_distance[switched] = np.inf
         if self.router is not None:
             self.best_distance[self.router.update(after)] = np.inf  # a new waypoint
         nominal = self.nominal_targets()
-        dist = np.linalg.norm(after - nominal, axis=1)
+        dist = distances(after, nominal)
         improved = dist < self.best_distance - opt.progress_tolerance
         self.best_distance = np.where(improved, dist, self.best_distance)
         progressed = improved | self._reached
         self.last_progress = np.where(progressed, self.step, self.last_progress)
         # Progress since the last attempt means the last detour worked.
         self.attempts[progressed & (self.detour_left == 0)] = 0
-        moved = np.linalg.norm(after - before, axis=1)
+        moved = distances(after, before)
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
         stalled = (moved < opt.stall_speed_fraction * sc.max_speed * sc.dt) & ~self._reached & (self.yield_left == 0)
         self.stall_count = np.where(stalled, self.stall_count + 1, 0)
