@@ -8,6 +8,8 @@ random: 2 m^2 per robot in a box) it times, in the same process and run:
   real run from the start configuration (robots move every step): with the
   kinetic Delaunay neighbours (what ``simulate`` uses from 1,000 robots) on
   all cores and on one thread, and with a fresh triangulation every step;
+* ``simulate``: the whole simulator's time per step (navigation, separation and
+  workspace checks, recording), from 2 runs of different lengths;
 * ``orca do_step``: ``RVOSimulator.do_step()`` alone (agents already added,
   preferred velocities set; pyrvo's build of RVO2 is single-threaded);
 * ``orca + python``: what a Python user pays per step: set every agent's
@@ -83,6 +85,19 @@ def bvcnav_step_times(sc, steps, kinetic, threads):
     return float(np.median(ts))
 
 
+def simulate_step_time(sc, steps):
+    """Wall time per step of a whole ``simulate`` run of ``steps`` steps (navigation,
+    checks and recording included; the setup, first steps and final metrics are
+    amortised by timing ``steps + 2`` against 2 steps)."""
+    simulate(sc, max_steps=2)  # kernels loaded
+    t0 = time.perf_counter()
+    simulate(sc, max_steps=2)
+    t1 = time.perf_counter()
+    simulate(sc, max_steps=steps + 2)
+    t2 = time.perf_counter()
+    return ((t2 - t1) - (t1 - t0)) / steps
+
+
 def orca_times(sc, steps):
     """Median over consecutive steps of RVO2's do_step, alone and with the Python loop."""
     import pyrvo
@@ -122,9 +137,9 @@ def plot(rows, threads, path):
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    series = [(2, f"bvcnav, kinetic, {threads} threads", "C0", "-"), (3, "bvcnav, kinetic, 1 thread", "C0", "--"),
-              (4, "bvcnav, fresh triangulation", "C2", ":"), (5, "ORCA do_step (C++)", "C3", "-"),
-              (6, "ORCA + Python loop", "C3", "--")]
+    series = [(2, f"bvcnav, {threads} threads", "C0", "-"), (3, "bvcnav, 1 thread", "C0", "--"),
+              (4, "bvcnav, fresh triangulation", "C2", ":"), (7, "bvcnav, whole simulate step", "C1", "-."),
+              (5, "ORCA do_step (C++)", "C3", "-"), (6, "ORCA + Python loop", "C3", "--")]
     for ax, kind in zip(axes, ("circle", "random")):
         sel = [r for r in rows if r[0] == kind]
         n = [r[1] for r in sel]
@@ -154,6 +169,9 @@ def main():
         have_orca = False
     cpu = subprocess.run(["sh", "-c", "lscpu | grep 'Model name' | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
     print(f"machine: {cpu or platform.machine()}, {platform.python_version()}, neighbour backend: {default_backend()}")
+    t0 = time.perf_counter()
+    simulate(scenarios.circle(), max_steps=1)  # first call: loads (or compiles) the kernels
+    warm = time.perf_counter() - t0
     threads = numba.config.NUMBA_NUM_THREADS
     rows = []
     for kind in ("circle", "random"):
@@ -163,29 +181,27 @@ def main():
             kin = bvcnav_step_times(sc, steps, kinetic=True, threads=threads)
             kin1 = bvcnav_step_times(sc, steps, kinetic=True, threads=1)
             fresh = bvcnav_step_times(sc, steps, kinetic=False, threads=threads)
+            sim = simulate_step_time(sc, steps)
             bare = py = float("nan")
             if have_orca:
                 bare, py = orca_times(sc, steps)
-            rows.append((kind, n, kin, kin1, fresh, bare, py))
+            rows.append((kind, n, kin, kin1, fresh, bare, py, sim))
             print(f"{kind} N={n}: kinetic {kin * 1e3:.2f} ms ({threads} threads), {kin1 * 1e3:.2f} ms (1 thread), "
-                  f"fresh {fresh * 1e3:.2f} ms; orca do_step {bare * 1e3:.2f} ms, orca+python {py * 1e3:.2f} ms",
-                  flush=True)
+                  f"fresh {fresh * 1e3:.2f} ms, whole simulate {sim * 1e3:.2f} ms; orca do_step {bare * 1e3:.2f} ms, "
+                  f"orca+python {py * 1e3:.2f} ms", flush=True)
     print()
-    print(f"| scene | N | bvcnav step, kinetic, {threads} threads (ms) | kinetic, 1 thread (ms) "
-          f"| fresh triangulation, {threads} threads (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) "
-          "| bvcnav / do_step | 1 thread / do_step | fresh / do_step | bvcnav / (ORCA + loop) |")
+    print(f"| scene | N | bvcnav, {threads} threads (ms) | bvcnav, 1 thread (ms) "
+          "| fresh triangulation (ms) | whole `simulate` step (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) "
+          "| bvcnav / do_step | 1 thread / do_step | bvcnav / (ORCA + loop) |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for kind, n, kin, kin1, fresh, bare, py in rows:
-        print(f"| {kind} | {n:,} | {kin * 1e3:.2f} | {kin1 * 1e3:.2f} | {fresh * 1e3:.2f} | {bare * 1e3:.2f} "
-              f"| {py * 1e3:.2f} | {kin / bare:.2f} | {kin1 / bare:.2f} | {fresh / bare:.2f} | {kin / py:.2f} |")
+    for kind, n, kin, kin1, fresh, bare, py, sim in rows:
+        print(f"| {kind} | {n:,} | {kin * 1e3:.2f} | {kin1 * 1e3:.2f} | {fresh * 1e3:.2f} | {sim * 1e3:.2f} "
+              f"| {bare * 1e3:.2f} | {py * 1e3:.2f} | {kin / bare:.2f} | {kin1 / bare:.2f} | {kin / py:.2f} |")
 
     if args.plot:
         plot(rows, threads, args.plot)
 
     # whole 100-robot circle, compilation excluded (first call loads/compiles the kernels)
-    t0 = time.perf_counter()
-    simulate(scenarios.circle(), max_steps=1)
-    warm = time.perf_counter() - t0
     runs = []
     for _ in range(3):
         t0 = time.perf_counter()
