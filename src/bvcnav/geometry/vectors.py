@@ -16,20 +16,29 @@ def _distances(a, b, out):
         out[i] = np.sqrt(dx * dx + dy * dy)
 
 
-def distances(a, b) -> np.ndarray:
+@njit(cache=True)
+def _distances_to_point(a, bx, by, out):
+    for i in range(a.shape[0]):
+        dx = a[i, 0] - bx
+        dy = a[i, 1] - by
+        out[i] = np.sqrt(dx * dx + dy * dy)
+
+
+def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise Euclidean distances ``|a_i - b_i|``.
 
     Parameters
     ----------
-    a : (N, 2) array, m
-    b : (N, 2) or (2,) array, m (one point is broadcast to every row)
+    a : (N, 2) float array, m
+    b : (N, 2) float array, or one point (2,), m
 
     Returns
     -------
     (N,) float array, m
     """
-    a = np.asarray(a, dtype=float)
-    b = np.broadcast_to(np.asarray(b, dtype=float), a.shape)
     out = np.empty(len(a))
-    _distances(a, b, out)
+    if b.ndim == 1:
+        _distances_to_point(a, float(b[0]), float(b[1]), out)
+    else:
+        _distances(a, b, out)
     return out
