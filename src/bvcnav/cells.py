@@ -127,12 +127,12 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
 
 
 @njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
-def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf):
+def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, o, out, buf):
     """Clip robot i's base polygon by every neighbour's buffered half-plane.
 
     Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
     (CCW, convex; robots may share one polygon), in coordinates relative to
-    ``p_i``. Writes the cell to ``out[cap_ptr[i]:]`` and returns its vertex
+    ``p_i``. Writes the cell to ``out[o:]`` and returns its vertex
     count (0 = empty). ``buf`` is a scratch parity buffer (2, 3, >= degree + base + 2).
     """
     px = points[i, 0]
@@ -186,7 +186,6 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
         area += buf[src, 0, k] * buf[src, 1, k2] - buf[src, 0, k2] * buf[src, 1, k]
     if q < 3 or area <= 1e-24 * (1.0 + scale * scale):
         return 0
-    o = cap_ptr[i]
     for k in range(q):
         out[o + k, 0] = buf[src, 0, k] + px
         out[o + k, 1] = buf[src, 1, k] + py
@@ -204,44 +203,45 @@ def _max_degree(nb_ptr, base_count):
 
 
 @njit(cache=True)
-def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out):
-    """All cells, one thread; returns the (N,) vertex counts (see :func:`_clip_cell`)."""
+def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, out):
+    """All cells, one thread, written densely into ``out``; returns the (N + 1,) offsets."""
     n = points.shape[0]
     buf = np.empty((2, 3, _max_degree(nb_ptr, base_count) + 2))
-    counts = np.zeros(n, dtype=np.int64)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    o = 0
     for i in range(n):
-        counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf)
-    return counts
+        o += _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, o, out, buf)
+        offsets[i + 1] = o
+    return offsets
 
 
 @njit(cache=True, parallel=True)
-def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, chunks):
-    """:func:`_cells_kernel` over ``chunks`` contiguous blocks of robots, one per thread."""
+def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count, radius, out, cap_ptr, chunks):
+    """:func:`_cells_kernel` over ``chunks`` contiguous blocks of robots, one per thread.
+
+    Each block is written densely from its capacity start ``cap_ptr[first robot]``;
+    the blocks are then moved down into one dense array (forward, in place).
+    """
     n = points.shape[0]
     size = _max_degree(nb_ptr, base_count) + 2
     counts = np.zeros(n, dtype=np.int64)
     for c in prange(chunks):
         buf = np.empty((2, 3, size))
+        o = cap_ptr[c * n // chunks]
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, cap_ptr, out, buf)
-    return counts
-
-
-@njit(cache=True)
-def _compact_kernel(out, cap_ptr, counts):
-    """Gather the cells from their capacity slots into a dense CSR layout."""
-    n = counts.shape[0]
+            counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, o, out, buf)
+            o += counts[i]
     offsets = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
         offsets[i + 1] = offsets[i] + counts[i]
-    vertices = np.empty((offsets[n], 2))
-    for i in range(n):
-        a = cap_ptr[i]
-        b = offsets[i]
-        for k in range(counts[i]):
-            vertices[b + k, 0] = out[a + k, 0]
-            vertices[b + k, 1] = out[a + k, 1]
-    return vertices, offsets
+    for c in range(chunks):  # offsets <= capacity starts, so a forward copy is safe
+        lo = c * n // chunks
+        src = cap_ptr[lo]
+        dst = offsets[lo]
+        for k in range(offsets[(c + 1) * n // chunks] - dst):
+            out[dst + k, 0] = out[src + k, 0]
+            out[dst + k, 1] = out[src + k, 1]
+    return offsets
 
 
 def _as_positions(positions) -> np.ndarray:
@@ -323,14 +323,14 @@ def compute_cells(
         nb_ptr, nb_idx = voronoi_neighbours(p, neighbours)
     else:
         nb_ptr, nb_idx = (np.asarray(a, dtype=np.int64) for a in neighbour_graph)
-    cap_ptr = np.zeros(n + 1, dtype=np.int64)
+    cap_ptr = np.zeros(n + 1, dtype=np.int64)  # room for every robot's worst case
     cap_ptr[1:] = np.cumsum(base_count + np.diff(nb_ptr))
     out = np.empty((int(cap_ptr[-1]), 2))
-    args = (p, nb_ptr, nb_idx, base, base_start, base_count, float(safety_radius + numerical_margin), cap_ptr, out)
+    args = (p, nb_ptr, nb_idx, base, base_start, base_count, float(safety_radius + numerical_margin), out)
     chunks = n_chunks(n)
-    counts = _cells_kernel(*args) if chunks == 1 else _cells_kernel_threaded(*args, chunks)
-    vertices, offsets = _compact_kernel(out, cap_ptr, counts)
-    return Cells(vertices, offsets, nb_ptr, nb_idx)
+    offsets = _cells_kernel(*args) if chunks == 1 else _cells_kernel_threaded(*args, cap_ptr, chunks)
+    out.resize((int(offsets[-1]), 2), refcheck=False)  # shrink in place: no copy, no views exist
+    return Cells(out, offsets, nb_ptr, nb_idx)
 
 
 def buffered_voronoi_cells(
