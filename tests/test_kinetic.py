@@ -130,3 +130,29 @@ def test_neighbour_lists_are_the_delaunay_graph_of_robots_and_sentinels():
     got = {(min(a, b), max(a, b)) for a, b in zip(rows.tolist(), idx.tolist())}
     assert got == ref
     assert len(idx) == 2 * len(ref)  # symmetric, no duplicates
+
+
+def test_auto_repairs_from_kinetic_min_n_and_matches_fresh(monkeypatch):
+    """simulate's default switches to the kinetic repair at KINETIC_MIN_N robots, with the same run."""
+    from bvcnav import simulate
+    from bvcnav.simulation import KINETIC_MIN_N
+
+    calls = []
+    original = KineticDelaunay.neighbours
+
+    def counting(self, *args):
+        calls.append(1)
+        return original(self, *args)
+
+    monkeypatch.setattr(KineticDelaunay, "neighbours", counting)
+    sc = scenarios.random(KINETIC_MIN_N, seed=11)
+    auto = simulate(sc, max_steps=6)
+    assert len(calls) >= 6  # every step's cells came from the kinetic path
+    calls.clear()
+    fresh = simulate(sc, max_steps=6, neighbours="triangle")
+    assert calls == []
+    assert np.allclose(auto.positions, fresh.positions, atol=1e-9)
+    assert auto.metrics["collisions"] == 0 and auto.metrics["min_distance"] >= 2 * sc.safety_radius - 1e-9
+    calls.clear()
+    simulate(scenarios.random(KINETIC_MIN_N - 1, seed=11), max_steps=2)
+    assert calls == []  # below the threshold: a fresh triangulation
