@@ -94,9 +94,9 @@ def separation(positions: np.ndarray, threshold: float, neighbour_ptr=None, neig
         dmin = _min_edge_length(np.ascontiguousarray(positions, dtype=float), neighbour_ptr, neighbour_idx)
         if dmin >= threshold:
             return dmin, 0
-        tree = cKDTree(positions)
+        tree = cKDTree(positions, balanced_tree=False, compact_nodes=False)
     else:
-        tree = cKDTree(positions)
+        tree = cKDTree(positions, balanced_tree=False, compact_nodes=False)
         dd, _ = tree.query(positions, k=2)
         dmin = float(dd[:, 1].min())
         if dmin >= threshold:

@@ -384,9 +384,9 @@ class Navigator:
 
     def _make_blockers_yield(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         opt = self.options
-        remaining = np.linalg.norm(p - self.scenario.goals, axis=1)
-        tree = cKDTree(p)
-        for i, near in zip(idx, tree.query_ball_point(p[idx], opt.yield_radius)):
+        remaining = distances(p, self.scenario.goals)
+        tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
+        for i, near in zip(idx, tree.query_ball_point(p[idx], opt.yield_radius, return_sorted=True)):
             if dist[i] <= 0:
                 continue
             u = (nominal[i] - p[i]) / dist[i]
