@@ -156,3 +156,72 @@ def test_auto_repairs_from_kinetic_min_n_and_matches_fresh(monkeypatch):
     calls.clear()
     simulate(scenarios.random(KINETIC_MIN_N - 1, seed=11), max_steps=2)
     assert calls == []  # below the threshold: a fresh triangulation
+
+
+def test_robots_moved_in_place_are_repaired_correctly():
+    """The caller may move its own array in place between calls (no aliasing of 'old')."""
+    rng = np.random.default_rng(5)
+    sc = scenarios.random(400, seed=5)
+    p = np.array(sc.starts)
+    lo, hi = sc.workspace.min(axis=0) - 5, sc.workspace.max(axis=0) + 5
+    kd = KineticDelaunay()
+    kd.neighbours(p, lo, hi, sc.safety_radius)
+    for scale in (0.02, 0.1, 0.3, 0.6):
+        p += rng.normal(scale=scale, size=p.shape)  # in place
+        graph = kd.neighbours(p, lo, hi, sc.safety_radius)
+        box = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+        fast = compute_cells(p, 0.0, bounds=box, neighbour_graph=graph)
+        ref = compute_cells(p, 0.0, bounds=box, neighbours="all_pairs")
+        same_cells(fast, ref)
+    assert kd.repairs >= 1
+
+
+def test_untangling_never_corrupts_links_when_a_robot_jumps_past_a_neighbour():
+    """A robot moved far across a neighbour (often one of degree 3) must not leave twin
+    triangles behind: every repair either succeeds with a consistent Delaunay mesh or fails
+    cleanly with the mesh unchanged."""
+    import triangle
+
+    from bvcnav.geometry.kinetic import _flags_kernel, _repair
+
+    rng = np.random.default_rng(0)
+    lo, hi = np.zeros(2), np.full(2, 10.0)
+    outcomes = {0: 0, 1: 0, 3: 0}
+    for _ in range(400):
+        n = int(rng.integers(5, 40))
+        p = rng.uniform(0, 10, (n, 2))
+        kd = KineticDelaunay()
+        kd.neighbours(p, lo, hi, 0.0)
+        tri, nbr = kd._tri.copy(), kd._nbr.copy()
+        deg = np.bincount(tri.ravel(), minlength=n + 4)[:n]
+        low = np.flatnonzero(deg == 3)
+        i = int(rng.choice(low)) if len(low) and rng.random() < 0.7 else int(rng.integers(n))
+        around = tri[np.any(tri == i, axis=1)].ravel()
+        around = around[(around != i) & (around < n)]
+        j = int(rng.choice(around))
+        q = p.copy()
+        q[i] = p[j] + (p[j] - p[i]) * rng.uniform(0.01, 1.5) + rng.normal(scale=0.05, size=2)
+        pts = np.vstack([q, kd._sentinels])
+        code = _repair(pts, tri, nbr, _flags_kernel(pts, tri, nbr), 10**6)
+        assert code in outcomes, f"repair failed with code {code}"
+        outcomes[code] += 1
+        ref = triangle.triangulate({"vertices": pts}, "Qe")["edges"]
+        if code != 0:
+            assert np.array_equal(tri, kd._tri) and np.array_equal(nbr, kd._nbr)  # rolled back
+        else:  # consistent links and exactly Triangle's Delaunay graph
+            for t in range(len(tri)):
+                for k in range(3):
+                    u = nbr[t, k]
+                    assert u < 0 or t in nbr[u]
+            mine = {tuple(sorted((a, b))) for t in tri for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
+            assert mine == {tuple(sorted(e)) for e in ref.tolist()}
+        # the whole path (holding the jumping robot, halved moves) gives Delaunay too
+        graph = kd.neighbours(q, lo, hi, 0.0)
+        if graph is not None:
+            ptr, idx = graph
+            rows = np.repeat(np.arange(n), np.diff(ptr))
+            # (a jump out of the covered region rebuilds with new sentinels)
+            ref = triangle.triangulate({"vertices": np.vstack([q, kd._sentinels])}, "Qe")["edges"]
+            robot_edges = {tuple(sorted(e)) for e in ref.tolist() if max(e) < n}
+            assert {tuple(sorted((a, b))) for a, b in zip(rows.tolist(), idx.tolist())} == robot_edges
+    assert outcomes[0] > 20 and outcomes[1] > 20  # both paths were exercised

@@ -133,7 +133,12 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
     Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
     (CCW, convex; robots may share one polygon), in coordinates relative to
     ``p_i``. Writes the cell to ``out[o:]`` and returns its vertex
-    count (0 = empty). ``buf`` is a scratch parity buffer (2, 3, >= degree + base + 2).
+    count (0 = empty). ``buf`` is a scratch parity buffer (2, 3, >= 2 (degree + base) + 2).
+
+    A convex polygon gains at most one vertex per clip, so a cell has at most
+    base + degree vertices (its room in ``out``). A polygon that rounding made a
+    hair non-convex could gain more; such a cell is reported empty (the robot
+    stays put, which is always safe) instead of overrunning the buffers.
     """
     px = points[i, 0]
     py = points[i, 1]
@@ -143,6 +148,7 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
     for k in range(m):
         buf[0, 0, k] = base[b0 + k, 0] - px
         buf[0, 1, k] = base[b0 + k, 1] - py
+    room = m + nb_ptr[i + 1] - nb_ptr[i]
     for e in range(nb_ptr[i], nb_ptr[i + 1]):
         j = nb_idx[e]
         dx = points[j, 0] - px
@@ -159,7 +165,8 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
             continue
         m = q
         src = 1 - src
-        if m == 0:
+        if m == 0 or m > room:  # empty, or not convex any more (see above)
+            m = 0
             break
     # Drop repeated vertices produced by clipping through a vertex (in place,
     # relative to p_i, where the buffer is hot), then check the area.
@@ -206,7 +213,7 @@ def _max_degree(nb_ptr, base_count):
 def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, out):
     """All cells, one thread, written densely into ``out``; returns the (N + 1,) offsets."""
     n = points.shape[0]
-    buf = np.empty((2, 3, _max_degree(nb_ptr, base_count) + 2))
+    buf = np.empty((2, 3, 2 * _max_degree(nb_ptr, base_count) + 2))
     offsets = np.zeros(n + 1, dtype=np.int64)
     o = 0
     for i in range(n):
@@ -223,7 +230,7 @@ def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count,
     the blocks are then moved down into one dense array (forward, in place).
     """
     n = points.shape[0]
-    size = _max_degree(nb_ptr, base_count) + 2
+    size = 2 * _max_degree(nb_ptr, base_count) + 2
     counts = np.zeros(n, dtype=np.int64)
     for c in prange(chunks):
         buf = np.empty((2, 3, size))

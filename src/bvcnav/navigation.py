@@ -229,6 +229,7 @@ class Navigator:
             return np.asarray(sc.goals)
         if self._nominal is None:
             self._nominal = np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
+            self._nominal.setflags(write=False)  # shared by every step until a phase switch
         return self._nominal
 
     def targets(self, positions: np.ndarray) -> np.ndarray:

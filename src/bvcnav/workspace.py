@@ -248,7 +248,7 @@ def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_pt
     for r in range(reg_count.shape[0]):
         if reg_count[r] > size:
             size = reg_count[r]
-    size += k_obs + 2
+    size = 2 * (size + k_obs) + 2  # see cells._clip_cell: room for a non-convex overrun
     buf = np.empty((2, 3, size))
     counts = np.zeros(n, dtype=np.int64)
     for i in range(n):
@@ -270,7 +270,8 @@ def _base_kernel(regions, reg_start, reg_count, region_index, hp_n, hp_c, cap_pt
                 continue
             m = q
             src = 1 - src
-            if m == 0:
+            if m == 0 or m > reg_count[r] + k_obs:  # empty, or rounding broke convexity
+                m = 0
                 break
         o = cap_ptr[i]
         for k in range(m):

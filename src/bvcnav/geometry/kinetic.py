@@ -251,6 +251,10 @@ def _repair(pts, tri, nbr, flags, max_flips):
                 b = tri[t, (k + 1) % 3]
                 c = tri[t, (k + 2) % 3]
                 d = tri[t2, k2]
+                # a flip would leave b or c in only two triangles (degree 3 now):
+                # twin triangles, inconsistent links; try another edge
+                if nbr[t, (k + 2) % 3] == nbr[t2, (k2 + 1) % 3] or nbr[t, (k + 1) % 3] == nbr[t2, (k2 + 2) % 3]:
+                    continue
                 if _orient(pts, a, b, d) > 0.0 and _orient(pts, a, d, c) > 0.0:
                     jtop = _flip(tri, nbr, t, k, t2, k2, journal, jtop)
                     flips += 1
@@ -411,7 +415,7 @@ class KineticDelaunay:
         self._tri = tri
         self._nbr = np.ascontiguousarray(out["neighbors"], dtype=np.int64)
         self._sentinels = sentinels
-        self._points = points
+        self._points = points.copy()  # the caller may move its array in place
         self.rebuilds += 1
         return _robot_csr(len(points), self._tri)
 
@@ -455,7 +459,7 @@ class KineticDelaunay:
             self._skip = self._backoff
             return self._rebuild(p, lo, hi)
         self._backoff = 0
-        self._points = p
+        self._points = p.copy()  # the caller may move its array in place
         self.repairs += 1
         return _robot_csr(len(p), self._tri)
 
@@ -484,8 +488,11 @@ class KineticDelaunay:
         held = np.zeros(n + len(self._sentinels), dtype=np.bool_)
         inverted = (flags & 1).astype(np.bool_)
         while inverted.any():
+            before = int(held.sum())
             held[tri[inverted].ravel()] = True
             held[n:] = False  # sentinels do not move
+            if int(held.sum()) == before:  # cannot happen if old matches tri: give up, rebuild
+                return False
             start = np.where(held[:n, None], old, new)
             pts = np.vstack([start, self._sentinels])
             inverted = _inverted(pts, tri)

@@ -180,28 +180,30 @@ def clip_buffer(buf, src, m, nx, ny, c):
 def closest_point(vertices, start, n, tx, ty):
     """Point of the CCW convex polygon ``vertices[start:start + n]`` closest to ``(tx, ty)``.
 
-    One pass over the edges: the target is inside when it is on the inner side
-    of every edge; otherwise the closest point lies on an edge that has the
-    target on its outer side (at a vertex, the target is outside one of its
-    two edges), so only those edges get the standard clamped projection
-    ``lambda = (g - g1).(g2 - g1) / |g2 - g1|^2`` (not the spec's eq. 7).
-    Returns ``(x, y, inside)``; ``n`` must be >= 1. Takes the packed array and
-    a start index rather than slices: slicing in the per-robot loops would pay
-    reference counting on every call.
+    A half-plane inside test, then the standard clamped segment projection
+    ``lambda = (g - g1).(g2 - g1) / |g2 - g1|^2`` onto every edge (not the spec's
+    eq. 7; every edge, so a vertex that rounding left a hair reflex cannot hide
+    the closest point). Returns ``(x, y, inside)``; ``n`` must be >= 1. Takes the
+    packed array and a start index rather than slices: slicing in the per-robot
+    loops would pay reference counting on every call.
     """
+    for k in range(n):
+        k2 = start + (k + 1 if k + 1 < n else 0)
+        x1 = vertices[start + k, 0]
+        y1 = vertices[start + k, 1]
+        if (vertices[k2, 0] - x1) * (ty - y1) - (vertices[k2, 1] - y1) * (tx - x1) < 0.0:
+            break  # outside this edge
+    else:
+        return tx, ty, True
     best = np.inf
     bx = vertices[start, 0]
     by = vertices[start, 1]
-    inside = True
     for k in range(n):
         k2 = start + (k + 1 if k + 1 < n else 0)
         x1 = vertices[start + k, 0]
         y1 = vertices[start + k, 1]
         ex = vertices[k2, 0] - x1
         ey = vertices[k2, 1] - y1
-        if ex * (ty - y1) - ey * (tx - x1) >= 0.0:
-            continue  # the target is on the inner side of this edge
-        inside = False
         ll = ex * ex + ey * ey
         num = (tx - x1) * ex + (ty - y1) * ey  # lambda * ll; divide only inside the edge
         if num <= 0.0:
@@ -219,6 +221,4 @@ def closest_point(vertices, start, n, tx, ty):
             best = d
             bx = px
             by = py
-    if inside:
-        return tx, ty, True
     return bx, by, False
