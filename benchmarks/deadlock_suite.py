@@ -22,7 +22,6 @@ run without resolution, or ``fail (reached/N)``.
 from __future__ import annotations
 
 import argparse
-import math
 import multiprocessing as mp
 import platform
 import sys
