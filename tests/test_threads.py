@@ -55,3 +55,35 @@ def test_no_threads_below_the_threshold_or_off_the_main_thread():
 def test_set_threads_rejects_zero():
     with pytest.raises(ValueError, match="threads"):
         threads.set_threads(0)
+
+
+def test_threaded_cells_with_per_robot_base_polygons_equal_serial():
+    """Mixed-size per-robot base polygons (as for obstacles / unions of regions)."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core: nothing to compare")
+    rng = np.random.default_rng(3)
+    n = threads.PARALLEL_MIN_N + 300
+    p = np.array(scenarios.random(n, seed=3).starts)  # collision-free: every robot is in its cell
+    polys, ptr = [], [0]
+    for i in range(n):  # a regular k-gon of radius 3 m around each robot, k = 3..8
+        k = int(rng.integers(3, 9))
+        a = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(k) / k
+        polys.append(p[i] + 3.0 * np.column_stack([np.cos(a), np.sin(a)]))
+        ptr.append(ptr[-1] + k)
+    base = (np.vstack(polys), np.array(ptr))
+    threads.set_threads(1)
+    try:
+        serial = compute_cells(p, 0.1, base_polygons=base)
+    finally:
+        threads.set_threads(None)
+    threaded = compute_cells(p, 0.1, base_polygons=base)
+    assert np.array_equal(serial.offsets, threaded.offsets)
+    assert np.array_equal(serial.vertices, threaded.vertices)
+    # every robot lies in its own cell (when not empty): cells are the safe regions
+    for i in range(0, n, 97):
+        c = threaded.cell(i)
+        if len(c):
+            e = np.roll(c, -1, axis=0) - c
+            assert np.all(e[:, 0] * (p[i, 1] - c[:, 1]) - e[:, 1] * (p[i, 0] - c[:, 0]) >= -1e-9)
