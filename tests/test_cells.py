@@ -56,10 +56,11 @@ def assert_cells_equal(cells, oracle, tol=1e-6):
             continue
         assert len(c) >= 3, f"cell {i} is empty but the oracle's is not"
         assert polygon_area(c) > 0, f"cell {i} is not CCW"
-        mine = Polygon(c)
-        sym = mine.symmetric_difference(o).area
-        assert sym <= tol * max(1.0, o.area), f"cell {i} differs from the oracle by area {sym}"
-        assert shapely.hausdorff_distance(mine, o) < 1e-6
+        # Hausdorff distance (for convex polygons it bounds the area difference by
+        # perimeter x distance); not GEOS's symmetric difference, whose overlay of two
+        # polygons equal to 1e-16 can return garbage
+        gap = shapely.hausdorff_distance(Polygon(c), o)
+        assert gap < tol, f"cell {i} differs from the oracle by {gap} m"
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 5, 30, 120])
@@ -85,7 +86,7 @@ def test_workspace_orientation_does_not_matter():
     a = buffered_voronoi_cells(pts, RS, ws)
     b = buffered_voronoi_cells(pts, RS, ws[::-1])
     for x, y in zip(a, b):
-        assert Polygon(x).equals_exact(Polygon(y), 1e-12) or Polygon(x).symmetric_difference(Polygon(y)).area < 1e-12
+        assert Polygon(x).hausdorff_distance(Polygon(y)) < 1e-12
 
 
 @pytest.mark.parametrize(
@@ -191,9 +192,15 @@ def test_cells_equivariant_under_rigid_motion_and_permutation(conf, angle, tx, t
     move = lambda x: x @ rot.T + [tx, ty]  # noqa: E731
     base = buffered_voronoi_cells(pts, rs, ws)
     moved = buffered_voronoi_cells(move(pts)[perm], rs, move(ws))
+    scale = 1.0 + np.abs(move(ws)).max()
     for k, i in enumerate(perm):
+        assert (len(base[i]) == 0) == (len(moved[k]) == 0)
+        if len(base[i]) == 0:
+            continue
+        # Hausdorff distance, not the area of a symmetric difference: GEOS's overlay of two
+        # polygons equal to 1e-16 can return garbage (seen: both 14.39 m^2, "difference" 28.8)
         a, b = Polygon(move(base[i])), Polygon(moved[k])
-        assert a.symmetric_difference(b).area <= 1e-7 * max(1.0, a.area)
+        assert a.hausdorff_distance(b) <= 1e-9 * scale
 
 
 def test_per_robot_base_polygons_clip_each_cell_separately():

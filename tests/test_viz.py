@@ -81,7 +81,7 @@ def test_open_plane_cells_are_recorded_cells_clipped_to_the_view(ring):
         for i in range(ring.scenario.n_robots):
             got = Polygon(drawn.cell(i))
             want = Polygon(ring.cells[step].cell(i)).intersection(view_poly)
-            assert got.symmetric_difference(want).area < 1e-9 * max(want.area, 1.0)
+            assert got.hausdorff_distance(want) < 1e-9 * (1.0 + np.abs(view).max())  # robust to GEOS overlay
             assert got.contains(Point(ring.positions[step][i]))
 
 
