@@ -200,20 +200,21 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
 
 
 @njit(cache=True)
-def _max_degree(nb_ptr, base_count):
+def _scratch_size(nb_ptr, base_count):
+    """Vertex slots of the clip buffer: twice the largest base + degree (see :func:`_clip_cell`), + 2."""
     maxdeg = 0
     for i in range(base_count.shape[0]):
         d = nb_ptr[i + 1] - nb_ptr[i] + base_count[i]
         if d > maxdeg:
             maxdeg = d
-    return maxdeg
+    return 2 * maxdeg + 2
 
 
 @njit(cache=True)
 def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, out):
     """All cells, one thread, written densely into ``out``; returns the (N + 1,) offsets."""
     n = points.shape[0]
-    buf = np.empty((2, 3, 2 * _max_degree(nb_ptr, base_count) + 2))
+    buf = np.empty((2, 3, _scratch_size(nb_ptr, base_count)))
     offsets = np.zeros(n + 1, dtype=np.int64)
     o = 0
     for i in range(n):
@@ -230,7 +231,7 @@ def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count,
     the blocks are then moved down into one dense array (forward, in place).
     """
     n = points.shape[0]
-    size = 2 * _max_degree(nb_ptr, base_count) + 2
+    size = _scratch_size(nb_ptr, base_count)
     counts = np.zeros(n, dtype=np.int64)
     for c in prange(chunks):
         buf = np.empty((2, 3, size))

@@ -118,14 +118,18 @@ def _kinetic_delaunay(neighbours: str, n: int):
     return KineticDelaunay()
 
 
+def _jittered_grid(side: int) -> np.ndarray:
+    """(side^2, 2) points of a unit grid, jittered: a generic input for warming up kernels."""
+    grid = np.stack(np.meshgrid(np.arange(float(side)), np.arange(float(side))), -1).reshape(-1, 2)
+    return grid + np.random.default_rng(0).uniform(-0.1, 0.1, grid.shape)
+
+
 @functools.cache
 def _warm_up_threads() -> None:
     """Load (or compile) the multi-threaded kernels once, for runs of >= PARALLEL_MIN_N robots."""
     from .controllers.geometric import geometric_step
 
-    side = int(np.ceil(np.sqrt(PARALLEL_MIN_N)))
-    grid = np.stack(np.meshgrid(np.arange(float(side)), np.arange(float(side))), -1).reshape(-1, 2)
-    grid += np.random.default_rng(0).uniform(-0.1, 0.1, grid.shape)
+    grid = _jittered_grid(int(np.ceil(np.sqrt(PARALLEL_MIN_N))))
     kd = KineticDelaunay() if default_backend() == "triangle" else None
     for shift in (0.0, 0.01):
         p = grid + shift
@@ -136,8 +140,7 @@ def _warm_up_threads() -> None:
 @functools.cache
 def _warm_up_kinetic() -> None:
     """Load (or compile) the kinetic Delaunay kernels once, outside the step timing."""
-    grid = np.stack(np.meshgrid(np.arange(8.0), np.arange(8.0)), -1).reshape(-1, 2)
-    grid += np.random.default_rng(0).uniform(-0.1, 0.1, grid.shape)
+    grid = _jittered_grid(8)
     kd = KineticDelaunay()
     for shift in (0.0, 0.01):
         kd.neighbours(grid + shift, grid.min(axis=0), grid.max(axis=0), 0.1)
