@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import clarabel
 import pytest
-from scipy.optimize import minimize
+from scipy import sparse
 
 from bvcnav import compute_cells, scenarios, simulate
 from bvcnav.cells import open_plane_bounds
@@ -84,27 +85,55 @@ def test_unconstrained_limit_matches_lq_optimum():
         np.testing.assert_allclose(res.u[i], u_star, atol=1e-5)
 
 
+def _reference_socp(x0, goal, A, b, T, v_max=1.0):
+    """Robot 0's barrier-free problem as a second-order cone program (Clarabel).
+
+    min sum_t w_t |p_t - g|^2 + 0.1 |u_t|^2  s.t.  A p_t <= b,  |u_t| <= v_max,
+    with p_t = x0 + dt sum_{s<=t} u_s. Strongly convex, so the optimum is unique
+    and an interior-point solver reaches it to ~1e-8 on any release.
+    """
+    w = np.full(T, 1.0)
+    w[-1] = 10.0
+    M = DT * np.kron(np.tril(np.ones((T, T))), np.eye(2))  # (2T, 2T): u -> p - x0
+    W = np.kron(np.diag(w), np.eye(2))
+    H = M.T @ W @ M + 0.1 * np.eye(2 * T)
+    q = 2.0 * M.T @ W @ np.tile(x0 - goal, T)
+    A_cell = np.kron(np.eye(T), A) @ M  # cell rows for every p_t
+    b_cell = np.tile(b - A @ x0, T)
+    rows, rhs = [A_cell], [b_cell]
+    cones = [clarabel.NonnegativeConeT(len(b_cell))]
+    for t in range(T):  # s = (v_max, u_t) in the second-order cone
+        blk = np.zeros((3, 2 * T))
+        blk[1, 2 * t] = blk[2, 2 * t + 1] = -1.0
+        rows.append(blk)
+        rhs.append(np.array([v_max, 0.0, 0.0]))
+        cones.append(clarabel.SecondOrderConeT(3))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10
+    solver = clarabel.DefaultSolver(
+        sparse.triu(sparse.csc_matrix(2.0 * H)).tocsc(), q,
+        sparse.csc_matrix(np.vstack(rows)), np.concatenate(rhs), cones, settings,
+    )
+    sol = solver.solve()
+    assert str(sol.status) in ("Solved", "AlmostSolved"), sol.status
+    u = np.asarray(sol.x)
+    return x0 + (M @ u).reshape(T, 2), u
+
+
 def test_matches_constrained_reference():
     T = 6
     pb, u0, cells = _problem(T=T)
     res = ilqr_solve(pb, u0, mu_schedule=(1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6), iters_per_mu=15)
     i = 0  # robot 0's target (3, 2.5) lies outside its cell: the cell constraint is active
     A, b = polygon_halfplanes(cells.cell(i))
-    Lm = np.tril(np.ones((T, T)))
-
-    def pos(u):
-        return pb.x0[i] + DT * Lm @ u.reshape(T, 2)
-
-    def cost(u):
-        w = np.full(T, 1.0)
-        w[-1] = 10.0
-        return float(np.sum(w * np.sum((pos(u) - pb.goal[i]) ** 2, 1)) + 0.1 * np.sum(u**2))
-
-    cons = [{"type": "ineq", "fun": lambda u: (b[None] - pos(u) @ A.T).ravel()},
-            {"type": "ineq", "fun": lambda u: 1.0 - np.sum(u.reshape(T, 2) ** 2, 1)}]
-    ref = minimize(cost, np.zeros(2 * T), method="SLSQP", constraints=cons, options={"ftol": 1e-12, "maxiter": 500})
-    assert ref.success
-    np.testing.assert_allclose(res.x[i, 1:], pos(ref.x), atol=2e-3)
+    ref_pos, ref_u = _reference_socp(pb.x0[i], pb.goal[i], A, b, T)
+    # the reference is feasible and the cell constraint binds (not a trivial optimum)
+    slack = b[None] - ref_pos @ A.T
+    assert slack.min() > -1e-7 and slack.min() < 1e-4
+    assert np.linalg.norm(ref_u.reshape(T, 2), axis=1).max() <= 1.0 + 1e-7
+    # a barrier at mu = 1e-6 lies within ~sqrt(mu) of the constrained optimum
+    np.testing.assert_allclose(res.x[i, 1:], ref_pos, atol=2e-3)
     # the barrier keeps every iterate strictly inside
     assert ((b[None] - res.x[i, 1:] @ A.T) > 0).all()
 
