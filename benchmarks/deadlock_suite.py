@@ -41,6 +41,7 @@ NO_RESOLUTION = dict(right_hand=False, vertex_rule=False, yield_parked=False, pr
 
 # ---------------------------------------------------------------- scenario generation
 
+
 def _symmetric_circle(n: int) -> Scenario:
     # spacing 2 R sin(pi/N) >= 1.25 m for every N here (>= 2 r_s = 0.4 m).
     radius = max(4.0, n * 0.2)
@@ -59,8 +60,12 @@ def _crossing_4() -> Scenario:
     starts = np.array([[-w, 0.0], [0.0, -w], [w, 0.0], [0.0, w]])
     b = w + 1.0
     return Scenario(
-        name="crossing_4", starts=starts, goals=-starts, max_steps=3000,
-        workspace=[[-b, -b], [b, -b], [b, b], [-b, b]], center=scenarios.CenterRegion([0.0, 0.0], 0.5),
+        name="crossing_4",
+        starts=starts,
+        goals=-starts,
+        max_steps=3000,
+        workspace=[[-b, -b], [b, -b], [b, b], [-b, b]],
+        center=scenarios.CenterRegion([0.0, 0.0], 0.5),
     )
 
 
@@ -73,8 +78,9 @@ def _row_swap(k: int = 6) -> Scenario:
     starts = np.concatenate([bottom, top])
     goals = np.concatenate([top, bottom])
     h = k / 2 + 2.0
-    return Scenario(name=f"row_swap_{k}", starts=starts, goals=goals, max_steps=4000,
-                    workspace=[[-h, -h], [h, -h], [h, h], [-h, h]])
+    return Scenario(
+        name=f"row_swap_{k}", starts=starts, goals=goals, max_steps=4000, workspace=[[-h, -h], [h, -h], [h, h], [-h, h]]
+    )
 
 
 def suite_scenarios() -> list[Scenario]:
@@ -97,13 +103,23 @@ def _toml_pair(v) -> str:
 
 def scenario_toml(sc: Scenario) -> str:
     """TOML text of ``sc`` (loader schema; floats written exactly with repr)."""
-    lines = [f'name = "{sc.name}"', f"dt = {_toml_float(sc.dt)}", f"safety_radius = {_toml_float(sc.safety_radius)}",
-             f"max_speed = {_toml_float(sc.max_speed)}", f"goal_tolerance = {_toml_float(sc.goal_tolerance)}",
-             f"max_steps = {int(sc.max_steps)}"]
+    lines = [
+        f'name = "{sc.name}"',
+        f"dt = {_toml_float(sc.dt)}",
+        f"safety_radius = {_toml_float(sc.safety_radius)}",
+        f"max_speed = {_toml_float(sc.max_speed)}",
+        f"goal_tolerance = {_toml_float(sc.goal_tolerance)}",
+        f"max_steps = {int(sc.max_steps)}",
+    ]
     if sc.workspace is not None:
         lines += ["", "[workspace]", "polygon = [" + ", ".join(_toml_pair(v) for v in sc.workspace) + "]"]
     if sc.center is not None:
-        lines += ["", "[center]", f"position = {_toml_pair(sc.center.position)}", f"radius = {_toml_float(sc.center.radius)}"]
+        lines += [
+            "",
+            "[center]",
+            f"position = {_toml_pair(sc.center.position)}",
+            f"radius = {_toml_float(sc.center.radius)}",
+        ]
     for s, g in zip(sc.starts, sc.goals):
         lines += ["", "[[robots]]", f"start = {_toml_pair(s)}", f"goal = {_toml_pair(g)}"]
     return "\n".join(lines) + "\n"
@@ -137,6 +153,7 @@ def load_suite(directory: Path = SCENARIO_DIR, only: list[str] | None = None) ->
 
 # ---------------------------------------------------------------- running
 
+
 def run_one(job):
     """Run one (scenario, label, deadlock-options) job; returns a summary dict."""
     sc, label, options = job
@@ -144,10 +161,20 @@ def run_one(job):
     res = simulate(sc, deadlock=options)
     m = res.metrics
     return {
-        "name": sc.name, "label": label, "n": sc.n_robots, "success": m["success"], "steps": m["steps"],
-        "makespan": m["makespan_s"], "min_distance": m["min_distance"], "collisions": m["collisions"],
-        "violations": m["workspace_violations"], "ever_stuck": m["robots_ever_stuck"], "reached": m["reached"],
-        "events": m["deadlock_events"], "deadlocked": m["deadlocked"], "wall_s": time.perf_counter() - t0,
+        "name": sc.name,
+        "label": label,
+        "n": sc.n_robots,
+        "success": m["success"],
+        "steps": m["steps"],
+        "makespan": m["makespan_s"],
+        "min_distance": m["min_distance"],
+        "collisions": m["collisions"],
+        "violations": m["workspace_violations"],
+        "ever_stuck": m["robots_ever_stuck"],
+        "reached": m["reached"],
+        "events": m["deadlock_events"],
+        "deadlocked": m["deadlocked"],
+        "wall_s": time.perf_counter() - t0,
     }
 
 
@@ -164,8 +191,10 @@ def run_suite(suite: list[Scenario], configs: dict[str, dict], workers: int = 2)
 
 
 def markdown_table(suite: list[Scenario], results: dict, with_label: str = "on", without_label: str = "off") -> str:
-    head = ("| scenario | N | success | steps | makespan (s) | min dist (m) | collisions | ws viol | ever stuck "
-            "| without resolution |")
+    head = (
+        "| scenario | N | success | steps | makespan (s) | min dist (m) | collisions | ws viol | ever stuck "
+        "| without resolution |"
+    )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for sc in suite:
         r = results[(sc.name, with_label)]
@@ -177,9 +206,12 @@ def markdown_table(suite: list[Scenario], results: dict, with_label: str = "on",
         else:
             other = f"fail ({o['reached']}/{o['n']})"
         mk = f"{r['makespan']:.1f}" if r["makespan"] is not None else "-"
-        lines.append(f"| {sc.name} | {sc.n_robots} | {'yes' if r['success'] else 'NO (%d/%d)' % (r['reached'], r['n'])} "
-                     f"| {r['steps']} | {mk} | {r['min_distance']:.4f} | {r['collisions']} | {r['violations']} "
-                     f"| {r['ever_stuck']} | {other} |")
+        ok = "yes" if r["success"] else f"NO ({r['reached']}/{r['n']})"
+        lines.append(
+            f"| {sc.name} | {sc.n_robots} | {ok} "
+            f"| {r['steps']} | {mk} | {r['min_distance']:.4f} | {r['collisions']} | {r['violations']} "
+            f"| {r['ever_stuck']} | {other} |"
+        )
     return "\n".join(lines)
 
 
@@ -189,8 +221,13 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", help="scenario names to run")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (at most 2)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the runs without resolution")
-    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                    help="override DeadlockOptions of the resolution-on run, e.g. vertex_rule=false")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override DeadlockOptions of the resolution-on run, e.g. vertex_rule=false",
+    )
     args = ap.parse_args(argv)
     if args.write_scenarios:
         for p in write_scenarios():
@@ -209,10 +246,16 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     results = run_suite(suite, configs, workers=args.workers)
     print(markdown_table(suite, results))
-    ok = all(results[(sc.name, "on")]["success"] and results[(sc.name, "on")]["collisions"] == 0
-             and results[(sc.name, "on")]["violations"] == 0 for sc in suite)
-    print(f"\n{len(suite)} scenarios, all succeeded safely: {ok}; wall {time.perf_counter() - t0:.0f} s, "
-          f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores, Python {sys.version.split()[0]}")
+    ok = all(
+        results[(sc.name, "on")]["success"]
+        and results[(sc.name, "on")]["collisions"] == 0
+        and results[(sc.name, "on")]["violations"] == 0
+        for sc in suite
+    )
+    print(
+        f"\n{len(suite)} scenarios, all succeeded safely: {ok}; wall {time.perf_counter() - t0:.0f} s, "
+        f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores, Python {sys.version.split()[0]}"
+    )
     return 0 if ok else 1
 
 

@@ -88,7 +88,7 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
     """Time the default MPC and the backends on identical snapshots of one run."""
     sc = scenarios.circle(n=100)
     n = sc.n_robots
-    mpc = make_controller("mpc")                       # default: DAQP for the single integrator
+    mpc = make_controller("mpc")  # default: DAQP for the single integrator
     shadows = {"osqp": make_controller("mpc", solver="osqp")}
     if batched:
         shadows["batched"] = make_controller("mpc", solver="osqp", layout="batched")
@@ -99,7 +99,7 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
 
     def per_robot(ctrl):
         t = np.array(ctrl.robot_solve_times) * 1e3
-        if len(t) == steps * n:   # every robot solved at every step: keep the step structure
+        if len(t) == steps * n:  # every robot solved at every step: keep the step structure
             return t.reshape(steps, n)
         return None
 
@@ -122,19 +122,24 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
     if steps > window:
         windows.append((f"steps {skip}-{steps - 1} (whole run)", slice(skip, steps)))
     for label, sl in windows:
-        lines += _timing_table(f"circle(n=100), T=20, single integrator, {label}, {sl.stop - sl.start} steps timed",
-                               sl, geo, series)
+        lines += _timing_table(
+            f"circle(n=100), T=20, single integrator, {label}, {sl.stop - sl.start} steps timed", sl, geo, series
+        )
         lines.append("")
     for label, data in series[:2]:
         d = data[skip:].ravel()
         lines.append(f"{label}: p90 {np.percentile(d, 90):.3f} ms, max {d.max():.2f} ms")
-    lines.append(f"run ({steps} steps, default MPC drives): success {m['success']}, collisions {m['collisions']}, "
-                 f"solver failures {m['solver_failures']}, projections {m['projections']}")
+    lines.append(
+        f"run ({steps} steps, default MPC drives): success {m['success']}, collisions {m['collisions']}, "
+        f"solver failures {m['solver_failures']}, projections {m['projections']}"
+    )
     if mpc.backend == "daqp" and mpc.daqp_iterations:
         it = np.concatenate(mpc.daqp_iterations[skip:])
         it = it[it > 0]
-        lines.append(f"DAQP active-set iterations per robot-solve (hot start): median {np.median(it):.0f}, "
-                     f"p90 {np.percentile(it, 90):.0f}, p99 {np.percentile(it, 99):.0f}, max {it.max()}")
+        lines.append(
+            f"DAQP active-set iterations per robot-solve (hot start): median {np.median(it):.0f}, "
+            f"p90 {np.percentile(it, 90):.0f}, p99 {np.percentile(it, 99):.0f}, max {it.max()}"
+        )
     return lines
 
 
@@ -148,20 +153,28 @@ def _row(sc_name, sc, label, ctrl_name, opts, max_steps):
     sm = smoothness(res.positions, sc.dt)
     per_robot_ms = np.median(timed.step_times) / sc.n_robots * 1e3
     mk = f"{m['makespan_s']:.1f}" if m["makespan_s"] is not None else f"- ({m['reached']}/{m['n_robots']} reached)"
-    return (f"| {sc_name} | {label} | {m['success']} | {m['collisions']} | {m['min_distance']:.4f} | {mk} | "
-            f"{m['path_length_ratio']:.3f} | {sm['mean_sq_jerk']:.2f} | {per_robot_ms:.3f} | "
-            f"{m['solver_failures']} | {m['projections']} | {wall:.0f} |")
+    return (
+        f"| {sc_name} | {label} | {m['success']} | {m['collisions']} | {m['min_distance']:.4f} | {mk} | "
+        f"{m['path_length_ratio']:.3f} | {sm['mean_sq_jerk']:.2f} | {per_robot_ms:.3f} | "
+        f"{m['solver_failures']} | {m['projections']} | {wall:.0f} |"
+    )
 
 
-def scenario_table(max_steps: int | None, circle_double: bool, circle_steps: int | None = None,
-                   only: str | None = None) -> list[str]:
+def scenario_table(
+    max_steps: int | None, circle_double: bool, circle_steps: int | None = None, only: str | None = None
+) -> list[str]:
     lines = [
         "| scenario | controller | success | collisions | min distance (m) | makespan (s) | path length ratio | "
         "mean sq. jerk (m²/s⁶) | per-robot time (ms) | solver failures | projections | wall (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    runs = [("geometric", "geometric", {}), ("mpc", "mpc", {}), ("mpc solver=osqp", "mpc", {"solver": "osqp"}),
-            ("mpc double integrator", "mpc", {"dynamics": "double_integrator"}), ("ilqr", "ilqr", {})]
+    runs = [
+        ("geometric", "geometric", {}),
+        ("mpc", "mpc", {}),
+        ("mpc solver=osqp", "mpc", {"solver": "osqp"}),
+        ("mpc double integrator", "mpc", {"dynamics": "double_integrator"}),
+        ("ilqr", "ilqr", {}),
+    ]
     for sc_name, sc in [("intersection", scenarios.intersection()), ("circle(n=100)", scenarios.circle(n=100))]:
         for label, name, opts in runs:
             if sc_name.startswith("circle") and "dynamics" in opts and not circle_double:
@@ -177,14 +190,14 @@ def scenario_table(max_steps: int | None, circle_double: bool, circle_steps: int
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="few steps (smoke run)")
-    ap.add_argument("--timing-steps", type=int, default=60,
-                    help="circle(n=100) steps for part 1 (0: the whole run)")
+    ap.add_argument("--timing-steps", type=int, default=60, help="circle(n=100) steps for part 1 (0: the whole run)")
     ap.add_argument("--batched", action="store_true", help="part 1: also time the OSQP batched layout")
     ap.add_argument("--circle-double", action="store_true", help="also run the double integrator on circle(n=100)")
     ap.add_argument("--skip-table", action="store_true")
     ap.add_argument("--skip-timing", action="store_true")
-    ap.add_argument("--circle-steps", type=int, default=1500,
-                    help="step cap for circle(n=100) runs (the scenario allows 5000)")
+    ap.add_argument(
+        "--circle-steps", type=int, default=1500, help="step cap for circle(n=100) runs (the scenario allows 5000)"
+    )
     ap.add_argument("--only", help='one table row, e.g. "circle(n=100):ilqr"')
     ap.add_argument("--markdown", help="also write the output to this file")
     args = ap.parse_args(argv)

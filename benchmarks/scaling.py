@@ -137,9 +137,14 @@ def plot(rows, threads, path):
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    series = [(2, f"bvcnav, {threads} threads", "C0", "-"), (3, "bvcnav, 1 thread", "C0", "--"),
-              (4, "bvcnav, fresh triangulation", "C2", ":"), (7, "bvcnav, whole simulate step", "C1", "-."),
-              (5, "ORCA do_step (C++)", "C3", "-"), (6, "ORCA + Python loop", "C3", "--")]
+    series = [
+        (2, f"bvcnav, {threads} threads", "C0", "-"),
+        (3, "bvcnav, 1 thread", "C0", "--"),
+        (4, "bvcnav, fresh triangulation", "C2", ":"),
+        (7, "bvcnav, whole simulate step", "C1", "-."),
+        (5, "ORCA do_step (C++)", "C3", "-"),
+        (6, "ORCA + Python loop", "C3", "--"),
+    ]
     for ax, kind in zip(axes, ("circle", "random")):
         sel = [r for r in rows if r[0] == kind]
         n = [r[1] for r in sel]
@@ -167,7 +172,9 @@ def main():
         have_orca = True
     except ImportError:
         have_orca = False
-    cpu = subprocess.run(["sh", "-c", "lscpu | grep 'Model name' | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
+    cpu = subprocess.run(
+        ["sh", "-c", "lscpu | grep 'Model name' | cut -d: -f2"], capture_output=True, text=True
+    ).stdout.strip()
     print(f"machine: {cpu or platform.machine()}, {platform.python_version()}, neighbour backend: {default_backend()}")
     t0 = time.perf_counter()
     simulate(scenarios.circle(), max_steps=1)  # first call: loads (or compiles) the kernels
@@ -186,17 +193,24 @@ def main():
             if have_orca:
                 bare, py = orca_times(sc, steps)
             rows.append((kind, n, kin, kin1, fresh, bare, py, sim))
-            print(f"{kind} N={n}: kinetic {kin * 1e3:.2f} ms ({threads} threads), {kin1 * 1e3:.2f} ms (1 thread), "
-                  f"fresh {fresh * 1e3:.2f} ms, whole simulate {sim * 1e3:.2f} ms; orca do_step {bare * 1e3:.2f} ms, "
-                  f"orca+python {py * 1e3:.2f} ms", flush=True)
+            print(
+                f"{kind} N={n}: kinetic {kin * 1e3:.2f} ms ({threads} threads), {kin1 * 1e3:.2f} ms (1 thread), "
+                f"fresh {fresh * 1e3:.2f} ms, whole simulate {sim * 1e3:.2f} ms; orca do_step {bare * 1e3:.2f} ms, "
+                f"orca+python {py * 1e3:.2f} ms",
+                flush=True,
+            )
     print()
-    print(f"| scene | N | bvcnav, {threads} threads (ms) | bvcnav, 1 thread (ms) "
-          "| fresh triangulation (ms) | whole `simulate` step (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) "
-          "| bvcnav / do_step | 1 thread / do_step | bvcnav / (ORCA + loop) |")
+    print(
+        f"| scene | N | bvcnav, {threads} threads (ms) | bvcnav, 1 thread (ms) "
+        "| fresh triangulation (ms) | whole `simulate` step (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) "
+        "| bvcnav / do_step | 1 thread / do_step | bvcnav / (ORCA + loop) |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for kind, n, kin, kin1, fresh, bare, py, sim in rows:
-        print(f"| {kind} | {n:,} | {kin * 1e3:.2f} | {kin1 * 1e3:.2f} | {fresh * 1e3:.2f} | {sim * 1e3:.2f} "
-              f"| {bare * 1e3:.2f} | {py * 1e3:.2f} | {kin / bare:.2f} | {kin1 / bare:.2f} | {kin / py:.2f} |")
+        print(
+            f"| {kind} | {n:,} | {kin * 1e3:.2f} | {kin1 * 1e3:.2f} | {fresh * 1e3:.2f} | {sim * 1e3:.2f} "
+            f"| {bare * 1e3:.2f} | {py * 1e3:.2f} | {kin / bare:.2f} | {kin1 / bare:.2f} | {kin / py:.2f} |"
+        )
 
     if args.plot:
         plot(rows, threads, args.plot)
@@ -208,8 +222,10 @@ def main():
         res = simulate(scenarios.circle())
         runs.append(time.perf_counter() - t0)
     print()
-    print(f"circle(n=100) start to success: median {np.median(runs):.3f} s over 3 runs "
-          f"(success={res.metrics['success']}, steps={res.metrics['steps']}); first call incl. kernel load {warm:.3f} s")
+    print(
+        f"circle(n=100) start to success: median {np.median(runs):.3f} s over 3 runs "
+        f"(success={res.metrics['success']}, steps={res.metrics['steps']}); first call incl. kernel load {warm:.3f} s"
+    )
     return 0
 
 

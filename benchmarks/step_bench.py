@@ -81,15 +81,18 @@ def main():
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--spec-sample", type=int, default=20, help="robots timed for the spec method when N > 100")
     args = ap.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, shapely {shapely.__version__}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, "
+        f"python {platform.python_version()}, shapely {shapely.__version__}"
+    )
     rows = []
     for kind in ("circle", "random"):
         for n in args.sizes:
             sc = scene(kind, n)
             p = np.array(sc.starts)
             bvcnav_step(sc, p)  # compile / warm up
-            med, iqr = time_median(lambda: bvcnav_step(sc, p), args.repeats)
-            qhull, _ = time_median(lambda: bvcnav_step(sc, p, "qhull"), args.repeats)
+            med, iqr = time_median(lambda sc=sc, p=p: bvcnav_step(sc, p), args.repeats)
+            qhull, _ = time_median(lambda sc=sc, p=p: bvcnav_step(sc, p, "qhull"), args.repeats)
             region = Polygon(sc.workspace if sc.workspace is not None else open_plane_bounds(p, sc.goals))
             sample = np.arange(n) if n <= 100 else np.random.default_rng(0).choice(n, args.spec_sample, replace=False)
             t0 = time.perf_counter()
@@ -98,10 +101,16 @@ def main():
             spec = (time.perf_counter() - t0) * n / len(sample)
             note = "" if n <= 100 else f" (sample of {len(sample)}, scaled)"
             rows.append((kind, n, med * 1e3, iqr * 1e3, qhull * 1e3, spec * 1e3, spec / med, note))
-            print(f"{kind:7s} N={n:6d}: bvcnav {med * 1e3:9.3f} ms (IQR {iqr * 1e3:.3f}), spec {spec * 1e3:12.1f} ms{note}, ratio {spec / med:9.0f}x", flush=True)
+            print(
+                f"{kind:7s} N={n:6d}: bvcnav {med * 1e3:9.3f} ms (IQR {iqr * 1e3:.3f}), "
+                f"spec {spec * 1e3:12.1f} ms{note}, ratio {spec / med:9.0f}x",
+                flush=True,
+            )
     print()
-    print(f"| scene | N | bvcnav step, median ms (IQR), {default_backend()} | bvcnav, qhull backend, ms "
-          "| spec's method (shapely, all pairs) ms | speed-up |")
+    print(
+        f"| scene | N | bvcnav step, median ms (IQR), {default_backend()} | bvcnav, qhull backend, ms "
+        "| spec's method (shapely, all pairs) ms | speed-up |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
     for kind, n, med, iqr, qhull, spec, ratio, note in rows:
         print(f"| {kind} | {n:,} | {med:.2f} ({iqr:.2f}) | {qhull:.2f} | {spec:,.0f}{note} | {ratio:,.0f}x |")

@@ -11,8 +11,9 @@ BASELINES = ["straight", "apf", "cbf", "orca"]
 
 def head_on(gap: float = 4.0) -> Scenario:
     """Two robots swapping places on a line: the hard symmetric case."""
-    return Scenario(name="head_on", starts=[[-gap / 2, 0.0], [gap / 2, 0.0]],
-                    goals=[[gap / 2, 0.0], [-gap / 2, 0.0]], max_steps=80)
+    return Scenario(
+        name="head_on", starts=[[-gap / 2, 0.0], [gap / 2, 0.0]], goals=[[gap / 2, 0.0], [-gap / 2, 0.0]], max_steps=80
+    )
 
 
 def _need(name):
@@ -94,11 +95,12 @@ def test_orca_deterministic():
     np.testing.assert_array_equal(a, b)
 
 
-@pytest.mark.parametrize("name,option", [("cbf", {"gamma": -1.0}), ("apf", {"influence": 0}),
-                                         ("orca", {"max_neighbors": 0})])
+@pytest.mark.parametrize(
+    "name,option", [("cbf", {"gamma": -1.0}), ("apf", {"influence": 0}), ("orca", {"max_neighbors": 0})]
+)
 def test_bad_options_raise(name, option):
     _need(name)
-    with pytest.raises(ValueError, match=list(option)[0]):
+    with pytest.raises(ValueError, match=next(iter(option))):
         simulate(head_on(), name, **option)
 
 

@@ -36,7 +36,10 @@ def test_small_suite_results(reference):
     rows = _rows(reference / "results.csv")
     assert len(rows) == 8
     assert [(r["scenario"], r["controller"], r["seed"]) for r in rows][:3] == [
-        ("circle6", "geometric", "0"), ("circle6", "geometric", "1"), ("circle6", "straight", "0")]
+        ("circle6", "geometric", "0"),
+        ("circle6", "geometric", "1"),
+        ("circle6", "straight", "0"),
+    ]
     with open(reference / "results.csv") as f:
         header = next(csv.reader(f))
     assert header[:4] == ["scenario", "controller", "seed", "N"] and header[-2:] == ["wall_time_s", "cpu_time_s"]
@@ -59,8 +62,9 @@ def test_local_pool_matches_in_process(small_suite, reference, tmp_path):
 
 def test_dask_matches_local(small_suite, reference, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, host="127.0.0.1",
-                                  protocol="tcp", dashboard_address=":0") as cluster:
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, host="127.0.0.1", protocol="tcp", dashboard_address=":0"
+    ) as cluster:
         res = run_suite(small_suite, tmp_path, scheduler=cluster.scheduler_address, summary=False)
     assert res.ran == 8
     assert _rows(tmp_path / "results.csv") == _rows(reference / "results.csv")
@@ -101,8 +105,11 @@ def test_killed_bench_process_resumes(small_suite, reference, tmp_path):
     import time
 
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "bvcnav.cli", "bench", str(SMALL), "--workers", "1",
-                             "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bvcnav.cli", "bench", str(SMALL), "--workers", "1", "--out", str(out), "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + 60
     try:
         while time.monotonic() < deadline and len(list((out / "runs").glob("*.json"))) < 2:
@@ -118,20 +125,32 @@ def test_killed_bench_process_resumes(small_suite, reference, tmp_path):
 
 
 BAD = [
-    ('name = "x"\nbogus = 1\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "geometric"\n',
-     "bogus: unknown key"),
-    ('name = "x"\n[[scenarios]]\nbuiltin = "circle"\nparams = { m = 3 }\n[[controllers]]\nname = "geometric"\n',
-     "scenarios[0].params.m: unknown parameter"),
-    ('name = "x"\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "nope"\n',
-     "controllers[0].name: unknown controller 'nope'"),
-    ('name = "x"\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "cbf"\noptions = { gama = 1 }\n',
-     "controllers[0].options: controller 'cbf': unknown option 'gama'"),
-    ('name = "x"\nseeds = [1, "a"]\n[[scenarios]]\nbuiltin = "random"\n[[controllers]]\nname = "geometric"\n',
-     "seeds[1]: expected an integer"),
-    ('name = "x"\n[[scenarios]]\nfile = "missing.toml"\n[[controllers]]\nname = "geometric"\n',
-     "scenarios[0].file:"),
-    ('name = "x"\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "geometric"\n'
-     '[[controllers]]\nname = "geometric"\n', "controllers[1].label: duplicate label"),
+    (
+        'name = "x"\nbogus = 1\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "geometric"\n',
+        "bogus: unknown key",
+    ),
+    (
+        'name = "x"\n[[scenarios]]\nbuiltin = "circle"\nparams = { m = 3 }\n[[controllers]]\nname = "geometric"\n',
+        "scenarios[0].params.m: unknown parameter",
+    ),
+    (
+        'name = "x"\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "nope"\n',
+        "controllers[0].name: unknown controller 'nope'",
+    ),
+    (
+        'name = "x"\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "cbf"\noptions = { gama = 1 }\n',
+        "controllers[0].options: controller 'cbf': unknown option 'gama'",
+    ),
+    (
+        'name = "x"\nseeds = [1, "a"]\n[[scenarios]]\nbuiltin = "random"\n[[controllers]]\nname = "geometric"\n',
+        "seeds[1]: expected an integer",
+    ),
+    ('name = "x"\n[[scenarios]]\nfile = "missing.toml"\n[[controllers]]\nname = "geometric"\n', "scenarios[0].file:"),
+    (
+        'name = "x"\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "geometric"\n'
+        '[[controllers]]\nname = "geometric"\n',
+        "controllers[1].label: duplicate label",
+    ),
 ]
 
 
@@ -148,35 +167,61 @@ def test_bad_suite_is_one_line_exit_2(tmp_path, capsys, text, message):
 
 
 def test_optional_controller_is_skipped():
-    suite = suite_from_dict({"name": "x", "scenarios": [{"builtin": "intersection"}],
-                             "controllers": [{"name": "geometric"}, {"name": "future", "optional": True}]})
+    suite = suite_from_dict(
+        {
+            "name": "x",
+            "scenarios": [{"builtin": "intersection"}],
+            "controllers": [{"name": "geometric"}, {"name": "future", "optional": True}],
+        }
+    )
     assert [c.label for c in suite.controllers] == ["geometric"] and suite.skipped == ("future",)
     with pytest.raises(ScenarioError, match="deterministic"):
-        suite_from_dict({"name": "x", "scenarios": [{"builtin": "intersection", "seeds": [1]}],
-                         "controllers": [{"name": "geometric"}]})
+        suite_from_dict(
+            {
+                "name": "x",
+                "scenarios": [{"builtin": "intersection", "seeds": [1]}],
+                "controllers": [{"name": "geometric"}],
+            }
+        )
 
 
 def test_only_restricts_a_controller_to_some_scenarios():
-    suite = suite_from_dict({"name": "x", "seeds": [0, 1],
-                             "scenarios": [{"builtin": "intersection"}, {"builtin": "random", "params": {"n": 4}}],
-                             "controllers": [{"name": "geometric"}, {"name": "apf", "only": ["intersection"]}]})
+    suite = suite_from_dict(
+        {
+            "name": "x",
+            "seeds": [0, 1],
+            "scenarios": [{"builtin": "intersection"}, {"builtin": "random", "params": {"n": 4}}],
+            "controllers": [{"name": "geometric"}, {"name": "apf", "only": ["intersection"]}],
+        }
+    )
     assert [r.run_id for r in suite.runs()] == [
-        "intersection__geometric__s0", "intersection__apf__s0", "random__geometric__s0", "random__geometric__s1"]
+        "intersection__geometric__s0",
+        "intersection__apf__s0",
+        "random__geometric__s0",
+        "random__geometric__s1",
+    ]
     with pytest.raises(ScenarioError, match=r"controllers\[1\].only\[0\]: no scenario labelled 'nope'"):
-        suite_from_dict({"name": "x", "scenarios": [{"builtin": "intersection"}],
-                         "controllers": [{"name": "geometric"}, {"name": "apf", "only": ["nope"]}]})
+        suite_from_dict(
+            {
+                "name": "x",
+                "scenarios": [{"builtin": "intersection"}],
+                "controllers": [{"name": "geometric"}, {"name": "apf", "only": ["nope"]}],
+            }
+        )
 
 
 def test_cli_bench_end_to_end(tmp_path, capsys):
     suite = tmp_path / "tiny.toml"
-    suite.write_text(textwrap.dedent("""
+    suite.write_text(
+        textwrap.dedent("""
         name = "tiny"
         max_steps = 20
         [[scenarios]]
         builtin = "intersection"
         [[controllers]]
         name = "straight+shield"
-    """))
+    """)
+    )
     out = tmp_path / "out"
     assert main(["bench", str(suite), "--out", str(out), "--workers", "1"]) == 0
     assert "1 runs (1 run now)" in capsys.readouterr().out

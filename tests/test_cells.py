@@ -95,7 +95,10 @@ def test_workspace_orientation_does_not_matter():
         ("one", np.array([[0.3, -0.2]])),
         ("two", np.array([[0.0, 0.0], [1.0, 0.5]])),
         ("collinear", np.stack([np.linspace(-20, 20, 80), 0.5 * np.linspace(-20, 20, 80) + 1], axis=1)),
-        ("perfect circle", 6 * np.stack([np.cos(np.arange(64) * 2 * np.pi / 64), np.sin(np.arange(64) * 2 * np.pi / 64)], 1)),
+        (
+            "perfect circle",
+            6 * np.stack([np.cos(np.arange(64) * 2 * np.pi / 64), np.sin(np.arange(64) * 2 * np.pi / 64)], 1),
+        ),
         ("far apart", np.array([[0.0, 0.0], [1e4, 0.0], [0.0, 1e4], [5e3, 5e3 + 1]])),
         ("square grid", np.stack(np.meshgrid(np.arange(8.0), np.arange(8.0)), -1).reshape(-1, 2)),
     ],
@@ -114,7 +117,7 @@ BACKENDS = ["qhull", "triangle"]
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_delaunay_backends_prune_and_stay_exact_for_large_n(backend):
     pts = collision_free(SMALL_N * 4, np.random.default_rng(11), side=7)
-    ptr, idx = voronoi_neighbours(pts, backend)
+    ptr, _idx = voronoi_neighbours(pts, backend)
     assert np.diff(ptr).mean() < 8  # pruned: not all pairs
     b = open_plane_bounds(pts)
     cells = compute_cells(pts, RS, neighbours=backend).as_list()

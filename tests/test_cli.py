@@ -120,7 +120,10 @@ def test_bad_toml_is_one_line_naming_the_field_and_writes_nothing(tmp_path):
     out = tmp_path / "never"
     proc = subprocess.run(
         [sys.executable, "-m", "bvcnav.cli", "run", str(path), "--out", str(out)],
-        capture_output=True, text=True, env={**os.environ, "MPLBACKEND": "Agg"}, timeout=120,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+        timeout=120,
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["bvcnav: error: robots[0].start: expected 2 numbers, got 3"]
@@ -266,8 +269,9 @@ def test_threads_option_runs_serially_and_gives_the_same_run(tmp_path):
     runs = []
     for extra in (["--threads", "1"], []):
         out = tmp_path / str(len(runs))
-        assert main(["run", "random", "--n", "2100", "--max-steps", "3", "--no-gif", "--quiet", "--out", str(out),
-                     *extra]) in (0, 1)
+        assert main(
+            ["run", "random", "--n", "2100", "--max-steps", "3", "--no-gif", "--quiet", "--out", str(out), *extra]
+        ) in (0, 1)
         runs.append(np.load(out / "trajectory.npz")["positions"])
     assert np.array_equal(runs[0], runs[1])
     assert runs[0].shape[0] == 4 and not np.array_equal(runs[0][0], runs[0][-1])  # robots moved

@@ -30,8 +30,13 @@ points = st.lists(st.tuples(coords, coords), min_size=2, max_size=7)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
-@given(starts=points, goal_seed=st.integers(0, 2**16), stalls=st.integers(0, 60),
-       options=st.sampled_from([DeadlockOptions(), ALL_ON]), boxed=st.booleans())
+@given(
+    starts=points,
+    goal_seed=st.integers(0, 2**16),
+    stalls=st.integers(0, 60),
+    options=st.sampled_from([DeadlockOptions(), ALL_ON]),
+    boxed=st.booleans(),
+)
 def test_one_resolved_step_keeps_every_pair_apart(starts, goal_seed, stalls, options, boxed):
     p = np.array(starts, dtype=float)
     assume(_min_pair_distance(p) >= 2 * RS)
@@ -69,8 +74,10 @@ def test_without_resolution_symmetric_scenes_deadlock():
         assert res.metrics["steps"] == 400
 
 
-@pytest.mark.parametrize("options", [ALL_ON, DeadlockOptions(right_hand=False, vertex_rule=True),
-                                     DeadlockOptions(flip_after=0, max_escalation=1)])
+@pytest.mark.parametrize(
+    "options",
+    [ALL_ON, DeadlockOptions(right_hand=False, vertex_rule=True), DeadlockOptions(flip_after=0, max_escalation=1)],
+)
 def test_resolution_variants_stay_safe_on_crossing(options):
     res = simulate(load_scenario(SUITE / "crossing_4.toml"), deadlock=options, max_steps=1500)
     assert res.metrics["collisions"] == 0 and res.metrics["workspace_violations"] == 0

@@ -29,9 +29,14 @@ def test_closest_point_matches_generic_qp(seed, n):
     cells = Cells(poly, np.array([0, n]), np.zeros(2, np.int64), np.zeros(0, np.int64))
     got, inside = closest_points(cells, target[None])
     A, b = polygon_halfplanes(poly)
-    ref = minimize(lambda x: np.sum((x - target) ** 2), np.zeros(2), jac=lambda x: 2 * (x - target),
-                   constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
-                   method="SLSQP", options={"ftol": 1e-14})
+    ref = minimize(
+        lambda x: np.sum((x - target) ** 2),
+        np.zeros(2),
+        jac=lambda x: 2 * (x - target),
+        constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
+        method="SLSQP",
+        options={"ftol": 1e-14},
+    )
     assert np.linalg.norm(got[0] - ref.x) < 1e-5
     assert inside[0] == Polygon(poly).buffer(1e-12).contains(Point(target))
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
 import clarabel
+import numpy as np
 import pytest
 from scipy import sparse
 
@@ -112,8 +112,12 @@ def _reference_socp(x0, goal, A, b, T, v_max=1.0):
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10
     solver = clarabel.DefaultSolver(
-        sparse.triu(sparse.csc_matrix(2.0 * H)).tocsc(), q,
-        sparse.csc_matrix(np.vstack(rows)), np.concatenate(rhs), cones, settings,
+        sparse.triu(sparse.csc_matrix(2.0 * H)).tocsc(),
+        q,
+        sparse.csc_matrix(np.vstack(rows)),
+        np.concatenate(rhs),
+        cones,
+        settings,
     )
     sol = solver.solve()
     assert str(sol.status) in ("Solved", "AlmostSolved"), sol.status
@@ -142,9 +146,20 @@ def test_batched_equals_one_at_a_time():
     pb, u0, _ = _problem()
     full = ilqr_solve(pb, u0)
     for i in range(len(pb.x0)):
-        sub = BarrierProblem(pb.A[i:i + 1], pb.b[i:i + 1], pb.mask[i:i + 1], pb.x0[i:i + 1], pb.goal[i:i + 1],
-                             DT, pb.v_max, pb.q, pb.r, pb.qf, pb.mu)
-        one = ilqr_solve(sub, u0[i:i + 1])
+        sub = BarrierProblem(
+            pb.A[i : i + 1],
+            pb.b[i : i + 1],
+            pb.mask[i : i + 1],
+            pb.x0[i : i + 1],
+            pb.goal[i : i + 1],
+            DT,
+            pb.v_max,
+            pb.q,
+            pb.r,
+            pb.qf,
+            pb.mu,
+        )
+        one = ilqr_solve(sub, u0[i : i + 1])
         np.testing.assert_allclose(one.x[0], full.x[i], atol=1e-9)
 
 

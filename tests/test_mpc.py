@@ -25,8 +25,17 @@ def _snapshot(positions, targets, workspace=None, *, max_speed=1.0, dt=0.2):
     p = np.asarray(positions, float)
     t = np.asarray(targets, float)
     # goals only need to be valid; the controllers aim at the targets of the StepInput
-    sc = scenarios.Scenario(name="t", starts=p, goals=p + [100.0, 0.0], dt=dt, safety_radius=RS, max_speed=max_speed,
-                            goal_tolerance=0.05, max_steps=10, workspace=workspace)
+    sc = scenarios.Scenario(
+        name="t",
+        starts=p,
+        goals=p + [100.0, 0.0],
+        dt=dt,
+        safety_radius=RS,
+        max_speed=max_speed,
+        goal_tolerance=0.05,
+        max_steps=10,
+        workspace=workspace,
+    )
     bounds = None if workspace is not None else open_plane_bounds(p, t)
     return sc, compute_cells(p, RS, workspace, bounds=bounds), t
 
@@ -40,7 +49,7 @@ def _one_step(name, sc, cells, targets=None, **opts):
 
 def _assert_safe(sc, cells, nxt):
     for i in range(len(nxt)):
-        assert points_in_polygon(nxt[i:i + 1], cells.cell(i), tol=1e-9)[0], f"robot {i} left its cell"
+        assert points_in_polygon(nxt[i : i + 1], cells.cell(i), tol=1e-9)[0], f"robot {i} left its cell"
     d = np.linalg.norm(nxt[:, None] - nxt[None], axis=2) + np.eye(len(nxt)) * 1e9
     assert d.min() >= 2 * RS - 1e-9
     step = np.linalg.norm(nxt - sc.starts, axis=1)
@@ -65,8 +74,7 @@ def _reference_plan(p0, g, cell, T, dt, vmax, q, r, qf):
         {"type": "ineq", "fun": lambda u: (b[None, :] - positions(u) @ A.T).ravel()},
         {"type": "ineq", "fun": lambda u: (vmax * OCTAGON_APOTHEM - np.abs(u.reshape(T, 2) @ OCTAGON_DIRS.T)).ravel()},
     ]
-    res = minimize(cost, np.zeros(2 * T), method="SLSQP", constraints=cons,
-                   options={"ftol": 1e-12, "maxiter": 500})
+    res = minimize(cost, np.zeros(2 * T), method="SLSQP", constraints=cons, options={"ftol": 1e-12, "maxiter": 500})
     assert res.success, res.message
     return positions(res.x)
 
@@ -79,8 +87,9 @@ def test_mpc_matches_dense_reference(target, solver):
     t = [target, [1.0, 0.6], [-0.2, 1.2]]
     sc, cells, t = _snapshot(p, t)
     T = 5
-    ctrl, out = _one_step("mpc", sc, cells, t, horizon=T, eps_abs=1e-8, eps_rel=1e-8, cell_margin=0.0, polish=True,
-                          solver=solver)
+    ctrl, out = _one_step(
+        "mpc", sc, cells, t, horizon=T, eps_abs=1e-8, eps_rel=1e-8, cell_margin=0.0, polish=True, solver=solver
+    )
     ref = _reference_plan(np.array(p[0]), np.array(target), cells.cell(0), T, sc.dt, sc.max_speed, 1.0, 0.1, 10.0)
     np.testing.assert_allclose(ctrl.last_plan[0], ref, atol=1e-4)
     np.testing.assert_allclose(out.positions[0], ref[0], atol=1e-4)
@@ -91,8 +100,9 @@ def test_mpc_matches_dense_reference(target, solver):
 def test_layouts_agree(layout):
     sc = scenarios.random(8, seed=3)
     p = sc.starts
-    cells = compute_cells(p, sc.safety_radius, sc.workspace,
-                          bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals))
+    cells = compute_cells(
+        p, sc.safety_radius, sc.workspace, bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals)
+    )
     _, a = _one_step("mpc", sc, cells, layout=layout, eps_abs=1e-7, eps_rel=1e-7, solver="osqp")
     _, b = _one_step("mpc", sc, cells, layout="per_robot", eps_abs=1e-7, eps_rel=1e-7, solver="osqp")
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-5)
@@ -119,6 +129,7 @@ def test_daqp_agrees_with_osqp(seed):
     # the cell binds somewhere in the plans (otherwise this would test little)
     hp = cell_halfplanes(cells)
     from bvcnav.controllers.halfplanes import max_violation
+
     assert (max_violation(hp, a.last_plan).max(axis=1) > -2e-3).sum() >= 3
     np.testing.assert_allclose(a.last_inputs[:, :2], (b.last_plan[:, 0] - sc.starts) / sc.dt, atol=1e-4)
     np.testing.assert_allclose(a.last_plan, b.last_plan, atol=1e-4)
@@ -160,8 +171,10 @@ def configurations(draw):
 
 
 @settings(max_examples=25, deadline=None)
-@given(configurations(), st.sampled_from([("single_integrator", "daqp"), ("single_integrator", "osqp"),
-                                          ("double_integrator", "osqp")]))
+@given(
+    configurations(),
+    st.sampled_from([("single_integrator", "daqp"), ("single_integrator", "osqp"), ("double_integrator", "osqp")]),
+)
 def test_one_mpc_step_is_safe(conf, case):
     dynamics, solver = case
     p, t = conf
@@ -191,8 +204,9 @@ def test_one_ilqr_step_is_safe(conf):
 def test_solver_failure_falls_back_to_geometric_step():
     sc = scenarios.random(6, seed=1)
     p = sc.starts
-    cells = compute_cells(p, sc.safety_radius, sc.workspace,
-                          bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals))
+    cells = compute_cells(
+        p, sc.safety_radius, sc.workspace, bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals)
+    )
     _, out = _one_step("mpc", sc, cells, max_iter=1, polish=False, eps_abs=1e-9, eps_rel=1e-9, solver="osqp")
     assert out.solver_failures == 6
     geo, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
@@ -207,8 +221,9 @@ def test_infeasible_qp_falls_back_and_is_counted(solver):
     # a margin larger than any cell: every shrunk cell is empty, every QP infeasible
     sc = scenarios.random(6, seed=1)
     p = sc.starts
-    cells = compute_cells(p, sc.safety_radius, sc.workspace,
-                          bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals))
+    cells = compute_cells(
+        p, sc.safety_radius, sc.workspace, bounds=None if sc.workspace is not None else open_plane_bounds(p, sc.goals)
+    )
     ctrl, out = _one_step("mpc", sc, cells, cell_margin=1e3, solver=solver)
     assert out.solver_failures == 6
     geo, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
@@ -231,8 +246,7 @@ def test_daqp_iteration_limit_falls_back():
 
 def test_double_integrator_fallback_brakes():
     sc, cells, t = _snapshot([[0.0, 0.0], [2.0, 0.0]], [[5.0, 0.0], [-5.0, 0.0]])
-    ctrl = make_controller("mpc", dynamics="double_integrator", max_iter=1, polish=False, eps_abs=1e-9,
-                           eps_rel=1e-9)
+    ctrl = make_controller("mpc", dynamics="double_integrator", max_iter=1, polish=False, eps_abs=1e-9, eps_rel=1e-9)
     ctrl.reset(sc)
     ctrl.velocities = np.array([[0.5, 0.0], [-0.5, 0.0]])
     out = ctrl.step(StepInput(sc.starts, t, cells, 0))
@@ -252,7 +266,7 @@ def test_double_integrator_plan_stops_in_cell():
     for t in range(plan.shape[1]):
         assert inside_cells(hp, plan[:, t], tol=1e-6).all()
     vel = ctrl.last_plan_velocities
-    np.testing.assert_allclose(vel[:, -1], 0.0, atol=1e-6)          # v_T = 0 (equality rows)
+    np.testing.assert_allclose(vel[:, -1], 0.0, atol=1e-6)  # v_T = 0 (equality rows)
     assert np.linalg.norm(vel, axis=2).max() <= sc.max_speed + 1e-4
     _assert_safe(sc, cells, out.positions)
 
@@ -261,8 +275,9 @@ def test_empty_cell_stays_put():
     sc, cells, t = _snapshot([[0.0, 0.0], [1.0, 0.0], [3.0, 3.0]], [[1.0, 1.0], [2.0, 2.0], [4.0, 4.0]])
     # robot 0's cell emptied by hand (as happens only in a non-collision-free state)
     c = cells.counts[0]
-    emptied = Cells(cells.vertices[c:], cells.offsets - np.r_[0, np.full(3, c)], cells.neighbour_ptr,
-                    cells.neighbour_idx)
+    emptied = Cells(
+        cells.vertices[c:], cells.offsets - np.r_[0, np.full(3, c)], cells.neighbour_ptr, cells.neighbour_idx
+    )
     assert emptied.counts.tolist() == [0] + cells.counts[1:].tolist()
     for name in ("mpc", "ilqr"):
         ctrl = make_controller(name)
@@ -273,8 +288,9 @@ def test_empty_cell_stays_put():
         _assert_safe(sc, cells, out.positions)
 
 
-@pytest.mark.parametrize("opts", [{}, {"solver": "osqp"}, {"dynamics": "double_integrator"},
-                                  {"solver": "osqp", "layout": "batched"}])
+@pytest.mark.parametrize(
+    "opts", [{}, {"solver": "osqp"}, {"dynamics": "double_integrator"}, {"solver": "osqp", "layout": "batched"}]
+)
 def test_mpc_runs_intersection(opts):
     res = simulate(scenarios.intersection(), "mpc", **opts)
     assert res.metrics["success"]

@@ -5,8 +5,7 @@ import threading
 import numpy as np
 import pytest
 
-from bvcnav import compute_cells, scenarios
-from bvcnav import threads
+from bvcnav import compute_cells, scenarios, threads
 from bvcnav.controllers.geometric import geometric_step
 
 

@@ -9,13 +9,13 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from PIL import Image  # noqa: E402
-from shapely.geometry import Point, Polygon, box  # noqa: E402
+import numpy as np
+import pytest
+from PIL import Image
+from shapely.geometry import Point, Polygon, box
 
-from bvcnav import scenarios, simulate, viz  # noqa: E402
-from bvcnav.viz.scene import SceneArtists  # noqa: E402
+from bvcnav import scenarios, simulate, viz
+from bvcnav.viz.scene import SceneArtists
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +40,12 @@ def test_snapshot_draws_each_cell_robot_and_the_center_at_true_size(crossing):
     ax = viz.plot_snapshot(crossing, step)
     assert ax.get_aspect() == 1.0
     n, rs = crossing.scenario.n_robots, crossing.scenario.safety_radius
-    polys = [c for c in ax.collections if isinstance(c, matplotlib.collections.PolyCollection)
-             and not isinstance(c, matplotlib.collections.EllipseCollection)]
+    polys = [
+        c
+        for c in ax.collections
+        if isinstance(c, matplotlib.collections.PolyCollection)
+        and not isinstance(c, matplotlib.collections.EllipseCollection)
+    ]
     (cells,) = polys
     drawn = cells.get_paths()
     assert len(drawn) == n

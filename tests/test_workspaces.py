@@ -68,7 +68,7 @@ def test_obstacle_distances_and_segments_vs_shapely():
     ws = workspace_of(sc)
     rng = np.random.default_rng(1)
     p = rng.uniform(-10, 10, size=(200, 2))
-    dist, closest = ws.obstacle_distances(p)
+    dist, _closest = ws.obstacle_distances(p)
     for j, o in enumerate(ws.obstacles):
         poly = Polygon(o)
         ref = np.array([poly.exterior.distance(Point(x)) * (-1 if poly.contains(Point(x)) else 1) for x in p])
@@ -103,8 +103,11 @@ def _free_configuration(ws: Workspace, n: int, rs: float, rng) -> np.ndarray:
     return np.array(pts)
 
 
-@pytest.mark.parametrize("make", [cross, bottleneck, obstacles, lambda: obstacles(erode=False)],
-                         ids=["cross", "bottleneck", "obstacles", "obstacles-centres-only"])
+@pytest.mark.parametrize(
+    "make",
+    [cross, bottleneck, obstacles, lambda: obstacles(erode=False)],
+    ids=["cross", "bottleneck", "obstacles", "obstacles-centres-only"],
+)
 @given(seed=st.integers(0, 10**6), n=st.integers(1, 25), reach=st.floats(0.05, 3.0))
 @settings(max_examples=25, deadline=None)
 def test_one_step_stays_in_free_space(make, seed, n, reach):
@@ -140,7 +143,7 @@ def test_base_polygon_contains_robot_and_excludes_grown_obstacles():
     p = _free_configuration(ws, 30, sc.safety_radius, np.random.default_rng(3))
     verts, offsets = ws.base_polygons(p)
     for i in range(len(p)):
-        poly = Polygon(verts[offsets[i]:offsets[i + 1]])
+        poly = Polygon(verts[offsets[i] : offsets[i + 1]])
         assert poly.buffer(1e-9).covers(Point(p[i]))
         for o in ws.obstacles:
             assert poly.distance(Polygon(o)) >= sc.safety_radius - 1e-9
@@ -265,38 +268,62 @@ SQUARE = [[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]
 
 
 def _doc(**extra):
-    doc = {"name": "t", "workspace": {"regions": [SQUARE]},
-           "robots": [{"start": [1.0, 1.0], "goal": [3.0, 3.0]}]}
+    doc = {"name": "t", "workspace": {"regions": [SQUARE]}, "robots": [{"start": [1.0, 1.0], "goal": [3.0, 3.0]}]}
     doc.update(extra)
     return doc
 
 
-@pytest.mark.parametrize("change, message", [
-    (lambda d: d["workspace"]["regions"].append([[5, 0], [6, 0], [5.5, 0.5], [6, 1], [5, 1]]),
-     r"workspace.regions\[1\]: polygon is not convex"),
-    (lambda d: d["workspace"]["regions"].append([[10, 0], [12, 0], [12, 2], [10, 2]]),
-     r"workspace.regions\[1\]: does not overlap"),
-    (lambda d: d["workspace"]["regions"].append([[3.7, 0], [8, 0], [8, 1], [3.7, 1]]),
-     r"workspace.regions\[1\]: does not overlap the rest of the workspace after erosion"),
-    (lambda d: d.update(obstacles=[{"polygon": [[2.5, 2.0], [3.8, 2.5], [3.0, 3.8]]}]),
-     r"robots\[0\].goal: inside obstacles\[0\]"),
-    (lambda d: d.update(obstacles=[{"polygon": [[0.5, 2.5], [1.5, 2.5], [1.0, 3.5]]},
-                                   {"polygon": [[2.5, 2.0], [3.8, 2.5], [3.0, 3.8]]}]),
-     r"robots\[0\].goal: inside obstacles\[1\]"),
-    (lambda d: d["robots"][0].update(start=[0.1, 1.0]),
-     r"robots\[0\].start: \[0.1, 1.0\] is outside every region of workspace.regions \(eroded"),
-    (lambda d: d["robots"][0].update(start=[5.0, 1.0]), r"robots\[0\].start: .* is outside every region"),
-    (lambda d: d["workspace"].update(polygon=SQUARE), "not both"),
-    (lambda d: d["workspace"].update(erode=1), "workspace.erode: expected true or false"),
-    (lambda d: d["workspace"].update(holes=[]), r"workspace.holes: unknown key"),
-    (lambda d: d.update(obstacles=[{"polygon": [[1, 1], [2, 1], [2, 2]], "height": 1}]),
-     r"obstacles\[0\].height: unknown key"),
-    (lambda d: d.update(obstacles=[{"polygon": [[1, 1], [2, 1], [1.5, 1.2], [2, 2], [1, 2]]}]),
-     r"obstacles\[0\].polygon: polygon is not convex"),
-    (lambda d: d.update(center={"position": [2.0, 2.0], "radius": 0.5}), "center: not supported"),
-    (lambda d: d["workspace"].update(regions=[[[0, 0], [0.3, 0], [0.3, 4], [0, 4]]]),
-     r"workspace.regions\[0\]: too thin"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            lambda d: d["workspace"]["regions"].append([[5, 0], [6, 0], [5.5, 0.5], [6, 1], [5, 1]]),
+            r"workspace.regions\[1\]: polygon is not convex",
+        ),
+        (
+            lambda d: d["workspace"]["regions"].append([[10, 0], [12, 0], [12, 2], [10, 2]]),
+            r"workspace.regions\[1\]: does not overlap",
+        ),
+        (
+            lambda d: d["workspace"]["regions"].append([[3.7, 0], [8, 0], [8, 1], [3.7, 1]]),
+            r"workspace.regions\[1\]: does not overlap the rest of the workspace after erosion",
+        ),
+        (
+            lambda d: d.update(obstacles=[{"polygon": [[2.5, 2.0], [3.8, 2.5], [3.0, 3.8]]}]),
+            r"robots\[0\].goal: inside obstacles\[0\]",
+        ),
+        (
+            lambda d: d.update(
+                obstacles=[
+                    {"polygon": [[0.5, 2.5], [1.5, 2.5], [1.0, 3.5]]},
+                    {"polygon": [[2.5, 2.0], [3.8, 2.5], [3.0, 3.8]]},
+                ]
+            ),
+            r"robots\[0\].goal: inside obstacles\[1\]",
+        ),
+        (
+            lambda d: d["robots"][0].update(start=[0.1, 1.0]),
+            r"robots\[0\].start: \[0.1, 1.0\] is outside every region of workspace.regions \(eroded",
+        ),
+        (lambda d: d["robots"][0].update(start=[5.0, 1.0]), r"robots\[0\].start: .* is outside every region"),
+        (lambda d: d["workspace"].update(polygon=SQUARE), "not both"),
+        (lambda d: d["workspace"].update(erode=1), "workspace.erode: expected true or false"),
+        (lambda d: d["workspace"].update(holes=[]), r"workspace.holes: unknown key"),
+        (
+            lambda d: d.update(obstacles=[{"polygon": [[1, 1], [2, 1], [2, 2]], "height": 1}]),
+            r"obstacles\[0\].height: unknown key",
+        ),
+        (
+            lambda d: d.update(obstacles=[{"polygon": [[1, 1], [2, 1], [1.5, 1.2], [2, 2], [1, 2]]}]),
+            r"obstacles\[0\].polygon: polygon is not convex",
+        ),
+        (lambda d: d.update(center={"position": [2.0, 2.0], "radius": 0.5}), "center: not supported"),
+        (
+            lambda d: d["workspace"].update(regions=[[[0, 0], [0.3, 0], [0.3, 4], [0, 4]]]),
+            r"workspace.regions\[0\]: too thin",
+        ),
+    ],
+)
 def test_validation_names_the_field(change, message):
     doc = _doc()
     change(doc)

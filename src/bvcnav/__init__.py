@@ -14,8 +14,8 @@ from .cells import Cells, buffered_voronoi_cells, closest_points, compute_cells
 from .controllers import available_controllers, make_controller, register_controller
 from .navigation import DeadlockOptions
 from .scenarios import CenterRegion, Scenario, ScenarioError, load_scenario
-from .simulation import SimulationResult, simulate
 from .shield import safe_velocities
+from .simulation import SimulationResult, simulate
 from .threads import set_threads
 
 __all__ = [

@@ -77,7 +77,7 @@ class Cells:
 
     def cell(self, i: int) -> np.ndarray:
         """Vertices ``(K_i, 2)`` of robot ``i``'s cell, CCW."""
-        return self.vertices[self.offsets[i]:self.offsets[i + 1]]
+        return self.vertices[self.offsets[i] : self.offsets[i + 1]]
 
     def as_list(self) -> list[np.ndarray]:
         """All cells as a list of ``(K_i, 2)`` arrays."""

@@ -254,8 +254,9 @@ def _cmd_run(args) -> int:
     try:
         if args.threads is not None:
             set_threads(args.threads)
-        result = simulate(scenario, args.controller,
-                          progress=None if bar is None else lambda k, n: bar.update(k - bar.n), **options)
+        result = simulate(
+            scenario, args.controller, progress=None if bar is None else lambda k, n: bar.update(k - bar.n), **options
+        )
     finally:
         if args.threads is not None:
             set_threads(None)
@@ -287,29 +288,50 @@ def _cmd_render(args) -> int:
 
 
 def _add_run_parser(sub) -> None:
-    p = sub.add_parser("run", help="simulate a scenario and write results and pictures",
-                       description="Simulate SCENARIO and write metrics, trajectories and pictures to DIR.",
-                       epilog=_RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "run",
+        help="simulate a scenario and write results and pictures",
+        description="Simulate SCENARIO and write metrics, trajectories and pictures to DIR.",
+        epilog=_RUN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("scenario", metavar="SCENARIO", help="TOML file or built-in name (" + ", ".join(BUILTINS) + ")")
-    p.add_argument("--controller", default="geometric", metavar="NAME",
-                   help=f"controller (default geometric; available: {', '.join(available_controllers())})")
-    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                   help="controller option, VALUE a TOML/JSON literal (10, 0.5, true, [1, 2], '\"text\"'); repeatable")
+    p.add_argument(
+        "--controller",
+        default="geometric",
+        metavar="NAME",
+        help=f"controller (default geometric; available: {', '.join(available_controllers())})",
+    )
+    p.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="controller option, VALUE a TOML/JSON literal (10, 0.5, true, [1, 2], '\"text\"'); repeatable",
+    )
     p.add_argument("--out", metavar="DIR", help="output directory (default out/<scenario name>/)")
     p.add_argument("--seed", type=_int, metavar="S", help="random seed of a built-in (circle, random; default 0)")
     p.add_argument("--n", type=_positive_int, metavar="N", help="number of robots of a built-in (circle, random)")
     p.add_argument("--max-steps", type=_positive_int, metavar="K", help="override the scenario's max_steps")
-    p.add_argument("--threads", type=_positive_int, metavar="T",
-                   help="kernel threads for runs of >= 2,048 robots (default: all cores)")
+    p.add_argument(
+        "--threads",
+        type=_positive_int,
+        metavar="T",
+        help="kernel threads for runs of >= 2,048 robots (default: all cores)",
+    )
     p.add_argument("--no-gif", action="store_true", help="skip animation.gif (the slowest file)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=_cmd_run)
 
 
 def _add_render_parser(sub) -> None:
-    p = sub.add_parser("render", help="re-draw the pictures of a saved run",
-                       description="Re-draw the PNGs and the GIF of a run saved by 'bvcnav run'.",
-                       epilog=_RENDER_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "render",
+        help="re-draw the pictures of a saved run",
+        description="Re-draw the PNGs and the GIF of a run saved by 'bvcnav run'.",
+        epilog=_RENDER_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("dir", metavar="DIR", help="a directory holding trajectory.npz")
     p.add_argument("--no-gif", action="store_true", help="skip animation.gif")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -318,8 +340,12 @@ def _add_render_parser(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``bvcnav`` argument parser with every subcommand registered."""
-    parser = _Parser(prog="bvcnav", description="Multi-robot collision avoidance with Buffered Voronoi Cells.",
-                     epilog=_MAIN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(
+        prog="bvcnav",
+        description="Multi-robot collision avoidance with Buffered Voronoi Cells.",
+        epilog=_MAIN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"bvcnav {__version__}")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
     _add_run_parser(sub)

@@ -45,6 +45,7 @@ metrics             () str          JSON object (result.metrics)
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -74,8 +75,18 @@ TRAJECTORY_CSV = "trajectory.csv"
 METRICS_JSON = "metrics.json"
 FORMAT_VERSION = 1
 _REQUIRED_KEYS = (
-    "format_version", "positions", "starts", "goals", "status", "dt", "safety_radius",
-    "max_speed", "goal_tolerance", "max_steps", "scenario", "controller",
+    "format_version",
+    "positions",
+    "starts",
+    "goals",
+    "status",
+    "dt",
+    "safety_radius",
+    "max_speed",
+    "goal_tolerance",
+    "max_steps",
+    "scenario",
+    "controller",
 )
 
 
@@ -237,16 +248,24 @@ def save_trajectory_csv(result: SimulationResult, path) -> Path:
     pos = np.asarray(result.positions, dtype=float)
     steps, n = pos.shape[:2]
     step = np.repeat(np.arange(steps), n)
-    table = np.column_stack([
-        step,
-        step * result.scenario.dt,
-        np.tile(np.arange(n), steps),
-        pos.reshape(-1, 2),
-    ])
+    table = np.column_stack(
+        [
+            step,
+            step * result.scenario.dt,
+            np.tile(np.arange(n), steps),
+            pos.reshape(-1, 2),
+        ]
+    )
     path = Path(path)
     with atomic_path(path) as tmp:
-        np.savetxt(tmp, table, fmt=["%d", "%.10g", "%d", "%.10g", "%.10g"], delimiter=",",
-                   header="step,t,robot,x,y", comments="")
+        np.savetxt(
+            tmp,
+            table,
+            fmt=["%d", "%.10g", "%d", "%.10g", "%.10g"],
+            delimiter=",",
+            header="step,t,robot,x,y",
+            comments="",
+        )
     return path
 
 
@@ -336,7 +355,7 @@ def load_result(path) -> SimulationResult:
     for key in ("regions", "obstacles"):
         if f"{key}_vertices" in saved:
             v, o = saved[f"{key}_vertices"], saved[f"{key}_offsets"]
-            polygons[key] = [v[a:b] for a, b in zip(o[:-1], o[1:])]
+            polygons[key] = [v[a:b] for a, b in itertools.pairwise(o)]
     if "erode" in saved:
         polygons["erode"] = bool(saved["erode"])
     scenario = Scenario(

@@ -102,7 +102,7 @@ def separation(positions: np.ndarray, threshold: float, neighbour_ptr=None, neig
         if dmin >= threshold:
             return dmin, 0
     pairs = tree.query_pairs(threshold, output_type="ndarray")
-    return dmin, int(len(pairs))
+    return dmin, len(pairs)
 
 
 def workspace_violations(positions: np.ndarray, workspace: np.ndarray | None, tol: float = COLLISION_TOL) -> int:

@@ -152,12 +152,20 @@ class DeadlockOptions:
         if self.stall_steps < 1 or self.detour_steps < 0:
             raise ValueError("deadlock: stall_steps must be >= 1 and detour_steps >= 0")
         if not 0 < self.stall_speed_fraction < 1:
-            raise ValueError(f"deadlock.stall_speed_fraction: expected a number in (0, 1), got {self.stall_speed_fraction}")
+            raise ValueError(
+                f"deadlock.stall_speed_fraction: expected a number in (0, 1), got {self.stall_speed_fraction}"
+            )
         for name in ("max_escalation", "progress_window"):
             if getattr(self, name) < 1:
                 raise ValueError(f"deadlock.{name}: expected an integer >= 1, got {getattr(self, name)}")
-        for name in ("flip_after", "yield_steps", "vertex_tolerance", "yield_radius", "yield_distance",
-                     "progress_tolerance"):
+        for name in (
+            "flip_after",
+            "yield_steps",
+            "vertex_tolerance",
+            "yield_radius",
+            "yield_distance",
+            "progress_tolerance",
+        ):
             if getattr(self, name) < 0:
                 raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
 

@@ -81,8 +81,8 @@ def _inflated(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndarray]:
     b = np.ones((k, e))
     for j, o in enumerate(ws.obstacles):
         a, c = polygon_halfplanes(o)
-        A[j, :len(o)] = a
-        b[j, :len(o)] = c + ws.margin + extra
+        A[j, : len(o)] = a
+        b[j, : len(o)] = c + ws.margin + extra
     return A, b
 
 
@@ -171,8 +171,14 @@ class Router:
         Waypoints of each robot (the last is its goal).
     """
 
-    def __init__(self, scenario, *, clearance: float | None = None, reach: float | None = None,
-                 workspace: Workspace | None = None):
+    def __init__(
+        self,
+        scenario,
+        *,
+        clearance: float | None = None,
+        reach: float | None = None,
+        workspace: Workspace | None = None,
+    ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
             raise ValueError("scenario: the router needs workspace.regions or obstacles")
@@ -221,8 +227,9 @@ class Router:
                         path.append(pred[a, path[-1]])
                     path = path[::-1]
             if not np.isfinite(best):
-                raise ValueError(f"robots[{i}]: no route from start to goal in the workspace "
-                                 "(is the free space connected?)")
+                raise ValueError(
+                    f"robots[{i}]: no route from start to goal in the workspace (is the free space connected?)"
+                )
             if path is None:
                 routes.append(goals[i][None].copy())
                 regions.append(np.array([direct_reg[i]]))

@@ -118,8 +118,9 @@ class ShieldedController(Controller):
             box = open_plane_bounds(inp.positions, inp.targets)
             r = np.linalg.norm(desired - inp.positions, axis=1)[:, None]
             if np.any(desired - r < box[0]) or np.any(desired + r > box[2]):
-                cells = compute_cells(inp.positions, sc.safety_radius, None,
-                                      bounds=open_plane_bounds(inp.positions, desired))
+                cells = compute_cells(
+                    inp.positions, sc.safety_radius, None, bounds=open_plane_bounds(inp.positions, desired)
+                )
         q, projected = shielded_positions(cells, inp.positions, desired)
         return StepOutput(q, solver_failures=out.solver_failures, projections=projected)
 

@@ -16,15 +16,15 @@ from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from .cells import Cells, compute_cells, open_plane_bounds
+from .controllers import Controller, StepInput, make_controller
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
-from .controllers import Controller, StepInput, make_controller
 from .metrics import COLLISION_TOL, path_lengths, separation, workspace_violations
 from .navigation import DeadlockOptions, Navigator
 from .scenarios.model import Scenario
@@ -243,8 +243,9 @@ def simulate(
             return compute_cells(p, rs, base_polygons=base, neighbour_graph=graph(p, base[0]))
         static = "auto" if neighbours == "kinetic" else neighbours
         if scenario.workspace is not None:
-            return compute_cells(p, rs, scenario.workspace, neighbours=static,
-                                 neighbour_graph=graph(p, scenario.workspace))
+            return compute_cells(
+                p, rs, scenario.workspace, neighbours=static, neighbour_graph=graph(p, scenario.workspace)
+            )
         bounds = open_plane_bounds(p, targets)
         return compute_cells(p, rs, bounds=bounds, neighbours=static, neighbour_graph=graph(p, bounds))
 

@@ -156,8 +156,9 @@ def offset_polygon(vertices, distance: float) -> np.ndarray:
     lo, hi = v.min(axis=0), v.max(axis=0)
     # Miter vertices lie within distance / sin(half the sharpest turn); a generous box.
     pad = 1e3 * (distance + float((hi - lo).max()))
-    box = np.array([[lo[0] - pad, lo[1] - pad], [hi[0] + pad, lo[1] - pad], [hi[0] + pad, hi[1] + pad],
-                    [lo[0] - pad, hi[1] + pad]])
+    box = np.array(
+        [[lo[0] - pad, lo[1] - pad], [hi[0] + pad, lo[1] - pad], [hi[0] + pad, hi[1] + pad], [lo[0] - pad, hi[1] + pad]]
+    )
     return halfplane_intersection(A, b + distance, box)
 
 
@@ -178,8 +179,8 @@ def _pad_halfplanes(polys) -> tuple[np.ndarray, np.ndarray]:
     b = np.ones((k, e))
     for j, p in enumerate(polys):
         a, c = polygon_halfplanes(p)
-        A[j, :len(p)] = a
-        b[j, :len(p)] = c
+        A[j, : len(p)] = a
+        b[j, : len(p)] = c
     return A, b
 
 
@@ -190,8 +191,8 @@ def _pad_vertices(polys) -> tuple[np.ndarray, np.ndarray]:
     V = np.zeros((k, e, 2))
     counts = np.zeros(k, dtype=np.int64)
     for j, p in enumerate(polys):
-        V[j, :len(p)] = p
-        V[j, len(p):] = p[-1]
+        V[j, : len(p)] = p
+        V[j, len(p) :] = p[-1]
         counts[j] = len(p)
     return V, counts
 
@@ -371,7 +372,7 @@ class Workspace:
     _obs_b: np.ndarray
 
     @classmethod
-    def build(cls, regions, obstacles=(), margin: float = 0.0) -> "Workspace":
+    def build(cls, regions, obstacles=(), margin: float = 0.0) -> Workspace:
         """Validate-free constructor from convex polygons (validation lives in Scenario).
 
         Parameters
@@ -397,8 +398,7 @@ class Workspace:
         A[idx], B[idx] = rA, rb
         oV, oc = _pad_vertices(obs)
         oA, ob = _pad_halfplanes(obs)
-        return cls(regs, obs, margin, free, np.ascontiguousarray(verts), start, counts, A, B,
-                   oV, oc, oA, ob)
+        return cls(regs, obs, margin, free, np.ascontiguousarray(verts), start, counts, A, B, oV, oc, oA, ob)
 
     @property
     def n_regions(self) -> int:
@@ -491,8 +491,16 @@ class Workspace:
         cap = np.zeros(len(p) + 1, dtype=np.int64)
         cap[1:] = np.cumsum(count)
         out = np.empty((int(cap[-1]), 2))
-        counts = _base_kernel(self._reg_vertices, self._reg_start, self._reg_count, reg.astype(np.int64),
-                              np.ascontiguousarray(hp_n), np.ascontiguousarray(hp_c), cap, out)
+        counts = _base_kernel(
+            self._reg_vertices,
+            self._reg_start,
+            self._reg_count,
+            reg.astype(np.int64),
+            np.ascontiguousarray(hp_n),
+            np.ascontiguousarray(hp_c),
+            cap,
+            out,
+        )
         offsets = np.zeros(len(p) + 1, dtype=np.int64)
         offsets[1:] = np.cumsum(counts)
         starts = np.repeat(cap[:-1], counts)
@@ -518,8 +526,11 @@ class Workspace:
 
 def uses_workspace_model(scenario) -> bool:
     """Whether a scenario needs :class:`Workspace` (regions, obstacles or erosion)."""
-    return bool(getattr(scenario, "regions", None) or getattr(scenario, "obstacles", None)
-                or (getattr(scenario, "erode", False) and scenario.workspace is not None))
+    return bool(
+        getattr(scenario, "regions", None)
+        or getattr(scenario, "obstacles", None)
+        or (getattr(scenario, "erode", False) and scenario.workspace is not None)
+    )
 
 
 def workspace_of(scenario) -> Workspace | None:

@@ -61,29 +61,43 @@ def _cmd_bench(args) -> int:
         if bar is not None and args.resume:
             done = sum((out / "runs" / f"{r.run_id}.json").is_file() for r in runs)
             bar.update(done)
-        res = run_suite(suite, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                        on_record=on_record)
+        res = run_suite(
+            suite, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume, on_record=on_record
+        )
     finally:
         if bar is not None:
             bar.close()
     if not args.quiet:
         skipped = f", {res.skipped} already done" if res.skipped else ""
         extra = f"; skipped unregistered optional controllers: {', '.join(suite.skipped)}" if suite.skipped else ""
-        print(f"bvcnav bench {suite.name}: {res.total} runs ({res.ran} run now{skipped}) in {res.wall_time_s:.1f} s"
-              f"{extra}\n  {out}/: results.csv summary.md success_vs_n.png ms_per_step_vs_n.png runs/")
+        print(
+            f"bvcnav bench {suite.name}: {res.total} runs ({res.ran} run now{skipped}) in {res.wall_time_s:.1f} s"
+            f"{extra}\n  {out}/: results.csv summary.md success_vs_n.png ms_per_step_vs_n.png runs/"
+        )
     return 0
 
 
 def add_parser(subparsers) -> None:
     """Register the ``bench`` subcommand on ``subparsers``."""
-    p = subparsers.add_parser("bench", help="run a benchmark suite (scenarios x controllers x seeds)",
-                              description="Run every scenario x controller x seed of SUITE and summarise.",
-                              epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "bench",
+        help="run a benchmark suite (scenarios x controllers x seeds)",
+        description="Run every scenario x controller x seed of SUITE and summarise.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("suite", metavar="SUITE.toml", help="benchmark suite file")
-    p.add_argument("--workers", type=_positive_int, metavar="W",
-                   help="local worker processes (default: number of CPUs; 1 runs in-process)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on a Dask distributed cluster, e.g. tcp://host:8786 (needs bvcnav[dask])")
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        metavar="W",
+        help="local worker processes (default: number of CPUs; 1 runs in-process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on a Dask distributed cluster, e.g. tcp://host:8786 (needs bvcnav[dask])",
+    )
     p.add_argument("--out", metavar="DIR", help="output directory (default out/bench/<suite name>/)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted bench in DIR; finished runs are kept")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no closing summary line")

@@ -20,9 +20,9 @@ import io
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -132,9 +132,17 @@ def write_results_csv(records: list[dict], path: Path) -> None:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow([*ID_COLUMNS, *keys, "wall_time_s", "cpu_time_s"])
     for r in records:
-        w.writerow([r["scenario"], r["controller"], r["seed"], r["N"],
-                    *[_cell(r["metrics"].get(k)) for k in keys], _cell(r["wall_time_s"]),
-                    _cell(r.get("cpu_time_s"))])
+        w.writerow(
+            [
+                r["scenario"],
+                r["controller"],
+                r["seed"],
+                r["N"],
+                *[_cell(r["metrics"].get(k)) for k in keys],
+                _cell(r["wall_time_s"]),
+                _cell(r.get("cpu_time_s")),
+            ]
+        )
     _write_atomic(path, buf.getvalue())
 
 
@@ -179,8 +187,10 @@ def _iter_dask(todo: list[RunSpec], scheduler):
     own = not isinstance(scheduler, Client)
     client = Client(scheduler, set_as_default=False) if own else scheduler
     try:
-        futures = [client.submit(run_one, spec, key=f"bvcnav-run-{spec.run_id}-{os.getpid()}-{time.time_ns()}",
-                                 pure=False) for spec in todo]
+        futures = [
+            client.submit(run_one, spec, key=f"bvcnav-run-{spec.run_id}-{os.getpid()}-{time.time_ns()}", pure=False)
+            for spec in todo
+        ]
         try:
             for fut in as_completed(futures, loop=client.loop):
                 yield fut.result()
@@ -234,8 +244,10 @@ def run_suite(
     runs_dir = out / "runs"
     existing = sorted(runs_dir.glob("*.json")) if runs_dir.is_dir() else []
     if existing and not resume:
-        raise ValueError(f"--out: {out} already holds {len(existing)} finished runs; "
-                         f"pass --resume to continue them, or choose another --out")
+        raise ValueError(
+            f"--out: {out} already holds {len(existing)} finished runs; "
+            f"pass --resume to continue them, or choose another --out"
+        )
     runs_dir.mkdir(parents=True, exist_ok=True)
     for stale in runs_dir.glob(".*.tmp"):  # a record half-written when a bench was killed
         stale.unlink(missing_ok=True)

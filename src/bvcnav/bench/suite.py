@@ -105,8 +105,13 @@ class Suite:
 
     def runs(self) -> list[RunSpec]:
         """Every run, ordered by scenario, then controller, then seed."""
-        return [RunSpec(s, c, seed) for s in self.scenarios for c in self.controllers
-                if c.only is None or s.label in c.only for seed in s.seeds]
+        return [
+            RunSpec(s, c, seed)
+            for s in self.scenarios
+            for c in self.controllers
+            if c.only is None or s.label in c.only
+            for seed in s.seeds
+        ]
 
 
 def _err(msg: str) -> ScenarioError:
@@ -287,4 +292,3 @@ def load_suite(path) -> Suite:
     except tomllib.TOMLDecodeError as exc:
         raise _err(f"{path}: invalid TOML ({exc})") from None
     return suite_from_dict(data, path.parent)
-

@@ -92,15 +92,31 @@ def _group(rows, key):
 
 def _table(rows: list[dict], first: str, key) -> list[str]:
     jerk = any(r.get("mean_sq_jerk") is not None for r in rows)
-    head = [first, "runs", "success", "collision", "deadlock", "timeout", "collisions", "min dist m",
-            "makespan s", "path ratio", *(["mean sq jerk"] if jerk else []), "ms/step", "wall s", "cpu s"]
+    head = [
+        first,
+        "runs",
+        "success",
+        "collision",
+        "deadlock",
+        "timeout",
+        "collisions",
+        "min dist m",
+        "makespan s",
+        "path ratio",
+        *(["mean sq jerk"] if jerk else []),
+        "ms/step",
+        "wall s",
+        "cpu s",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, group in _group(rows, key).items():
         n = len(group)
         counts = {o: sum(outcome(r) == o for r in group) for o in OUTCOMES}
         ok = [r for r in group if outcome(r) == "success"]
         cells = [
-            str(name), str(n), *[_pct(counts[o], n) for o in OUTCOMES],
+            str(name),
+            str(n),
+            *[_pct(counts[o], n) for o in OUTCOMES],
             _fmt(_mean([r.get("collisions") for r in group]), ".1f"),
             _fmt(min((r["min_distance"] for r in group if r.get("min_distance") is not None), default=None), ".3f"),
             _fmt(_mean([r.get("makespan_s") for r in ok]), ".1f"),
@@ -116,15 +132,26 @@ def _table(rows: list[dict], first: str, key) -> list[str]:
 
 def summary_markdown(rows: list[dict], title: str = "bench") -> str:
     """The summary: one overall table per controller, then one table per scenario."""
-    lines = [f"# Benchmark summary: {title}", "",
-             f"{len(rows)} runs. Outcomes: success (all arrived, no collision), collision (any pair "
-             "< 2 r_s at any step), deadlock, timeout; see docs/bench.md for every column.", "",
-             "## All scenarios, per controller", "", *_table(rows, "controller", lambda r: r["controller"]), ""]
+    lines = [
+        f"# Benchmark summary: {title}",
+        "",
+        f"{len(rows)} runs. Outcomes: success (all arrived, no collision), collision (any pair "
+        "< 2 r_s at any step), deadlock, timeout; see docs/bench.md for every column.",
+        "",
+        "## All scenarios, per controller",
+        "",
+        *_table(rows, "controller", lambda r: r["controller"]),
+        "",
+    ]
     for scen, group in _group(rows, lambda r: r["scenario"]).items():
         ns = sorted({r["N"] for r in group})
         seeds = sorted({r["seed"] for r in group})
-        lines += [f"## {scen} (N = {', '.join(map(str, ns))}; seeds {', '.join(map(str, seeds))})", "",
-                  *_table(group, "controller", lambda r: r["controller"]), ""]
+        lines += [
+            f"## {scen} (N = {', '.join(map(str, ns))}; seeds {', '.join(map(str, seeds))})",
+            "",
+            *_table(group, "controller", lambda r: r["controller"]),
+            "",
+        ]
     return "\n".join(lines)
 
 

@@ -7,7 +7,7 @@ takes a controller name (``simulate``, the CLI, benchmark suites) then accepts i
 from __future__ import annotations
 
 import inspect
-from typing import Callable
+from collections.abc import Callable
 
 from .base import Controller, StepInput, StepOutput
 from .geometric import GeometricController
@@ -58,7 +58,9 @@ def make_controller(name: str, **options) -> Controller:
 
 register_controller("geometric", GeometricController)
 from .mpc import MPCController  # noqa: E402
+
 register_controller("mpc", MPCController)
 from .ilqr import ILQRController  # noqa: E402
+
 register_controller("ilqr", ILQRController)
 from . import baselines as _baselines  # noqa: F401,E402  (registers orca, cbf, apf, straight and X+shield)

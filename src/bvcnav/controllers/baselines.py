@@ -172,8 +172,12 @@ class CBFController(Controller):
     name = "cbf"
     uses_cells = False
 
-    def __init__(self, gamma: float | None = None, range: float | None = None,  # noqa: A002 (option name)
-                 margin: float = 0.0):
+    def __init__(
+        self,
+        gamma: float | None = None,
+        range: float | None = None,
+        margin: float = 0.0,
+    ):
         self.gamma = gamma
         self.range = range
         self.margin = margin
@@ -188,7 +192,9 @@ class CBFController(Controller):
             raise ValueError(f"controller 'cbf': option margin: expected a number >= 0, got {self.margin!r}")
         sc = scenario
         self._gamma = 1.0 / sc.dt if self.gamma is None else float(self.gamma)
-        self._range = (2 * sc.safety_radius + 2 * sc.max_speed * sc.dt + 0.5) if self.range is None else float(self.range)
+        self._range = (
+            (2 * sc.safety_radius + 2 * sc.max_speed * sc.dt + 0.5) if self.range is None else float(self.range)
+        )
         import osqp  # noqa: F401 (fail early)
 
     def step(self, inp: StepInput) -> StepOutput:
@@ -217,8 +223,18 @@ class CBFController(Controller):
         lower = np.concatenate([np.full(m, -np.inf), np.full(4 * n, -vlim)])
         upper = np.concatenate([self._gamma * h, np.full(4 * n, vlim)])
         solver = osqp.OSQP()
-        solver.setup(P=sp.eye(2 * n, format="csc"), q=-u0.ravel(), A=a, l=lower, u=upper,
-                     eps_abs=1e-7, eps_rel=1e-7, polishing=True, verbose=False, max_iter=20000)
+        solver.setup(
+            P=sp.eye(2 * n, format="csc"),
+            q=-u0.ravel(),
+            A=a,
+            l=lower,
+            u=upper,
+            eps_abs=1e-7,
+            eps_rel=1e-7,
+            polishing=True,
+            verbose=False,
+            max_iter=20000,
+        )
         solver.warm_start(x=np.zeros(2 * n))
         res = solver.solve(raise_error=False)
         status = res.info.status_val
@@ -246,8 +262,13 @@ class ORCAController(Controller):
     name = "orca"
     uses_cells = False
 
-    def __init__(self, neighbor_dist: float = 3.0, time_horizon: float = 2.0,
-                 time_horizon_obst: float = 1.0, max_neighbors: int = 10):
+    def __init__(
+        self,
+        neighbor_dist: float = 3.0,
+        time_horizon: float = 2.0,
+        time_horizon_obst: float = 1.0,
+        max_neighbors: int = 10,
+    ):
         self.neighbor_dist = neighbor_dist
         self.time_horizon = time_horizon
         self.time_horizon_obst = time_horizon_obst
@@ -264,11 +285,19 @@ class ORCAController(Controller):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
                 raise ValueError(f"controller 'orca': option {key}: expected a number > 0, got {value!r}")
         if isinstance(self.max_neighbors, bool) or not isinstance(self.max_neighbors, int) or self.max_neighbors < 1:
-            raise ValueError(f"controller 'orca': option max_neighbors: expected an integer >= 1, got {self.max_neighbors!r}")
+            raise ValueError(
+                f"controller 'orca': option max_neighbors: expected an integer >= 1, got {self.max_neighbors!r}"
+            )
         sc = scenario
-        sim = pyrvo.RVOSimulator(sc.dt, float(self.neighbor_dist), int(self.max_neighbors),
-                                 float(self.time_horizon), float(self.time_horizon_obst),
-                                 sc.safety_radius, sc.max_speed)
+        sim = pyrvo.RVOSimulator(
+            sc.dt,
+            float(self.neighbor_dist),
+            int(self.max_neighbors),
+            float(self.time_horizon),
+            float(self.time_horizon_obst),
+            sc.safety_radius,
+            sc.max_speed,
+        )
         for x, y in sc.starts:
             sim.add_agent((float(x), float(y)))
         walls = False
@@ -314,8 +343,8 @@ BASELINES = {
 
 
 def _register() -> None:
-    from . import register_controller
     from ..shield import shielded
+    from . import register_controller
 
     for name, cls in BASELINES.items():
         register_controller(name, cls)

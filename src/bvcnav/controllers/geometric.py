@@ -89,8 +89,14 @@ def geometric_step(cells, positions, targets, max_step: float):
         Robots that started outside their cell and were projected into it.
     """
     out = np.empty_like(positions)
-    args = (cells.vertices, cells.offsets, np.ascontiguousarray(positions), np.ascontiguousarray(targets),
-            float(max_step), out)
+    args = (
+        cells.vertices,
+        cells.offsets,
+        np.ascontiguousarray(positions),
+        np.ascontiguousarray(targets),
+        float(max_step),
+        out,
+    )
     chunks = n_chunks(len(out))
     projected = _geometric_kernel(*args) if chunks == 1 else _geometric_kernel_threaded(*args, chunks)
     return out, int(projected)

@@ -89,8 +89,8 @@ def cell_halfplanes(cells: Cells, k_max: int | None = None) -> HalfPlanes:
     nv = int(cells.offsets[-1])
     if nv:
         v = cells.vertices[:nv]
-        row = np.repeat(np.arange(n), counts)              # cell of each vertex
-        local = np.arange(nv) - cells.offsets[row]         # index within its cell
+        row = np.repeat(np.arange(n), counts)  # cell of each vertex
+        local = np.arange(nv) - cells.offsets[row]  # index within its cell
         nxt = np.where(local + 1 < counts[row], np.arange(nv) + 1, cells.offsets[row])
         e = v[nxt] - v
         length = np.hypot(e[:, 0], e[:, 1])

@@ -68,9 +68,10 @@ class BarrierProblem:
     qf: float
     mu: float
 
-    def with_mu(self, mu: float) -> "BarrierProblem":
-        return BarrierProblem(self.A, self.b, self.mask, self.x0, self.goal, self.dt, self.v_max, self.q,
-                              self.r, self.qf, mu)
+    def with_mu(self, mu: float) -> BarrierProblem:
+        return BarrierProblem(
+            self.A, self.b, self.mask, self.x0, self.goal, self.dt, self.v_max, self.q, self.r, self.qf, mu
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,17 +149,18 @@ def stage_derivatives(pb: BarrierProblem, x, u):
     eye = np.eye(2)
     lx = 2.0 * wq[None, :, None] * (x - pb.goal[:, None, :])
     lxx = np.broadcast_to(2.0 * wq[None, :, None, None] * eye, (N, T1, 2, 2)).copy()
-    s = _slacks(pb, x[:, 1:, :])                          # (N, T, K)
+    s = _slacks(pb, x[:, 1:, :])  # (N, T, K)
     inv = np.where(pb.mask[:, None, :], 1.0 / s, 0.0)
     # -mu log(b - a.x): gradient mu a / s, Hessian mu a a^T / s^2
     lx[:, 1:] += pb.mu * np.einsum("ntk,nkd->ntd", inv, pb.A)
     lxx[:, 1:] += pb.mu * np.einsum("ntk,nkd,nke->ntde", inv * inv, pb.A, pb.A)
     V2 = pb.v_max**2
     w = 1.0 - np.einsum("ntd,ntd->nt", u, u) / V2
-    gu = (2.0 / V2) * u                                  # gradient of (1 - w)
+    gu = (2.0 / V2) * u  # gradient of (1 - w)
     lu = 2.0 * pb.r * u + pb.mu * gu / w[..., None]
-    luu = (2.0 * pb.r + pb.mu * (2.0 / V2) / w)[..., None, None] * eye \
-        + pb.mu * np.einsum("ntd,nte->ntde", gu, gu) / (w * w)[..., None, None]
+    luu = (2.0 * pb.r + pb.mu * (2.0 / V2) / w)[..., None, None] * eye + pb.mu * np.einsum("ntd,nte->ntde", gu, gu) / (
+        w * w
+    )[..., None, None]
     return lx, lxx, lu, luu
 
 
@@ -188,8 +190,12 @@ def _backward(pb: BarrierProblem, x, u, reg: float):
         d1 += np.einsum("ni,ni->n", kt, Qu)
         d2 += 0.5 * np.einsum("ni,nij,nj->n", kt, Quu, kt)
         KtT = np.swapaxes(Kt, 1, 2)
-        Vx = Qx + np.einsum("nij,nj->ni", KtT, Qu) + np.einsum("nji,nj->ni", Qux, kt) \
+        Vx = (
+            Qx
+            + np.einsum("nij,nj->ni", KtT, Qu)
+            + np.einsum("nji,nj->ni", Qux, kt)
             + np.einsum("nij,njk,nk->ni", KtT, Quu, kt)
+        )
         Vxx = Qxx + KtT @ Quu @ Kt + KtT @ Qux + np.swapaxes(Qux, 1, 2) @ Kt
         Vxx = 0.5 * (Vxx + np.swapaxes(Vxx, 1, 2))
     return k, K, d1, d2
@@ -217,8 +223,15 @@ def _forward(pb: BarrierProblem, x, u, k, K):
     return xs, us, trajectory_cost(pb, xs, us)
 
 
-def ilqr_solve(pb: BarrierProblem, u_init, *, mu_schedule=(1e-1, 1e-2, 1e-3), iters_per_mu: int = 8,
-               tol: float = 1e-7, reg: float = 1e-9) -> ILQRResult:
+def ilqr_solve(
+    pb: BarrierProblem,
+    u_init,
+    *,
+    mu_schedule=(1e-1, 1e-2, 1e-3),
+    iters_per_mu: int = 8,
+    tol: float = 1e-7,
+    reg: float = 1e-9,
+) -> ILQRResult:
     """iLQR on the barrier problem for all robots at once.
 
     Parameters
@@ -275,7 +288,7 @@ def interior_inputs(cells, hp: HalfPlanes, x0, horizon: int, dt: float, v_max: f
     d = c - x0
     dist = np.linalg.norm(d, axis=1)
     rho = np.where(dist > 0, 0.5 * v_max * dt / np.maximum(dist, 1e-300), 1.0)
-    lam = np.minimum(1.0, np.arange(horizon + 1)[None, :] * rho[:, None])   # (N, T+1)
+    lam = np.minimum(1.0, np.arange(horizon + 1)[None, :] * rho[:, None])  # (N, T+1)
     x = x0[:, None, :] + lam[..., None] * d[:, None, :]
     return np.diff(x, axis=1) / dt
 
@@ -300,8 +313,17 @@ class ILQRController(Controller):
     name = "ilqr"
     uses_cells = True
 
-    def __init__(self, *, horizon: int = 20, q: float = 1.0, r: float = 0.1, qf: float = 10.0,
-                 mu_schedule: tuple = (1e-1, 1e-2, 1e-3), iters_per_mu: int = 6, speed_fraction: float = 1.0):
+    def __init__(
+        self,
+        *,
+        horizon: int = 20,
+        q: float = 1.0,
+        r: float = 0.1,
+        qf: float = 10.0,
+        mu_schedule: tuple = (1e-1, 1e-2, 1e-3),
+        iters_per_mu: int = 6,
+        speed_fraction: float = 1.0,
+    ):
         self.horizon = horizon
         self.q = q
         self.r = r

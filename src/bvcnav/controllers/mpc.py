@@ -149,8 +149,9 @@ def _dynamics(dt: float, nx: int) -> tuple[np.ndarray, np.ndarray]:
     return Ad, Bd
 
 
-def build_qp_layout(horizon: int, n_rows_cell: int, dt: float, dynamics: str, q: float, r: float,
-                    qf: float) -> QPLayout:
+def build_qp_layout(
+    horizon: int, n_rows_cell: int, dt: float, dynamics: str, q: float, r: float, qf: float
+) -> QPLayout:
     """The fixed QP pattern of one robot (see :class:`QPLayout`)."""
     T, K = int(horizon), int(n_rows_cell)
     nx = 2 if dynamics == "single_integrator" else 4
@@ -214,14 +215,24 @@ def build_qp_layout(horizon: int, n_rows_cell: int, dt: float, dynamics: str, q:
         raise AssertionError("duplicate entries in the QP pattern")
     P_diag = np.zeros(n)
     for t in range(1, T + 1):
-        P_diag[ix(t):ix(t) + 2] = 2.0 * (qf if t == T else q)
-    P_diag[T * nx:] = 2.0 * r
-    return QPLayout(T, K, nx, n, m, rows_a, cols_a, np.array(vals), np.nonzero(src_a >= 0)[0],
-                    src_a[src_a >= 0], csc_perm, P_diag)
+        P_diag[ix(t) : ix(t) + 2] = 2.0 * (qf if t == T else q)
+    P_diag[T * nx :] = 2.0 * r
+    return QPLayout(
+        T, K, nx, n, m, rows_a, cols_a, np.array(vals), np.nonzero(src_a >= 0)[0], src_a[src_a >= 0], csc_perm, P_diag
+    )
 
 
-def qp_vectors(layout: QPLayout, hp: HalfPlanes, positions, velocities, targets, dt: float,
-               max_speed: float, max_accel: float, cell_margin: float):
+def qp_vectors(
+    layout: QPLayout,
+    hp: HalfPlanes,
+    positions,
+    velocities,
+    targets,
+    dt: float,
+    max_speed: float,
+    max_accel: float,
+    cell_margin: float,
+):
     """Per-robot QP data in coordinates relative to each robot's position.
 
     Parameters
@@ -257,17 +268,17 @@ def qp_vectors(layout: QPLayout, hp: HalfPlanes, positions, velocities, targets,
     base = T * nx
     b_rel = hp.b - np.einsum("nkd,nd->nk", hp.A, positions) - cell_margin
     b_rel = np.where(hp.mask, b_rel, np.inf)
-    lo[:, base: base + T * K] = -np.inf
-    hi[:, base: base + T * K] = np.tile(b_rel, (1, T))
+    lo[:, base : base + T * K] = -np.inf
+    hi[:, base : base + T * K] = np.tile(b_rel, (1, T))
     base += T * K
     umax = (max_speed if nx == 2 else max_accel) * OCTAGON_APOTHEM
-    lo[:, base: base + 4 * T] = -umax
-    hi[:, base: base + 4 * T] = umax
+    lo[:, base : base + 4 * T] = -umax
+    hi[:, base : base + 4 * T] = umax
     base += 4 * T
     if nx == 4:
         vmax = max_speed * OCTAGON_APOTHEM
-        lo[:, base: base + 4 * T] = -vmax
-        hi[:, base: base + 4 * T] = vmax
+        lo[:, base : base + 4 * T] = -vmax
+        hi[:, base : base + 4 * T] = vmax
         # v_T = 0 through the two axis rows only (4 zero rows for 2 unknowns
         # would be a degenerate active set, on which OSQP's polishing fails)
         last = base + 4 * (T - 1) + np.array([0, 2])
@@ -279,9 +290,16 @@ def qp_vectors(layout: QPLayout, hp: HalfPlanes, positions, velocities, targets,
 
 
 def _osqp_settings(max_iter, eps_abs, eps_rel, polish, adaptive_rho, check_termination=25):
-    return dict(verbose=False, max_iter=int(max_iter), eps_abs=float(eps_abs), eps_rel=float(eps_rel),
-                polishing=bool(polish), warm_starting=True, adaptive_rho=bool(adaptive_rho),
-                check_termination=int(check_termination))
+    return dict(
+        verbose=False,
+        max_iter=int(max_iter),
+        eps_abs=float(eps_abs),
+        eps_rel=float(eps_rel),
+        polishing=bool(polish),
+        warm_starting=True,
+        adaptive_rho=bool(adaptive_rho),
+        check_termination=int(check_termination),
+    )
 
 
 class MPCController(Controller):
@@ -320,12 +338,29 @@ class MPCController(Controller):
     name = "mpc"
     uses_cells = True
 
-    def __init__(self, *, horizon: int = 20, q: float = 1.0, r: float = 0.1, qf: float = 10.0,
-                 dynamics: str = "single_integrator", max_accel: float = 2.0, layout: str = "per_robot",
-                 cell_margin: float = 1e-3, max_iter: int = 4000, eps_abs: float = 1e-3,
-                 eps_rel: float = 1e-3, polish: bool = True, adaptive_rho: bool = True, refine: bool = False,
-                 check_termination: int = 25, shift_warm_start: bool = False, solver: str | None = None,
-                 daqp_iter_limit: int = 1000, hot_start: bool = True):
+    def __init__(
+        self,
+        *,
+        horizon: int = 20,
+        q: float = 1.0,
+        r: float = 0.1,
+        qf: float = 10.0,
+        dynamics: str = "single_integrator",
+        max_accel: float = 2.0,
+        layout: str = "per_robot",
+        cell_margin: float = 1e-3,
+        max_iter: int = 4000,
+        eps_abs: float = 1e-3,
+        eps_rel: float = 1e-3,
+        polish: bool = True,
+        adaptive_rho: bool = True,
+        refine: bool = False,
+        check_termination: int = 25,
+        shift_warm_start: bool = False,
+        solver: str | None = None,
+        daqp_iter_limit: int = 1000,
+        hot_start: bool = True,
+    ):
         self.solver = solver
         self.daqp_iter_limit = daqp_iter_limit
         self.hot_start = hot_start
@@ -394,13 +429,23 @@ class MPCController(Controller):
         L = self._qp
         self._z = None
         if self.backend == "daqp":
-            self._dense = CondensedSingleIntegrator(self.horizon, sc.dt, self.q, self.r, self.qf, K, n,
-                                                    sc.max_speed * OCTAGON_APOTHEM, self.daqp_iter_limit,
-                                                    self.hot_start)
+            self._dense = CondensedSingleIntegrator(
+                self.horizon,
+                sc.dt,
+                self.q,
+                self.r,
+                self.qf,
+                K,
+                n,
+                sc.max_speed * OCTAGON_APOTHEM,
+                self.daqp_iter_limit,
+                self.hot_start,
+            )
             self._solvers = []
             return
-        settings = _osqp_settings(self.max_iter, self.eps_abs, self.eps_rel, self.polish, self.adaptive_rho,
-                                  self.check_termination)
+        settings = _osqp_settings(
+            self.max_iter, self.eps_abs, self.eps_rel, self.polish, self.adaptive_rho, self.check_termination
+        )
         A1 = L.marker_matrix().tocsc()
         A1.data = L.fixed[L.csc_perm].copy()
         P1 = sp.diags(L.P_diag, format="csc")
@@ -444,8 +489,7 @@ class MPCController(Controller):
         if self.backend == "daqp":
             return self._step_daqp(inp, p, tg, cells, n, dt, max_step)
         hp = cell_halfplanes(cells, self._K)
-        q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, sc.max_speed, self.max_accel,
-                                   self.cell_margin)
+        q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, sc.max_speed, self.max_accel, self.cell_margin)
         # empty cells: the robot stays put; give its block a trivially feasible problem
         lo[hp.empty] = np.where(np.isfinite(lo[hp.empty]), 0.0, -np.inf)
         hi[hp.empty] = np.where(np.isfinite(hi[hp.empty]), 0.0, np.inf)
@@ -481,8 +525,12 @@ class MPCController(Controller):
                     s.warm_start(x=zshift[i].copy())
                 res = s.solve(raise_error=False)
                 st = res.info.status_val
-                if (self.refine and st in (_SOLVED, _SOLVED_INACCURATE) and res.info.status_polish != 1
-                        and self._plan_violation(res.x, hp, i, p[i]) > 0.0):
+                if (
+                    self.refine
+                    and st in (_SOLVED, _SOLVED_INACCURATE)
+                    and res.info.status_polish != 1
+                    and self._plan_violation(res.x, hp, i, p[i]) > 0.0
+                ):
                     # polishing failed and the plan leaves the (unshrunk) cell:
                     # continue ADMM from this iterate with 100x tighter tolerances
                     s.update_settings(eps_abs=self.eps_abs * 1e-2, eps_rel=self.eps_rel * 1e-2)
@@ -501,10 +549,10 @@ class MPCController(Controller):
         ok &= ~hp.empty & np.isfinite(z).all(axis=1)
 
         nx = L.nx
-        p1 = p + np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1):L.ix(1) + 2]), 0.0)
+        p1 = p + np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1) : L.ix(1) + 2]), 0.0)
         v1 = np.zeros((n, 2))
         if nx == 4:
-            v1 = np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1) + 2:L.ix(1) + 4]), 0.0)
+            v1 = np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1) + 2 : L.ix(1) + 4]), 0.0)
         failed = ~ok & ~hp.empty
         if failed.any():
             if nx == 2:
@@ -552,7 +600,7 @@ class MPCController(Controller):
         self.daqp_iterations.append(D.iterations.copy())
         ok &= ~hp.empty & np.isfinite(u).all(axis=1)
         uu = np.nan_to_num(u).reshape(n, T, 2)
-        rel = dt * np.cumsum(uu, axis=1)                              # p_1..p_T - p_0
+        rel = dt * np.cumsum(uu, axis=1)  # p_1..p_T - p_0
         p1 = p + np.where(ok[:, None], rel[:, 0], 0.0)
         failed = ~ok & ~hp.empty
         if failed.any():
@@ -598,7 +646,7 @@ def _shift_plan(z: np.ndarray, L: QPLayout) -> np.ndarray:
     n = len(z)
     T, nx = L.horizon, L.nx
     x = z[:, : T * nx].reshape(n, T, nx)
-    u = z[:, T * nx:].reshape(n, T, 2)
+    u = z[:, T * nx :].reshape(n, T, 2)
     xs = np.concatenate([x[:, 1:], x[:, -1:]], axis=1).copy()
     xs[:, :, :2] -= x[:, :1, :2]
     us = np.concatenate([u[:, 1:], np.zeros((n, 1, 2))], axis=1)

@@ -76,8 +76,19 @@ class CondensedSingleIntegrator:
         Keep each robot's working set between steps.
     """
 
-    def __init__(self, horizon: int, dt: float, q: float, r: float, qf: float, n_rows_cell: int, n_robots: int,
-                 umax: float, iter_limit: int = 1000, hot_start: bool = True):
+    def __init__(
+        self,
+        horizon: int,
+        dt: float,
+        q: float,
+        r: float,
+        qf: float,
+        n_rows_cell: int,
+        n_robots: int,
+        umax: float,
+        iter_limit: int = 1000,
+        hot_start: bool = True,
+    ):
         if daqp is None:
             raise ImportError("solver='daqp' needs the daqp package (pip install daqp)")
         T, K = int(horizon), int(n_rows_cell)
@@ -91,12 +102,12 @@ class CondensedSingleIntegrator:
         for t in range(T):
             D[4 * t, 2 * t] = 1.0
             D[4 * t + 1, 2 * t + 1] = 1.0
-            D[4 * t + 2, 2 * t:2 * t + 2] = (_C, _C)
-            D[4 * t + 3, 2 * t:2 * t + 2] = (-_C, _C)
+            D[4 * t + 2, 2 * t : 2 * t + 2] = (_C, _C)
+            D[4 * t + 3, 2 * t : 2 * t + 2] = (-_C, _C)
         self.D = D
-        R = np.linalg.cholesky(self.H).T                  # H = R'R, R upper triangular
+        R = np.linalg.cholesky(self.H).T  # H = R'R, R upper triangular
         self.Rinv = np.linalg.solve(R, np.eye(2 * T))
-        self.Fv = self.Rinv.T @ self.F                    # f_v = Fv (g - p_0)
+        self.Fv = self.Rinv.T @ self.F  # f_v = Fv (g - p_0)
         self.SR = (self.S @ self.Rinv).reshape(T, 2, 2 * T)
         self.Iv = np.eye(2 * T)
         self.m_fix = 4 * T
@@ -104,7 +115,7 @@ class CondensedSingleIntegrator:
         self.mA = self.m_fix + self.m_cell
         self._A = np.empty((self.n, self.mA, 2 * T))
         self._A[:, : self.m_fix] = (D @ self.Rinv)[None]
-        self._A_cell = self._A[:, self.m_fix:].reshape(self.n, T, K, 2 * T)   # a view (einsum writes here)
+        self._A_cell = self._A[:, self.m_fix :].reshape(self.n, T, K, 2 * T)  # a view (einsum writes here)
         if not np.shares_memory(self._A_cell, self._A):
             raise AssertionError("cell-row view of the constraint buffer is a copy")
         self.settings = {"iter_limit": int(iter_limit)}
@@ -132,12 +143,18 @@ class CondensedSingleIntegrator:
         bl = np.empty_like(bu)
         bu[:, : self.m_fix] = self.umax
         bl[:, : self.m_fix] = -self.umax
-        bu[:, self.m_fix:] = np.tile(b_rel, (1, T))
-        bl[:, self.m_fix:] = -_INF
+        bu[:, self.m_fix :] = np.tile(b_rel, (1, T))
+        bl[:, self.m_fix :] = -_INF
         return fv, A, bu, bl
 
-    def solve(self, hp: HalfPlanes, positions: np.ndarray, targets: np.ndarray, cell_margin: float,
-              robot_times: list | None = None):
+    def solve(
+        self,
+        hp: HalfPlanes,
+        positions: np.ndarray,
+        targets: np.ndarray,
+        cell_margin: float,
+        robot_times: list | None = None,
+    ):
         """Solve every non-empty robot's QP.
 
         Returns

@@ -48,7 +48,6 @@ from .predicates import incircle, orient2d
 __all__ = ["KineticDelaunay"]
 
 
-
 @njit(cache=True, inline="always")
 def _orient(pts, a, b, c):
     """Exact sign of orient2d(a, b, c): > 0 when a, b, c turn left."""
@@ -498,8 +497,9 @@ class KineticDelaunay:
             inverted = _inverted(pts, tri)
         _reflag_near(pts, tri, nbr, held, flags)
         saved = tri.copy(), nbr.copy()  # the held moves may fail after this repair succeeded
-        if _repair(pts, tri, nbr, flags, budget) != 0 or not self._bring_in(start, new, held, tri, nbr, budget,
-                                                                            halvings):
+        if _repair(pts, tri, nbr, flags, budget) != 0 or not self._bring_in(
+            start, new, held, tri, nbr, budget, halvings
+        ):
             tri[:], nbr[:] = saved
             return False
         return True
@@ -515,11 +515,12 @@ class KineticDelaunay:
             return True
         if halvings == 0 or code != 1:
             return False
-        mid = np.where(held[:len(target), None], 0.5 * (cur + target), target)
+        mid = np.where(held[: len(target), None], 0.5 * (cur + target), target)
         # the second half starts from the first half's result: undo both if it fails
         saved = tri.copy(), nbr.copy()
-        if self._bring_in(cur, mid, held, tri, nbr, budget, halvings - 1) and \
-                self._bring_in(mid, target, held, tri, nbr, budget, halvings - 1):
+        if self._bring_in(cur, mid, held, tri, nbr, budget, halvings - 1) and self._bring_in(
+            mid, target, held, tri, nbr, budget, halvings - 1
+        ):
             return True
         tri[:], nbr[:] = saved
         return False

@@ -170,7 +170,7 @@ def voronoi_neighbours(points: np.ndarray, backend: str = "auto") -> tuple[np.nd
 
 def _add_coplanar(n, indptr, indices, coplanar):
     """Give each point Qhull dropped the neighbours of the vertex it merged into."""
-    lists = [set(indices[indptr[i]:indptr[i + 1]].tolist()) for i in range(n)]
+    lists = [set(indices[indptr[i] : indptr[i + 1]].tolist()) for i in range(n)]
     for point, _facet, vertex in coplanar:
         lists[point] |= lists[vertex] | {int(vertex)}
         lists[point].discard(int(point))

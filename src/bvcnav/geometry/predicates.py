@@ -53,7 +53,6 @@ _CCW_BOUND_A = (3.0 + 16.0 * _EPS) * _EPS
 _ICC_BOUND_A = (10.0 + 96.0 * _EPS) * _EPS
 
 
-
 # --- error-free transformations ------------------------------------------------
 
 
@@ -382,9 +381,7 @@ def incircle(ax, ay, bx, by, cx, cy, dx, dy):
     clift = cdx * cdx + cdy * cdy
     det = alift * (bdxcdy - cdxbdy) + blift * (cdxady - adxcdy) + clift * (adxbdy - bdxady)
     permanent = (
-        (abs(bdxcdy) + abs(cdxbdy)) * alift
-        + (abs(cdxady) + abs(adxcdy)) * blift
-        + (abs(adxbdy) + abs(bdxady)) * clift
+        (abs(bdxcdy) + abs(cdxbdy)) * alift + (abs(cdxady) + abs(adxcdy)) * blift + (abs(adxbdy) + abs(bdxady)) * clift
     )
     if abs(det) > _ICC_BOUND_A * permanent:
         return det

@@ -118,9 +118,18 @@ def cross(
             raise ScenarioError(f"n: the cross takes 4, 8 or 12 robots (1 to 3 per arm), got {n}")
         per_arm = n // 4
     starts, goals = _cross_robots(width, arm, per_arm, safety_radius)
-    return Scenario(name="cross", starts=starts, goals=goals, dt=dt, safety_radius=safety_radius,
-                    max_speed=max_speed, goal_tolerance=goal_tolerance, max_steps=max_steps,
-                    regions=cross_regions(width, arm), erode=erode)
+    return Scenario(
+        name="cross",
+        starts=starts,
+        goals=goals,
+        dt=dt,
+        safety_radius=safety_radius,
+        max_speed=max_speed,
+        goal_tolerance=goal_tolerance,
+        max_steps=max_steps,
+        regions=cross_regions(width, arm),
+        erode=erode,
+    )
 
 
 def cross_convex(
@@ -156,9 +165,18 @@ def cross_convex(
     starts, goals = _cross_robots(width, arm, per_arm, safety_radius)
     pts = np.concatenate(cross_regions(width, arm))
     hull = pts[ConvexHull(pts).vertices]
-    return Scenario(name="cross_convex", starts=starts, goals=goals, dt=dt, safety_radius=safety_radius,
-                    max_speed=max_speed, goal_tolerance=goal_tolerance, max_steps=max_steps,
-                    workspace=hull, center=CenterRegion(np.zeros(2), center_radius))
+    return Scenario(
+        name="cross_convex",
+        starts=starts,
+        goals=goals,
+        dt=dt,
+        safety_radius=safety_radius,
+        max_speed=max_speed,
+        goal_tolerance=goal_tolerance,
+        max_steps=max_steps,
+        workspace=hull,
+        center=CenterRegion(np.zeros(2), center_radius),
+    )
 
 
 def bottleneck(
@@ -210,9 +228,18 @@ def bottleneck(
     east = np.column_stack([np.full(per_side, x), ys])
     starts = np.concatenate([west, east])
     goals = np.concatenate([east, west])
-    return Scenario(name="bottleneck", starts=starts, goals=goals, dt=dt, safety_radius=safety_radius,
-                    max_speed=max_speed, goal_tolerance=goal_tolerance, max_steps=max_steps,
-                    regions=(left, door, right), erode=erode)
+    return Scenario(
+        name="bottleneck",
+        starts=starts,
+        goals=goals,
+        dt=dt,
+        safety_radius=safety_radius,
+        max_speed=max_speed,
+        goal_tolerance=goal_tolerance,
+        max_steps=max_steps,
+        regions=(left, door, right),
+        erode=erode,
+    )
 
 
 def _random_convex(rng: np.random.Generator, centre: np.ndarray, radius: float) -> np.ndarray:
@@ -288,6 +315,16 @@ def obstacles(
     east_slots = np.column_stack([np.full(rows, xe), ys])
     starts = np.concatenate([west_slots[:n_west], east_slots[:n_east]])
     goals = np.concatenate([east_slots[rng.permutation(rows)[:n_west]], west_slots[rng.permutation(rows)[:n_east]]])
-    return Scenario(name="obstacles", starts=starts, goals=goals, dt=dt, safety_radius=safety_radius,
-                    max_speed=max_speed, goal_tolerance=goal_tolerance, max_steps=max_steps,
-                    regions=(_box(-h, -h, h, h),), obstacles=polys, erode=erode)
+    return Scenario(
+        name="obstacles",
+        starts=starts,
+        goals=goals,
+        dt=dt,
+        safety_radius=safety_radius,
+        max_speed=max_speed,
+        goal_tolerance=goal_tolerance,
+        max_steps=max_steps,
+        regions=(_box(-h, -h, h, h),),
+        obstacles=polys,
+        erode=erode,
+    )

@@ -34,8 +34,18 @@ from .model import CenterRegion, Scenario, ScenarioError, _vector
 
 __all__ = ["load_scenario", "scenario_from_dict"]
 
-_TOP_KEYS = {"name", "dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps", "workspace", "center", "robots",
-             "obstacles"}
+_TOP_KEYS = {
+    "name",
+    "dt",
+    "safety_radius",
+    "max_speed",
+    "goal_tolerance",
+    "max_steps",
+    "workspace",
+    "center",
+    "robots",
+    "obstacles",
+}
 _REQUIRED = ("name", "robots")
 
 

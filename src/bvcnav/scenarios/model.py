@@ -123,7 +123,7 @@ def _polygons(value, field: str) -> tuple:
     return tuple(out)
 
 
-def _check_workspace_model(sc: "Scenario", set_) -> None:
+def _check_workspace_model(sc: Scenario, set_) -> None:
     """Validate regions / obstacles / erode (see :mod:`bvcnav.workspace`)."""
     from ..workspace import Workspace, intersect_convex
 
@@ -145,8 +145,10 @@ def _check_workspace_model(sc: "Scenario", set_) -> None:
     if sc.regions is None and sc.obstacles is None and not sc.erode:
         return
     if sc.center is not None and (sc.regions is not None or sc.obstacles is not None):
-        raise ScenarioError("center: not supported with workspace.regions or obstacles "
-                            "(routing through the regions replaces the two-phase strategy)")
+        raise ScenarioError(
+            "center: not supported with workspace.regions or obstacles "
+            "(routing through the regions replaces the two-phase strategy)"
+        )
     regions = sc.regions if sc.regions is not None else (sc.workspace,)
     field = "workspace.regions" if sc.regions is not None else "workspace.polygon"
     margin = sc.safety_radius if sc.erode else 0.0
@@ -168,8 +170,9 @@ def _check_workspace_model(sc: "Scenario", set_) -> None:
     if len(seen) < n:
         k = min(set(range(n)) - seen)
         eroded = " after erosion by safety_radius" if margin > 0 else ""
-        raise ScenarioError(f"workspace.regions[{k}]: does not overlap the rest of the workspace{eroded} "
-                            "(the union must be connected)")
+        raise ScenarioError(
+            f"workspace.regions[{k}]: does not overlap the rest of the workspace{eroded} (the union must be connected)"
+        )
     fit = " (eroded by safety_radius: the whole robot disc must fit)" if margin > 0 else ""
     where = "every region of workspace.regions" if sc.regions is not None else "workspace.polygon"
     for kind, pts in (("start", sc.starts), ("goal", sc.goals)):
@@ -269,8 +272,13 @@ class Scenario:
         if self.center is not None:
             if not isinstance(self.center, CenterRegion):
                 raise ScenarioError("center: expected a CenterRegion")
-            if self.workspace is not None and not points_in_polygon(self.center.position[None], self.workspace, GEOMETRY_TOL)[0]:
-                raise ScenarioError(f"center.position: {self.center.position.tolist()} is outside the workspace polygon")
+            if (
+                self.workspace is not None
+                and not points_in_polygon(self.center.position[None], self.workspace, GEOMETRY_TOL)[0]
+            ):
+                raise ScenarioError(
+                    f"center.position: {self.center.position.tolist()} is outside the workspace polygon"
+                )
         _check_workspace_model(self, set_)
         _check_separation(starts, self.safety_radius, "start")
         _check_separation(goals, self.safety_radius, "goal")
@@ -280,6 +288,6 @@ class Scenario:
         """Number of robots N."""
         return len(self.starts)
 
-    def replace(self, **changes) -> "Scenario":
+    def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)

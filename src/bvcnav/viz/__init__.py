@@ -209,7 +209,8 @@ def save_png(fig, path, *, colors: int | None = 256) -> Path:
     with Image.open(buf) as im:
         rgb = im.convert("RGB")
     rgb.quantize(colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
-        path, format="PNG", optimize=True)
+        path, format="PNG", optimize=True
+    )
     return path
 
 
@@ -251,8 +252,17 @@ def trajectories_figure(result, *, dpi: int = 100, size: float = 6.0):
     return fig
 
 
-def animate(result, path, max_frames: int = 150, fps: float = 12.0, *, dpi: int = 80,
-            size: float = 6.0, trail_seconds: float | None = None, progress=None) -> Path:
+def animate(
+    result,
+    path,
+    max_frames: int = 150,
+    fps: float = 12.0,
+    *,
+    dpi: int = 80,
+    size: float = 6.0,
+    trail_seconds: float | None = None,
+    progress=None,
+) -> Path:
     """Write an animated GIF of the run: cells and robots moving, with trails.
 
     Frames are :func:`frame_steps` (at most ``max_frames``, evenly spaced over

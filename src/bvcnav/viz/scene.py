@@ -97,21 +97,49 @@ def draw_workspace_model(ax, scenario) -> None:
     ``r_s`` grown outline when eroded) of a scenario; nothing for the spec's convex workspace."""
     regions = scenario.regions or ()
     for k, r in enumerate(regions):
-        ax.add_patch(Polygon(r, closed=True, facecolor=(0.2, 0.4, 0.8, 0.07), edgecolor=(0.1, 0.2, 0.5, 0.8),
-                             linewidth=1.0, zorder=1, label="regions" if k == 0 else None))
+        ax.add_patch(
+            Polygon(
+                r,
+                closed=True,
+                facecolor=(0.2, 0.4, 0.8, 0.07),
+                edgecolor=(0.1, 0.2, 0.5, 0.8),
+                linewidth=1.0,
+                zorder=1,
+                label="regions" if k == 0 else None,
+            )
+        )
     if scenario.erode and scenario.workspace is None:
         ws = workspace_of(scenario)
         for r in ws.free_regions:
             if len(r):
-                ax.add_patch(Polygon(r, closed=True, fill=False, edgecolor=(0.1, 0.2, 0.5, 0.35),
-                                     linestyle=":", linewidth=0.8, zorder=1))
+                ax.add_patch(
+                    Polygon(
+                        r,
+                        closed=True,
+                        fill=False,
+                        edgecolor=(0.1, 0.2, 0.5, 0.35),
+                        linestyle=":",
+                        linewidth=0.8,
+                        zorder=1,
+                    )
+                )
     for k, o in enumerate(scenario.obstacles or ()):
-        ax.add_patch(Polygon(o, closed=True, facecolor="0.45", edgecolor="0.15", linewidth=0.8, zorder=2.5,
-                             label="obstacles" if k == 0 else None))
+        ax.add_patch(
+            Polygon(
+                o,
+                closed=True,
+                facecolor="0.45",
+                edgecolor="0.15",
+                linewidth=0.8,
+                zorder=2.5,
+                label="obstacles" if k == 0 else None,
+            )
+        )
         if scenario.erode:
             ring = _grown_outline(o, scenario.safety_radius)
-            ax.add_patch(Polygon(ring, closed=True, fill=False, edgecolor="0.3", linestyle=":", linewidth=0.8,
-                                 zorder=2.5))
+            ax.add_patch(
+                Polygon(ring, closed=True, fill=False, edgecolor="0.3", linestyle=":", linewidth=0.8, zorder=2.5)
+            )
 
 
 def _grown_outline(poly: np.ndarray, r: float, arc_points: int = 8) -> np.ndarray:
@@ -144,8 +172,16 @@ class SceneArtists:
         Draw only the last ``trail_steps`` steps of each path (default: all).
     """
 
-    def __init__(self, ax, result, view=None, *, show_cells: bool = True, show_trails: bool = True,
-                 trail_steps: int | None = None):
+    def __init__(
+        self,
+        ax,
+        result,
+        view=None,
+        *,
+        show_cells: bool = True,
+        show_trails: bool = True,
+        trail_steps: int | None = None,
+    ):
         self.trail_steps = trail_steps
         sc = result.scenario
         self.ax = ax
@@ -164,29 +200,68 @@ class SceneArtists:
             ax.add_patch(Polygon(sc.workspace, closed=True, fill=False, edgecolor="black", linewidth=1.5, zorder=1))
         draw_workspace_model(ax, sc)
         if sc.center is not None:
-            ax.add_patch(Circle(sc.center.position, sc.center.radius, facecolor=(0.5, 0.5, 0.5, 0.12),
-                                edgecolor="0.25", linestyle="--", linewidth=1.2, zorder=4))
+            ax.add_patch(
+                Circle(
+                    sc.center.position,
+                    sc.center.radius,
+                    facecolor=(0.5, 0.5, 0.5, 0.12),
+                    edgecolor="0.25",
+                    linestyle="--",
+                    linewidth=1.2,
+                    zorder=4,
+                )
+            )
         self.cells = None
         if show_cells:
-            self.cells = PolyCollection([], facecolors=np.column_stack([self.colors, np.full(n, 0.35)]),
-                                        edgecolors=np.column_stack([self.colors * 0.6, np.full(n, 0.9)]),
-                                        linewidths=0.5 if small else 1.0, zorder=2)
+            self.cells = PolyCollection(
+                [],
+                facecolors=np.column_stack([self.colors, np.full(n, 0.35)]),
+                edgecolors=np.column_stack([self.colors * 0.6, np.full(n, 0.9)]),
+                linewidths=0.5 if small else 1.0,
+                zorder=2,
+            )
             ax.add_collection(self.cells)
         self.trails = None
         if show_trails:
-            self.trails = LineCollection([], colors=self.colors * 0.8, linewidths=0.45 if small else 1.2,
-                                         alpha=0.6 if small else 0.8, zorder=3)
+            self.trails = LineCollection(
+                [], colors=self.colors * 0.8, linewidths=0.45 if small else 1.2, alpha=0.6 if small else 0.8, zorder=3
+            )
             ax.add_collection(self.trails)
         ms = 10 if small else 40
-        ax.scatter(sc.starts[:, 0], sc.starts[:, 1], s=ms, facecolors="none", edgecolors=self.colors * 0.8,
-                   linewidths=0.8, marker="o", zorder=5, label="start")
-        ax.scatter(sc.goals[:, 0], sc.goals[:, 1], s=ms * 1.5, c=self.colors * 0.7, marker="x",
-                   linewidths=1.0 if small else 1.8, zorder=5, label="goal")
+        ax.scatter(
+            sc.starts[:, 0],
+            sc.starts[:, 1],
+            s=ms,
+            facecolors="none",
+            edgecolors=self.colors * 0.8,
+            linewidths=0.8,
+            marker="o",
+            zorder=5,
+            label="start",
+        )
+        ax.scatter(
+            sc.goals[:, 0],
+            sc.goals[:, 1],
+            s=ms * 1.5,
+            c=self.colors * 0.7,
+            marker="x",
+            linewidths=1.0 if small else 1.8,
+            zorder=5,
+            label="goal",
+        )
         d = 2 * sc.safety_radius
-        self.robots = EllipseCollection(np.full(n, d), np.full(n, d), np.zeros(n), units="xy",
-                                        offsets=np.asarray(sc.starts), offset_transform=ax.transData,
-                                        facecolors=self.colors, edgecolors="black",
-                                        linewidths=0.3 if small else 0.8, zorder=6)
+        self.robots = EllipseCollection(
+            np.full(n, d),
+            np.full(n, d),
+            np.zeros(n),
+            units="xy",
+            offsets=np.asarray(sc.starts),
+            offset_transform=ax.transData,
+            facecolors=self.colors,
+            edgecolors="black",
+            linewidths=0.3 if small else 0.8,
+            zorder=6,
+        )
         ax.add_collection(self.robots)
         self.title = ax.set_title("")
 
@@ -210,7 +285,7 @@ class SceneArtists:
             changed.append(self.cells)
         if self.trails is not None:
             first = 0 if self.trail_steps is None else max(0, step - self.trail_steps)
-            self.trails.set_segments(list(pos[first: step + 1].transpose(1, 0, 2)) if step > first else [])
+            self.trails.set_segments(list(pos[first : step + 1].transpose(1, 0, 2)) if step > first else [])
             changed.append(self.trails)
         sc = self.result.scenario
         self.title.set_text(f"{sc.name}: t = {step * sc.dt:.1f} s (step {step}/{len(pos) - 1})")
