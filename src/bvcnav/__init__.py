@@ -15,7 +15,7 @@ from .controllers import available_controllers, make_controller, register_contro
 from .navigation import DeadlockOptions
 from .scenarios import CenterRegion, Scenario, ScenarioError, load_scenario
 from .shield import safe_velocities
-from .simulation import SimulationResult, simulate
+from .simulation import SimulationResult, Simulator, simulate
 from .threads import set_threads
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "compute_cells",
     "simulate",
     "SimulationResult",
+    "Simulator",
     "DeadlockOptions",
     "Scenario",
     "CenterRegion",

@@ -48,7 +48,7 @@ from scipy.spatial import cKDTree
 
 from .geometry.polygon import points_in_polygon
 
-__all__ = ["COLLISION_TOL", "separation", "workspace_violations", "path_lengths"]
+__all__ = ["COLLISION_TOL", "separation", "workspace_violations", "path_lengths", "run_metrics"]
 
 #: A pair closer than ``2 r_s - COLLISION_TOL`` counts as a collision (m).
 COLLISION_TOL = 1e-9
@@ -113,7 +113,68 @@ def workspace_violations(positions: np.ndarray, workspace: np.ndarray | None, to
 
 
 def path_lengths(trajectory: np.ndarray) -> np.ndarray:
-    """(N,) travelled length of each robot, m, for a ``(T+1, N, 2)`` trajectory."""
+    """(N,) travelled length of each robot, m, for a ``(T+1, N, 2)`` trajectory.
+
+    NaN rows (a robot absent from a step: it joined later or left) add nothing.
+    """
     if len(trajectory) < 2:
         return np.zeros(trajectory.shape[1])
-    return np.linalg.norm(np.diff(trajectory, axis=0), axis=2).sum(axis=0)
+    return np.nansum(np.linalg.norm(np.diff(trajectory, axis=0), axis=2), axis=0)
+
+
+def run_metrics(
+    scenario,
+    positions: np.ndarray,
+    status: np.ndarray,
+    *,
+    min_distance: float,
+    collisions: int,
+    workspace_violations: int,
+    step_times: np.ndarray,
+    navigation: dict,
+    solver_failures: int,
+    projections: int,
+) -> dict:
+    """The metrics dict of a run (definitions in the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Starts and goals of every robot that took part.
+    positions : (T+1, N, 2) array, m
+        NaN where a robot was absent.
+    status : (N,) str array
+        ``reached`` / ``deadlock`` / ``timeout``.
+    min_distance, collisions, workspace_violations
+        Measured during the run (every configuration).
+    step_times : (T,) array, s
+    navigation : dict
+        ``deadlock_events``, ``robots_ever_stuck`` (:meth:`Navigator.metrics`).
+    solver_failures, projections : int
+    """
+    from .smoothness import smoothness  # numpy only; kept here to read the metric list in one place
+
+    steps = len(positions) - 1
+    lengths = path_lengths(positions)
+    straight = float(np.linalg.norm(scenario.goals - scenario.starts, axis=1).sum())
+    reached = status == "reached"
+    success = bool(reached.all())
+    return {
+        "n_robots": int(len(status)),
+        "success": success,
+        "reached": int(reached.sum()),
+        "deadlocked": int((status == "deadlock").sum()),
+        "timed_out": int((status == "timeout").sum()),
+        "steps": steps,
+        "makespan_s": steps * scenario.dt if success else None,
+        "min_distance": float(min_distance),
+        "collisions": int(collisions),
+        "workspace_violations": int(workspace_violations),
+        "path_length_total": float(lengths.sum()),
+        "path_length_ratio": float(lengths.sum() / straight) if straight > 0 else 1.0,
+        "mean_step_ms": float(np.mean(step_times) * 1e3) if len(step_times) else 0.0,
+        **smoothness(positions, scenario.dt),
+        **navigation,
+        "solver_failures": int(solver_failures),
+        "projections": int(projections),
+    }

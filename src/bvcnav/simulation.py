@@ -1,15 +1,19 @@
-"""``simulate``: run a scenario with a controller and return a :class:`SimulationResult`.
+"""The stepping :class:`Simulator` and ``simulate``, a loop over it.
 
-One step, for all robots at once::
+One step, for all robots at once (the two-phase step of RVO2: every robot
+decides from the same snapshot, then all move)::
 
-    targets = navigator.targets(p)                    # center / goal / detour
-    cells   = compute_cells(p, r_s, workspace)        # if the controller uses cells
-    p_next  = controller.step(p, targets, cells)      # every robot from the same snapshot
-    check separation and workspace of p_next          # counted, never hidden
+    targets = navigator.targets(p)                    # center / route / goal / detour
+    cells   = world.cells(p, targets, region)         # if the controller uses cells
+    p_next  = controller.step(p, targets, cells)      # inside each robot's cell
+    check separation and workspace of p             # counted, never hidden
     navigator.update(p, p_next)                       # phases, stalls, detours
 
-The run ends when every robot is within ``goal_tolerance`` of its goal or
-after ``max_steps`` steps.
+:func:`simulate` runs steps until every robot is within ``goal_tolerance`` of
+its goal or ``max_steps`` steps have run. Users with their own loop (a fleet
+at 10 Hz, a learned policy, a ROS node) drive a :class:`Simulator` directly:
+measured positions in, next positions out, goals changed and robots added or
+removed between steps.
 """
 
 from __future__ import annotations
@@ -17,22 +21,21 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .cells import Cells, compute_cells, open_plane_bounds
+from .cells import Cells, compute_cells
 from .controllers import Controller, StepInput, make_controller
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
-from .metrics import COLLISION_TOL, path_lengths, separation, workspace_violations
+from .metrics import COLLISION_TOL, run_metrics, separation
 from .navigation import DeadlockOptions, Navigator
 from .scenarios.model import Scenario
-from .smoothness import smoothness
 from .threads import PARALLEL_MIN_N, use_threads
-from .workspace import workspace_of
+from .world import World
 
-__all__ = ["simulate", "SimulationResult", "STATUSES", "KINETIC_MIN_N"]
+__all__ = ["simulate", "Simulator", "SimulationResult", "STATUSES", "KINETIC_MIN_N"]
 
 #: Final per-robot statuses.
 STATUSES = ("reached", "deadlock", "timeout")
@@ -160,6 +163,451 @@ def _deadlock_options(deadlock) -> DeadlockOptions:
     raise ValueError(f"deadlock: expected DeadlockOptions or dict, got {type(deadlock).__name__}")
 
 
+#: Per-robot navigation state carried over when goals change or robots join or leave.
+_NAV_ROBOT_STATE = (
+    "goal_phase",
+    "stall_count",
+    "detour_left",
+    "rotating",
+    "detour_side",
+    "attempts",
+    "waypoint",
+    "yield_left",
+    "ever_stuck",
+    "last_progress",
+)
+#: Run-wide navigation counters carried over likewise.
+_NAV_COUNTERS = ("step", "deadlock_events", "yield_events", "vertex_detours")
+
+
+def _points_arg(value, name: str, n: int | None = None) -> np.ndarray:
+    """(n, 2) float64 copy of ``value``; ValueError naming ``name`` otherwise."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected real numbers, got dtype {arr.dtype}")
+    arr = np.array(arr, dtype=float).reshape(-1, 2) if arr.ndim == 1 and arr.size == 2 else np.array(arr, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 2 or (n is not None and len(arr) != n):
+        want = "(N, 2)" if n is None else f"({n}, 2)"
+        raise ValueError(f"{name}: expected an array of shape {want}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: must be finite (got NaN or inf)")
+    return arr
+
+
+def _unchecked_scenario(base: Scenario, starts: np.ndarray, goals: np.ndarray) -> Scenario:
+    """``base`` with other starts and goals, without re-validating them.
+
+    For the result of a fleet that changed during a run: it lists every robot
+    that took part, and robots that never coexisted may share a goal.
+    """
+    sc = object.__new__(Scenario)
+    for f in fields(Scenario):
+        object.__setattr__(sc, f.name, getattr(base, f.name))
+    for name, value in (("starts", starts), ("goals", goals)):
+        value = np.array(value, dtype=float)
+        value.setflags(write=False)
+        object.__setattr__(sc, name, value)
+    return sc
+
+
+class Simulator:
+    """A stepping simulator: one BVC step of every robot per :meth:`step`.
+
+    In the style of RVO2's simulator facade: build it from a scenario and a
+    controller, then call :meth:`step` in your own loop. Every step computes
+    the buffered Voronoi cells of the current positions (:class:`World`),
+    lets the navigation layer pick targets (center region, routes, deadlock
+    detours), and moves every robot to a point of its own cell chosen by the
+    controller, so robots that start ``>= 2 r_s`` apart stay so (Zhou et al.
+    2017, Theorem 1).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller : str or Controller
+        A registered name (:func:`bvcnav.available_controllers`) or an instance.
+    deadlock : DeadlockOptions or dict, optional
+        Deadlock detection / resolution settings.
+    neighbours : {"auto", "kinetic", "triangle", "qhull", "all_pairs"}
+        How each step finds the Voronoi neighbours (see :func:`simulate`).
+    record_cells : bool
+        Keep the cells of every step for :meth:`result` (pictures).
+    **options
+        Controller options (an unknown option raises ``ValueError``).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario as built (starts of the initial robots).
+    world : World
+        The free space; the only place that decides base polygons.
+    controller : Controller
+    step_count : int
+        Steps run so far.
+
+    Examples
+    --------
+    >>> import bvcnav
+    >>> sim = bvcnav.Simulator(bvcnav.scenarios.intersection())
+    >>> while not sim.done and sim.step_count < 200:
+    ...     _ = sim.step()
+    >>> sim.done, bool(sim.result().metrics["min_distance"] >= 0.4)
+    (True, True)
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        controller: str | Controller = "geometric",
+        *,
+        deadlock: DeadlockOptions | dict | None = None,
+        neighbours: str = "auto",
+        record_cells: bool = False,
+        **options,
+    ):
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+        self.controller = make_controller(controller, **options) if isinstance(controller, str) else controller
+        self._controller_options = dict(options)
+        self._deadlock = _deadlock_options(deadlock)
+        _kinetic_delaunay(neighbours, 0)  # validate the choice before any work
+        self._neighbours = neighbours
+        self._record_cells = bool(record_cells)
+        _warm_up()
+        self.scenario = scenario
+        self.world = World(scenario)
+        self._threshold = 2 * scenario.safety_radius - COLLISION_TOL
+        self._current = scenario  # the scenario of the robots present now (starts: where they joined)
+        self._p = np.array(scenario.starts, dtype=float)
+        self._ids = np.arange(scenario.n_robots)
+        self._next_id = scenario.n_robots
+        self._start_of = {int(i): s for i, s in zip(self._ids, self._p.copy())}
+        self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(scenario.goals, dtype=float))}
+        self._left: dict[int, str] = {}  # id -> status when it was removed
+        self._nav = Navigator(scenario, self._deadlock)
+        self.controller.reset(scenario)
+        self._kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
+        if use_threads(scenario.n_robots):
+            _warm_up_threads()
+        self.step_count = 0
+        self._traj: list[np.ndarray] = [self._p]
+        self._traj_ids: list[np.ndarray] = [self._ids]
+        self._targets_log: list[np.ndarray] = []
+        self._step_ids: list[np.ndarray] = []  # robots present in each step
+        self._flagged_log: list[int] = []
+        self._times: list[float] = []
+        self._cells_log: list[Cells] | None = [] if self._record_cells else None
+        self._cells: Cells | None = None  # cells of the current positions and targets (cache)
+        self._min_dist, self._collisions = np.inf, 0
+        self._last_violations = self.world.violations(self._p)
+        self._violations = self._last_violations
+        self._failures = self._projections = 0
+
+    # ------------------------------------------------------------ state
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 2) current positions, m (a read-only view)."""
+        v = self._p.view()
+        v.setflags(write=False)
+        return v
+
+    @property
+    def goals(self) -> np.ndarray:
+        """(N, 2) current goals, m."""
+        return self._current.goals
+
+    @property
+    def ids(self) -> np.ndarray:
+        """(N,) id of each current robot: its column in :meth:`result` (0.. in order of joining)."""
+        return self._ids.copy()
+
+    @property
+    def n_robots(self) -> int:
+        """Robots present now."""
+        return len(self._p)
+
+    @property
+    def targets(self) -> np.ndarray:
+        """(N, 2) the point each robot aims at in the next step, m."""
+        return self._nav.targets(self._p)
+
+    @property
+    def cells(self) -> Cells:
+        """Buffered Voronoi cells of the current positions (the ones the next step uses)."""
+        if self._cells is None:
+            self._cells = self._compute_cells(self._p, self.targets)
+        return self._cells
+
+    @property
+    def reached(self) -> np.ndarray:
+        """(N,) bool, robots within ``goal_tolerance`` of their goals."""
+        return self._nav.reached(self._p)
+
+    @property
+    def status(self) -> np.ndarray:
+        """(N,) str: ``reached``, ``stuck`` (flagged by deadlock detection) or ``moving``."""
+        return np.where(self.reached, "reached", np.where(self._nav.flagged, "stuck", "moving")).astype("<U8")
+
+    @property
+    def done(self) -> bool:
+        """Whether every robot is at its goal."""
+        return bool(self.reached.all())
+
+    # ------------------------------------------------------------ stepping
+
+    def _graph(self, p: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        return self._kinetic.neighbours(p, lo, hi, self.scenario.safety_radius)
+
+    def _compute_cells(self, p: np.ndarray, targets: np.ndarray) -> Cells:
+        router = self._nav.router
+        return self.world.cells(
+            p,
+            targets,
+            region=None if router is None else router.region,
+            neighbours=self._neighbours,
+            graph=None if self._kinetic is None else self._graph,
+        )
+
+    def step(self, positions=None) -> np.ndarray:
+        """Move every robot one step inside its buffered Voronoi cell.
+
+        Parameters
+        ----------
+        positions : (N, 2) array_like, m, optional
+            Measured positions to step from (replacing the simulated ones,
+            also in the recorded trajectory); default: where the last step
+            left the robots. They should be ``>= 2 r_s`` apart: a robot whose
+            cell is empty (only in a colliding configuration) stays put.
+
+        Returns
+        -------
+        (N, 2) array, m
+            The next positions (read-only view of :attr:`positions`).
+        """
+        if positions is not None:
+            p = _points_arg(positions, "positions", self.n_robots)
+            self._p = p
+            self._traj[-1] = p
+            self._cells = None
+            v = self.world.violations(p)
+            self._violations += v - self._last_violations
+            self._last_violations = v
+        p = self._p
+        ctrl = self.controller
+        t0 = time.perf_counter()
+        targets = self._nav.targets(p)
+        cells = None
+        if ctrl.uses_cells or self._record_cells:
+            cells = self._cells if self._cells is not None else self._compute_cells(p, targets)
+            d, c = separation(p, self._threshold, cells.neighbour_ptr, cells.neighbour_idx)
+        else:
+            d, c = separation(p, self._threshold)
+        self._min_dist, self._collisions = min(self._min_dist, d), self._collisions + c
+        out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, self.step_count))
+        p_next = np.array(out.positions, dtype=float)
+        self._nav.update(p, p_next)  # also advances the router's waypoints and regions
+        self._times.append(time.perf_counter() - t0)
+
+        self._last_violations = self.world.violations(p_next)
+        self._violations += self._last_violations
+        self._failures += out.solver_failures
+        self._projections += out.projections
+        self._targets_log.append(targets)
+        self._step_ids.append(self._ids)
+        self._flagged_log.append(int(self._nav.flagged.sum()))
+        if self._cells_log is not None:
+            assert cells is not None
+            self._cells_log.append(cells)
+        self._traj.append(p_next)
+        self._traj_ids.append(self._ids)
+        self._p = p_next
+        self._cells = None
+        self.step_count += 1
+        return self.positions
+
+    def run(self, max_steps: int | None = None, progress: Callable[[int, int], None] | None = None) -> SimulationResult:
+        """Step until every robot is home or ``max_steps`` more steps ran; then :meth:`result`.
+
+        Parameters
+        ----------
+        max_steps : int, optional
+            Default ``scenario.max_steps``.
+        progress : callable(step, max_steps), optional
+            Called after every step.
+        """
+        limit = self.scenario.max_steps if max_steps is None else int(max_steps)
+        if limit < 0:
+            raise ValueError(f"max_steps: expected an integer >= 0, got {max_steps}")
+        for k in range(limit):
+            if self.done:
+                break
+            self.step()
+            if progress is not None:
+                progress(k + 1, limit)
+        return self.result()
+
+    # ------------------------------------------------------------ fleet changes
+
+    def set_goals(self, goals, robots=None) -> None:
+        """Give robots new goals (they restart navigation from where they are).
+
+        Parameters
+        ----------
+        goals : (K, 2) array_like, m
+            New goals, ``>= 2 r_s`` apart from every other current goal.
+        robots : (K,) int array_like, optional
+            Rows (current indices) of the robots; default all (K = N).
+        """
+        rows = np.arange(self.n_robots) if robots is None else self._rows(robots, "robots")
+        g = _points_arg(goals, "goals", len(rows))
+        new_goals = np.array(self._current.goals, dtype=float)
+        new_goals[rows] = g
+        carry = np.arange(self.n_robots)
+        fresh = np.zeros(self.n_robots, dtype=bool)
+        fresh[rows] = True
+        self._rebuild(self._p, new_goals, carry, fresh)
+        for r in rows:
+            self._goal_of[int(self._ids[r])] = new_goals[r]
+
+    def add_robots(self, starts, goals) -> np.ndarray:
+        """Add robots at ``starts`` (``>= 2 r_s`` from everyone) heading to ``goals``.
+
+        Returns
+        -------
+        (K,) int array, the new robots' ids (appended as the last rows).
+        """
+        s = _points_arg(starts, "starts")
+        g = _points_arg(goals, "goals", len(s))
+        n = self.n_robots
+        new_ids = np.arange(self._next_id, self._next_id + len(s))
+        p = np.vstack([self._p, s])
+        carry = np.concatenate([np.arange(n), np.full(len(s), -1)])
+        self._rebuild(p, np.vstack([self._current.goals, g]), carry, carry < 0)
+        self._next_id += len(s)
+        self._ids = np.concatenate([self._ids, new_ids])
+        self._traj[-1], self._traj_ids[-1] = p, self._ids  # they are there from this time on
+        v = self.world.violations(p)
+        self._violations += v - self._last_violations
+        self._last_violations = v
+        for i, a, b in zip(new_ids, s, g):
+            self._start_of[int(i)], self._goal_of[int(i)] = a, b
+        return new_ids
+
+    def remove_robots(self, robots) -> None:
+        """Remove robots (current rows) from the run; their trajectories end here."""
+        rows = self._rows(robots, "robots")
+        keep = np.setdiff1d(np.arange(self.n_robots), rows)
+        if len(keep) == 0:
+            raise ValueError("robots: cannot remove every robot")
+        final = self._final_status()
+        for r in rows:
+            self._left[int(self._ids[r])] = str(final[r])
+        self._rebuild(self._p[keep], self._current.goals[keep], keep, np.zeros(len(keep), dtype=bool))
+        self._ids = self._ids[keep]  # the last recorded configuration still shows the removed robots
+        self._last_violations = self.world.violations(self._p)
+
+    def _rows(self, robots, name: str) -> np.ndarray:
+        rows = np.unique(np.asarray(robots).reshape(-1))
+        if rows.dtype.kind not in "iu":
+            raise ValueError(f"{name}: expected integer row indices, got dtype {rows.dtype}")
+        if len(rows) and (rows.min() < 0 or rows.max() >= self.n_robots):
+            raise ValueError(f"{name}: indices must be in [0, {self.n_robots}), got {rows.min()}..{rows.max()}")
+        return rows.astype(np.int64)
+
+    def _rebuild(self, p: np.ndarray, goals: np.ndarray, carry: np.ndarray, fresh: np.ndarray) -> None:
+        """New navigator and controller state for the robots ``p`` with ``goals``.
+
+        ``carry[k]`` is the old row of new row ``k`` (-1: a new robot);
+        navigation state of carried robots is kept, except for ``fresh`` rows
+        (new goals). Controllers are reset (warm starts are lost).
+        """
+        current = self._current.replace(starts=p, goals=goals)  # validates separation and workspace
+        old = self._nav
+        nav = Navigator(current, self._deadlock)
+        keep = (carry >= 0) & ~fresh
+        for name in _NAV_ROBOT_STATE:
+            getattr(nav, name)[keep] = getattr(old, name)[carry[keep]]
+        nav.ever_stuck[carry >= 0] |= old.ever_stuck[carry[carry >= 0]]
+        for name in _NAV_COUNTERS:
+            setattr(nav, name, getattr(old, name))
+        nav.last_progress[~keep] = nav.step
+        self._nav, self._current, self._p = nav, current, p
+        self.controller.reset(current)
+        self._kinetic = _kinetic_delaunay(self._neighbours, len(p))
+        self._cells = None
+
+    # ------------------------------------------------------------ result
+
+    def _final_status(self) -> np.ndarray:
+        return self._nav.final_status(self._p)
+
+    def result(self) -> SimulationResult:
+        """The run so far as a :class:`SimulationResult` (metrics include the current configuration).
+
+        With robots added or removed, ``positions`` has one column per robot
+        that ever took part (its id, :attr:`ids`), NaN while it was absent,
+        and ``scenario`` lists their first positions and last goals.
+        """
+        p = self._p
+        d, c = separation(p, self._threshold)
+        min_dist, collisions = min(self._min_dist, d), self._collisions + c
+        sc = self.scenario
+        status_now = self._final_status()
+        positions, targets, result_sc, status = self._padded(status_now)
+        cells_log = None
+        if self._cells_log is not None:
+            cells_log = [*self._cells_log, self._compute_cells(p, self._nav.targets(p))]
+        metrics = run_metrics(
+            result_sc,
+            positions,
+            status,
+            min_distance=min_dist,
+            collisions=collisions,
+            workspace_violations=self._violations,
+            step_times=np.array(self._times),
+            navigation=self._nav.metrics(),
+            solver_failures=self._failures,
+            projections=self._projections,
+        )
+        return SimulationResult(
+            scenario=result_sc if result_sc is not None else sc,
+            controller=self.controller.name or type(self.controller).__name__,
+            positions=positions,
+            status=status,
+            metrics=metrics,
+            targets=targets,
+            flagged_counts=np.array(self._flagged_log, dtype=np.int64),
+            step_times=np.array(self._times),
+            cells=cells_log,
+            options={"controller_options": dict(self._controller_options), "deadlock": self._deadlock},
+        )
+
+    def _padded(self, status_now: np.ndarray):
+        """Trajectory, targets, scenario and status over every robot that took part."""
+        n0 = self.scenario.n_robots
+        if all(ids is self._traj_ids[0] for ids in self._traj_ids) and self._next_id == n0:
+            positions = np.stack(self._traj)
+            empty = np.empty((0, n0, 2))
+            targets = np.stack(self._targets_log) if self._targets_log else empty
+            sc = self.scenario if self._current is self.scenario else self.scenario.replace(goals=self._current.goals)
+            return positions, targets, sc, status_now
+        m = self._next_id
+        positions = np.full((len(self._traj), m, 2), np.nan)
+        for t, (ids, q) in enumerate(zip(self._traj_ids, self._traj)):
+            positions[t, ids] = q
+        targets = np.full((len(self._targets_log), m, 2), np.nan)
+        for t, (ids, q) in enumerate(zip(self._step_ids, self._targets_log)):
+            targets[t, ids] = q
+        status = np.empty(m, dtype="<U8")
+        for i, s in self._left.items():
+            status[i] = s
+        status[self._ids] = status_now
+        starts = np.array([self._start_of[i] for i in range(m)])
+        goals = np.array([self._goal_of[i] for i in range(m)])
+        return positions, targets, _unchecked_scenario(self.scenario, starts, goals), status
+
+
 def simulate(
     scenario: Scenario,
     controller: str | Controller = "geometric",
@@ -171,7 +619,7 @@ def simulate(
     neighbours: str = "auto",
     **options,
 ) -> SimulationResult:
-    """Run ``scenario`` with a controller.
+    """Run ``scenario`` with a controller: a :class:`Simulator` stepped until done.
 
     Parameters
     ----------
@@ -212,126 +660,10 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
-    ctrl = make_controller(controller, **options) if isinstance(controller, str) else controller
-    nav_options = _deadlock_options(deadlock)
     limit = scenario.max_steps if max_steps is None else int(max_steps)
     if limit < 0:
         raise ValueError(f"max_steps: expected an integer >= 0, got {max_steps}")
-    _warm_up()
-    ctrl.reset(scenario)
-    nav = Navigator(scenario, nav_options)
-    rs = scenario.safety_radius
-    threshold = 2 * rs - COLLISION_TOL
-    # Regions / obstacles / erosion (issue 6): per-robot base polygons, a router
-    # for the nominal targets, and violations checked on the whole disc.
-    router = nav.router  # set by the navigator when the scenario has regions / obstacles
-    ws = router.ws if router is not None else workspace_of(scenario)
-
-    kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
-    if use_threads(scenario.n_robots):
-        _warm_up_threads()
-
-    def graph(p, region):
-        """Kinetic Delaunay neighbours for cells clipped to ``region`` (or None: static)."""
-        if kinetic is None:
-            return None
-        return kinetic.neighbours(p, region.min(axis=0), region.max(axis=0), rs)
-
-    def cells_of(p, targets):
-        if ws is not None:
-            base = ws.base_polygons(p, None if router is None else router.region)
-            return compute_cells(p, rs, base_polygons=base, neighbour_graph=graph(p, base[0]))
-        static = "auto" if neighbours == "kinetic" else neighbours
-        if scenario.workspace is not None:
-            return compute_cells(
-                p, rs, scenario.workspace, neighbours=static, neighbour_graph=graph(p, scenario.workspace)
-            )
-        bounds = open_plane_bounds(p, targets)
-        return compute_cells(p, rs, bounds=bounds, neighbours=static, neighbour_graph=graph(p, bounds))
-
-    def count_violations(p):
-        return workspace_violations(p, scenario.workspace) if ws is None else ws.count_violations(p)
-
-    p = np.array(scenario.starts, dtype=float)
-    traj = [p]
-    targets_log, flagged_log, times = [], [], []
-    cells_log: list[Cells] | None = [] if record_cells else None
-    # Separation of each configuration is measured once, at the start of the step
-    # that moves it on: from the cells' neighbour graph when cells are computed
-    # (exact, O(N)), else with a k-d tree; the final configuration after the loop.
-    min_dist, collisions = np.inf, 0
-    violations = count_violations(p)
-    failures = projections = 0
-
-    for step in range(limit):
-        if nav.reached(p).all():
-            break
-        t0 = time.perf_counter()
-        targets = nav.targets(p)
-        cells = None
-        if ctrl.uses_cells or record_cells:
-            cells = cells_of(p, targets)
-            d, c = separation(p, threshold, cells.neighbour_ptr, cells.neighbour_idx)
-        else:
-            d, c = separation(p, threshold)
-        min_dist, collisions = min(min_dist, d), collisions + c
-        out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, step))
-        p_next = np.asarray(out.positions, dtype=float)
-        nav.update(p, p_next)  # also advances the router's waypoints and regions
-        times.append(time.perf_counter() - t0)
-
-        violations += count_violations(p_next)
-        failures += out.solver_failures
-        projections += out.projections
-        targets_log.append(targets)
-        flagged_log.append(int(nav.flagged.sum()))
-        if cells_log is not None:
-            cells_log.append(cells)
-        traj.append(p_next)
-        p = p_next
-        if progress is not None:
-            progress(step + 1, limit)
-
-    d, c = separation(p, threshold)
-    min_dist, collisions = min(min_dist, d), collisions + c
-    positions = np.stack(traj)
-    reached = nav.reached(p)
-    status = nav.final_status(p)
-    if cells_log is not None:
-        cells_log.append(cells_of(p, nav.targets(p)))
-    steps = len(positions) - 1
-    lengths = path_lengths(positions)
-    straight = float(np.linalg.norm(scenario.goals - scenario.starts, axis=1).sum())
-    success = bool(reached.all())
-    metrics = {
-        "n_robots": scenario.n_robots,
-        "success": success,
-        "reached": int(reached.sum()),
-        "deadlocked": int((status == "deadlock").sum()),
-        "timed_out": int((status == "timeout").sum()),
-        "steps": steps,
-        "makespan_s": steps * scenario.dt if success else None,
-        "min_distance": float(min_dist),
-        "collisions": int(collisions),
-        "workspace_violations": int(violations),
-        "path_length_total": float(lengths.sum()),
-        "path_length_ratio": float(lengths.sum() / straight) if straight > 0 else 1.0,
-        "mean_step_ms": float(np.mean(times) * 1e3) if times else 0.0,
-        **smoothness(positions, scenario.dt),
-        **nav.metrics(),
-        "solver_failures": int(failures),
-        "projections": int(projections),
-    }
-    empty = np.empty((0, scenario.n_robots, 2))
-    return SimulationResult(
-        scenario=scenario,
-        controller=ctrl.name or type(ctrl).__name__,
-        positions=positions,
-        status=status,
-        metrics=metrics,
-        targets=np.stack(targets_log) if targets_log else empty,
-        flagged_counts=np.array(flagged_log, dtype=np.int64),
-        step_times=np.array(times),
-        cells=cells_log,
-        options={"controller_options": dict(options), "deadlock": nav_options},
+    sim = Simulator(
+        scenario, controller, deadlock=deadlock, neighbours=neighbours, record_cells=record_cells, **options
     )
+    return sim.run(limit, progress)

@@ -51,5 +51,10 @@ def smoothness(positions, dt: float) -> dict:
             out[key] = 0.0
             continue
         d = np.diff(p, n=order, axis=0) / dt**order
-        out[key] = float(np.mean(np.einsum("tnd,tnd->tn", d, d)))
+        sq = np.einsum("tnd,tnd->tn", d, d)
+        present = np.isfinite(sq)  # NaN: a robot absent in one of the steps (joined or left)
+        if present.all():
+            out[key] = float(sq.mean())
+        else:
+            out[key] = float(sq[present].mean()) if present.any() else 0.0
     return out
