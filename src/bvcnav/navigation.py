@@ -190,15 +190,21 @@ class Navigator:
     router : Router, optional
         Waypoint router; by default one is built when the scenario has
         ``regions`` or ``obstacles`` (:mod:`bvcnav.routing`), else None.
+    world : World, optional
+        The scenario's free space (built from ``scenario`` if not given); the
+        vertex rule computes cells through it.
     """
 
-    def __init__(self, scenario: Scenario, options: DeadlockOptions, router=None):
+    def __init__(self, scenario: Scenario, options: DeadlockOptions, router=None, world=None):
+        from .world import World  # world imports cells (numba kernels); keep navigation light to import
+
         self.scenario = scenario
         self.options = options
-        if router is None and (getattr(scenario, "regions", None) or getattr(scenario, "obstacles", None)):
-            from .routing import Router  # routing imports workspace only; keep the import local
+        self.world = World(scenario) if world is None else world
+        if router is None and (scenario.regions or scenario.obstacles):
+            from .routing import Router
 
-            router = Router(scenario)
+            router = Router(scenario, workspace=self.world.model)
         self.router = router
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
@@ -358,15 +364,8 @@ class Navigator:
             self._make_blockers_yield(idx, p, nominal, dist)
 
     def _vertex_waypoints(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
-        from .cells import compute_cells, open_plane_bounds  # cells import navigation's package; keep lazy
-
         sc = self.scenario
-        if self.router is not None:
-            base = self.router.ws.base_polygons(p, self.router.region)
-            cells = compute_cells(p, sc.safety_radius, base_polygons=base)
-        else:
-            bounds = None if sc.workspace is not None else open_plane_bounds(p, nominal)
-            cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds)
+        cells = self.world.cells(p, nominal, region=None if self.router is None else self.router.region)
         for i in idx:
             poly = cells.cell(int(i))
             m = len(poly)

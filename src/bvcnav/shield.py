@@ -23,6 +23,7 @@ import numpy as np
 
 from .cells import Cells, closest_points, compute_cells, open_plane_bounds
 from .controllers.base import Controller, StepInput, StepOutput
+from .world import World
 
 __all__ = ["safe_velocities", "shielded_positions", "shielded"]
 
@@ -107,20 +108,13 @@ class ShieldedController(Controller):
         self.base.reset(scenario)
 
     def step(self, inp: StepInput) -> StepOutput:
-        out = self.base.step(StepInput(inp.positions, inp.targets, None, inp.step))
+        out = self.base.step(StepInput(inp.positions, inp.targets, None, inp.step, inp.world, inp.region))
         desired = np.asarray(out.positions, dtype=float)
         cells = inp.cells
-        sc = self.scenario
-        open_plane = sc.workspace is None and not getattr(sc, "regions", None) and not getattr(sc, "obstacles", None)
-        if open_plane:
-            # The simulator clips to open_plane_bounds(p, targets); the closest
-            # point to q_i lies in D(q_i, ||q_i - p_i||): rebuild if a disc sticks out.
-            box = open_plane_bounds(inp.positions, inp.targets)
-            r = np.linalg.norm(desired - inp.positions, axis=1)[:, None]
-            if np.any(desired - r < box[0]) or np.any(desired + r > box[2]):
-                cells = compute_cells(
-                    inp.positions, sc.safety_radius, None, bounds=open_plane_bounds(inp.positions, desired)
-                )
+        world = inp.world if inp.world is not None else World(self.scenario)
+        if cells is None or not world.holds(inp.positions, inp.targets, desired):
+            # open plane: the box built for the targets would cut the closest point to ``desired``
+            cells = world.cells(inp.positions, desired, region=inp.region)
         q, projected = shielded_positions(cells, inp.positions, desired)
         return StepOutput(q, solver_failures=out.solver_failures, projections=projected)
 

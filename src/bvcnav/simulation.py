@@ -284,7 +284,7 @@ class Simulator:
         self._start_of = {int(i): s for i, s in zip(self._ids, self._p.copy())}
         self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(scenario.goals, dtype=float))}
         self._left: dict[int, str] = {}  # id -> status when it was removed
-        self._nav = Navigator(scenario, self._deadlock)
+        self._nav = Navigator(scenario, self._deadlock, world=self.world)
         self.controller.reset(scenario)
         self._kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
         if use_threads(scenario.n_robots):
@@ -404,7 +404,9 @@ class Simulator:
         else:
             d, c = separation(p, self._threshold)
         self._min_dist, self._collisions = min(self._min_dist, d), self._collisions + c
-        out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, self.step_count))
+        router = self._nav.router
+        region = None if router is None else router.region
+        out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, self.step_count, self.world, region))
         p_next = np.array(out.positions, dtype=float)
         self._nav.update(p, p_next)  # also advances the router's waypoints and regions
         self._times.append(time.perf_counter() - t0)
@@ -524,7 +526,7 @@ class Simulator:
         """
         current = self._current.replace(starts=p, goals=goals)  # validates separation and workspace
         old = self._nav
-        nav = Navigator(current, self._deadlock)
+        nav = Navigator(current, self._deadlock, world=self.world)
         keep = (carry >= 0) & ~fresh
         for name in _NAV_ROBOT_STATE:
             getattr(nav, name)[keep] = getattr(old, name)[carry[keep]]

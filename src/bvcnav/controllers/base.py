@@ -11,11 +11,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..cells import Cells
 from ..scenarios.model import Scenario
+
+if TYPE_CHECKING:
+    from ..world import World
 
 __all__ = ["Controller", "StepInput", "StepOutput"]
 
@@ -34,12 +38,20 @@ class StepInput:
         not use cells).
     step : int
         Step index, from 0.
+    world : World or None
+        The scenario's free space (:class:`bvcnav.world.World`): a controller
+        that needs cells for other targets computes them with
+        ``world.cells(positions, targets, region=region)``.
+    region : (N,) int array or None
+        Base region of each robot this step (worlds with regions).
     """
 
     positions: np.ndarray
     targets: np.ndarray
     cells: Cells | None
     step: int
+    world: World | None = None
+    region: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
