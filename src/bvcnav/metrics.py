@@ -160,7 +160,7 @@ def run_metrics(
     reached = status == "reached"
     success = bool(reached.all())
     return {
-        "n_robots": int(len(status)),
+        "n_robots": len(status),
         "success": success,
         "reached": int(reached.sum()),
         "deadlocked": int((status == "deadlock").sum()),
