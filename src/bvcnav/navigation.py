@@ -208,7 +208,7 @@ class Navigator:
         self.router = router
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
-        self._nominal = None  # cached center/goal targets, reset when a robot switches phase
+        self._nominal: np.ndarray | None = None  # cached center/goal targets, reset on a phase switch
         if scenario.center is not None:
             self.goal_phase = self._in_center(scenario.starts)
         self.stall_count = np.zeros(n, dtype=np.int64)
@@ -232,6 +232,7 @@ class Navigator:
 
     def _in_center(self, positions: np.ndarray) -> np.ndarray:
         c = self.scenario.center
+        assert c is not None  # only called for scenarios with a center region
         return distances(positions, c.position) <= c.radius
 
     def nominal_targets(self) -> np.ndarray:
@@ -242,8 +243,9 @@ class Navigator:
         if sc.center is None:
             return np.asarray(sc.goals)
         if self._nominal is None:
-            self._nominal = np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
-            self._nominal.setflags(write=False)  # shared by every step until a phase switch
+            nominal = np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
+            nominal.setflags(write=False)  # shared by every step until a phase switch
+            self._nominal = nominal
         return self._nominal
 
     def targets(self, positions: np.ndarray) -> np.ndarray:

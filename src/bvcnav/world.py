@@ -55,7 +55,7 @@ class World:
         Regions, obstacles and erosion (``kind == "regions"``).
     """
 
-    def __init__(self, scenario):
+    def __init__(self, scenario) -> None:
         self.safety_radius = float(scenario.safety_radius)
         self.model: Workspace | None = workspace_of(scenario)
         self.polygon = None if self.model is not None else scenario.workspace
