@@ -34,14 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cells import closest_points
 from .base import Controller, StepInput, StepOutput
-from .geometric import geometric_step
-from .halfplanes import HalfPlanes, cell_halfplanes, max_violation
+from .halfplanes import HalfPlanes, cell_halfplanes
+from .safety import finish_step
 
 __all__ = ["ILQRController", "BarrierProblem", "stage_derivatives", "trajectory_cost", "ilqr_solve", "ILQRResult"]
-
-INSIDE_TOL = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -375,19 +372,6 @@ class ILQRController(Controller):
         self.solve_times.append(time.perf_counter() - t0)
         ok = usable & np.isfinite(res.cost) & np.isfinite(res.x).all(axis=(1, 2))
         p1 = np.where(ok[:, None], res.x[:, 1], p)
-        failed = ~ok & ~hp.empty
-        if failed.any():
-            fb, _ = geometric_step(cells, p, tg, sc.max_speed * dt)
-            p1[failed] = fb[failed]
-        p1[hp.empty] = p[hp.empty]
-        d = p1 - p
-        dist = np.linalg.norm(d, axis=1)
-        max_step = sc.max_speed * dt
-        over = dist > max_step
-        p1[over] = p[over] + d[over] * (max_step / dist[over])[:, None]
-        outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
-        if outside.any():
-            cp, _ = closest_points(cells, p1)
-            p1[outside] = cp[outside]
+        safe = finish_step(cells, p, p1, max_step=sc.max_speed * dt, failed=~ok, targets=tg, halfplanes=hp)
         self._u = np.where(ok[:, None, None], res.u, 0.0)
-        return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
+        return StepOutput(safe.positions, solver_failures=safe.failed, projections=safe.projected)

@@ -58,11 +58,10 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from ..cells import closest_points
 from .base import Controller, StepInput, StepOutput
-from .geometric import geometric_step
 from .halfplanes import HalfPlanes, cell_halfplanes, max_violation
 from .mpc_dense import CondensedSingleIntegrator
+from .safety import finish_step
 
 __all__ = ["MPCController", "QPLayout", "build_qp_layout", "qp_vectors", "DYNAMICS", "LAYOUTS", "SOLVERS"]
 
@@ -81,7 +80,6 @@ _SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE.value
 #: A plan from an inaccurate solve is used only if it violates the cell by less (m).
 _INACCURATE_TOL = 1e-6
 #: Inside-cell tolerance of the executed position (m).
-INSIDE_TOL = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -554,30 +552,19 @@ class MPCController(Controller):
         if nx == 4:
             v1 = np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1) + 2 : L.ix(1) + 4]), 0.0)
         failed = ~ok & ~hp.empty
-        if failed.any():
-            if nx == 2:
-                fb, _ = geometric_step(cells, p, tg, max_step)
-                p1[failed] = fb[failed]
-            else:
-                # brake as hard as allowed: v_1 = v_0 - dt a, ||a|| <= max_accel
-                v0 = self.velocities[failed]
-                dv = np.linalg.norm(v0, axis=1, keepdims=True)
-                cut = np.minimum(dv, self.max_accel * dt)
-                a = -v0 / np.maximum(dv, 1e-300) * (cut / dt)
-                p1[failed] = p[failed] + dt * v0 + 0.5 * dt * dt * a
-                v1[failed] = v0 + dt * a
-        p1[hp.empty] = p[hp.empty]
+        if failed.any() and nx == 4:
+            # brake as hard as allowed: v_1 = v_0 - dt a, ||a|| <= max_accel
+            v0 = self.velocities[failed]
+            dv = np.linalg.norm(v0, axis=1, keepdims=True)
+            cut = np.minimum(dv, self.max_accel * dt)
+            a = -v0 / np.maximum(dv, 1e-300) * (cut / dt)
+            p1[failed] = p[failed] + dt * v0 + 0.5 * dt * dt * a
+            v1[failed] = v0 + dt * a
         v1[hp.empty] = 0.0
-
-        # never exceed max_speed * dt (solver tolerance), then the cell check
-        d = p1 - p
-        dist = np.linalg.norm(d, axis=1)
-        over = dist > max_step
-        p1[over] = p[over] + d[over] * (max_step / dist[over])[:, None]
-        outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
-        if outside.any():
-            cp, _ = closest_points(cells, p1)
-            p1[outside] = cp[outside]
+        safe = finish_step(
+            cells, p, p1, max_step=max_step, failed=failed if nx == 2 else None, targets=tg, halfplanes=hp
+        )
+        p1 = safe.positions
         self.velocities = v1
         self._z = np.where(ok[:, None], z, 0.0)
         states = np.nan_to_num(z[:, : L.horizon * nx]).reshape(n, L.horizon, nx)
@@ -587,7 +574,7 @@ class MPCController(Controller):
         self.last_plan_velocities = np.zeros_like(self.last_plan)
         if nx == 4:
             self.last_plan_velocities = np.where(ok[:, None, None], states[:, :, 2:], np.nan)
-        return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
+        return StepOutput(p1, solver_failures=int(failed.sum()), projections=safe.projected)
 
     def _step_daqp(self, inp, p, tg, cells, n, dt, max_step):
         """One step with the condensed DAQP backend (single integrator)."""
@@ -602,25 +589,14 @@ class MPCController(Controller):
         uu = np.nan_to_num(u).reshape(n, T, 2)
         rel = dt * np.cumsum(uu, axis=1)  # p_1..p_T - p_0
         p1 = p + np.where(ok[:, None], rel[:, 0], 0.0)
-        failed = ~ok & ~hp.empty
-        if failed.any():
-            fb, _ = geometric_step(cells, p, tg, max_step)
-            p1[failed] = fb[failed]
-        p1[hp.empty] = p[hp.empty]
-        d = p1 - p
-        dist = np.linalg.norm(d, axis=1)
-        over = dist > max_step
-        p1[over] = p[over] + d[over] * (max_step / dist[over])[:, None]
-        outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
-        if outside.any():
-            cp, _ = closest_points(cells, p1)
-            p1[outside] = cp[outside]
+        safe = finish_step(cells, p, p1, max_step=max_step, failed=~ok, targets=tg, halfplanes=hp)
+        p1 = safe.positions
         self.velocities = np.zeros((n, 2))
         self.last_plan = np.where(ok[:, None, None], p[:, None, :] + rel, np.nan)
         self.last_plan_velocities = np.zeros_like(self.last_plan)
         #: (N, 2T) inputs of the last step (DAQP backend; NaN where not solved)
         self.last_inputs = np.where(ok[:, None], u, np.nan)
-        return StepOutput(p1, solver_failures=int(failed.sum()), projections=int(outside.sum()))
+        return StepOutput(p1, solver_failures=safe.failed, projections=safe.projected)
 
     def _plan_violation(self, zi, hp, i, pi):
         """Largest cell violation (m) of robot ``i``'s planned positions ``zi``."""
