@@ -98,7 +98,7 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
     steps = len(timed.step_times)
 
     def per_robot(ctrl):
-        t = np.array(ctrl.robot_solve_times) * 1e3
+        t = np.array(ctrl.diagnostics.robot_solve_times) * 1e3
         if len(t) == steps * n:  # every robot solved at every step: keep the step structure
             return t.reshape(steps, n)
         return None
@@ -133,8 +133,8 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
         f"run ({steps} steps, default MPC drives): success {m['success']}, collisions {m['collisions']}, "
         f"solver failures {m['solver_failures']}, projections {m['projections']}"
     )
-    if mpc.backend == "daqp" and mpc.daqp_iterations:
-        it = np.concatenate(mpc.daqp_iterations[skip:])
+    if mpc.backend == "daqp" and mpc.diagnostics.iterations:
+        it = np.concatenate(mpc.diagnostics.iterations[skip:])
         it = it[it > 0]
         lines.append(
             f"DAQP active-set iterations per robot-solve (hot start): median {np.median(it):.0f}, "

@@ -91,7 +91,7 @@ def test_mpc_matches_dense_reference(target, solver):
         "mpc", sc, cells, t, horizon=T, eps_abs=1e-8, eps_rel=1e-8, cell_margin=0.0, polish=True, solver=solver
     )
     ref = _reference_plan(np.array(p[0]), np.array(target), cells.cell(0), T, sc.dt, sc.max_speed, 1.0, 0.1, 10.0)
-    np.testing.assert_allclose(ctrl.last_plan[0], ref, atol=1e-4)
+    np.testing.assert_allclose(ctrl.diagnostics.last_plan[0], ref, atol=1e-4)
     np.testing.assert_allclose(out.positions[0], ref[0], atol=1e-4)
     assert out.solver_failures == 0
 
@@ -130,9 +130,11 @@ def test_daqp_agrees_with_osqp(seed):
     hp = cell_halfplanes(cells)
     from bvcnav.controllers.halfplanes import max_violation
 
-    assert (max_violation(hp, a.last_plan).max(axis=1) > -2e-3).sum() >= 3
-    np.testing.assert_allclose(a.last_inputs[:, :2], (b.last_plan[:, 0] - sc.starts) / sc.dt, atol=1e-4)
-    np.testing.assert_allclose(a.last_plan, b.last_plan, atol=1e-4)
+    assert (max_violation(hp, a.diagnostics.last_plan).max(axis=1) > -2e-3).sum() >= 3
+    np.testing.assert_allclose(
+        a.diagnostics.last_inputs[:, :2], (b.diagnostics.last_plan[:, 0] - sc.starts) / sc.dt, atol=1e-4
+    )
+    np.testing.assert_allclose(a.diagnostics.last_plan, b.diagnostics.last_plan, atol=1e-4)
     np.testing.assert_allclose(oa.positions, ob.positions, atol=1e-4)
 
 
@@ -228,7 +230,7 @@ def test_infeasible_qp_falls_back_and_is_counted(solver):
     assert out.solver_failures == 6
     geo, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
     np.testing.assert_allclose(out.positions, geo)
-    assert np.isnan(ctrl.last_plan).all()
+    assert np.isnan(ctrl.diagnostics.last_plan).all()
     if solver == "daqp":
         assert (ctrl._dense.exitflags < 0).all()
 
@@ -262,10 +264,10 @@ def test_double_integrator_plan_stops_in_cell():
     ctrl, out = _one_step("mpc", sc, cells, t, dynamics="double_integrator", horizon=20, refine=True)
     assert out.solver_failures == 0
     hp = cell_halfplanes(cells)
-    plan = ctrl.last_plan
+    plan = ctrl.diagnostics.last_plan
     for t in range(plan.shape[1]):
         assert inside_cells(hp, plan[:, t], tol=1e-6).all()
-    vel = ctrl.last_plan_velocities
+    vel = ctrl.diagnostics.last_plan_velocities
     np.testing.assert_allclose(vel[:, -1], 0.0, atol=1e-6)  # v_T = 0 (equality rows)
     assert np.linalg.norm(vel, axis=2).max() <= sc.max_speed + 1e-4
     _assert_safe(sc, cells, out.positions)

@@ -14,10 +14,10 @@ the center region in phase 1, else ``g_i``), ``d_i = ||n_i - p_i||``,
 
 Navigation
 ----------
-* **Two-phase navigation** (spec II-A, II-D): with a center region ``C``, a
+* **Two-phase navigation** (Guo & Zuo, sections II-A and II-D): with a center region ``C``, a
   robot targets ``C``'s centre until ``||p - c|| <= r_center``, then its goal
   (sticky; robots starting inside C go straight to their goals).
-* **Routes** (issue 6): with ``workspace.regions`` or ``obstacles`` the
+* **Routes**: with ``workspace.regions`` or ``obstacles`` the
   nominal target is the robot's current waypoint from a
   :class:`bvcnav.routing.Router` (through region overlaps, around obstacles);
   the router advances in :meth:`Navigator.update` and its ``region`` is the

@@ -10,7 +10,7 @@ checks separation and the workspace every step and reports any violation.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -21,7 +21,7 @@ from ..scenarios.model import Scenario
 if TYPE_CHECKING:
     from ..world import World
 
-__all__ = ["Controller", "StepInput", "StepOutput"]
+__all__ = ["Controller", "Diagnostics", "StepInput", "StepOutput"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,8 +73,45 @@ class StepOutput:
     projections: int = 0
 
 
+@dataclass(eq=False)
+class Diagnostics:
+    """What a controller measured about its own solves during a run.
+
+    Reset by :meth:`Controller.reset`; optimisers append to it every step.
+
+    Attributes
+    ----------
+    solve_times : list of float, s
+        Wall time inside the solver(s) at each step, all robots.
+    robot_solve_times : list of float, s
+        Wall time of each single-robot solve (one entry per robot and step).
+    iterations : list of (N,) int arrays
+        Solver iterations of every robot at each step (0: not solved).
+    refinements : int
+        Solves re-run with tighter tolerances.
+    last_plan : (N, T, 2) float array or None, m
+        Planned positions ``p_1..p_T`` of the last step (NaN where a solve failed).
+    last_plan_velocities : (N, T, 2) float array or None, m/s
+        Planned velocities (double integrator; zeros otherwise).
+    last_inputs : (N, 2T) float array or None
+        Inputs of the last step (condensed QP backends; NaN where not solved).
+    """
+
+    solve_times: list[float] = field(default_factory=list)
+    robot_solve_times: list[float] = field(default_factory=list)
+    iterations: list[np.ndarray] = field(default_factory=list)
+    refinements: int = 0
+    last_plan: np.ndarray | None = None
+    last_plan_velocities: np.ndarray | None = None
+    last_inputs: np.ndarray | None = None
+
+
 class Controller(ABC):
-    """Base class: ``__init__`` stores options, ``reset`` sees the scenario."""
+    """Base class: ``__init__`` stores options, ``reset`` sees the scenario.
+
+    After :meth:`reset`, ``diagnostics`` (:class:`Diagnostics`) collects
+    solver measurements of the run.
+    """
 
     #: Registered name, e.g. ``"geometric"``.
     name: str = ""
@@ -84,6 +121,13 @@ class Controller(ABC):
     def reset(self, scenario: Scenario) -> None:
         """Prepare for a new run of ``scenario`` (allocate solvers, etc.)."""
         self.scenario = scenario
+        self.diagnostics = Diagnostics()
+
+    def cells_of(self, inp: StepInput) -> Cells:
+        """The step's cells; a BVC controller cannot step without them."""
+        if inp.cells is None:
+            raise ValueError(f"cells: controller {self.name!r} needs the buffered Voronoi cells of the step")
+        return inp.cells
 
     @abstractmethod
     def step(self, inp: StepInput) -> StepOutput:

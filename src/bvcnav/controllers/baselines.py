@@ -312,7 +312,7 @@ class ORCAController(Controller):
         if walls:
             sim.process_obstacles()
         self._sim = sim
-        self._last = None
+        self._last: np.ndarray | None = None
 
     def step(self, inp: StepInput) -> StepOutput:
         sc = self.scenario

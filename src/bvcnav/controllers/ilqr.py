@@ -1,4 +1,4 @@
-"""iLQR BVC controller with a log barrier (the spec's section II-C), batched over robots.
+"""iLQR BVC controller with a log barrier (Guo & Zuo, section II-C), batched over robots.
 
 Notation (per robot; all arrays carry a leading robot axis N)::
 
@@ -11,7 +11,7 @@ Notation (per robot; all arrays carry a leading robot axis N)::
         + sum_{t=1}^{T-1} -mu sum_k log s_{t,k}
         + qf ||x_T - g||^2 - mu sum_k log s_{T,k}
 
-This is spec eq. (9) with the cell and speed constraints turned into log
+This is Guo & Zuo eq. (9) with the cell and speed constraints turned into log
 barriers (plain iLQR has no inequality constraints). Each iLQR iteration runs
 a backward pass for the gains ``K_t, k_t`` and a forward pass with a line
 search on ``alpha`` (per robot, all candidate ``alpha`` rolled out at once);
@@ -248,7 +248,7 @@ def ilqr_solve(
     u = np.array(u_init, dtype=float)
     x = rollout(pb.x0, u, pb.dt)
     it = 0
-    J = None
+    J = trajectory_cost(pb, x, u)
     for mu in mu_schedule:
         p = pb.with_mu(mu)
         J = trajectory_cost(p, x, u)
@@ -296,9 +296,9 @@ class ILQRController(Controller):
     Parameters
     ----------
     horizon : int
-        T (spec: 20).
+        T (Guo & Zuo: 20).
     q, r, qf : float
-        Weights of spec eq. (9).
+        Weights of Guo & Zuo eq. (9).
     mu_schedule : tuple of float
         Barrier weights, decreasing.
     iters_per_mu : int
@@ -338,14 +338,13 @@ class ILQRController(Controller):
         mus = tuple(float(m) for m in self.mu_schedule)
         if not mus or min(mus) <= 0:
             raise ValueError(f"mu_schedule: expected positive numbers, got {self.mu_schedule!r}")
-        self._u = None
-        self.solve_times: list[float] = []
+        self._u: np.ndarray | None = None
 
     def step(self, inp: StepInput) -> StepOutput:
         sc = self.scenario
         p = np.asarray(inp.positions, dtype=float)
         tg = np.asarray(inp.targets, dtype=float)
-        cells = inp.cells
+        cells = self.cells_of(inp)
         n = len(p)
         dt = sc.dt
         T = int(self.horizon)
@@ -369,7 +368,7 @@ class ILQRController(Controller):
         b[~usable, 0] = p[~usable, 0] + 1.0
         pb = BarrierProblem(A, b, mask, p, tg, dt, vmax, self.q, self.r, self.qf, self.mu_schedule[0])
         res = ilqr_solve(pb, u0, mu_schedule=self.mu_schedule, iters_per_mu=int(self.iters_per_mu))
-        self.solve_times.append(time.perf_counter() - t0)
+        self.diagnostics.solve_times.append(time.perf_counter() - t0)
         ok = usable & np.isfinite(res.cost) & np.isfinite(res.x).all(axis=(1, 2))
         p1 = np.where(ok[:, None], res.x[:, 1], p)
         safe = finish_step(cells, p, p1, max_step=sc.max_speed * dt, failed=~ok, targets=tg, halfplanes=hp)

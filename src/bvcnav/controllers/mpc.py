@@ -1,4 +1,4 @@
-"""Model-predictive BVC controller (Zhou et al. 2017, Problem 1; spec eq. 9).
+"""Model-predictive BVC controller (Zhou et al. 2017, Problem 1; Guo & Zuo eq. 9).
 
 Notation (per robot; ``p`` position, ``v`` velocity, ``u`` input, ``g`` target)::
 
@@ -306,7 +306,7 @@ class MPCController(Controller):
     Parameters
     ----------
     horizon : int
-        T, planning steps (spec: 20).
+        T, planning steps (Guo & Zuo: 20).
     q, r, qf : float
         Weights ``Q = q I``, ``R = r I``, ``Q_f = qf I``.
     dynamics : {"single_integrator", "double_integrator"}
@@ -409,16 +409,8 @@ class MPCController(Controller):
         n = scenario.n_robots
         self.velocities = np.zeros((n, 2))
         self._K = 0
-        self._solvers = None
-        self._z = None
-        #: Wall time spent inside OSQP at each step (s); divide by N per robot.
-        self.solve_times: list[float] = []
-        #: Wall time of each single-robot update + solve (``per_robot`` layout), s.
-        self.robot_solve_times: list[float] = []
-        #: Solves re-run with tighter tolerances (``refine``).
-        self.refinements = 0
-        #: DAQP backend: (N,) active-set iterations of every step (0 for robots not solved).
-        self.daqp_iterations: list[np.ndarray] = []
+        self._solvers: list | None = None
+        self._z: np.ndarray | None = None
 
     def _build(self, K: int, n: int):
         sc = self.scenario
@@ -475,7 +467,7 @@ class MPCController(Controller):
         sc = self.scenario
         p = np.asarray(inp.positions, dtype=float)
         tg = np.asarray(inp.targets, dtype=float)
-        cells = inp.cells
+        cells = self.cells_of(inp)
         n = len(p)
         dt = sc.dt
         max_step = sc.max_speed * dt
@@ -486,6 +478,8 @@ class MPCController(Controller):
         L = self._qp
         if self.backend == "daqp":
             return self._step_daqp(inp, p, tg, cells, n, dt, max_step)
+        solvers = self._solvers
+        assert solvers is not None  # built above
         hp = cell_halfplanes(cells, self._K)
         q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, sc.max_speed, self.max_accel, self.cell_margin)
         # empty cells: the robot stays put; give its block a trivially feasible problem
@@ -501,7 +495,7 @@ class MPCController(Controller):
         z = np.full((n, L.n), np.nan)
         ok = np.zeros(n, dtype=bool)
         if self.layout == "batched":
-            s = self._solvers[0]
+            s = solvers[0]
             s.update(q=q.ravel().copy(), l=lo.ravel().copy(), u=hi.ravel().copy(), Ax=Ax.ravel().copy())
             if zshift is not None:
                 s.warm_start(x=zshift.ravel().copy())
@@ -512,7 +506,7 @@ class MPCController(Controller):
                 ok[:] = True if st == _SOLVED else self._plan_ok(z, hp, p)
         else:
             inacc = np.zeros(n, dtype=bool)
-            for i, s in enumerate(self._solvers):
+            for i, s in enumerate(solvers):
                 if hp.empty[i]:
                     continue
                 ti = time.perf_counter()
@@ -535,15 +529,15 @@ class MPCController(Controller):
                     res = s.solve(raise_error=False)
                     s.update_settings(eps_abs=self.eps_abs, eps_rel=self.eps_rel)
                     st = res.info.status_val
-                    self.refinements += 1
+                    self.diagnostics.refinements += 1
                 if st in (_SOLVED, _SOLVED_INACCURATE) and res.x is not None:
                     z[i] = res.x
                     ok[i] = True
                     inacc[i] = st == _SOLVED_INACCURATE
-                self.robot_solve_times.append(time.perf_counter() - ti)
+                self.diagnostics.robot_solve_times.append(time.perf_counter() - ti)
             if inacc.any():
                 ok &= self._plan_ok(np.nan_to_num(z), hp, p) | ~inacc
-        self.solve_times.append(time.perf_counter() - t0)
+        self.diagnostics.solve_times.append(time.perf_counter() - t0)
         ok &= ~hp.empty & np.isfinite(z).all(axis=1)
 
         nx = L.nx
@@ -568,12 +562,11 @@ class MPCController(Controller):
         self.velocities = v1
         self._z = np.where(ok[:, None], z, 0.0)
         states = np.nan_to_num(z[:, : L.horizon * nx]).reshape(n, L.horizon, nx)
-        #: (N, T, 2) planned positions p_1..p_T of the last step (NaN where the solver failed).
-        self.last_plan = np.where(ok[:, None, None], p[:, None, :] + states[:, :, :2], np.nan)
-        #: (N, T, 2) planned velocities v_1..v_T (double integrator; zeros otherwise).
-        self.last_plan_velocities = np.zeros_like(self.last_plan)
+        diag = self.diagnostics
+        diag.last_plan = np.where(ok[:, None, None], p[:, None, :] + states[:, :, :2], np.nan)
+        diag.last_plan_velocities = np.zeros_like(diag.last_plan)
         if nx == 4:
-            self.last_plan_velocities = np.where(ok[:, None, None], states[:, :, 2:], np.nan)
+            diag.last_plan_velocities = np.where(ok[:, None, None], states[:, :, 2:], np.nan)
         return StepOutput(p1, solver_failures=int(failed.sum()), projections=safe.projected)
 
     def _step_daqp(self, inp, p, tg, cells, n, dt, max_step):
@@ -582,9 +575,9 @@ class MPCController(Controller):
         T = self.horizon
         hp = cell_halfplanes(cells, self._K)
         t0 = time.perf_counter()
-        u, ok = D.solve(hp, p, tg, self.cell_margin, self.robot_solve_times)
-        self.solve_times.append(time.perf_counter() - t0)
-        self.daqp_iterations.append(D.iterations.copy())
+        u, ok = D.solve(hp, p, tg, self.cell_margin, self.diagnostics.robot_solve_times)
+        self.diagnostics.solve_times.append(time.perf_counter() - t0)
+        self.diagnostics.iterations.append(D.iterations.copy())
         ok &= ~hp.empty & np.isfinite(u).all(axis=1)
         uu = np.nan_to_num(u).reshape(n, T, 2)
         rel = dt * np.cumsum(uu, axis=1)  # p_1..p_T - p_0
@@ -592,10 +585,10 @@ class MPCController(Controller):
         safe = finish_step(cells, p, p1, max_step=max_step, failed=~ok, targets=tg, halfplanes=hp)
         p1 = safe.positions
         self.velocities = np.zeros((n, 2))
-        self.last_plan = np.where(ok[:, None, None], p[:, None, :] + rel, np.nan)
-        self.last_plan_velocities = np.zeros_like(self.last_plan)
-        #: (N, 2T) inputs of the last step (DAQP backend; NaN where not solved)
-        self.last_inputs = np.where(ok[:, None], u, np.nan)
+        diag = self.diagnostics
+        diag.last_plan = np.where(ok[:, None, None], p[:, None, :] + rel, np.nan)
+        diag.last_plan_velocities = np.zeros_like(diag.last_plan)
+        diag.last_inputs = np.where(ok[:, None], u, np.nan)
         return StepOutput(p1, solver_failures=safe.failed, projections=safe.projected)
 
     def _plan_violation(self, zi, hp, i, pi):
