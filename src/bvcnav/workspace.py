@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .geometry.polygon import as_convex_polygon, clip_buffer, polygon_area, polygon_halfplanes
+from .geometry.polygon import as_convex_polygon, clip_buffer, polygon_area, polygon_halfplanes, vertex_tolerance
 
 __all__ = [
     "Workspace",
@@ -81,13 +81,21 @@ def _clip_numpy(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
 
 
 def _clean(poly: np.ndarray) -> np.ndarray:
-    """Drop repeated vertices; empty ``(0, 2)`` if fewer than 3 remain or no area."""
+    """Drop repeated vertices; empty ``(0, 2)`` if fewer than 3 remain or no area.
+
+    Absolute tolerances (:func:`~bvcnav.geometry.polygon.vertex_tolerance`, a
+    few ulps of the coordinates), so a small polygon far from the origin keeps
+    its vertices; "no area" means thinner than that tolerance.
+    """
     if len(poly) == 0:
         return np.zeros((0, 2))
-    scale = 1.0 + float(np.abs(poly).max())
-    keep = np.linalg.norm(poly - np.roll(poly, 1, axis=0), axis=1) > 1e-12 * scale
+    tol = vertex_tolerance(poly)
+    keep = np.max(np.abs(poly - np.roll(poly, 1, axis=0)), axis=1) > tol
     poly = poly[keep] if keep.any() else poly[:1]
-    if len(poly) < 3 or polygon_area(poly) <= 1e-18 * scale * scale:
+    if len(poly) < 3:
+        return np.zeros((0, 2))
+    perimeter = float(np.linalg.norm(poly - np.roll(poly, 1, axis=0), axis=1).sum())
+    if polygon_area(poly) <= tol * perimeter:
         return np.zeros((0, 2))
     return poly
 
