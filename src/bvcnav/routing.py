@@ -39,7 +39,88 @@ from scipy.sparse.csgraph import dijkstra
 from .geometry.polygon import polygon_halfplanes
 from .workspace import Workspace, intersect_convex, offset_polygon, segments_clear, workspace_of
 
-__all__ = ["Router", "Roadmap", "build_roadmap", "region_graph"]
+__all__ = ["Router", "Roadmap", "NoRouteError", "build_roadmap", "region_graph", "segments_clear_of_discs"]
+
+
+class NoRouteError(ValueError):
+    """No route from a robot's start to its goal; ``robot`` is its index."""
+
+    def __init__(self, robot: int):
+        self.robot = int(robot)
+        super().__init__(
+            f"robots[{robot}]: no route from start to goal in the workspace (is the free space connected?)"
+        )
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``p`` to segments ``a -> b`` (broadcast over leading axes), m."""
+    d = b - a
+    ll = np.einsum("...j,...j->...", d, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ll > 0, np.einsum("...j,...j->...", p - a, d) / ll, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    q = a + t[..., None] * d
+    return np.linalg.norm(p - q, axis=-1)
+
+
+def segments_clear_of_discs(a: np.ndarray, b: np.ndarray, ws: Workspace, tol: float = 1e-9) -> np.ndarray:
+    """Whether each segment ``a -> b`` keeps at least ``ws.margin`` from every obstacle.
+
+    The exact test for the disc-grown obstacles ``O^m`` (no miter, no
+    clearance): the segment must not cross an obstacle, and its distance to
+    every obstacle edge must be at least ``margin - tol``. This is the test
+    for legs that start or end where a robot actually is, which may be as
+    close as ``margin`` to an obstacle.
+
+    Parameters
+    ----------
+    a, b : (S, 2) arrays, m
+    ws : Workspace
+    tol : float, m
+
+    Returns
+    -------
+    (S,) bool
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    ok = np.ones(len(a), dtype=bool)
+    if not ws.obstacles or not len(a):
+        return ok
+    A, c = _inflated(ws, -ws.margin)  # the raw obstacles
+    ok &= segments_clear(a, b, A, c, eps=0.0)
+    if ws.margin <= 0:
+        return ok
+    # Clear of the mitered offset by the margin (a superset of O^m): clear. Test the rest exactly.
+    A, c = _inflated(ws, 0.0)
+    unsure = np.flatnonzero(ok & ~segments_clear(a, b, A, c))
+    if not len(unsure):
+        return ok
+    ok[unsure] = _clear_of_discs_exact(a[unsure], b[unsure], ws, tol)
+    return ok
+
+
+def _clear_of_discs_exact(a: np.ndarray, b: np.ndarray, ws: Workspace, tol: float) -> np.ndarray:
+    """Segment-to-obstacle distances >= margin - tol, for segments that cross no obstacle."""
+    ok = np.ones(len(a), dtype=bool)
+    chunk = max(1, 2_000_000 // max(1, ws._obs_V.shape[0] * ws._obs_V.shape[1]))
+    for lo in range(0, len(a), chunk):
+        sa, sb = a[lo : lo + chunk, None, None, :], b[lo : lo + chunk, None, None, :]
+        p = ws._obs_V[None]  # (1, K, E, 2); padding repeats the last vertex (zero-length edges)
+        q = np.roll(ws._obs_V, -1, axis=1)[None]
+        # the closing edge of a padded obstacle runs from its last real vertex to vertex 0
+        last = np.arange(ws._obs_V.shape[1])[None, :] == (ws._obs_count[:, None] - 1)
+        q = np.where(last[None, ..., None], ws._obs_V[None, :, :1, :], q)
+        d = np.minimum.reduce(
+            [
+                _point_segment_distance(sa, p, q),
+                _point_segment_distance(sb, p, q),
+                _point_segment_distance(p, sa, sb),
+                _point_segment_distance(q, sa, sb),
+            ]
+        )
+        ok[lo : lo + chunk] &= d.min(axis=(1, 2)) >= ws.margin - tol
+    return ok
 
 
 def _centroid(poly: np.ndarray) -> np.ndarray:
@@ -116,28 +197,38 @@ class Roadmap:
         s = np.einsum("kej,nj->nke", self.block_A, pts) - self.block_b[None]
         return (s.max(axis=2) < 0).any(axis=1)
 
-    def connect(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def connect(
+        self, a: np.ndarray, b: np.ndarray, *, exact: bool = False, pairwise: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Visibility weights and leg regions between point sets ``a (P, 2)`` and ``b (Q, 2)``.
+
+        ``exact`` tests segments against the obstacles grown by the margin
+        only (:func:`segments_clear_of_discs`), not by ``margin + clearance / 2``:
+        for legs from where a robot is, which may be closer than that.
+        ``pairwise`` joins ``a[i]`` to ``b[i]`` only (``P == Q``).
 
         Returns
         -------
-        weights : (P, Q) array, m (inf: not connected)
-        region : (P, Q) int array, -1 where not connected
+        weights : (P, Q) array, m (inf: not connected); (P,) when pairwise
+        region : (P, Q) int array, -1 where not connected; (P,) when pairwise
         """
         ia = self.ws.in_regions(a)
         ib = self.ws.in_regions(b)
-        common = ia[:, None, :] & ib[None, :, :]  # (P, Q, L)
-        region = np.where(common.any(axis=2), np.argmax(common, axis=2), -1)
-        P, Q = len(a), len(b)
-        weights = np.full((P, Q), np.inf)
+        common = ia & ib if pairwise else ia[:, None, :] & ib[None, :, :]  # (P, [Q,] L)
+        region = np.where(common.any(axis=-1), np.argmax(common, axis=-1), -1)
+        weights = np.full(region.shape, np.inf)
         cand = np.flatnonzero(region.ravel() >= 0)
         if len(cand):
+            Q = 1 if pairwise else len(b)
             pa = a[cand // Q]
-            pb = b[cand % Q]
-            clear = segments_clear(pa, pb, self.block_A, self.block_b)
+            pb = b[cand if pairwise else cand % Q]
+            if exact:
+                clear = segments_clear_of_discs(pa, pb, self.ws)
+            else:
+                clear = segments_clear(pa, pb, self.block_A, self.block_b)
             w = weights.ravel()
             w[cand[clear]] = np.linalg.norm(pb[clear] - pa[clear], axis=1)
-            weights = w.reshape(P, Q)
+            weights = w.reshape(region.shape)
         region = np.where(np.isfinite(weights), region, -1)
         return weights, region
 
@@ -156,7 +247,10 @@ class Router:
         Must have ``regions`` or ``obstacles`` (see :func:`bvcnav.workspace.workspace_of`).
     clearance : float, m, optional
         Extra distance of obstacle-corner waypoints beyond ``margin``;
-        default ``max(r_s, 0.1)``.
+        default ``max(r_s, 0.1)``. When some robot has no route with it
+        (a passage narrower than ``2 margin + 1.5 clearance``), the roadmap is
+        rebuilt with ``clearance / 4``, ``/ 16``, ``/ 64``, ``/ 256`` before
+        :class:`NoRouteError` is raised; ``clearance_used`` is the one that routed.
     reach : float, m, optional
         A waypoint counts as reached within this distance; default
         ``max(max_speed * dt, goal_tolerance)``.
@@ -187,8 +281,16 @@ class Router:
         rs = scenario.safety_radius
         self.clearance = max(rs, 0.1) if clearance is None else float(clearance)
         self.reach = max(scenario.max_speed * scenario.dt, scenario.goal_tolerance) if reach is None else float(reach)
-        self.roadmap = build_roadmap(ws, self.clearance)
-        self.routes, self.leg_regions = self._plan(np.asarray(scenario.starts), np.asarray(scenario.goals))
+        starts, goals = np.asarray(scenario.starts), np.asarray(scenario.goals)
+        for k in range(5):
+            self.clearance_used = self.clearance / 4**k
+            self.roadmap = build_roadmap(ws, self.clearance_used)
+            try:
+                self.routes, self.leg_regions = self._plan(starts, goals)
+                break
+            except NoRouteError:
+                if k == 4:
+                    raise
         n = scenario.n_robots
         self.leg = np.zeros(n, dtype=np.int64)
         m = max(len(r) for r in self.routes)
@@ -200,46 +302,66 @@ class Router:
 
     # ------------------------------------------------------------ planning
 
+    def _endpoint_legs(self, starts: np.ndarray, goals: np.ndarray, exact: bool):
+        """Legs start -> node (N, M), node -> goal (M, N) and start -> goal (N,): weights and regions."""
+        rm = self.roadmap
+        return (
+            rm.connect(starts, rm.nodes, exact=exact),
+            rm.connect(rm.nodes, goals, exact=exact),
+            rm.connect(starts, goals, exact=exact, pairwise=True),
+        )
+
     def _plan(self, starts: np.ndarray, goals: np.ndarray):
         rm = self.roadmap
-        M = len(rm.nodes)
         n = len(starts)
-        w_sn, r_sn = rm.connect(starts, rm.nodes)  # (N, M)
-        w_ng, r_ng = rm.connect(rm.nodes, goals)  # (M, N)
-        w_sg, r_sg = rm.connect(starts, goals)
-        direct = np.diag(w_sg).copy()
-        direct_reg = np.diag(r_sg).copy()
-        if M:
+        dist = pred = None
+        if len(rm.nodes):
             w = np.where(np.isfinite(rm.weights), rm.weights, 0.0)
             dist, pred = dijkstra(csr_matrix(w), directed=False, return_predecessors=True)
-        routes, regions = [], []
-        for i in range(n):
-            best = direct[i]
-            path = None
-            if M:
-                # cost via nodes a -> ... -> b: start-a + D(a, b) + b-goal
-                total = w_sn[i][:, None] + dist + w_ng[:, i][None, :]
-                a, b = np.unravel_index(np.argmin(total), total.shape)
-                if total[a, b] < best:
-                    best = total[a, b]
-                    path = [b]
-                    while path[-1] != a:
-                        path.append(pred[a, path[-1]])
-                    path = path[::-1]
-            if not np.isfinite(best):
-                raise ValueError(
-                    f"robots[{i}]: no route from start to goal in the workspace (is the free space connected?)"
-                )
-            if path is None:
-                routes.append(goals[i][None].copy())
-                regions.append(np.array([direct_reg[i]]))
-                continue
-            pts = [rm.nodes[k] for k in path] + [goals[i]]
-            regs = [r_sn[i, path[0]]] + [rm.leg_region[path[k], path[k + 1]] for k in range(len(path) - 1)]
-            regs.append(r_ng[path[-1], i])
-            routes.append(np.array(pts))
-            regions.append(np.array(regs, dtype=np.int64))
-        return routes, regions
+        routes: list = [None] * n
+        regions: list = [None] * n
+        todo = np.arange(n)
+        # First with the roadmap's clearance; then, for robots left without a route,
+        # with legs from where they are that need only miss the obstacles grown by
+        # the margin (a robot may stand closer to an obstacle than the clearance).
+        for exact in (False, True):
+            legs = self._endpoint_legs(starts[todo], goals[todo], exact)
+            failed = []
+            for k, i in enumerate(todo):
+                found = self._route(k, goals[i], legs, dist, pred)
+                if found is None:
+                    failed.append(i)
+                else:
+                    routes[i], regions[i] = found
+            todo = np.array(failed, dtype=np.int64)
+            if not len(todo):
+                return routes, regions
+        raise NoRouteError(int(todo[0]))
+
+    def _route(self, k: int, goal: np.ndarray, legs, dist, pred):
+        """Shortest route of the k-th robot of ``legs`` (waypoints, leg regions), or None."""
+        rm = self.roadmap
+        (w_sn, r_sn), (w_ng, r_ng), (direct, direct_reg) = legs
+        best = direct[k]
+        path = None
+        if dist is not None:
+            # cost via nodes a -> ... -> b: start-a + D(a, b) + b-goal
+            total = w_sn[k][:, None] + dist + w_ng[:, k][None, :]
+            a, b = np.unravel_index(np.argmin(total), total.shape)
+            if total[a, b] < best:
+                best = total[a, b]
+                path = [b]
+                while path[-1] != a:
+                    path.append(pred[a, path[-1]])
+                path = path[::-1]
+        if not np.isfinite(best):
+            return None
+        if path is None:
+            return goal[None].copy(), np.array([direct_reg[k]])
+        pts = [rm.nodes[j] for j in path] + [goal]
+        regs = [r_sn[k, path[0]]] + [rm.leg_region[path[j], path[j + 1]] for j in range(len(path) - 1)]
+        regs.append(r_ng[path[-1], k])
+        return np.array(pts), np.array(regs, dtype=np.int64)
 
     # ----------------------------------------------------------- following
 

@@ -132,10 +132,10 @@ def as_convex_polygon(vertices, name: str = "workspace") -> np.ndarray:
     --------
     >>> as_convex_polygon([[0, 0], [0, 1], [1, 1], [1, 0], [0, 0]]).tolist()
     [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
-    >>> as_convex_polygon([[0, 10], [6, -8], [-9.5, 3], [9.5, 3], [-6, -8]], "star")
+    >>> as_convex_polygon([[0, 10], [6, -8], [-9.5, 3], [9.5, 3], [-6, -8]], "star")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: star: polygon is not simple (its boundary winds 2 times round: self-intersecting, or listed more than once)
+    ValueError: star: polygon is not simple (its boundary winds 2 times round: ...)
     """
     try:
         v = np.array(vertices, dtype=float)
@@ -196,7 +196,7 @@ def as_convex_polygon(vertices, name: str = "workspace") -> np.ndarray:
         e = np.roll(v, -1, axis=0) - v
         ep = np.roll(e, 1, axis=0)
         turn = np.arctan2(ep[:, 0] * e[:, 1] - ep[:, 1] * e[:, 0], np.einsum("ij,ij->i", ep, e))
-        winding = int(round(abs(float(turn.sum())) / (2 * np.pi)))
+        winding = round(abs(float(turn.sum())) / (2 * np.pi))
     if winding != 1:
         raise ValueError(
             f"{name}: polygon is not simple (its boundary winds {winding} times round: "

@@ -30,7 +30,7 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from .model import CenterRegion, Scenario, ScenarioError, _vector
+from .model import CenterRegion, Scenario, ScenarioError, _show, _vector
 
 __all__ = ["load_scenario", "scenario_from_dict"]
 
@@ -50,21 +50,22 @@ _REQUIRED = ("name", "robots")
 
 
 def _unknown(table: dict, allowed: set[str], prefix: str) -> None:
-    extra = sorted(set(table) - allowed)
+    extra = sorted((str(k) for k in table if k not in allowed), key=str)
     if extra:
         where = f"{prefix}." if prefix else ""
-        raise ScenarioError(f"{where}{extra[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+        key = extra[0] if extra[0].isprintable() and len(extra[0]) <= 60 else _show(extra[0], 60)
+        raise ScenarioError(f"{where}{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
 
 
 def _table(value, field: str) -> dict:
     if not isinstance(value, dict):
-        raise ScenarioError(f"{field}: expected a table, got {type(value).__name__}")
+        raise ScenarioError(f"{field}: expected a table, got {type(value).__name__} {_show(value)}")
     return value
 
 
 def _polygon(poly, field: str) -> list:
-    if not isinstance(poly, list) or not all(isinstance(v, list) for v in poly):
-        raise ScenarioError(f"{field}: expected a list of [x, y] pairs")
+    if not isinstance(poly, list):
+        raise ScenarioError(f"{field}: expected a list of [x, y] pairs, got {type(poly).__name__} {_show(poly)}")
     return [_vector(v, f"{field}[{k}]") for k, v in enumerate(poly)]
 
 
@@ -76,6 +77,8 @@ def scenario_from_dict(data: dict) -> Scenario:
     ScenarioError
         Naming the field, e.g. ``robots[3].start: expected 2 numbers, got 3``.
     """
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario: expected a table of keys (name, robots, ...), got {type(data).__name__}")
     _unknown(data, _TOP_KEYS, "")
     for key in _REQUIRED:
         if key not in data:
@@ -106,7 +109,7 @@ def scenario_from_dict(data: dict) -> Scenario:
             kwargs["regions"] = [_polygon(r, f"workspace.regions[{k}]") for k, r in enumerate(regions)]
         if "erode" in ws:
             if not isinstance(ws["erode"], bool):
-                raise ScenarioError(f"workspace.erode: expected true or false, got {ws['erode']!r}")
+                raise ScenarioError(f"workspace.erode: expected true or false, got {_show(ws['erode'])}")
             kwargs["erode"] = ws["erode"]
     if "obstacles" in data:
         obstacles = data["obstacles"]
@@ -148,11 +151,17 @@ def load_scenario(path) -> Scenario:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); save it as UTF-8"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML ({exc})") from None
+        raise ScenarioError(f"{path}: invalid TOML ({' '.join(str(exc).split())})") from None
     return scenario_from_dict(data)

@@ -16,14 +16,59 @@ from scipy.spatial import cKDTree
 
 from ..geometry.polygon import as_convex_polygon, points_in_polygon
 
-__all__ = ["Scenario", "CenterRegion", "ScenarioError"]
+__all__ = [
+    "Scenario",
+    "CenterRegion",
+    "ScenarioError",
+    "MAX_COORDINATE",
+    "MAX_DT",
+    "MAX_NAME_LENGTH",
+    "MAX_TRAJECTORY_BYTES",
+    "MIN_SCENE_SIZE",
+    "RESOLUTION_FRACTION",
+    "RESOLUTION_ULPS",
+]
 
-#: Tolerance (m) for "inside the workspace" and "at least 2 r_s apart" checks.
+#: Tolerance (m) for "inside the workspace" and "at least 2 r_s apart" checks
+#: (raised to ``RESOLUTION_ULPS`` ulps of the coordinates far from the origin).
 GEOMETRY_TOL = 1e-9
+
+#: Largest accepted coordinate magnitude, m (also bounds safety_radius,
+#: goal_tolerance and center.radius).
+MAX_COORDINATE = 1e12
+
+#: Float64 must resolve positions: ``RESOLUTION_ULPS * ulp(max |x|)`` must not
+#: exceed ``RESOLUTION_FRACTION * ell``, ``ell = min(safety_radius, goal_tolerance)``
+#: (goal_tolerance alone when safety_radius = 0). At the default radii this
+#: allows |x| up to about 2e9 m.
+RESOLUTION_ULPS = 64
+RESOLUTION_FRACTION = 1e-3
+
+#: Largest accepted time step, s.
+MAX_DT = 3600.0
+
+#: A recorded trajectory, ``(max_steps + 1) * N * 2`` float64, must fit in this many bytes.
+MAX_TRAJECTORY_BYTES = 2**34  # 16 GiB
+
+#: Longest accepted ``name`` (characters, and bytes in UTF-8).
+MAX_NAME_LENGTH = 255
+
+#: One step, ``max_speed * dt``, may be at most ``max(scene size, MIN_SCENE_SIZE)`` (m).
+MIN_SCENE_SIZE = 1.0
 
 
 class ScenarioError(ValueError):
-    """An invalid scenario; the message names the offending field."""
+    """An invalid scenario; the message (one line) names the offending field."""
+
+
+def _show(value, limit: int = 40) -> str:
+    """A short one-line repr of a user value for error messages."""
+    try:
+        text = repr(value)
+    except Exception:  # a hostile __repr__ must not mask the real error
+        text = f"<{type(value).__name__}>"
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 @dataclass(frozen=True)
@@ -41,14 +86,21 @@ class CenterRegion:
 
     def __post_init__(self):
         pos = _vector(self.position, "center.position")
+        _check_coordinates(pos[None], "center.position", single=True)
         object.__setattr__(self, "position", pos)
-        object.__setattr__(self, "radius", _number(self.radius, "center.radius", positive=True))
+        radius = _number(self.radius, "center.radius", positive=True)
+        if radius > MAX_COORDINATE:
+            raise ScenarioError(f"center.radius: expected at most {MAX_COORDINATE:g} m, got {radius:.3g}")
+        object.__setattr__(self, "radius", radius)
 
 
 def _number(value, field: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ScenarioError(f"{field}: expected a number, got {type(value).__name__} {value!r}")
-    v = float(value)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ScenarioError(f"{field}: expected a number, got {type(value).__name__} {_show(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ScenarioError(f"{field}: expected a finite number, got an integer of {len(str(value))} digits") from None
     if not math.isfinite(v):
         raise ScenarioError(f"{field}: expected a finite number, got {v}")
     if positive and v <= 0:
@@ -60,11 +112,12 @@ def _number(value, field: str, *, positive: bool = False, nonneg: bool = False) 
 
 def _vector(value, field: str) -> np.ndarray:
     if isinstance(value, np.ndarray):
-        seq = value.tolist()
+        seq = value.tolist() if value.ndim == 1 else value
     else:
         seq = value
     if not isinstance(seq, (list, tuple)):
-        raise ScenarioError(f"{field}: expected 2 numbers, got {type(value).__name__}")
+        shape = f" of shape {value.shape}" if isinstance(value, np.ndarray) else ""
+        raise ScenarioError(f"{field}: expected 2 numbers, got {type(value).__name__}{shape} {_show(value)}")
     if len(seq) != 2:
         raise ScenarioError(f"{field}: expected 2 numbers, got {len(seq)}")
     out = np.array([_number(x, field) for x in seq])
@@ -72,69 +125,167 @@ def _vector(value, field: str) -> np.ndarray:
     return out
 
 
-def _points(value, field: str, n: int | None = None) -> np.ndarray:
-    arr = np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value.astype(float)
+def _array2(value, field: str) -> np.ndarray:
+    """``value`` as a float array of shape (M, 2), or a ScenarioError naming ``field``."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ScenarioError(f"{field}: expected a list of [x, y] pairs, got {_show(value)}") from None
     if arr.ndim != 2 or arr.shape[1] != 2:
-        raise ScenarioError(f"{field}: expected an (N, 2) array, got shape {arr.shape}")
+        raise ScenarioError(f"{field}: expected a list of [x, y] pairs (shape (M, 2)), got shape {arr.shape}")
+    return arr
+
+
+def _points(value, field: str, n: int | None = None) -> np.ndarray:
+    kind = field[:-1]  # starts -> start
+    if isinstance(value, (list, tuple)):
+        for i, row in enumerate(value):  # name the robot, not the array
+            if not (isinstance(row, np.ndarray) and row.shape == (2,) and row.dtype.kind == "f"):
+                _vector(row, f"robots[{i}].{kind}")
+    arr = _array2(value, field)
     if n is not None and len(arr) != n:
         raise ScenarioError(f"{field}: expected {n} rows (one per robot), got {len(arr)}")
     bad = ~np.all(np.isfinite(arr), axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise ScenarioError(f"robots[{i}].{field[:-1]}: expected finite numbers, got {arr[i].tolist()}")
+        raise ScenarioError(f"robots[{i}].{kind}: expected finite numbers, got {arr[i].tolist()}")
     arr = arr.copy()
     arr.setflags(write=False)
     return arr
 
 
-def _check_separation(points: np.ndarray, safety_radius: float, kind: str) -> None:
-    if len(points) < 2 or safety_radius == 0:
-        if len(points) >= 2:
-            d, j = cKDTree(points).query(points, k=2)
-            zero = np.flatnonzero(d[:, 1] == 0)
-            if len(zero):
-                i = int(zero[0])
-                raise ScenarioError(f"robots[{i}].{kind}: coincides with robots[{int(j[i, 1])}].{kind}")
+def _check_coordinates(arr: np.ndarray, field: str, *, single: bool = False) -> None:
+    """Refuse coordinates beyond ``MAX_COORDINATE`` (``field`` formats with the row index)."""
+    if not arr.size:
         return
-    limit = 2 * safety_radius - GEOMETRY_TOL
-    d, j = cKDTree(points).query(points, k=2)
-    close = np.flatnonzero(d[:, 1] < limit)
-    if len(close):
-        i = int(close[-1])
-        k = int(j[i, 1])
-        a, b = sorted((i, k))
+    big = np.abs(arr).max(axis=1) > MAX_COORDINATE
+    if big.any():
+        k = int(np.flatnonzero(big)[0])
+        where = field if single else field.format(k)
         raise ScenarioError(
-            f"robots[{b}].{kind}: {d[i, 1]:.6g} m from robots[{a}].{kind}, closer than "
-            f"2*safety_radius = {2 * safety_radius:.6g} m"
+            f"{where}: coordinate {float(np.abs(arr[k]).max()):.3g} m is beyond the supported range "
+            f"|x| <= {MAX_COORDINATE:g} m (hint: express positions relative to a local origin)"
         )
 
 
-def _polygons(value, field: str) -> tuple:
-    if isinstance(value, np.ndarray) and value.ndim == 2:
-        raise ScenarioError(f"{field}: expected a list of polygons, got one (M, 2) array")
+def _check_resolution(fields: list[tuple[str, np.ndarray]], safety_radius: float, goal_tolerance: float) -> float:
+    """Refuse coordinates where float64 cannot resolve positions; returns max |x| (m)."""
+    big, where = 0.0, ""
+    for field, arr in fields:
+        if arr.size and float(np.abs(arr).max()) > big:
+            big, where = float(np.abs(arr).max()), field
+    ell, which = goal_tolerance, "goal_tolerance"
+    if 0 < safety_radius < goal_tolerance:
+        ell, which = safety_radius, "safety_radius"
+    ulp = float(np.spacing(big))
+    if RESOLUTION_ULPS * ulp > RESOLUTION_FRACTION * ell:
+        raise ScenarioError(
+            f"{where}: float64 resolves coordinates near {big:.3g} m only to {ulp:.3g} m; need "
+            f"{RESOLUTION_ULPS} ulp <= {RESOLUTION_FRACTION:g} * {which} = {RESOLUTION_FRACTION * ell:.3g} m "
+            "(hint: express positions relative to a local origin)"
+        )
+    return big
+
+
+def _name_rows(fields, starts: np.ndarray, goals: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """Fields for :func:`_check_resolution`, with the largest robot row named (``robots[3].start``)."""
+    out = []
+    for field, arr in fields:
+        if field.startswith("robots[]"):
+            kind = field.split(".")[1]
+            i = int(np.argmax(np.abs(arr).max(axis=1)))
+            out.append((f"robots[{i}].{kind}", arr[i : i + 1]))
+        else:
+            out.append((field, arr))
+    return out
+
+
+def _check_name(name) -> None:
+    """``name`` must be usable as one directory name (the CLI writes ``out/<name>/``)."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"name: expected a string, got {type(name).__name__} {_show(name)}")
+    if not name:
+        raise ScenarioError("name: expected a non-empty string, got ''")
+    if len(name) > MAX_NAME_LENGTH or len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_LENGTH:
+        raise ScenarioError(f"name: expected at most {MAX_NAME_LENGTH} characters (UTF-8 bytes), got {len(name)}")
+    bad = next((c for c in name if not c.isprintable() or c in "/\\" or "\ud800" <= c <= "\udfff"), None)
+    if bad is not None:
+        raise ScenarioError(
+            f"name: {_show(name)} contains {bad!r} at index {name.index(bad)} (the name is used as a directory "
+            "name: use printable characters other than '/' and '\\')"
+        )
+    if name.strip(" .") == "" or name != name.strip():
+        raise ScenarioError(
+            f"name: {_show(name)} is not usable as a directory name (no leading or trailing spaces, not only dots)"
+        )
+
+
+def _check_separation(points: np.ndarray, safety_radius: float, kind: str, tol: float) -> None:
+    """Pairs of starts (goals) must be >= 2 r_s apart (distinct when r_s = 0)."""
+    if len(points) < 2:
+        return
+    d, j = cKDTree(points).query(points, k=2)
+    # With duplicates the query may list the point itself second: take the other one.
+    other = np.where(j[:, 1] == np.arange(len(points)), j[:, 0], j[:, 1])
+    need = 2 * safety_radius
+    close = np.flatnonzero(d[:, 1] <= 0.0) if need == 0 else np.flatnonzero(d[:, 1] < need - tol)
+    if len(close):
+        i = int(close[0])
+        a, b = sorted((i, int(other[i])))
+        if need == 0:
+            raise ScenarioError(
+                f"robots[{a}].{kind} and robots[{b}].{kind} coincide at {points[a].tolist()}, need distinct "
+                "points (safety_radius = 0)"
+            )
+        raise ScenarioError(
+            f"robots[{a}].{kind} and robots[{b}].{kind} are {d[i, 1]:.6g} m apart, need >= {need:.6g} (2*safety_radius)"
+        )
+
+
+def _polygons(value, field: str, item: str) -> tuple:
+    """A tuple of convex polygons; ``item`` formats with the polygon index."""
+    if isinstance(value, np.ndarray):
+        if value.ndim == 2:
+            raise ScenarioError(
+                f"{field}: expected a list of polygons, got one {value.shape} array (hint: wrap it in a list)"
+            )
+        if value.ndim != 3:
+            raise ScenarioError(f"{field}: expected a list of (M, 2) polygons, got an array of shape {value.shape}")
+        value = list(value)
     if not isinstance(value, (list, tuple)) or not value:
         raise ScenarioError(f"{field}: expected a non-empty list of polygons, got {type(value).__name__}")
-    out = []
-    for k, poly in enumerate(value):
-        try:
-            out.append(as_convex_polygon(poly, field.format(k)))
-        except ValueError as exc:
-            raise ScenarioError(str(exc)) from None
-    return tuple(out)
+    return tuple(_convex(poly, item.format(k)) for k, poly in enumerate(value))
 
 
-def _check_workspace_model(sc: Scenario, set_) -> None:
-    """Validate regions / obstacles / erode (see :mod:`bvcnav.workspace`)."""
+def _convex(value, field: str) -> np.ndarray:
+    """One validated convex polygon (CCW); coordinates checked before any arithmetic."""
+    arr = _array2(value, field)
+    bad = ~np.all(np.isfinite(arr), axis=1)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ScenarioError(f"{field}[{k}]: expected finite numbers, got {arr[k].tolist()}")
+    _check_coordinates(arr, field + "[{}]")
+    try:
+        return as_convex_polygon(arr, field)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def _eroded_by(margin: float) -> str:
+    return f" eroded by safety_radius {margin:g} m" if margin > 0 else ""
+
+
+def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
+    """Validate erode and the regions / obstacles model (see :mod:`bvcnav.workspace`).
+
+    The polygons themselves are already validated (convex, coordinates in range).
+    """
     from ..workspace import Workspace, intersect_convex
 
-    if sc.regions is not None:
-        if sc.workspace is not None:
-            raise ScenarioError("workspace.regions: give either workspace.polygon or workspace.regions, not both")
-        set_("regions", _polygons(sc.regions, "workspace.regions[{}]"))
-    if sc.obstacles is not None:
-        set_("obstacles", _polygons(sc.obstacles, "obstacles[{}].polygon"))
-        if sc.workspace is None and sc.regions is None:
-            raise ScenarioError("obstacles: need a bounded workspace (workspace.polygon or workspace.regions)")
+    if sc.regions is not None and sc.workspace is not None:
+        raise ScenarioError("workspace.regions: give either workspace.polygon or workspace.regions, not both")
+    if sc.obstacles is not None and sc.workspace is None and sc.regions is None:
+        raise ScenarioError("obstacles: need a bounded workspace (workspace.polygon or workspace.regions)")
     if sc.erode is None:
         set_("erode", sc.regions is not None or sc.obstacles is not None)
     elif not isinstance(sc.erode, (bool, np.bool_)):
@@ -176,17 +327,30 @@ def _check_workspace_model(sc: Scenario, set_) -> None:
     fit = " (eroded by safety_radius: the whole robot disc must fit)" if margin > 0 else ""
     where = "every region of workspace.regions" if sc.regions is not None else "workspace.polygon"
     for kind, pts in (("start", sc.starts), ("goal", sc.goals)):
-        out = np.flatnonzero(~ws.in_regions(pts, GEOMETRY_TOL).any(axis=1))
+        out = np.flatnonzero(~ws.in_regions(pts, tol).any(axis=1))
         if len(out):
             i = int(out[0])
             raise ScenarioError(f"robots[{i}].{kind}: {pts[i].tolist()} is outside {where}{fit}")
         if ws.obstacles:
             dist, _ = ws.obstacle_distances(pts)
-            bad = dist < margin - GEOMETRY_TOL
+            bad = dist < margin - tol
             if bad.any():
                 i, j = (int(x) for x in np.argwhere(bad)[0])
                 how = "inside" if dist[i, j] < 0 else f"within safety_radius ({dist[i, j]:.3g} m) of"
                 raise ScenarioError(f"robots[{i}].{kind}: {how} obstacles[{j}]")
+    if sc.regions is not None or sc.obstacles is not None:
+        # An accepted scenario is routable: the router simulate uses must find every route.
+        from ..routing import NoRouteError, Router
+
+        try:
+            Router(sc, workspace=ws)
+        except NoRouteError as exc:
+            i = exc.robot
+            raise ScenarioError(
+                f"robots[{i}].goal: {sc.goals[i].tolist()} is not reachable from robots[{i}].start "
+                f"{sc.starts[i].tolist()} through the free space (regions{_eroded_by(margin)} minus obstacles grown "
+                "by the margin): a passage is too narrow or closed"
+            ) from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,46 +406,107 @@ class Scenario:
     erode: bool | None = None
 
     def __post_init__(self):
-        if not isinstance(self.name, str) or not self.name:
-            raise ScenarioError(f"name: expected a non-empty string, got {self.name!r}")
+        with np.errstate(all="ignore"):  # nothing below may warn: errors are raised, one line each
+            self._validate()
+
+    def _validate(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        _check_name(self.name)
         set_("dt", _number(self.dt, "dt", positive=True))
+        if self.dt > MAX_DT:
+            raise ScenarioError(f"dt: expected at most {MAX_DT:g} s, got {self.dt:.6g}")
         set_("safety_radius", _number(self.safety_radius, "safety_radius", nonneg=True))
         set_("max_speed", _number(self.max_speed, "max_speed", positive=True))
         set_("goal_tolerance", _number(self.goal_tolerance, "goal_tolerance", positive=True))
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
-            raise ScenarioError(f"max_steps: expected an integer >= 1, got {self.max_steps!r}")
-        set_("max_steps", int(self.max_steps))
+        for key in ("safety_radius", "goal_tolerance"):
+            if getattr(self, key) > MAX_COORDINATE:
+                raise ScenarioError(f"{key}: expected at most {MAX_COORDINATE:g} m, got {getattr(self, key):.3g}")
+        steps = self.max_steps
+        if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise ScenarioError(f"max_steps: expected an integer >= 1, got {_show(steps)}")
+        set_("max_steps", int(steps))
         starts = _points(self.starts, "starts")
         if len(starts) == 0:
             raise ScenarioError("robots: expected at least one robot")
         goals = _points(self.goals, "goals", len(starts))
+        _check_coordinates(starts, "robots[{}].start")
+        _check_coordinates(goals, "robots[{}].goal")
         set_("starts", starts)
         set_("goals", goals)
+        # Trajectories are (max_steps + 1, N, 2) float64: bound the memory of a run.
+        n = len(starts)
+        if (self.max_steps + 1) * n * 16 > MAX_TRAJECTORY_BYTES:
+            most = MAX_TRAJECTORY_BYTES // (16 * n) - 1
+            raise ScenarioError(
+                f"max_steps: a trajectory of {self.max_steps} steps x {n} robots needs "
+                f"{(self.max_steps + 1) * n * 16 / 2**30:.3g} GiB ((max_steps + 1) * N * 16 bytes), more than "
+                f"{MAX_TRAJECTORY_BYTES / 2**30:g} GiB; use max_steps <= {max(most, 0)}"
+            )
+        fields: list[tuple[str, np.ndarray]] = [("robots[].start", starts), ("robots[].goal", goals)]
         if self.workspace is not None:
-            try:
-                ws = as_convex_polygon(self.workspace, "workspace.polygon")
-            except ValueError as exc:
-                raise ScenarioError(str(exc)) from None
-            set_("workspace", ws)
+            set_("workspace", _convex(self.workspace, "workspace.polygon"))
+            fields.append(("workspace.polygon", self.workspace))
+        if self.regions is not None:
+            set_("regions", _polygons(self.regions, "workspace.regions", "workspace.regions[{}]"))
+            fields += [(f"workspace.regions[{k}]", r) for k, r in enumerate(self.regions)]
+        if self.obstacles is not None:
+            set_("obstacles", _polygons(self.obstacles, "obstacles", "obstacles[{}].polygon"))
+            fields += [(f"obstacles[{k}].polygon", o) for k, o in enumerate(self.obstacles)]
+        if self.center is not None:
+            if not isinstance(self.center, CenterRegion):
+                raise ScenarioError(f"center: expected a CenterRegion, got {type(self.center).__name__}")
+            c = self.center
+            fields.append(("center.position", c.position + c.radius * np.array([[1.0, 1.0], [-1.0, -1.0]])))
+        big = _check_resolution(_name_rows(fields, starts, goals), self.safety_radius, self.goal_tolerance)
+        tol = max(GEOMETRY_TOL, RESOLUTION_ULPS * float(np.spacing(big)))
+        self._check_step(np.concatenate([a for _, a in fields]), big)
+        ws = self.workspace
+        if ws is not None:
             for kind, pts in (("start", starts), ("goal", goals)):
-                out = np.flatnonzero(~points_in_polygon(pts, ws, GEOMETRY_TOL))
+                out = np.flatnonzero(~points_in_polygon(pts, ws, tol))
                 if len(out):
                     i = int(out[0])
                     raise ScenarioError(f"robots[{i}].{kind}: {pts[i].tolist()} is outside the workspace polygon")
-        if self.center is not None:
-            if not isinstance(self.center, CenterRegion):
-                raise ScenarioError("center: expected a CenterRegion")
-            if (
-                self.workspace is not None
-                and not points_in_polygon(self.center.position[None], self.workspace, GEOMETRY_TOL)[0]
-            ):
+            if self.center is not None and not points_in_polygon(self.center.position[None], ws, tol)[0]:
                 raise ScenarioError(
                     f"center.position: {self.center.position.tolist()} is outside the workspace polygon"
                 )
-        _check_workspace_model(self, set_)
-        _check_separation(starts, self.safety_radius, "start")
-        _check_separation(goals, self.safety_radius, "goal")
+        if self.erode is not None and not isinstance(self.erode, (bool, np.bool_)):
+            raise ScenarioError(f"workspace.erode: expected true or false, got {_show(self.erode)}")
+        _check_workspace_model(self, set_, tol)
+        _check_separation(starts, self.safety_radius, "start", tol)
+        _check_separation(goals, self.safety_radius, "goal", tol)
+
+    def _check_step(self, points: np.ndarray, big: float) -> None:
+        """One step, ``max_speed * dt``, must be resolvable and at most the scene size.
+
+        Navigation measures stalls in fractions of a step and rotates targets for
+        detours; a step larger than the whole scene overshoots every rotated
+        target, and detouring robots spiral out of the scene (``circle(n=20,
+        max_speed=1e4)`` sent robots kilometres away).
+
+        Parameters
+        ----------
+        points : (P, 2) array, m
+            Every point of the scene (starts, goals, polygon vertices, center box).
+        big : float, m
+            Largest coordinate magnitude.
+        """
+        size = float(np.ptp(points, axis=0).max())
+        limit = max(size, MIN_SCENE_SIZE)
+        step = self.max_speed * self.dt
+        if not math.isfinite(step) or step > limit:
+            raise ScenarioError(
+                f"max_speed: one step max_speed * dt = {step:.3g} m is larger than the scene "
+                f"({size:.3g} m across; the limit is max(scene size, {MIN_SCENE_SIZE:g} m)); "
+                f"use max_speed <= {limit / self.dt:.3g} m/s at dt = {self.dt:g} s"
+            )
+        resolution = RESOLUTION_ULPS * float(np.spacing(big))
+        if step < resolution:
+            raise ScenarioError(
+                f"max_speed: one step max_speed * dt = {step:.3g} m is below the coordinate resolution "
+                f"{resolution:.3g} m ({RESOLUTION_ULPS} ulp of {big:.3g} m): robots could not move"
+            )
 
     @property
     def n_robots(self) -> int:
