@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .model import CenterRegion, Scenario, ScenarioError
+from .model import CenterRegion, Scenario, ScenarioError, builtin_count, builtin_length, check_run_size
 
 __all__ = ["intersection", "circle", "random", "BUILTINS"]
 
@@ -37,7 +37,7 @@ def intersection(
     -------
     Scenario
     """
-    w = half_width
+    w = builtin_length(half_width, "half_width")
     starts = np.array([[-w, 0.0], [0.0, -w], [w, 0.0]])
     goals = np.array([[0.0, w], [-w, 0.0], [0.0, -w]])
     b = w + 1.0
@@ -89,8 +89,11 @@ def circle(
     -------
     Scenario
     """
-    if n < 1:
-        raise ScenarioError(f"n: expected at least 1 robot, got {n}")
+    n = builtin_count(n, "n")
+    check_run_size(n, max_steps)
+    radius = builtin_length(radius, "radius")
+    perturbation = builtin_length(perturbation, "perturbation", nonneg=True)
+    safety_radius = builtin_length(safety_radius, "safety_radius", nonneg=True)
     theta = 2 * np.pi * np.arange(n) / n
     nominal = radius * np.stack([np.cos(theta), np.sin(theta)], axis=1)
     rng = _rng(seed)
@@ -156,9 +159,10 @@ def random(
     -------
     Scenario
     """
-    if n < 1:
-        raise ScenarioError(f"n: expected at least 1 robot, got {n}")
-    side = math.sqrt(2.0 * n) if box is None else float(box)
+    n = builtin_count(n, "n")
+    check_run_size(n, max_steps)
+    side = math.sqrt(2.0 * n) if box is None else builtin_length(box, "box")
+    safety_radius = builtin_length(safety_radius, "safety_radius", nonneg=True)
     rng = _rng(seed)
     starts = _jittered_grid(n, side, 2 * safety_radius, rng) - side / 2
     goals = _jittered_grid(n, side, 2 * safety_radius, rng) - side / 2

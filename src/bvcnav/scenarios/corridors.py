@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from .model import CenterRegion, Scenario, ScenarioError
+from .model import CenterRegion, Scenario, ScenarioError, builtin_count, builtin_length, check_run_size
 
 __all__ = ["cross", "cross_convex", "cross_regions", "bottleneck", "obstacles"]
 
@@ -46,7 +46,10 @@ def _no_seed(seed, name: str) -> None:
 
 def _cross_robots(width: float, arm: float, per_arm: int, safety_radius: float):
     """Starts and goals: slot j of arm a goes to slot j of arm (a + j + 1) mod 4."""
-    if per_arm < 1 or per_arm > 3:
+    width = builtin_length(width, "width")
+    arm = builtin_length(arm, "arm")
+    safety_radius = builtin_length(safety_radius, "safety_radius", nonneg=True)
+    if isinstance(per_arm, bool) or not isinstance(per_arm, (int, np.integer)) or per_arm < 1 or per_arm > 3:
         raise ScenarioError(f"per_arm: expected 1, 2 or 3 robots per arm, got {per_arm}")
     lane = width / 2 - safety_radius
     if lane < 2 * safety_radius:
@@ -209,9 +212,16 @@ def bottleneck(
     """
     _no_seed(seed, "bottleneck")
     if n is not None:
+        n = builtin_count(n, "n")
         if n < 2 or n % 2:
             raise ScenarioError(f"n: the bottleneck takes an even number of robots >= 2, got {n}")
         per_side = n // 2
+    per_side = builtin_count(per_side, "per_side")
+    check_run_size(2 * per_side, max_steps)
+    door_width = builtin_length(door_width, "door_width")
+    room = builtin_length(room, "room")
+    door_length = builtin_length(door_length, "door_length")
+    safety_radius = builtin_length(safety_radius, "safety_radius", nonneg=True)
     d = door_length / 2
     h = room / 2
     left = _box(-d - room, -h, -d, h)
@@ -286,8 +296,21 @@ def obstacles(
     -------
     Scenario
     """
-    if n < 1:
-        raise ScenarioError(f"n: expected at least 1 robot, got {n}")
+    n = builtin_count(n, "n")
+    check_run_size(n, max_steps)
+    n_obstacles = builtin_count(n_obstacles, "n_obstacles", minimum=0)
+    size = builtin_length(size, "size")
+    gap = builtin_length(gap, "gap", nonneg=True)
+    safety_radius = builtin_length(safety_radius, "safety_radius", nonneg=True)
+    if not (isinstance(obstacle_radius, (tuple, list)) and len(obstacle_radius) == 2):
+        raise ScenarioError(f"obstacle_radius: expected (min, max) in m, got {obstacle_radius!r}")
+    r_lo = builtin_length(obstacle_radius[0], "obstacle_radius[0]")
+    r_hi = builtin_length(obstacle_radius[1], "obstacle_radius[1]")
+    if r_lo > r_hi:
+        raise ScenarioError(f"obstacle_radius: expected min <= max, got {obstacle_radius!r}")
+    obstacle_radius = (r_lo, r_hi)
+    if size <= 6.0:
+        raise ScenarioError(f"size: expected more than 6 m (3 m edge bands for the robots), got {size:g}")
     rng = _rng(seed)
     h = size / 2
     band = h - 3.0
@@ -325,6 +348,6 @@ def obstacles(
         goal_tolerance=goal_tolerance,
         max_steps=max_steps,
         regions=(_box(-h, -h, h, h),),
-        obstacles=polys,
+        obstacles=polys or None,
         erode=erode,
     )

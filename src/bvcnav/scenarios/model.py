@@ -154,6 +154,43 @@ def _points(value, field: str, n: int | None = None) -> np.ndarray:
     return arr
 
 
+def builtin_count(value, field: str, *, minimum: int = 1) -> int:
+    """An integer parameter of a built-in generator (``n``, ``per_side``, ...), checked."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ScenarioError(f"{field}: expected an integer, got {type(value).__name__} {_show(value)}")
+    if value < minimum:
+        raise ScenarioError(f"{field}: expected an integer >= {minimum}, got {value}")
+    return int(value)
+
+
+def builtin_length(value, field: str, *, nonneg: bool = False) -> float:
+    """A length parameter (m) of a built-in generator: finite, > 0 (or >= 0), at most MAX_COORDINATE."""
+    v = _number(value, field, positive=not nonneg, nonneg=nonneg)
+    if v > MAX_COORDINATE:
+        raise ScenarioError(f"{field}: expected at most {MAX_COORDINATE:g} m, got {v:.3g}")
+    return v
+
+
+def check_run_size(n: int, max_steps) -> None:
+    """Refuse runs whose trajectory ``(max_steps + 1, n, 2)`` float64 exceeds MAX_TRAJECTORY_BYTES.
+
+    Built-in generators call it before they allocate ``n`` robots.
+    """
+    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+        raise ScenarioError(f"max_steps: expected an integer >= 1, got {_show(max_steps)}")
+    if (int(max_steps) + 1) * n * 16 > MAX_TRAJECTORY_BYTES:
+        most = MAX_TRAJECTORY_BYTES // (16 * n) - 1
+        if most < 1:
+            raise ScenarioError(
+                f"robots: {n} robots are too many: one step of the trajectory needs {2 * n * 16 / 2**30:.3g} GiB "
+                f"and the limit is {MAX_TRAJECTORY_BYTES / 2**30:g} GiB; use at most {MAX_TRAJECTORY_BYTES // 32} robots"
+            )
+        raise ScenarioError(
+            f"max_steps: a trajectory of {_show(max_steps, 24)} steps x {n} robots needs more than "
+            f"{MAX_TRAJECTORY_BYTES / 2**30:g} GiB ((max_steps + 1) * N * 16 bytes); use max_steps <= {most}"
+        )
+
+
 def _check_coordinates(arr: np.ndarray, field: str, *, single: bool = False) -> None:
     """Refuse coordinates beyond ``MAX_COORDINATE`` (``field`` formats with the row index)."""
     if not arr.size:
@@ -421,10 +458,8 @@ class Scenario:
         for key in ("safety_radius", "goal_tolerance"):
             if getattr(self, key) > MAX_COORDINATE:
                 raise ScenarioError(f"{key}: expected at most {MAX_COORDINATE:g} m, got {getattr(self, key):.3g}")
-        steps = self.max_steps
-        if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)) or steps < 1:
-            raise ScenarioError(f"max_steps: expected an integer >= 1, got {_show(steps)}")
-        set_("max_steps", int(steps))
+        check_run_size(1, self.max_steps)
+        set_("max_steps", int(self.max_steps))
         starts = _points(self.starts, "starts")
         if len(starts) == 0:
             raise ScenarioError("robots: expected at least one robot")
@@ -433,15 +468,7 @@ class Scenario:
         _check_coordinates(goals, "robots[{}].goal")
         set_("starts", starts)
         set_("goals", goals)
-        # Trajectories are (max_steps + 1, N, 2) float64: bound the memory of a run.
-        n = len(starts)
-        if (self.max_steps + 1) * n * 16 > MAX_TRAJECTORY_BYTES:
-            most = MAX_TRAJECTORY_BYTES // (16 * n) - 1
-            raise ScenarioError(
-                f"max_steps: a trajectory of {self.max_steps} steps x {n} robots needs "
-                f"{(self.max_steps + 1) * n * 16 / 2**30:.3g} GiB ((max_steps + 1) * N * 16 bytes), more than "
-                f"{MAX_TRAJECTORY_BYTES / 2**30:g} GiB; use max_steps <= {max(most, 0)}"
-            )
+        check_run_size(len(starts), self.max_steps)  # trajectories are (max_steps + 1, N, 2) float64
         fields: list[tuple[str, np.ndarray]] = [("robots[].start", starts), ("robots[].goal", goals)]
         if self.workspace is not None:
             set_("workspace", _convex(self.workspace, "workspace.polygon"))
