@@ -525,7 +525,7 @@ class Workspace:
         if self.obstacles:
             dist, _ = self.obstacle_distances(p)
             bad |= (dist < self.margin - tol).any(axis=1)
-        return bad
+        return np.asarray(bad, dtype=bool)
 
     def count_violations(self, points, tol: float = TOL) -> int:
         """Number of robots violating the workspace (see :meth:`violations`)."""

@@ -314,7 +314,8 @@ def obstacles(
     rng = _rng(seed)
     h = size / 2
     band = h - 3.0
-    centres, radii = [], []
+    centres: list[np.ndarray] = []
+    radii: list[float] = []
     for _ in range(200 * max(n_obstacles, 1)):
         if len(centres) == n_obstacles:
             break

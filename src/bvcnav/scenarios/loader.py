@@ -30,6 +30,8 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 from .model import CenterRegion, Scenario, ScenarioError, _show, _vector
 
 __all__ = ["load_scenario", "scenario_from_dict"]
@@ -86,7 +88,8 @@ def scenario_from_dict(data: dict) -> Scenario:
     robots = data["robots"]
     if not isinstance(robots, list) or not robots:
         raise ScenarioError("robots: expected at least one [[robots]] table")
-    starts, goals = [], []
+    starts: list[np.ndarray] = []
+    goals: list[np.ndarray] = []
     for i, robot in enumerate(robots):
         robot = _table(robot, f"robots[{i}]")
         _unknown(robot, {"start", "goal"}, f"robots[{i}]")
@@ -130,7 +133,7 @@ def scenario_from_dict(data: dict) -> Scenario:
             if key not in c:
                 raise ScenarioError(f"center.{key}: missing required key")
         kwargs["center"] = CenterRegion(_vector(c["position"], "center.position"), c["radius"])
-    return Scenario(name=data["name"], starts=starts, goals=goals, **kwargs)
+    return Scenario(name=data["name"], starts=np.array(starts), goals=np.array(goals), **kwargs)
 
 
 def load_scenario(path) -> Scenario:

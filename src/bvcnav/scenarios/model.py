@@ -183,7 +183,8 @@ def check_run_size(n: int, max_steps) -> None:
         if most < 1:
             raise ScenarioError(
                 f"robots: {n} robots are too many: one step of the trajectory needs {2 * n * 16 / 2**30:.3g} GiB "
-                f"and the limit is {MAX_TRAJECTORY_BYTES / 2**30:g} GiB; use at most {MAX_TRAJECTORY_BYTES // 32} robots"
+                f"and the limit is {MAX_TRAJECTORY_BYTES / 2**30:g} GiB; "
+                f"use at most {MAX_TRAJECTORY_BYTES // 32} robots"
             )
         raise ScenarioError(
             f"max_steps: a trajectory of {_show(max_steps, 24)} steps x {n} robots needs more than "
