@@ -32,6 +32,8 @@ so safety (module :mod:`bvcnav.workspace`) holds across the switch.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -238,6 +240,10 @@ def build_roadmap(ws: Workspace, clearance: float) -> Roadmap:
     return Roadmap(ws, clearance)
 
 
+#: Plans per scenario (routes are read-only once planned; followers keep their own legs).
+_PLANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 class Router:
     """Waypoint routes for every robot of a scenario; vectorised following.
 
@@ -281,16 +287,24 @@ class Router:
         rs = scenario.safety_radius
         self.clearance = max(rs, 0.1) if clearance is None else float(clearance)
         self.reach = max(scenario.max_speed * scenario.dt, scenario.goal_tolerance) if reach is None else float(reach)
-        starts, goals = np.asarray(scenario.starts), np.asarray(scenario.goals)
-        for k in range(5):
-            self.clearance_used = self.clearance / 4**k
-            self.roadmap = build_roadmap(ws, self.clearance_used)
-            try:
-                self.routes, self.leg_regions = self._plan(starts, goals)
-                break
-            except NoRouteError:
-                if k == 4:
-                    raise
+        key = self.clearance
+        cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
+        if cached is not None and cached[0] == key:
+            # planned already (validation builds a router for every accepted scenario)
+            _, self.clearance_used, self.roadmap, self.routes, self.leg_regions = cached
+        else:
+            starts, goals = np.asarray(scenario.starts), np.asarray(scenario.goals)
+            for k in range(5):
+                self.clearance_used = self.clearance / 4**k
+                self.roadmap = build_roadmap(ws, self.clearance_used)
+                try:
+                    self.routes, self.leg_regions = self._plan(starts, goals)
+                    break
+                except NoRouteError:
+                    if k == 4:
+                        raise
+            if ws is workspace_of(scenario):
+                _PLANS[scenario] = (key, self.clearance_used, self.roadmap, self.routes, self.leg_regions)
         n = scenario.n_robots
         self.leg = np.zeros(n, dtype=np.int64)
         m = max(len(r) for r in self.routes)

@@ -38,6 +38,7 @@ arrays); the clipping runs in one numba kernel over all robots.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -549,6 +550,14 @@ def workspace_of(scenario) -> Workspace | None:
     """
     if not uses_workspace_model(scenario):
         return None
+    if scenario in _MODELS:  # built once per scenario (validation, router, world, pictures)
+        return _MODELS[scenario]
     regions = scenario.regions if scenario.regions else (scenario.workspace,)
     margin = scenario.safety_radius if scenario.erode else 0.0
-    return Workspace.build(regions, scenario.obstacles or (), margin)
+    ws = Workspace.build(regions, scenario.obstacles or (), margin)
+    _MODELS[scenario] = ws
+    return ws
+
+
+#: The Workspace of each scenario (immutable, so shared by every user of the scenario).
+_MODELS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -318,7 +318,7 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
 
     The polygons themselves are already validated (convex, coordinates in range).
     """
-    from ..workspace import Workspace, intersect_convex
+    from ..workspace import intersect_convex, workspace_of
 
     if sc.regions is not None and sc.workspace is not None:
         raise ScenarioError("workspace.regions: give either workspace.polygon or workspace.regions, not both")
@@ -338,10 +338,10 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
             "center: not supported with workspace.regions or obstacles "
             "(routing through the regions replaces the two-phase strategy)"
         )
-    regions = sc.regions if sc.regions is not None else (sc.workspace,)
     field = "workspace.regions" if sc.regions is not None else "workspace.polygon"
     margin = sc.safety_radius if sc.erode else 0.0
-    ws = Workspace.build(regions, sc.obstacles or (), margin)
+    ws = workspace_of(sc)  # built once per scenario and shared with the run
+    assert ws is not None
     for k, free in enumerate(ws.free_regions):
         if len(free) == 0:
             where = f"{field}[{k}]" if sc.regions is not None else field
