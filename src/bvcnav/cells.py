@@ -11,9 +11,35 @@ neighbours can bound the cell (see :mod:`bvcnav.geometry.neighbours`), so the
 kernel clips the workspace polygon ``P`` by the half-planes of those neighbours
 only: O(N log N) per step instead of the spec's O(N^2).
 
-Numerical guard: cells are built with ``r_s + numerical_margin`` (default
-1e-9 m). Rounding then can never let two robots drift below ``2 r_s`` over
-thousands of steps (the background note measured this failure without it).
+Numerical guard: cells are built with ``r_s + m`` where the margin ``m`` is
+``numerical_margin`` (default 1e-9 m) or, for large coordinates, a rounding
+floor (:func:`effective_margin`). Rounding then can never let two robots drift
+below ``2 r_s`` over thousands of steps (the background note measured this
+failure without it).
+
+Large coordinates. The kernel works in a local frame: the reference point
+``c`` (the centre of the clipping region, rounded to an integer, so that
+``p - c`` is exact for a cluster far from the origin) is subtracted from the
+positions and the clipping polygons, and the cell vertices are translated back
+at the end. Lemma 1 holds for the cells of *any* configuration, in particular
+the local one, so only the roundings that put a point into global float64
+coordinates can move it out of its exact cell. Let ``M`` be the largest
+``|coordinate|`` of the positions and clipping polygons and ``u = ulp(M)``
+(``np.spacing``); a rounded result of magnitude ``<= 2 M`` is off by
+``<= u`` (``<= u/2`` below ``M``). A robot's next position goes through at most
+three such roundings per coordinate: the vertex translated back (``v + c``),
+the closest point on an edge (``v_k + lambda e_k``) or the capped step
+(``p + s d``), and a caller's own ``p + v dt`` after
+:func:`bvcnav.safe_velocities`: ``<= 1.5 u`` per coordinate, ``<= 2.2 u`` in
+norm. The arithmetic inside the local frame is relative to each robot (offsets
+to ``p_i``) and adds a few ulps of the cell's size, ``<= 4 u`` more. Two
+robots each off by ``e`` from cells ``2 (r_s + m)`` apart stay ``>= 2 r_s``
+apart when ``m >= e``; so ``m >= 6.2 u`` suffices and the floor is
+``ROUNDING_ULPS = 16`` ulps, 2.5 times that. Coordinates are refused
+(``ValueError`` naming ``positions``) when the floor exceeds
+``MAX_MARGIN_FRACTION = 1e-3`` of ``r_s``: at ``r_s = 0.2`` m anything below
+``2^36`` m (6.9e10 m) is accepted, e.g. 1e9 m with a 1.9e-6 m margin, and
+1e12 m (ulp 1.2e-4 m) is refused. UTM coordinates (1e7 m) get a 3e-8 m margin.
 
 Empty cells: a cell is empty only when the configuration is not
 collision-free (two robots closer than ``2 (r_s + margin)``, or one robot
@@ -29,9 +55,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .geometry.neighbours import voronoi_neighbours
+from .geometry.neighbours import _voronoi_neighbours
 from .geometry.polygon import as_convex_polygon, clip_buffer, closest_point
 from .threads import n_chunks
+from .validation import as_points, as_polygon, check_csr, check_nonnegative, check_offsets, max_abs
 
 __all__ = [
     "Cells",
@@ -39,11 +66,20 @@ __all__ = [
     "buffered_voronoi_cells",
     "closest_points",
     "open_plane_bounds",
+    "effective_margin",
+    "max_safe_coordinate",
+    "checked_cells",
     "NUMERICAL_MARGIN",
+    "ROUNDING_ULPS",
+    "MAX_MARGIN_FRACTION",
 ]
 
 #: Extra buffer (m) added to r_s when building cells; see the module docstring.
 NUMERICAL_MARGIN = 1e-9
+#: Rounding floor of the margin, in ulps of the largest coordinate (derived in the module docstring).
+ROUNDING_ULPS = 16
+#: Coordinates whose rounding floor would exceed this fraction of r_s are refused.
+MAX_MARGIN_FRACTION = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,15 +146,15 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
 
     Parameters
     ----------
-    points : (N, 2) array, m
-    targets : (N, 2) array, m, optional
+    points : (N, 2) array_like, m
+    targets : (N, 2) array_like, m, optional
 
     Returns
     -------
     (4, 2) CCW box polygon, m
     """
-    p = np.ascontiguousarray(points, dtype=float)
-    t = p if targets is None else np.ascontiguousarray(targets, dtype=float)
+    p = as_points(points, "points", min_rows=1)
+    t = p if targets is None else as_points(targets, "targets", len(p))
     lo, hi = _extent_kernel(p, t)
     margin = max(float((hi - lo).max()), 1.0)
     lo = lo - margin
@@ -252,15 +288,95 @@ def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count,
     return offsets
 
 
-def _as_positions(positions) -> np.ndarray:
-    p = np.asarray(positions, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f"positions: expected an (N, 2) array, got shape {p.shape}")
-    if len(p) == 0:
-        raise ValueError("positions: need at least one robot")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("positions: must be finite (got NaN or inf)")
-    return p
+def effective_margin(max_coordinate: float, numerical_margin: float = NUMERICAL_MARGIN) -> float:
+    """The margin (m) cells are actually built with: ``numerical_margin`` or the rounding floor.
+
+    ``max(numerical_margin, ROUNDING_ULPS * ulp(max_coordinate))``; see the
+    module docstring for the derivation of :data:`ROUNDING_ULPS`.
+
+    Parameters
+    ----------
+    max_coordinate : float, m
+        Largest ``|coordinate|`` of the positions and the clipping polygon(s).
+    numerical_margin : float, m
+
+    Returns
+    -------
+    float, m
+    """
+    return max(float(numerical_margin), ROUNDING_ULPS * float(np.spacing(abs(float(max_coordinate)))))
+
+
+def max_safe_coordinate(safety_radius: float) -> float:
+    """Largest ``|coordinate|`` (m) :func:`compute_cells` accepts for ``safety_radius`` (inf for r_s = 0).
+
+    The rounding floor ``ROUNDING_ULPS * ulp(x)`` must stay within
+    ``MAX_MARGIN_FRACTION * r_s``; ``ulp`` is constant on ``[2^e, 2^(e+1))``,
+    so the bound is a power of two. At r_s = 0.2 m it is 2^36 m (6.9e10 m).
+    """
+    if safety_radius <= 0:
+        return np.inf
+    ulp = MAX_MARGIN_FRACTION * safety_radius / ROUNDING_ULPS  # largest admissible spacing
+    e = int(np.floor(np.log2(ulp)))  # spacing(x) = 2^(exponent(x) - 52) <= 2^e
+    return float(2.0 ** (e + 53))
+
+
+def _check_scale(m: float, safety_radius: float, name: str) -> None:
+    """Refuse coordinates whose float64 rounding could eat a noticeable part of the buffer."""
+    limit = max_safe_coordinate(safety_radius)
+    if m >= limit:
+        raise ValueError(
+            f"{name}: coordinates up to {m:.3g} m are too large for safety radius {safety_radius:g} m in float64 "
+            f"(rounding {np.spacing(m):.2g} m); expected |coordinates| < {limit:.3g} m: translate the scene nearer "
+            "the origin"
+        )
+
+
+@njit(cache=True)
+def _bad_polygon(vertices, offsets):
+    """First polygon of a CSR set with >= 3 vertices and non-positive signed area (-1: none)."""
+    for i in range(offsets.shape[0] - 1):
+        a = offsets[i]
+        k = offsets[i + 1] - a
+        if k < 3:
+            continue
+        area = 0.0
+        x0 = vertices[a, 0]
+        y0 = vertices[a, 1]
+        for q in range(1, k - 1):  # fan from the first vertex, relative to it (no cancellation)
+            area += (vertices[a + q, 0] - x0) * (vertices[a + q + 1, 1] - y0) - (vertices[a + q + 1, 0] - x0) * (
+                vertices[a + q, 1] - y0
+            )
+        if not area > 0.0:
+            return i
+    return -1
+
+
+def _clipping_polygons(p, n, workspace, bounds, base_polygons):
+    """(base vertices, base_start, base_count, name): the polygon each robot's cell is clipped from."""
+    if base_polygons is not None:
+        if not isinstance(base_polygons, tuple | list) or len(base_polygons) != 2:
+            raise ValueError("base_polygons: expected a pair (vertices (V, 2), offsets (N + 1,))")
+        if len(base_polygons[0]) == 0:
+            base = np.zeros((0, 2))
+        else:
+            base = as_points(base_polygons[0], "base_polygons: vertices")
+        base_ptr = check_offsets(base_polygons[1], n, len(base), "base_polygons")
+        bad = _bad_polygon(base, base_ptr)
+        if bad >= 0:
+            raise ValueError(
+                f"base_polygons: expected convex counter-clockwise polygons, polygon {bad} is clockwise or degenerate"
+            )
+        return base, np.ascontiguousarray(base_ptr[:-1]), np.diff(base_ptr), "base_polygons"
+    if workspace is not None:
+        as_points(workspace, "workspace")  # refuses complex input before as_convex_polygon would truncate it
+        base, name = np.ascontiguousarray(as_convex_polygon(workspace, "workspace"), dtype=float), "workspace"
+    elif bounds is not None:
+        base, name = as_polygon(bounds, "bounds"), "bounds"
+    else:
+        base, name = open_plane_bounds(p), "positions"
+    # every robot shares one polygon
+    return base, np.zeros(n, dtype=np.int64), np.full(n, len(base), dtype=np.int64), name
 
 
 def compute_cells(
@@ -279,15 +395,17 @@ def compute_cells(
     Parameters
     ----------
     positions : (N, 2) array_like, m
+        Any real dtype and memory layout; never modified.
     safety_radius : float, m
         ``r_s``; robots in their own cells stay ``>= 2 r_s`` apart.
     workspace : (M, 2) array_like, optional
         Convex polygon ``P`` (CCW or CW). ``None`` means the open plane.
-    bounds : (M, 2) array, optional
-        Clipping polygon (CCW, convex) used when ``workspace`` is None; default
-        :func:`open_plane_bounds` of the positions.
+    bounds : (M, 2) array_like, optional
+        Clipping polygon (convex, CCW; clockwise is refused) used when
+        ``workspace`` is None; default :func:`open_plane_bounds` of the positions.
     numerical_margin : float, m
-        Added to ``r_s`` when building the cells.
+        Added to ``r_s`` when building the cells (finite, >= 0); raised to the
+        rounding floor :func:`effective_margin` for large coordinates.
     neighbours : {"auto", "triangle", "qhull", "all_pairs"}
         Neighbour backend (:func:`bvcnav.geometry.voronoi_neighbours`); all
         give the same cells.
@@ -305,40 +423,75 @@ def compute_cells(
     Returns
     -------
     Cells
+
+    Raises
+    ------
+    ValueError
+        A malformed argument (the message names it), or coordinates beyond
+        :func:`max_safe_coordinate` (``positions``).
     """
-    p = _as_positions(positions)
-    if not np.isfinite(safety_radius) or safety_radius < 0:
-        raise ValueError(f"safety_radius: expected a finite number >= 0, got {safety_radius}")
+    p = as_points(positions, "positions", min_rows=1)
+    rs = check_nonnegative(safety_radius, "safety_radius")
+    margin = check_nonnegative(numerical_margin, "numerical_margin")
     n = len(p)
-    if base_polygons is not None:
-        base = np.ascontiguousarray(base_polygons[0], dtype=float)
-        base_ptr = np.asarray(base_polygons[1], dtype=np.int64)
-        if base_ptr.shape != (n + 1,):
-            raise ValueError(f"base_polygons: expected offsets of shape ({n + 1},), got {base_ptr.shape}")
-        base_start = np.ascontiguousarray(base_ptr[:-1])
-        base_count = np.diff(base_ptr)
-    else:
-        if workspace is not None:
-            base = np.asarray(as_convex_polygon(workspace, "workspace"), dtype=float)
-        elif bounds is not None:
-            base = np.asarray(bounds, dtype=float)
-        else:
-            base = open_plane_bounds(p)
-        base = np.ascontiguousarray(base)
-        base_start = np.zeros(n, dtype=np.int64)  # every robot shares one polygon
-        base_count = np.full(n, len(base), dtype=np.int64)
+    base, base_start, base_count, base_name = _clipping_polygons(p, n, workspace, bounds, base_polygons)
+    if neighbour_graph is not None:
+        if not isinstance(neighbour_graph, tuple | list) or len(neighbour_graph) != 2:
+            raise ValueError("neighbour_graph: expected a pair (ptr (N + 1,), idx (E,))")
+        nb_ptr, nb_idx = check_csr(neighbour_graph[0], neighbour_graph[1], n, "neighbour_graph", no_self=True)
+    # Local frame: subtract a reference point (the centre of the clipping region, rounded
+    # to an integer so that p - c is exact for clustered scenes far from the origin).
+    mp = max_abs(p)
+    mb = max_abs(base) if len(base) else 0.0
+    _check_scale(max(mp, mb), rs, "positions" if mp >= mb else base_name)
+    radius = rs + effective_margin(max(mp, mb), margin)
+    src = base if len(base) else p
+    centre = np.round(0.5 * (src.min(axis=0) + src.max(axis=0)))
+    shifted = bool(centre.any())
+    if shifted:
+        p = p - centre
+        base = base - centre
     if neighbour_graph is None:
-        nb_ptr, nb_idx = voronoi_neighbours(p, neighbours)
-    else:
-        nb_ptr, nb_idx = (np.asarray(a, dtype=np.int64) for a in neighbour_graph)
+        nb_ptr, nb_idx = _voronoi_neighbours(p, neighbours)
     cap_ptr = np.zeros(n + 1, dtype=np.int64)  # room for every robot's worst case
     cap_ptr[1:] = np.cumsum(base_count + np.diff(nb_ptr))
     out = np.empty((int(cap_ptr[-1]), 2))
-    args = (p, nb_ptr, nb_idx, base, base_start, base_count, float(safety_radius + numerical_margin), out)
+    args = (p, nb_ptr, nb_idx, base, base_start, base_count, radius, out)
     chunks = n_chunks(n)
     offsets = _cells_kernel(*args) if chunks == 1 else _cells_kernel_threaded(*args, cap_ptr, chunks)
     out.resize((int(offsets[-1]), 2), refcheck=False)  # shrink in place: no copy, no views exist
+    if shifted:
+        out += centre  # back to global coordinates: one rounding, <= ulp/2 per coordinate
     return Cells(out, offsets, nb_ptr, nb_idx)
+
+
+def checked_cells(cells, name: str = "cells", n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a :class:`Cells` (for the kernels, which do not check bounds).
+
+    Parameters
+    ----------
+    cells : Cells
+    name : str
+        Argument name used in error messages.
+    n : int, optional
+        Required number of robots.
+
+    Returns
+    -------
+    vertices : (V, 2) float64 C-contiguous array; offsets : (N + 1,) int64
+    """
+    if not isinstance(cells, Cells):
+        raise ValueError(f"{name}: expected a Cells (from compute_cells), got {type(cells).__name__}")
+    nv = len(cells.vertices) if hasattr(cells.vertices, "__len__") else -1
+    if nv == 0:
+        vertices = np.zeros((0, 2))
+    else:
+        vertices = as_points(cells.vertices, f"{name}.vertices")
+    m = len(cells.offsets) - 1 if np.ndim(cells.offsets) == 1 else -1
+    if n is not None and m != n:
+        raise ValueError(f"{name}: expected cells of {n} robots (one per row of positions), got {max(m, 0)}")
+    offsets = check_offsets(cells.offsets, max(m, 0), len(vertices), f"{name}.offsets")
+    return vertices, offsets
 
 
 def buffered_voronoi_cells(
@@ -361,7 +514,8 @@ def buffered_voronoi_cells(
         are then clipped to :func:`open_plane_bounds` (the robots' bounding box
         grown by ``max(extent, 1 m)`` on every side).
     numerical_margin : float, m
-        Cells are built with ``r_s + numerical_margin`` (default 1e-9 m).
+        Cells are built with ``r_s + numerical_margin`` (default 1e-9 m), or
+        more for large coordinates (:func:`effective_margin`).
 
     Returns
     -------
@@ -403,14 +557,16 @@ def closest_points(cells: Cells, targets) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     cells : Cells
-    targets : (N, 2) array, m
+    targets : (N, 2) array_like, m
+        One row per cell.
 
     Returns
     -------
-    points : (N, 2) array, m; NaN rows for empty cells
+    points : (N, 2) float64 array, m; NaN rows for empty cells
     inside : (N,) bool, whether the target already lies in the cell
     """
-    t = np.ascontiguousarray(targets, dtype=float)
+    vertices, offsets = checked_cells(cells)
+    t = as_points(targets, "targets", len(offsets) - 1)
     out = np.empty_like(t)
-    inside = _closest_points_kernel(cells.vertices, cells.offsets, t, out)
+    inside = _closest_points_kernel(vertices, offsets, t, out)
     return out, inside

@@ -21,32 +21,63 @@ import inspect
 
 import numpy as np
 
-from .cells import Cells, closest_points, compute_cells, open_plane_bounds
+from .cells import Cells, checked_cells, closest_points, compute_cells, open_plane_bounds
 from .controllers.base import Controller, StepInput, StepOutput
+from .validation import as_points, check_positive
 
 __all__ = ["safe_velocities", "shielded_positions", "shielded"]
 
 
-def shielded_positions(cells: Cells, positions: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, int]:
+#: In :func:`safe_velocities`, displacements ``v dt`` longer than this many times
+#: ``max(scene extent, 1 m)`` are shortened to it (same direction) first.
+DISPLACEMENT_CAP = 1e3
+
+
+def shielded_positions(cells: Cells, positions, desired) -> tuple[np.ndarray, int]:
     """Project desired next positions into the cells.
 
     Parameters
     ----------
     cells : Cells
         Buffered Voronoi cells of ``positions``.
-    positions, desired : (N, 2) arrays, m
+    positions, desired : (N, 2) array_like, m
+        Any real dtype and memory layout; never modified.
 
     Returns
     -------
-    next_positions : (N, 2) array, m
+    next_positions : (N, 2) float64 array, m
         Closest point of each cell to ``desired``; ``positions[i]`` for an empty cell.
     projected : int
         Robots whose desired position was outside their cell.
     """
-    q, inside = closest_points(cells, desired)
+    p = as_points(positions, "positions")
+    checked_cells(cells, "cells", len(p))
+    q, inside = closest_points(cells, as_points(desired, "desired", len(p)))
     empty = cells.counts == 0
-    q[empty] = positions[empty]
+    q[empty] = p[empty]
     return q, int((~inside & ~empty).sum())
+
+
+def _displacements(p: np.ndarray, v: np.ndarray, dt: float, workspace) -> np.ndarray:
+    """``v dt`` per robot, rows longer than the cap shortened to it without overflow.
+
+    The cap is :data:`DISPLACEMENT_CAP` times the larger side of the bounding
+    box of the robots (and the workspace), at least 1 m: a longer step leaves
+    the closest point of a bounded cell essentially unchanged, and it keeps the
+    clipping box (and so the rounding floor of the margin) at the scene's scale.
+    """
+    pts = p if workspace is None else np.vstack([p, as_points(workspace, "workspace")])
+    cap = DISPLACEMENT_CAP * max(float((pts.max(axis=0) - pts.min(axis=0)).max()), 1.0)
+    with np.errstate(over="ignore"):
+        d = v * dt  # finite, or +-inf on overflow
+        length = np.hypot(d[:, 0], d[:, 1])
+    long = ~(length <= cap)
+    if long.any():
+        w = v[long]
+        s = np.abs(w).max(axis=1)  # > 0: these rows are long, so not zero
+        e = w / s[:, None]  # direction with components in [-1, 1]: no overflow
+        d[long] = e * (cap / np.hypot(e[:, 0], e[:, 1]))[:, None]
+    return d
 
 
 def safe_velocities(positions, velocities, safety_radius: float, dt: float, workspace=None) -> np.ndarray:
@@ -54,19 +85,29 @@ def safe_velocities(positions, velocities, safety_radius: float, dt: float, work
 
     Parameters
     ----------
-    positions : (N, 2) array, m
+    positions : (N, 2) array_like, m
         A collision-free configuration (pairs ``>= 2 safety_radius`` apart).
-    velocities : (N, 2) array, m/s
-        Desired velocities, any magnitude.
+        Any real dtype and memory layout; never modified.
+    velocities : (N, 2) array_like, m/s
+        Desired velocities, any finite magnitude (NaN and inf are refused).
+        A displacement ``v_i dt`` longer than ``DISPLACEMENT_CAP`` (1000) times
+        ``max(scene extent, 1 m)`` is first shortened to that length.
     safety_radius : float, m
     dt : float, s
+        > 0.
     workspace : (M, 2) convex polygon, m, optional
 
     Returns
     -------
-    (N, 2) array, m/s
+    (N, 2) float64 array, m/s
         ``(q*_i - p_i) / dt`` with ``q*_i`` the point of cell ``i`` closest to
         ``p_i + v_i dt`` (0 for an empty cell). Velocities already safe are kept.
+
+    Raises
+    ------
+    ValueError
+        A malformed argument (the message names it), or coordinates too large
+        for float64 to keep the buffer (:func:`bvcnav.cells.max_safe_coordinate`).
 
     Examples
     --------
@@ -77,15 +118,10 @@ def safe_velocities(positions, velocities, safety_radius: float, dt: float, work
     array([[ 0.8,  0. ],
            [-0.8,  0. ]])
     """
-    p = np.asarray(positions, dtype=float)
-    v = np.asarray(velocities, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f"positions: expected an (N, 2) array, got shape {p.shape}")
-    if v.shape != p.shape:
-        raise ValueError(f"velocities: expected shape {p.shape} (one row per robot), got {v.shape}")
-    if not dt > 0:
-        raise ValueError(f"dt: expected a number > 0, got {dt}")
-    desired = p + v * dt
+    p = as_points(positions, "positions", min_rows=1)
+    v = as_points(velocities, "velocities", len(p))
+    dt = check_positive(dt, "dt")
+    desired = p + _displacements(p, v, dt, workspace)
     # The box holds every disc D(q_i, ||q_i - p_i||), so it never cuts the closest point.
     bounds = open_plane_bounds(p, desired) if workspace is None else None
     cells = compute_cells(p, safety_radius, workspace, bounds=bounds)

@@ -13,8 +13,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ..cells import checked_cells
 from ..geometry.polygon import closest_point
 from ..threads import n_chunks
+from ..validation import as_points, check_nonnegative
 from .base import Controller, StepInput, StepOutput
 
 __all__ = ["GeometricController", "geometric_step"]
@@ -77,26 +79,29 @@ def geometric_step(cells, positions, targets, max_step: float):
     Parameters
     ----------
     cells : Cells
-        Cells of ``positions``.
-    positions, targets : (N, 2) arrays, m
+        Cells of ``positions`` (:func:`bvcnav.compute_cells`).
+    positions, targets : (N, 2) array_like, m
+        Any real dtype and memory layout; never modified.
     max_step : float, m
-        ``max_speed * dt``.
+        ``max_speed * dt``, >= 0 (``inf``: no speed limit).
 
     Returns
     -------
-    next_positions : (N, 2) array, m
+    next_positions : (N, 2) float64 array, m
     projections : int
         Robots that started outside their cell and were projected into it.
+
+    Raises
+    ------
+    ValueError
+        A malformed argument; the message names it.
     """
-    out = np.empty_like(positions)
-    args = (
-        cells.vertices,
-        cells.offsets,
-        np.ascontiguousarray(positions),
-        np.ascontiguousarray(targets),
-        float(max_step),
-        out,
-    )
+    p = as_points(positions, "positions")
+    vertices, offsets = checked_cells(cells, "cells", len(p))
+    t = as_points(targets, "targets", len(p))
+    step = check_nonnegative(max_step, "max_step", finite=False)
+    out = np.empty_like(p)
+    args = (vertices, offsets, p, t, step, out)
     chunks = n_chunks(len(out))
     projected = _geometric_kernel(*args) if chunks == 1 else _geometric_kernel_threaded(*args, chunks)
     return out, int(projected)

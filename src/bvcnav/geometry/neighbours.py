@@ -33,6 +33,8 @@ import numpy as np
 from numba import njit
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from ..validation import as_points
+
 try:  # optional accelerator (extra "fast")
     import triangle as _triangle
 except ImportError:  # pragma: no cover - depends on the environment
@@ -112,7 +114,9 @@ def _collinear_or_all_pairs(points):
 
 def _triangle_neighbours(points):
     n = len(points)
-    out = _triangle.triangulate({"vertices": points}, "Qe")
+    # Triangle's Cython wrapper takes a writable buffer (it refuses read-only arrays)
+    writable = points if points.flags.writeable and points.flags.c_contiguous else np.array(points, order="C")
+    out = _triangle.triangulate({"vertices": writable}, "Qe")
     if "edges" not in out or len(out["edges"]) == 0:
         return _collinear_or_all_pairs(points)
     edges = np.ascontiguousarray(out["edges"], dtype=np.int64)
@@ -144,7 +148,9 @@ def voronoi_neighbours(points: np.ndarray, backend: str = "auto") -> tuple[np.nd
 
     Parameters
     ----------
-    points : (N, 2) float array, m
+    points : (N, 2) array_like, m
+        Any real dtype and memory layout (Triangle gets a private writable copy
+        when needed); never modified.
     backend : {"auto", "triangle", "qhull", "all_pairs"}
         ``auto`` uses all pairs for N <= SMALL_N, else :func:`default_backend`.
 
@@ -155,7 +161,11 @@ def voronoi_neighbours(points: np.ndarray, backend: str = "auto") -> tuple[np.nd
     indices : (E,) int64
         A superset of the Voronoi neighbours of every robot (symmetric).
     """
-    points = np.asarray(points, dtype=float)
+    return _voronoi_neighbours(as_points(points, "points"), backend)
+
+
+def _voronoi_neighbours(points: np.ndarray, backend: str) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`voronoi_neighbours` of an already checked (N, 2) C-contiguous writable float64 array."""
     n = len(points)
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
