@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cells import Cells
+from ..cells import Cells, checked_cells
+from ..validation import check_nonnegative, max_abs
 
 __all__ = ["HalfPlanes", "cell_halfplanes", "inside_cells", "max_violation"]
 
@@ -39,12 +40,20 @@ class HalfPlanes:
         Real rows.
     empty : (N,) bool array
         Cells with no usable half-plane (empty cells: the robot stays put).
+    origin : (N, 2) float array, m, optional
+        A reference point per cell (its first vertex) for :func:`max_violation`.
+    b_local : (N, K) float array, m, optional
+        ``b`` relative to ``origin``: ``A[i,k] . (p - origin[i]) <= b_local[i,k]``.
+        Far from the coordinate origin (1e9 m) ``A . p - b`` loses digits to
+        cancellation; the local form is accurate to the cell's own size.
     """
 
     A: np.ndarray
     b: np.ndarray
     mask: np.ndarray
     empty: np.ndarray
+    origin: np.ndarray | None = None
+    b_local: np.ndarray | None = None
 
     @property
     def n_rows(self) -> int:
@@ -75,9 +84,12 @@ def cell_halfplanes(cells: Cells, k_max: int | None = None) -> HalfPlanes:
     >>> bool(inside_cells(hp, np.array([[0.0, 0.0], [2.0, 0.0]])).all())
     True
     """
-    counts = np.diff(cells.offsets)
+    vertices, offsets = checked_cells(cells)
+    counts = np.diff(offsets)
     n = len(counts)
     kmax_needed = int(counts.max()) if n else 0
+    if k_max is not None and (isinstance(k_max, bool) or not isinstance(k_max, int | np.integer)):
+        raise ValueError(f"k_max: expected an integer, got {k_max!r}")
     k = kmax_needed if k_max is None else int(k_max)
     if k < kmax_needed:
         raise ValueError(f"k_max: expected at least the largest cell vertex count {kmax_needed}, got {k}")
@@ -86,12 +98,15 @@ def cell_halfplanes(cells: Cells, k_max: int | None = None) -> HalfPlanes:
     A[..., 0] = 1.0
     b = np.full((n, k), np.inf)
     mask = np.zeros((n, k), dtype=bool)
-    nv = int(cells.offsets[-1])
+    b_local = np.full((n, k), np.inf)
+    origin = np.zeros((n, 2))
+    nv = int(offsets[-1])
     if nv:
-        v = cells.vertices[:nv]
+        v = vertices[:nv]
         row = np.repeat(np.arange(n), counts)  # cell of each vertex
-        local = np.arange(nv) - cells.offsets[row]  # index within its cell
-        nxt = np.where(local + 1 < counts[row], np.arange(nv) + 1, cells.offsets[row])
+        local = np.arange(nv) - offsets[row]  # index within its cell
+        origin[counts > 0] = v[offsets[:-1][counts > 0]]  # first vertex of each cell
+        nxt = np.where(local + 1 < counts[row], np.arange(nv) + 1, offsets[row])
         e = v[nxt] - v
         length = np.hypot(e[:, 0], e[:, 1])
         ok = length > _MIN_EDGE
@@ -100,9 +115,23 @@ def cell_halfplanes(cells: Cells, k_max: int | None = None) -> HalfPlanes:
         r, c = row[ok], local[ok]
         A[r, c] = nrm[ok]
         b[r, c] = np.einsum("ij,ij->i", nrm[ok], v[ok])
+        b_local[r, c] = np.einsum("ij,ij->i", nrm[ok], v[ok] - origin[r])
         mask[r, c] = True
     empty = (counts < 3) | ~mask.any(axis=1)
-    return HalfPlanes(A, b, mask, empty)
+    return HalfPlanes(A, b, mask, empty, origin, b_local)
+
+
+def _as_points_per_robot(points, n: int) -> np.ndarray:
+    """``(N, 2)`` or ``(N, T, 2)`` finite real coordinates as float64."""
+    p = np.asarray(points)
+    if p.dtype.kind not in "iuf":
+        raise ValueError(f"points: expected real numbers, got dtype {p.dtype}")
+    if p.ndim not in (2, 3) or p.shape[0] != n or p.shape[-1] != 2:
+        raise ValueError(f"points: expected shape ({n}, 2) or ({n}, T, 2), got {p.shape}")
+    p = np.asarray(p, dtype=float)
+    if p.size and not np.isfinite(max_abs(p)):
+        raise ValueError("points: expected finite numbers, got NaN or inf")
+    return p
 
 
 def max_violation(hp: HalfPlanes, points: np.ndarray) -> np.ndarray:
@@ -118,12 +147,19 @@ def max_violation(hp: HalfPlanes, points: np.ndarray) -> np.ndarray:
     -------
     (N,) or (N, T) float array, m; ``+inf`` for empty cells, ``<= 0`` inside.
     """
-    p = np.asarray(points, dtype=float)
+    p = _as_points_per_robot(points, len(hp.empty))
+    origin, b_local = hp.origin, hp.b_local
     if p.ndim == 2:
-        s = np.einsum("nkd,nd->nk", hp.A, p) - hp.b
+        if origin is not None and b_local is not None:
+            s = np.einsum("nkd,nd->nk", hp.A, p - origin) - b_local
+        else:
+            s = np.einsum("nkd,nd->nk", hp.A, p) - hp.b
         s = np.where(hp.mask, s, -np.inf).max(axis=1)
         return np.where(hp.empty, np.inf, s)
-    s = np.einsum("nkd,ntd->ntk", hp.A, p) - hp.b[:, None, :]
+    if origin is not None and b_local is not None:
+        s = np.einsum("nkd,ntd->ntk", hp.A, p - origin[:, None, :]) - b_local[:, None, :]
+    else:
+        s = np.einsum("nkd,ntd->ntk", hp.A, p) - hp.b[:, None, :]
     s = np.where(hp.mask[:, None, :], s, -np.inf).max(axis=2)
     return np.where(hp.empty[:, None], np.inf, s)
 
@@ -141,4 +177,5 @@ def inside_cells(hp: HalfPlanes, points: np.ndarray, tol: float = 1e-9) -> np.nd
     -------
     (N,) bool array (False for empty cells)
     """
+    tol = check_nonnegative(tol, "tol")
     return max_violation(hp, points) <= tol

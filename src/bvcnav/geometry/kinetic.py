@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..threads import n_chunks
+from ..validation import as_points, as_vector, check_nonnegative
 from .predicates import incircle, orient2d
 
 __all__ = ["KineticDelaunay"]
@@ -423,11 +424,12 @@ class KineticDelaunay:
 
         Parameters
         ----------
-        points : (N, 2) array, m
-        region_lo, region_hi : (2,) arrays, m
+        points : (N, 2) array_like, m
+            N >= 1; any real dtype and memory layout; never modified.
+        region_lo, region_hi : (2,) array_like, m
             Corners of the box the cells will be clipped to.
         margin : float, m
-            Safety radius (the box is grown by it for the coverage test).
+            Safety radius, >= 0 (the box is grown by it for the coverage test).
 
         Returns
         -------
@@ -435,7 +437,10 @@ class KineticDelaunay:
         (:func:`bvcnav.geometry.voronoi_neighbours`), while repairs are backed
         off after failures or for inputs a rebuild cannot handle (duplicates).
         """
-        p = np.ascontiguousarray(points, dtype=float)
+        p = as_points(points, "points", min_rows=1)
+        region_lo = as_vector(region_lo, "region_lo")
+        region_hi = as_vector(region_hi, "region_hi")
+        margin = check_nonnegative(margin, "margin")
         if self._tri is None or len(p) + 4 != self._npts:
             self._npts = len(p) + 4
             plo, phi = _bounding_box(p)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..validation import as_points, as_vector
+
 __all__ = ["distances"]
 
 
@@ -29,16 +31,18 @@ def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    a : (N, 2) float array, m
-    b : (N, 2) float array, or one point (2,), m
+    a : (N, 2) array_like, m
+    b : (N, 2) array_like, or one point (2,), m
 
     Returns
     -------
     (N,) float array, m
     """
+    a = as_points(a, "a")
     out = np.empty(len(a))
-    if b.ndim == 1:
-        _distances_to_point(a, float(b[0]), float(b[1]), out)
+    if np.ndim(b) == 1:
+        pb = as_vector(b, "b")
+        _distances_to_point(a, float(pb[0]), float(pb[1]), out)
     else:
-        _distances(a, b, out)
+        _distances(a, as_points(b, "b", len(a)), out)
     return out
