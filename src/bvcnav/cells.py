@@ -434,6 +434,8 @@ def compute_cells(
     rs = check_nonnegative(safety_radius, "safety_radius")
     margin = check_nonnegative(numerical_margin, "numerical_margin")
     n = len(p)
+    mp = max_abs(p)
+    _check_scale(mp, rs, "positions")
     base, base_start, base_count, base_name = _clipping_polygons(p, n, workspace, bounds, base_polygons)
     if neighbour_graph is not None:
         if not isinstance(neighbour_graph, tuple | list) or len(neighbour_graph) != 2:
@@ -441,9 +443,8 @@ def compute_cells(
         nb_ptr, nb_idx = check_csr(neighbour_graph[0], neighbour_graph[1], n, "neighbour_graph", no_self=True)
     # Local frame: subtract a reference point (the centre of the clipping region, rounded
     # to an integer so that p - c is exact for clustered scenes far from the origin).
-    mp = max_abs(p)
     mb = max_abs(base) if len(base) else 0.0
-    _check_scale(max(mp, mb), rs, "positions" if mp >= mb else base_name)
+    _check_scale(mb, rs, base_name)
     radius = rs + effective_margin(max(mp, mb), margin)
     src = base if len(base) else p
     centre = np.round(0.5 * (src.min(axis=0) + src.max(axis=0)))

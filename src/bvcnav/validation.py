@@ -128,7 +128,8 @@ def as_polygon(x, name: str) -> np.ndarray:
     e = np.roll(v, -1, axis=0) - v
     cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
     scale = float(np.abs(e).max()) ** 2
-    area2 = float(np.dot(v[:, 0], np.roll(v[:, 1], -1)) - np.dot(np.roll(v[:, 0], -1), v[:, 1]))
+    r = v - v[0]  # relative to a vertex: no cancellation far from the origin
+    area2 = float(np.dot(r[:, 0], np.roll(r[:, 1], -1)) - np.dot(np.roll(r[:, 0], -1), r[:, 1]))
     if not scale > 0 or abs(area2) <= 1e-12 * scale:
         raise ValueError(f"{name}: expected a polygon with positive area, got a degenerate one")
     if area2 < 0:
