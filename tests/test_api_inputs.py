@@ -224,7 +224,6 @@ BAD = {
         r"^neighbour_graph: offsets must be non-decreasing",
     ),
     "graph_ptr_start": (graph(GOOD_PTR + 1, GOOD_IDX), r"^neighbour_graph: offsets must start at 0"),
-    "graph_self_loop": (graph(GOOD_PTR, np.r_[0, GOOD_IDX[1:]]), r"^neighbour_graph: robot 0 lists itself"),
     "graph_float_dtype": (
         graph(GOOD_PTR.astype(float), GOOD_IDX),
         r"^neighbour_graph: offsets: expected integers, got dtype float64",
@@ -416,3 +415,22 @@ def test_huge_velocities_end_inside_the_cells(magnitude, dt):
     # a huge command moves the robot toward the commanded direction, not backwards
     moved = np.einsum("ij,ij->i", u, v / magnitude) >= 0  # (q* - p).(q - p) >= 0 for a projection
     assert moved.all()
+
+
+def test_a_robot_listing_itself_gets_an_empty_cell_and_stays_put():
+    """Self loops are not refused (finding them is 5x the range check) but are safe."""
+    ptr, idx = CELLS50.neighbour_ptr, CELLS50.neighbour_idx.copy()
+    idx[ptr[3]] = 3
+    cells = compute_cells(P50, RS, neighbour_graph=(ptr, idx))
+    assert cells.counts[3] == 0
+    nxt, _ = geometric_step(cells, P50, GOALS[:50], 0.3)
+    np.testing.assert_array_equal(nxt[3], P50[3])
+
+
+def test_csr_check_can_refuse_self_loops():
+    from bvcnav.validation import check_csr
+
+    with pytest.raises(ValueError, match=r"^g: robot 0 lists itself as a neighbour$"):
+        check_csr(GOOD_PTR, np.r_[0, GOOD_IDX[1:]], 50, "g", no_self=True)
+    ptr, idx = check_csr(GOOD_PTR.tolist(), GOOD_IDX.astype(np.int32), 50, "g", no_self=True)
+    assert ptr.dtype == idx.dtype == np.int64

@@ -440,7 +440,9 @@ def compute_cells(
     if neighbour_graph is not None:
         if not isinstance(neighbour_graph, tuple | list) or len(neighbour_graph) != 2:
             raise ValueError("neighbour_graph: expected a pair (ptr (N + 1,), idx (E,))")
-        nb_ptr, nb_idx = check_csr(neighbour_graph[0], neighbour_graph[1], n, "neighbour_graph", no_self=True)
+        # (a robot listing itself is not refused: it gets an empty cell and stays put, which is safe;
+        # finding it costs ~5x the range check)
+        nb_ptr, nb_idx = check_csr(neighbour_graph[0], neighbour_graph[1], n, "neighbour_graph")
     # Local frame: subtract a reference point (the centre of the clipping region, rounded
     # to an integer so that p - c is exact for clustered scenes far from the origin).
     mb = max_abs(base) if len(base) else 0.0

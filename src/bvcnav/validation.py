@@ -125,18 +125,45 @@ def as_polygon(x, name: str) -> np.ndarray:
     v = as_points(x, name)
     if len(v) < 3:
         raise ValueError(f"{name}: a polygon needs at least 3 vertices, got {len(v)}")
-    e = np.roll(v, -1, axis=0) - v
-    cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
-    scale = float(np.abs(e).max()) ** 2
-    r = v - v[0]  # relative to a vertex: no cancellation far from the origin
-    area2 = float(np.dot(r[:, 0], np.roll(r[:, 1], -1)) - np.dot(np.roll(r[:, 0], -1), r[:, 1]))
-    if not scale > 0 or abs(area2) <= 1e-12 * scale:
+    code, where = _polygon_problem(v)
+    if code == 1:
         raise ValueError(f"{name}: expected a polygon with positive area, got a degenerate one")
-    if area2 < 0:
+    if code == 2:
         raise ValueError(f"{name}: expected counter-clockwise vertices, got clockwise ones (reverse the order)")
-    if np.any(cross < -1e-12 * scale):
-        raise ValueError(f"{name}: expected a convex polygon, got a reflex vertex at index {int(np.argmin(cross)) + 1}")
+    if code == 3:
+        raise ValueError(f"{name}: expected a convex polygon, got a reflex vertex at index {where}")
     return v
+
+
+@njit(cache=True)
+def _polygon_problem(v):
+    """(code, vertex): 0 a convex CCW polygon; 1 degenerate; 2 clockwise; 3 reflex at ``vertex``.
+
+    Signed area relative to the first vertex (no cancellation far from the
+    origin); turns at vertices with a relative tolerance of 1e-12 (collinear is fine).
+    """
+    m = v.shape[0]
+    scale = 0.0
+    area2 = 0.0
+    for k in range(m):
+        k2 = k + 1 if k + 1 < m else 0
+        scale = max(scale, abs(v[k2, 0] - v[k, 0]), abs(v[k2, 1] - v[k, 1]))
+        area2 += (v[k, 0] - v[0, 0]) * (v[k2, 1] - v[0, 1]) - (v[k2, 0] - v[0, 0]) * (v[k, 1] - v[0, 1])
+    scale *= scale
+    if not scale > 0.0 or abs(area2) <= 1e-12 * scale:
+        return 1, 0
+    if area2 < 0.0:
+        return 2, 0
+    for k in range(m):
+        k1 = k + 1 if k + 1 < m else 0
+        k2 = k1 + 1 if k1 + 1 < m else 0
+        ex = v[k1, 0] - v[k, 0]
+        ey = v[k1, 1] - v[k, 1]
+        fx = v[k2, 0] - v[k1, 0]
+        fy = v[k2, 1] - v[k1, 1]
+        if ex * fy - ey * fx < -1e-12 * scale:
+            return 3, k1
+    return 0, 0
 
 
 def check_number(x, name: str, *, low: float = -np.inf, strict: bool = False, finite: bool = True) -> float:
@@ -206,13 +233,21 @@ def _csr_problem(ptr, idx, n_items, n_targets, no_self):
         return 3, n, ptr[n]
     if idx.shape[0] != n_items:
         return 0, 0, 0
-    for i in range(n):
-        for e in range(ptr[i], ptr[i + 1]):
-            j = idx[e]
-            if j < 0 or j >= n_targets:
-                return 4, e, j
-            if no_self and j == i:
-                return 5, i, j
+    lo = n_targets
+    hi = -1
+    for e in range(idx.shape[0]):  # a flat min / max pass (vectorised), the cheap common case
+        j = idx[e]
+        lo = min(lo, j)
+        hi = max(hi, j)
+    if idx.shape[0] and (lo < 0 or hi >= n_targets):
+        for e in range(idx.shape[0]):
+            if idx[e] < 0 or idx[e] >= n_targets:
+                return 4, e, idx[e]
+    if no_self:
+        for i in range(n):
+            for e in range(ptr[i], ptr[i + 1]):
+                if idx[e] == i:
+                    return 5, i, i
     return 0, 0, 0
 
 
