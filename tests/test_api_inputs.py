@@ -306,7 +306,7 @@ BAD = {
         lambda: compute_cells(np.zeros((50, 3)), RS),
         r"^positions: expected an array of shape \(N, 2\), got shape \(50, 3\)",
     ),
-    "positions_empty": (lambda: compute_cells(np.zeros((0, 2)), RS), r"^positions: expected at least 1 rows"),
+    "positions_empty": (lambda: compute_cells(np.zeros((0, 2)), RS), r"^positions: expected at least 1 row,"),
     "positions_strings": (lambda: compute_cells([["a", "b"]], RS), r"^positions: expected real numbers"),
     "positions_bool": (lambda: compute_cells(np.ones((3, 2), bool), RS), r"^positions: expected real numbers"),
     "positions_ragged": (lambda: compute_cells([[0, 1], [2]], RS), r"^positions: expected an array of real numbers"),
@@ -366,7 +366,7 @@ BAD = {
     "shield_radius_nan": (lambda: safe_velocities(P50, VEL[:50], np.nan, 0.1), r"^safety_radius: "),
     # other entry points
     "bounds_targets_shape": (lambda: open_plane_bounds(P50, P[:3]), r"^targets: expected shape \(50, 2\)"),
-    "bounds_points_empty": (lambda: open_plane_bounds(np.zeros((0, 2))), r"^points: expected at least 1 rows"),
+    "bounds_points_empty": (lambda: open_plane_bounds(np.zeros((0, 2))), r"^points: expected at least 1 row,"),
     "kinetic_region_shape": (
         lambda: KineticDelaunay().neighbours(P, [0, 0, 0], [1, 1], RS),
         r"^region_lo: expected shape \(2,\)",

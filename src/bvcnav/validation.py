@@ -100,7 +100,7 @@ def as_points(x, name: str, n: int | None = None, *, min_rows: int = 0) -> np.nd
     if n is not None and a.shape[0] != n:
         raise ValueError(f"{name}: expected shape ({n}, 2) (one row per robot), got {a.shape}")
     if a.shape[0] < min_rows:
-        raise ValueError(f"{name}: expected at least {min_rows} rows, got {a.shape[0]}")
+        raise ValueError(f"{name}: expected at least {min_rows} row{'s' if min_rows != 1 else ''}, got {a.shape[0]}")
     a = _float64(a)
     _check_finite(a, name)
     return a
