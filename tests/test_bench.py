@@ -86,8 +86,9 @@ def test_interrupted_bench_resumes_without_rerunning(small_suite, reference, tmp
         run_suite(small_suite, tmp_path, workers=1, on_record=crash_after_three)
     assert len(list((tmp_path / "runs").glob("*.json"))) == 3
     assert not list((tmp_path / "runs").glob(".*tmp"))  # no half-written records
-    with pytest.raises(ValueError, match="--resume"):
+    with pytest.raises(ValueError, match=r"^out: .* pass resume=True") as err:
         run_suite(small_suite, tmp_path, workers=1)
+    assert "--" not in str(err.value)  # the library names its parameters, not CLI flags
     again = []
     res = run_suite(small_suite, tmp_path, workers=1, resume=True, on_record=lambda r: again.append(r["run_id"]))
     assert (res.skipped, res.ran) == (3, 5)
@@ -139,7 +140,7 @@ BAD = [
     ),
     (
         'name = "x"\n[[scenarios]]\nbuiltin = "intersection"\n[[controllers]]\nname = "cbf"\noptions = { gama = 1 }\n',
-        "controllers[0].options: controller 'cbf': unknown option 'gama'",
+        "controllers[0].options.gama: unknown option (valid options: ",
     ),
     (
         'name = "x"\nseeds = [1, "a"]\n[[scenarios]]\nbuiltin = "random"\n[[controllers]]\nname = "geometric"\n',
