@@ -346,16 +346,24 @@ def _file_text(value, base_dir: Path, where: str) -> tuple[str, str]:
 
 def _built(spec: ScenarioSpec, where: str) -> tuple[ScenarioSpec, Scenario]:
     """Build ``spec`` for every seed; returns it with ``n_robots`` and its first scenario."""
-    field_ = f"{where}.file" if spec.file is not None else f"{where}.params"
+    if spec.builtin is None:
+        field_, keys = f"{where}.file", set()
+    else:
+        field_, keys = f"{where}.params", set(inspect.signature(_generator(spec.builtin)).parameters) - {"seed"}
     first = None
     ns = []
     for seed in spec.seeds:
+        at_seed = f" (seed {seed})" if len(spec.seeds) > 1 else ""
         try:
             sc = spec.build(seed)
         except tomllib.TOMLDecodeError as exc:
             raise _err(f"{field_}: invalid TOML ({_one_line(exc)})") from None
+        except (MemoryError, OverflowError) as exc:
+            detail = " ".join(str(exc).split())
+            kind = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
+            raise _err(f"{field_}: too large to build ({kind}){at_seed}; reduce it") from None
         except _BUILD_ERRORS as exc:
-            raise _err(_field_message(field_, spec.params, exc)) from None
+            raise _err(_field_message(field_, keys, exc) + at_seed) from None
         first = sc if first is None else first
         ns.append(sc.n_robots)
     if max(ns) > MAX_ROBOTS:
