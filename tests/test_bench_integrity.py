@@ -186,6 +186,23 @@ def test_bad_builtin_params_name_the_parameter(tmp_path, capsys, params, message
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(
+    "content,message",
+    [
+        ('name = "s"\n[[robots]]\nstart = [0.0, 0.0, 1.0]\ngoal = [1.0, 0.0]\n', "scenarios[0].file: robots[0].start:"),
+        ('name = "s"\n[[robots]\n', "scenarios[0].file: invalid TOML"),
+    ],
+)
+def test_bad_scenario_file_names_the_file_field(tmp_path, capsys, content, message):
+    (tmp_path / "bad_scenario.toml").write_text(content)
+    suite = _write(
+        tmp_path, 'name = "x"\n[[scenarios]]\nfile = "bad_scenario.toml"\n[[controllers]]\nname = "straight"\n'
+    )
+    assert _bench(suite, tmp_path / "out") == 2
+    assert message in _one_error(capsys)
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("error", [MemoryError, OverflowError])
 def test_generator_running_out_of_memory_names_the_params(monkeypatch, error):
     def huge(n: int = 1, seed=0):
