@@ -170,7 +170,7 @@ def test_huge_robot_count_is_refused_before_allocating(tmp_path, capsys):
 @pytest.mark.parametrize(
     "params,message",
     [
-        ("{ n = 0 }", "scenarios[0].params.n: expected at least 1 robot, got 0"),
+        ("{ n = 0 }", "scenarios[0].params.n: expected an integer >= 1, got 0"),
         ("{ n = 8, box = nan }", "scenarios[0].params.box: expected a finite number, got nan"),
         ("{ n = 8, box = inf }", "scenarios[0].params.box: expected a finite number, got inf"),
         ("{ n = 8, box = 1970-01-01 }", "scenarios[0].params.box: expected a number, string, boolean, array or table"),
