@@ -17,11 +17,11 @@ import pytest
 from bvcnav import buffered_voronoi_cells, closest_points, compute_cells, safe_velocities
 from bvcnav.cells import Cells, open_plane_bounds
 from bvcnav.controllers.geometric import geometric_step
-from bvcnav.controllers.halfplanes import cell_halfplanes, inside_cells, max_violation
+from bvcnav.controllers.shield import shielded_positions
+from bvcnav.geometry.halfplanes import cell_halfplanes, inside_cells, max_violation
 from bvcnav.geometry.kinetic import KineticDelaunay
 from bvcnav.geometry.neighbours import voronoi_neighbours
 from bvcnav.geometry.vectors import distances
-from bvcnav.shield import shielded_positions
 
 RS = 0.2
 N = 60

@@ -9,7 +9,6 @@ from scipy import sparse
 
 from bvcnav import compute_cells, scenarios, simulate
 from bvcnav.cells import open_plane_bounds
-from bvcnav.controllers.halfplanes import cell_halfplanes
 from bvcnav.controllers.ilqr import (
     BarrierProblem,
     ilqr_solve,
@@ -18,6 +17,7 @@ from bvcnav.controllers.ilqr import (
     stage_derivatives,
     trajectory_cost,
 )
+from bvcnav.geometry.halfplanes import cell_halfplanes
 from bvcnav.geometry.polygon import polygon_halfplanes
 
 RS = 0.2

@@ -15,7 +15,7 @@ from scipy.spatial.distance import pdist
 from bvcnav import compute_cells, safe_velocities
 from bvcnav.cells import MAX_MARGIN_FRACTION, ROUNDING_ULPS, effective_margin, max_safe_coordinate
 from bvcnav.controllers.geometric import geometric_step
-from bvcnav.controllers.halfplanes import cell_halfplanes, max_violation
+from bvcnav.geometry.halfplanes import cell_halfplanes, max_violation
 
 from .test_cells import collision_free
 

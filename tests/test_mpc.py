@@ -14,8 +14,8 @@ from bvcnav import Cells, compute_cells, scenarios, simulate
 from bvcnav.cells import open_plane_bounds
 from bvcnav.controllers import StepInput, make_controller
 from bvcnav.controllers.geometric import geometric_step
-from bvcnav.controllers.halfplanes import cell_halfplanes, inside_cells
 from bvcnav.controllers.mpc import OCTAGON_APOTHEM, OCTAGON_DIRS
+from bvcnav.geometry.halfplanes import cell_halfplanes, inside_cells
 from bvcnav.geometry.polygon import points_in_polygon, polygon_halfplanes
 
 RS = 0.2
@@ -128,7 +128,7 @@ def test_daqp_agrees_with_osqp(seed):
     assert oa.solver_failures == ob.solver_failures == 0
     # the cell binds somewhere in the plans (otherwise this would test little)
     hp = cell_halfplanes(cells)
-    from bvcnav.controllers.halfplanes import max_violation
+    from bvcnav.geometry.halfplanes import max_violation
 
     assert (max_violation(hp, a.diagnostics.last_plan).max(axis=1) > -2e-3).sum() >= 3
     np.testing.assert_allclose(

@@ -15,7 +15,7 @@ from shapely.geometry import Point, Polygon
 
 from bvcnav import ScenarioError, load_scenario, safe_velocities, scenarios
 from bvcnav.geometry.polygon import as_convex_polygon, points_in_polygon
-from bvcnav.routing import Router, segments_clear_of_discs
+from bvcnav.navigation.routing import Router, segments_clear_of_discs
 from bvcnav.scenarios import Scenario, scenario_from_dict
 from bvcnav.scenarios.model import MAX_COORDINATE, MAX_TRAJECTORY_BYTES
 

@@ -13,10 +13,11 @@ from shapely.geometry.polygon import orient
 from bvcnav import ScenarioError, load_scenario, scenarios, simulate
 from bvcnav.cells import compute_cells
 from bvcnav.controllers.geometric import geometric_step
-from bvcnav.routing import Router, _inflated, region_graph
+from bvcnav.geometry.convex import erode_polygon, offset_polygon, segments_clear
+from bvcnav.navigation.routing import Router, inflated_obstacles, region_graph
 from bvcnav.scenarios import BUILTINS, scenario_from_dict
 from bvcnav.scenarios.corridors import bottleneck, cross, cross_convex, cross_regions, obstacles
-from bvcnav.workspace import Workspace, erode_polygon, offset_polygon, segments_clear, workspace_of
+from bvcnav.workspace import Workspace, workspace_of
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TOL = 1e-7
@@ -76,7 +77,7 @@ def test_obstacle_distances_and_segments_vs_shapely():
         assert np.allclose(dist[outside, j], ref[outside], atol=1e-9)
         assert np.all(dist[~outside, j] <= 1e-12)
     a, b = p[:100], p[100:]
-    A, c = _inflated(ws, 0.0)
+    A, c = inflated_obstacles(ws, 0.0)
     clear = segments_clear(a, b, A, c)
     grown = [Polygon(offset_polygon(o, ws.margin)) for o in ws.obstacles]
     ref = np.array([not any(g.intersection(LineString([x, y])).length > 1e-6 for g in grown) for x, y in zip(a, b)])
@@ -210,7 +211,7 @@ def test_cli_runs_a_builtin_with_regions(tmp_path):
 def test_obstacle_routes_are_visible_legs():
     sc = obstacles()
     router = Router(sc)
-    A, c = _inflated(router.ws, 0.0)
+    A, c = inflated_obstacles(router.ws, 0.0)
     for i, route in enumerate(router.routes):
         pts = np.vstack([sc.starts[i], route])
         assert segments_clear(pts[:-1], pts[1:], A, c).all()

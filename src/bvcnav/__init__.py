@@ -12,9 +12,9 @@ __version__ = "0.1.0"
 from . import scenarios
 from .cells import Cells, buffered_voronoi_cells, closest_points, compute_cells
 from .controllers import available_controllers, make_controller, register_controller
+from .controllers.shield import safe_velocities
 from .navigation import DeadlockOptions
 from .scenarios import CenterRegion, Scenario, ScenarioError, load_scenario
-from .shield import safe_velocities
 from .simulation import SimulationResult, Simulator, simulate
 from .threads import set_threads
 

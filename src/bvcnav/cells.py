@@ -58,6 +58,7 @@ from numba import njit, prange
 from .geometry.neighbours import _voronoi_neighbours
 from .geometry.polygon import as_convex_polygon, clip_buffer, closest_point
 from .threads import n_chunks
+from .tolerances import NUMERICAL_MARGIN
 from .validation import as_points, as_polygon, check_csr, check_nonnegative, check_offsets, max_abs
 
 __all__ = [
@@ -74,8 +75,6 @@ __all__ = [
     "MAX_MARGIN_FRACTION",
 ]
 
-#: Extra buffer (m) added to r_s when building cells; see the module docstring.
-NUMERICAL_MARGIN = 1e-9
 #: Rounding floor of the margin, in ulps of the largest coordinate (derived in the module docstring).
 ROUNDING_ULPS = 16
 #: Coordinates whose rounding floor would exceed this fraction of r_s are refused.

@@ -47,11 +47,9 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from .geometry.polygon import points_in_polygon
+from .tolerances import COLLISION_TOL
 
 __all__ = ["COLLISION_TOL", "separation", "workspace_violations", "path_lengths", "run_metrics"]
-
-#: A pair closer than ``2 r_s - COLLISION_TOL`` counts as a collision (m).
-COLLISION_TOL = 1e-9
 
 
 @njit(cache=True)

@@ -12,7 +12,7 @@ Notation (all robots at once, single integrator ``p+ = p + u dt``):
 None of these controllers uses the buffered Voronoi cells (``uses_cells =
 False``); the simulator still checks separation every step and counts every
 collision. Each one can be wrapped by the BVC shield (``"NAME+shield"``, see
-:mod:`bvcnav.shield`), which projects its next positions into the cells.
+:mod:`bvcnav.controllers.shield`), which projects its next positions into the cells.
 
 ``straight``
     ``u = u_goal``; no avoidance at all (a negative control for the checks).
@@ -343,8 +343,8 @@ BASELINES = {
 
 
 def _register() -> None:
-    from ..shield import shielded
     from . import register_controller
+    from .shield import shielded
 
     for name, cls in BASELINES.items():
         register_controller(name, cls)

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.halfplanes import HalfPlanes, cell_halfplanes
 from .base import Controller, StepInput, StepOutput
-from .halfplanes import HalfPlanes, cell_halfplanes
 from .safety import finish_step
 
 __all__ = ["ILQRController", "BarrierProblem", "stage_derivatives", "trajectory_cost", "ilqr_solve", "ILQRResult"]

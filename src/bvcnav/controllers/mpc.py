@@ -58,8 +58,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from ..geometry.halfplanes import HalfPlanes, cell_halfplanes, max_violation
 from .base import Controller, StepInput, StepOutput
-from .halfplanes import HalfPlanes, cell_halfplanes, max_violation
 from .mpc_dense import CondensedSingleIntegrator
 from .safety import finish_step
 

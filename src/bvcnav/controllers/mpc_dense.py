@@ -36,7 +36,7 @@ try:  # optional at import time: OSQP remains usable without it
 except ImportError:  # pragma: no cover - depends on the environment
     daqp = None
 
-from .halfplanes import HalfPlanes
+from ..geometry.halfplanes import HalfPlanes
 
 __all__ = ["CondensedSingleIntegrator", "condensed_matrices"]
 

@@ -22,13 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cells import Cells, closest_points
+from ..geometry.halfplanes import HalfPlanes, cell_halfplanes, max_violation
+from ..tolerances import INSIDE_TOL
 from .geometric import geometric_step
-from .halfplanes import HalfPlanes, cell_halfplanes, max_violation
 
 __all__ = ["INSIDE_TOL", "SafeStep", "finish_step"]
-
-#: A planned point at most this far (m) outside its cell's half-planes counts as inside.
-INSIDE_TOL = 1e-9
 
 
 @dataclass(frozen=True, eq=False)

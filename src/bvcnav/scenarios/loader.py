@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import CenterRegion, Scenario, ScenarioError, _show, _vector
+from .model import CenterRegion, Scenario, ScenarioError, as_vector_field, show_value
 
 __all__ = ["load_scenario", "scenario_from_dict"]
 
@@ -55,20 +55,20 @@ def _unknown(table: dict, allowed: set[str], prefix: str) -> None:
     extra = sorted((str(k) for k in table if k not in allowed), key=str)
     if extra:
         where = f"{prefix}." if prefix else ""
-        key = extra[0] if extra[0].isprintable() and len(extra[0]) <= 60 else _show(extra[0], 60)
+        key = extra[0] if extra[0].isprintable() and len(extra[0]) <= 60 else show_value(extra[0], 60)
         raise ScenarioError(f"{where}{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
 
 
 def _table(value, field: str) -> dict:
     if not isinstance(value, dict):
-        raise ScenarioError(f"{field}: expected a table, got {type(value).__name__} {_show(value)}")
+        raise ScenarioError(f"{field}: expected a table, got {type(value).__name__} {show_value(value)}")
     return value
 
 
 def _polygon(poly, field: str) -> list:
     if not isinstance(poly, list):
-        raise ScenarioError(f"{field}: expected a list of [x, y] pairs, got {type(poly).__name__} {_show(poly)}")
-    return [_vector(v, f"{field}[{k}]") for k, v in enumerate(poly)]
+        raise ScenarioError(f"{field}: expected a list of [x, y] pairs, got {type(poly).__name__} {show_value(poly)}")
+    return [as_vector_field(v, f"{field}[{k}]") for k, v in enumerate(poly)]
 
 
 def scenario_from_dict(data: dict) -> Scenario:
@@ -96,7 +96,7 @@ def scenario_from_dict(data: dict) -> Scenario:
         for key, dest in (("start", starts), ("goal", goals)):
             if key not in robot:
                 raise ScenarioError(f"robots[{i}].{key}: missing required key")
-            dest.append(_vector(robot[key], f"robots[{i}].{key}"))
+            dest.append(as_vector_field(robot[key], f"robots[{i}].{key}"))
     kwargs = {k: data[k] for k in ("dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps") if k in data}
     if "workspace" in data:
         ws = _table(data["workspace"], "workspace")
@@ -112,7 +112,7 @@ def scenario_from_dict(data: dict) -> Scenario:
             kwargs["regions"] = [_polygon(r, f"workspace.regions[{k}]") for k, r in enumerate(regions)]
         if "erode" in ws:
             if not isinstance(ws["erode"], bool):
-                raise ScenarioError(f"workspace.erode: expected true or false, got {_show(ws['erode'])}")
+                raise ScenarioError(f"workspace.erode: expected true or false, got {show_value(ws['erode'])}")
             kwargs["erode"] = ws["erode"]
     if "obstacles" in data:
         obstacles = data["obstacles"]
@@ -132,7 +132,7 @@ def scenario_from_dict(data: dict) -> Scenario:
         for key in ("position", "radius"):
             if key not in c:
                 raise ScenarioError(f"center.{key}: missing required key")
-        kwargs["center"] = CenterRegion(_vector(c["position"], "center.position"), c["radius"])
+        kwargs["center"] = CenterRegion(as_vector_field(c["position"], "center.position"), c["radius"])
     return Scenario(name=data["name"], starts=np.array(starts), goals=np.array(goals), **kwargs)
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..geometry.polygon import as_convex_polygon, points_in_polygon
+from ..tolerances import INSIDE_TOL
 
 __all__ = [
     "Scenario",
@@ -29,9 +30,6 @@ __all__ = [
     "RESOLUTION_ULPS",
 ]
 
-#: Tolerance (m) for "inside the workspace" and "at least 2 r_s apart" checks
-#: (raised to ``RESOLUTION_ULPS`` ulps of the coordinates far from the origin).
-GEOMETRY_TOL = 1e-9
 
 #: Largest accepted coordinate magnitude, m (also bounds safety_radius,
 #: goal_tolerance and center.radius).
@@ -61,7 +59,7 @@ class ScenarioError(ValueError):
     """An invalid scenario; the message (one line) names the offending field."""
 
 
-def _show(value, limit: int = 40) -> str:
+def show_value(value, limit: int = 40) -> str:
     """A short one-line repr of a user value for error messages."""
     try:
         text = repr(value)
@@ -85,7 +83,7 @@ class CenterRegion:
     radius: float
 
     def __post_init__(self):
-        pos = _vector(self.position, "center.position")
+        pos = as_vector_field(self.position, "center.position")
         _check_coordinates(pos[None], "center.position", single=True)
         object.__setattr__(self, "position", pos)
         radius = _number(self.radius, "center.radius", positive=True)
@@ -96,7 +94,7 @@ class CenterRegion:
 
 def _number(value, field: str, *, positive: bool = False, nonneg: bool = False) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ScenarioError(f"{field}: expected a number, got {type(value).__name__} {_show(value)}")
+        raise ScenarioError(f"{field}: expected a number, got {type(value).__name__} {show_value(value)}")
     try:
         v = float(value)
     except OverflowError:
@@ -110,14 +108,14 @@ def _number(value, field: str, *, positive: bool = False, nonneg: bool = False) 
     return v
 
 
-def _vector(value, field: str) -> np.ndarray:
+def as_vector_field(value, field: str) -> np.ndarray:
     if isinstance(value, np.ndarray):
         seq = value.tolist() if value.ndim == 1 else value
     else:
         seq = value
     if not isinstance(seq, (list, tuple)):
         shape = f" of shape {value.shape}" if isinstance(value, np.ndarray) else ""
-        raise ScenarioError(f"{field}: expected 2 numbers, got {type(value).__name__}{shape} {_show(value)}")
+        raise ScenarioError(f"{field}: expected 2 numbers, got {type(value).__name__}{shape} {show_value(value)}")
     if len(seq) != 2:
         raise ScenarioError(f"{field}: expected 2 numbers, got {len(seq)}")
     out = np.array([_number(x, field) for x in seq])
@@ -130,7 +128,7 @@ def _array2(value, field: str) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ScenarioError(f"{field}: expected a list of [x, y] pairs, got {_show(value)}") from None
+        raise ScenarioError(f"{field}: expected a list of [x, y] pairs, got {show_value(value)}") from None
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ScenarioError(f"{field}: expected a list of [x, y] pairs (shape (M, 2)), got shape {arr.shape}")
     return arr
@@ -141,7 +139,7 @@ def _points(value, field: str, n: int | None = None) -> np.ndarray:
     if isinstance(value, (list, tuple)):
         for i, row in enumerate(value):  # name the robot, not the array
             if not (isinstance(row, np.ndarray) and row.shape == (2,) and row.dtype.kind == "f"):
-                _vector(row, f"robots[{i}].{kind}")
+                as_vector_field(row, f"robots[{i}].{kind}")
     arr = _array2(value, field)
     if n is not None and len(arr) != n:
         raise ScenarioError(f"{field}: expected {n} rows (one per robot), got {len(arr)}")
@@ -157,7 +155,7 @@ def _points(value, field: str, n: int | None = None) -> np.ndarray:
 def builtin_count(value, field: str, *, minimum: int = 1) -> int:
     """An integer parameter of a built-in generator (``n``, ``per_side``, ...), checked."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ScenarioError(f"{field}: expected an integer, got {type(value).__name__} {_show(value)}")
+        raise ScenarioError(f"{field}: expected an integer, got {type(value).__name__} {show_value(value)}")
     if value < minimum:
         raise ScenarioError(f"{field}: expected an integer >= {minimum}, got {value}")
     return int(value)
@@ -177,7 +175,7 @@ def check_run_size(n: int, max_steps) -> None:
     Built-in generators call it before they allocate ``n`` robots.
     """
     if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-        raise ScenarioError(f"max_steps: expected an integer >= 1, got {_show(max_steps)}")
+        raise ScenarioError(f"max_steps: expected an integer >= 1, got {show_value(max_steps)}")
     if (int(max_steps) + 1) * n * 16 > MAX_TRAJECTORY_BYTES:
         most = MAX_TRAJECTORY_BYTES // (16 * n) - 1
         if most < 1:
@@ -187,7 +185,7 @@ def check_run_size(n: int, max_steps) -> None:
                 f"use at most {MAX_TRAJECTORY_BYTES // 32} robots"
             )
         raise ScenarioError(
-            f"max_steps: a trajectory of {_show(max_steps, 24)} steps x {n} robots needs more than "
+            f"max_steps: a trajectory of {show_value(max_steps, 24)} steps x {n} robots needs more than "
             f"{MAX_TRAJECTORY_BYTES / 2**30:g} GiB ((max_steps + 1) * N * 16 bytes); use max_steps <= {most}"
         )
 
@@ -241,7 +239,7 @@ def _name_rows(fields, starts: np.ndarray, goals: np.ndarray) -> list[tuple[str,
 def _check_name(name) -> None:
     """``name`` must be usable as one directory name (the CLI writes ``out/<name>/``)."""
     if not isinstance(name, str):
-        raise ScenarioError(f"name: expected a string, got {type(name).__name__} {_show(name)}")
+        raise ScenarioError(f"name: expected a string, got {type(name).__name__} {show_value(name)}")
     if not name:
         raise ScenarioError("name: expected a non-empty string, got ''")
     if len(name) > MAX_NAME_LENGTH or len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_LENGTH:
@@ -249,12 +247,12 @@ def _check_name(name) -> None:
     bad = next((c for c in name if not c.isprintable() or c in "/\\" or "\ud800" <= c <= "\udfff"), None)
     if bad is not None:
         raise ScenarioError(
-            f"name: {_show(name)} contains {bad!r} at index {name.index(bad)} (the name is used as a directory "
+            f"name: {show_value(name)} contains {bad!r} at index {name.index(bad)} (the name is used as a directory "
             "name: use printable characters other than '/' and '\\')"
         )
     if name.strip(" .") == "" or name != name.strip():
         raise ScenarioError(
-            f"name: {_show(name)} is not usable as a directory name (no leading or trailing spaces, not only dots)"
+            f"name: {show_value(name)} is not usable as a directory name (no leading or trailing spaces, not only dots)"
         )
 
 
@@ -318,7 +316,8 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
 
     The polygons themselves are already validated (convex, coordinates in range).
     """
-    from ..workspace import intersect_convex, workspace_of
+    from ..geometry.convex import intersect_convex
+    from ..workspace import workspace_of
 
     if sc.regions is not None and sc.workspace is not None:
         raise ScenarioError("workspace.regions: give either workspace.polygon or workspace.regions, not both")
@@ -378,7 +377,7 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
                 raise ScenarioError(f"robots[{i}].{kind}: {how} obstacles[{j}]")
     if sc.regions is not None or sc.obstacles is not None:
         # An accepted scenario is routable: the router simulate uses must find every route.
-        from ..routing import NoRouteError, Router
+        from ..navigation.routing import NoRouteError, Router
 
         try:
             Router(sc, workspace=ws)
@@ -486,7 +485,7 @@ class Scenario:
             c = self.center
             fields.append(("center.position", c.position + c.radius * np.array([[1.0, 1.0], [-1.0, -1.0]])))
         big = _check_resolution(_name_rows(fields, starts, goals), self.safety_radius, self.goal_tolerance)
-        tol = max(GEOMETRY_TOL, RESOLUTION_ULPS * float(np.spacing(big)))
+        tol = max(INSIDE_TOL, RESOLUTION_ULPS * float(np.spacing(big)))
         self._check_step(np.concatenate([a for _, a in fields]), big)
         ws = self.workspace
         if ws is not None:
@@ -500,7 +499,7 @@ class Scenario:
                     f"center.position: {self.center.position.tolist()} is outside the workspace polygon"
                 )
         if self.erode is not None and not isinstance(self.erode, (bool, np.bool_)):
-            raise ScenarioError(f"workspace.erode: expected true or false, got {_show(self.erode)}")
+            raise ScenarioError(f"workspace.erode: expected true or false, got {show_value(self.erode)}")
         _check_workspace_model(self, set_, tol)
         _check_separation(starts, self.safety_radius, "start", tol)
         _check_separation(goals, self.safety_radius, "goal", tol)

@@ -19,7 +19,7 @@ Navigation
   (sticky; robots starting inside C go straight to their goals).
 * **Routes**: with ``workspace.regions`` or ``obstacles`` the
   nominal target is the robot's current waypoint from a
-  :class:`bvcnav.routing.Router` (through region overlaps, around obstacles);
+  :class:`bvcnav.navigation.routing.Router` (through region overlaps, around obstacles);
   the router advances in :meth:`Navigator.update` and its ``region`` is the
   robot's base polygon. Progress restarts at each new waypoint.
 
@@ -76,8 +76,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry.vectors import distances
-from .scenarios.model import Scenario
+from ..geometry.vectors import distances
+from ..scenarios.model import Scenario
 
 __all__ = ["DeadlockOptions", "Navigator"]
 
@@ -189,14 +189,14 @@ class Navigator:
     options : DeadlockOptions
     router : Router, optional
         Waypoint router; by default one is built when the scenario has
-        ``regions`` or ``obstacles`` (:mod:`bvcnav.routing`), else None.
+        ``regions`` or ``obstacles`` (:mod:`bvcnav.navigation.routing`), else None.
     world : World, optional
         The scenario's free space (built from ``scenario`` if not given); the
         vertex rule computes cells through it.
     """
 
     def __init__(self, scenario: Scenario, options: DeadlockOptions, router=None, world=None):
-        from .world import World  # world imports cells (numba kernels); keep navigation light to import
+        from ..world import World  # world imports cells (numba kernels); keep navigation light to import
 
         self.scenario = scenario
         self.options = options

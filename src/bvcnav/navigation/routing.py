@@ -38,8 +38,10 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .geometry.polygon import polygon_halfplanes
-from .workspace import Workspace, intersect_convex, offset_polygon, segments_clear, workspace_of
+from ..geometry.convex import intersect_convex, offset_polygon, segments_clear
+from ..geometry.polygon import polygon_halfplanes
+from ..tolerances import INSIDE_TOL
+from ..workspace import Workspace, workspace_of
 
 __all__ = ["Router", "Roadmap", "NoRouteError", "build_roadmap", "region_graph", "segments_clear_of_discs"]
 
@@ -65,7 +67,7 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     return np.linalg.norm(p - q, axis=-1)
 
 
-def segments_clear_of_discs(a: np.ndarray, b: np.ndarray, ws: Workspace, tol: float = 1e-9) -> np.ndarray:
+def segments_clear_of_discs(a: np.ndarray, b: np.ndarray, ws: Workspace, tol: float = INSIDE_TOL) -> np.ndarray:
     """Whether each segment ``a -> b`` keeps at least ``ws.margin`` from every obstacle.
 
     The exact test for the disc-grown obstacles ``O^m`` (no miter, no
@@ -89,12 +91,12 @@ def segments_clear_of_discs(a: np.ndarray, b: np.ndarray, ws: Workspace, tol: fl
     ok = np.ones(len(a), dtype=bool)
     if not ws.obstacles or not len(a):
         return ok
-    A, c = _inflated(ws, -ws.margin)  # the raw obstacles
+    A, c = inflated_obstacles(ws, -ws.margin)  # the raw obstacles
     ok &= segments_clear(a, b, A, c, eps=0.0)
     if ws.margin <= 0:
         return ok
     # Clear of the mitered offset by the margin (a superset of O^m): clear. Test the rest exactly.
-    A, c = _inflated(ws, 0.0)
+    A, c = inflated_obstacles(ws, 0.0)
     unsure = np.flatnonzero(ok & ~segments_clear(a, b, A, c))
     if not len(unsure):
         return ok
@@ -154,7 +156,7 @@ def region_graph(ws: Workspace) -> tuple[list[tuple[int, int]], np.ndarray]:
     return edges, np.array(portals).reshape(-1, 2)
 
 
-def _inflated(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndarray]:
+def inflated_obstacles(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndarray]:
     """Padded half-planes of the obstacles offset by ``margin + extra``."""
     k = len(ws.obstacles)
     if k == 0:
@@ -185,7 +187,7 @@ class Roadmap:
         _, portals = region_graph(ws)
         corners = [offset_polygon(o, ws.margin + clearance) for o in ws.obstacles]
         pts = np.concatenate([portals] + corners + [np.zeros((0, 2))])
-        self.block_A, self.block_b = _inflated(ws, 0.5 * clearance)
+        self.block_A, self.block_b = inflated_obstacles(ws, 0.5 * clearance)
         if len(pts):
             ok = ws.in_regions(pts).any(axis=1) & ~self._blocked_points(pts)
             pts = pts[ok]
@@ -395,7 +397,7 @@ class Router:
         rows = np.arange(n)
         switched = np.zeros(n, dtype=bool)
         inside = self.ws.in_regions(p)
-        A, b = _inflated(self.ws, 0.0)
+        A, b = inflated_obstacles(self.ws, 0.0)
         for _ in range(self._wp.shape[1]):
             can = self.leg < self._last
             if not can.any():

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cells import Cells, checked_cells
+from ..tolerances import INSIDE_TOL
 from ..validation import check_nonnegative, max_abs
 
 __all__ = ["HalfPlanes", "cell_halfplanes", "inside_cells", "max_violation"]
@@ -164,7 +165,7 @@ def max_violation(hp: HalfPlanes, points: np.ndarray) -> np.ndarray:
     return np.where(hp.empty[:, None], np.inf, s)
 
 
-def inside_cells(hp: HalfPlanes, points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+def inside_cells(hp: HalfPlanes, points: np.ndarray, tol: float = INSIDE_TOL) -> np.ndarray:
     """Whether each robot's point lies in its cell (within ``tol`` m).
 
     Parameters

@@ -21,10 +21,10 @@ import inspect
 
 import numpy as np
 
-from .cells import Cells, checked_cells, closest_points, compute_cells, open_plane_bounds
-from .controllers.base import Controller, StepInput, StepOutput
-from .validation import as_points, check_positive
-from .world import World
+from ..cells import Cells, checked_cells, closest_points, compute_cells, open_plane_bounds
+from ..validation import as_points, check_positive
+from ..world import World
+from .base import Controller, StepInput, StepOutput
 
 __all__ = ["safe_velocities", "shielded_positions", "shielded"]
 
