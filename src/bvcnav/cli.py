@@ -6,42 +6,85 @@ Subcommands are registered by small ``_add_*_parser(sub)`` functions; each sets
 * 0 -- every robot reached its goal (``run``), or the command succeeded;
 * 1 -- the run ended with robots deadlocked or timed out (results are written);
 * 2 -- bad input (bad flag, invalid scenario, unknown built-in, controller or
-  option): one line ``bvcnav: error: <message>`` on stderr and nothing written.
+  option, unreadable result file): one line ``bvcnav: error: <message>`` on
+  stderr and nothing written;
+* 3 -- the run violated safety: a pair of robots closer than ``2 r_s`` or a
+  robot outside the workspace (results are written, for inspection);
+* 130 -- interrupted (Ctrl-C).
+
+Only the standard library is imported at module level: ``--version``,
+``--help`` and argument errors never load numpy, numba, SciPy or matplotlib.
+Everything the run needs is validated before the simulation starts, so bad
+input never leaves files behind.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
+import math
+import os
+import re
 import sys
 import time
 import tomllib
+import warnings
+from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
+from typing import Any, cast
 
 from . import __version__
-from .controllers import available_controllers, make_controller
-from .scenarios import BUILTINS, Scenario, load_scenario
-from .scenarios import circle as circle_scenario
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "parse_option", "EXIT_OK", "EXIT_INCOMPLETE", "EXIT_USAGE", "EXIT_UNSAFE"]
 
-#: Files written by ``bvcnav run`` besides the pictures.
+EXIT_OK = 0
+EXIT_INCOMPLETE = 1
+EXIT_USAGE = 2
+EXIT_UNSAFE = 3
+EXIT_INTERRUPTED = 130
+
+#: The built-in scenarios, named here so that parsing needs no import of
+#: :mod:`bvcnav.scenarios` (tests check it equals ``scenarios.BUILTINS``).
+BUILTIN_NAMES = ("intersection", "circle", "random", "cross", "cross_convex", "bottleneck", "obstacles")
+#: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
+_FIXED_BUILTINS = ("intersection",)
+#: The registered controllers as listed in ``--help`` (tests check it against the registry).
+CONTROLLER_HELP = "geometric (default), mpc, ilqr, orca, cbf, apf, straight; NAME+shield for orca, cbf, apf, straight"
+
+#: Bounds checked before simulating (a run beyond them would exhaust memory or time).
+MAX_ROBOTS = 1_000_000
+MAX_SEED = 2**63 - 1
+#: Trajectory and target storage of a run, ``(max_steps + 1) * n * 2 * 8`` bytes each.
+MAX_TRAJECTORY_BYTES = 4 * 2**30
+#: Longest output directory name derived from a scenario name.
+MAX_NAME_LENGTH = 64
+
 _PICTURES = ("snapshots.png", "final.png", "animation.gif")
 
+#: Where a pip user finds the scenario file format (the loader's docstring).
+_FORMAT_HELP = "python -m pydoc bvcnav.scenarios.loader"
 
-class _UsageError(Exception):
-    """Raised by the parser instead of printing usage and exiting."""
+
+class UsageError(ValueError):
+    """Bad input found by the command line; ``main`` prints it on one line and exits 2."""
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump; main maps it to exit 2
-        raise _UsageError(f"{message} (see '{self.prog} --help')")
+        raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
-_RUN_EPILOG = """\
-SCENARIO is a TOML file (see docs/cli.md for the format) or a built-in:
+_EXIT_EPILOG = """\
+Exit status: 0 all robots reached their goals; 1 some deadlocked or timed
+out (files still written); 2 bad input (one line on stderr, nothing
+written); 3 safety violated: robots closer than 2*safety_radius or outside
+the workspace (files still written); 130 interrupted.
+"""
+
+_RUN_EPILOG = f"""\
+SCENARIO is a TOML file (format: {_FORMAT_HELP}) or a built-in:
   intersection   3 robots crossing a square intersection (fixed; no --n/--seed)
   circle         N robots (default 100) on a circle swap to antipodes; the
                  radius is 20 m for N <= 100 and 20*N/100 m above, so the
@@ -54,13 +97,12 @@ SCENARIO is a TOML file (see docs/cli.md for the format) or a built-in:
   bottleneck     two groups swap rooms through a doorway (N even, default 10)
   obstacles      N robots (default 30) cross a seeded field of convex obstacles
 
-Files written to DIR (default out/<scenario name>/):
+Files written to DIR (default out/<scenario name>/, the name reduced to
+letters, digits, '.', '_' and '-'):
   trajectory.npz  trajectory.csv  snapshots.png  final.png  animation.gif
   metrics.json    (written last: its presence means the run completed)
 
-Exit status: 0 all robots reached their goals, 1 some deadlocked or timed
-out (files still written), 2 bad input (nothing written).
-
+{_EXIT_EPILOG}
 examples:
   bvcnav run intersection
   bvcnav run circle --n 50 --seed 3 --out out/c50
@@ -70,23 +112,45 @@ examples:
 
 _RENDER_EPILOG = """\
 Re-draws snapshots.png, final.png and animation.gif in DIR from its
-trajectory.npz (cells are recomputed from the saved positions).
+trajectory.npz (cells are recomputed from the saved positions). Exit
+status 0, or 2 when DIR holds no readable trajectory.npz.
 
 examples:
   bvcnav render out/intersection
   bvcnav render out/circle --no-gif
 """
 
-_MAIN_EPILOG = """\
+_MAIN_EPILOG = f"""\
 examples:
   bvcnav run intersection            simulate and write results to out/intersection/
   bvcnav run circle --n 100          the spec's 100-robot circle swap
   bvcnav render out/circle           re-draw the pictures of a saved run
   bvcnav run --help                  all options of a command
-"""
+
+{_EXIT_EPILOG}"""
+
+
+# --------------------------------------------------------------------- argument types
+
+
+def _int_in(name: str, low: int, high: int):
+    """An argparse type: an integer in ``[low, high]``; the message names the flag."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high:,}], got {text}")
+        return value
+
+    parse.__name__ = name  # argparse names the type in some messages
+    return parse
 
 
 def _positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (used by ``bvcnav bench`` too)."""
     try:
         value = int(text)
     except ValueError:
@@ -96,15 +160,25 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+def _finite_values(key: str, value: object) -> None:
+    """Reject NaN and infinities anywhere in an option value (controllers expect finite numbers)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise UsageError(f"--option {key}: expected a finite number, got {value}")
+    if isinstance(value, list):
+        for item in value:
+            _finite_values(key, item)
+    if isinstance(value, dict):
+        for item in value.values():
+            _finite_values(key, item)
 
 
 def parse_option(text: str) -> tuple[str, object]:
     """``KEY=VALUE`` with VALUE a TOML or JSON literal -> ``(key, value)``.
+
+    Raises
+    ------
+    UsageError
+        For a missing ``=``, an unparsable value, or a non-finite number.
 
     Examples
     --------
@@ -114,18 +188,19 @@ def parse_option(text: str) -> tuple[str, object]:
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise ValueError(f"--option {text!r}: expected KEY=VALUE")
+        raise UsageError(f"--option {text!r}: expected KEY=VALUE")
     raw = raw.strip()
     try:
-        return key, tomllib.loads(f"value = {raw}")["value"]
+        value = tomllib.loads(f"value = {raw}")["value"]
     except tomllib.TOMLDecodeError:
-        pass
-    try:
-        return key, json.loads(raw)
-    except json.JSONDecodeError:
-        raise ValueError(
-            f"--option {key}: cannot parse {raw!r} as a TOML/JSON literal (quote strings: {key}='\"text\"')"
-        ) from None
+        try:
+            value = json.loads(raw)
+        except (json.JSONDecodeError, RecursionError):
+            raise UsageError(
+                f"--option {key}: cannot parse {raw!r} as a TOML/JSON literal (quote strings: {key}='\"text\"')"
+            ) from None
+    _finite_values(key, value)
+    return key, value
 
 
 def _controller_options(pairs: list[str]) -> dict:
@@ -133,49 +208,349 @@ def _controller_options(pairs: list[str]) -> dict:
     for text in pairs:
         key, value = parse_option(text)
         if key in options:
-            raise ValueError(f"--option {key}: given twice")
+            raise UsageError(f"--option {key}: given twice")
         options[key] = value
     return options
 
 
-def _scenario(args) -> Scenario:
-    """The scenario named by ``args.scenario`` with --n / --seed / --max-steps applied."""
+# --------------------------------------------------------------------- validation
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _checked_controller(name: str, options: dict, scenario):
+    """The controller, built and reset for ``scenario`` so that a bad name or option fails before the run.
+
+    Any error of construction or reset (where controllers check their options
+    against the scenario and allocate their solvers) is bad input; the message
+    names the option that fails on its own, or the controller.
+    """
+    from .controllers import make_controller
+
+    try:
+        controller = make_controller(name, **options)
+        controller.reset(scenario)
+    except Exception as exc:
+        message = _one_line(exc)
+        if message.startswith(("controller", "--option")):
+            raise UsageError(message) from None
+        culprit = _failing_option(name, options, scenario) if len(options) > 1 else next(iter(options), None)
+        where = f"--option {culprit}" if culprit is not None else f"--controller {name}"
+        raise UsageError(f"{where}: {type(exc).__name__}: {message}") from None
+    return controller
+
+
+def _failing_option(name: str, options: dict, scenario) -> str | None:
+    """The first option with which, alone, the controller fails to build or reset."""
+    from .controllers import make_controller
+
+    for key, value in options.items():
+        try:
+            make_controller(name, **{key: value}).reset(scenario)
+        except Exception:
+            return key
+    return None
+
+
+def _load_scenario_file(path: Path):
+    from .scenarios import load_scenario
+
+    try:
+        return load_scenario(path)
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+
+
+def _builtin_scenario(spec: str, n: int | None, seed: int | None):
+    from .scenarios import BUILTINS
+    from .scenarios import circle as circle_scenario
+
+    factory = cast(Callable[..., Any], BUILTINS[spec])
+    if spec in _FIXED_BUILTINS:
+        for flag, value in (("--n", n), ("--seed", seed)):
+            if value is not None:
+                raise UsageError(f"{flag}: the {spec} scenario is fixed (3 robots, no randomness)")
+        return factory()
+    if spec == "circle":
+        count = 100 if n is None else n
+        # Keep the spec's spacing (100 robots on a 20 m circle) for larger n.
+        return circle_scenario(n=count, radius=20.0 * max(count, 100) / 100, seed=0 if seed is None else seed)
+    kwargs = {k: v for k, v in (("n", n), ("seed", seed)) if v is not None}
+    return factory(**kwargs)
+
+
+def _scenario(args):
+    """The scenario named by ``args.scenario`` with --n / --seed / --max-steps applied.
+
+    Raises
+    ------
+    ValueError
+        With a message naming the field (a :class:`~bvcnav.scenarios.ScenarioError`
+        from the loader, or a :class:`UsageError` for the flags).
+    """
     spec = args.scenario
     path = Path(spec)
-    if spec not in BUILTINS and (path.suffix == ".toml" or path.exists()):
+    if spec not in BUILTIN_NAMES and (path.suffix == ".toml" or path.exists()):
         for flag, value in (("--n", args.n), ("--seed", args.seed)):
             if value is not None:
-                raise ValueError(f"{flag}: applies only to the built-in scenarios circle and random, not to {spec}")
-        scenario = load_scenario(path)
-    elif spec == "intersection":
-        for flag, value in (("--n", args.n), ("--seed", args.seed)):
-            if value is not None:
-                raise ValueError(f"{flag}: the intersection scenario is fixed (3 robots, no randomness)")
-        scenario = BUILTINS["intersection"]()
-    elif spec == "circle":
-        n = 100 if args.n is None else args.n
-        # Keep the spec's spacing (100 robots on a 20 m circle) for larger n.
-        radius = 20.0 * max(n, 100) / 100
-        scenario = circle_scenario(n=n, radius=radius, seed=0 if args.seed is None else args.seed)
-    elif spec in BUILTINS:
-        kwargs = {k: v for k, v in (("n", args.n), ("seed", args.seed)) if v is not None}
-        scenario = BUILTINS[spec](**kwargs)
+                raise UsageError(f"{flag}: applies only to the built-in scenarios, not to {spec}")
+        make = lambda: _load_scenario_file(path)  # noqa: E731
+    elif spec in BUILTIN_NAMES:
+        make = lambda: _builtin_scenario(spec, args.n, args.seed)  # noqa: E731
     else:
-        raise ValueError(
-            f"SCENARIO: {spec!r} is neither a built-in ({', '.join(sorted(BUILTINS))}) nor an existing .toml file"
+        raise UsageError(
+            f"SCENARIO: {spec!r} is neither a built-in ({', '.join(sorted(BUILTIN_NAMES))}) nor an existing .toml file"
         )
+    try:
+        scenario = make()
+    except ValueError:
+        raise
+    except (ArithmeticError, TypeError, MemoryError) as exc:  # numeric trouble inside validation
+        raise UsageError(f"SCENARIO {spec}: {_one_line(exc)}") from None
     if args.max_steps is not None:
         scenario = scenario.replace(max_steps=args.max_steps)
+    _check_run_size(scenario, "--max-steps" if args.max_steps is not None else "max_steps")
     return scenario
 
 
-def _progress_bar(total: int, enabled: bool, unit: str = "step"):
-    """A tqdm bar on stderr that appears only after 1 s; None when disabled."""
-    if not enabled:
-        return None
-    from tqdm import tqdm
+def _check_run_size(scenario, field: str) -> None:
+    """The run's duration is finite and its trajectory fits in :data:`MAX_TRAJECTORY_BYTES`."""
+    steps, n = scenario.max_steps, scenario.n_robots
+    if not math.isfinite(steps * scenario.dt):
+        raise UsageError(f"dt: {scenario.dt:g} s times {field} {steps} overflows")
+    need = 2 * (steps + 1) * n * 2 * 8
+    if need > MAX_TRAJECTORY_BYTES:
+        most = MAX_TRAJECTORY_BYTES // (2 * n * 2 * 8) - 1
+        raise UsageError(
+            f"{field}: {steps:,} steps of {n:,} robots need {need / 2**30:.1f} GiB of trajectory; "
+            f"at most {most:,} steps for {n:,} robots"
+        )
 
-    return tqdm(total=total, unit=unit, file=sys.stderr, delay=1.0, dynamic_ncols=True, leave=False)
+
+_UNSAFE_NAME_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def safe_dirname(name: str) -> str:
+    """A scenario name reduced to one safe path component (the default ``out/<name>``).
+
+    Runs of characters other than letters, digits, ``.``, ``_`` and ``-`` become
+    ``_``; leading dots and underscores are dropped (no ``..``, no hidden
+    directory); the result is at most :data:`MAX_NAME_LENGTH` characters and
+    never empty.
+
+    Examples
+    --------
+    >>> safe_dirname("head_on"), safe_dirname("../../escaped"), safe_dirname("/etc/x y"), safe_dirname("..")
+    ('head_on', 'escaped', 'etc_x_y', 'scenario')
+    """
+    component = _UNSAFE_NAME_CHARS.sub("_", name).lstrip("._")[:MAX_NAME_LENGTH].rstrip("._")
+    return component or "scenario"
+
+
+def _output_dir(out: str | None, scenario) -> Path:
+    """The directory to write into; checked to be (or to be creatable as) a writable directory."""
+    if out is None:
+        path = Path("out") / safe_dirname(scenario.name)
+    elif out.strip() == "":
+        raise UsageError("--out: expected a directory, got ''")
+    elif "\0" in out:
+        raise UsageError("--out: the path contains a NUL character")
+    else:
+        path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"--out: {path} exists and is not a directory")
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"--out: {existing} is not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UsageError(f"--out: {existing} is not writable")
+    return path
+
+
+@dataclasses.dataclass(frozen=True)
+class _RunPlan:
+    """Everything ``bvcnav run`` needs, validated."""
+
+    scenario: Any
+    controller_name: str
+    controller: Any
+    options: dict
+    out: Path
+
+
+def _plan(args) -> _RunPlan:
+    """Validate every input of ``bvcnav run``; warnings raised meanwhile are shown only if it succeeds."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        options = _controller_options(args.option)
+        scenario = _scenario(args)
+        out = _output_dir(args.out, scenario)
+        controller = _checked_controller(args.controller, options, scenario)
+    for w in caught:
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return _RunPlan(scenario, args.controller, controller, options, out)
+
+
+# --------------------------------------------------------------------- progress and output
+
+
+def _terminal_columns() -> int:
+    """Width of stderr's terminal; 80 when it reports 0 columns (some ptys) or none."""
+    try:
+        columns = os.get_terminal_size(sys.stderr.fileno()).columns
+    except (OSError, ValueError, AttributeError):
+        columns = 0
+    return columns if columns > 0 else 80
+
+
+class _Progress:
+    """A tqdm bar on stderr that appears after 1 s; every method is a no-op when disabled.
+
+    Parameters
+    ----------
+    total : int
+    enabled : bool
+    desc : str
+    unit : str
+        Shown as ``<desc>: <n>/<total> <unit>``.
+    """
+
+    def __init__(self, total: int, enabled: bool, desc: str, unit: str):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=total,
+                file=sys.stderr,
+                delay=1.0,
+                ncols=_terminal_columns(),
+                leave=False,
+                desc=desc,
+                bar_format="{desc}: {n_fmt}/{total_fmt} " + unit + " |{bar}| {postfix} [{elapsed}<{remaining}]",
+            )
+
+    def set(self, n: int, postfix: str = "") -> None:
+        if self.bar is not None:
+            self.bar.n = n
+            self.bar.set_postfix_str(postfix, refresh=False)
+            self.bar.refresh()
+
+    def describe(self, desc: str) -> None:
+        if self.bar is not None:
+            self.bar.set_description_str(desc, refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class _ArrivalCounter:
+    """Wraps a controller to count robots within ``goal_tolerance`` after each step (for the bar).
+
+    Everything else is delegated, so the simulation sees the wrapped controller.
+    A controller given options that fails in a step (some allocate their
+    solvers at the first step: a huge ``horizon`` fails only then) raises a
+    :class:`UsageError` naming the options.
+
+    Parameters
+    ----------
+    controller : Controller
+    scenario : Scenario
+    options : dict
+        The options the controller was built with.
+    """
+
+    def __init__(self, controller, scenario, options: dict):
+        self._controller = controller
+        self._goals = scenario.goals
+        self._tolerance = scenario.goal_tolerance
+        self._options = options
+        self.arrived = 0
+
+    def __getattr__(self, name):
+        return getattr(self._controller, name)
+
+    def reset(self, scenario) -> None:
+        self._controller.reset(scenario)
+
+    def step(self, inp):
+        import numpy as np
+
+        try:
+            out = self._controller.step(inp)
+        except Exception as exc:
+            if not self._options:
+                raise
+            given = ", ".join(f"--option {k}" for k in self._options)
+            raise UsageError(
+                f"{given}: the controller failed with them: {type(exc).__name__}: {_one_line(exc)}"
+            ) from None
+        gap = np.asarray(out.positions, dtype=float) - self._goals
+        self.arrived = int(np.count_nonzero(np.hypot(gap[:, 0], gap[:, 1]) <= self._tolerance))
+        return out
+
+
+@contextlib.contextmanager
+def _stdout_silenced(enabled: bool):
+    """Send file descriptor 1 to /dev/null (C libraries such as OSQP print there directly)."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no file descriptor 1
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        _flush_c_stdout()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _flush_c_stdout() -> None:
+    """Flush the C library's stdout buffer (text printed by compiled solvers)."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).fflush(None)
+
+
+def _simulate(plan: _RunPlan, threads: int | None, show_progress: bool, quiet: bool):
+    """Run the simulation with a progress bar of arrived robots; returns the result."""
+    from .simulation import simulate
+    from .threads import set_threads
+
+    scenario = plan.scenario
+    controller = _ArrivalCounter(plan.controller, scenario, plan.options)
+    bar = _Progress(scenario.n_robots, show_progress, f"{scenario.name}: arrived", "robots")
+
+    def progress(step: int, limit: int) -> None:
+        bar.set(controller.arrived, f"step {step}/{limit}")
+
+    try:
+        if threads is not None:
+            set_threads(threads)
+        with _stdout_silenced(quiet):
+            result = simulate(scenario, cast(Any, controller), progress=progress if show_progress else None)
+    finally:
+        if threads is not None:
+            set_threads(None)
+        bar.close()
+    # simulate() records the options it was given; here they went to the controller instance.
+    return dataclasses.replace(
+        result, controller=plan.controller_name, options={**result.options, "controller_options": dict(plan.options)}
+    )
 
 
 def _render(result, out: Path, *, gif: bool, show_progress: bool) -> dict[str, float]:
@@ -183,108 +558,116 @@ def _render(result, out: Path, *, gif: bool, show_progress: bool) -> dict[str, f
     from . import viz
     from .io import atomic_path
 
+    frames = len(viz.frame_steps(result)) if gif else 0
+    bar = _Progress(2 + frames, show_progress, "rendering", "parts")
     timings = {}
-    t0 = time.perf_counter()
-    with atomic_path(out / "snapshots.png") as tmp:
-        viz.save_png(viz.snapshots_figure(result), tmp)
-    timings["snapshots.png"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    with atomic_path(out / "final.png") as tmp:
-        viz.save_png(viz.trajectories_figure(result), tmp)
-    timings["final.png"] = time.perf_counter() - t0
-    if gif:
-        t0 = time.perf_counter()
-        frames = len(viz.frame_steps(result))
-        bar = _progress_bar(frames, show_progress, unit="frame")
-        if bar is not None:
-            bar.set_description("animation.gif")
-        try:
+    figures: tuple[tuple[str, Callable[..., Any]], ...] = (
+        ("snapshots.png", viz.snapshots_figure),
+        ("final.png", viz.trajectories_figure),
+    )
+    try:
+        for k, (name, make) in enumerate(figures):
+            bar.describe(f"rendering {name}")
+            t0 = time.perf_counter()
+            with atomic_path(out / name) as tmp:
+                viz.save_png(make(result), tmp)
+            timings[name] = time.perf_counter() - t0
+            bar.set(k + 1)
+        if gif:
+            bar.describe("rendering animation.gif")
+            t0 = time.perf_counter()
             with atomic_path(out / "animation.gif") as tmp:
-                viz.animate(result, tmp, progress=None if bar is None else lambda k, n: bar.update(1))
-        finally:
-            if bar is not None:
-                bar.close()
-        timings["animation.gif"] = time.perf_counter() - t0
-    else:
-        (out / "animation.gif").unlink(missing_ok=True)  # never leave a GIF of an older run
+                viz.animate(result, tmp, progress=lambda k, n: bar.set(2 + k, f"frame {k}/{n}"))
+            timings["animation.gif"] = time.perf_counter() - t0
+    finally:
+        bar.close()
     return timings
 
 
-def _summary(result, out: Path, files: list[str], timings: dict[str, float], wall: float) -> str:
+def _safety_violations(metrics: dict) -> int:
+    return int(metrics.get("collisions", 0)) + int(metrics.get("workspace_violations", 0))
+
+
+def _exit_status(metrics: dict) -> int:
+    if _safety_violations(metrics):
+        return EXIT_UNSAFE
+    return EXIT_OK if metrics["success"] else EXIT_INCOMPLETE
+
+
+def _summary(result, out: Path, files: list[str], timings: dict[str, float], wall: float, simulate: float) -> str:
+    """The lines printed after a run: status, safety, makespan, times, files."""
+    import numpy as np
+
     m = result.metrics
     sc = result.scenario
     status = np.asarray(result.status)
     counts = ", ".join(f"{s} {int(np.count_nonzero(status == s))}" for s in ("reached", "deadlock", "timeout"))
     limit = 2 * sc.safety_radius
     dmin = m["min_distance"]
-    ok = "ok" if dmin >= limit - 1e-9 else "VIOLATED"
+    ok = "ok" if not m["collisions"] else "VIOLATED"
     makespan = f"{m['makespan_s']:.1f} s" if m["makespan_s"] is not None else "- (not all robots reached)"
     render = ", ".join(f"{k} {v:.1f} s" for k, v in timings.items())
     lines = [
         f"bvcnav {__version__}: scenario {sc.name}, {sc.n_robots} robots, controller {result.controller}",
         f"  status        {counts}  ({'success' if m['success'] else 'FAILED'})",
         f"  min distance  {dmin:.4f} m  vs 2*r_s = {limit:.4f} m  [{ok}]; collisions {m['collisions']}",
+        f"  workspace     {m['workspace_violations']} violations",
         f"  makespan      {makespan}  ({result.steps} steps of {sc.dt:g} s)",
         f"  step time     {m['mean_step_ms']:.2f} ms mean; deadlock events {m['deadlock_events']}",
-        f"  wall time     {wall:.1f} s (rendering: {render or 'none'})",
+        f"  wall time     {wall:.1f} s (simulate {simulate:.1f} s; rendering: {render or 'none'})",
         f"  files         {out}/: {' '.join(files)}",
     ]
+    if _safety_violations(m):
+        lines.append("  SAFETY VIOLATED: exit status 3")
+    if "animation.gif" not in timings and (out / "animation.gif").exists():
+        lines.append("  note          animation.gif is from an earlier run (not rewritten: --no-gif)")
     return "\n".join(lines)
 
 
 def _cmd_run(args) -> int:
-    from .io import METRICS_JSON, TRAJECTORY_CSV, TRAJECTORY_NPZ, save_result
-    from .simulation import simulate
+    from .io import METRICS_JSON, TRAJECTORY_CSV, TRAJECTORY_NPZ, remove_stale_temporaries, save_result
 
     t_start = time.perf_counter()
-    # Validate everything before anything is written.
-    scenario = _scenario(args)
-    options = _controller_options(args.option)
-    make_controller(args.controller, **options)
-    out = Path(args.out) if args.out is not None else Path("out") / scenario.name
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out: {out} exists and is not a directory")
-
-    from .threads import set_threads
-
+    plan = _plan(args)  # everything validated before anything is written
     show_progress = not args.quiet and sys.stderr.isatty()
-    bar = _progress_bar(scenario.max_steps, show_progress)
-    if bar is not None:
-        bar.set_description(scenario.name)
-    try:
-        if args.threads is not None:
-            set_threads(args.threads)
-        result = simulate(
-            scenario, args.controller, progress=None if bar is None else lambda k, n: bar.update(k - bar.n), **options
-        )
-    finally:
-        if args.threads is not None:
-            set_threads(None)
-        if bar is not None:
-            bar.close()
+    result = _simulate(plan, args.threads, show_progress, args.quiet)
+    t_simulate = time.perf_counter() - t_start
 
+    out = plan.out
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    (out / METRICS_JSON).unlink(missing_ok=True)  # absent until this run is complete
-    timings = _render(result, out, gif=not args.no_gif, show_progress=show_progress)
-    save_result(result, out)  # npz, csv, then metrics.json last
+    try:
+        remove_stale_temporaries(out)
+        (out / METRICS_JSON).unlink(missing_ok=True)  # absent until this run is complete
+        timings = _render(result, out, gif=not args.no_gif, show_progress=show_progress)
+        save_result(result, out)  # npz, csv, then metrics.json last
+    except BaseException:
+        if created:
+            with contextlib.suppress(OSError):
+                out.rmdir()  # only if still empty
+        raise
     files = [TRAJECTORY_NPZ, TRAJECTORY_CSV, *[f for f in _PICTURES if f in timings], METRICS_JSON]
     if not args.quiet:
-        print(_summary(result, out, files, timings, time.perf_counter() - t_start))
-    return 0 if result.metrics["success"] else 1
+        print(_summary(result, out, files, timings, time.perf_counter() - t_start, t_simulate))
+    return _exit_status(result.metrics)
 
 
 def _cmd_render(args) -> int:
-    from .io import load_result
+    from .io import load_result, remove_stale_temporaries
 
     t_start = time.perf_counter()
     out = Path(args.dir)
     result = load_result(out)
+    remove_stale_temporaries(out)
     show_progress = not args.quiet and sys.stderr.isatty()
     timings = _render(result, out, gif=not args.no_gif, show_progress=show_progress)
     if not args.quiet:
         files = ", ".join(f"{k} ({v:.1f} s)" for k, v in timings.items())
         print(f"bvcnav render: {out}/: {files}; {time.perf_counter() - t_start:.1f} s")
-    return 0
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------- parser
 
 
 def _add_run_parser(sub) -> None:
@@ -295,13 +678,8 @@ def _add_run_parser(sub) -> None:
         epilog=_RUN_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scenario", metavar="SCENARIO", help="TOML file or built-in name (" + ", ".join(BUILTINS) + ")")
-    p.add_argument(
-        "--controller",
-        default="geometric",
-        metavar="NAME",
-        help=f"controller (default geometric; available: {', '.join(available_controllers())})",
-    )
+    p.add_argument("scenario", metavar="SCENARIO", help="TOML file or built-in name (" + ", ".join(BUILTIN_NAMES) + ")")
+    p.add_argument("--controller", default="geometric", metavar="NAME", help=f"controller: {CONTROLLER_HELP}")
     p.add_argument(
         "--option",
         action="append",
@@ -310,17 +688,21 @@ def _add_run_parser(sub) -> None:
         help="controller option, VALUE a TOML/JSON literal (10, 0.5, true, [1, 2], '\"text\"'); repeatable",
     )
     p.add_argument("--out", metavar="DIR", help="output directory (default out/<scenario name>/)")
-    p.add_argument("--seed", type=_int, metavar="S", help="random seed of a built-in (circle, random; default 0)")
-    p.add_argument("--n", type=_positive_int, metavar="N", help="number of robots of a built-in (circle, random)")
-    p.add_argument("--max-steps", type=_positive_int, metavar="K", help="override the scenario's max_steps")
+    p.add_argument(
+        "--seed", type=_int_in("seed", 0, MAX_SEED), metavar="S", help="random seed of a built-in (default 0)"
+    )
+    p.add_argument("--n", type=_int_in("n", 1, MAX_ROBOTS), metavar="N", help="number of robots of a built-in")
+    p.add_argument(
+        "--max-steps", type=_int_in("max-steps", 1, 10**9), metavar="K", help="override the scenario's max_steps"
+    )
     p.add_argument(
         "--threads",
-        type=_positive_int,
+        type=_int_in("threads", 1, 4096),
         metavar="T",
         help="kernel threads for runs of >= 2,048 robots (default: all cores)",
     )
     p.add_argument("--no-gif", action="store_true", help="skip animation.gif (the slowest file)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary, no solver output")
     p.set_defaults(func=_cmd_run)
 
 
@@ -338,8 +720,28 @@ def _add_render_parser(sub) -> None:
     p.set_defaults(func=_cmd_render)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``bvcnav`` argument parser with every subcommand registered."""
+def _add_bench_parser(sub, command: str | None) -> None:
+    """Register ``bvcnav bench``: the real parser only when it is the command (its module imports
+    the whole package); otherwise a placeholder so that ``bvcnav --help`` lists it."""
+    if command == "bench":
+        try:
+            from .bench.cli import add_parser
+        except ImportError:
+            return
+        add_parser(sub)
+    else:
+        sub.add_parser("bench", help="run a benchmark suite: scenarios x controllers x seeds")
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``bvcnav`` argument parser with every subcommand registered.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments to be parsed; when given, the ``bench`` subcommand is
+        imported only if it is the command (keeps ``--version`` and ``run`` light).
+    """
     parser = _Parser(
         prog="bvcnav",
         description="Multi-robot collision avoidance with Buffered Voronoi Cells.",
@@ -350,13 +752,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
     _add_run_parser(sub)
     _add_render_parser(sub)
-    try:
-        from .bench.cli import add_parser as _add_bench
-    except ImportError:
-        _add_bench = None
-    if _add_bench:
-        _add_bench(sub)
+    command = next((a for a in argv if not a.startswith("-")), None) if argv is not None else "bench"
+    _add_bench_parser(sub, command)
     return parser
+
+
+def _error(message: str) -> int:
+    print(f"bvcnav: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -367,22 +770,20 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         Arguments without the program name (default ``sys.argv[1:]``).
     """
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(argv).parse_args(argv)
         return int(args.func(args))
     except SystemExit as exc:  # --help / --version
-        return exc.code if isinstance(exc.code, int) else 0
-    except (_UsageError, ValueError) as exc:  # ScenarioError is a ValueError
-        message = " ".join(str(exc).split())  # exactly one line
-        print(f"bvcnav: error: {message}", file=sys.stderr)
-        return 2
+        return exc.code if isinstance(exc.code, int) else EXIT_OK
+    except ValueError as exc:  # UsageError, ScenarioError, bad result files
+        return _error(_one_line(exc))
     except OSError as exc:  # e.g. the output directory is not writable
         where = f" {exc.filename}" if exc.filename else ""
-        print(f"bvcnav: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return _error(f"cannot access{where}: {exc.strerror or exc}")
     except KeyboardInterrupt:
         print("bvcnav: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -49,13 +49,14 @@ import itertools
 import json
 import math
 import os
+import re
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from .navigation import DeadlockOptions
-from .scenarios.model import CenterRegion, Scenario
-from .simulation import STATUSES, SimulationResult
+if TYPE_CHECKING:  # imported in the functions: reading a file list or an error needs no numba
+    from .simulation import SimulationResult
 
 __all__ = [
     "save_result",
@@ -65,6 +66,7 @@ __all__ = [
     "save_metrics",
     "metrics_record",
     "atomic_path",
+    "remove_stale_temporaries",
     "TRAJECTORY_NPZ",
     "TRAJECTORY_CSV",
     "METRICS_JSON",
@@ -74,20 +76,44 @@ TRAJECTORY_NPZ = "trajectory.npz"
 TRAJECTORY_CSV = "trajectory.csv"
 METRICS_JSON = "metrics.json"
 FORMAT_VERSION = 1
-_REQUIRED_KEYS = (
-    "format_version",
-    "positions",
-    "starts",
-    "goals",
-    "status",
-    "dt",
-    "safety_radius",
-    "max_speed",
-    "goal_tolerance",
-    "max_steps",
-    "scenario",
-    "controller",
-)
+#: Final statuses of a robot (as in :data:`bvcnav.simulation.STATUSES`).
+_STATUSES = ("reached", "deadlock", "timeout")
+#: The files of a result directory; only their temporaries are ever cleaned up.
+RESULT_FILES = (TRAJECTORY_NPZ, TRAJECTORY_CSV, METRICS_JSON, "snapshots.png", "final.png", "animation.gif")
+
+#: npz key -> (kind, ndim): kind "f" any real number, "i" integer, "b" bool, "U" text.
+_REQUIRED_KEYS = {
+    "format_version": ("i", 0),
+    "positions": ("f", 3),
+    "starts": ("f", 2),
+    "goals": ("f", 2),
+    "status": ("U", 1),
+    "dt": ("f", 0),
+    "safety_radius": ("f", 0),
+    "max_speed": ("f", 0),
+    "goal_tolerance": ("f", 0),
+    "max_steps": ("i", 0),
+    "scenario": ("U", 0),
+    "controller": ("U", 0),
+}
+_OPTIONAL_KEYS = {
+    "targets": ("f", 3),
+    "flagged_counts": ("i", 1),
+    "step_times": ("f", 1),
+    "workspace": ("f", 2),
+    "center_position": ("f", 1),
+    "center_radius": ("f", 0),
+    "regions_vertices": ("f", 2),
+    "regions_offsets": ("i", 1),
+    "obstacles_vertices": ("f", 2),
+    "obstacles_offsets": ("i", 1),
+    "erode": ("b", 0),
+    "controller_options": ("U", 0),
+    "deadlock_options": ("U", 0),
+    "metrics": ("U", 0),
+}
+_KIND_NAMES = {"f": "a real number", "i": "an integer", "b": "a bool", "U": "text"}
+_KIND_CODES = {"f": "fiu", "i": "iu", "b": "b", "U": "U"}
 
 
 class atomic_path:
@@ -114,12 +140,58 @@ class atomic_path:
     def __enter__(self) -> Path:
         return self.tmp
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> Literal[False]:
         if exc_type is None:
-            os.replace(self.tmp, self.path)
+            try:
+                os.replace(self.tmp, self.path)
+            except BaseException:
+                self.tmp.unlink(missing_ok=True)
+                raise
         else:
             self.tmp.unlink(missing_ok=True)
         return False
+
+
+_TEMPORARY = re.compile(r"^\.(?P<stem>.+)\.tmp(?P<pid>\d+)(?P<suffix>\.[A-Za-z]+)$")
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return False  # called before this process writes anything: a leftover of a reused PID
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # exists (another user's) or cannot tell: keep the file
+    return True
+
+
+def remove_stale_temporaries(directory) -> list[Path]:
+    """Delete temporaries of :data:`RESULT_FILES` left in ``directory`` by processes that died.
+
+    :class:`atomic_path` names them ``.<stem>.tmp<pid><suffix>``; a process
+    killed with SIGKILL cannot remove its own. Files of live processes and
+    every other file are left alone.
+
+    Parameters
+    ----------
+    directory : str or Path
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+    """
+    removed = []
+    for path in Path(directory).iterdir():
+        match = _TEMPORARY.match(path.name)
+        if match is None or match["stem"] + match["suffix"] not in RESULT_FILES or not path.is_file():
+            continue
+        if not _process_alive(int(match["pid"])):
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
 
 
 def _json_value(value):
@@ -140,7 +212,7 @@ def _json_value(value):
 
 
 def _status_counts(status: np.ndarray) -> dict[str, int]:
-    return {s: int(np.count_nonzero(status == s)) for s in STATUSES}
+    return {s: int(np.count_nonzero(status == s)) for s in _STATUSES}
 
 
 def metrics_record(result: SimulationResult) -> dict:
@@ -175,6 +247,8 @@ def _controller_options(result: SimulationResult) -> dict:
 
 
 def _deadlock_options(result: SimulationResult) -> dict:
+    from .navigation import DeadlockOptions
+
     opts = result.options.get("deadlock") if result.options else None
     return dataclasses.asdict(opts) if isinstance(opts, DeadlockOptions) else {}
 
@@ -193,7 +267,7 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
     Path
     """
     sc = result.scenario
-    arrays = dict(
+    arrays: dict[str, Any] = dict(
         format_version=np.int64(FORMAT_VERSION),
         positions=np.asarray(result.positions, dtype=float),
         starts=np.asarray(sc.starts, dtype=float),
@@ -313,6 +387,98 @@ def save_result(result: SimulationResult, directory) -> dict[str, Path]:
     return {"npz": npz, "csv": csv, "metrics": metrics}
 
 
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """All arrays of an ``.npz`` file; ValueError naming the file for anything unreadable."""
+    try:
+        data = np.load(path, allow_pickle=False)
+    except Exception as exc:  # BadZipFile, EOFError, zlib.error, OSError, ValueError
+        raise ValueError(f"{path}: cannot read as .npz ({type(exc).__name__}: {exc})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ValueError(f"{path}: not an .npz archive (a single .npy array?)")
+    try:
+        with data:
+            return {k: data[k] for k in data.files}
+    except Exception as exc:  # a damaged member: CRC error, truncated stream, bad header
+        raise ValueError(f"{path}: cannot read as .npz ({type(exc).__name__}: {exc})") from None
+
+
+def _check_keys(path: Path, saved: dict[str, np.ndarray]) -> None:
+    """Every required key present, every known key of the right kind and number of dimensions."""
+    for key in _REQUIRED_KEYS:
+        if key not in saved:
+            raise ValueError(f"{path}: missing key {key!r} (not a bvcnav result file?)")
+    for key, (kind, ndim) in {**_REQUIRED_KEYS, **_OPTIONAL_KEYS}.items():
+        if key not in saved:
+            continue
+        value = saved[key]
+        if value.dtype.kind not in _KIND_CODES[kind] or value.ndim != ndim:
+            what = "a scalar" if ndim == 0 else f"a {ndim}-d array"
+            raise ValueError(
+                f"{path}: {key}: expected {what} of {_KIND_NAMES[kind]}, "
+                f"got dtype {value.dtype.str} and shape {value.shape}"
+            )
+
+
+def _json_field(path: Path, saved: dict[str, np.ndarray], key: str) -> dict:
+    try:
+        value = json.loads(str(saved[key])) if key in saved else {}
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: {key}: invalid JSON ({exc})") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"{path}: {key}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
+def _polygons(path: Path, saved: dict[str, np.ndarray], key: str) -> list[np.ndarray] | None:
+    """The polygons stored flat as ``<key>_vertices`` + ``<key>_offsets``, or None."""
+    if f"{key}_vertices" not in saved:
+        return None
+    v, o = saved[f"{key}_vertices"], saved.get(f"{key}_offsets")
+    if o is None or len(o) < 2 or o[0] != 0 or o[-1] != len(v) or np.any(np.diff(o) < 0) or v.shape[1:] != (2,):
+        raise ValueError(f"{path}: {key}_offsets: expected increasing offsets from 0 to {len(v)} into {key}_vertices")
+    return [v[a:b] for a, b in itertools.pairwise(o)]
+
+
+def _scenario_of(path: Path, saved: dict[str, np.ndarray]):
+    from .scenarios.model import CenterRegion, Scenario
+
+    center = None
+    if "center_position" in saved:
+        if "center_radius" not in saved:
+            raise ValueError(f"{path}: missing key 'center_radius' (center_position is present)")
+        center = CenterRegion(saved["center_position"], float(saved["center_radius"]))
+    extra: dict = {}
+    for key in ("regions", "obstacles"):
+        polys = _polygons(path, saved, key)
+        if polys is not None:
+            extra[key] = polys
+    if "erode" in saved:
+        extra["erode"] = bool(saved["erode"])
+    try:
+        return Scenario(
+            name=str(saved["scenario"]),
+            starts=saved["starts"],
+            goals=saved["goals"],
+            dt=float(saved["dt"]),
+            safety_radius=float(saved["safety_radius"]),
+            max_speed=float(saved["max_speed"]),
+            goal_tolerance=float(saved["goal_tolerance"]),
+            max_steps=int(saved["max_steps"]),
+            workspace=saved.get("workspace"),
+            center=center,
+            **extra,
+        )
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def _array_of_shape(path: Path, saved, key: str, shape: tuple, default: np.ndarray) -> np.ndarray:
+    value = saved.get(key, default)
+    if value.shape != shape:
+        raise ValueError(f"{path}: {key}: expected shape {shape}, got {value.shape}")
+    return value
+
+
 def load_result(path) -> SimulationResult:
     """Rebuild a :class:`SimulationResult` from a saved ``trajectory.npz``.
 
@@ -330,66 +496,51 @@ def load_result(path) -> SimulationResult:
     Raises
     ------
     ValueError
-        If the file is missing or is not a bvcnav result file.
+        If the file is missing, unreadable (truncated, corrupted, not an
+        ``.npz``) or is not a bvcnav result file (a key missing or of the wrong
+        type or shape); the message names the file and the key.
     """
+    from .navigation import DeadlockOptions
+    from .simulation import SimulationResult
+
     path = Path(path)
     if path.is_dir():
         path = path / TRAJECTORY_NPZ
     if not path.is_file():
         raise ValueError(f"{path}: no such file (expected the {TRAJECTORY_NPZ} written by 'bvcnav run')")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            saved = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot read as .npz ({exc})") from None
-    missing = [k for k in _REQUIRED_KEYS if k not in saved]
-    if missing:
-        raise ValueError(f"{path}: missing key {missing[0]!r} (not a bvcnav result file?)")
+    saved = _read_npz(path)
+    _check_keys(path, saved)
     version = int(saved["format_version"])
     if version != FORMAT_VERSION:
         raise ValueError(f"{path}: format_version: expected {FORMAT_VERSION}, got {version}")
-    center = None
-    if "center_position" in saved:
-        center = CenterRegion(saved["center_position"], float(saved["center_radius"]))
-    polygons = {}
-    for key in ("regions", "obstacles"):
-        if f"{key}_vertices" in saved:
-            v, o = saved[f"{key}_vertices"], saved[f"{key}_offsets"]
-            polygons[key] = [v[a:b] for a, b in itertools.pairwise(o)]
-    if "erode" in saved:
-        polygons["erode"] = bool(saved["erode"])
-    scenario = Scenario(
-        name=str(saved["scenario"]),
-        starts=saved["starts"],
-        goals=saved["goals"],
-        dt=float(saved["dt"]),
-        safety_radius=float(saved["safety_radius"]),
-        max_speed=float(saved["max_speed"]),
-        goal_tolerance=float(saved["goal_tolerance"]),
-        max_steps=int(saved["max_steps"]),
-        workspace=saved.get("workspace"),
-        center=center,
-        **polygons,
-    )
+    scenario = _scenario_of(path, saved)
     n = scenario.n_robots
-    positions = saved["positions"]
-    if positions.ndim != 3 or positions.shape[1:] != (n, 2) or len(positions) < 1:
-        raise ValueError(f"{path}: positions: expected shape (T+1, {n}, 2), got {positions.shape}")
+    positions = saved["positions"].astype(float)
+    if positions.shape[1:] != (n, 2) or len(positions) < 1 or not np.isfinite(positions).all():
+        raise ValueError(f"{path}: positions: expected finite values of shape (T+1, {n}, 2), got {positions.shape}")
     steps = len(positions) - 1
-    empty = np.empty((0, n, 2))
-    deadlock = json.loads(str(saved.get("deadlock_options", "{}")))
+    status = saved["status"]
+    if status.shape != (n,) or not np.isin(status, _STATUSES).all():
+        raise ValueError(f"{path}: status: expected {n} of {', '.join(_STATUSES)}")
+    deadlock = _json_field(path, saved, "deadlock_options")
+    try:
+        deadlock_options = DeadlockOptions(**deadlock) if deadlock else None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: deadlock_options: {exc}") from None
     return SimulationResult(
         scenario=scenario,
         controller=str(saved["controller"]),
         positions=positions,
-        status=saved["status"].astype("<U8"),
-        metrics=json.loads(str(saved.get("metrics", "{}"))),
-        targets=saved.get("targets", empty) if steps else empty,
-        flagged_counts=saved.get("flagged_counts", np.zeros(steps, dtype=np.int64)),
-        step_times=saved.get("step_times", np.zeros(steps)),
+        status=status.astype("<U8"),
+        metrics=_json_field(path, saved, "metrics"),
+        targets=_array_of_shape(path, saved, "targets", (steps, n, 2), np.empty((steps, n, 2)))
+        if steps
+        else np.empty((0, n, 2)),
+        flagged_counts=_array_of_shape(path, saved, "flagged_counts", (steps,), np.zeros(steps, dtype=np.int64)),
+        step_times=_array_of_shape(path, saved, "step_times", (steps,), np.zeros(steps)),
         cells=None,
         options={
-            "controller_options": json.loads(str(saved.get("controller_options", "{}"))),
-            "deadlock": DeadlockOptions(**deadlock) if deadlock else None,
+            "controller_options": _json_field(path, saved, "controller_options"),
+            "deadlock": deadlock_options,
         },
     )

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import SceneArtists, cells_at, robot_colors, view_box
+from .scene import SceneArtists, cells_at, display_name, robot_colors, view_box
 
 __all__ = [
     "plot_snapshot",
@@ -36,6 +36,7 @@ __all__ = [
     "snapshots_figure",
     "trajectories_figure",
     "animate",
+    "animation_job",
     "snapshot_steps",
     "frame_steps",
     "robot_colors",
@@ -175,7 +176,7 @@ def plot_trajectories(result, ax=None, *, view=None):
     scene.robots.set_linewidths(np.where(failed, 1.5, scene.robots.get_linewidths()[0]))
     counts = {s: int(np.count_nonzero(np.asarray(result.status) == s)) for s in ("reached", "deadlock", "timeout")}
     summary = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
-    scene.title.set_text(f"{result.scenario.name}: trajectories, {last} steps ({summary})")
+    scene.title.set_text(f"{display_name(result.scenario.name)}: trajectories, {last} steps ({summary})")
     ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
     return ax
 
@@ -252,6 +253,43 @@ def trajectories_figure(result, *, dpi: int = 100, size: float = 6.0):
     return fig
 
 
+def _trail_steps(result, trail_seconds: float | None) -> int | None:
+    if trail_seconds is None and result.scenario.n_robots > 30:
+        trail_seconds = 10.0
+    return None if trail_seconds is None else max(1, round(trail_seconds / result.scenario.dt))
+
+
+def animation_job(
+    result,
+    path,
+    max_frames: int = 150,
+    fps: float = 12.0,
+    *,
+    dpi: int = 80,
+    size: float = 6.0,
+    trail_seconds: float | None = None,
+    workers: int = 1,
+):
+    """Start rendering the animation of :func:`animate`; returns an :class:`~bvcnav.viz.gif.AnimationJob`.
+
+    With ``workers > 1`` the frames render in that many forked processes while
+    the caller goes on (e.g. draws the PNGs); ``job.finish(progress)`` writes
+    the file. Parameters as for :func:`animate`.
+    """
+    from .gif import AnimationJob
+
+    return AnimationJob(
+        result,
+        path,
+        frame_steps(result, max_frames),
+        fps=fps,
+        workers=workers,
+        dpi=dpi,
+        size=size,
+        trail_steps=_trail_steps(result, trail_seconds),
+    )
+
+
 def animate(
     result,
     path,
@@ -262,6 +300,7 @@ def animate(
     size: float = 6.0,
     trail_seconds: float | None = None,
     progress=None,
+    workers: int = 1,
 ) -> Path:
     """Write an animated GIF of the run: cells and robots moving, with trails.
 
@@ -269,8 +308,8 @@ def animate(
     the run, first and last included); cells are recomputed for those steps
     only unless ``result.cells`` holds them. The artists are created once and
     updated per frame and blitted over a cached background, and all frames
-    share one palette (see :mod:`bvcnav.viz.gif`). Written through matplotlib's
-    ``PillowWriter`` (no external programs, works headless).
+    share one palette (see :mod:`bvcnav.viz.gif`); Pillow writes the file (no
+    external programs, works headless).
 
     Parameters
     ----------
@@ -288,33 +327,13 @@ def animate(
         robots, the last 10 s for more (full paths of 100 robots hide the cells).
     progress : callable(done, total), optional
         Called after every frame.
+    workers : int
+        Processes that render frames (contiguous chunks, forked; 1 = this
+        process). The file is the same for any number.
 
     Returns
     -------
     Path
     """
-    from .gif import BlitGifWriter
-
-    path = Path(path)
-    frames = frame_steps(result, max_frames)
-    fig = _agg_figure((size, size), dpi)
-    if trail_seconds is None and result.scenario.n_robots > 30:
-        trail_seconds = 10.0
-    trail_steps = None if trail_seconds is None else max(1, round(trail_seconds / result.scenario.dt))
-    scene = SceneArtists(fig.add_subplot(), result, trail_steps=trail_steps)
-    # Palette samples: the last step (all trails) and the first; they also fix the layout.
-    samples = []
-    for step in (frames[-1], frames[0]):
-        scene.update(int(step))
-        fig.canvas.draw()
-        samples.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-    fig.set_layout_engine("none")
-    moving = [a for a in (scene.cells, scene.trails, scene.robots, scene.title) if a is not None]
-    writer = BlitGifWriter(moving, samples, fps=fps)
-    with writer.saving(fig, str(path), dpi):
-        for k, step in enumerate(frames):
-            scene.update(int(step))
-            writer.grab_frame()
-            if progress is not None:
-                progress(k + 1, len(frames))
-    return path
+    job = animation_job(result, path, max_frames, fps, dpi=dpi, size=size, trail_seconds=trail_seconds, workers=workers)
+    return job.finish(progress)

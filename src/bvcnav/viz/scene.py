@@ -21,7 +21,7 @@ from matplotlib.patches import Circle, Polygon
 from ..cells import Cells, compute_cells, open_plane_bounds
 from ..workspace import workspace_of
 
-__all__ = ["robot_colors", "view_box", "cells_at", "SceneArtists"]
+__all__ = ["robot_colors", "display_name", "view_box", "cells_at", "SceneArtists"]
 
 _GOLDEN = 0.6180339887498949
 
@@ -35,6 +35,12 @@ def robot_colors(n: int) -> np.ndarray:
     i = np.arange(n)
     hsv = np.stack([(i * _GOLDEN) % 1.0, 0.55 + 0.2 * (i % 3) / 2, 0.95 - 0.15 * (i % 2)], axis=1)
     return hsv_to_rgb(hsv)
+
+
+def display_name(name: str, limit: int = 40) -> str:
+    """A scenario name fit for a title: control characters as ``?``, at most ``limit`` characters."""
+    text = "".join(c if c.isprintable() else "?" for c in name)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def view_box(result) -> np.ndarray:
@@ -108,8 +114,8 @@ def draw_workspace_model(ax, scenario) -> None:
                 label="regions" if k == 0 else None,
             )
         )
-    if scenario.erode and scenario.workspace is None:
-        ws = workspace_of(scenario)
+    ws = workspace_of(scenario) if scenario.erode and scenario.workspace is None else None
+    if ws is not None:
         for r in ws.free_regions:
             if len(r):
                 ax.add_patch(
@@ -288,5 +294,5 @@ class SceneArtists:
             self.trails.set_segments(list(pos[first : step + 1].transpose(1, 0, 2)) if step > first else [])
             changed.append(self.trails)
         sc = self.result.scenario
-        self.title.set_text(f"{sc.name}: t = {step * sc.dt:.1f} s (step {step}/{len(pos) - 1})")
+        self.title.set_text(f"{display_name(sc.name)}: t = {step * sc.dt:.1f} s (step {step}/{len(pos) - 1})")
         return changed

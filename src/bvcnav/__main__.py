@@ -1,0 +1,8 @@
+"""``python -m bvcnav``: the same command line as ``bvcnav``."""
+
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())
