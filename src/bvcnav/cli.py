@@ -192,7 +192,7 @@ def parse_option(text: str) -> tuple[str, object]:
     raw = raw.strip()
     try:
         value = tomllib.loads(f"value = {raw}")["value"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         try:
             value = json.loads(raw)
         except (json.JSONDecodeError, RecursionError):
@@ -292,6 +292,8 @@ def _scenario(args):
     """
     spec = args.scenario
     path = Path(spec)
+    if not spec.strip() or "\0" in spec or (spec not in BUILTIN_NAMES and path.is_dir()):
+        raise UsageError(f"SCENARIO: expected a built-in name or a .toml file, got {spec!r}")
     if spec not in BUILTIN_NAMES and (path.suffix == ".toml" or path.exists()):
         for flag, value in (("--n", args.n), ("--seed", args.seed)):
             if value is not None:
@@ -307,7 +309,7 @@ def _scenario(args):
         scenario = make()
     except ValueError:
         raise
-    except (ArithmeticError, TypeError, MemoryError) as exc:  # numeric trouble inside validation
+    except (ArithmeticError, TypeError, MemoryError, RecursionError) as exc:  # trouble inside validation
         raise UsageError(f"SCENARIO {spec}: {_one_line(exc)}") from None
     if args.max_steps is not None:
         scenario = scenario.replace(max_steps=args.max_steps)
@@ -419,6 +421,9 @@ class _Progress:
         Shown as ``<desc>: <n>/<total> <unit>``.
     """
 
+    #: Seconds before the bar appears (short runs show none).
+    DELAY = 1.0
+
     def __init__(self, total: int, enabled: bool, desc: str, unit: str):
         self.bar = None
         if enabled:
@@ -427,7 +432,7 @@ class _Progress:
             self.bar = tqdm(
                 total=total,
                 file=sys.stderr,
-                delay=1.0,
+                delay=self.DELAY,
                 ncols=_terminal_columns(),
                 leave=False,
                 desc=desc,
@@ -625,10 +630,11 @@ def _summary(result, out: Path, files: list[str], timings: dict[str, float], wal
 
 
 def _cmd_run(args) -> int:
-    from .io import METRICS_JSON, TRAJECTORY_CSV, TRAJECTORY_NPZ, remove_stale_temporaries, save_result
-
     t_start = time.perf_counter()
     plan = _plan(args)  # everything validated before anything is written
+
+    from .io import METRICS_JSON, TRAJECTORY_CSV, TRAJECTORY_NPZ, remove_stale_temporaries, save_result
+
     show_progress = not args.quiet and sys.stderr.isatty()
     result = _simulate(plan, args.threads, show_progress, args.quiet)
     t_simulate = time.perf_counter() - t_start
