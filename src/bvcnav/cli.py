@@ -599,7 +599,7 @@ def _exit_status(metrics: dict) -> int:
     return EXIT_OK if metrics["success"] else EXIT_INCOMPLETE
 
 
-def _summary(result, out: Path, files: list[str], timings: dict[str, float], wall: float, simulate: float) -> str:
+def _summary(result, out: Path, files: list[str], timings: dict[str, float], wall: float) -> str:
     """The lines printed after a run: status, safety, makespan, times, files."""
     import numpy as np
 
@@ -611,7 +611,6 @@ def _summary(result, out: Path, files: list[str], timings: dict[str, float], wal
     dmin = m["min_distance"]
     ok = "ok" if not m["collisions"] else "VIOLATED"
     makespan = f"{m['makespan_s']:.1f} s" if m["makespan_s"] is not None else "- (not all robots reached)"
-    render = ", ".join(f"{k} {v:.1f} s" for k, v in timings.items())
     lines = [
         f"bvcnav {__version__}: scenario {sc.name}, {sc.n_robots} robots, controller {result.controller}",
         f"  status        {counts}  ({'success' if m['success'] else 'FAILED'})",
@@ -619,7 +618,7 @@ def _summary(result, out: Path, files: list[str], timings: dict[str, float], wal
         f"  workspace     {m['workspace_violations']} violations",
         f"  makespan      {makespan}  ({result.steps} steps of {sc.dt:g} s)",
         f"  step time     {m['mean_step_ms']:.2f} ms mean; deadlock events {m['deadlock_events']}",
-        f"  wall time     {wall:.1f} s (simulate {simulate:.1f} s; rendering: {render or 'none'})",
+        f"  wall time     {wall:.1f} s ({', '.join(f'{k} {v:.1f} s' for k, v in timings.items())})",
         f"  files         {out}/: {' '.join(files)}",
     ]
     if _safety_violations(m):
@@ -636,8 +635,9 @@ def _cmd_run(args) -> int:
     from .io import METRICS_JSON, TRAJECTORY_CSV, TRAJECTORY_NPZ, remove_stale_temporaries, save_result
 
     show_progress = not args.quiet and sys.stderr.isatty()
+    t_plan = time.perf_counter()
     result = _simulate(plan, args.threads, show_progress, args.quiet)
-    t_simulate = time.perf_counter() - t_start
+    timings = {"validate": t_plan - t_start, "simulate": time.perf_counter() - t_plan}
 
     out = plan.out
     created = not out.exists()
@@ -645,8 +645,10 @@ def _cmd_run(args) -> int:
     try:
         remove_stale_temporaries(out)
         (out / METRICS_JSON).unlink(missing_ok=True)  # absent until this run is complete
-        timings = _render(result, out, gif=not args.no_gif, show_progress=show_progress)
+        timings.update(_render(result, out, gif=not args.no_gif, show_progress=show_progress))
+        t_save = time.perf_counter()
         save_result(result, out)  # npz, csv, then metrics.json last
+        timings["save"] = time.perf_counter() - t_save
     except BaseException:
         if created:
             with contextlib.suppress(OSError):
@@ -654,7 +656,7 @@ def _cmd_run(args) -> int:
         raise
     files = [TRAJECTORY_NPZ, TRAJECTORY_CSV, *[f for f in _PICTURES if f in timings], METRICS_JSON]
     if not args.quiet:
-        print(_summary(result, out, files, timings, time.perf_counter() - t_start, t_simulate))
+        print(_summary(result, out, files, timings, time.perf_counter() - t_start))
     return _exit_status(result.metrics)
 
 
