@@ -55,8 +55,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from .geometry.clipping import clip_buffer, closest_point
 from .geometry.neighbours import _voronoi_neighbours
-from .geometry.polygon import as_convex_polygon, clip_buffer, closest_point
+from .geometry.polygon import as_convex_polygon
 from .threads import n_chunks
 from .tolerances import NUMERICAL_MARGIN
 from .validation import as_points, as_polygon, check_csr, check_nonnegative, check_offsets, max_abs

@@ -454,28 +454,23 @@ class _Progress:
             self.bar.close()
 
 
-class _ArrivalCounter:
-    """Wraps a controller to count robots within ``goal_tolerance`` after each step (for the bar).
+class _OptionErrors:
+    """Wraps a controller so that a failure inside a step names the ``--option`` values.
 
     Everything else is delegated, so the simulation sees the wrapped controller.
-    A controller given options that fails in a step (some allocate their
-    solvers at the first step: a huge ``horizon`` fails only then) raises a
-    :class:`UsageError` naming the options.
+    Some controllers allocate their solvers at the first step (a huge
+    ``horizon`` fails only then): that becomes a :class:`UsageError`.
 
     Parameters
     ----------
     controller : Controller
-    scenario : Scenario
     options : dict
         The options the controller was built with.
     """
 
-    def __init__(self, controller, scenario, options: dict):
+    def __init__(self, controller, options: dict):
         self._controller = controller
-        self._goals = scenario.goals
-        self._tolerance = scenario.goal_tolerance
         self._options = options
-        self.arrived = 0
 
     def __getattr__(self, name):
         return getattr(self._controller, name)
@@ -484,10 +479,8 @@ class _ArrivalCounter:
         self._controller.reset(scenario)
 
     def step(self, inp):
-        import numpy as np
-
         try:
-            out = self._controller.step(inp)
+            return self._controller.step(inp)
         except Exception as exc:
             if not self._options:
                 raise
@@ -495,9 +488,6 @@ class _ArrivalCounter:
             raise UsageError(
                 f"{given}: the controller failed with them: {type(exc).__name__}: {_one_line(exc)}"
             ) from None
-        gap = np.asarray(out.positions, dtype=float) - self._goals
-        self.arrived = int(np.count_nonzero(np.hypot(gap[:, 0], gap[:, 1]) <= self._tolerance))
-        return out
 
 
 @contextlib.contextmanager
@@ -533,21 +523,22 @@ def _flush_c_stdout() -> None:
 
 def _simulate(plan: _RunPlan, threads: int | None, show_progress: bool, quiet: bool):
     """Run the simulation with a progress bar of arrived robots; returns the result."""
-    from .simulation import simulate
+    from .simulation import Simulator
     from .threads import set_threads
 
     scenario = plan.scenario
-    controller = _ArrivalCounter(plan.controller, scenario, plan.options)
     bar = _Progress(scenario.n_robots, show_progress, f"{scenario.name}: arrived", "robots")
-
-    def progress(step: int, limit: int) -> None:
-        bar.set(controller.arrived, f"step {step}/{limit}")
-
+    limit = scenario.max_steps
     try:
         if threads is not None:
             set_threads(threads)
         with _stdout_silenced(quiet):
-            result = simulate(scenario, cast(Any, controller), progress=progress if show_progress else None)
+            sim = Simulator(scenario, cast(Any, _OptionErrors(plan.controller, plan.options)))
+            while sim.step_count < limit and not sim.done:
+                sim.step()
+                if show_progress:
+                    bar.set(int(sim.reached.sum()), f"step {sim.step_count}/{limit}")
+            result = sim.result()
     finally:
         if threads is not None:
             set_threads(None)

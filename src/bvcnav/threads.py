@@ -38,11 +38,12 @@ def set_threads(n: int | None) -> None:
         default).
     """
     global _enabled
+    cores = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # set at import from the environment  # noqa: B009
     if n is None:
-        n = numba.config.NUMBA_NUM_THREADS
+        n = cores
     if int(n) < 1:
         raise ValueError(f"threads: expected a count >= 1, got {n}")
-    numba.set_num_threads(min(int(n), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(min(int(n), cores))
     _enabled = int(n) > 1
 
 

@@ -44,8 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .geometry.clipping import clip_buffer
 from .geometry.convex import erode_polygon, pad_halfplanes, pad_vertices
-from .geometry.polygon import as_convex_polygon, clip_buffer
+from .geometry.polygon import as_convex_polygon
 from .tolerances import INSIDE_TOL
 
 __all__ = ["Workspace", "workspace_of", "uses_workspace_model"]

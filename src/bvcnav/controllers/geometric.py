@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..cells import checked_cells
-from ..geometry.polygon import closest_point
+from ..geometry.clipping import closest_point
 from ..threads import n_chunks
 from ..validation import as_points, check_nonnegative
 from .base import Controller, StepInput, StepOutput

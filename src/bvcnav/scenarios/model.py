@@ -12,7 +12,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..geometry.polygon import as_convex_polygon, points_in_polygon
 from ..tolerances import INSIDE_TOL
@@ -260,6 +259,8 @@ def _check_separation(points: np.ndarray, safety_radius: float, kind: str, tol: 
     """Pairs of starts (goals) must be >= 2 r_s apart (distinct when r_s = 0)."""
     if len(points) < 2:
         return
+    from scipy.spatial import cKDTree  # SciPy only when there are two robots to compare
+
     d, j = cKDTree(points).query(points, k=2)
     # With duplicates the query may list the point itself second: take the other one.
     other = np.where(j[:, 1] == np.arange(len(points)), j[:, 0], j[:, 1])
