@@ -205,7 +205,16 @@ def test_scenario_name_cannot_escape_the_out_directory(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.rglob("*") if "out" not in p.parts) == ["a", "b"]
 
 
-@pytest.mark.parametrize("name", ["\\u0000x", "a" * 10000, "/abs/path", ".."])
+@pytest.mark.parametrize("name", ["\\u0000x", "a" * 10000])
+def test_unprintable_or_huge_names_exit_2_before_simulating(tmp_path, monkeypatch, capsys, name):
+    monkeypatch.chdir(tmp_path)
+    path = _write(tmp_path / "s.toml", f'name = "{name}"\n' + TWO_ROBOTS)
+    assert main(["run", str(path), "--no-gif", "--quiet"]) == 2
+    assert _error_line(capsys).startswith("bvcnav: error: name:")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["/abs/path", "..", "a b\\\\c", " lead", "caf\u00e9 / 10"])
 def test_any_scenario_name_maps_to_one_safe_directory(tmp_path, monkeypatch, name):
     monkeypatch.chdir(tmp_path)
     path = _write(tmp_path / "s.toml", f'name = "{name}"\n' + TWO_ROBOTS)

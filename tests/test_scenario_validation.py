@@ -209,20 +209,18 @@ def test_obstacles_as_one_array_name_the_field():
     [
         ("a\x00b", r"^name: .* contains '\\x00'"),
         ("x" * 10_000, r"^name: expected at most 255 characters"),
-        ("../../escaped", r"^name: .* contains '/'"),
-        ("a\\b", r"^name: .* contains '\\\\'"),
-        ("..", r"^name: .* not usable as a directory name"),
-        (" lead", r"^name: .* not usable"),
         ("", r"^name: expected a non-empty string"),
+        ("   ", r"^name: expected a non-empty string"),
         ("tab\there", r"^name: .* contains '\\t'"),
     ],
 )
-def test_names_must_be_one_safe_directory_name(name, match):
+def test_names_must_be_printable_and_short(name, match):
     _raises(match, scenario_from_dict, _doc(name=name))
 
 
-def test_traversal_fixture_is_refused():
-    _raises(r"^name: '\.\./\.\./escaped' contains '/'", load_scenario, DATA / "scen_trav.toml")
+def test_traversal_fixture_loads_its_name_as_written():
+    # a name with '/' or '..' is accepted: the CLI maps it to one safe directory (tests/test_cli_errors.py)
+    assert load_scenario(DATA / "scen_trav.toml").name == "../../escaped"
 
 
 def test_every_shipped_name_is_still_accepted():

@@ -263,22 +263,31 @@ def _load_scenario_file(path: Path):
         raise UsageError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
 
 
-def _builtin_scenario(spec: str, n: int | None, seed: int | None):
+def _builtin_scenario(spec: str, n: int | None, seed: int | None, max_steps: int | None = None):
+    import inspect
+
     from .scenarios import BUILTINS
     from .scenarios import circle as circle_scenario
 
     factory = cast(Callable[..., Any], BUILTINS[spec])
+    # --max-steps goes to the generator, so its own size check sees the steps asked for
+    extra = (
+        {"max_steps": max_steps}
+        if max_steps is not None and "max_steps" in inspect.signature(factory).parameters
+        else {}
+    )
     if spec in _FIXED_BUILTINS:
         for flag, value in (("--n", n), ("--seed", seed)):
             if value is not None:
                 raise UsageError(f"{flag}: the {spec} scenario is fixed (3 robots, no randomness)")
-        return factory()
+        return factory(**extra)
     if spec == "circle":
         count = 100 if n is None else n
         # Keep the spec's spacing (100 robots on a 20 m circle) for larger n.
-        return circle_scenario(n=count, radius=20.0 * max(count, 100) / 100, seed=0 if seed is None else seed)
+        radius = 20.0 * max(count, 100) / 100
+        return circle_scenario(n=count, radius=radius, seed=0 if seed is None else seed, **extra)
     kwargs = {k: v for k, v in (("n", n), ("seed", seed)) if v is not None}
-    return factory(**kwargs)
+    return factory(**kwargs, **extra)
 
 
 def _scenario(args):
@@ -300,19 +309,21 @@ def _scenario(args):
                 raise UsageError(f"{flag}: applies only to the built-in scenarios, not to {spec}")
         make = lambda: _load_scenario_file(path)  # noqa: E731
     elif spec in BUILTIN_NAMES:
-        make = lambda: _builtin_scenario(spec, args.n, args.seed)  # noqa: E731
+        make = lambda: _builtin_scenario(spec, args.n, args.seed, args.max_steps)  # noqa: E731
     else:
         raise UsageError(
             f"SCENARIO: {spec!r} is neither a built-in ({', '.join(sorted(BUILTIN_NAMES))}) nor an existing .toml file"
         )
     try:
         scenario = make()
-    except ValueError:
+        if args.max_steps is not None:
+            scenario = scenario.replace(max_steps=args.max_steps)
+    except ValueError as exc:
+        if args.max_steps is not None and str(exc).startswith("max_steps:"):
+            raise UsageError(f"--max-steps: {str(exc).removeprefix('max_steps:').strip()}") from None
         raise
     except (ArithmeticError, TypeError, MemoryError, RecursionError) as exc:  # trouble inside validation
         raise UsageError(f"SCENARIO {spec}: {_one_line(exc)}") from None
-    if args.max_steps is not None:
-        scenario = scenario.replace(max_steps=args.max_steps)
     _check_run_size(scenario, "--max-steps" if args.max_steps is not None else "max_steps")
     return scenario
 

@@ -236,22 +236,21 @@ def _name_rows(fields, starts: np.ndarray, goals: np.ndarray) -> list[tuple[str,
 
 
 def _check_name(name) -> None:
-    """``name`` must be usable as one directory name (the CLI writes ``out/<name>/``)."""
+    """``name``: a non-empty line of printable text, at most ``MAX_NAME_LENGTH`` characters.
+
+    Any such name is fine: the CLI maps it to one safe directory name
+    (``out/<safe name>/``), so ``/`` or ``..`` in a name never escape ``out/``.
+    """
     if not isinstance(name, str):
         raise ScenarioError(f"name: expected a string, got {type(name).__name__} {show_value(name)}")
-    if not name:
-        raise ScenarioError("name: expected a non-empty string, got ''")
+    if not name.strip():
+        raise ScenarioError(f"name: expected a non-empty string, got {show_value(name)}")
     if len(name) > MAX_NAME_LENGTH or len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_LENGTH:
         raise ScenarioError(f"name: expected at most {MAX_NAME_LENGTH} characters (UTF-8 bytes), got {len(name)}")
-    bad = next((c for c in name if not c.isprintable() or c in "/\\" or "\ud800" <= c <= "\udfff"), None)
+    bad = next((c for c in name if not c.isprintable() or "\ud800" <= c <= "\udfff"), None)
     if bad is not None:
         raise ScenarioError(
-            f"name: {show_value(name)} contains {bad!r} at index {name.index(bad)} (the name is used as a directory "
-            "name: use printable characters other than '/' and '\\')"
-        )
-    if name.strip(" .") == "" or name != name.strip():
-        raise ScenarioError(
-            f"name: {show_value(name)} is not usable as a directory name (no leading or trailing spaces, not only dots)"
+            f"name: {show_value(name)} contains {bad!r} at index {name.index(bad)} (use printable characters)"
         )
 
 
