@@ -175,3 +175,22 @@ def test_simulator_is_exported_and_validates_its_arguments():
         Simulator(scenarios.intersection(), neighbours="nope")
     with pytest.raises(ValueError, match="max_steps"):
         Simulator(scenarios.intersection()).run(-1)
+
+
+@pytest.mark.parametrize("scenario", [scenarios.obstacles(n=16, seed=3), scenarios.cross()], ids=["obstacles", "cross"])
+def test_pictures_show_the_cells_the_run_used_on_regions_and_obstacles(tmp_path, scenario):
+    from bvcnav import viz
+    from bvcnav.io import load_result, save_result
+
+    sc = scenario
+    recorded = simulate(sc, max_steps=40, record_cells=True)
+    plain = simulate(sc, max_steps=40)  # the same run, cells not kept
+    save_result(plain, tmp_path)
+    loaded = load_result(tmp_path)
+    assert loaded.regions is not None
+    for step in range(0, recorded.steps + 1, 7):
+        want = recorded.cells[step]
+        for res in (plain, loaded):
+            got = viz.cells_at(res, step)
+            np.testing.assert_array_equal(got.offsets, want.offsets)
+            np.testing.assert_allclose(got.vertices, want.vertices, rtol=0, atol=1e-12)

@@ -21,6 +21,7 @@ starts, goals       (N, 2)          m
 status              (N,) str        ``reached`` / ``deadlock`` / ``timeout``
 targets             (T, N, 2)       m, the point each robot aimed at
 flagged_counts      (T,) int        robots flagged stuck after each step
+robot_regions       (T+1, N) int    region each cell was clipped from (regions / obstacles only)
 step_times          (T,)            s, wall time of each step
 dt, safety_radius   ()              s, m
 max_speed           ()              m/s
@@ -99,6 +100,7 @@ _REQUIRED_KEYS = {
 _OPTIONAL_KEYS = {
     "targets": ("f", 3),
     "flagged_counts": ("i", 1),
+    "robot_regions": ("i", 2),
     "step_times": ("f", 1),
     "workspace": ("f", 2),
     "center_position": ("f", 1),
@@ -287,6 +289,8 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
         deadlock_options=np.str_(json.dumps(_json_value(_deadlock_options(result)))),
         metrics=np.str_(json.dumps(_json_value(dict(result.metrics)), allow_nan=False)),
     )
+    if result.regions is not None:
+        arrays["robot_regions"] = np.asarray(result.regions, dtype=np.int32)
     if sc.workspace is not None:
         arrays["workspace"] = np.asarray(sc.workspace, dtype=float)
     if sc.center is not None:
@@ -543,4 +547,7 @@ def load_result(path) -> SimulationResult:
             "controller_options": _json_field(path, saved, "controller_options"),
             "deadlock": deadlock_options,
         },
+        regions=_array_of_shape(path, saved, "robot_regions", (steps + 1, n), np.zeros(0))
+        if "robot_regions" in saved
+        else None,
     )

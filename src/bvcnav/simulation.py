@@ -64,6 +64,13 @@ class SimulationResult:
         Wall time of each step.
     cells : list of Cells or None
         Cells of every step (``record_cells=True``), ``cells[t]`` for ``positions[t]``.
+    options : dict
+        ``controller_options`` and ``deadlock`` settings of the run.
+    regions : (T+1, N) int array or None
+        Region each robot's cell was clipped from at each configuration
+        (worlds with regions or obstacles; -1 where a robot was absent), so
+        the cells of any step can be recomputed exactly
+        (:meth:`bvcnav.world.World.cells`).
     """
 
     scenario: Scenario
@@ -76,6 +83,7 @@ class SimulationResult:
     step_times: np.ndarray
     cells: list[Cells] | None = None
     options: dict = field(default_factory=dict)
+    regions: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -291,6 +299,8 @@ class Simulator:
             _warm_up_threads()
         self.step_count = 0
         self._traj: list[np.ndarray] = [self._p]
+        self._regions_log: list[np.ndarray] = []  # router regions of each configuration (regions worlds)
+        self._log_regions()
         self._traj_ids: list[np.ndarray] = [self._ids]
         self._targets_log: list[np.ndarray] = []
         self._step_ids: list[np.ndarray] = []  # robots present in each step
@@ -355,6 +365,11 @@ class Simulator:
         return bool(self.reached.all())
 
     # ------------------------------------------------------------ stepping
+
+    def _log_regions(self) -> None:
+        router = self._nav.router
+        if router is not None:
+            self._regions_log.append(router.region.astype(np.int32))
 
     def _graph(self, p: np.ndarray, lo: np.ndarray, hi: np.ndarray):
         return self._kinetic.neighbours(p, lo, hi, self.scenario.safety_radius)
@@ -423,6 +438,7 @@ class Simulator:
             self._cells_log.append(cells)
         self._traj.append(p_next)
         self._traj_ids.append(self._ids)
+        self._log_regions()
         self._p = p_next
         self._cells = None
         self.step_count += 1
@@ -489,6 +505,9 @@ class Simulator:
         self._next_id += len(s)
         self._ids = np.concatenate([self._ids, new_ids])
         self._traj[-1], self._traj_ids[-1] = p, self._ids  # they are there from this time on
+        if self._regions_log:
+            self._regions_log.pop()
+            self._log_regions()
         v = self.world.violations(p)
         self._violations += v - self._last_violations
         self._last_violations = v
@@ -556,7 +575,7 @@ class Simulator:
         min_dist, collisions = min(self._min_dist, d), self._collisions + c
         sc = self.scenario
         status_now = self._final_status()
-        positions, targets, result_sc, status = self._padded(status_now)
+        positions, targets, regions, result_sc, status = self._padded(status_now)
         cells_log = None
         if self._cells_log is not None:
             cells_log = [*self._cells_log, self._compute_cells(p, self._nav.targets(p))]
@@ -583,6 +602,7 @@ class Simulator:
             step_times=np.array(self._times),
             cells=cells_log,
             options={"controller_options": dict(self._controller_options), "deadlock": self._deadlock},
+            regions=regions,
         )
 
     def _padded(self, status_now: np.ndarray):
@@ -593,7 +613,8 @@ class Simulator:
             empty = np.empty((0, n0, 2))
             targets = np.stack(self._targets_log) if self._targets_log else empty
             sc = self.scenario if self._current is self.scenario else self.scenario.replace(goals=self._current.goals)
-            return positions, targets, sc, status_now
+            regions = np.stack(self._regions_log) if self._regions_log else None
+            return positions, targets, regions, sc, status_now
         m = self._next_id
         positions = np.full((len(self._traj), m, 2), np.nan)
         for t, (ids, q) in enumerate(zip(self._traj_ids, self._traj)):
@@ -601,13 +622,18 @@ class Simulator:
         targets = np.full((len(self._targets_log), m, 2), np.nan)
         for t, (ids, q) in enumerate(zip(self._step_ids, self._targets_log)):
             targets[t, ids] = q
+        regions = None
+        if self._regions_log:
+            regions = np.full((len(self._traj), m), -1, dtype=np.int32)
+            for t, (ids, r) in enumerate(zip(self._traj_ids, self._regions_log)):
+                regions[t, ids] = r
         status = np.empty(m, dtype="<U8")
         for i, s in self._left.items():
             status[i] = s
         status[self._ids] = status_now
         starts = np.array([self._start_of[i] for i in range(m)])
         goals = np.array([self._goal_of[i] for i in range(m)])
-        return positions, targets, _unchecked_scenario(self.scenario, starts, goals), status
+        return positions, targets, regions, _unchecked_scenario(self.scenario, starts, goals), status
 
 
 def simulate(

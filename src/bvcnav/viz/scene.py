@@ -65,7 +65,12 @@ def view_box(result) -> np.ndarray:
 
 
 def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
-    """The cells of ``result.positions[step]``: recorded ones, or recomputed.
+    """The cells of ``result.positions[step]``: the ones the run used.
+
+    Recorded cells when the run kept them; otherwise recomputed through the
+    run's world model (:class:`bvcnav.world.World`) with the step's targets
+    and, with regions or obstacles, the recorded region of each robot, so
+    the picture shows exactly the cells the run used.
 
     Parameters
     ----------
@@ -73,9 +78,10 @@ def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
     step : int
         0 <= step <= T.
     view : (2, 2) array, m, optional
-        ``[[xmin, ymin], [xmax, ymax]]``; in the open plane the cells are
-        clipped to ``open_plane_bounds(positions, goals)`` intersected with this
-        box (default :func:`view_box`), so every polygon is bounded and drawable.
+        ``[[xmin, ymin], [xmax, ymax]]``; in the open plane the run's box is
+        intersected with this box (default :func:`view_box`) so that every
+        polygon is bounded and drawable (the cells inside the view are
+        unchanged).
 
     Returns
     -------
@@ -83,15 +89,17 @@ def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
     """
     if result.cells is not None and len(result.cells) == len(result.positions):
         return result.cells[step]
+    from ..world import World
+
     sc = result.scenario
+    world = World(sc)
     p = np.asarray(result.positions[step], dtype=float)
-    ws = workspace_of(sc)
-    if ws is not None:  # regions / obstacles: each robot in the first region that holds it
-        return compute_cells(p, sc.safety_radius, base_polygons=ws.base_polygons(p))
-    if sc.workspace is not None:
-        return compute_cells(p, sc.safety_radius, sc.workspace)
+    targets = np.asarray(result.targets[min(step, len(result.targets) - 1)]) if len(result.targets) else sc.goals
+    if world.kind != "open":
+        region = None if result.regions is None else result.regions[step]
+        return world.cells(p, targets, region=region)
     view = view_box(result) if view is None else np.asarray(view, dtype=float)
-    box = open_plane_bounds(p, sc.goals)
+    box = open_plane_bounds(p, targets)
     lo = np.maximum(box[0], view[0])
     hi = np.minimum(box[2], view[1])
     bounds = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
