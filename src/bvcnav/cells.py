@@ -1,7 +1,7 @@
 """Buffered Voronoi cells for all robots at once.
 
 For positions ``p_1..p_N`` and safety radius ``r_s`` the buffered Voronoi cell
-of robot ``i`` is (spec eq. 6, Zhou et al. 2017)::
+of robot ``i`` is (Guo & Zuo eq. 6; Zhou et al. 2017)::
 
     BVC_i = P ∩ { p : (p - (p_i + p_j)/2)^T (p_j - p_i) + r_s ||p_j - p_i|| <= 0, all j != i }
 
@@ -9,7 +9,7 @@ In coordinates relative to ``p_i`` with ``n_ij = (p_j - p_i)/||p_j - p_i||``
 each constraint is ``n_ij . x <= ||p_j - p_i||/2 - r_s``. Only Voronoi
 neighbours can bound the cell (see :mod:`bvcnav.geometry.neighbours`), so the
 kernel clips the workspace polygon ``P`` by the half-planes of those neighbours
-only: O(N log N) per step instead of the spec's O(N^2).
+only: O(N log N) per step instead of Guo & Zuo's O(N^2).
 
 Numerical guard: cells are built with ``r_s + m`` where the margin ``m`` is
 ``numerical_margin`` (default 1e-9 m) or, for large coordinates, a rounding
@@ -504,7 +504,7 @@ def buffered_voronoi_cells(
     *,
     numerical_margin: float = NUMERICAL_MARGIN,
 ) -> list[np.ndarray]:
-    """Buffered Voronoi cells (spec eq. 6) of all robots.
+    """Buffered Voronoi cells (Guo & Zuo eq. 6) of all robots.
 
     Parameters
     ----------

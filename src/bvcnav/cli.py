@@ -88,11 +88,11 @@ SCENARIO is a TOML file (format: {_FORMAT_HELP}) or a built-in:
   intersection   3 robots crossing a square intersection (fixed; no --n/--seed)
   circle         N robots (default 100) on a circle swap to antipodes; the
                  radius is 20 m for N <= 100 and 20*N/100 m above, so the
-                 spacing between neighbours stays that of the spec
+                 spacing between neighbours stays that of Guo & Zuo
   random         N robots (default 50) with random starts and goals in a box
   cross          a 4-arm corridor cross as a union of convex regions; N = 4, 8
                  or 12 robots (default 12), each going to another arm
-  cross_convex   the same cross as the spec models it: its convex hull plus a
+  cross_convex   the same cross as Guo & Zuo model it: its convex hull plus a
                  center region (robots may cut corners)
   bottleneck     two groups swap rooms through a doorway (N even, default 10)
   obstacles      N robots (default 30) cross a seeded field of convex obstacles
@@ -123,7 +123,7 @@ examples:
 _MAIN_EPILOG = f"""\
 examples:
   bvcnav run intersection            simulate and write results to out/intersection/
-  bvcnav run circle --n 100          the spec's 100-robot circle swap
+  bvcnav run circle --n 100          Guo & Zuo's 100-robot circle swap
   bvcnav render out/circle           re-draw the pictures of a saved run
   bvcnav run --help                  all options of a command
 
@@ -283,7 +283,7 @@ def _builtin_scenario(spec: str, n: int | None, seed: int | None, max_steps: int
         return factory(**extra)
     if spec == "circle":
         count = 100 if n is None else n
-        # Keep the spec's spacing (100 robots on a 20 m circle) for larger n.
+        # Keep Guo & Zuo's spacing (100 robots on a 20 m circle) for larger n.
         radius = 20.0 * max(count, 100) / 100
         return circle_scenario(n=count, radius=radius, seed=0 if seed is None else seed, **extra)
     kwargs = {k: v for k, v in (("n", n), ("seed", seed)) if v is not None}

@@ -2,7 +2,7 @@
 
 Notation: ``r_s`` safety radius; ``m`` the *margin*, ``m = r_s`` when the
 workspace is eroded (the whole robot disc must stay inside) and ``m = 0`` for
-the spec's centres-only constraint (eq. 2). ``R_1..R_L`` convex regions (CCW),
+Guo & Zuo's centres-only constraint (eq. 2). ``R_1..R_L`` convex regions (CCW),
 ``O_1..O_K`` convex obstacles (CCW). Half-plane form of a convex polygon:
 ``A x <= b`` with outward unit normals ``A``.
 
@@ -353,7 +353,7 @@ def uses_workspace_model(scenario) -> bool:
 
 
 def workspace_of(scenario) -> Workspace | None:
-    """The :class:`Workspace` of a scenario, or None for the spec's convex / open workspace.
+    """The :class:`Workspace` of a scenario, or None for Guo & Zuo's convex / open workspace.
 
     Regions are ``scenario.regions`` or the convex ``scenario.workspace``;
     the margin is ``r_s`` when ``scenario.erode`` is set.

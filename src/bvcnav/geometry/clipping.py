@@ -62,7 +62,7 @@ def closest_point(vertices, start, n, tx, ty):
     """Point of the CCW convex polygon ``vertices[start:start + n]`` closest to ``(tx, ty)``.
 
     A half-plane inside test, then the standard clamped segment projection
-    ``lambda = (g - g1).(g2 - g1) / |g2 - g1|^2`` onto every edge (not the spec's
+    ``lambda = (g - g1).(g2 - g1) / |g2 - g1|^2`` onto every edge (not Guo & Zuo's
     eq. 7; every edge, so a vertex that rounding left a hair reflex cannot hide
     the closest point). Returns ``(x, y, inside)``; ``n`` must be >= 1. Takes the
     packed array and a start index rather than slices: slicing in the per-robot

@@ -1,4 +1,4 @@
-"""Built-in scenarios; defaults reproduce the spec's experiments (section IV)."""
+"""Built-in scenarios; defaults reproduce Guo & Zuo's experiments (section IV)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def intersection(
     goal_tolerance: float = 0.05,
     max_steps: int = 2000,
 ) -> Scenario:
-    """The spec's 3-robot corridor intersection (IV-A), modelled as the spec does.
+    """Guo & Zuo's 3-robot corridor intersection (IV-A), modelled as Guo & Zuo do.
 
     A convex square workspace ``[-w, w]^2`` (``w = half_width + 1``) stands
     for the intersection, with a center region of radius ``center_radius`` at
@@ -68,14 +68,14 @@ def circle(
     goal_tolerance: float = 0.05,
     max_steps: int = 5000,
 ) -> Scenario:
-    """Robots evenly on a circle swap to antipodal points (spec IV-A).
+    """Robots evenly on a circle swap to antipodal points (Guo & Zuo, IV-A).
 
     Parameters
     ----------
     n : int
         Number of robots.
     radius : float, m
-        Circle radius (spec: 20 m for 100 robots).
+        Circle radius (Guo & Zuo: 20 m for 100 robots).
     perturbation : float, m
         Each start is moved by a uniform random offset in a disc of this
         radius to break symmetry (0 gives the perfectly symmetric circle).
@@ -83,7 +83,7 @@ def circle(
     seed : int, Generator or None
     center_radius : float or None, m
         Radius of the center region at the origin that robots pass through
-        first (the spec's two-phase strategy); None disables it.
+        first (Guo & Zuo's two-phase strategy); None disables it.
 
     Returns
     -------

@@ -1,9 +1,9 @@
-"""Built-in scenarios with non-convex workspaces and static obstacles (issue 6).
+"""Built-in scenarios with non-convex workspaces and static obstacles.
 
 ``cross``: a real 4-arm corridor intersection, the union of two convex bars.
 ``bottleneck``: two rooms joined by a doorway (three convex regions).
 ``obstacles``: a seeded field of random convex obstacles crossed by 30 robots.
-``cross_convex``: the spec's model of the same cross (its convex hull as the
+``cross_convex``: Guo & Zuo's model of the same cross (its convex hull as the
 workspace plus a center region), for the corner-cutting comparison.
 
 All regions are eroded by ``r_s`` by default, so the whole robot disc stays
@@ -149,9 +149,9 @@ def cross_convex(
     n: int | None = None,
     seed=None,
 ) -> Scenario:
-    """The :func:`cross` robots with the spec's model: convex hull of the cross + a center region.
+    """The :func:`cross` robots with Guo & Zuo's model: convex hull of the cross + a center region.
 
-    Centres-only workspace constraint (spec eq. 2) and two-phase navigation
+    Centres-only workspace constraint (Guo & Zuo eq. 2) and two-phase navigation
     through a disc of ``center_radius`` at the origin. Robots may leave the
     true cross (cut corners); :func:`bvcnav.workspace.Workspace.violations`
     on :func:`cross_regions` counts it. ``n`` and ``seed`` as in :func:`cross`.

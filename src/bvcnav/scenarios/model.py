@@ -420,7 +420,7 @@ class Scenario:
     erode : bool or None
         Keep the whole robot disc inside (regions eroded and obstacles grown
         by ``r_s``). None means True with ``regions`` or ``obstacles`` and
-        False otherwise (the spec's centres-only eq. 2); stored as a bool.
+        False otherwise (Guo & Zuo's centres-only eq. 2); stored as a bool.
 
     Raises
     ------

@@ -108,7 +108,7 @@ def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
 
 def draw_workspace_model(ax, scenario) -> None:
     """Regions (light fill, thin outlines: overlaps show darker) and obstacles (grey, with the
-    ``r_s`` grown outline when eroded) of a scenario; nothing for the spec's convex workspace."""
+    ``r_s`` grown outline when eroded) of a scenario; nothing for Guo & Zuo's convex workspace."""
     regions = scenario.regions or ()
     for k, r in enumerate(regions):
         ax.add_patch(
