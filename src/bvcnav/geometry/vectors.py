@@ -5,8 +5,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..validation import as_points, as_vector
-
 __all__ = ["distances"]
 
 
@@ -29,6 +27,9 @@ def _distances_to_point(a, bx, by, out):
 def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise Euclidean distances ``|a_i - b_i|``.
 
+    A hot-path helper of the navigation layer (several calls per step): it
+    checks shapes but not finiteness (NaN in, NaN out).
+
     Parameters
     ----------
     a : (N, 2) array_like, m
@@ -38,11 +39,27 @@ def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     -------
     (N,) float array, m
     """
-    a = as_points(a, "a")
+    a = _real(a, "a")
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"a: expected an array of shape (N, 2), got shape {a.shape}")
     out = np.empty(len(a))
-    if np.ndim(b) == 1:
-        pb = as_vector(b, "b")
-        _distances_to_point(a, float(pb[0]), float(pb[1]), out)
+    b = _real(b, "b")
+    if b.ndim == 1:
+        if b.shape != (2,):
+            raise ValueError(f"b: expected shape ({len(a)}, 2) or one point (2,), got shape {b.shape}")
+        _distances_to_point(a, float(b[0]), float(b[1]), out)
     else:
-        _distances(a, as_points(b, "b", len(a)), out)
+        if b.shape != a.shape:
+            raise ValueError(f"b: expected shape ({len(a)}, 2) or one point (2,), got shape {b.shape}")
+        _distances(a, b, out)
     return out
+
+
+def _real(x, name: str) -> np.ndarray:
+    """C-contiguous float64 (a copy only when needed), refusing complex or non-numeric data."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous:
+        return x
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected real numbers, got dtype {arr.dtype}")
+    return np.ascontiguousarray(arr, dtype=np.float64)
