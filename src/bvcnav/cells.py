@@ -56,7 +56,7 @@ import numpy as np
 from numba import njit, prange
 
 from .geometry.clipping import clip_buffer, closest_point
-from .geometry.neighbours import _voronoi_neighbours
+from .geometry.neighbours import _voronoi_neighbours, binding_candidates
 from .geometry.polygon import as_convex_polygon
 from .threads import n_chunks
 from .tolerances import NUMERICAL_MARGIN
@@ -71,6 +71,7 @@ __all__ = [
     "effective_margin",
     "max_safe_coordinate",
     "checked_cells",
+    "as_radii",
     "NUMERICAL_MARGIN",
     "ROUNDING_ULPS",
     "MAX_MARGIN_FRACTION",
@@ -163,13 +164,17 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
 
 
 @njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
-def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, o, out, buf):
+def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf):
     """Clip robot i's base polygon by every neighbour's buffered half-plane.
 
     Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
     (CCW, convex; robots may share one polygon), in coordinates relative to
     ``p_i``. Writes the cell to ``out[o:]`` and returns its vertex
     count (0 = empty). ``buf`` is a scratch parity buffer (2, 3, >= 2 (degree + base) + 2).
+
+    Neighbour j's half-plane is ``n_ij . x <= d/2 - ((r_i + r_j)/2 + margin)
+    + t_ij (d - r_i - r_j)`` (module docstring); ``tilt`` holds the per-robot
+    weights, or is empty for the unweighted rule (``t_ij = 0``).
 
     A convex polygon gains at most one vertex per clip, so a cell has at most
     base + degree vertices (its room in ``out``). A polygon that rounding made a
@@ -195,7 +200,14 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, 
             break
         nx = dx / dist
         ny = dy / dist
-        c = 0.5 * dist - radius
+        ri = radii[i]
+        rj = radii[j]
+        # equal radii: 0.5 * (r + r) == r exactly, so this is bit for bit the classic 0.5 d - (r_s + m)
+        c = 0.5 * dist - (0.5 * (ri + rj) + margin)
+        if tilt.shape[0] != 0:  # weighted split (a_ij - 1/2) * slack; t_ji == -t_ij exactly
+            wi = tilt[i]
+            wj = tilt[j]
+            c += (wi - wj) / (2.0 * (wi + wj)) * (dist - (ri + rj))
         q = clip_buffer(buf, src, m, nx, ny, c)
         if q < 0:  # neighbour j does not bound the polygon
             continue
@@ -247,20 +259,22 @@ def _scratch_size(nb_ptr, base_count):
 
 
 @njit(cache=True)
-def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radius, out):
+def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, out):
     """All cells, one thread, written densely into ``out``; returns the (N + 1,) offsets."""
     n = points.shape[0]
     buf = np.empty((2, 3, _scratch_size(nb_ptr, base_count)))
     offsets = np.zeros(n + 1, dtype=np.int64)
     o = 0
     for i in range(n):
-        o += _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, o, out, buf)
+        o += _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf)
         offsets[i + 1] = o
     return offsets
 
 
 @njit(cache=True, parallel=True)
-def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count, radius, out, cap_ptr, chunks):
+def _cells_kernel_threaded(
+    points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, out, cap_ptr, chunks
+):
     """:func:`_cells_kernel` over ``chunks`` contiguous blocks of robots, one per thread.
 
     Each block is written densely from its capacity start ``cap_ptr[first robot]``;
@@ -273,7 +287,9 @@ def _cells_kernel_threaded(points, nb_ptr, nb_idx, base, base_start, base_count,
         buf = np.empty((2, 3, size))
         o = cap_ptr[c * n // chunks]
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            counts[i] = _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radius, o, out, buf)
+            counts[i] = _clip_cell(
+                i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf
+            )
             o += counts[i]
     offsets = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
@@ -381,7 +397,7 @@ def _clipping_polygons(p, n, workspace, bounds, base_polygons):
 
 def compute_cells(
     positions,
-    safety_radius: float,
+    safety_radius: float | np.ndarray,
     workspace=None,
     *,
     bounds: np.ndarray | None = None,
@@ -389,6 +405,7 @@ def compute_cells(
     neighbours: str = "auto",
     base_polygons: tuple[np.ndarray, np.ndarray] | None = None,
     neighbour_graph: tuple[np.ndarray, np.ndarray] | None = None,
+    weights=None,
 ) -> Cells:
     """Buffered Voronoi cells of all robots, packed for the batched kernels.
 
@@ -396,8 +413,9 @@ def compute_cells(
     ----------
     positions : (N, 2) array_like, m
         Any real dtype and memory layout; never modified.
-    safety_radius : float, m
-        ``r_s``; robots in their own cells stay ``>= 2 r_s`` apart.
+    safety_radius : float or (N,) array_like, m
+        ``r_s``, or one radius ``r_i`` per robot (a mixed fleet): robots in
+        their own cells stay ``>= r_i + r_j`` apart (``2 r_s`` for one radius).
     workspace : (M, 2) array_like, optional
         Convex polygon ``P`` (CCW or CW). ``None`` means the open plane.
     bounds : (M, 2) array_like, optional
@@ -418,7 +436,13 @@ def compute_cells(
         Precomputed candidate neighbours (CSR), e.g. from
         :class:`bvcnav.geometry.kinetic.KineticDelaunay`; must hold every Voronoi
         neighbour that can bound a cell inside the clipping region. Replaces
-        ``neighbours``.
+        ``neighbours``. With unequal radii or weights the candidates are
+        completed (:func:`bvcnav.geometry.neighbours.binding_candidates`).
+    weights : (N,) array_like, optional
+        Positive per-robot weights (Pierson et al. 2020, weighted buffered
+        Voronoi cells): robot i gets the share ``w_i / (w_i + w_j)`` of the
+        pair's free gap ``d_ij - r_i - r_j`` instead of half. None or equal
+        weights: the unweighted cells.
 
     Returns
     -------
@@ -431,11 +455,13 @@ def compute_cells(
         :func:`max_safe_coordinate` (``positions``).
     """
     p = as_points(positions, "positions", min_rows=1)
-    rs = check_nonnegative(safety_radius, "safety_radius")
-    margin = check_nonnegative(numerical_margin, "numerical_margin")
     n = len(p)
+    radii = as_radii(safety_radius, "safety_radius", n)
+    tilt = _tilt(weights, n)
+    margin = check_nonnegative(numerical_margin, "numerical_margin")
+    r_min = float(radii.min())
     mp = max_abs(p)
-    _check_scale(mp, rs, "positions")
+    _check_scale(mp, r_min, "positions")
     base, base_start, base_count, base_name = _clipping_polygons(p, n, workspace, bounds, base_polygons)
     if neighbour_graph is not None:
         if not isinstance(neighbour_graph, tuple | list) or len(neighbour_graph) != 2:
@@ -446,8 +472,8 @@ def compute_cells(
     # Local frame: subtract a reference point (the centre of the clipping region, rounded
     # to an integer so that p - c is exact for clustered scenes far from the origin).
     mb = max_abs(base) if len(base) else 0.0
-    _check_scale(mb, rs, base_name)
-    radius = rs + effective_margin(max(mp, mb), margin)
+    _check_scale(mb, r_min, base_name)
+    m = effective_margin(max(mp, mb), margin)
     src = base if len(base) else p
     centre = np.round(0.5 * (src.min(axis=0) + src.max(axis=0)))
     shifted = bool(centre.any())
@@ -456,16 +482,66 @@ def compute_cells(
         base = base - centre
     if neighbour_graph is None:
         nb_ptr, nb_idx = _voronoi_neighbours(p, neighbours)
-    cap_ptr = np.zeros(n + 1, dtype=np.int64)  # room for every robot's worst case
-    cap_ptr[1:] = np.cumsum(base_count + np.diff(nb_ptr))
-    out = np.empty((int(cap_ptr[-1]), 2))
-    args = (p, nb_ptr, nb_idx, base, base_start, base_count, radius, out)
-    chunks = n_chunks(n)
-    offsets = _cells_kernel(*args) if chunks == 1 else _cells_kernel_threaded(*args, cap_ptr, chunks)
+    clip = (p, base, base_start, base_count, radii, m, tilt)
+    out, offsets = _clip_all(nb_ptr, nb_idx, *clip)
+    if (r_min != radii.max() or len(tilt)) and len(nb_idx) < n * (n - 1):
+        # Pair-dependent shifts: a robot that is no Voronoi neighbour may still cut the cell
+        # (bvcnav.geometry.neighbours.binding_candidates); one pass completes the candidates.
+        ptr2, idx2 = binding_candidates(p, out, offsets, nb_ptr, nb_idx, radii, tilt, m)
+        if len(idx2) > len(nb_idx):
+            nb_ptr, nb_idx = ptr2, idx2
+            out, offsets = _clip_all(nb_ptr, nb_idx, *clip)
     out.resize((int(offsets[-1]), 2), refcheck=False)  # shrink in place: no copy, no views exist
     if shifted:
         out += centre  # back to global coordinates: one rounding, <= ulp/2 per coordinate
     return Cells(out, offsets, nb_ptr, nb_idx)
+
+
+def _clip_all(nb_ptr, nb_idx, p, base, base_start, base_count, radii, margin, tilt):
+    """(out with room for every robot's worst case, offsets): every cell clipped by its candidates."""
+    n = len(p)
+    cap_ptr = np.zeros(n + 1, dtype=np.int64)
+    cap_ptr[1:] = np.cumsum(base_count + np.diff(nb_ptr))
+    out = np.empty((int(cap_ptr[-1]), 2))
+    args = (p, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, out)
+    chunks = n_chunks(n)
+    offsets = _cells_kernel(*args) if chunks == 1 else _cells_kernel_threaded(*args, cap_ptr, chunks)
+    return out, offsets
+
+
+def as_radii(safety_radius, name: str, n: int) -> np.ndarray:
+    """Per-robot radii ``(n,)`` float64 from a scalar or an ``(n,)`` array_like (m, finite, >= 0).
+
+    A scalar is broadcast; an array is copied only when it is not C-contiguous
+    float64 already (never modified).
+    """
+    if np.ndim(safety_radius) == 0:
+        return np.full(n, check_nonnegative(safety_radius, name))
+    try:
+        r = np.asarray(safety_radius)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected a number or an array of {n} numbers ({exc})") from None
+    if r.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected real numbers, got dtype {r.dtype}")
+    if r.shape != (n,):
+        raise ValueError(f"{name}: expected a number or shape ({n},) (one per robot), got shape {r.shape}")
+    r = np.ascontiguousarray(r, dtype=np.float64)
+    bad = ~(np.isfinite(r) & (r >= 0))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name}[{k}]: expected a finite number >= 0, got {r[k]}")
+    return r
+
+
+def _tilt(weights, n: int) -> np.ndarray:
+    """Weights for the kernel: ``(n,)`` float64, or empty when absent or all equal (the unweighted rule)."""
+    if weights is None:
+        return np.zeros(0)
+    w = as_radii(weights, "weights", n)
+    if not (w > 0).all():
+        k = int(np.flatnonzero(~(w > 0))[0])
+        raise ValueError(f"weights[{k}]: expected a number > 0, got {w[k]}")
+    return np.zeros(0) if w.min() == w.max() else w
 
 
 def checked_cells(cells, name: str = "cells", n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -499,19 +575,21 @@ def checked_cells(cells, name: str = "cells", n: int | None = None) -> tuple[np.
 
 def buffered_voronoi_cells(
     positions,
-    safety_radius: float,
+    safety_radius: float | np.ndarray,
     workspace=None,
     *,
     numerical_margin: float = NUMERICAL_MARGIN,
+    weights=None,
 ) -> list[np.ndarray]:
     """Buffered Voronoi cells (Guo & Zuo eq. 6) of all robots.
 
     Parameters
     ----------
     positions : (N, 2) array_like, m
-        Robot positions; should be collision-free (pairwise >= 2 r_s).
-    safety_radius : float, m
-        ``r_s`` >= 0.
+        Robot positions; should be collision-free (pairwise >= 2 r_s, or
+        ``>= r_i + r_j`` for per-robot radii).
+    safety_radius : float or (N,) array_like, m
+        ``r_s`` >= 0, or one radius per robot (:func:`compute_cells`).
     workspace : (M, 2) array_like, optional
         Convex polygon, CCW or CW. ``None`` means the open plane; the cells
         are then clipped to :func:`open_plane_bounds` (the robots' bounding box
@@ -519,6 +597,8 @@ def buffered_voronoi_cells(
     numerical_margin : float, m
         Cells are built with ``r_s + numerical_margin`` (default 1e-9 m), or
         more for large coordinates (:func:`effective_margin`).
+    weights : (N,) array_like, optional
+        Per-robot weights (:func:`compute_cells`).
 
     Returns
     -------
@@ -533,7 +613,9 @@ def buffered_voronoi_cells(
     >>> round(float(cells[0][:, 0].max()), 6)  # the bisector x = 1, moved back by r_s
     0.5
     """
-    return compute_cells(positions, safety_radius, workspace, numerical_margin=numerical_margin).as_list()
+    return compute_cells(
+        positions, safety_radius, workspace, numerical_margin=numerical_margin, weights=weights
+    ).as_list()
 
 
 @njit(cache=True)

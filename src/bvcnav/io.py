@@ -35,6 +35,9 @@ regions_offsets     (R+1,) int      region k is ``regions_vertices[o[k]:o[k+1]]`
 obstacles_vertices  (V, 2)          m, likewise for static obstacles
 obstacles_offsets   (O+1,) int
 erode               () bool         whether the workspace is eroded by r_s
+robot_radii         (N,)            m, per-robot radii (mixed fleets only)
+robot_speeds        (N,)            m/s, per-robot top speeds (mixed fleets only)
+robot_weights       (N,)            per-robot weights (weighted cells only)
 scenario            () str          scenario name
 controller          () str          controller name
 controller_options  () str          JSON object
@@ -110,10 +113,15 @@ _OPTIONAL_KEYS = {
     "obstacles_vertices": ("f", 2),
     "obstacles_offsets": ("i", 1),
     "erode": ("b", 0),
+    "robot_radii": ("f", 1),
+    "robot_speeds": ("f", 1),
+    "robot_weights": ("f", 1),
     "controller_options": ("U", 0),
     "deadlock_options": ("U", 0),
     "metrics": ("U", 0),
 }
+#: Scenario per-robot arrays stored as ``robot_<attr>`` when present.
+_FLEET_KEYS = ("radii", "speeds", "weights")
 _KIND_NAMES = {"f": "a real number", "i": "an integer", "b": "a bool", "U": "text"}
 _KIND_CODES = {"f": "fiu", "i": "iu", "b": "b", "U": "U"}
 
@@ -291,6 +299,10 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
     )
     if result.regions is not None:
         arrays["robot_regions"] = np.asarray(result.regions, dtype=np.int32)
+    for attr in _FLEET_KEYS:
+        value = getattr(sc, attr, None)
+        if value is not None:
+            arrays[f"robot_{attr}"] = np.asarray(value, dtype=float)
     if sc.workspace is not None:
         arrays["workspace"] = np.asarray(sc.workspace, dtype=float)
     if sc.center is not None:
@@ -458,6 +470,9 @@ def _scenario_of(path: Path, saved: dict[str, np.ndarray]):
             extra[key] = polys
     if "erode" in saved:
         extra["erode"] = bool(saved["erode"])
+    for attr in _FLEET_KEYS:
+        if f"robot_{attr}" in saved:
+            extra[attr] = saved[f"robot_{attr}"]
     try:
         return Scenario(
             name=str(saved["scenario"]),

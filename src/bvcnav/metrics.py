@@ -15,9 +15,13 @@ Definitions (keys of ``SimulationResult.metrics``):
 ``min_distance``
     Smallest centre-to-centre distance over all pairs and all T+1 recorded
     configurations, m. Safe runs have ``min_distance >= 2 * safety_radius``.
+``min_normalised_distance``
+    Smallest ``d_ij / (r_i + r_j)`` over all pairs and configurations
+    (``min_distance / (2 r_s)`` for one radius); >= 1 in a safe run, inf
+    when every radius is 0.
 ``collisions``
-    Pair-steps closer than ``2 * safety_radius - 1e-9`` m, over all T+1
-    configurations.
+    Pair-steps closer than ``r_i + r_j - 1e-9`` m (``2 * safety_radius`` for
+    one radius), over all T+1 configurations.
 ``workspace_violations``
     Robot-steps whose centre lies more than 1e-9 m outside the workspace.
 ``path_length_total``
@@ -42,6 +46,8 @@ Definitions (keys of ``SimulationResult.metrics``):
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
@@ -49,7 +55,15 @@ from scipy.spatial import cKDTree
 from .geometry.polygon import points_in_polygon
 from .tolerances import COLLISION_TOL
 
-__all__ = ["COLLISION_TOL", "separation", "workspace_violations", "path_lengths", "run_metrics"]
+__all__ = [
+    "COLLISION_TOL",
+    "Separation",
+    "separation",
+    "fleet_separation",
+    "workspace_violations",
+    "path_lengths",
+    "run_metrics",
+]
 
 
 @njit(cache=True)
@@ -103,6 +117,99 @@ def separation(positions: np.ndarray, threshold: float, neighbour_ptr=None, neig
     return dmin, len(pairs)
 
 
+class Separation(NamedTuple):
+    """Separation of one configuration of a fleet with per-robot radii.
+
+    Attributes
+    ----------
+    min_distance : float, m
+        Smallest centre distance ``d_ij`` (inf for one robot).
+    min_normalised : float
+        Smallest ``d_ij / (r_i + r_j)`` (inf for one robot or all radii 0).
+    collisions : int
+        Pairs with ``d_ij < r_i + r_j - tol``.
+    """
+
+    min_distance: float
+    min_normalised: float
+    collisions: int
+
+
+@njit(cache=True)
+def _min_normalised_edge(points, radii, ptr, idx):
+    best = np.inf
+    for i in range(points.shape[0]):
+        for e in range(ptr[i], ptr[i + 1]):
+            j = idx[e]
+            s = radii[i] + radii[j]
+            if s > 0.0:
+                d = np.sqrt((points[j, 0] - points[i, 0]) ** 2 + (points[j, 1] - points[i, 1]) ** 2)
+                best = min(best, d / s)
+    return best
+
+
+def fleet_separation(
+    positions: np.ndarray, radii, tol: float = COLLISION_TOL, neighbour_ptr=None, neighbour_idx=None
+) -> Separation:
+    """Minimum distance, minimum normalised distance and collisions for per-robot radii.
+
+    Exact in O(N log N): the nearest neighbour of every robot is a Delaunay
+    neighbour, so the minimum over the edges of a Delaunay superset (or of the
+    nearest neighbours) gives ``d_min`` and an upper bound ``lam`` of the
+    normalised minimum. A pair below ``max(lam, 1)`` has ``d_ij <
+    max(lam, 1) (r_i + r_max)``: one ball query per robot finds every such pair,
+    among them every collision.
+
+    Parameters
+    ----------
+    positions : (N, 2) array, m
+    radii : float or (N,) array, m
+    tol : float, m
+        Collision tolerance.
+    neighbour_ptr, neighbour_idx : CSR arrays, optional
+        A superset of the Delaunay graph (as in :class:`bvcnav.Cells`).
+
+    Returns
+    -------
+    Separation
+    """
+    p = np.ascontiguousarray(positions, dtype=float)
+    n = len(p)
+    r = np.broadcast_to(np.asarray(radii, dtype=float), (n,))
+    if n < 2:
+        return Separation(float("inf"), float("inf"), 0)
+    r_max = float(r.max())
+    if r_max == float(r.min()):  # one radius: the classic check
+        d, c = separation(p, 2 * r_max - tol, neighbour_ptr, neighbour_idx)
+        return Separation(d, d / (2 * r_max) if r_max > 0 else float("inf"), c)
+    r = np.ascontiguousarray(r)
+    tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
+    if neighbour_ptr is not None:
+        dmin = float(_min_edge_length(p, neighbour_ptr, neighbour_idx))
+        lam = float(_min_normalised_edge(p, r, neighbour_ptr, neighbour_idx))
+    else:
+        dd, jj = tree.query(p, k=2)
+        other = np.where(jj[:, 1] == np.arange(n), jj[:, 0], jj[:, 1])
+        dmin = float(dd[:, 1].min())
+        s = r + r[other]
+        lam = float(np.min(np.where(s > 0, dd[:, 1] / np.where(s > 0, s, 1.0), np.inf)))
+    reach = max(lam, 1.0) * (r + r_max) * (1 + 1e-12) + tol
+    found = tree.query_ball_point(p, reach, return_sorted=False)
+    lens = np.fromiter((len(f) for f in found), dtype=np.int64, count=n)
+    j = np.fromiter((k for f in found for k in f), dtype=np.int64, count=int(lens.sum()))
+    i = np.repeat(np.arange(n), lens)
+    keep = i < j
+    i, j = i[keep], j[keep]
+    if len(i) == 0:
+        return Separation(dmin, lam, 0)
+    d = np.hypot(*(p[j] - p[i]).T)
+    s = r[i] + r[j]
+    pos = s > 0
+    if pos.any():
+        lam = min(lam, float((d[pos] / s[pos]).min()))
+    return Separation(dmin, lam, int((d < s - tol).sum()))
+
+
 def workspace_violations(positions: np.ndarray, workspace: np.ndarray | None, tol: float = COLLISION_TOL) -> int:
     """Robots whose centre lies outside the convex workspace by more than ``tol``."""
     if workspace is None:
@@ -127,6 +234,7 @@ def run_metrics(
     *,
     min_distance: float,
     collisions: int,
+    min_normalised_distance: float | None = None,
     workspace_violations: int,
     step_times: np.ndarray,
     navigation: dict,
@@ -145,6 +253,8 @@ def run_metrics(
         ``reached`` / ``deadlock`` / ``timeout``.
     min_distance, collisions, workspace_violations
         Measured during the run (every configuration).
+    min_normalised_distance : float, optional
+        Measured during the run; default ``min_distance / (2 safety_radius)``.
     step_times : (T,) array, s
     navigation : dict
         ``deadlock_events``, ``robots_ever_stuck`` (:meth:`Navigator.metrics`).
@@ -166,6 +276,9 @@ def run_metrics(
         "steps": steps,
         "makespan_s": steps * scenario.dt if success else None,
         "min_distance": float(min_distance),
+        "min_normalised_distance": float(min_normalised_distance)
+        if min_normalised_distance is not None
+        else (min_distance / (2 * scenario.safety_radius) if scenario.safety_radius > 0 else float("inf")),
         "collisions": int(collisions),
         "workspace_violations": int(workspace_violations),
         "path_length_total": float(lengths.sum()),

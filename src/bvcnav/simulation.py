@@ -29,7 +29,7 @@ from .cells import Cells, compute_cells
 from .controllers import Controller, StepInput, make_controller
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
-from .metrics import COLLISION_TOL, run_metrics, separation
+from .metrics import COLLISION_TOL, fleet_separation, run_metrics, separation
 from .navigation import DeadlockOptions, Navigator
 from .scenarios.model import Scenario
 from .threads import PARALLEL_MIN_N, use_threads
@@ -202,7 +202,7 @@ def _points_arg(value, name: str, n: int | None = None) -> np.ndarray:
     return arr
 
 
-def _unchecked_scenario(base: Scenario, starts: np.ndarray, goals: np.ndarray) -> Scenario:
+def _unchecked_scenario(base: Scenario, starts: np.ndarray, goals: np.ndarray, fleet: dict | None = None) -> Scenario:
     """``base`` with other starts and goals, without re-validating them.
 
     For the result of a fleet that changed during a run: it lists every robot
@@ -211,7 +211,7 @@ def _unchecked_scenario(base: Scenario, starts: np.ndarray, goals: np.ndarray) -
     sc = object.__new__(Scenario)
     for f in fields(Scenario):
         object.__setattr__(sc, f.name, getattr(base, f.name))
-    for name, value in (("starts", starts), ("goals", goals)):
+    for name, value in (("starts", starts), ("goals", goals), *(fleet or {}).items()):
         value = np.array(value, dtype=float)
         value.setflags(write=False)
         object.__setattr__(sc, name, value)
@@ -291,6 +291,9 @@ class Simulator:
         self._next_id = scenario.n_robots
         self._start_of = {int(i): s for i, s in zip(self._ids, self._p.copy())}
         self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(scenario.goals, dtype=float))}
+        # per-id radius, speed and weight of every robot that took part (mixed fleets)
+        self._fleet_of = {a: list(getattr(scenario, f"robot_{a}")) for a in ("radii", "speeds", "weights")}
+        self._min_norm = np.inf
         self._left: dict[int, str] = {}  # id -> status when it was removed
         self._nav = Navigator(scenario, self._deadlock, world=self.world)
         self.controller.reset(scenario)
@@ -372,7 +375,19 @@ class Simulator:
             self._regions_log.append(router.region.astype(np.int32))
 
     def _graph(self, p: np.ndarray, lo: np.ndarray, hi: np.ndarray):
-        return self._kinetic.neighbours(p, lo, hi, self.scenario.safety_radius)
+        return self._kinetic.neighbours(p, lo, hi, self._current.max_radius)
+
+    def _separation(self, p: np.ndarray, cells: Cells | None) -> None:
+        """Fold the separation of configuration ``p`` into the run's minimum distances and collisions."""
+        ptr, idx = (None, None) if cells is None else (cells.neighbour_ptr, cells.neighbour_idx)
+        if self._current.radii is None:
+            d, c = separation(p, self._threshold, ptr, idx)
+            rs = self.scenario.safety_radius
+            lam = d / (2 * rs) if rs > 0 else np.inf
+        else:
+            d, lam, c = fleet_separation(p, self._current.radii, COLLISION_TOL, ptr, idx)
+        self._min_dist, self._min_norm = min(self._min_dist, d), min(self._min_norm, lam)
+        self._collisions += c
 
     def _compute_cells(self, p: np.ndarray, targets: np.ndarray) -> Cells:
         router = self._nav.router
@@ -415,10 +430,7 @@ class Simulator:
         cells = None
         if ctrl.uses_cells or self._record_cells:
             cells = self._cells if self._cells is not None else self._compute_cells(p, targets)
-            d, c = separation(p, self._threshold, cells.neighbour_ptr, cells.neighbour_idx)
-        else:
-            d, c = separation(p, self._threshold)
-        self._min_dist, self._collisions = min(self._min_dist, d), self._collisions + c
+        self._separation(p, cells)
         router = self._nav.router
         region = None if router is None else router.region
         out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, self.step_count, self.world, region))
@@ -488,8 +500,15 @@ class Simulator:
         for r in rows:
             self._goal_of[int(self._ids[r])] = new_goals[r]
 
-    def add_robots(self, starts, goals) -> np.ndarray:
-        """Add robots at ``starts`` (``>= 2 r_s`` from everyone) heading to ``goals``.
+    def add_robots(self, starts, goals, *, radii=None, speeds=None, weights=None) -> np.ndarray:
+        """Add robots at ``starts`` (``>= r_i + r_j`` from everyone) heading to ``goals``.
+
+        Parameters
+        ----------
+        starts, goals : (K, 2) array_like, m
+        radii, speeds, weights : (K,) array_like, optional
+            The new robots' radius (m), top speed (m/s) and weight; default
+            the scenario's ``safety_radius``, ``max_speed`` and 1.
 
         Returns
         -------
@@ -501,7 +520,10 @@ class Simulator:
         new_ids = np.arange(self._next_id, self._next_id + len(s))
         p = np.vstack([self._p, s])
         carry = np.concatenate([np.arange(n), np.full(len(s), -1)])
-        self._rebuild(p, np.vstack([self._current.goals, g]), carry, carry < 0)
+        extra = {"radii": radii, "speeds": speeds, "weights": weights}
+        self._rebuild(p, np.vstack([self._current.goals, g]), carry, carry < 0, extra)
+        for a in extra:
+            self._fleet_of[a].extend(getattr(self._current, f"robot_{a}")[n:].tolist())
         self._next_id += len(s)
         self._ids = np.concatenate([self._ids, new_ids])
         self._traj[-1], self._traj_ids[-1] = p, self._ids  # they are there from this time on
@@ -528,6 +550,28 @@ class Simulator:
         self._ids = self._ids[keep]  # the last recorded configuration still shows the removed robots
         self._last_violations = self.world.violations(self._p)
 
+    def _fleet_rows(self, carry: np.ndarray, extra: dict) -> dict:
+        """``radii`` / ``speeds`` / ``weights`` of the rebuilt fleet (rows ``carry``; -1 rows from ``extra``)."""
+        out: dict[str, np.ndarray | None] = {}
+        new = carry < 0
+        defaults = {"radii": self.scenario.safety_radius, "speeds": self.scenario.max_speed, "weights": 1.0}
+        for a, default in defaults.items():
+            given = extra.get(a)
+            if getattr(self._current, a) is None and given is None:
+                out[a] = None
+                continue
+            col = np.empty(len(carry))
+            col[~new] = getattr(self._current, f"robot_{a}")[carry[~new]]
+            if given is None:
+                col[new] = default
+            else:
+                g = np.asarray(given, dtype=float).reshape(-1)
+                if len(g) != int(new.sum()):
+                    raise ValueError(f"{a}: expected {int(new.sum())} values (one per new robot), got {len(g)}")
+                col[new] = g
+            out[a] = col
+        return out
+
     def _rows(self, robots, name: str) -> np.ndarray:
         rows = np.unique(np.asarray(robots).reshape(-1))
         if rows.dtype.kind not in "iu":
@@ -536,14 +580,18 @@ class Simulator:
             raise ValueError(f"{name}: indices must be in [0, {self.n_robots}), got {rows.min()}..{rows.max()}")
         return rows.astype(np.int64)
 
-    def _rebuild(self, p: np.ndarray, goals: np.ndarray, carry: np.ndarray, fresh: np.ndarray) -> None:
+    def _rebuild(
+        self, p: np.ndarray, goals: np.ndarray, carry: np.ndarray, fresh: np.ndarray, extra: dict | None = None
+    ) -> None:
         """New navigator and controller state for the robots ``p`` with ``goals``.
 
         ``carry[k]`` is the old row of new row ``k`` (-1: a new robot);
         navigation state of carried robots is kept, except for ``fresh`` rows
-        (new goals). Controllers are reset (warm starts are lost).
+        (new goals). Controllers are reset (warm starts are lost). ``extra``
+        gives the new robots' ``radii`` / ``speeds`` / ``weights`` (None: defaults).
         """
-        current = self._current.replace(starts=p, goals=goals)  # validates separation and workspace
+        current = self._current.replace(starts=p, goals=goals, **self._fleet_rows(carry, extra or {}))
+        self.world = self.world.for_fleet(current)
         old = self._nav
         nav = Navigator(current, self._deadlock, world=self.world)
         keep = (carry >= 0) & ~fresh
@@ -571,8 +619,14 @@ class Simulator:
         and ``scenario`` lists their first positions and last goals.
         """
         p = self._p
-        d, c = separation(p, self._threshold)
+        if self._current.radii is None:
+            d, c = separation(p, self._threshold)
+            rs = self.scenario.safety_radius
+            lam = d / (2 * rs) if rs > 0 else np.inf
+        else:
+            d, lam, c = fleet_separation(p, self._current.radii)
         min_dist, collisions = min(self._min_dist, d), self._collisions + c
+        min_norm = min(self._min_norm, lam)
         sc = self.scenario
         status_now = self._final_status()
         positions, targets, regions, result_sc, status = self._padded(status_now)
@@ -585,6 +639,7 @@ class Simulator:
             status,
             min_distance=min_dist,
             collisions=collisions,
+            min_normalised_distance=min_norm,
             workspace_violations=self._violations,
             step_times=np.array(self._times),
             navigation=self._nav.metrics(),
@@ -633,7 +688,8 @@ class Simulator:
         status[self._ids] = status_now
         starts = np.array([self._start_of[i] for i in range(m)])
         goals = np.array([self._goal_of[i] for i in range(m)])
-        return positions, targets, regions, _unchecked_scenario(self.scenario, starts, goals), status
+        fleet = {a: self._fleet_of[a] for a in ("radii", "speeds", "weights") if getattr(self._current, a) is not None}
+        return positions, targets, regions, _unchecked_scenario(self.scenario, starts, goals, fleet), status
 
 
 def simulate(

@@ -24,6 +24,7 @@ vertex rule, the safety shield and the pictures all compute cells through
 
 from __future__ import annotations
 
+import copy
 from typing import Literal
 
 import numpy as np
@@ -49,6 +50,10 @@ class World:
     kind : {"open", "convex", "regions"}
         Which base polygons cells start from (module docstring).
     safety_radius : float, m
+    radii : float or (N,) array, m
+        The robots' radii (``safety_radius`` for a uniform fleet).
+    weights : (N,) array or None
+        The robots' weights (weighted cells), None for the unweighted rule.
     polygon : (M, 2) array or None
         The convex workspace (``kind == "convex"``).
     model : Workspace or None
@@ -57,9 +62,22 @@ class World:
 
     def __init__(self, scenario) -> None:
         self.safety_radius = float(scenario.safety_radius)
+        self.radii: float | np.ndarray = float(scenario.safety_radius)
+        self.weights: np.ndarray | None = None
+        self._set_fleet(scenario)
         self.model: Workspace | None = workspace_of(scenario)
         self.polygon = None if self.model is not None else scenario.workspace
         self.kind: WorldKind = "regions" if self.model is not None else "open" if self.polygon is None else "convex"
+
+    def _set_fleet(self, scenario) -> None:
+        self.radii = scenario.robot_radii if scenario.radii is not None else float(scenario.safety_radius)
+        self.weights = scenario.weights
+
+    def for_fleet(self, scenario) -> World:
+        """This world (same free space) for the robots of ``scenario`` (after robots joined or left)."""
+        other = copy.copy(self)
+        other._set_fleet(scenario)
+        return other
 
     def base(self, positions: np.ndarray, targets: np.ndarray | None = None, region=None) -> dict:
         """Keyword arguments of :func:`bvcnav.compute_cells` that fix the base polygons.
@@ -127,9 +145,10 @@ class World:
         nb = None if graph is None else graph(positions, *self.extent(base))
         return compute_cells(
             positions,
-            self.safety_radius,
+            self.radii,
             neighbours="auto" if neighbours == "kinetic" else neighbours,
             neighbour_graph=nb,
+            weights=self.weights,
             **base,
         )
 

@@ -19,7 +19,7 @@ from ..threads import n_chunks
 from ..validation import as_points, check_nonnegative
 from .base import Controller, StepInput, StepOutput
 
-__all__ = ["GeometricController", "geometric_step"]
+__all__ = ["GeometricController", "geometric_step", "max_steps"]
 
 
 @njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
@@ -37,8 +37,8 @@ def _geometric_one(i, vertices, offsets, positions, targets, max_step, out):
     dx = cx - px
     dy = cy - py
     dist = np.sqrt(dx * dx + dy * dy)
-    if dist > max_step:
-        s = max_step / dist
+    if dist > max_step[i]:
+        s = max_step[i] / dist
         dx *= s
         dy *= s
     qx = px + dx
@@ -73,7 +73,7 @@ def _geometric_kernel_threaded(vertices, offsets, positions, targets, max_step, 
     return projected
 
 
-def geometric_step(cells, positions, targets, max_step: float):
+def geometric_step(cells, positions, targets, max_step: float | np.ndarray):
     """One geometric-controller step for all robots.
 
     Parameters
@@ -82,8 +82,9 @@ def geometric_step(cells, positions, targets, max_step: float):
         Cells of ``positions`` (:func:`bvcnav.compute_cells`).
     positions, targets : (N, 2) array_like, m
         Any real dtype and memory layout; never modified.
-    max_step : float, m
-        ``max_speed * dt``, >= 0 (``inf``: no speed limit).
+    max_step : float or (N,) array_like, m
+        ``max_speed * dt``, >= 0 (``inf``: no speed limit); one per robot
+        for a fleet with per-robot speeds.
 
     Returns
     -------
@@ -99,12 +100,27 @@ def geometric_step(cells, positions, targets, max_step: float):
     p = as_points(positions, "positions")
     vertices, offsets = checked_cells(cells, "cells", len(p))
     t = as_points(targets, "targets", len(p))
-    step = check_nonnegative(max_step, "max_step", finite=False)
+    step = max_steps(max_step, len(p))
     out = np.empty_like(p)
     args = (vertices, offsets, p, t, step, out)
     chunks = n_chunks(len(out))
     projected = _geometric_kernel(*args) if chunks == 1 else _geometric_kernel_threaded(*args, chunks)
     return out, int(projected)
+
+
+def max_steps(max_step, n: int) -> np.ndarray:
+    """Per-robot step bounds ``(n,)`` float64 (m, >= 0, inf allowed) from a scalar or an ``(n,)`` array_like."""
+    if np.ndim(max_step) == 0:
+        return np.full(n, check_nonnegative(max_step, "max_step", finite=False))
+    a = np.asarray(max_step)
+    if a.dtype.kind not in "iuf" or a.shape != (n,):
+        raise ValueError(f"max_step: expected a number or shape ({n},) real numbers (one per robot), got {a.shape}")
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    bad = ~(a >= 0)  # NaN or negative
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"max_step[{k}]: expected a number >= 0, got {a[k]}")
+    return a
 
 
 class GeometricController(Controller):
@@ -115,5 +131,5 @@ class GeometricController(Controller):
 
     def step(self, inp: StepInput) -> StepOutput:
         sc = self.scenario
-        nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, sc.max_speed * sc.dt)
+        nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, sc.robot_speeds * sc.dt)
         return StepOutput(nxt, projections=proj)

@@ -81,22 +81,28 @@ def _displacements(p: np.ndarray, v: np.ndarray, dt: float, workspace) -> np.nda
     return d
 
 
-def safe_velocities(positions, velocities, safety_radius: float, dt: float, workspace=None) -> np.ndarray:
+def safe_velocities(
+    positions, velocities, safety_radius: float | np.ndarray, dt: float, workspace=None, *, weights=None
+) -> np.ndarray:
     """Velocities whose next positions lie in the buffered Voronoi cells.
 
     Parameters
     ----------
     positions : (N, 2) array_like, m
-        A collision-free configuration (pairs ``>= 2 safety_radius`` apart).
+        A collision-free configuration (pairs ``>= 2 safety_radius`` apart,
+        or ``>= r_i + r_j`` for per-robot radii).
         Any real dtype and memory layout; never modified.
     velocities : (N, 2) array_like, m/s
         Desired velocities, any finite magnitude (NaN and inf are refused).
         A displacement ``v_i dt`` longer than ``DISPLACEMENT_CAP`` (1000) times
         ``max(scene extent, 1 m)`` is first shortened to that length.
-    safety_radius : float, m
+    safety_radius : float or (N,) array_like, m
+        One radius, or one per robot (a mixed fleet).
     dt : float, s
         > 0.
     workspace : (M, 2) convex polygon, m, optional
+    weights : (N,) array_like, optional
+        Per-robot weights of the weighted cells (:func:`bvcnav.compute_cells`).
 
     Returns
     -------
@@ -125,7 +131,7 @@ def safe_velocities(positions, velocities, safety_radius: float, dt: float, work
     desired = p + _displacements(p, v, dt, workspace)
     # The box holds every disc D(q_i, ||q_i - p_i||), so it never cuts the closest point.
     bounds = open_plane_bounds(p, desired) if workspace is None else None
-    cells = compute_cells(p, safety_radius, workspace, bounds=bounds)
+    cells = compute_cells(p, safety_radius, workspace, bounds=bounds, weights=weights)
     q, _ = shielded_positions(cells, p, desired)
     return (q - p) / dt
 

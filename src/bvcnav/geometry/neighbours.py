@@ -19,6 +19,14 @@ Degenerate inputs handled here:
 * co-circular points: any triangulation of them is a superset of what is
   needed; the CSR layout keeps memory linear even for Qhull's fan.
 
+Mixed fleets (per-robot radii ``r_i``, weights ``w_i``): neighbour j's
+half-plane for robot i is the bisector shifted by a pair-dependent amount
+``e_ij`` (:mod:`bvcnav.cells`), so erosion no longer distributes over one
+disc and a robot that is no Voronoi neighbour can cut the cell (a large robot
+behind a small one). :func:`binding_candidates` completes any candidate set
+exactly, from the cells it gives (derivation in its docstring and in
+``docs/mixed.md``).
+
 Backends: Shewchuk's Triangle (``pip install bvcnav[fast]``, the ``triangle``
 package; robust predicates, divide and conquer, about 5x faster than Qhull at
 N = 10,000 and unbothered by perfect circles) when installed, else
@@ -40,7 +48,7 @@ try:  # optional accelerator (extra "fast")
 except ImportError:  # pragma: no cover - depends on the environment
     _triangle = None
 
-__all__ = ["voronoi_neighbours", "SMALL_N", "BACKENDS", "default_backend"]
+__all__ = ["voronoi_neighbours", "binding_candidates", "binding_radius", "SMALL_N", "BACKENDS", "default_backend"]
 
 #: Neighbour backends accepted by :func:`voronoi_neighbours`.
 BACKENDS = ("auto", "triangle", "qhull", "all_pairs")
@@ -191,3 +199,110 @@ def _add_coplanar(n, indptr, indices, coplanar):
     new_ptr[1:] = np.cumsum(counts)
     new_idx = np.fromiter((j for s in lists for j in sorted(s)), dtype=np.int64, count=int(new_ptr[-1]))
     return new_ptr, new_idx
+
+
+def binding_radius(vertex_distance, radii, weights, margin):
+    """Radius of the ball around a cell vertex outside which no robot can cut the cell.
+
+    Robot i's cell ``C`` (built from any subset of the other robots, so it
+    holds the exact cell) has a vertex ``v`` (relative to ``p_i``, ``|v| = s``).
+    Robot j's half-plane is ``n.x <= c_ij = d/2 - e_ij`` with ``q = p_j - p_i``,
+    ``d = |q|``, ``n = q/d`` and the shift ``e_ij = (1/2 - a_ij) d + a_ij (r_i +
+    r_j) + m`` (``a_ij = w_i / (w_i + w_j)``, 1/2 unweighted). It removes part
+    of ``C`` only if some vertex has ``n.v > c_ij``, i.e. ``q.v > d^2/2 - d e_ij``,
+    i.e. ``rho^2 = |q - v|^2 < s^2 + 2 d e_ij``. Bound ``e_ij <= k d + b`` with
+    ``k = max(1/2 - a_min, 0)``, ``b = a_max (r_i + r_max) + m`` (``a_min``,
+    ``a_max``: the smallest and largest share robot i can get), and ``d <= s +
+    rho`` (triangle inequality); with ``alpha = 2 k < 1``::
+
+        (1 - alpha) rho^2 - 2 (alpha s + b) rho - ((1 + alpha) s^2 + 2 b s) < 0
+
+    so ``rho < (B + sqrt(B^2 + A C)) / A`` with ``A = 1 - alpha``, ``B = alpha s + b``,
+    ``C = (1 + alpha) s^2 + 2 b s``. Unweighted (``alpha = 0``) it is
+    ``s + 2 b = s + r_i + r_max + 2 m``: a thin annulus around the empty disc
+    ``D(v, s)`` when ``v`` is a Voronoi vertex.
+
+    Parameters
+    ----------
+    vertex_distance : (V,) array, m
+        ``s = |v|`` per vertex.
+    radii : (V,) array, m
+        ``r_i`` of the vertex's robot.
+    weights : tuple (a_min (V,), a_max (V,), r_max) or None
+        Shares of the vertex's robot, and the largest radius; None: unweighted
+        with ``r_max = radii.max()`` given as ``(None, None, r_max)``.
+    margin : float, m
+
+    Returns
+    -------
+    (V,) array, m, inflated by a relative 1e-9 (rounding of the kernel's tests).
+    """
+    a_min, a_max, r_max = weights
+    s = np.asarray(vertex_distance, dtype=float)
+    if a_min is None:
+        rho = s + (radii + r_max) + 2.0 * margin
+    else:
+        alpha = np.maximum(1.0 - 2.0 * a_min, 0.0)
+        b = a_max * (radii + r_max) + margin
+        A = 1.0 - alpha
+        B = alpha * s + b
+        C = (1.0 + alpha) * s * s + 2.0 * b * s
+        rho = (B + np.sqrt(B * B + A * C)) / A
+    return rho * (1.0 + 1e-9) + 1e-12
+
+
+def binding_candidates(points, vertices, offsets, nb_ptr, nb_idx, radii, weights, margin):
+    """Candidate neighbours completed so that every robot that can cut a mixed-fleet cell is listed.
+
+    Given cells built from candidates ``nb`` (any subset: each such cell holds
+    the exact cell), robot j can cut robot i's exact cell only if it cuts the
+    computed one, i.e. only if it lies within :func:`binding_radius` of one of
+    the cell's vertices. One ball query per vertex (a k-d tree) finds them all;
+    clipping once more by the union gives the exact cell. Starting from the
+    Delaunay neighbours the balls are thin annuli around empty circles, so the
+    queries return few robots: O(N log N) overall.
+
+    Parameters
+    ----------
+    points : (N, 2) float64 array, m
+    vertices : (>= V, 2) float64 array, m
+        The cells built from ``nb``; cell i is ``vertices[offsets[i]:offsets[i+1]]``.
+    offsets : (N + 1,) int64 array
+    nb_ptr, nb_idx : CSR int64 arrays
+        The candidates the cells were built from.
+    radii : (N,) float64 array, m
+    weights : (N,) float64 array
+        Empty for the unweighted rule.
+    margin : float, m
+
+    Returns
+    -------
+    ptr, idx : CSR int64 arrays, a superset of ``nb`` (rows sorted)
+    """
+    n = len(points)
+    counts = np.diff(offsets)
+    owner = np.repeat(np.arange(n), counts)
+    v = vertices[: offsets[-1]]
+    if len(v) == 0:
+        return nb_ptr, nb_idx
+    s = np.hypot(v[:, 0] - points[owner, 0], v[:, 1] - points[owner, 1])
+    r_max = float(radii.max())
+    if len(weights):
+        w_min, w_max = float(weights.min()), float(weights.max())
+        wi = weights[owner]
+        shares = (wi / (wi + w_max), wi / (wi + w_min), r_max)
+    else:
+        shares = (None, None, r_max)
+    rho = binding_radius(s, radii[owner], shares, margin)
+    found = cKDTree(points).query_ball_point(v, rho, return_sorted=False)
+    lens = np.fromiter((len(f) for f in found), dtype=np.int64, count=len(found))
+    js = np.fromiter((j for f in found for j in f), dtype=np.int64, count=int(lens.sum()))
+    is_ = np.repeat(owner, lens)
+    rows = np.concatenate([np.repeat(np.arange(n), np.diff(nb_ptr)), is_])
+    cols = np.concatenate([nb_idx, js])
+    keep = rows != cols
+    key = np.unique(rows[keep] * n + cols[keep])
+    r, c = np.divmod(key, n)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum(np.bincount(r, minlength=n))
+    return ptr, c.astype(np.int64)

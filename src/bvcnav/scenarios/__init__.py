@@ -3,6 +3,7 @@
 from .builtin import BUILTINS, circle, intersection, random
 from .corridors import bottleneck, cross, cross_convex, obstacles
 from .loader import load_scenario, scenario_from_dict
+from .mixed import MIXED_BUILTINS, mixed, mixed_circle
 from .model import CenterRegion, Scenario, ScenarioError
 
 __all__ = [
@@ -19,4 +20,7 @@ __all__ = [
     "bottleneck",
     "obstacles",
     "BUILTINS",
+    "mixed",
+    "mixed_circle",
+    "MIXED_BUILTINS",
 ]

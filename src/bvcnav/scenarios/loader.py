@@ -23,6 +23,9 @@ default to the values shown; any key not listed here is an error)::
     [[robots]]                # one table per robot; start and goal required
     start = [-5.0, 0.0]
     goal = [5.0, 0.0]
+    # radius = 0.3            # optional, m: this robot's radius (default safety_radius)
+    # max_speed = 0.5         # optional, m/s (default the top-level max_speed)
+    # weight = 2.0            # optional, > 0: share of each pair's free gap (default 1)
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import CenterRegion, Scenario, ScenarioError, as_vector_field, show_value
+from .model import FLEET_FIELDS, CenterRegion, Scenario, ScenarioError, as_vector_field, show_value
 
 __all__ = ["load_scenario", "scenario_from_dict"]
 
@@ -71,6 +74,20 @@ def _polygon(poly, field: str) -> list:
     return [as_vector_field(v, f"{field}[{k}]") for k, v in enumerate(poly)]
 
 
+def _fleet(robots: list, data: dict) -> dict:
+    """Per-robot ``radius`` / ``max_speed`` / ``weight`` as Scenario arrays (absent keys take the defaults)."""
+    defaults = {
+        "radius": data.get("safety_radius", Scenario.__dataclass_fields__["safety_radius"].default),
+        "max_speed": data.get("max_speed", Scenario.__dataclass_fields__["max_speed"].default),
+        "weight": 1.0,
+    }
+    out = {}
+    for attr, key, _ in FLEET_FIELDS:
+        if any(key in robot for robot in robots):
+            out[attr] = [robot.get(key, defaults[key]) for robot in robots]
+    return out
+
+
 def scenario_from_dict(data: dict) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document.
 
@@ -92,12 +109,13 @@ def scenario_from_dict(data: dict) -> Scenario:
     goals: list[np.ndarray] = []
     for i, robot in enumerate(robots):
         robot = _table(robot, f"robots[{i}]")
-        _unknown(robot, {"start", "goal"}, f"robots[{i}]")
+        _unknown(robot, {"start", "goal", *(key for _, key, _ in FLEET_FIELDS)}, f"robots[{i}]")
         for key, dest in (("start", starts), ("goal", goals)):
             if key not in robot:
                 raise ScenarioError(f"robots[{i}].{key}: missing required key")
             dest.append(as_vector_field(robot[key], f"robots[{i}].{key}"))
     kwargs = {k: data[k] for k in ("dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps") if k in data}
+    kwargs.update(_fleet(robots, data))
     if "workspace" in data:
         ws = _table(data["workspace"], "workspace")
         _unknown(ws, {"polygon", "regions", "erode"}, "workspace")

@@ -19,6 +19,7 @@ from ..tolerances import INSIDE_TOL
 __all__ = [
     "Scenario",
     "CenterRegion",
+    "FLEET_FIELDS",
     "ScenarioError",
     "MAX_COORDINATE",
     "MAX_DT",
@@ -390,6 +391,85 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
             ) from None
 
 
+def _per_robot(values, default: float, n: int) -> np.ndarray:
+    if values is None:
+        out = np.full(n, float(default))
+        out.setflags(write=False)
+        return out
+    return values
+
+
+#: Per-robot fields: (Scenario attribute, TOML key in [[robots]], requirement).
+FLEET_FIELDS = (("radii", "radius", "nonneg"), ("speeds", "max_speed", "positive"), ("weights", "weight", "positive"))
+
+
+def _check_fleet_fields(sc: Scenario, set_, n: int) -> None:
+    """Validate ``radii``, ``speeds``, ``weights``: None or (n,) finite numbers; stored read-only.
+
+    Values equal for every robot are kept (a fleet may state its one radius per robot).
+    """
+    for attr, key, need in FLEET_FIELDS:
+        value = getattr(sc, attr)
+        if value is None:
+            continue
+        seq = value.tolist() if isinstance(value, np.ndarray) else value
+        if not isinstance(seq, (list, tuple)) or len(seq) != n:
+            got = f"{len(seq)} values" if isinstance(seq, (list, tuple)) else type(value).__name__
+            raise ScenarioError(f"{attr}: expected one number per robot ({n}), got {got}")
+        pos, nonneg = need == "positive", need == "nonneg"
+        arr = np.array([_number(x, f"robots[{i}].{key}", positive=pos, nonneg=nonneg) for i, x in enumerate(seq)])
+        if attr == "radii" and arr.size and arr.max() > MAX_COORDINATE:
+            i = int(np.argmax(arr))
+            raise ScenarioError(f"robots[{i}].radius: expected at most {MAX_COORDINATE:g} m, got {arr[i]:.3g}")
+        arr.setflags(write=False)
+        set_(attr, arr)
+
+
+def _smallest_radius(sc: Scenario) -> float:
+    """The radius the coordinate resolution must serve: the smallest positive one."""
+    if sc.radii is None:
+        return sc.safety_radius
+    pos = sc.radii[sc.radii > 0]
+    return float(pos.min()) if len(pos) else 0.0
+
+
+def _check_fleet_erosion(sc: Scenario) -> None:
+    """Eroded workspaces are eroded by ``safety_radius``: every robot disc must fit in that."""
+    eroding = sc.erode is True or (sc.erode is None and (sc.regions is not None or sc.obstacles is not None))
+    if sc.radii is None or not eroding:
+        return
+    big = np.flatnonzero(sc.radii > sc.safety_radius)
+    if len(big):
+        i = int(big[0])
+        raise ScenarioError(
+            f"robots[{i}].radius: {sc.radii[i]:g} m exceeds safety_radius {sc.safety_radius:g} m, the erosion of "
+            f"the workspace (erode = true); set safety_radius >= the largest radius ({float(sc.radii.max()):g} m)"
+        )
+
+
+def _check_mixed_separation(points: np.ndarray, radii: np.ndarray, kind: str, tol: float) -> None:
+    """Pairs of starts (goals) must be ``>= r_i + r_j`` apart (distinct points when both radii are 0)."""
+    if len(points) < 2:
+        return
+    from scipy.spatial import cKDTree
+
+    found = cKDTree(points).query_ball_point(points, radii + float(radii.max()) + tol, return_sorted=False)
+    lens = np.fromiter((len(f) for f in found), dtype=np.int64, count=len(found))
+    j = np.fromiter((k for f in found for k in f), dtype=np.int64, count=int(lens.sum()))
+    i = np.repeat(np.arange(len(points)), lens)
+    i, j = i[i < j], j[i < j]
+    d = np.hypot(*(points[j] - points[i]).T)
+    need = radii[i] + radii[j]
+    bad = np.flatnonzero(np.where(need == 0, d <= 0.0, d < need - tol))
+    if len(bad):
+        k = bad[np.lexsort((j[bad], i[bad]))[0]]  # the first pair in robot order
+        a, b = int(i[k]), int(j[k])
+        raise ScenarioError(
+            f"robots[{a}].{kind} and robots[{b}].{kind} are {d[k]:.6g} m apart, need >= {need[k]:.6g} "
+            f"(robots[{a}].radius + robots[{b}].radius)"
+        )
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A multi-robot navigation task (immutable; validated on construction).
@@ -421,6 +501,13 @@ class Scenario:
         Keep the whole robot disc inside (regions eroded and obstacles grown
         by ``r_s``). None means True with ``regions`` or ``obstacles`` and
         False otherwise (Guo & Zuo's centres-only eq. 2); stored as a bool.
+    radii, speeds, weights : (N,) float arrays or None (read-only)
+        A mixed fleet: robot i's radius ``r_i`` (m, >= 0; pairs must stay
+        ``>= r_i + r_j`` apart), top speed (m/s, > 0) and weight (> 0, its
+        share of each pair's free gap, Pierson et al. 2020). None: every robot
+        has ``safety_radius``, ``max_speed`` and weight 1. In an eroded
+        workspace the erosion stays ``safety_radius``, so radii must not
+        exceed it. See :attr:`robot_radii`, :attr:`robot_speeds`, :attr:`robot_weights`.
 
     Raises
     ------
@@ -441,6 +528,9 @@ class Scenario:
     regions: tuple | None = None
     obstacles: tuple | None = None
     erode: bool | None = None
+    radii: np.ndarray | None = None
+    speeds: np.ndarray | None = None
+    weights: np.ndarray | None = None
 
     def __post_init__(self):
         with np.errstate(all="ignore"):  # nothing below may warn: errors are raised, one line each
@@ -468,6 +558,7 @@ class Scenario:
         _check_coordinates(goals, "robots[{}].goal")
         set_("starts", starts)
         set_("goals", goals)
+        _check_fleet_fields(self, set_, len(starts))
         check_run_size(len(starts), self.max_steps)  # trajectories are (max_steps + 1, N, 2) float64
         fields: list[tuple[str, np.ndarray]] = [("robots[].start", starts), ("robots[].goal", goals)]
         if self.workspace is not None:
@@ -484,7 +575,7 @@ class Scenario:
                 raise ScenarioError(f"center: expected a CenterRegion, got {type(self.center).__name__}")
             c = self.center
             fields.append(("center.position", c.position + c.radius * np.array([[1.0, 1.0], [-1.0, -1.0]])))
-        big = _check_resolution(_name_rows(fields, starts, goals), self.safety_radius, self.goal_tolerance)
+        big = _check_resolution(_name_rows(fields, starts, goals), _smallest_radius(self), self.goal_tolerance)
         tol = max(INSIDE_TOL, RESOLUTION_ULPS * float(np.spacing(big)))
         self._check_step(np.concatenate([a for _, a in fields]), big)
         ws = self.workspace
@@ -500,9 +591,14 @@ class Scenario:
                 )
         if self.erode is not None and not isinstance(self.erode, (bool, np.bool_)):
             raise ScenarioError(f"workspace.erode: expected true or false, got {show_value(self.erode)}")
+        _check_fleet_erosion(self)
         _check_workspace_model(self, set_, tol)
-        _check_separation(starts, self.safety_radius, "start", tol)
-        _check_separation(goals, self.safety_radius, "goal", tol)
+        if self.radii is None:
+            _check_separation(starts, self.safety_radius, "start", tol)
+            _check_separation(goals, self.safety_radius, "goal", tol)
+        else:
+            _check_mixed_separation(starts, self.radii, "start", tol)
+            _check_mixed_separation(goals, self.radii, "goal", tol)
 
     def _check_step(self, points: np.ndarray, big: float) -> None:
         """One step, ``max_speed * dt``, must be resolvable and at most the scene size.
@@ -521,7 +617,7 @@ class Scenario:
         """
         size = float(np.ptp(points, axis=0).max())
         limit = max(size, MIN_SCENE_SIZE)
-        step = self.max_speed * self.dt
+        step = float(self.robot_speeds.max()) * self.dt
         if not math.isfinite(step) or step > limit:
             raise ScenarioError(
                 f"max_speed: one step max_speed * dt = {step:.3g} m is larger than the scene "
@@ -539,6 +635,31 @@ class Scenario:
     def n_robots(self) -> int:
         """Number of robots N."""
         return len(self.starts)
+
+    @property
+    def mixed(self) -> bool:
+        """Whether robots differ in radius or weight (cells then use per-robot shifts)."""
+        return self.radii is not None or self.weights is not None
+
+    @property
+    def robot_radii(self) -> np.ndarray:
+        """(N,) radius of every robot, m (``safety_radius`` unless ``radii`` is given)."""
+        return _per_robot(self.radii, self.safety_radius, self.n_robots)
+
+    @property
+    def robot_speeds(self) -> np.ndarray:
+        """(N,) top speed of every robot, m/s (``max_speed`` unless ``speeds`` is given)."""
+        return _per_robot(self.speeds, self.max_speed, self.n_robots)
+
+    @property
+    def robot_weights(self) -> np.ndarray:
+        """(N,) weight of every robot (1 unless ``weights`` is given)."""
+        return _per_robot(self.weights, 1.0, self.n_robots)
+
+    @property
+    def max_radius(self) -> float:
+        """Largest robot radius, m."""
+        return self.safety_radius if self.radii is None else float(self.radii.max())
 
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""

@@ -5,7 +5,7 @@
 frame of an animation are drawn by the same code, and an animation frame costs
 one ``set_verts`` / ``set_offsets`` / ``set_segments`` per collection.
 
-Robots are discs of the true radius ``r_s`` in data units (an
+Robots are discs of their true radius (``r_s``, or ``r_i`` in a mixed fleet) in data units (an
 ``EllipseCollection`` with ``units="xy"``: unlike markers it scales with the
 axes, and unlike a ``PatchCollection`` of ``Circle`` patches its centres can be
 moved with ``set_offsets``).
@@ -60,7 +60,7 @@ def view_box(result) -> np.ndarray:
             c, r = sc.center.position, sc.center.radius
             parts.append(np.array([c - r, c + r]))
         pts = np.concatenate(parts)
-        margin = max(0.05 * float(np.ptp(pts, axis=0).max()), 4 * sc.safety_radius, 0.5)
+        margin = max(0.05 * float(np.ptp(pts, axis=0).max()), 4 * sc.max_radius, 0.5)
     return np.array([pts.min(axis=0) - margin, pts.max(axis=0) + margin])
 
 
@@ -103,7 +103,7 @@ def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
     lo = np.maximum(box[0], view[0])
     hi = np.minimum(box[2], view[1])
     bounds = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    return compute_cells(p, sc.safety_radius, None, bounds=bounds)
+    return compute_cells(p, world.radii, None, bounds=bounds, weights=world.weights)
 
 
 def draw_workspace_model(ax, scenario) -> None:
@@ -263,10 +263,10 @@ class SceneArtists:
             zorder=5,
             label="goal",
         )
-        d = 2 * sc.safety_radius
+        d = 2 * np.asarray(sc.robot_radii, dtype=float)  # each robot's true disc (mixed fleets differ)
         self.robots = EllipseCollection(
-            np.full(n, d),
-            np.full(n, d),
+            d,
+            d,
             np.zeros(n),
             units="xy",
             offsets=np.asarray(sc.starts),
