@@ -37,6 +37,8 @@ needs the author's permission.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from numba import njit
 from scipy.spatial import Delaunay, QhullError, cKDTree
@@ -294,9 +296,9 @@ def binding_candidates(points, vertices, offsets, nb_ptr, nb_idx, radii, weights
     else:
         shares = (None, None, r_max)
     rho = binding_radius(s, radii[owner], shares, margin)
-    found = cKDTree(points).query_ball_point(v, rho, return_sorted=False)
-    lens = np.fromiter((len(f) for f in found), dtype=np.int64, count=len(found))
-    js = np.fromiter((j for f in found for j in f), dtype=np.int64, count=int(lens.sum()))
+    found = cKDTree(points, balanced_tree=False, compact_nodes=False).query_ball_point(v, rho, return_sorted=False)
+    lens = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
+    js = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64, count=int(lens.sum()))
     is_ = np.repeat(owner, lens)
     rows = np.concatenate([np.repeat(np.arange(n), np.diff(nb_ptr)), is_])
     cols = np.concatenate([nb_idx, js])
