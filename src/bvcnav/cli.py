@@ -539,12 +539,13 @@ def _simulate(plan: _RunPlan, threads: int | None, show_progress: bool, quiet: b
 
     scenario = plan.scenario
     bar = _Progress(scenario.n_robots, show_progress, f"{scenario.name}: arrived", "robots")
-    limit = scenario.max_steps
+    limit = scenario.max_steps  # lifelong scenarios: replaced by their time budget below
     try:
         if threads is not None:
             set_threads(threads)
         with _stdout_silenced(quiet):
             sim = Simulator(scenario, cast(Any, _OptionErrors(plan.controller, plan.options)))
+            limit = sim.step_limit
             while sim.step_count < limit and not sim.done:
                 sim.step()
                 if show_progress:

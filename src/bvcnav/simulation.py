@@ -19,6 +19,7 @@ removed between steps.
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
@@ -30,6 +31,7 @@ from .controllers import Controller, StepInput, make_controller
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
 from .metrics import COLLISION_TOL, run_metrics, separation
+from .missions import Mission, mission_of
 from .navigation import DeadlockOptions, Navigator
 from .scenarios.model import Scenario
 from .threads import PARALLEL_MIN_N, use_threads
@@ -202,6 +204,18 @@ def _points_arg(value, name: str, n: int | None = None) -> np.ndarray:
     return arr
 
 
+def _unlabelled_goals(scenario: Scenario) -> np.ndarray:
+    """Goals permuted by CAPT (Turpin et al. 2014) within each group of an unlabelled scenario."""
+    from .goals import assign_goals
+
+    goals = np.array(scenario.goals, dtype=float)
+    group = np.zeros(scenario.n_robots, dtype=np.int64) if scenario.group is None else np.asarray(scenario.group)
+    for g in np.unique(group[group >= 0]):
+        rows = np.flatnonzero(group == g)
+        goals[rows] = goals[rows][assign_goals(scenario.starts[rows], goals[rows])]
+    return goals
+
+
 def _unchecked_scenario(base: Scenario, starts: np.ndarray, goals: np.ndarray) -> Scenario:
     """``base`` with other starts and goals, without re-validating them.
 
@@ -240,6 +254,10 @@ class Simulator:
         How each step finds the Voronoi neighbours (see :func:`simulate`).
     record_cells : bool
         Keep the cells of every step for :meth:`result` (pictures).
+    mission : Mission, optional
+        Changes goals after every step (:mod:`bvcnav.missions`); default the
+        scenario's own (waypoints, lifelong tasks, unlabelled goal swaps).
+        Unlabelled scenarios get their CAPT assignment here.
     **options
         Controller options (an unknown option raises ``ValueError``).
 
@@ -271,6 +289,7 @@ class Simulator:
         deadlock: DeadlockOptions | dict | None = None,
         neighbours: str = "auto",
         record_cells: bool = False,
+        mission: Mission | None = None,
         **options,
     ):
         if not isinstance(scenario, Scenario):
@@ -284,6 +303,7 @@ class Simulator:
         _warm_up()
         self.scenario = scenario
         self.world = World(scenario)
+        self.mission = mission_of(scenario, self.world) if mission is None else mission
         self._threshold = 2 * scenario.safety_radius - COLLISION_TOL
         self._current = scenario  # the scenario of the robots present now (starts: where they joined)
         self._p = np.array(scenario.starts, dtype=float)
@@ -292,7 +312,10 @@ class Simulator:
         self._start_of = {int(i): s for i, s in zip(self._ids, self._p.copy())}
         self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(scenario.goals, dtype=float))}
         self._left: dict[int, str] = {}  # id -> status when it was removed
-        self._nav = Navigator(scenario, self._deadlock, world=self.world)
+        if scenario.assignment == "unlabelled":
+            self._current = scenario.replace(goals=_unlabelled_goals(scenario))
+            self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(self._current.goals, dtype=float))}
+        self._nav = Navigator(self._current, self._deadlock, world=self.world)
         self.controller.reset(scenario)
         self._kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
         if use_threads(scenario.n_robots):
@@ -361,8 +384,18 @@ class Simulator:
 
     @property
     def done(self) -> bool:
-        """Whether every robot is at its goal."""
+        """Whether the run is over: every robot at its goal, or the mission says so."""
+        if self.mission is not None:
+            return self.mission.done(self)
         return bool(self.reached.all())
+
+    @property
+    def step_limit(self) -> int:
+        """Steps :meth:`run` takes at most by default: ``max_steps``, or the lifelong time budget."""
+        life = self.scenario.lifelong
+        if life is not None:
+            return math.ceil(life.duration_s / self.scenario.dt - 1e-9)
+        return self.scenario.max_steps
 
     # ------------------------------------------------------------ stepping
 
@@ -442,6 +475,8 @@ class Simulator:
         self._p = p_next
         self._cells = None
         self.step_count += 1
+        if self.mission is not None:
+            self.mission.update(self)
         return self.positions
 
     def run(self, max_steps: int | None = None, progress: Callable[[int, int], None] | None = None) -> SimulationResult:
@@ -454,7 +489,7 @@ class Simulator:
         progress : callable(step, max_steps), optional
             Called after every step.
         """
-        limit = self.scenario.max_steps if max_steps is None else int(max_steps)
+        limit = self.step_limit if max_steps is None else int(max_steps)
         if limit < 0:
             raise ValueError(f"max_steps: expected an integer >= 0, got {max_steps}")
         for k in range(limit):
@@ -469,6 +504,9 @@ class Simulator:
 
     def set_goals(self, goals, robots=None) -> None:
         """Give robots new goals (they restart navigation from where they are).
+
+        The other robots keep their navigation state, and the controller keeps
+        its state (warm starts) for everyone.
 
         Parameters
         ----------
@@ -529,11 +567,14 @@ class Simulator:
         self._last_violations = self.world.violations(self._p)
 
     def _rows(self, robots, name: str) -> np.ndarray:
-        rows = np.unique(np.asarray(robots).reshape(-1))
+        """(K,) int64 row indices in the caller's order; distinct and in range."""
+        rows = np.asarray(robots).reshape(-1)
         if rows.dtype.kind not in "iu":
             raise ValueError(f"{name}: expected integer row indices, got dtype {rows.dtype}")
         if len(rows) and (rows.min() < 0 or rows.max() >= self.n_robots):
             raise ValueError(f"{name}: indices must be in [0, {self.n_robots}), got {rows.min()}..{rows.max()}")
+        if len(np.unique(rows)) != len(rows):
+            raise ValueError(f"{name}: indices must be distinct, got {rows.tolist()}")
         return rows.astype(np.int64)
 
     def _rebuild(self, p: np.ndarray, goals: np.ndarray, carry: np.ndarray, fresh: np.ndarray) -> None:
@@ -541,9 +582,23 @@ class Simulator:
 
         ``carry[k]`` is the old row of new row ``k`` (-1: a new robot);
         navigation state of carried robots is kept, except for ``fresh`` rows
-        (new goals). Controllers are reset (warm starts are lost).
+        (new goals). Controllers are reset (warm starts are lost) when the set
+        of robots changes; new goals alone keep them (controllers see targets
+        every step).
         """
-        current = self._current.replace(starts=p, goals=goals)  # validates separation and workspace
+        same_robots = len(carry) == self.n_robots and bool(np.all(carry == np.arange(len(carry))))
+        changes: dict = {"starts": p, "goals": goals}
+        if not same_robots:  # per-robot mission fields follow the robots
+            sc = self._current
+            if sc.group is not None:
+                changes["group"] = np.where(carry >= 0, sc.group[np.maximum(carry, 0)], -1)
+            if sc.waypoints is not None:
+                changes["waypoints"] = tuple(sc.waypoints[c] if c >= 0 else np.zeros((0, 2)) for c in carry)
+            loop = np.zeros(len(carry), dtype=bool) if sc.loop is None else np.asarray(sc.loop)
+            changes["loop"] = np.where(carry >= 0, loop[np.maximum(carry, 0)], False)
+            if self.mission is not None:
+                self.mission.resize(carry)
+        current = self._current.replace(**changes)  # validates separation and workspace
         old = self._nav
         nav = Navigator(current, self._deadlock, world=self.world)
         keep = (carry >= 0) & ~fresh
@@ -554,8 +609,9 @@ class Simulator:
             setattr(nav, name, getattr(old, name))
         nav.last_progress[~keep] = nav.step
         self._nav, self._current, self._p = nav, current, p
-        self.controller.reset(current)
-        self._kinetic = _kinetic_delaunay(self._neighbours, len(p))
+        if not same_robots:
+            self.controller.reset(current)
+            self._kinetic = _kinetic_delaunay(self._neighbours, len(p))
         self._cells = None
 
     # ------------------------------------------------------------ result
@@ -591,6 +647,8 @@ class Simulator:
             solver_failures=self._failures,
             projections=self._projections,
         )
+        if self.mission is not None:
+            metrics.update(self.mission.metrics(self))
         return SimulationResult(
             scenario=result_sc if result_sc is not None else sc,
             controller=self.controller.name or type(self.controller).__name__,
@@ -656,7 +714,8 @@ def simulate(
         A registered name (see :func:`bvcnav.controllers.available_controllers`)
         or a controller instance.
     max_steps : int, optional
-        Overrides ``scenario.max_steps``.
+        Overrides ``scenario.max_steps`` (a lifelong scenario runs for its
+        ``duration_s`` by default).
     record_cells : bool
         Keep the cells of every step in the result (for pictures).
     deadlock : DeadlockOptions or dict, optional
@@ -688,10 +747,9 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
-    limit = scenario.max_steps if max_steps is None else int(max_steps)
-    if limit < 0:
+    if max_steps is not None and int(max_steps) < 0:
         raise ValueError(f"max_steps: expected an integer >= 0, got {max_steps}")
     sim = Simulator(
         scenario, controller, deadlock=deadlock, neighbours=neighbours, record_cells=record_cells, **options
     )
-    return sim.run(limit, progress)
+    return sim.run(max_steps, progress)

@@ -47,8 +47,11 @@ _TOP_KEYS = {
     "center",
     "robots",
     "obstacles",
+    "assignment",
+    "groups",
+    "lifelong",
 }
-_REQUIRED = ("name", "robots")
+_REQUIRED = ("name",)
 
 
 def _unknown(table: dict, allowed: set[str], prefix: str) -> None:
@@ -85,19 +88,29 @@ def scenario_from_dict(data: dict) -> Scenario:
     for key in _REQUIRED:
         if key not in data:
             raise ScenarioError(f"{key}: missing required key")
-    robots = data["robots"]
-    if not isinstance(robots, list) or not robots:
-        raise ScenarioError("robots: expected at least one [[robots]] table")
+    robots = data.get("robots", [])
+    if not isinstance(robots, list) or (not robots and "groups" not in data):
+        raise ScenarioError("robots: expected at least one [[robots]] table (or [[groups]])")
     starts: list[np.ndarray] = []
     goals: list[np.ndarray] = []
+    waypoints: list[list] = []
+    loop: list[bool] = []
     for i, robot in enumerate(robots):
         robot = _table(robot, f"robots[{i}]")
-        _unknown(robot, {"start", "goal"}, f"robots[{i}]")
+        _unknown(robot, {"start", "goal", "waypoints", "loop"}, f"robots[{i}]")
         for key, dest in (("start", starts), ("goal", goals)):
             if key not in robot:
                 raise ScenarioError(f"robots[{i}].{key}: missing required key")
             dest.append(as_vector_field(robot[key], f"robots[{i}].{key}"))
+        wp = robot.get("waypoints", [])
+        if not isinstance(wp, list):
+            raise ScenarioError(f"robots[{i}].waypoints: expected a list of [x, y] points, got {show_value(wp)}")
+        waypoints.append(wp)
+        if not isinstance(robot.get("loop", False), bool):
+            raise ScenarioError(f"robots[{i}].loop: expected true or false, got {show_value(robot['loop'])}")
+        loop.append(robot.get("loop", False))
     kwargs = {k: data[k] for k in ("dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps") if k in data}
+    kwargs.update(_mission_kwargs(data, starts, goals, waypoints, loop))
     if "workspace" in data:
         ws = _table(data["workspace"], "workspace")
         _unknown(ws, {"polygon", "regions", "erode"}, "workspace")
@@ -134,6 +147,45 @@ def scenario_from_dict(data: dict) -> Scenario:
                 raise ScenarioError(f"center.{key}: missing required key")
         kwargs["center"] = CenterRegion(as_vector_field(c["position"], "center.position"), c["radius"])
     return Scenario(name=data["name"], starts=np.array(starts), goals=np.array(goals), **kwargs)
+
+
+def _mission_kwargs(data: dict, starts: list, goals: list, waypoints: list, loop: list) -> dict:
+    """``[[groups]]`` robots (appended to ``starts`` / ``goals``), ``assignment``, waypoints, ``[lifelong]``."""
+    from .missions import ASSIGNMENTS, Lifelong, expand_groups
+
+    out: dict = {}
+    assignment = data.get("assignment", "labelled")
+    if assignment not in ASSIGNMENTS:
+        raise ScenarioError(f"assignment: expected one of {', '.join(ASSIGNMENTS)}, got {show_value(assignment)}")
+    n_plain = len(starts)
+    group = [np.full(n_plain, 0 if assignment == "unlabelled" else -1)]
+    if "groups" in data:
+        rs = data.get("safety_radius", 0.2)
+        if isinstance(rs, bool) or not isinstance(rs, (int, float)) or not rs >= 0:
+            raise ScenarioError(f"safety_radius: expected a number >= 0, got {show_value(rs)}")
+        g_starts, g_goals, g_assign = expand_groups(data, float(rs))
+        for k, (s, g, a) in enumerate(zip(g_starts, g_goals, g_assign)):
+            starts.extend(s)
+            goals.extend(g)
+            waypoints.extend([[]] * len(s))
+            loop.extend([False] * len(s))
+            group.append(np.full(len(s), k + 1 if a == "unlabelled" else -1))
+    if assignment == "unlabelled" or "groups" in data:
+        gid = np.concatenate(group).astype(np.int64)
+        if (gid >= 0).any():
+            out["assignment"] = "unlabelled"
+            out["group"] = gid
+    if any(waypoints):
+        out["waypoints"] = tuple(waypoints)
+    if any(loop):
+        out["loop"] = np.array(loop, dtype=bool)
+    if "lifelong" in data:
+        life = _table(data["lifelong"], "lifelong")
+        _unknown(life, {"duration_s", "seed", "stations"}, "lifelong")
+        if "duration_s" not in life:
+            raise ScenarioError("lifelong.duration_s: missing required key")
+        out["lifelong"] = Lifelong(life["duration_s"], life.get("seed", 0), life.get("stations"))
+    return out
 
 
 def load_scenario(path) -> Scenario:

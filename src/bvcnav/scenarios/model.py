@@ -10,11 +10,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..geometry.polygon import as_convex_polygon, points_in_polygon
 from ..tolerances import INSIDE_TOL
+
+if TYPE_CHECKING:
+    from .missions import Lifelong
 
 __all__ = [
     "Scenario",
@@ -421,6 +425,17 @@ class Scenario:
         Keep the whole robot disc inside (regions eroded and obstacles grown
         by ``r_s``). None means True with ``regions`` or ``obstacles`` and
         False otherwise (Guo & Zuo's centres-only eq. 2); stored as a bool.
+    assignment : {"labelled", "unlabelled"}
+        Unlabelled: goals are a set, assigned by CAPT within each group when a
+        run starts (:mod:`bvcnav.scenarios.missions`).
+    group : (N,) int array or None
+        Group of each robot (-1: none); unlabelled assignment stays within groups.
+    waypoints : tuple of (K_i, 2) arrays or None, m
+        Points each robot visits after its goal, in order.
+    loop : (N,) bool array
+        Robots that start their waypoints again after the last.
+    lifelong : Lifelong or None
+        New tasks on arrival for a time budget.
 
     Raises
     ------
@@ -441,6 +456,11 @@ class Scenario:
     regions: tuple | None = None
     obstacles: tuple | None = None
     erode: bool | None = None
+    assignment: str = "labelled"
+    group: np.ndarray | None = None
+    waypoints: tuple | None = None
+    loop: np.ndarray | None = None
+    lifelong: Lifelong | None = None
 
     def __post_init__(self):
         with np.errstate(all="ignore"):  # nothing below may warn: errors are raised, one line each
@@ -503,6 +523,9 @@ class Scenario:
         _check_workspace_model(self, set_, tol)
         _check_separation(starts, self.safety_radius, "start", tol)
         _check_separation(goals, self.safety_radius, "goal", tol)
+        from .missions import check_mission_fields  # it imports this module's helpers
+
+        check_mission_fields(self, set_)
 
     def _check_step(self, points: np.ndarray, big: float) -> None:
         """One step, ``max_speed * dt``, must be resolvable and at most the scene size.
