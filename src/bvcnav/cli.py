@@ -47,7 +47,18 @@ EXIT_INTERRUPTED = 130
 
 #: The built-in scenarios, named here so that parsing needs no import of
 #: :mod:`bvcnav.scenarios` (tests check it equals ``scenarios.BUILTINS``).
-BUILTIN_NAMES = ("intersection", "circle", "random", "cross", "cross_convex", "bottleneck", "obstacles")
+BUILTIN_NAMES = (
+    "intersection",
+    "circle",
+    "random",
+    "cross",
+    "cross_convex",
+    "bottleneck",
+    "obstacles",
+    "formation",
+    "blocks_groups",
+    "warehouse",
+)
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)
 #: The registered controllers as listed in ``--help`` (tests check it against the registry).
@@ -96,6 +107,12 @@ SCENARIO is a TOML file (format: {_FORMAT_HELP}) or a built-in:
                  center region (robots may cut corners)
   bottleneck     two groups swap rooms through a doorway (N even, default 10)
   obstacles      N robots (default 30) cross a seeded field of convex obstacles
+  formation      N unlabelled robots (default 100) from a grid spell "BVC" (CAPT
+                 assignment, goal swaps)
+  blocks_groups  RVO2's Blocks layout without obstacles: four groups (N = 100)
+                 each sent to one shared corner point (goal slots laid out)
+  warehouse      lifelong pick-and-drop among shelves: N robots (default 50)
+                 get a new station on every arrival for 120 s
 
 Files written to DIR (default out/<scenario name>/, the name reduced to
 letters, digits, '.', '_' and '-'):

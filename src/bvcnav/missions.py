@@ -85,6 +85,7 @@ class WaypointMission(Mission):
     visits: list = field(init=False)
     _next: np.ndarray = field(init=False)
     _route: list = field(init=False)
+    _logged: np.ndarray = field(init=False)
 
     def start(self, sim: Simulator) -> None:
         """Bind to a simulator (called by :meth:`Simulator.run`)."""
@@ -97,6 +98,7 @@ class WaypointMission(Mission):
         ]
         self._next = np.ones(sim.n_robots, dtype=np.int64)  # index into route of the goal after the current one
         self._loop = np.broadcast_to(np.asarray(self.loop, dtype=bool), (sim.n_robots,))
+        self._logged = np.zeros(sim.n_robots, dtype=np.int64)  # route position of the last logged visit
         self.visits = [[] for _ in range(sim.n_robots)]
 
     def _finished(self, i: int) -> bool:
@@ -105,11 +107,12 @@ class WaypointMission(Mission):
     def resize(self, carry: np.ndarray) -> None:
         if not hasattr(self, "_route"):
             return
-        old = (self._route, self._next, self._loop, self.visits)
+        old = (self._route, self._next, self._loop, self.visits, self._logged)
         self._route = [old[0][c] if c >= 0 else np.zeros((1, 2)) for c in carry]
         self._next = np.array([old[1][c] if c >= 0 else 1 for c in carry], dtype=np.int64)  # new: no waypoints
         self._loop = np.array([old[2][c] if c >= 0 else False for c in carry], dtype=bool)
         self.visits = [old[3][c] if c >= 0 else [] for c in carry]
+        self._logged = np.array([old[4][c] if c >= 0 else 0 for c in carry], dtype=np.int64)
 
     def update(self, sim: Simulator) -> None:
         if not hasattr(self, "_route"):
@@ -119,12 +122,13 @@ class WaypointMission(Mission):
         need = 2 * sim.scenario.safety_radius
         rows, new = [], []
         for i in (int(r) for r in reached):
+            m = len(self._route[i])
+            if self._logged[i] != self._next[i]:  # first step at this point of the route (per lap)
+                self.visits[i].append((sim.step_count, (int(self._next[i]) - 1) % m))
+                self._logged[i] = self._next[i]
             if self._finished(i):
                 continue
-            k = int(self._next[i]) % len(self._route[i])
-            if not self.visits[i] or self.visits[i][-1][1] != (k - 1) % len(self._route[i]):
-                self.visits[i].append((sim.step_count, (k - 1) % len(self._route[i])))
-            nxt = self._route[i][k]
+            nxt = self._route[i][int(self._next[i]) % m]
             if _free(nxt, goals, int(i), need):
                 goals[i] = nxt
                 rows.append(int(i))
@@ -139,7 +143,12 @@ class WaypointMission(Mission):
         return bool(sim.reached.all() and all(self._finished(i) for i in range(sim.n_robots)))
 
     def metrics(self, sim: Simulator) -> dict:
-        return {"waypoints_visited": int(sum(len(v) for v in self.visits))}
+        out: dict = {"waypoints_visited": int(sum(len(v) for v in self.visits))}
+        if self._loop.any():
+            # patrols never end: a run succeeds when every other route is done and nobody is stuck
+            done = all(self._finished(i) or bool(self._loop[i]) for i in range(sim.n_robots))
+            out["success"] = bool(done and not (sim.status == "stuck").any())
+        return out
 
 
 @dataclass
@@ -267,8 +276,10 @@ def mission_of(scenario, world=None) -> Mission | None:
         parts.append(WaypointMission(list(scenario.waypoints), loop=np.asarray(scenario.loop)))
     if scenario.lifelong is not None:
         parts.append(LifelongMission(_task_stream(scenario, world), scenario.lifelong.duration_s))
-    if scenario.group is not None and (np.asarray(scenario.group) >= 0).any():
-        parts.append(GoalSwapMission(np.asarray(scenario.group)))
+    if scenario.assignment == "unlabelled":
+        group = np.zeros(scenario.n_robots, dtype=np.int64) if scenario.group is None else np.asarray(scenario.group)
+        if (group >= 0).any():
+            parts.append(GoalSwapMission(group))
     if not parts:
         return None
     return parts[0] if len(parts) == 1 else Missions(parts)

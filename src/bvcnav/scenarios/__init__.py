@@ -2,6 +2,7 @@
 
 from .builtin import BUILTINS, circle, intersection, random
 from .corridors import bottleneck, cross, cross_convex, obstacles
+from .fleets import blocks_groups, formation, warehouse
 from .loader import load_scenario, scenario_from_dict
 from .model import CenterRegion, Scenario, ScenarioError
 
@@ -18,5 +19,8 @@ __all__ = [
     "cross_convex",
     "bottleneck",
     "obstacles",
+    "formation",
+    "blocks_groups",
+    "warehouse",
     "BUILTINS",
 ]

@@ -186,3 +186,7 @@ BUILTINS = {"intersection": intersection, "circle": circle, "random": random}
 from .corridors import bottleneck, cross, cross_convex, obstacles  # noqa: E402 (corridors imports model only)
 
 BUILTINS.update({"cross": cross, "cross_convex": cross_convex, "bottleneck": bottleneck, "obstacles": obstacles})
+
+from .fleets import blocks_groups, formation, warehouse  # noqa: E402
+
+BUILTINS.update({"formation": formation, "blocks_groups": blocks_groups, "warehouse": warehouse})
