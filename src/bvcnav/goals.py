@@ -272,19 +272,18 @@ def formation_points(text: str, n: int, spacing: float, *, center=(0.0, 0.0)) ->
                     dots.append((6 * k + col, 6 - row))
     base = np.array(dots, dtype=float)
     base -= base.mean(axis=0)
-    # Dense samples along horizontal / vertical / diagonal strokes between dots.
-    fine = [base]
-    for a in range(len(base)):
-        d = base - base[a]
-        near = np.flatnonzero((np.abs(d).max(axis=1) <= 1.0 + 1e-9) & (np.arange(len(base)) > a))
-        for b in near:
-            t = np.linspace(0, 1, 9)[1:-1, None]
-            fine.append(base[a] + t * (base[b] - base[a]))
-    cloud = np.unique(np.round(np.concatenate(fine), 9), axis=0)
-    scale = spacing
+    # strokes: segments between neighbouring dots (horizontal, vertical, diagonal)
+    diff = np.abs(base[:, None, :] - base[None, :, :]).max(axis=2)
+    a_idx, b_idx = np.nonzero(np.triu(diff <= 1.0 + 1e-9, k=1))
     c = np.asarray(center, dtype=float).reshape(2)
+    scale = spacing
     for _ in range(64):
-        pts = _farthest_points(cloud * scale, n, spacing)
+        # sample every stroke at half the spacing (in metres) at this scale
+        k = max(2, int(np.ceil(scale / (0.5 * spacing))) + 1)
+        t = np.linspace(0.0, 1.0, k)[:, None, None]
+        seg = base[a_idx][None] + t * (base[b_idx] - base[a_idx])[None]
+        cloud = np.unique(np.round(np.concatenate([base, seg.reshape(-1, 2)]) * scale, 9), axis=0)
+        pts = _farthest_points(cloud, n, spacing)
         if pts is not None:
             return pts + c
         scale *= 1.25
