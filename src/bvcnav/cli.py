@@ -47,7 +47,18 @@ EXIT_INTERRUPTED = 130
 
 #: The built-in scenarios, named here so that parsing needs no import of
 #: :mod:`bvcnav.scenarios` (tests check it equals ``scenarios.BUILTINS``).
-BUILTIN_NAMES = ("intersection", "circle", "random", "cross", "cross_convex", "bottleneck", "obstacles")
+BUILTIN_NAMES = (
+    "intersection",
+    "circle",
+    "random",
+    "cross",
+    "cross_convex",
+    "bottleneck",
+    "obstacles",
+    "formation",
+    "blocks_groups",
+    "warehouse",
+)
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)
 #: The registered controllers as listed in ``--help`` (tests check it against the registry).
@@ -96,6 +107,12 @@ SCENARIO is a TOML file (format: {_FORMAT_HELP}) or a built-in:
                  center region (robots may cut corners)
   bottleneck     two groups swap rooms through a doorway (N even, default 10)
   obstacles      N robots (default 30) cross a seeded field of convex obstacles
+  formation      N unlabelled robots (default 100) from a grid spell "BVC" (CAPT
+                 assignment, goal swaps)
+  blocks_groups  RVO2's Blocks layout without obstacles: four groups (N = 100)
+                 each sent to one shared corner point (goal slots laid out)
+  warehouse      lifelong pick-and-drop among shelves: N robots (default 50)
+                 get a new station on every arrival for 120 s
 
 Files written to DIR (default out/<scenario name>/, the name reduced to
 letters, digits, '.', '_' and '-'):
@@ -539,12 +556,13 @@ def _simulate(plan: _RunPlan, threads: int | None, show_progress: bool, quiet: b
 
     scenario = plan.scenario
     bar = _Progress(scenario.n_robots, show_progress, f"{scenario.name}: arrived", "robots")
-    limit = scenario.max_steps
+    limit = scenario.max_steps  # lifelong scenarios: replaced by their time budget below
     try:
         if threads is not None:
             set_threads(threads)
         with _stdout_silenced(quiet):
             sim = Simulator(scenario, cast(Any, _OptionErrors(plan.controller, plan.options)))
+            limit = sim.step_limit
             while sim.step_count < limit and not sim.done:
                 sim.step()
                 if show_progress:
@@ -767,6 +785,25 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_on_interrupt() -> None:
+    """On SIGINT print one line and exit 130 immediately.
+
+    A ``KeyboardInterrupt`` raised at an arbitrary point can land in a
+    ``finally`` clause, a finaliser or a library thread and print a traceback
+    there; exiting from the handler cannot. Files are written to temporary
+    names and renamed into place, so nothing half-written is left under a
+    final name, and the next run removes the temporaries.
+    """
+    import signal
+
+    def handler(signum, frame):
+        os.write(2, b"bvcnav: interrupted\n")
+        os._exit(EXIT_INTERRUPTED)
+
+    with contextlib.suppress(ValueError):  # not the main thread: keep the default
+        signal.signal(signal.SIGINT, handler)
+
+
 def _error(message: str) -> int:
     print(f"bvcnav: error: {message}", file=sys.stderr)
     return EXIT_USAGE
@@ -780,6 +817,8 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         Arguments without the program name (default ``sys.argv[1:]``).
     """
+    if argv is None:  # the real command line: Ctrl-C ends it at once, whatever it was doing
+        _exit_on_interrupt()
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = build_parser(argv).parse_args(argv)

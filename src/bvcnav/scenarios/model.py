@@ -10,11 +10,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..geometry.polygon import as_convex_polygon, points_in_polygon
 from ..tolerances import INSIDE_TOL
+
+if TYPE_CHECKING:
+    from .missions import Lifelong
 
 __all__ = [
     "Scenario",
@@ -508,6 +512,17 @@ class Scenario:
         has ``safety_radius``, ``max_speed`` and weight 1. In an eroded
         workspace the erosion stays ``safety_radius``, so radii must not
         exceed it. See :attr:`robot_radii`, :attr:`robot_speeds`, :attr:`robot_weights`.
+    assignment : {"labelled", "unlabelled"}
+        Unlabelled: goals are a set, assigned by CAPT within each group when a
+        run starts (:mod:`bvcnav.scenarios.missions`).
+    group : (N,) int array or None
+        Group of each robot (-1: none); unlabelled assignment stays within groups.
+    waypoints : tuple of (K_i, 2) arrays or None, m
+        Points each robot visits after its goal, in order.
+    loop : (N,) bool array
+        Robots that start their waypoints again after the last.
+    lifelong : Lifelong or None
+        New tasks on arrival for a time budget.
 
     Raises
     ------
@@ -531,6 +546,11 @@ class Scenario:
     radii: np.ndarray | None = None
     speeds: np.ndarray | None = None
     weights: np.ndarray | None = None
+    assignment: str = "labelled"
+    group: np.ndarray | None = None
+    waypoints: tuple | None = None
+    loop: np.ndarray | None = None
+    lifelong: Lifelong | None = None
 
     def __post_init__(self):
         with np.errstate(all="ignore"):  # nothing below may warn: errors are raised, one line each
@@ -599,6 +619,9 @@ class Scenario:
         else:
             _check_mixed_separation(starts, self.radii, "start", tol)
             _check_mixed_separation(goals, self.radii, "goal", tol)
+        from .missions import check_mission_fields  # it imports this module's helpers
+
+        check_mission_fields(self, set_)
 
     def _check_step(self, points: np.ndarray, big: float) -> None:
         """One step, ``max_speed * dt``, must be resolvable and at most the scene size.
