@@ -318,7 +318,12 @@ def four_rooms(seed: int = 0, rs: float = 0.2) -> Scenario:
     goals = np.concatenate([-cc + offs for cc in centres])
     starts = _perturb(starts, seed, 0.01)
     return Scenario(
-        name=f"four_rooms_s{seed}", starts=starts, goals=goals, safety_radius=rs, max_steps=3000, workspace=ws,
+        name=f"four_rooms_s{seed}",
+        starts=starts,
+        goals=goals,
+        safety_radius=rs,
+        max_steps=3000,
+        workspace=ws,
         obstacles=walls,
     )
 
@@ -414,9 +419,7 @@ def family_rows(fams: dict[str, list[Scenario]], rows: list[dict]) -> list[dict]
         bvc = [by[(sc.name, "bvc")] for sc in scs]
         orca = [by.get((sc.name, "orca")) for sc in scs]
         ok = [r for r in bvc if r["success"] and r["collisions"] == 0 and r["violations"] == 0]
-        vs_orca = [
-            b["makespan"] / o["makespan"] for b, o in zip(bvc, orca) if o and o["success"] and b["success"]
-        ]
+        vs_orca = [b["makespan"] / o["makespan"] for b, o in zip(bvc, orca) if o and o["success"] and b["success"]]
         vs_bound = [b["makespan"] / b["bound"] for b in bvc if b["success"]]
         fails = [r for r in bvc if not r["success"]]
         worst = (
@@ -470,7 +473,7 @@ def markdown(summary: list[dict], examples: dict) -> str:
 
 
 def per_run_markdown(rows: list[dict]) -> str:
-    head = "| scene | controller | N | success | steps | makespan s | bound s | ratio | min dist | ever stuck | wall s |"
+    head = "| scene | controller | N | success | steps | makespan s | bound s | ratio | min dist | stuck | wall s |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in sorted(rows, key=lambda r: (r["name"], r["label"])):
         ok = "yes" if r["success"] else f"NO {r['reached']}/{r['n']}"
