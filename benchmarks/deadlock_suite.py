@@ -36,7 +36,9 @@ HERE = Path(__file__).resolve().parent
 SCENARIO_DIR = HERE / "scenarios"
 
 #: Options of the "without resolution" column: detection only.
-NO_RESOLUTION = dict(right_hand=False, vertex_rule=False, yield_parked=False, priority=False)
+NO_RESOLUTION = dict(
+    right_hand=False, vertex_rule=False, yield_parked=False, priority=False, right_offset=False, via_offset=False
+)
 
 
 # ---------------------------------------------------------------- scenario generation

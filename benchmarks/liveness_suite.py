@@ -66,7 +66,9 @@ import numpy as np
 
 from bvcnav import DeadlockOptions, Scenario, scenarios, simulate
 
-NO_RESOLUTION = dict(right_hand=False, vertex_rule=False, yield_parked=False, priority=False)
+NO_RESOLUTION = dict(
+    right_hand=False, vertex_rule=False, yield_parked=False, priority=False, right_offset=False, via_offset=False
+)
 
 
 def _box(x0, y0, x1, y1) -> np.ndarray:

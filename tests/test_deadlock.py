@@ -15,7 +15,10 @@ from bvcnav.navigation import Navigator
 
 SUITE = Path(__file__).resolve().parents[1] / "benchmarks" / "scenarios"
 RS = 0.2
-OFF = DeadlockOptions(right_hand=False, vertex_rule=False, yield_parked=False, priority=False)
+OFF = DeadlockOptions(
+    right_hand=False, vertex_rule=False, yield_parked=False, priority=False, right_offset=False, via_offset=False
+)
+REACTIVE = DeadlockOptions(right_offset=False, via_offset=False)
 ALL_ON = DeadlockOptions(vertex_rule=True, priority=True, resolve_livelock=True)
 
 
@@ -57,7 +60,7 @@ def test_one_resolved_step_keeps_every_pair_apart(starts, goal_seed, stalls, opt
 
 @pytest.mark.parametrize("name", ["head_on", "crossing_4", "circle_sym_8", "circle_sym_16"])
 def test_small_suite_members_succeed_with_resolution(name):
-    res = simulate(load_scenario(SUITE / f"{name}.toml"))
+    res = simulate(load_scenario(SUITE / f"{name}.toml"), deadlock=REACTIVE)
     m = res.metrics
     assert m["success"], res.status
     assert m["collisions"] == 0 and m["workspace_violations"] == 0

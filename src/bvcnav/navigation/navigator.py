@@ -111,22 +111,52 @@ class DeadlockOptions:
     flip_after : int
         Failed attempts on one side before the detour side alternates
         (0: always right).
-    vertex_tolerance : float, m
+    right_offset : bool
+        Predictive right offset (:mod:`bvcnav.navigation.flow`): a robot that
+        predicts a conflict within ``offset_horizon_steps`` turns its target
+        clockwise by the smallest of ``offset_angles`` steps up to
+        ``offset_max_deg`` that avoids it.
+    vertex_tolerance_rs : float, units of r_s
         A robot this close to a vertex of its cell is "at the vertex".
-    yield_radius : float, m
+    yield_radius_rs : float, units of r_s
         Neighbours within this distance ahead of a flagged robot may yield.
-    yield_distance : float, m
+    yield_distance_rs : float, units of r_s
         Sideways length of a yield waypoint.
     yield_steps : int
         Steps a yielding robot keeps its waypoint.
     progress_window : int
         Steps without progress after which a robot counts as deadlocked.
-    progress_tolerance : float, m
+    progress_tolerance_steps : float, units of max_speed * dt
         Improvement of the best distance to the nominal target that counts as
         progress.
+    offset_clearance_rs : float, units of r_s
+        Two robots predicted closer than this are in conflict (> 2).
+    offset_horizon_steps : float, steps
+        Look-ahead of the conflict prediction.
+    offset_max_deg : float, degrees
+        Largest clockwise offset of a target.
+    offset_angles : int
+        Candidate offsets ``offset_max_deg * k / offset_angles``, k = 0..offset_angles.
+    offset_neighbours : int
+        Nearest neighbours each robot checks for conflicts.
+    via_offset : bool
+        Robots whose straight-line motion would meet ``via_min_crowd`` or
+        more robots within ``via_clearance_rs`` at once first aim at a via
+        point offset to the right (:func:`bvcnav.navigation.flow.via_points`);
+        open plane or convex workspace without a center region only.
+    via_gap_steps : float, units of max_speed * dt
+        Crowd clearance ``2 r_s + via_gap_steps * max_speed * dt``: a robot
+        following another at distance ``d`` inside its cell advances at most
+        ``(d - 2 r_s) / 2`` per step, so full speed in a stream needs a gap of
+        two steps.
+    via_min_crowd : int
+    via_carrot_steps : float, units of max_speed * dt
+        A robot heading for its via point aims at most this far ahead.
     """
 
     right_hand: bool = True
+    right_offset: bool = True
+    via_offset: bool = True
     vertex_rule: bool = False
     yield_parked: bool = True
     priority: bool = False
@@ -137,12 +167,20 @@ class DeadlockOptions:
     detour_angle_deg: float = 90.0
     max_escalation: int = 4
     flip_after: int = 2
-    vertex_tolerance: float = 1e-3
-    yield_radius: float = 1.0
-    yield_distance: float = 0.8
+    vertex_tolerance_rs: float = 0.005
+    yield_radius_rs: float = 5.0
+    yield_distance_rs: float = 4.0
     yield_steps: int = 15
     progress_window: int = 50
-    progress_tolerance: float = 1e-3
+    progress_tolerance_steps: float = 0.005
+    offset_clearance_rs: float = 3.0
+    offset_horizon_steps: float = 20.0
+    offset_max_deg: float = 60.0
+    offset_angles: int = 4
+    offset_neighbours: int = 8
+    via_gap_steps: float = 2.5
+    via_carrot_steps: float = 2.0
+    via_min_crowd: int = 4
 
     def __post_init__(self):
         for f in fields(self):
@@ -155,19 +193,26 @@ class DeadlockOptions:
             raise ValueError(
                 f"deadlock.stall_speed_fraction: expected a number in (0, 1), got {self.stall_speed_fraction}"
             )
-        for name in ("max_escalation", "progress_window"):
+        for name in ("max_escalation", "progress_window", "offset_angles", "offset_neighbours", "via_min_crowd"):
             if getattr(self, name) < 1:
                 raise ValueError(f"deadlock.{name}: expected an integer >= 1, got {getattr(self, name)}")
         for name in (
             "flip_after",
             "yield_steps",
-            "vertex_tolerance",
-            "yield_radius",
-            "yield_distance",
-            "progress_tolerance",
+            "vertex_tolerance_rs",
+            "yield_radius_rs",
+            "yield_distance_rs",
+            "progress_tolerance_steps",
+            "offset_horizon_steps",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
+        if not self.offset_clearance_rs > 2:
+            raise ValueError(f"deadlock.offset_clearance_rs: expected a number > 2, got {self.offset_clearance_rs}")
+        if not self.via_gap_steps > 0:
+            raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
+        if not 0 <= self.offset_max_deg <= 90:
+            raise ValueError(f"deadlock.offset_max_deg: expected a number in [0, 90], got {self.offset_max_deg}")
 
     @property
     def resolution(self) -> bool:
@@ -224,9 +269,32 @@ class Navigator:
         self.yield_events = 0
         self.vertex_detours = 0
         self.step = 0
+        self.via = np.full((n, 2), np.nan)  # right-offset via points (NaN: none or passed)
+        if options.via_offset and router is None and scenario.center is None:
+            from .flow import via_points
+
+            self._via_clearance = 2 * scenario.safety_radius + options.via_gap_steps * scenario.max_speed * scenario.dt
+            self.via = via_points(
+                scenario.starts,
+                scenario.goals,
+                scenario.max_speed,
+                self._via_clearance,
+                options.via_min_crowd,
+            )
+        self._via_active = ~np.isnan(self.via[:, 0])
         self.best_distance = distances(scenario.starts, self.nominal_targets())
         self.last_progress = np.zeros(n, dtype=np.int64)
         a = np.deg2rad(options.detour_angle_deg)
+        # Lengths in units of r_s (of one step when r_s = 0) and of one step max_speed * dt.
+        step = scenario.max_speed * scenario.dt
+        unit = scenario.safety_radius if scenario.safety_radius > 0 else step
+        self._yield_radius = options.yield_radius_rs * unit
+        self._yield_distance = options.yield_distance_rs * unit
+        self._vertex_tol = options.vertex_tolerance_rs * unit
+        self._progress_tol = options.progress_tolerance_steps * step
+        self._offset_clearance = options.offset_clearance_rs * unit
+        self.velocity = np.zeros((n, 2))  # last step of each robot, m per step
+        self.offset_angle = np.zeros(n)  # clockwise right-offset of this step's target, rad
         self._rot_right = _rotation(-a)
         self._rot_left = _rotation(a)
 
@@ -241,6 +309,8 @@ class Navigator:
         if self.router is not None:
             return self.router.targets()
         if sc.center is None:
+            if self._via_active.any():
+                return np.where(self._via_active[:, None], self.via, sc.goals)
             return np.asarray(sc.goals)
         if self._nominal is None:
             nominal = np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
@@ -257,11 +327,14 @@ class Navigator:
         nominal target.
         """
         nominal = self.nominal_targets()
+        if self._via_active.any():
+            nominal = self._carrot(positions, nominal, self._via_active)
         detour = (self.detour_left > 0) & self.rotating
         yielding = self.yield_left > 0
+        offset = self._offset_targets(positions, nominal, ~(detour | yielding | (self.detour_left > 0)))
         if not (detour.any() or yielding.any()):
-            return nominal
-        out = nominal.copy()
+            return nominal if offset is None else offset
+        out = nominal.copy() if offset is None else offset
         rel = nominal - positions
         right = detour & (self.detour_side > 0)
         left = detour & (self.detour_side < 0)
@@ -270,6 +343,72 @@ class Navigator:
         held = ((self.detour_left > 0) | yielding) & ~np.isnan(self.waypoint[:, 0])
         out[held] = self.waypoint[held]
         return out
+
+    def _offset_targets(self, p: np.ndarray, nominal: np.ndarray, free: np.ndarray) -> np.ndarray | None:
+        """Targets with the predictive right offset (:mod:`.flow`) for robots ``free``, or None if off."""
+        opt = self.options
+        self.offset_angle[:] = 0.0
+        if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
+            return None
+        from .flow import right_offset_angles
+
+        sc = self.scenario
+        rel = nominal - p
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        active = free & (dist > self._offset_clearance) & ~self._reached
+        if not active.any():
+            return None
+        with np.errstate(invalid="ignore", divide="ignore"):
+            steps = rel * (np.minimum(dist, sc.max_speed * sc.dt) / np.where(dist > 0, dist, 1.0))[:, None]
+        a = right_offset_angles(
+            p,
+            steps,
+            self.velocity,
+            active,
+            clearance=self._offset_clearance,
+            horizon=opt.offset_horizon_steps,
+            max_angle=np.deg2rad(opt.offset_max_deg),
+            n_angles=opt.offset_angles,
+            k_neighbours=opt.offset_neighbours,
+        )
+        self.offset_angle[:] = a
+        turned = a > 0
+        if not turned.any():
+            return None
+        c, s = np.cos(a[turned]), np.sin(a[turned])
+        r = rel[turned]
+        out = nominal.copy()
+        out[turned] = p[turned] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
+        return out
+
+    def _carrot(self, p: np.ndarray, nominal: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Targets of robots ``rows`` pulled to at most ``via_carrot_steps`` steps away along ``nominal - p``.
+
+        The closest point of a cell to a far target can lie along a cell edge
+        in another direction (a robot in a ring's wedge-shaped cell slides
+        radially); a near target keeps the step in the intended direction.
+        """
+        sc = self.scenario
+        reach = self.options.via_carrot_steps * sc.max_speed * sc.dt
+        rel = nominal[rows] - p[rows]
+        d = np.hypot(rel[:, 0], rel[:, 1])
+        scale = np.where(d > reach, reach / np.where(d > 0, d, 1.0), 1.0)
+        out = nominal.copy()
+        out[rows] = p[rows] + rel * scale[:, None]
+        return out
+
+    def _drop_passed_via(self, p: np.ndarray) -> None:
+        """Robots within one step (or the via clearance) of their via point, or past it, head for the goal."""
+        sc = self.scenario
+        act = np.flatnonzero(self._via_active)
+        g = np.asarray(sc.goals)[act]
+        m = self.via[act]
+        reach = max(sc.max_speed * sc.dt, self._offset_clearance)
+        past = np.einsum("ij,ij->i", p[act] - m, g - m) >= 0  # beyond the line through m normal to m -> g
+        done = act[(distances(p[act], m) <= reach) | past]
+        if len(done):
+            self._via_active[done] = False
+            self.best_distance[done] = np.inf
 
     def reached(self, positions: np.ndarray) -> np.ndarray:
         """(N,) bool, robots within goal_tolerance of their goals."""
@@ -321,15 +460,18 @@ class Navigator:
             self.best_distance[switched] = np.inf
         if self.router is not None:
             self.best_distance[self.router.update(after)] = np.inf  # a new waypoint
+        if self._via_active.any():
+            self._drop_passed_via(after)
         nominal = self.nominal_targets()
         dist = distances(after, nominal)
-        improved = dist < self.best_distance - opt.progress_tolerance
+        improved = dist < self.best_distance - self._progress_tol
         self.best_distance = np.where(improved, dist, self.best_distance)
         progressed = improved | self._reached
         self.last_progress = np.where(progressed, self.step, self.last_progress)
         # Progress since the last attempt means the last detour worked.
         self.attempts[progressed & (self.detour_left == 0)] = 0
         moved = distances(after, before)
+        self.velocity = np.asarray(after, dtype=float) - before
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
         stalled = (moved < opt.stall_speed_fraction * sc.max_speed * sc.dt) & ~self._reached & (self.yield_left == 0)
         self.stall_count = np.where(stalled, self.stall_count + 1, 0)
@@ -375,7 +517,7 @@ class Navigator:
                 continue
             gap = np.linalg.norm(poly - p[i], axis=1)
             v = int(np.argmin(gap))
-            if gap[v] > self.options.vertex_tolerance:
+            if gap[v] > self._vertex_tol:
                 continue
             # CCW boundary: the previous vertex is clockwise = to the robot's right
             # when it faces out of the cell; the next vertex is to its left.
@@ -396,7 +538,7 @@ class Navigator:
         opt = self.options
         remaining = distances(p, self.scenario.goals)
         tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
-        for i, near in zip(idx, tree.query_ball_point(p[idx], opt.yield_radius, return_sorted=True)):
+        for i, near in zip(idx, tree.query_ball_point(p[idx], self._yield_radius, return_sorted=True)):
             if dist[i] <= 0:
                 continue
             u = (nominal[i] - p[i]) / dist[i]
@@ -413,11 +555,11 @@ class Navigator:
                 off = p[j] - p[i]
                 ahead = off @ u
                 lateral = u[0] * off[1] - u[1] * off[0]  # > 0: j left of i's path
-                if ahead <= 0 or abs(lateral) >= opt.yield_radius:
+                if ahead <= 0 or abs(lateral) >= self._yield_radius:
                     continue
                 side = 1.0 if lateral >= 0 else -1.0
                 perp = np.array([-u[1], u[0]]) * side
-                self.waypoint[j] = p[j] + opt.yield_distance * perp
+                self.waypoint[j] = p[j] + self._yield_distance * perp
                 self.yield_left[j] = opt.yield_steps
                 self.stall_count[j] = 0
                 self.last_progress[j] = self.step

@@ -1,0 +1,200 @@
+"""Predictive right offset: every robot turns right by the same rule once it predicts a conflict.
+
+Symmetric crowds (antipodal circles, head-on rows) stall when every robot
+heads straight for its goal: they meet on the boundaries of their cells, stop,
+and only then the right-hand detour of :mod:`bvcnav.navigation.navigator`
+starts them circulating. Here each robot looks ahead instead, the way a
+velocity obstacle does (Fiorini & Shiller 1998), on the *targets* only.
+
+Notation (per step; lengths in m, "velocities" in m per step): ``p_i``
+position, ``n_i`` nominal target, ``s_i = min(|n_i - p_i|, v dt) u_i`` the
+nominal step, ``w_j`` neighbour ``j``'s last step (its measured velocity times
+dt), ``c = clearance * r_s`` and ``H`` the horizon in steps.
+
+For each candidate angle ``a`` in ``0, da, 2 da, ..., a_max`` (clockwise, the
+same for every robot) robot ``i`` would step ``R(-a) s_i``. Its first conflict
+time with neighbour ``j`` is the first ``t`` in ``[0, H]`` with
+``|d + t r| < c``, where ``d = p_j - p_i`` and ``r = w_j - R(-a) s_i``
+(straight-line motion at the current velocities; ``+inf`` if none). The
+robot takes the smallest angle whose first conflict time over its ``k``
+nearest neighbours is beyond ``H``; if every angle conflicts, the angle with
+the latest first conflict (the smallest such angle on ties). Its target is
+then ``p_i + R(-a) (n_i - p_i)``.
+
+Everyone applies the same clockwise rule, so a head-on pair passes right side
+to right side and a ring swap turns into a roundabout before anyone stops
+(the "right-hand rule" of Zhou et al. 2017, III-D, made preventive). The
+targets are all this changes: the controller still moves each robot inside
+its buffered Voronoi cell, so safety (Zhou et al. 2017, Theorem 1) is
+untouched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["first_conflict_times", "right_offset_angles"]
+
+
+def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon: float) -> np.ndarray:
+    """First time ``t in [0, horizon]`` with ``|d + t r| < clearance`` (``inf`` if none).
+
+    Parameters
+    ----------
+    d : (..., 2) array, m
+        Relative positions ``p_j - p_i``.
+    r : (..., 2) array, m per step
+        Relative velocities ``w_j - w_i``.
+    clearance : float, m
+    horizon : float, steps
+
+    Returns
+    -------
+    (...) array, steps
+    """
+    dd = np.einsum("...j,...j->...", d, d)
+    dr = np.einsum("...j,...j->...", d, r)
+    rr = np.einsum("...j,...j->...", r, r)
+    c2 = clearance * clearance
+    inside = dd < c2
+    disc = dr * dr - rr * (dd - c2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (-dr - np.sqrt(np.maximum(disc, 0.0))) / rr
+    hit = (disc > 0) & (rr > 0) & (t1 >= 0) & (t1 <= horizon)
+    # Already closer than the clearance: a conflict now if still closing.
+    t = np.where(hit, t1, np.inf)
+    return np.where(inside, np.where(dr < 0, 0.0, np.inf), t)
+
+
+def right_offset_angles(
+    positions: np.ndarray,
+    steps: np.ndarray,
+    velocities: np.ndarray,
+    active: np.ndarray,
+    *,
+    clearance: float,
+    horizon: float,
+    max_angle: float,
+    n_angles: int,
+    k_neighbours: int,
+) -> np.ndarray:
+    """Clockwise offset angle of each robot's target (module docstring), rad.
+
+    Parameters
+    ----------
+    positions : (N, 2) array, m
+    steps : (N, 2) array, m
+        Nominal step ``s_i`` of each robot (towards its nominal target, at most ``v dt``).
+    velocities : (N, 2) array, m per step
+        Each robot's last step ``w_j`` (what its neighbours assume it keeps doing).
+    active : (N,) bool array
+        Robots that may offset; the others get angle 0.
+    clearance : float, m
+        Distance below which two robots are in conflict.
+    horizon : float, steps
+    max_angle : float, rad
+    n_angles : int
+        Candidate angles ``0, max_angle / n_angles, ..., max_angle`` (``n_angles + 1`` of them).
+    k_neighbours : int
+        Nearest neighbours each robot checks.
+
+    Returns
+    -------
+    (N,) array, rad (>= 0, clockwise)
+    """
+    p = np.asarray(positions, dtype=float)
+    n = len(p)
+    out = np.zeros(n)
+    idx = np.flatnonzero(active)
+    if len(idx) == 0 or n < 2:
+        return out
+    k = min(k_neighbours, n - 1)
+    speed = float(np.linalg.norm(steps[idx], axis=1).max(initial=0.0))
+    vmax = float(np.linalg.norm(velocities, axis=1).max(initial=0.0))
+    reach = clearance + horizon * (speed + vmax)
+    tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
+    dist, nb = tree.query(p[idx], k=k + 1, distance_upper_bound=reach)
+    dist, nb = dist[:, 1:], nb[:, 1:]  # column 0 is the robot itself
+    valid = np.isfinite(dist)
+    nb = np.where(valid, nb, 0)
+    d = p[nb] - p[idx, None, :]  # (M, K, 2)
+    wj = velocities[nb]  # (M, K, 2)
+    angles = np.linspace(0.0, max_angle, n_angles + 1)  # (C,)
+    c, s = np.cos(angles), np.sin(angles)
+    si = steps[idx]  # (M, 2)
+    # R(-a) s_i for every candidate: (M, C, 2)
+    cand = np.stack([c * si[:, :1] + s * si[:, 1:], -s * si[:, :1] + c * si[:, 1:]], axis=-1)
+    r = wj[:, None, :, :] - cand[:, :, None, :]  # (M, C, K, 2)
+    t = first_conflict_times(d[:, None], r, clearance, horizon)
+    t = np.where(valid[:, None, :], t, np.inf).min(axis=2)  # (M, C)
+    free = t > horizon
+    first_free = np.argmax(free, axis=1)
+    latest = np.argmax(t, axis=1)  # ties: the smallest angle
+    choice = np.where(free.any(axis=1), first_free, latest)
+    out[idx] = angles[choice]
+    return out
+
+
+def via_points(
+    starts: np.ndarray,
+    goals: np.ndarray,
+    speed: float,
+    clearance: float,
+    min_crowd: int,
+    max_offset_fraction: float = 0.5,
+) -> np.ndarray:
+    """Right-offset via points where straight-line motion would crowd robots together.
+
+    Every robot is predicted to move straight to its goal at ``speed``
+    (``q_i(t) = s_i + min(speed t, |g_i - s_i|) u_i``), sampled every
+    ``clearance / (2 speed)`` so that no robot passes a point between two
+    samples unseen. ``K_i`` is the largest number of robots (``i`` included)
+    within ``clearance`` of ``q_i(t)`` over the samples, at the time ``t_i`` of
+    that maximum. ``K_i`` robots meeting at one point can pass it side by side
+    on a circle of circumference ``K_i * clearance``, so a robot with
+    ``K_i >= min_crowd`` gets the via point ``q_i(t_i) + b_i right(u_i)`` with
+    ``b_i = K_i clearance / (2 pi)`` (at most ``max_offset_fraction`` times
+    its travel distance). On a symmetric ring all robots turn the same
+    rotational way, which is the roundabout a circle swap needs; the detour
+    of the polyline ``s -> via -> g`` is ``sqrt(1 + (2 b / D)^2)`` of the
+    straight length ``D`` when ``t_i`` is halfway.
+
+    Parameters
+    ----------
+    starts, goals : (N, 2) arrays, m
+    speed : float, m/s
+    clearance : float, m
+    min_crowd : int
+    max_offset_fraction : float
+
+    Returns
+    -------
+    (N, 2) array, m; NaN rows for robots without a via point
+    """
+    s = np.asarray(starts, dtype=float)
+    g = np.asarray(goals, dtype=float)
+    n = len(s)
+    out = np.full((n, 2), np.nan)
+    rel = g - s
+    length = np.hypot(rel[:, 0], rel[:, 1])
+    if n < min_crowd or length.max(initial=0.0) <= 0:
+        return out
+    u = rel / np.where(length > 0, length, 1.0)[:, None]
+    dt = clearance / (2 * speed)
+    times = np.arange(1, int(np.ceil(length.max() / speed / dt))) * dt
+    best = np.zeros(n, dtype=np.int64)
+    when = np.zeros(n)
+    for t in times:
+        q = s + np.minimum(speed * t, length)[:, None] * u
+        moving = speed * t < length  # robots already home are not part of a crossing crowd
+        count = cKDTree(q[moving]).query_ball_point(q, clearance, return_length=True)
+        better = moving & (count > best)
+        best = np.where(better, count, best)
+        when = np.where(better, t, when)
+    has = best >= min_crowd
+    b = np.minimum(best * clearance / (2 * np.pi), max_offset_fraction * length)
+    right = np.column_stack([u[:, 1], -u[:, 0]])
+    at = s + (speed * when)[:, None] * u
+    out[has] = at[has] + b[has, None] * right[has]
+    return out
