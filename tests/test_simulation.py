@@ -28,10 +28,13 @@ def test_circle_100_succeeds_without_collision():
 
 def test_head_on_pair_is_resolved_by_right_hand_rule_and_stalls_without():
     sc = Scenario(name="head_on", starts=[[-3.0, 0.0], [3.0, 0.0]], goals=[[3.0, 0.0], [-3.0, 0.0]], max_steps=600)
-    with_rule = simulate(sc)
+    reactive = {"right_offset": False, "via_offset": False}  # the predictive flow rules avoid the stall altogether
+    with_rule = simulate(sc, deadlock=DeadlockOptions(**reactive))
     assert with_rule.metrics["success"] and with_rule.metrics["min_distance"] >= 0.4 - 1e-9
     assert with_rule.metrics["robots_ever_stuck"] == 2
-    without = simulate(sc, deadlock=DeadlockOptions(right_hand=False))
+    default = simulate(sc)
+    assert default.metrics["success"] and default.metrics["robots_ever_stuck"] == 0
+    without = simulate(sc, deadlock=DeadlockOptions(right_hand=False, **reactive))
     assert not without.metrics["success"]
     assert set(without.status) == {"deadlock"}
     assert without.metrics["steps"] == 600  # ends at max_steps, never loops forever

@@ -18,6 +18,7 @@ removed between steps.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -249,7 +250,10 @@ class Simulator:
     controller : str or Controller
         A registered name (:func:`bvcnav.available_controllers`) or an instance.
     deadlock : DeadlockOptions or dict, optional
-        Deadlock detection / resolution settings.
+        Deadlock detection / resolution settings. By default controllers
+        without cells (the bare baselines) run without the predictive flow
+        rules (``right_offset``, ``via_offset``), so they are compared as
+        published.
     neighbours : {"auto", "kinetic", "triangle", "qhull", "all_pairs"}
         How each step finds the Voronoi neighbours (see :func:`simulate`).
     record_cells : bool
@@ -297,6 +301,10 @@ class Simulator:
         self.controller = make_controller(controller, **options) if isinstance(controller, str) else controller
         self._controller_options = dict(options)
         self._deadlock = _deadlock_options(deadlock)
+        if deadlock is None and not self.controller.uses_cells:
+            # baselines without cells (orca, cbf, apf, straight) run as published: bvcnav's
+            # predictive flow rules steer BVC robots only (deadlock resolution stays on)
+            self._deadlock = dataclasses.replace(self._deadlock, right_offset=False, via_offset=False)
         _kinetic_delaunay(neighbours, 0)  # validate the choice before any work
         self._neighbours = neighbours
         self._record_cells = bool(record_cells)
