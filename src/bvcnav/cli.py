@@ -58,6 +58,8 @@ BUILTIN_NAMES = (
     "formation",
     "blocks_groups",
     "warehouse",
+    "mixed",
+    "mixed_circle",
 )
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)
@@ -113,6 +115,9 @@ SCENARIO is a TOML file (format: {_FORMAT_HELP}) or a built-in:
                  each sent to one shared corner point (goal slots laid out)
   warehouse      lifelong pick-and-drop among shelves: N robots (default 50)
                  get a new station on every arrival for 120 s
+  mixed          a mixed fleet (radii 0.15 / 0.3 / 0.6 m, speeds 1.5 / 1.0 /
+                 0.5 m/s): two groups cross (N = 60)
+  mixed_circle   the same mix on a circle swap (N = 60)
 
 Files written to DIR (default out/<scenario name>/, the name reduced to
 letters, digits, '.', '_' and '-'):
@@ -634,7 +639,12 @@ def _summary(result, out: Path, files: list[str], timings: dict[str, float], wal
     lines = [
         f"bvcnav {__version__}: scenario {sc.name}, {sc.n_robots} robots, controller {result.controller}",
         f"  status        {counts}  ({'success' if m['success'] else 'FAILED'})",
-        f"  min distance  {dmin:.4f} m  vs 2*r_s = {limit:.4f} m  [{ok}]; collisions {m['collisions']}",
+        (
+            f"  min distance  {m.get('min_normalised_distance', float('nan')):.4f} of r_i + r_j (>= 1 safe)  [{ok}]; "
+            f"collisions {m['collisions']}"
+            if sc.radii is not None
+            else f"  min distance  {dmin:.4f} m  vs 2*r_s = {limit:.4f} m  [{ok}]; collisions {m['collisions']}"
+        ),
         f"  workspace     {m['workspace_violations']} violations",
         f"  makespan      {makespan}  ({result.steps} steps of {sc.dt:g} s)",
         f"  step time     {m['mean_step_ms']:.2f} ms mean; deadlock events {m['deadlock_events']}",

@@ -64,13 +64,13 @@ __all__ = [
 ]
 
 
-def u_goal(positions: np.ndarray, targets: np.ndarray, max_speed: float, dt: float) -> np.ndarray:
+def u_goal(positions: np.ndarray, targets: np.ndarray, max_speed, dt: float) -> np.ndarray:
     """Goal-seeking velocity of every robot.
 
     Parameters
     ----------
     positions, targets : (N, 2) arrays, m
-    max_speed : float, m/s
+    max_speed : float or (N,) array, m/s
     dt : float, s
 
     Returns
@@ -98,7 +98,8 @@ class StraightController(Controller):
 
     def step(self, inp: StepInput) -> StepOutput:
         sc = self.scenario
-        return StepOutput(inp.positions + u_goal(inp.positions, inp.targets, sc.max_speed, sc.dt) * sc.dt)
+        speeds = sc.robot_speeds if len(inp.positions) == sc.n_robots else sc.max_speed
+        return StepOutput(inp.positions + u_goal(inp.positions, inp.targets, speeds, sc.dt) * sc.dt)
 
 
 class APFController(Controller):
@@ -298,8 +299,11 @@ class ORCAController(Controller):
             sc.safety_radius,
             sc.max_speed,
         )
-        for x, y in sc.starts:
+        for k, (x, y) in enumerate(sc.starts):
             sim.add_agent((float(x), float(y)))
+            if sc.radii is not None or sc.speeds is not None:  # mixed fleets: RVO2's per-agent radius and speed
+                sim.set_agent_radius(k, float(sc.robot_radii[k]))
+                sim.set_agent_max_speed(k, float(sc.robot_speeds[k]))
         walls = False
         if sc.workspace is not None:
             # RVO2: vertices in clockwise order make a bounding ("negative") obstacle.
@@ -318,7 +322,7 @@ class ORCAController(Controller):
         sc = self.scenario
         sim = self._sim
         p = inp.positions
-        pref = u_goal(p, inp.targets, sc.max_speed, sc.dt)
+        pref = u_goal(p, inp.targets, sc.robot_speeds if len(p) == sc.n_robots else sc.max_speed, sc.dt)
         # RVO2 has no batch setter; the actual last velocity is fed back so a
         # wrapper (the shield) that changed the step is seen by ORCA.
         vel = np.zeros_like(p) if self._last is None else (p - self._last) / sc.dt

@@ -53,7 +53,7 @@ def finish_step(
     positions: np.ndarray,
     planned: np.ndarray,
     *,
-    max_step: float,
+    max_step,
     failed: np.ndarray | None = None,
     targets: np.ndarray | None = None,
     halfplanes: HalfPlanes | None = None,
@@ -66,8 +66,8 @@ def finish_step(
         Buffered Voronoi cells of ``positions``.
     positions, planned : (N, 2) arrays, m
         Current and planned next positions (``planned`` is not modified).
-    max_step : float, m
-        ``max_speed * dt``.
+    max_step : float or (N,) array, m
+        ``max_speed * dt`` (per robot in a mixed fleet).
     failed : (N,) bool array, optional
         Robots whose optimiser failed; they take the geometric step to
         ``targets``. Robots with a non-finite plan count as failed.
@@ -95,7 +95,7 @@ def finish_step(
     d = p1 - p
     dist = np.linalg.norm(d, axis=1)
     over = dist > max_step
-    p1[over] = p[over] + d[over] * (max_step / dist[over])[:, None]
+    p1[over] = p[over] + d[over] * (np.broadcast_to(max_step, dist.shape)[over] / dist[over])[:, None]
     outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
     if outside.any():
         cp, _ = closest_points(cells, p1)

@@ -246,6 +246,8 @@ class Navigator:
         self.scenario = scenario
         self.options = options
         self.world = World(scenario) if world is None else world
+        #: (N,) one step ``max_speed * dt`` of each robot, m (per robot in a mixed fleet)
+        self._step_lengths = np.asarray(scenario.robot_speeds, dtype=float) * scenario.dt
         if router is None and (scenario.regions or scenario.obstacles):
             from .routing import Router
 
@@ -473,7 +475,7 @@ class Navigator:
         moved = distances(after, before)
         self.velocity = np.asarray(after, dtype=float) - before
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
-        stalled = (moved < opt.stall_speed_fraction * sc.max_speed * sc.dt) & ~self._reached & (self.yield_left == 0)
+        stalled = (moved < opt.stall_speed_fraction * self._step_lengths) & ~self._reached & (self.yield_left == 0)
         self.stall_count = np.where(stalled, self.stall_count + 1, 0)
         self.detour_left = np.maximum(self.detour_left - 1, 0)
         self.yield_left = np.maximum(self.yield_left - 1, 0)
@@ -508,7 +510,6 @@ class Navigator:
             self._make_blockers_yield(idx, p, nominal, dist)
 
     def _vertex_waypoints(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
-        sc = self.scenario
         cells = self.world.cells(p, nominal, region=None if self.router is None else self.router.region)
         for i in idx:
             poly = cells.cell(int(i))
@@ -530,7 +531,7 @@ class Navigator:
                     break
             else:
                 continue
-            reach = max(dist[i], sc.max_speed * sc.dt * self.options.detour_steps)
+            reach = max(dist[i], float(self._step_lengths[i]) * self.options.detour_steps)
             self.waypoint[i] = p[i] + e / length * reach
             self.vertex_detours += 1
 

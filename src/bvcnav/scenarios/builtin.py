@@ -190,3 +190,7 @@ BUILTINS.update({"cross": cross, "cross_convex": cross_convex, "bottleneck": bot
 from .fleets import blocks_groups, formation, warehouse  # noqa: E402
 
 BUILTINS.update({"formation": formation, "blocks_groups": blocks_groups, "warehouse": warehouse})
+
+from .mixed import MIXED_BUILTINS  # noqa: E402
+
+BUILTINS.update(MIXED_BUILTINS)
