@@ -205,16 +205,26 @@ class GoalSwapMission(Mission):
     ----------
     group : (N,) int array
         Group of each robot; robots swap goals only within a group (-1: labelled, never).
+    cooldown_steps : int
+        A robot that swapped does not swap again for this many steps.
     """
 
     group: np.ndarray
     swaps: int = 0
+    cooldown_steps: int = 10
+    _last_swap: np.ndarray | None = None
 
     def resize(self, carry: np.ndarray) -> None:
         self.group = np.where(carry >= 0, np.asarray(self.group)[np.maximum(carry, 0)], -1)
+        if self._last_swap is not None:
+            self._last_swap = np.where(carry >= 0, self._last_swap[np.maximum(carry, 0)], -(10**9))
 
     def update(self, sim: Simulator) -> None:
-        stuck = np.flatnonzero(sim.status == "stuck")
+        if self._last_swap is None or len(self._last_swap) != sim.n_robots:
+            self._last_swap = np.full(sim.n_robots, -(10**9), dtype=np.int64)
+        # a robot that just swapped gets time to use its new goal (no back-and-forth)
+        rested = sim.step_count - self._last_swap >= self.cooldown_steps
+        stuck = np.flatnonzero((sim.status == "stuck") & rested)
         if len(stuck) == 0:
             return
         cells = sim.cells
@@ -228,7 +238,7 @@ class GoalSwapMission(Mission):
                 continue
             for j in idx[ptr[i] : ptr[i + 1]]:
                 j = int(j)
-                if j >= len(p) or j == i or j in changed or group[j] != group[i]:
+                if j >= len(p) or j == i or j in changed or group[j] != group[i] or not rested[j]:
                     continue
                 now = np.sum((p[i] - goals[i]) ** 2) + np.sum((p[j] - goals[j]) ** 2)
                 swapped = np.sum((p[i] - goals[j]) ** 2) + np.sum((p[j] - goals[i]) ** 2)
@@ -239,6 +249,7 @@ class GoalSwapMission(Mission):
                     break
         if changed:
             rows = np.array(sorted(changed))
+            self._last_swap[rows] = sim.step_count
             sim.set_goals(goals[rows], robots=rows)
 
     def metrics(self, sim: Simulator) -> dict:

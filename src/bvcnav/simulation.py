@@ -34,8 +34,10 @@ from .geometry.neighbours import SMALL_N, default_backend
 from .metrics import COLLISION_TOL, fleet_separation, run_metrics, separation
 from .missions import Mission, mission_of
 from .navigation import DeadlockOptions, Navigator
+from .navigation.routing import NoRouteError
 from .scenarios.model import Scenario
 from .threads import PARALLEL_MIN_N, use_threads
+from .tolerances import INSIDE_TOL
 from .world import World
 
 __all__ = ["simulate", "Simulator", "SimulationResult", "STATUSES", "KINETIC_MIN_N"]
@@ -539,12 +541,38 @@ class Simulator:
         g = _points_arg(goals, "goals", len(rows))
         new_goals = np.array(self._current.goals, dtype=float)
         new_goals[rows] = g
-        carry = np.arange(self.n_robots)
-        fresh = np.zeros(self.n_robots, dtype=bool)
-        fresh[rows] = True
-        self._rebuild(self._p, new_goals, carry, fresh)
+        self._check_goals(new_goals, rows)
+        current = _unchecked_scenario(self._current, self._current.starts, new_goals)
+        try:
+            self._nav.retarget(rows, current, self._p)
+        except NoRouteError as exc:
+            i = int(rows[exc.robot])
+            raise ValueError(
+                f"goals: robot {i}'s goal {new_goals[i].tolist()} is not reachable from where it is"
+            ) from None
+        self._current = current
+        self._cells = None
         for r in rows:
             self._goal_of[int(self._ids[r])] = new_goals[r]
+
+    def _check_goals(self, goals: np.ndarray, rows: np.ndarray) -> None:
+        """New goals ``goals[rows]`` keep ``r_i + r_j`` from every other goal and lie in the free space."""
+        from scipy.spatial import cKDTree
+
+        radii = np.asarray(self._current.robot_radii, dtype=float)
+        reach = float(radii[rows].max() + radii.max())
+        tree = cKDTree(goals)
+        for k, near in zip(rows, tree.query_ball_point(goals[rows], reach)):
+            for j in near:
+                if j != k and np.linalg.norm(goals[k] - goals[j]) < radii[k] + radii[j] - INSIDE_TOL:
+                    raise ValueError(
+                        f"goals: robot {int(k)}'s goal {goals[k].tolist()} is closer than r_i + r_j = "
+                        f"{radii[k] + radii[j]:g} m to robot {int(j)}'s goal"
+                    )
+        outside = self.world.outside(goals[rows])
+        if outside.any():
+            k = int(rows[np.flatnonzero(outside)[0]])
+            raise ValueError(f"goals: robot {k}'s goal {goals[k].tolist()} is outside the free space of the workspace")
 
     def add_robots(self, starts, goals, *, radii=None, speeds=None, weights=None) -> np.ndarray:
         """Add robots at ``starts`` (``>= r_i + r_j`` from everyone) heading to ``goals``.

@@ -166,6 +166,18 @@ class World:
         r = np.linalg.norm(targets - positions, axis=1)[:, None]
         return bool(np.all(targets - r >= box[0]) and np.all(targets + r <= box[2]))
 
+    def outside(self, points: np.ndarray) -> np.ndarray:
+        """(K,) bool: points where a robot (its disc, in eroded worlds) would not fit."""
+        from .geometry.polygon import points_in_polygon
+        from .tolerances import INSIDE_TOL
+
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        if self.model is not None:
+            return self.model.violations(pts)
+        if self.polygon is not None:
+            return ~points_in_polygon(pts, self.polygon, INSIDE_TOL)
+        return np.zeros(len(pts), dtype=bool)
+
     def violations(self, positions: np.ndarray) -> int:
         """Robots whose disc (eroded worlds) or centre lies outside the free space."""
         if self.model is not None:

@@ -300,6 +300,37 @@ class Navigator:
         self._rot_right = _rotation(-a)
         self._rot_left = _rotation(a)
 
+    def retarget(self, rows: np.ndarray, scenario: Scenario, positions: np.ndarray) -> None:
+        """Robots ``rows`` got new goals (in ``scenario``): fresh navigation state for them only.
+
+        Parameters
+        ----------
+        rows : (K,) int array
+        scenario : Scenario
+            The same robots with the new goals.
+        positions : (N, 2) array, m
+            Where the robots are now.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        if self.router is not None:  # first: it may refuse an unreachable goal, changing nothing
+            self.router.replan(rows, positions, np.asarray(scenario.goals)[rows])
+        self.scenario = scenario
+        self._nominal = None
+        if scenario.center is not None:
+            self.goal_phase[rows] = self._in_center(np.asarray(positions)[rows])
+        self.stall_count[rows] = 0
+        self.detour_left[rows] = 0
+        self.rotating[rows] = False
+        self.detour_side[rows] = 1
+        self.attempts[rows] = 0
+        self.waypoint[rows] = np.nan
+        self.yield_left[rows] = 0
+        self.via[rows] = np.nan  # via points belong to the first goals
+        self._via_active[rows] = False
+        self.offset_angle[rows] = 0.0
+        self.best_distance[rows] = distances(np.asarray(positions)[rows], self.nominal_targets()[rows])
+        self.last_progress[rows] = self.step
+
     def _in_center(self, positions: np.ndarray) -> np.ndarray:
         c = self.scenario.center
         assert c is not None  # only called for scenarios with a center region

@@ -309,12 +309,39 @@ class Router:
                 _PLANS[scenario] = (key, self.clearance_used, self.roadmap, self.routes, self.leg_regions)
         n = scenario.n_robots
         self.leg = np.zeros(n, dtype=np.int64)
+        self._tables()
+        self.region = self._reg[np.arange(n), 0].copy()
+
+    def _tables(self) -> None:
+        """Padded (N, m) tables of waypoints and regions for vectorised following."""
         m = max(len(r) for r in self.routes)
-        # Padded (N, m) tables of waypoints and regions for vectorised following.
         self._wp = np.array([np.vstack([r, np.repeat(r[-1:], m - len(r), axis=0)]) for r in self.routes])
         self._reg = np.array([np.concatenate([g, np.repeat(g[-1:], m - len(g))]) for g in self.leg_regions])
         self._last = np.array([len(r) - 1 for r in self.routes], dtype=np.int64)
-        self.region = self._reg[np.arange(n), 0].copy()
+
+    def replan(self, rows: np.ndarray, positions: np.ndarray, goals: np.ndarray) -> None:
+        """New routes for robots ``rows`` from where they are to new ``goals``; the others keep theirs.
+
+        Parameters
+        ----------
+        rows : (K,) int array
+        positions : (N, 2) array, m
+            Every robot's current position.
+        goals : (K, 2) array, m
+
+        Raises
+        ------
+        NoRouteError
+            A goal is not reachable through the free space (``robot`` is its index in ``rows``).
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        routes, regions = self._plan(np.asarray(positions, dtype=float)[rows], np.asarray(goals, dtype=float))
+        self.routes, self.leg_regions = list(self.routes), list(self.leg_regions)  # plans may be shared
+        for k, i in enumerate(rows):
+            self.routes[i], self.leg_regions[i] = routes[k], regions[k]
+        self._tables()
+        self.leg[rows] = 0
+        self.region[rows] = self._reg[rows, 0]
 
     # ------------------------------------------------------------ planning
 
