@@ -97,7 +97,7 @@ class NavigationEnv(gym.Env):
         self._core = NavigationCore(
             source, shield=shield, max_steps=max_steps, observation=self.observation, reward=RewardWeights.of(reward)
         )
-        sc = source.draw(np.random.default_rng(0))
+        sc = source.example
         n = source.n_robots
         low, high = observation_bounds(self.observation, sc.max_speed, self.observation.range_for(sc.max_speed, sc.dt))
         self.observation_space = gym.spaces.Box(np.tile(low, (n, 1)), np.tile(high, (n, 1)), dtype=np.float32)

@@ -53,7 +53,7 @@ class NavigationParallelEnv(ParallelEnv):
         self._core = NavigationCore(
             source, shield=shield, max_steps=max_steps, observation=self.observation, reward=RewardWeights.of(reward)
         )
-        sc = source.draw(np.random.default_rng(0))
+        sc = source.example
         self.possible_agents = [f"robot_{i}" for i in range(source.n_robots)]
         self.agents: list[str] = []
         self.render_mode = None

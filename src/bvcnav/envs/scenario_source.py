@@ -33,8 +33,10 @@ class ScenarioSource:
 
     Attributes
     ----------
+    example : Scenario
+        A first draw (seed 0): the spaces are built from it.
     n_robots : int
-        Robots of every scenario drawn (the spaces are built for it).
+        Robots of every scenario drawn.
     """
 
     def __init__(self, scenario, options: dict | None = None) -> None:
@@ -70,7 +72,8 @@ class ScenarioSource:
                 "scenario: expected a Scenario, a built-in name, a TOML path or callable(rng) -> Scenario, "
                 f"got {type(scenario).__name__}"
             )
-        self.n_robots = self.draw(np.random.default_rng(0)).n_robots
+        self.example = self.draw(np.random.default_rng(0))
+        self.n_robots = self.example.n_robots
 
     @property
     def is_generator(self) -> bool:
@@ -85,7 +88,7 @@ class ScenarioSource:
         sc = self._make(rng)
         if not isinstance(sc, Scenario):
             raise ValueError(f"scenario: the generator returned {type(sc).__name__}, expected a Scenario")
-        if hasattr(self, "n_robots") and sc.n_robots != self.n_robots:
+        if hasattr(self, "example") and sc.n_robots != self.n_robots:
             raise ValueError(
                 f"scenario: the generator returned {sc.n_robots} robots, expected {self.n_robots} every time "
                 "(the spaces are fixed)"

@@ -113,7 +113,7 @@ class NavigationVectorEnv(VectorEnv):
         self._max_steps = max_steps
         self.num_envs = int(num_envs)
         self.n_robots = n = self.source.n_robots
-        sc = self.source.draw(np.random.default_rng(0))
+        sc = self.source.example
         self._shared = {k: getattr(sc, k) for k in _SHARED}
         self._range = self.observation.range_for(sc.max_speed, sc.dt)
         low, high = observation_bounds(self.observation, sc.max_speed, self._range)
