@@ -253,3 +253,16 @@ def test_actions_of_any_layout_are_read_not_written():
     np.testing.assert_allclose(v, [[2**0.5, 2**0.5], [0.2, 0.0]], atol=1e-7)  # clipped to the box, then the disc
     assert a[0, 0] == 3.0
     np.testing.assert_allclose(velocities_from_actions([[0.5, 0.5], [1, 1]], 2, 1.0)[1], [2**-0.5] * 2)
+
+
+@settings(max_examples=20, deadline=None)
+@given(m=st.integers(1, 9), blocks=st.integers(1, 4), k=st.integers(1, 5), seed=st.integers(0, 2**16))
+def test_nearest_neighbours_stay_in_their_environment_and_match_brute_force(m, blocks, k, seed):
+    from bvcnav.envs.observations import _nearest
+
+    p = np.random.default_rng(seed).normal(size=(m * blocks, 2))
+    idx, ok = _nearest(p, k, blocks)
+    for r in range(m * blocks):
+        b = r // m
+        others = sorted((j for j in range(b * m, (b + 1) * m) if j != r), key=lambda j: np.sum((p[j] - p[r]) ** 2))
+        assert list(idx[r][ok[r]]) == others[:k]

@@ -128,31 +128,38 @@ def observation_bounds(config: ObservationConfig, max_speed: float, sensing_rang
     return low, high
 
 
-def _nearest(p: np.ndarray, k: int, group: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """(N, k) indices of each robot's k nearest other robots (same ``group``) and a presence mask."""
+def _nearest(p: np.ndarray, k: int, n_blocks: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N, k) indices of each robot's k nearest others in its block, nearest first, and a presence mask.
+
+    The robots form ``n_blocks`` consecutive blocks of equal size (stacked environments).
+    """
     n = len(p)
-    if group is None:
-        group = np.zeros(n, dtype=np.int64)
-    if n > 512:  # large crowds: a k-d tree, groups moved far apart so a query stays in its group
+    m = n // n_blocks
+    kk = min(k, m - 1)
+    base = (np.arange(n_blocks) * m)[:, None, None]
+    if m <= 512:  # all pairs within each block: (B, m, m)
+        q = p.reshape(n_blocks, m, 2)
+        d2 = ((q[:, :, None, :] - q[:, None, :, :]) ** 2).sum(axis=3)
+        d2[:, np.arange(m), np.arange(m)] = np.inf
+        if kk < m - 1:  # the kk smallest, unordered, then ordered below
+            part = np.argpartition(d2, kk - 1, axis=2)[:, :, :kk]
+        else:  # every other robot (the robot itself, at inf, sorts last)
+            part = np.argsort(d2, axis=2, kind="stable")[:, :, :kk]
+        order = np.argsort(np.take_along_axis(d2, part, axis=2), axis=2, kind="stable")
+        idx = (np.take_along_axis(part, order, axis=2) + base).reshape(n, kk)
+    else:  # large crowds: a k-d tree per block
         from scipy.spatial import cKDTree
 
-        spacing = 4.0 * float(np.ptp(p, axis=0).max()) + 1.0
-        q = p + np.stack([group * spacing, np.zeros(n)], axis=1)
-        kq = min(n, k + 1)
-        _, idx = cKDTree(q).query(q, kq)
-        idx = np.asarray(idx).reshape(n, kq)[:, 1:]  # the nearest is the robot itself
-        ok = group[idx] == group[:, None]
-    else:
-        d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=2)
-        d2[group[:, None] != group[None, :]] = np.inf
-        np.fill_diagonal(d2, np.inf)
-        kk = min(k, n)
-        idx = np.argsort(d2, axis=1, kind="stable")[:, :kk]
-        ok = np.isfinite(np.take_along_axis(d2, idx, axis=1))
-    if idx.shape[1] < k:
-        pad = k - idx.shape[1]
-        idx = np.pad(idx, ((0, 0), (0, pad)))
-        ok = np.pad(ok, ((0, 0), (0, pad)))
+        idx = np.concatenate(
+            [
+                np.asarray(cKDTree(q).query(q, kk + 1)[1]).reshape(m, kk + 1)[:, 1:] + b * m
+                for b, q in enumerate(p.reshape(n_blocks, m, 2))
+            ]
+        )
+    ok = np.ones((n, kk), dtype=bool)
+    if kk < k:
+        idx = np.pad(idx, ((0, 0), (0, k - kk)))
+        ok = np.pad(ok, ((0, 0), (0, k - kk)))
     return idx, ok
 
 
@@ -195,7 +202,7 @@ def observations(
     *,
     max_speed: float,
     sensing_range: float,
-    group: np.ndarray | None = None,
+    n_blocks: int = 1,
 ) -> np.ndarray:
     """Observation vectors of all robots (module docstring).
 
@@ -208,8 +215,9 @@ def observations(
     max_speed : float, m/s
         Velocities are clipped to ``[-max_speed, max_speed]`` (relative ones to twice that).
     sensing_range : float, m
-    group : (N,) int array, optional
-        Environment of each robot when several are stacked (neighbours come from the same group).
+    n_blocks : int
+        Environments stacked in the rows (consecutive blocks of ``N / n_blocks``
+        robots); neighbours come from the robot's own block.
 
     Returns
     -------
@@ -226,7 +234,7 @@ def observations(
         elif f == "goal":
             cols.append(g - p)
         elif f == "neighbours":
-            idx, ok = _nearest(p, config.k_neighbours, group)
+            idx, ok = _nearest(p, config.k_neighbours, n_blocks)
             rel_p = np.where(ok[:, :, None], p[idx] - p[:, None, :], 0.0)
             rel_v = np.where(ok[:, :, None], np.clip(v[idx] - v[:, None, :], -2 * max_speed, 2 * max_speed), 0.0)
             cols.append(np.concatenate([rel_p, rel_v, ok[:, :, None]], axis=2).reshape(n, -1))

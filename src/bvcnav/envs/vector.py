@@ -250,7 +250,7 @@ class NavigationVectorEnv(VectorEnv):
             self._cells,
             max_speed=self._shared["max_speed"],
             sensing_range=self._range,
-            group=self._group,
+            n_blocks=self.num_envs,
         )
         return obs.reshape(self.num_envs, self.n_robots, -1)
 
