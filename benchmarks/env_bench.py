@@ -35,14 +35,10 @@ def _timed(step, actions, steps: int, repeats: int) -> float:
     return float(np.median(times))
 
 
-def _opts(n: int) -> dict:
-    return {"n": n}
-
-
 def bench(n: int, b: int, shield: bool, steps: int, repeats: int) -> dict[str, float]:
     rng = np.random.default_rng(0)
     out = {}
-    kw = {"scenario_options": _opts(n), "shield": shield, "max_steps": 10**6}
+    kw = {"scenario_options": {"n": n}, "shield": shield, "max_steps": 10**6}
     single = envs.NavigationEnv("random", **kw)
     single.reset(seed=0)
     single.step(np.zeros((n, 2)))  # warm caches
@@ -67,7 +63,10 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=16, help="B, environments per batch")
     args = ap.parse_args()
     b = args.envs
-    print(f"| N | shield | single env (steps/s) | sync x{b} (env steps/s) | fast x{b} (env steps/s) | fast / sync | fast robot-steps/s |")
+    print(
+        f"| N | shield | single env (steps/s) | sync x{b} (env steps/s) | fast x{b} (env steps/s) "
+        "| fast / sync | fast robot-steps/s |"
+    )
     print("|---:|---|---:|---:|---:|---:|---:|")
     for n in (1, 16, 256):
         for shield in (True, False):

@@ -137,9 +137,9 @@ def _nearest(p: np.ndarray, k: int, n_blocks: int) -> tuple[np.ndarray, np.ndarr
     m = n // n_blocks
     kk = min(k, m - 1)
     base = (np.arange(n_blocks) * m)[:, None, None]
-    if m <= 512:  # all pairs within each block: (B, m, m)
-        q = p.reshape(n_blocks, m, 2)
-        d2 = ((q[:, :, None, :] - q[:, None, :, :]) ** 2).sum(axis=3)
+    if m <= 64:  # all pairs within each block: (B, m, m)
+        x, y = p[:, 0].reshape(n_blocks, m), p[:, 1].reshape(n_blocks, m)
+        d2 = (x[:, :, None] - x[:, None, :]) ** 2 + (y[:, :, None] - y[:, None, :]) ** 2
         d2[:, np.arange(m), np.arange(m)] = np.inf
         if kk < m - 1:  # the kk smallest, unordered, then ordered below
             part = np.argpartition(d2, kk - 1, axis=2)[:, :, :kk]
