@@ -41,6 +41,10 @@ _LAZY = {
     "World": "world",
     "simulate": "simulation",
     "set_threads": "threads",
+    "space3d": None,
+    "Scenario3D": "space3d",
+    "Simulator3D": "space3d",
+    "simulate_3d": "space3d",
 }
 
 __all__ = [
@@ -64,16 +68,21 @@ __all__ = [
     "register_controller",
     "safe_velocities",
     "set_threads",
+    "space3d",
+    "Scenario3D",
+    "Simulator3D",
+    "simulate_3d",
 ]
 
 if TYPE_CHECKING:
-    from . import scenarios
+    from . import scenarios, space3d
     from .cells import Cells, buffered_voronoi_cells, closest_points, compute_cells
     from .controllers import available_controllers, make_controller, register_controller
     from .controllers.shield import safe_velocities
     from .navigation import DeadlockOptions
     from .scenarios import CenterRegion, Scenario, ScenarioError, load_scenario
     from .simulation import SimulationResult, Simulator, simulate
+    from .space3d import Scenario3D, Simulator3D, simulate_3d
     from .threads import set_threads
     from .world import World
 

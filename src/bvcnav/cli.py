@@ -631,6 +631,10 @@ def _summary(result, out: Path, files: list[str], timings: dict[str, float], wal
 
 
 def _cmd_run(args) -> int:
+    from .space3d.cli3d import run_3d, wants_3d  # standard library only
+
+    if wants_3d(args.scenario):
+        return run_3d(args)
     t_start = time.perf_counter()
     plan = _plan(args)  # everything validated before anything is written
 
@@ -667,6 +671,17 @@ def _cmd_render(args) -> int:
 
     t_start = time.perf_counter()
     out = Path(args.dir)
+    from .space3d.output import is_3d_npz
+
+    if is_3d_npz(out / "trajectory.npz"):
+        from .space3d.output import load_result_3d
+        from .viz.space3d import save_pictures_3d
+
+        remove_stale_temporaries(out)
+        save_pictures_3d(load_result_3d(out), out, gif=not args.no_gif)
+        if not args.quiet:
+            print(f"bvcnav render: {out}/ (3D); {time.perf_counter() - t_start:.1f} s")
+        return EXIT_OK
     result = load_result(out)
     remove_stale_temporaries(out)
     show_progress = not args.quiet and sys.stderr.isatty()
@@ -688,7 +703,11 @@ def _add_run_parser(sub) -> None:
         epilog=_RUN_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scenario", metavar="SCENARIO", help="TOML file or built-in name (" + ", ".join(BUILTIN_NAMES) + ")")
+    p.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help="TOML file or built-in name (" + ", ".join(BUILTIN_NAMES) + "; 3D: sphere, formation, layers)",
+    )
     p.add_argument("--controller", default="geometric", metavar="NAME", help=f"controller: {CONTROLLER_HELP}")
     p.add_argument(
         "--option",

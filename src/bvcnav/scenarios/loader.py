@@ -23,16 +23,24 @@ default to the values shown; any key not listed here is an error)::
     [[robots]]                # one table per robot; start and goal required
     start = [-5.0, 0.0]
     goal = [5.0, 0.0]
+
+A document whose first robot has a 3-number ``start`` is a 3D scenario
+(:mod:`bvcnav.space3d.scenario`: ``[workspace] box``, a center ball,
+``downwash``); :func:`load_scenario` returns a ``Scenario3D`` for it.
 """
 
 from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .model import CenterRegion, Scenario, ScenarioError, as_vector_field, show_value
+
+if TYPE_CHECKING:
+    from ..space3d.scenario import Scenario3D
 
 __all__ = ["load_scenario", "scenario_from_dict"]
 
@@ -136,8 +144,8 @@ def scenario_from_dict(data: dict) -> Scenario:
     return Scenario(name=data["name"], starts=np.array(starts), goals=np.array(goals), **kwargs)
 
 
-def load_scenario(path) -> Scenario:
-    """Load and validate a scenario TOML file.
+def load_scenario(path) -> Scenario | Scenario3D:
+    """Load and validate a scenario TOML file (2D, or 3D when positions have 3 numbers).
 
     Parameters
     ----------
@@ -145,7 +153,7 @@ def load_scenario(path) -> Scenario:
 
     Returns
     -------
-    Scenario
+    Scenario or bvcnav.space3d.Scenario3D
 
     Raises
     ------
@@ -167,4 +175,8 @@ def load_scenario(path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: invalid TOML ({' '.join(str(exc).split())})") from None
+    from ..space3d.scenario import is_3d_document, scenario3d_from_dict  # NumPy only
+
+    if is_3d_document(data):
+        return scenario3d_from_dict(data)
     return scenario_from_dict(data)

@@ -52,8 +52,8 @@ def sphere(
     ----------
     n : int
     radius : float, m, optional
-        Default ``6 r_s sqrt(n)`` (the lattice spacing is then about 10 r_s):
-        6.0 m for 100 robots, 19.0 m for 1,000.
+        Default ``6 r_s sqrt(n)`` (the lattice spacing is then about 21 r_s):
+        12.0 m for 100 robots, 37.9 m for 1,000 at ``r_s = 0.2`` m.
     seed : int, Generator or None
     """
     n = builtin_count(n, "n")
