@@ -1,6 +1,7 @@
 """3D scenarios: an immutable description of a navigation task in space.
 
-A scenario is 3D when its robots' ``start`` / ``goal`` have three numbers.
+A scenario is 3D when its robots' ``start`` / ``goal`` have three numbers
+(most of them: a document mixing lengths gets an error naming the odd one).
 TOML format (the 2D keys, plus ``downwash``; the workspace is a box or a
 convex polyhedron, the center region a ball)::
 
@@ -284,14 +285,31 @@ def _length(value) -> int | None:
     return len(value) if isinstance(value, (list, tuple)) else None
 
 
+def _first_3d_position(data) -> str | None:
+    """The first ``robots[i].start`` / ``.goal`` with 3 numbers, or None."""
+    robots = data.get("robots") if isinstance(data, dict) else None
+    if not isinstance(robots, list):
+        return None
+    for i, robot in enumerate(robots):
+        if isinstance(robot, dict):
+            for key in ("start", "goal"):
+                if _length(robot.get(key)) == 3:
+                    return f"robots[{i}].{key}"
+    return None
+
+
 def is_3d_document(data) -> bool:
-    """Whether a parsed TOML document describes a 3D scenario (its first robot's start has 3 numbers)."""
-    if not isinstance(data, dict):
+    """Whether a parsed TOML document describes a 3D scenario.
+
+    Robot positions (``start``, ``goal``) with 3 numbers must outnumber those
+    with 2 (a tie is 2D): a document mixing lengths is then reported by the
+    loader of its majority, naming the first odd position.
+    """
+    robots = data.get("robots") if isinstance(data, dict) else None
+    if not isinstance(robots, list):
         return False
-    robots = data.get("robots")
-    if not isinstance(robots, list) or not robots or not isinstance(robots[0], dict):
-        return False
-    return _length(robots[0].get("start")) == 3
+    lengths = [_length(r.get(k)) for r in robots if isinstance(r, dict) for k in ("start", "goal")]
+    return lengths.count(3) > lengths.count(2)
 
 
 def _table(value, field: str) -> dict:
@@ -304,7 +322,8 @@ def _unknown(table: dict, allowed: set[str], prefix: str) -> None:
     extra = sorted(str(k) for k in table if k not in allowed)
     if extra:
         where = f"{prefix}." if prefix else ""
-        raise ScenarioError(f"{where}{show_value(extra[0], 60)}: unknown key (allowed: {', '.join(sorted(allowed))})")
+        key = extra[0] if extra[0].isprintable() and len(extra[0]) <= 60 else show_value(extra[0], 60)
+        raise ScenarioError(f"{where}{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
 
 
 def scenario3d_from_dict(data: dict) -> Scenario3D:
@@ -315,7 +334,8 @@ def scenario3d_from_dict(data: dict) -> Scenario3D:
     ScenarioError
         Naming the field; mixing 2- and 3-number positions names the first
         mismatching one (``robots[2].goal: expected 3 numbers like
-        robots[0].start (a scenario is all 2D or all 3D), got 2``).
+        robots[0].start (a scenario is all 2D or all 3D), got 2``), where
+        the first 3-number position makes the document 3D.
     """
     _unknown(data, _TOP_KEYS, "")
     for key in ("name", "robots"):
@@ -324,6 +344,7 @@ def scenario3d_from_dict(data: dict) -> Scenario3D:
     robots = data["robots"]
     if not isinstance(robots, list) or not robots:
         raise ScenarioError("robots: expected at least one [[robots]] table")
+    ref = _first_3d_position(data) or "a 3D scenario"
     starts: list[np.ndarray] = []
     goals: list[np.ndarray] = []
     for i, robot in enumerate(robots):
@@ -335,8 +356,7 @@ def scenario3d_from_dict(data: dict) -> Scenario3D:
             length = _length(robot[key])
             if length is not None and length != 3:
                 raise ScenarioError(
-                    f"robots[{i}].{key}: expected 3 numbers like robots[0].start "
-                    f"(a scenario is all 2D or all 3D), got {length}"
+                    f"robots[{i}].{key}: expected 3 numbers like {ref} (a scenario is all 2D or all 3D), got {length}"
                 )
             dest.append(vector3(robot[key], f"robots[{i}].{key}"))
     kwargs = {
