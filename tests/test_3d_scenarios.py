@@ -201,3 +201,19 @@ def test_cli_3d_file_errors_exit_2_and_write_nothing(tmp_path, monkeypatch, caps
     assert main(["run", "sphere", "--controller", "orca"]) == 2
     assert main(["run", "sphere", "--option", "horizon=3"]) == 2
     assert not (tmp_path / "out").exists()
+
+
+def test_touching_crowd_stays_apart_over_many_steps():
+    """Rounding never erodes the separation: a dense crowd pushed together for 1,500 steps (downwash 2)."""
+    g = np.arange(3) * 0.75  # exactly representable far from the origin
+    starts = np.stack(np.meshgrid(g, g, g * 2.0), -1).reshape(-1, 3) + np.array([1e6, -2e5, 30.0])
+    goals = starts[::-1].copy()  # everyone through the middle: they end up pressed together
+    sc = Scenario3D("crowd", starts, goals, safety_radius=0.25, downwash=2.0, max_steps=1500)
+    sim = Simulator3D(sc, deadlock={"right_hand": False})  # keep them pressed against each other
+    worst = np.inf
+    for _ in range(1500):
+        p = sim.step()
+        worst = min(worst, _min_scaled_distance(np.asarray(p)[None], 2.0))
+    assert 0.5 <= worst <= 0.5 + 1e-6  # touching, never closer
+    m = sim.result().metrics
+    assert m["collisions"] == 0 and m["path_length_total"] > 5.0  # they did press against each other

@@ -7,9 +7,12 @@ its target, by at most ``max_speed * dt`` (Euclidean, real coordinates)::
 
 The cell is convex and holds ``p_i`` (collision-free configurations), so the
 whole segment, and ``p_i'``, lies in the cell. The closest point is the exact
-QP of :mod:`bvcnav.space3d.closest`. A robot whose cell is empty, or whose own
-position is outside its cell by more than ``INSIDE_TOL`` (only when the
-configuration is not collision-free), stays where it is.
+QP of :mod:`bvcnav.space3d.closest`. A robot whose own position is outside
+its cell by more than ``INSIDE_TOL`` (touching robots, whose cells the
+numerical margin moves a hair away from them, or a configuration that is not
+collision-free) moves to the closest point of its cell to itself when that is
+within one step (the cell's points are safe, Lemma 1), else stays put; so does
+a robot whose cell is empty.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ def geometric_step_3d(cells: Cells3D, targets, max_step: float) -> tuple[np.ndar
     -------
     positions : (N, 3) float array, m
     held : int
-        Robots kept in place (empty cell, or starting outside their cell).
+        Robots kept in place (empty cell, or more than a step outside their cell).
     """
     p = cells.positions
     g = as_points_3d(targets, "targets", cells.n_robots)
@@ -47,8 +50,12 @@ def geometric_step_3d(cells: Cells3D, targets, max_step: float) -> tuple[np.ndar
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(length > max_step, max_step / length, 1.0)
     nxt = p + t[:, None] * d
-    hold = ~ok
-    if cells.ptr[-1]:
-        hold |= cells.violation(p) > INSIDE_TOL
+    outside = ok & (cells.violation(p) > INSIDE_TOL) if cells.ptr[-1] else np.zeros(len(p), dtype=bool)
+    if outside.any():
+        back, _ = cells.closest_points(p)
+        near = outside & (np.linalg.norm(back - p, axis=1) <= max_step)
+        nxt[near] = back[near]
+        outside &= ~near
+    hold = ~ok | outside
     nxt[hold] = p[hold]
     return nxt, int(hold.sum())
