@@ -5,8 +5,8 @@ jittered cubic grid (spacing 1 m = 5 r_s, jitter +-0.2 m), each robot aiming
 at its mirror image through the centre. Split into the neighbour search
 (Qhull's 3D Delaunay), building the half-spaces, and the closest-point QP +
 capped step; median of ``--repeats`` runs. Baseline in the same run: the 2D
-step (``compute_cells`` + ``geometric_step``) on the same number of robots on
-a jittered square grid.
+step (``compute_cells`` with Qhull neighbours + ``geometric_step``) on the same
+number of robots on a jittered square grid; all timed in turns.
 
 Part 2, the sphere swap of 1,000 robots (geometric) to success: steps,
 makespan, minimum (scaled) distance, collisions, wall time.
@@ -42,13 +42,15 @@ def _grid(n: int, dim: int, seed: int = 0) -> np.ndarray:
     return g + np.random.default_rng(seed).uniform(-0.2, 0.2, g.shape)
 
 
-def _median_time(fn, repeats: int) -> float:
-    times = []
+def _interleaved_medians(fns: dict, repeats: int) -> dict:
+    """Median wall time (s) of each function, timed in turns (A B C A B C ...) so load spikes hit all alike."""
+    times: dict = {k: [] for k in fns}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in times.items()}
 
 
 def step_times(sizes, repeats: int) -> list[dict]:
@@ -66,14 +68,20 @@ def step_times(sizes, repeats: int) -> list[dict]:
         targets = 2 * p.mean(axis=0) - p
         graph = voronoi_neighbours_3d(p)
         cells = buffered_cells_3d(p, R, neighbour_graph=graph)
-        t_nb = _median_time(lambda p=p: voronoi_neighbours_3d(p), repeats)
-        t_hs = _median_time(lambda p=p, g=graph: buffered_cells_3d(p, R, neighbour_graph=g), repeats)
-        t_qp = _median_time(lambda c=cells, t=targets: geometric_step_3d(c, t, 0.2), repeats)
-        t_all = _median_time(lambda p=p, t=targets: geometric_step_3d(buffered_cells_3d(p, R), t, 0.2), repeats)
         nxt, held = geometric_step_3d(cells, targets, 0.2)
         q = _grid(n, 2)
         tq = 2 * q.mean(axis=0) - q
-        t_2d = _median_time(lambda q=q, t=tq: geometric_step(compute_cells(q, R), q, t, 0.2), repeats)
+        med = _interleaved_medians(
+            {
+                "nb": lambda p=p: voronoi_neighbours_3d(p),
+                "hs": lambda p=p, g=graph: buffered_cells_3d(p, R, neighbour_graph=g),
+                "qp": lambda c=cells, t=targets: geometric_step_3d(c, t, 0.2),
+                "all": lambda p=p, t=targets: geometric_step_3d(buffered_cells_3d(p, R), t, 0.2),
+                "2d": lambda q=q, t=tq: geometric_step(compute_cells(q, R, neighbours="qhull"), q, t, 0.2),
+            },
+            repeats,
+        )
+        t_nb, t_hs, t_qp, t_all, t_2d = (med[k] for k in ("nb", "hs", "qp", "all", "2d"))
         rows.append(
             {
                 "N": n,
@@ -125,10 +133,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps-only", action="store_true", help="only part 1 (step times)")
     args = ap.parse_args()
     sizes = (100, 1000) if args.quick else (100, 1000, 10000)
     print("## step time (cells + geometric)\n")
     print(_markdown(step_times(sizes, args.repeats)), "\n", flush=True)
+    if args.steps_only:
+        return
     if not args.quick:
         print("## sphere swap, 1,000 robots\n")
         print(_markdown([_run(builtin.sphere(n=1000), "geometric")]), "\n", flush=True)
