@@ -249,7 +249,7 @@ def buffered_cells_3d(
     >>> cells = buffered_cells_3d([[0.0, 0, 0], [1.0, 0, 0]], 0.2)
     >>> p, ok = cells.closest_points([[2.0, 0, 0], [-2.0, 0, 0]])
     >>> np.round(p[:, 0], 6).tolist(), ok.tolist()
-    [[0.3, 0.7], [True, True]]
+    ([0.3, 0.7], [True, True])
     """
     p = as_points_3d(positions, "positions")
     r = float(safety_radius)
