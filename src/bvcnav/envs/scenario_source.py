@@ -62,7 +62,10 @@ class ScenarioSource:
             if not Path(scenario).is_file():
                 builtins = ", ".join(sorted(BUILTINS))
                 raise ValueError(f"scenario: {str(scenario)!r} is neither a built-in ({builtins}) nor a TOML file")
-            self._fixed = load_scenario(scenario)
+            loaded = load_scenario(scenario)
+            if not isinstance(loaded, Scenario):
+                raise ValueError(f"scenario: {str(scenario)!r} is a 3D scenario; the environments are 2D")
+            self._fixed = loaded
         elif callable(scenario):
             if opts:
                 raise ValueError("scenario_options: a generator takes none (bind them in the callable)")

@@ -26,16 +26,24 @@ default to the values shown; any key not listed here is an error)::
     # radius = 0.3            # optional, m: this robot's radius (default safety_radius)
     # max_speed = 0.5         # optional, m/s (default the top-level max_speed)
     # weight = 2.0            # optional, > 0: share of each pair's free gap (default 1)
+
+A document whose first robot has a 3-number ``start`` is a 3D scenario
+(:mod:`bvcnav.space3d.scenario`: ``[workspace] box``, a center ball,
+``downwash``); :func:`load_scenario` returns a ``Scenario3D`` for it.
 """
 
 from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .model import FLEET_FIELDS, CenterRegion, Scenario, ScenarioError, as_vector_field, show_value
+
+if TYPE_CHECKING:
+    from ..space3d.scenario import Scenario3D
 
 __all__ = ["load_scenario", "scenario_from_dict"]
 
@@ -214,8 +222,8 @@ def _mission_kwargs(data: dict, starts: list, goals: list, waypoints: list, loop
     return out
 
 
-def load_scenario(path) -> Scenario:
-    """Load and validate a scenario TOML file.
+def load_scenario(path) -> Scenario | Scenario3D:
+    """Load and validate a scenario TOML file (2D, or 3D when positions have 3 numbers).
 
     Parameters
     ----------
@@ -223,7 +231,7 @@ def load_scenario(path) -> Scenario:
 
     Returns
     -------
-    Scenario
+    Scenario or bvcnav.space3d.Scenario3D
 
     Raises
     ------
@@ -245,4 +253,8 @@ def load_scenario(path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: invalid TOML ({' '.join(str(exc).split())})") from None
+    from ..space3d.scenario import is_3d_document, scenario3d_from_dict  # NumPy only
+
+    if is_3d_document(data):
+        return scenario3d_from_dict(data)
     return scenario_from_dict(data)
