@@ -7,7 +7,8 @@ Usage::
 
 Labelled vs unlabelled (geometric controller): the same starts and the same goal
 set; labelled keeps the scenario's order (robot i -> goal i), unlabelled uses
-CAPT's assignment plus goal swaps between stuck neighbours. Lifelong: the
+CAPT's assignment plus goal swaps between stuck neighbours. Circles without a
+center region (with one, every robot must pass the centre whatever its goal). Lifelong: the
 ``warehouse`` built-in (shelves as obstacles, stations along the aisles),
 bvcnav geometric vs ORCA (pyrvo) and ORCA+shield, same seeded task stream.
 """
@@ -76,12 +77,12 @@ def main() -> None:
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, python {platform.python_version()}")
     scenes = [
-        ("circle_100", scenarios.circle(n=100), 3000),
+        ("circle_100", scenarios.circle(n=100, center_radius=None), 3000),
         ("packing_61", packing(61), 3000),
         ("formation_500", scenarios.formation(n=500), 3000),
     ]
     if not args.quick:
-        scenes.insert(1, ("circle_1000", scenarios.circle(n=1000, radius=200.0), 6000))
+        scenes.insert(1, ("circle_1000", scenarios.circle(n=1000, radius=200.0, center_radius=None), 6000))
     print(
         "| scene | assignment | arrived | makespan s | robots ever stuck | min distance m | collisions | goal swaps |"
     )

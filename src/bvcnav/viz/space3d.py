@@ -49,7 +49,7 @@ def _box_edges(ax, lo, hi) -> None:
 
 
 def _draw_cells(ax, result, step: int, colors, lo, hi) -> None:
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # type: ignore[import-untyped]
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
     from scipy.spatial import ConvexHull, QhullError
 
     from ..space3d.cells import buffered_cells_3d
