@@ -37,15 +37,19 @@ the robot takes the geometric controller's step (single integrator) or brakes
 at ``max_accel`` (double integrator; projected into the cell if needed), and is
 counted in ``solver_failures``. A robot with an empty cell stays put.
 
-Solvers (``solver``): ``"daqp"`` (default for the single integrator) solves
-the condensed QP in the inputs only (2T variables, dense) with the dual
-active-set solver DAQP, one workspace per robot hot-started from the previous
-step's active set (:mod:`bvcnav.controllers.mpc_dense`); the double integrator
-uses OSQP only. ``"osqp"`` solves the sparse QP above with OSQP (ADMM); its
-layouts (``layout``): ``"batched"`` stacks all robots into one block-diagonal
-OSQP problem; ``"per_robot"`` keeps one OSQP workspace per robot. With DAQP a
-solve counts as failed when its exit flag is < 1 (infeasible, iteration limit,
-cycling, ...). See ``docs/controllers.md`` for measured times.
+Solvers (``solver``): ``"batch"`` (the default, both dynamics) solves the
+condensed QP in the inputs only (2T variables, dense;
+:func:`~bvcnav.controllers.mpc_dense.condensed_qp`) for all robots in one
+compiled call, a dual active-set method hot-started per robot from its
+previous working set (:mod:`bvcnav.controllers.qp_batch`). ``"daqp"`` solves
+the same condensed QP (single integrator only) with DAQP, one workspace per
+robot (:mod:`bvcnav.controllers.mpc_dense`). ``"osqp"`` solves the sparse QP
+above with OSQP (ADMM); its layouts (``layout``): ``"batched"`` stacks all
+robots into one block-diagonal OSQP problem; ``"per_robot"`` keeps one OSQP
+workspace per robot. With DAQP a solve counts as failed when its exit flag is
+< 1 (infeasible, iteration limit, cycling, ...); with ``"batch"`` when it is
+not ``SOLVED`` (infeasible, iteration limit). See ``docs/controllers.md`` for
+measured times.
 """
 
 from __future__ import annotations
@@ -60,18 +64,16 @@ import scipy.sparse as sp
 
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes, max_violation
 from .base import Controller, StepInput, StepOutput
-from .mpc_dense import CondensedSingleIntegrator
+from .mpc_dense import OCTAGON_DIRS, CondensedSingleIntegrator, condensed_qp
+from .qp_batch import SOLVED, BatchedQP
 from .safety import finish_step
 
 __all__ = ["MPCController", "QPLayout", "build_qp_layout", "qp_vectors", "DYNAMICS", "LAYOUTS", "SOLVERS"]
 
 DYNAMICS = ("single_integrator", "double_integrator")
 LAYOUTS = ("batched", "per_robot")
-SOLVERS = ("daqp", "osqp")
+SOLVERS = ("batch", "daqp", "osqp")
 
-_C = 1.0 / math.sqrt(2.0)
-#: Normals of the 4 two-sided octagon rows, 45 degrees apart.
-OCTAGON_DIRS = np.array([[1.0, 0.0], [_C, _C], [0.0, 1.0], [-_C, _C]])
 #: Apothem / circumradius of the regular octagon.
 OCTAGON_APOTHEM = math.cos(math.pi / 8)
 
@@ -301,7 +303,7 @@ def _osqp_settings(max_iter, eps_abs, eps_rel, polish, adaptive_rho, check_termi
 
 
 class MPCController(Controller):
-    """BVC model-predictive controller solved with DAQP (condensed QP) or OSQP.
+    """BVC model-predictive controller: condensed QP (batched active set or DAQP) or sparse QP (OSQP).
 
     Parameters
     ----------
@@ -312,14 +314,17 @@ class MPCController(Controller):
     dynamics : {"single_integrator", "double_integrator"}
     max_accel : float, m/s^2
         Acceleration bound (double integrator only).
-    solver : {"daqp", "osqp"}, optional
-        QP backend. Default: ``"daqp"`` for the single integrator (condensed
-        dense QP, dual active set, hot-started), ``"osqp"`` for the double
-        integrator (the only backend it supports).
+    solver : {"batch", "daqp", "osqp"}, optional
+        QP backend. Default ``"batch"``: the condensed dense QP of all robots
+        in one compiled dual active-set solve, hot-started per robot.
+        ``"daqp"``: the same QP with DAQP (single integrator only).
+        ``"osqp"``: the sparse QP with OSQP.
+    iter_limit : int
+        ``"batch"``: active-set iterations per robot (reaching it is a failure).
     daqp_iter_limit : int
         DAQP active-set iteration limit (a solve reaching it is a failure).
     hot_start : bool
-        DAQP: start each robot's solve from its previous active set.
+        ``"batch"`` and ``"daqp"``: start each robot's solve from its previous active set.
     layout : {"batched", "per_robot"}
         OSQP: one block-diagonal problem for all robots, or one per robot.
     cell_margin : float, m
@@ -358,8 +363,10 @@ class MPCController(Controller):
         solver: str | None = None,
         daqp_iter_limit: int = 1000,
         hot_start: bool = True,
+        iter_limit: int = 1000,
     ):
         self.solver = solver
+        self.iter_limit = iter_limit
         self.daqp_iter_limit = daqp_iter_limit
         self.hot_start = hot_start
         self.horizon = horizon
@@ -398,19 +405,26 @@ class MPCController(Controller):
             raise ValueError("q, r: at least one must be > 0 (hint: r=0.1)")
         if not self.max_accel > 0:
             raise ValueError(f"max_accel: expected a number > 0, got {self.max_accel!r}")
+        if isinstance(self.iter_limit, bool) or int(self.iter_limit) != self.iter_limit or self.iter_limit < 1:
+            raise ValueError(f"iter_limit: expected an integer >= 1, got {self.iter_limit!r}")
         if not self.cell_margin >= 0:
             raise ValueError(f"cell_margin: expected a number >= 0, got {self.cell_margin!r}")
 
     def reset(self, scenario) -> None:
         super().reset(scenario)
         self._validate()
-        #: the backend in use ("daqp" or "osqp")
-        self.backend = self.solver or ("daqp" if self.dynamics == "single_integrator" else "osqp")
+        #: the backend in use ("batch", "daqp" or "osqp")
+        self.backend = self.solver or "batch"
         n = scenario.n_robots
         self.velocities = np.zeros((n, 2))
         self._K = 0
         self._solvers: list | None = None
         self._z: np.ndarray | None = None
+        self._batch: BatchedQP | None = None
+
+    def _max_speeds(self, n: int) -> np.ndarray:
+        """Speed limit of each robot ``(N,)``, m/s (the one place the MPC reads it)."""
+        return np.broadcast_to(np.asarray(self.scenario.max_speed, dtype=float), (n,))
 
     def _build(self, K: int, n: int):
         sc = self.scenario
@@ -471,6 +485,8 @@ class MPCController(Controller):
         n = len(p)
         dt = sc.dt
         max_step = sc.max_speed * dt
+        if self.backend == "batch":
+            return self._step_batch(p, tg, cells, n, dt, max_step)
         counts = cells.counts
         K = max(int(counts.max()) if n else 0, 4)
         if self._solvers is None or K > self._K:
@@ -546,14 +562,8 @@ class MPCController(Controller):
         if nx == 4:
             v1 = np.where(ok[:, None], np.nan_to_num(z[:, L.ix(1) + 2 : L.ix(1) + 4]), 0.0)
         failed = ~ok & ~hp.empty
-        if failed.any() and nx == 4:
-            # brake as hard as allowed: v_1 = v_0 - dt a, ||a|| <= max_accel
-            v0 = self.velocities[failed]
-            dv = np.linalg.norm(v0, axis=1, keepdims=True)
-            cut = np.minimum(dv, self.max_accel * dt)
-            a = -v0 / np.maximum(dv, 1e-300) * (cut / dt)
-            p1[failed] = p[failed] + dt * v0 + 0.5 * dt * dt * a
-            v1[failed] = v0 + dt * a
+        if nx == 4:
+            _brake(p, self.velocities, failed, p1, v1, dt, self.max_accel)
         v1[hp.empty] = 0.0
         safe = finish_step(
             cells, p, p1, max_step=max_step, failed=failed if nx == 2 else None, targets=tg, halfplanes=hp
@@ -568,6 +578,50 @@ class MPCController(Controller):
         if nx == 4:
             diag.last_plan_velocities = np.where(ok[:, None, None], states[:, :, 2:], np.nan)
         return StepOutput(p1, solver_failures=int(failed.sum()), projections=safe.projected)
+
+    def _step_batch(self, p, tg, cells, n, dt, max_step):
+        """One step with the batched condensed backend (both dynamics)."""
+        double = self.dynamics == "double_integrator"
+        if self._batch is None:
+            self._cqp = condensed_qp(self.dynamics, self.horizon, dt, self.q, self.r, self.qf)
+            self._batch = BatchedQP(self._cqp.pattern, self.iter_limit, hot_start=self.hot_start)
+        cq = self._cqp
+        T = cq.horizon
+        hp = cell_halfplanes(cells)
+        v0 = self.velocities if (double and self.velocities.shape == (n, 2)) else np.zeros((n, 2))
+        b_rel = np.where(hp.mask, hp.b - np.einsum("nkd,nd->nk", hp.A, p) - self.cell_margin, np.inf)
+        t0 = time.perf_counter()
+        v, flags = self._batch.solve(
+            cq.linear_cost(tg - p, v0),
+            hp.A,
+            b_rel,
+            cq.limits(self._max_speeds(n), self.max_accel),
+            cq.offsets(v0),
+            hp.empty,
+        )
+        self.diagnostics.solve_times.append(time.perf_counter() - t0)
+        self.diagnostics.iterations.append(self._batch.iterations.copy())
+        u = v @ cq.Rinv.T
+        ok = (flags == SOLVED) & np.isfinite(u).all(axis=1)
+        uu = np.where(ok[:, None], u, 0.0)
+        rel = (uu @ cq.Sp.T + v0 @ cq.Cv.T).reshape(n, T, 2)  # p_1..p_T - p_0
+        vel = (uu @ cq.Sv.T).reshape(n, T, 2) + v0[:, None, :]
+        p1 = p + np.where(ok[:, None], rel[:, 0], 0.0)
+        failed = ~ok & ~hp.empty
+        if double:
+            v1 = np.where(ok[:, None], vel[:, 0], 0.0)
+            _brake(p, v0, failed, p1, v1, dt, self.max_accel)
+            v1[hp.empty] = 0.0
+        safe = finish_step(
+            cells, p, p1, max_step=max_step, failed=None if double else failed, targets=tg, halfplanes=hp
+        )
+        self.velocities = v1 if double else np.zeros((n, 2))
+        diag = self.diagnostics
+        diag.last_plan = np.where(ok[:, None, None], p[:, None, :] + rel, np.nan)
+        diag.last_plan_velocities = np.where(ok[:, None, None], vel, np.nan) if double else np.zeros_like(rel)
+        diag.last_inputs = np.where(ok[:, None], u, np.nan)
+        n_failed = int(failed.sum()) if double else safe.failed
+        return StepOutput(safe.positions, solver_failures=n_failed, projections=safe.projected)
 
     def _step_daqp(self, inp, p, tg, cells, n, dt, max_step):
         """One step with the condensed DAQP backend (single integrator)."""
@@ -604,6 +658,21 @@ class MPCController(Controller):
         rel = z[:, : L.horizon * L.nx].reshape(len(p), L.horizon, L.nx)[:, :, :2]
         viol = max_violation(hp, rel + p[:, None, :])
         return np.nan_to_num(viol, nan=np.inf).max(axis=1) <= _INACCURATE_TOL
+
+
+def _brake(p, v0, failed, p1, v1, dt, max_accel):
+    """Failed double-integrator robots brake as hard as allowed: ``v_1 = v_0 - dt a``, ``||a|| <= max_accel``.
+
+    Writes ``p1`` and ``v1`` (N, 2) of the ``failed`` robots in place.
+    """
+    if not failed.any():
+        return
+    vf = v0[failed]
+    dv = np.linalg.norm(vf, axis=1, keepdims=True)
+    cut = np.minimum(dv, max_accel * dt)
+    a = -vf / np.maximum(dv, 1e-300) * (cut / dt)
+    p1[failed] = p[failed] + dt * vf + 0.5 * dt * dt * a
+    v1[failed] = vf + dt * a
 
 
 def _shift_plan(z: np.ndarray, L: QPLayout) -> np.ndarray:

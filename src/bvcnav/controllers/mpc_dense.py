@@ -28,6 +28,7 @@ working set.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,12 +38,18 @@ except ImportError:  # pragma: no cover - depends on the environment
     daqp = None
 
 from ..geometry.halfplanes import HalfPlanes
+from .qp_batch import RowPattern
 
-__all__ = ["CondensedSingleIntegrator", "condensed_matrices"]
+__all__ = ["CondensedSingleIntegrator", "CondensedQP", "condensed_matrices", "condensed_qp", "OCTAGON_DIRS"]
 
 #: Stand-in for an infinite bound (DAQP treats |b| >= 1e30 as absent).
 _INF = 1e30
 _C = 1.0 / math.sqrt(2.0)
+#: Normals of the 4 two-sided octagon rows, 45 degrees apart.
+OCTAGON_DIRS = np.array([[1.0, 0.0], [_C, _C], [0.0, 1.0], [-_C, _C]])
+
+#: Channels of :func:`condensed_qp` (rows of :class:`~bvcnav.controllers.qp_batch.RowPattern`).
+CH_INPUT, CH_POSITION, CH_VELOCITY = 0, 1, 2
 
 
 def condensed_matrices(horizon: int, dt: float, q: float, r: float, qf: float):
@@ -57,6 +64,137 @@ def condensed_matrices(horizon: int, dt: float, q: float, r: float, qf: float):
     H = 0.5 * (H + H.T)
     F = -2.0 * S.T @ W @ np.kron(np.ones((T, 1)), np.eye(2))
     return S, H, F
+
+
+def _prediction(horizon: int, dt: float, double: bool):
+    """``p - p_0 = Sp u + Cv v_0`` and ``v = Sv u + v_0`` (stacked over ``t = 1..T``, 2T rows each)."""
+    T = int(horizon)
+    t = np.arange(T)
+    lower = t[:, None] >= t[None, :]
+    if not double:
+        Sp = dt * np.kron(lower.astype(float), np.eye(2))
+        return Sp, np.zeros((2 * T, 2)), np.zeros((2 * T, 2 * T))
+    # p_{t+1} = p_t + dt v_t + dt^2/2 u_t: u_s enters p_{t+1} with dt^2 (t - s + 1/2)
+    Sp = dt * dt * np.kron(np.where(lower, t[:, None] - t[None, :] + 0.5, 0.0), np.eye(2))
+    Cv = dt * np.kron((t + 1.0)[:, None], np.eye(2))
+    Sv = dt * np.kron(lower.astype(float), np.eye(2))
+    return Sp, Cv, Sv
+
+
+@dataclass(frozen=True, eq=False)
+class CondensedQP:
+    """The MPC QP in the inputs only, in least-distance form ``v = R u`` (``H = R'R``).
+
+    For ``u = (u_0..u_{T-1})`` (n = 2T) the cost of Zhou's Problem 1 is
+    ``u'Hu/2 + f'u + const`` with ``H = 2 (Sp'W Sp + r I)`` and
+    ``f = 2 Sp'W (Cv v_0 - G)`` (``G`` the target relative to ``p_0``, tiled);
+    with ``v = R u`` it is ``v'v/2 + (R^-T f)'v``.
+
+    Attributes
+    ----------
+    dynamics : str
+    horizon, n : int
+    Rinv : (n, n) float array
+        ``u = Rinv v``.
+    Fg, Fv0 : (n, 2) float arrays
+        ``f_v = Fg (g - p_0) + Fv0 v_0``.
+    Sp, Cv, Sv : arrays
+        ``p_{1..T} - p_0 = Sp u + Cv v_0``, ``v_{1..T} = Sv u + v_0`` (``(2T, .)``).
+    pattern : RowPattern
+        Channels ``u_t`` (0), ``p_t - p_0`` (1), ``v_t`` (2, double integrator);
+        fixed rows: the input octagon (speed or acceleration) and, for the
+        double integrator, ``v_T = 0`` (2 equalities, first) and the speed
+        octagon of ``v_1..v_{T-1}``.
+    """
+
+    dynamics: str
+    horizon: int
+    n: int
+    Rinv: np.ndarray
+    Fg: np.ndarray
+    Fv0: np.ndarray
+    Sp: np.ndarray
+    Cv: np.ndarray
+    Sv: np.ndarray
+    pattern: RowPattern
+
+    def linear_cost(self, rel_target: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """``f_v (N, n)`` for targets relative to the robots ``(N, 2)`` and velocities ``(N, 2)``."""
+        return rel_target @ self.Fg.T + v0 @ self.Fv0.T
+
+    def limits(self, max_speed: np.ndarray, max_accel: float) -> np.ndarray:
+        """Channel limits ``(N, C)``: octagon apothems of the input (and speed) bounds."""
+        apo = math.cos(math.pi / 8)
+        N = len(max_speed)
+        lim = np.zeros((N, self.pattern.n_channels))
+        if self.dynamics == "single_integrator":
+            lim[:, CH_INPUT] = max_speed * apo
+        else:
+            lim[:, CH_INPUT] = max_accel * apo
+            lim[:, CH_VELOCITY] = max_speed * apo
+        return lim
+
+    def offsets(self, v0: np.ndarray) -> np.ndarray:
+        """Channel offsets ``(N, C, T, 2)`` of the initial velocities ``v0 (N, 2)``."""
+        T = self.horizon
+        off = np.zeros((len(v0), self.pattern.n_channels, T, 2))
+        if self.dynamics == "double_integrator":
+            off[:, CH_POSITION] = (v0 @ self.Cv.T).reshape(-1, T, 2)
+            off[:, CH_VELOCITY] = v0[:, None, :]
+        return off
+
+
+def condensed_qp(dynamics: str, horizon: int, dt: float, q: float, r: float, qf: float) -> CondensedQP:
+    """The condensed QP of one robot (see :class:`CondensedQP`).
+
+    Parameters
+    ----------
+    dynamics : {"single_integrator", "double_integrator"}
+    horizon : int
+        T.
+    dt : float, s
+    q, r, qf : float
+        Weights ``Q = q I``, ``R = r I``, ``Q_f = qf I``.
+    """
+    T = int(horizon)
+    double = dynamics == "double_integrator"
+    Sp, Cv, Sv = _prediction(T, dt, double)
+    w = np.full(T, float(q))
+    w[-1] = qf
+    W = np.kron(np.diag(w), np.eye(2))
+    H = 2.0 * (Sp.T @ W @ Sp + r * np.eye(2 * T))
+    H = 0.5 * (H + H.T)
+    R = np.linalg.cholesky(H).T  # H = R'R
+    Rinv = np.linalg.solve(R, np.eye(2 * T))
+    tile = np.kron(np.ones((T, 1)), np.eye(2))
+    Fg = Rinv.T @ (-2.0 * Sp.T @ W @ tile)
+    Fv0 = Rinv.T @ (2.0 * Sp.T @ W @ Cv)
+    chans = [Rinv, Sp @ Rinv] + ([Sv @ Rinv] if double else [])
+    Y = np.stack([c.reshape(T, 2, 2 * T) for c in chans])
+    ch, st, dr, coef = [], [], [], []
+
+    def octagon(channel, stages):
+        for t in stages:
+            for d in OCTAGON_DIRS:
+                for sign in (1.0, -1.0):
+                    ch.append(channel)
+                    st.append(t)
+                    dr.append(sign * d)
+                    coef.append(1.0)
+
+    n_eq = 0
+    if double:  # v_T = 0 (the axis rows; the diagonal ones are then implied)
+        for d in ((1.0, 0.0), (0.0, 1.0)):
+            ch.append(CH_VELOCITY)
+            st.append(T - 1)
+            dr.append(np.array(d))
+            coef.append(0.0)
+        n_eq = 2
+    octagon(CH_INPUT, range(T))
+    if double:
+        octagon(CH_VELOCITY, range(T - 1))
+    pattern = RowPattern(Y, ch, st, np.array(dr), coef, n_eq, CH_POSITION)
+    return CondensedQP(dynamics, T, 2 * T, Rinv, Fg, Fv0, Sp, Cv, Sv, pattern)
 
 
 class CondensedSingleIntegrator:

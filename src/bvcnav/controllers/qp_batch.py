@@ -1,0 +1,709 @@
+"""Batched dense dual active-set QP solver (numba) for condensed BVC MPC problems.
+
+Every robot ``i`` solves one small strictly convex QP in least-distance form
+(Goldfarb & Idnani 1983; the dual active-set method of DAQP, Arnström,
+Bemporad & Axehill 2022)::
+
+    minimise   v'v / 2 + f_i' v                      v in R^n (n = 2T)
+    subject to dir_j . (Y[c_j, t_j] v + off_i[c_j, t_j]) <= bound_ij   (equality for j < n_eq)
+
+A row is a 2-vector direction applied to one *channel* ``c`` (a quantity of
+the plan that is linear in ``v``: the inputs ``u_t``, the positions ``p_t``,
+the velocities ``v_t``) at one stage ``t``; ``Y (C, T, 2, n)`` maps ``v`` to
+all channels and is the same for every robot, ``off (N, C, T, 2)`` adds the
+robot's initial-state terms. Rows come in two kinds:
+
+* fixed rows, the same for every robot (speed and acceleration octagons,
+  ``v_T = 0``): channel, stage, direction, and a bound
+  ``bound_coef_j * limits[i, c_j]`` (per-robot limits, e.g. speeds);
+* cell rows: the robot's cell half-planes ``A_i[k] . p_t <= b_i[k]`` on the
+  position channel for every stage (``K`` per stage; ``b = +inf`` rows are
+  absent).
+
+Rows are never formed as a matrix: evaluating all of them at a point costs
+``C T`` small mat-vecs, and only the working set's rows are built.
+
+The dual active-set iteration keeps a working set ``W`` of independent rows
+with multipliers ``lambda_W`` (``>= 0`` for inequalities) and the ``LDL'``
+factors of ``G = M_W M_W'``. With ``H = I`` the primal point is
+``v = -f - M_W' lambda``; each iteration either
+
+1. solves ``G lambda* = -(d_W + M_W f)``; if ``lambda*`` is dual feasible, takes
+   it and adds the most violated row (optimal when none is violated by more
+   than ``primal_tol``), or
+2. steps from ``lambda`` toward ``lambda*`` until a multiplier reaches 0 and
+   drops that row;
+
+a row linearly dependent on ``W`` is added by moving ``lambda`` along the
+null direction of ``[M_W; m_j]'`` until a multiplier of ``W`` reaches 0 (none:
+the QP is infeasible). A hot start re-adds the previous step's working set
+(cell rows matched by their normal, since a cell's edges are renumbered from
+step to step) with ``lambda = 0``, which is dual feasible.
+
+Exit flags: :data:`SOLVED`, :data:`INFEASIBLE`, :data:`ITERATION_LIMIT`,
+:data:`SKIPPED` (robot not solved: empty cell).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from numba import njit, prange
+
+from .. import threads
+
+__all__ = [
+    "SOLVED",
+    "INFEASIBLE",
+    "ITERATION_LIMIT",
+    "SKIPPED",
+    "PARALLEL_MIN_N",
+    "RowPattern",
+    "BatchedQP",
+]
+
+SOLVED = 1
+INFEASIBLE = -1
+ITERATION_LIMIT = -4
+SKIPPED = 0
+
+#: Fewest robots for which the solve runs multi-threaded (a QP costs ~100x a cell clip).
+PARALLEL_MIN_N = 64
+#: A new row is dependent on the working set if its pivot is below this fraction of its squared norm.
+_SINGULAR = 1e-10
+#: Hot start: a stored cell row is matched to the current edge of most similar normal, if cos >= this.
+_MATCH_COS = 0.9
+
+
+class RowPattern:
+    """The robot-independent part of the QP family (see the module docstring).
+
+    Parameters
+    ----------
+    Y : (C, T, 2, n) float array
+        Channel maps: channel ``c`` at stage ``t`` is ``Y[c, t] @ v + off[c, t]``.
+    channel, stage : (F,) int arrays
+        Channel and stage of each fixed row.
+    direction : (F, 2) float array
+        Direction of each fixed row.
+    bound_coef : (F,) float array
+        Fixed row ``j`` has the bound ``bound_coef[j] * limits[i, channel[j]]``.
+    n_eq : int
+        The first ``n_eq`` fixed rows are equalities.
+    cell_channel : int
+        Channel the cell half-planes apply to (the positions), at every stage.
+    """
+
+    def __init__(self, Y, channel, stage, direction, bound_coef, n_eq: int, cell_channel: int):
+        self.Y = np.ascontiguousarray(Y, dtype=float)
+        self.channel = np.ascontiguousarray(channel, dtype=np.int64)
+        self.stage = np.ascontiguousarray(stage, dtype=np.int64)
+        self.direction = np.ascontiguousarray(direction, dtype=float)
+        self.bound_coef = np.ascontiguousarray(bound_coef, dtype=float)
+        self.n_eq = int(n_eq)
+        self.cell_channel = int(cell_channel)
+        C, T, two, n = self.Y.shape
+        if two != 2 or not (0 <= self.cell_channel < C):
+            raise ValueError(f"Y: expected shape (C, T, 2, n) with cell_channel < C, got {self.Y.shape}")
+        self.n_channels, self.horizon, self.n = C, T, n
+        #: channel Gram matrix Y Y' (C, T, 2, C, T, 2): inner products of rows
+        self.gram = np.einsum("ctea,sufa->ctesuf", self.Y, self.Y)
+        g = self.gram[self.channel, self.stage, :, self.channel, self.stage, :]  # (F, 2, 2)
+        #: 1 / norm of each fixed row in v-space
+        self.fixed_inv_norm = 1.0 / np.sqrt(np.einsum("fe,feg,fg->f", self.direction, g, self.direction))
+
+
+# --------------------------------------------------------------------------- kernel
+# A row is (channel c, stage t, direction d): its v-space vector is d' Y[c, t], and the
+# inner product of two rows is d1' Gamma[c1, t1, :, c2, t2, :] d2 with the channel Gram
+# matrix Gamma = Y Y' (precomputed), so the working set never stores row vectors.
+
+
+@njit(cache=True)
+def _inner(G, c1, t1, a0, a1, c2, t2, b0, b1):
+    return a0 * (G[c1, t1, 0, c2, t2, 0] * b0 + G[c1, t1, 0, c2, t2, 1] * b1) + a1 * (
+        G[c1, t1, 1, c2, t2, 0] * b0 + G[c1, t1, 1, c2, t2, 1] * b1
+    )
+
+
+@njit(cache=True)
+def _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z):
+    """Pivot of appending row (c, t, d) to the ``LDL'`` of the working set's Gram; fills ``L[nw, :nw]``, ``z``."""
+    gjj = _inner(G, c, t, d0, d1, c, t, d0, d1)
+    for i in range(nw):
+        g = _inner(G, wc[i], wt[i], wd[i, 0], wd[i, 1], c, t, d0, d1)
+        for m in range(i):
+            g -= L[i, m] * z[m]
+        z[i] = g  # z = L^-1 g
+    dnew = gjj
+    for i in range(nw):
+        L[nw, i] = z[i] / D[i]
+        dnew -= L[nw, i] * z[i]
+    return dnew, gjj
+
+
+@njit(cache=True)
+def _ldl_solve(L, D, nw, rhs, out):
+    for i in range(nw):
+        s = rhs[i]
+        for m in range(i):
+            s -= L[i, m] * out[m]
+        out[i] = s
+    for i in range(nw):
+        out[i] /= D[i]
+    for i in range(nw - 1, -1, -1):
+        s = out[i]
+        for m in range(i + 1, nw):
+            s -= L[m, i] * out[m]
+        out[i] = s
+
+
+@njit(cache=True)
+def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, w):
+    """Remove working-set entry ``q`` (delete its row and column of ``LDL'``, rank-1 update the rest)."""
+    alpha = D[q]
+    for r in range(q + 1, nw):
+        w[r - 1] = L[r, q]
+    for r in range(q + 1, nw):
+        widx[r - 1] = widx[r]
+        wc[r - 1] = wc[r]
+        wt[r - 1] = wt[r]
+        wd[r - 1, 0] = wd[r, 0]
+        wd[r - 1, 1] = wd[r, 1]
+        lam[r - 1] = lam[r]
+        dW[r - 1] = dW[r]
+        D[r - 1] = D[r]
+        for m in range(q):
+            L[r - 1, m] = L[r, m]
+        for m in range(q + 1, r):
+            L[r - 1, m - 1] = L[r, m]
+    nw -= 1
+    # trailing block: L22 D2 L22' + D_q l l' (Gill, Golub, Murray & Saunders 1974, method C1)
+    for j in range(q, nw):
+        p = w[j]
+        dj = D[j] + alpha * p * p
+        beta = p * alpha / dj
+        alpha = D[j] * alpha / dj
+        D[j] = dj
+        for r in range(j + 1, nw):
+            w[r] -= p * L[r, j]
+            L[r, j] += beta * w[r]
+    return nw
+
+
+@njit(cache=True)
+def _solve_one(
+    i,
+    Y,
+    G,
+    ch,
+    st,
+    dr,
+    coef,
+    fnorm,
+    n_eq,
+    cell_ch,
+    A,
+    b,
+    lim,
+    off,
+    f,
+    ws,
+    ws_dir,
+    ws_n,
+    iter_limit,
+    primal_tol,
+    v_out,
+    work,
+):
+    """Solve robot ``i``'s QP, hot-started from ``ws[i, :ws_n[i]]``; returns (flag, iterations)."""
+    C, T, _, n = Y.shape
+    nF = ch.shape[0]
+    K = A.shape[1]
+    A_i = A[i]
+    b_i = b[i]
+    lim_i = lim[i]
+    off_i = off[i]
+    f_i = f[i]
+    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, cnorm, inW = work
+    maxw = D.shape[0] - 1
+    v = v_out[i]
+    # Y f (for M_W f) and the norms of the cell rows (violations are compared per unit row norm)
+    for c in range(C):
+        for t in range(T):
+            for e in range(2):
+                s = 0.0
+                for a in range(n):
+                    s += Y[c, t, e, a] * f_i[a]
+                yf[c, t, e] = s
+    for t in range(T):
+        for k in range(K):
+            nr = _inner(G, cell_ch, t, A_i[k, 0], A_i[k, 1], cell_ch, t, A_i[k, 0], A_i[k, 1])
+            cnorm[t * K + k] = 1.0 / np.sqrt(max(nr, 1e-300))
+    for j in range(nF + T * K):
+        inW[j] = False
+    nw = 0
+    # equalities first, then the previous working set (hot start), all with lambda = 0 (dual feasible)
+    n_prev = ws_n[i]
+    for q in range(n_eq + n_prev):
+        if q < n_eq:
+            j = q
+        else:
+            j = ws[i, q - n_eq]
+            if j < n_eq:
+                continue
+            if j >= nF:  # cell row of stage j - nF: the current edge whose normal is closest to the stored one
+                t = j - nF
+                best = -1
+                bc = _MATCH_COS
+                for k in range(K):
+                    if np.isfinite(b_i[k]):
+                        cs = A_i[k, 0] * ws_dir[i, q - n_eq, 0] + A_i[k, 1] * ws_dir[i, q - n_eq, 1]
+                        if cs >= bc:
+                            bc = cs
+                            best = k
+                if best < 0:
+                    continue
+                j = nF + t * K + best
+        if inW[j] or nw >= maxw:
+            continue
+        if j < nF:
+            c, t, d0, d1 = ch[j], st[j], dr[j, 0], dr[j, 1]
+            d = coef[j] * lim_i[c]
+        else:
+            t = (j - nF) // K
+            k = j - nF - t * K
+            c, d0, d1 = cell_ch, A_i[k, 0], A_i[k, 1]
+            d = b_i[k]
+        d -= d0 * off_i[c, t, 0] + d1 * off_i[c, t, 1]
+        if not np.isfinite(d):
+            continue
+        dnew, gjj = _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z)
+        if dnew <= _SINGULAR * gjj:
+            if q < n_eq:
+                return INFEASIBLE, 0  # dependent equalities (not produced by the builders)
+            continue
+        D[nw] = dnew
+        widx[nw], wc[nw], wt[nw], wd[nw, 0], wd[nw, 1] = j, c, t, d0, d1
+        lam[nw] = 0.0
+        dW[nw] = d
+        inW[j] = True
+        nw += 1
+    flag = ITERATION_LIMIT
+    it = 0
+    while it < iter_limit:
+        it += 1
+        # lambda* of the equality-constrained problem on W: G lambda* = -(d_W + M_W f)
+        for q in range(nw):
+            rhs[q] = -(dW[q] + wd[q, 0] * yf[wc[q], wt[q], 0] + wd[q, 1] * yf[wc[q], wt[q], 1])
+        _ldl_solve(L, D, nw, rhs, lstar)
+        block = -1
+        alpha = 1.0
+        for q in range(n_eq, nw):
+            if lstar[q] < 0.0:
+                a_q = lam[q] / (lam[q] - lstar[q])
+                if block < 0 or a_q < alpha:
+                    alpha = a_q
+                    block = q
+        if block >= 0:  # step toward lambda* until a multiplier reaches 0, drop that row
+            for q in range(nw):
+                lam[q] += alpha * (lstar[q] - lam[q])
+            inW[widx[block]] = False
+            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, z)
+            continue
+        for q in range(nw):
+            lam[q] = lstar[q]
+        # primal point v = -f - M_W' lambda, its channels, and the most violated row
+        for a in range(n):
+            v[a] = -f_i[a]
+        for q in range(nw):
+            c, t, d0, d1, lq = wc[q], wt[q], wd[q, 0], wd[q, 1], lam[q]
+            for a in range(n):
+                v[a] -= lq * (d0 * Y[c, t, 0, a] + d1 * Y[c, t, 1, a])
+        for c in range(C):
+            for t in range(T):
+                for e in range(2):
+                    s = off_i[c, t, e]
+                    for a in range(n):
+                        s += Y[c, t, e, a] * v[a]
+                    y[c, t, e] = s
+        worst = 0.0
+        jw = -1
+        for j in range(nF):
+            if not inW[j]:
+                c = ch[j]
+                t = st[j]
+                g = dr[j, 0] * y[c, t, 0] + dr[j, 1] * y[c, t, 1] - coef[j] * lim_i[c]
+                if g > primal_tol and g * fnorm[j] > worst:
+                    worst = g * fnorm[j]
+                    jw = j
+        for t in range(T):
+            for k in range(K):
+                j = nF + t * K + k
+                if not inW[j]:
+                    g = A_i[k, 0] * y[cell_ch, t, 0] + A_i[k, 1] * y[cell_ch, t, 1] - b_i[k]
+                    if g > primal_tol and g * cnorm[t * K + k] > worst:
+                        worst = g * cnorm[t * K + k]
+                        jw = j
+        if jw < 0:
+            flag = SOLVED
+            break
+        if jw < nF:
+            c, t, d0, d1 = ch[jw], st[jw], dr[jw, 0], dr[jw, 1]
+            d = coef[jw] * lim_i[c]
+        else:
+            t = (jw - nF) // K
+            k = jw - nF - t * K
+            c, d0, d1 = cell_ch, A_i[k, 0], A_i[k, 1]
+            d = b_i[k]
+        d -= d0 * off_i[c, t, 0] + d1 * off_i[c, t, 1]
+        dnew, gjj = _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z)
+        lam_new = 0.0
+        if dnew <= _SINGULAR * gjj or nw >= maxw:
+            # m_j = M_W' x: move lambda along (-x, 1) until an inequality multiplier of W reaches 0
+            for q in range(nw):
+                lstar[q] = z[q] / D[q]
+            for q in range(nw - 1, -1, -1):
+                s = lstar[q]
+                for m in range(q + 1, nw):
+                    s -= L[m, q] * lstar[m]
+                lstar[q] = s  # x = G^-1 g
+            block = -1
+            alpha = 0.0
+            for q in range(n_eq, nw):
+                if lstar[q] > 0.0:
+                    a_q = lam[q] / lstar[q]
+                    if block < 0 or a_q < alpha:
+                        alpha = a_q
+                        block = q
+            if block < 0:
+                flag = INFEASIBLE
+                break
+            for q in range(nw):
+                lam[q] -= alpha * lstar[q]
+            inW[widx[block]] = False
+            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, rhs)
+            lam_new = alpha
+            dnew, gjj = _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z)
+            if dnew <= _SINGULAR * gjj:
+                flag = INFEASIBLE
+                break
+        D[nw] = dnew
+        widx[nw], wc[nw], wt[nw], wd[nw, 0], wd[nw, 1] = jw, c, t, d0, d1
+        lam[nw] = lam_new
+        dW[nw] = d
+        inW[jw] = True
+        nw += 1
+    # keep the working set (inequalities with lambda > 0) for the next step's hot start
+    m = 0
+    for q in range(n_eq, nw):
+        if lam[q] > 0.0:
+            j = widx[q]
+            ws[i, m] = j
+            if j >= nF:  # stored as its stage and normal: the next cell has other edges (and K)
+                ws[i, m] = nF + wt[q]
+                ws_dir[i, m, 0] = wd[q, 0]
+                ws_dir[i, m, 1] = wd[q, 1]
+            m += 1
+    ws_n[i] = m
+    return flag, it
+
+
+@njit(cache=True)
+def _solve_range(
+    lo,
+    hi,
+    Y,
+    G,
+    ch,
+    st,
+    dr,
+    coef,
+    fnorm,
+    n_eq,
+    cell_ch,
+    A,
+    b,
+    lim,
+    off,
+    f,
+    skip,
+    ws,
+    ws_dir,
+    ws_n,
+    iter_limit,
+    primal_tol,
+    v_out,
+    flags,
+    iters,
+):
+    C, T, _, n = Y.shape
+    maxw = n
+    K = A.shape[1]
+    work = (
+        np.zeros((maxw + 1, maxw + 1)),
+        np.empty(maxw + 1),
+        np.empty(maxw + 1),
+        np.empty(maxw + 1, dtype=np.int64),
+        np.empty(maxw + 1, dtype=np.int64),
+        np.empty(maxw + 1, dtype=np.int64),
+        np.empty((maxw + 1, 2)),
+        np.empty(maxw + 1),
+        np.empty(maxw + 1),
+        np.empty(maxw + 1),
+        np.empty(maxw + 1),
+        np.empty((C, T, 2)),
+        np.empty((C, T, 2)),
+        np.empty(T * K),
+        np.empty(ch.shape[0] + T * K, dtype=np.bool_),
+    )
+    for i in range(lo, hi):
+        if skip[i]:
+            flags[i] = SKIPPED
+            iters[i] = 0
+            ws_n[i] = 0
+            continue
+        fl, it = _solve_one(
+            i,
+            Y,
+            G,
+            ch,
+            st,
+            dr,
+            coef,
+            fnorm,
+            n_eq,
+            cell_ch,
+            A,
+            b,
+            lim,
+            off,
+            f,
+            ws,
+            ws_dir,
+            ws_n,
+            iter_limit,
+            primal_tol,
+            v_out,
+            work,
+        )
+        flags[i] = fl
+        iters[i] = it
+
+
+@njit(cache=True)
+def _solve_serial(
+    Y,
+    G,
+    ch,
+    st,
+    dr,
+    coef,
+    fnorm,
+    n_eq,
+    cell_ch,
+    A,
+    b,
+    lim,
+    off,
+    f,
+    skip,
+    ws,
+    ws_dir,
+    ws_n,
+    iter_limit,
+    primal_tol,
+    v_out,
+    flags,
+    iters,
+):
+    _solve_range(
+        0,
+        A.shape[0],
+        Y,
+        G,
+        ch,
+        st,
+        dr,
+        coef,
+        fnorm,
+        n_eq,
+        cell_ch,
+        A,
+        b,
+        lim,
+        off,
+        f,
+        skip,
+        ws,
+        ws_dir,
+        ws_n,
+        iter_limit,
+        primal_tol,
+        v_out,
+        flags,
+        iters,
+    )
+
+
+@njit(cache=True, parallel=True)
+def _solve_threaded(
+    Y,
+    G,
+    ch,
+    st,
+    dr,
+    coef,
+    fnorm,
+    n_eq,
+    cell_ch,
+    A,
+    b,
+    lim,
+    off,
+    f,
+    skip,
+    ws,
+    ws_dir,
+    ws_n,
+    iter_limit,
+    primal_tol,
+    v_out,
+    flags,
+    iters,
+    chunks,
+):
+    N = A.shape[0]
+    for c in prange(chunks):
+        _solve_range(
+            c * N // chunks,
+            (c + 1) * N // chunks,
+            Y,
+            G,
+            ch,
+            st,
+            dr,
+            coef,
+            fnorm,
+            n_eq,
+            cell_ch,
+            A,
+            b,
+            lim,
+            off,
+            f,
+            skip,
+            ws,
+            ws_dir,
+            ws_n,
+            iter_limit,
+            primal_tol,
+            v_out,
+            flags,
+            iters,
+        )
+
+
+def _chunks(n_robots: int) -> int:
+    """Threads for a solve over ``n_robots`` (the policy of :mod:`bvcnav.threads`, lower threshold)."""
+    if n_robots < PARALLEL_MIN_N or threading.current_thread() is not threading.main_thread():
+        return 1
+    return min(threads.n_chunks(threads.PARALLEL_MIN_N), n_robots)
+
+
+class BatchedQP:
+    """Solver workspace of N robots' QPs of one :class:`RowPattern`, with per-robot hot starts.
+
+    Parameters
+    ----------
+    pattern : RowPattern
+    iter_limit : int
+        Active-set iterations per robot; reaching it is :data:`ITERATION_LIMIT`.
+    primal_tol : float
+        Largest accepted row violation at the optimum (units of the row: m, m/s).
+    hot_start : bool
+        Start each robot from its previous working set.
+    """
+
+    def __init__(self, pattern: RowPattern, iter_limit: int = 1000, primal_tol: float = 1e-9, hot_start: bool = True):
+        self.pattern = pattern
+        self.iter_limit = int(iter_limit)
+        self.primal_tol = float(primal_tol)
+        self.hot_start = bool(hot_start)
+        self._ws = np.zeros((0, pattern.n), dtype=np.int64)
+        self._ws_dir = np.zeros((0, pattern.n, 2))
+        self._ws_n = np.zeros(0, dtype=np.int64)
+        #: exit flag and active-set iterations of each robot's last solve
+        self.flags = np.zeros(0, dtype=np.int64)
+        self.iterations = np.zeros(0, dtype=np.int64)
+
+    def reset_warm_start(self, n_robots: int) -> None:
+        """Forget every working set (and size the workspace for ``n_robots``)."""
+        n = self.pattern.n
+        self._ws = np.zeros((n_robots, n), dtype=np.int64)
+        self._ws_dir = np.zeros((n_robots, n, 2))
+        self._ws_n = np.zeros(n_robots, dtype=np.int64)
+
+    def solve(self, f, A, b, limits, offsets, skip):
+        """Solve every robot's QP.
+
+        Parameters
+        ----------
+        f : (N, n) float array
+            Linear cost in ``v``.
+        A : (N, K, 2), b : (N, K) float arrays
+            Cell half-planes on the position channel (``b = inf``: absent row).
+        limits : (N, C) float array
+            Per-robot channel limits (fixed rows' bounds are ``bound_coef * limits``).
+        offsets : (N, C, T, 2) float array
+            Initial-state terms of the channels.
+        skip : (N,) bool array
+            Robots not to solve (flag :data:`SKIPPED`, ``v`` NaN).
+
+        Returns
+        -------
+        v : (N, n) float array (NaN where not solved)
+        flags : (N,) int array
+        """
+        P = self.pattern
+        N = len(f)
+        if len(self._ws_n) != N or not self.hot_start:
+            self.reset_warm_start(N)
+        v = np.full((N, P.n), np.nan)
+        flags = np.zeros(N, dtype=np.int64)
+        iters = np.zeros(N, dtype=np.int64)
+        args = (
+            P.Y,
+            P.gram,
+            P.channel,
+            P.stage,
+            P.direction,
+            P.bound_coef,
+            P.fixed_inv_norm,
+            P.n_eq,
+            P.cell_channel,
+            np.ascontiguousarray(A, dtype=float),
+            np.ascontiguousarray(b, dtype=float),
+            np.ascontiguousarray(limits, dtype=float),
+            np.ascontiguousarray(offsets, dtype=float),
+            np.ascontiguousarray(f, dtype=float),
+            np.ascontiguousarray(skip, dtype=np.bool_),
+            self._ws,
+            self._ws_dir,
+            self._ws_n,
+            self.iter_limit,
+            self.primal_tol,
+            v,
+            flags,
+            iters,
+        )
+        chunks = _chunks(N)
+        if chunks == 1:
+            _solve_serial(*args)
+        else:
+            _solve_threaded(*args, chunks)
+        v[flags != SOLVED] = np.nan
+        self.flags = flags
+        self.iterations = iters
+        return v, flags
