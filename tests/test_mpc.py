@@ -79,7 +79,7 @@ def _reference_plan(p0, g, cell, T, dt, vmax, q, r, qf):
     return positions(res.x)
 
 
-@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+@pytest.mark.parametrize("solver", ["osqp", "daqp", "batch"])
 @pytest.mark.parametrize("target", [[3.0, 2.5], [0.3, -0.2], [-2.0, 0.1]])
 def test_mpc_matches_dense_reference(target, solver):
     # robot 0 between two neighbours; its cell constrains the plan for some targets
@@ -138,9 +138,9 @@ def test_daqp_agrees_with_osqp(seed):
     np.testing.assert_allclose(oa.positions, ob.positions, atol=1e-4)
 
 
-def test_daqp_is_default_for_single_integrator_only():
+def test_batch_is_default_and_daqp_single_integrator_only():
     sc = scenarios.intersection()
-    for opts, backend in [({}, "daqp"), ({"dynamics": "double_integrator"}, "osqp"), ({"solver": "osqp"}, "osqp")]:
+    for opts, backend in [({}, "batch"), ({"dynamics": "double_integrator"}, "batch"), ({"solver": "osqp"}, "osqp")]:
         ctrl = make_controller("mpc", **opts)
         ctrl.reset(sc)
         assert ctrl.backend == backend
@@ -154,7 +154,7 @@ def test_daqp_is_default_for_single_integrator_only():
 
 def test_daqp_hot_start_matches_cold_start():
     sc = scenarios.circle(n=12)
-    res = [simulate(sc, "mpc", hot_start=hs, max_steps=25) for hs in (True, False)]
+    res = [simulate(sc, "mpc", solver="daqp", hot_start=hs, max_steps=25) for hs in (True, False)]
     np.testing.assert_allclose(res[0].positions, res[1].positions, atol=1e-6)
 
 
@@ -175,7 +175,15 @@ def configurations(draw):
 @settings(max_examples=25, deadline=None)
 @given(
     configurations(),
-    st.sampled_from([("single_integrator", "daqp"), ("single_integrator", "osqp"), ("double_integrator", "osqp")]),
+    st.sampled_from(
+        [
+            ("single_integrator", "batch"),
+            ("single_integrator", "daqp"),
+            ("single_integrator", "osqp"),
+            ("double_integrator", "batch"),
+            ("double_integrator", "osqp"),
+        ]
+    ),
 )
 def test_one_mpc_step_is_safe(conf, case):
     dynamics, solver = case
@@ -190,8 +198,9 @@ def test_one_mpc_step_is_safe(conf, case):
 def test_one_daqp_step_is_safe_at_full_horizon(conf):
     p, t = conf
     sc, cells, t = _snapshot(p, t)
-    _, out = _one_step("mpc", sc, cells, t, solver="daqp", horizon=20)
-    _assert_safe(sc, cells, out.positions)
+    for solver in ("daqp", "batch"):
+        _, out = _one_step("mpc", sc, cells, t, solver=solver, horizon=20)
+        _assert_safe(sc, cells, out.positions)
 
 
 @settings(max_examples=25, deadline=None)
@@ -218,7 +227,7 @@ def test_solver_failure_falls_back_to_geometric_step():
     assert res.metrics["collisions"] == 0
 
 
-@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+@pytest.mark.parametrize("solver", ["batch", "daqp", "osqp"])
 def test_infeasible_qp_falls_back_and_is_counted(solver):
     # a margin larger than any cell: every shrunk cell is empty, every QP infeasible
     sc = scenarios.random(6, seed=1)
@@ -233,6 +242,8 @@ def test_infeasible_qp_falls_back_and_is_counted(solver):
     assert np.isnan(ctrl.diagnostics.last_plan).all()
     if solver == "daqp":
         assert (ctrl._dense.exitflags < 0).all()
+    if solver == "batch":
+        assert (ctrl._batch.flags < 0).all()
 
 
 def test_daqp_iteration_limit_falls_back():
@@ -241,14 +252,21 @@ def test_daqp_iteration_limit_falls_back():
     assert out.solver_failures > 0
     assert out.solver_failures == int((ctrl._dense.exitflags < 1).sum())
     _assert_safe(sc, cells, out.positions)
-    res = simulate(scenarios.intersection(), "mpc", daqp_iter_limit=2, max_steps=30)
+    res = simulate(scenarios.intersection(), "mpc", solver="daqp", daqp_iter_limit=2, max_steps=30)
     assert res.metrics["solver_failures"] > 0
     assert res.metrics["collisions"] == 0
 
 
-def test_double_integrator_fallback_brakes():
+@pytest.mark.parametrize(
+    "opts",
+    [
+        {"solver": "osqp", "max_iter": 1, "polish": False, "eps_abs": 1e-9, "eps_rel": 1e-9},
+        {"solver": "batch", "iter_limit": 1},
+    ],
+)
+def test_double_integrator_fallback_brakes(opts):
     sc, cells, t = _snapshot([[0.0, 0.0], [2.0, 0.0]], [[5.0, 0.0], [-5.0, 0.0]])
-    ctrl = make_controller("mpc", dynamics="double_integrator", max_iter=1, polish=False, eps_abs=1e-9, eps_rel=1e-9)
+    ctrl = make_controller("mpc", dynamics="double_integrator", **opts)
     ctrl.reset(sc)
     ctrl.velocities = np.array([[0.5, 0.0], [-0.5, 0.0]])
     out = ctrl.step(StepInput(sc.starts, t, cells, 0))
@@ -257,11 +275,12 @@ def test_double_integrator_fallback_brakes():
     _assert_safe(sc, cells, out.positions)
 
 
-def test_double_integrator_plan_stops_in_cell():
+@pytest.mark.parametrize("solver", ["batch", "osqp"])
+def test_double_integrator_plan_stops_in_cell(solver):
     sc, cells, t = _snapshot([[0.0, 0.0], [1.5, 0.0]], [[5.0, 0.0], [-5.0, 0.0]])
     # refine: the plan (not only the executed step) is held to the cell even
     # when OSQP's polishing fails on this degenerate, symmetric problem
-    ctrl, out = _one_step("mpc", sc, cells, t, dynamics="double_integrator", horizon=20, refine=True)
+    ctrl, out = _one_step("mpc", sc, cells, t, dynamics="double_integrator", horizon=20, refine=True, solver=solver)
     assert out.solver_failures == 0
     hp = cell_halfplanes(cells)
     plan = ctrl.diagnostics.last_plan
@@ -291,7 +310,15 @@ def test_empty_cell_stays_put():
 
 
 @pytest.mark.parametrize(
-    "opts", [{}, {"solver": "osqp"}, {"dynamics": "double_integrator"}, {"solver": "osqp", "layout": "batched"}]
+    "opts",
+    [
+        {},
+        {"solver": "daqp"},
+        {"solver": "osqp"},
+        {"dynamics": "double_integrator"},
+        {"dynamics": "double_integrator", "solver": "osqp"},
+        {"solver": "osqp", "layout": "batched"},
+    ],
 )
 def test_mpc_runs_intersection(opts):
     res = simulate(scenarios.intersection(), "mpc", **opts)

@@ -64,7 +64,7 @@ import scipy.sparse as sp
 
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes, max_violation
 from .base import Controller, StepInput, StepOutput
-from .mpc_dense import OCTAGON_DIRS, CondensedSingleIntegrator, condensed_qp
+from .mpc_dense import CH_INPUT, CH_POSITION, CH_VELOCITY, OCTAGON_DIRS, CondensedSingleIntegrator, condensed_qp
 from .qp_batch import SOLVED, BatchedQP
 from .safety import finish_step
 
@@ -591,7 +591,7 @@ class MPCController(Controller):
         v0 = self.velocities if (double and self.velocities.shape == (n, 2)) else np.zeros((n, 2))
         b_rel = np.where(hp.mask, hp.b - np.einsum("nkd,nd->nk", hp.A, p) - self.cell_margin, np.inf)
         t0 = time.perf_counter()
-        v, flags = self._batch.solve(
+        sol = self._batch.solve(
             cq.linear_cost(tg - p, v0),
             hp.A,
             b_rel,
@@ -600,12 +600,13 @@ class MPCController(Controller):
             hp.empty,
         )
         self.diagnostics.solve_times.append(time.perf_counter() - t0)
-        self.diagnostics.iterations.append(self._batch.iterations.copy())
-        u = v @ cq.Rinv.T
-        ok = (flags == SOLVED) & np.isfinite(u).all(axis=1)
-        uu = np.where(ok[:, None], u, 0.0)
-        rel = (uu @ cq.Sp.T + v0 @ cq.Cv.T).reshape(n, T, 2)  # p_1..p_T - p_0
-        vel = (uu @ cq.Sv.T).reshape(n, T, 2) + v0[:, None, :]
+        self.diagnostics.iterations.append(sol.iterations)
+        # the channels at the optimum: inputs, positions p_1..p_T - p_0, velocities (no BLAS
+        # here: OpenMP threads of the solve still spin and a threaded matmul would fight them)
+        ok = (sol.flags == SOLVED) & np.isfinite(sol.channels).all(axis=(1, 2, 3))
+        u = sol.channels[:, CH_INPUT].reshape(n, 2 * T)
+        rel = np.where(ok[:, None, None], sol.channels[:, CH_POSITION], 0.0)
+        vel = sol.channels[:, CH_VELOCITY] if double else rel
         p1 = p + np.where(ok[:, None], rel[:, 0], 0.0)
         failed = ~ok & ~hp.empty
         if double:

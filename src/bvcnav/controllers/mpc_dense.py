@@ -75,10 +75,10 @@ def _prediction(horizon: int, dt: float, double: bool):
         Sp = dt * np.kron(lower.astype(float), np.eye(2))
         return Sp, np.zeros((2 * T, 2)), np.zeros((2 * T, 2 * T))
     # p_{t+1} = p_t + dt v_t + dt^2/2 u_t: u_s enters p_{t+1} with dt^2 (t - s + 1/2)
-    Sp = dt * dt * np.kron(np.where(lower, t[:, None] - t[None, :] + 0.5, 0.0), np.eye(2))
+    Sp_double = dt * dt * np.kron(np.where(lower, t[:, None] - t[None, :] + 0.5, 0.0), np.eye(2))
     Cv = dt * np.kron((t + 1.0)[:, None], np.eye(2))
     Sv = dt * np.kron(lower.astype(float), np.eye(2))
-    return Sp, Cv, Sv
+    return Sp_double, Cv, Sv
 
 
 @dataclass(frozen=True, eq=False)

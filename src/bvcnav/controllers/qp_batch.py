@@ -47,6 +47,7 @@ Exit flags: :data:`SOLVED`, :data:`INFEASIBLE`, :data:`ITERATION_LIMIT`,
 from __future__ import annotations
 
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
@@ -61,6 +62,7 @@ __all__ = [
     "PARALLEL_MIN_N",
     "RowPattern",
     "BatchedQP",
+    "QPSolution",
 ]
 
 SOLVED = 1
@@ -215,6 +217,7 @@ def _solve_one(
     iter_limit,
     primal_tol,
     v_out,
+    y_out,
     work,
 ):
     """Solve robot ``i``'s QP, hot-started from ``ws[i, :ws_n[i]]``; returns (flag, iterations)."""
@@ -348,6 +351,10 @@ def _solve_one(
                         jw = j
         if jw < 0:
             flag = SOLVED
+            for c in range(C):
+                for t in range(T):
+                    y_out[i, c, t, 0] = y[c, t, 0]
+                    y_out[i, c, t, 1] = y[c, t, 1]
             break
         if jw < nF:
             c, t, d0, d1 = ch[jw], st[jw], dr[jw, 0], dr[jw, 1]
@@ -435,6 +442,7 @@ def _solve_range(
     iter_limit,
     primal_tol,
     v_out,
+    y_out,
     flags,
     iters,
 ):
@@ -486,6 +494,7 @@ def _solve_range(
             iter_limit,
             primal_tol,
             v_out,
+            y_out,
             work,
         )
         flags[i] = fl
@@ -515,6 +524,7 @@ def _solve_serial(
     iter_limit,
     primal_tol,
     v_out,
+    y_out,
     flags,
     iters,
 ):
@@ -542,6 +552,7 @@ def _solve_serial(
         iter_limit,
         primal_tol,
         v_out,
+        y_out,
         flags,
         iters,
     )
@@ -570,6 +581,7 @@ def _solve_threaded(
     iter_limit,
     primal_tol,
     v_out,
+    y_out,
     flags,
     iters,
     chunks,
@@ -600,6 +612,7 @@ def _solve_threaded(
             iter_limit,
             primal_tol,
             v_out,
+            y_out,
             flags,
             iters,
         )
@@ -610,6 +623,26 @@ def _chunks(n_robots: int) -> int:
     if n_robots < PARALLEL_MIN_N or threading.current_thread() is not threading.main_thread():
         return 1
     return min(threads.n_chunks(threads.PARALLEL_MIN_N), n_robots)
+
+
+@dataclass(frozen=True, eq=False)
+class QPSolution:
+    """Solutions of :meth:`BatchedQP.solve` (NaN rows where a robot's flag is not :data:`SOLVED`).
+
+    Attributes
+    ----------
+    v : (N, n) float array
+        Optimal point in least-distance coordinates.
+    channels : (N, C, T, 2) float array
+        The channels at the optimum (``Y v + off``: inputs, positions, ...).
+    flags, iterations : (N,) int arrays
+        Exit flag and active-set iterations of each robot.
+    """
+
+    v: np.ndarray
+    channels: np.ndarray
+    flags: np.ndarray
+    iterations: np.ndarray
 
 
 class BatchedQP:
@@ -663,14 +696,14 @@ class BatchedQP:
 
         Returns
         -------
-        v : (N, n) float array (NaN where not solved)
-        flags : (N,) int array
+        QPSolution
         """
         P = self.pattern
         N = len(f)
         if len(self._ws_n) != N or not self.hot_start:
             self.reset_warm_start(N)
         v = np.full((N, P.n), np.nan)
+        y = np.full((N, P.n_channels, P.horizon, 2), np.nan)
         flags = np.zeros(N, dtype=np.int64)
         iters = np.zeros(N, dtype=np.int64)
         args = (
@@ -695,6 +728,7 @@ class BatchedQP:
             self.iter_limit,
             self.primal_tol,
             v,
+            y,
             flags,
             iters,
         )
@@ -703,7 +737,9 @@ class BatchedQP:
             _solve_serial(*args)
         else:
             _solve_threaded(*args, chunks)
-        v[flags != SOLVED] = np.nan
+        bad = flags != SOLVED
+        v[bad] = np.nan
+        y[bad] = np.nan
         self.flags = flags
         self.iterations = iters
-        return v, flags
+        return QPSolution(v, y, flags, iters)
