@@ -1,4 +1,11 @@
-"""Benchmark of the optimisation-based BVC controllers (issue 5).
+"""Benchmark of the optimisation-based BVC controllers.
+
+Part 0, the batched backend (``solver="batch"``, the default) against DAQP
+(``solver="daqp"``) on identical snapshots of one run, at N = 100
+(``circle(n=100)``) and N = 1,000 (``circle(n=1000, radius=200)``), steps
+5-25, T = 20: median controller step, per-robot time (step / N), the
+ratio DAQP / batch, on one thread and on all threads; and the double
+integrator (batch vs OSQP) at N = 100.
 
 Part 1, solver timing on ``circle(n=100)`` (T = 20, single integrator): every
 step of a run of the default MPC (``solver="daqp"``, condensed QP) is also
@@ -17,7 +24,8 @@ time per step / N, median).
 
 Run::
 
-    python benchmarks/mpc_bench.py               # both parts (several minutes)
+    python benchmarks/mpc_bench.py --batch-only  # part 0 only (about a minute)
+    python benchmarks/mpc_bench.py               # all parts (several minutes)
     python benchmarks/mpc_bench.py --quick       # fewer steps, for a smoke run
     python benchmarks/mpc_bench.py --skip-table --timing-steps 0   # timing over a whole circle run
     python benchmarks/mpc_bench.py --markdown out.md
@@ -53,6 +61,7 @@ class _Timed(Controller):
         self.step_times: list[float] = []
         self.shadow_times: list[list[float]] = [[] for _ in self.shadows]
         self.geo_times: list[float] = []
+        self.cpu_times: list[float] = []
 
     def reset(self, scenario):
         super().reset(scenario)
@@ -69,9 +78,10 @@ class _Timed(Controller):
             t0 = time.perf_counter()
             s.step(inp)
             log.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = self.inner.step(inp)
         self.step_times.append(time.perf_counter() - t0)
+        self.cpu_times.append(time.process_time() - c0)
         return out
 
 
@@ -85,10 +95,10 @@ def _timing_table(title, sl, geo, series):
 
 
 def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60) -> list[str]:
-    """Time the default MPC and the backends on identical snapshots of one run."""
+    """Time the DAQP MPC and the OSQP backend on identical snapshots of one run."""
     sc = scenarios.circle(n=100)
     n = sc.n_robots
-    mpc = make_controller("mpc")  # default: DAQP for the single integrator
+    mpc = make_controller("mpc", solver="daqp")
     shadows = {"osqp": make_controller("mpc", solver="osqp")}
     if batched:
         shadows["batched"] = make_controller("mpc", solver="osqp", layout="batched")
@@ -108,10 +118,10 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
     pr = per_robot(mpc)
     pro = per_robot(shadows["osqp"])
     if pr is not None:
-        series.append((f"MPC one-robot DAQP update+solve (default, backend {mpc.backend}), ms", pr))
+        series.append(("MPC one-robot DAQP update+solve (solver=daqp), ms", pr))
     if pro is not None:
         series.append(("MPC one-robot OSQP update+solve (solver=osqp, per_robot), ms", pro))
-    series.append(("MPC 100-robot step, DAQP (default), ms", np.array(timed.step_times) * 1e3))
+    series.append(("MPC 100-robot step, DAQP, ms", np.array(timed.step_times) * 1e3))
     series.append(("MPC 100-robot step, OSQP per_robot, ms", np.array(timed.shadow_times[0]) * 1e3))
     if batched:
         series.append(("MPC 100-robot step, OSQP batched block-diagonal, ms", np.array(timed.shadow_times[1]) * 1e3))
@@ -130,7 +140,7 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
         d = data[skip:].ravel()
         lines.append(f"{label}: p90 {np.percentile(d, 90):.3f} ms, max {d.max():.2f} ms")
     lines.append(
-        f"run ({steps} steps, default MPC drives): success {m['success']}, collisions {m['collisions']}, "
+        f"run ({steps} steps, solver=daqp drives): success {m['success']}, collisions {m['collisions']}, "
         f"solver failures {m['solver_failures']}, projections {m['projections']}"
     )
     if mpc.backend == "daqp" and mpc.diagnostics.iterations:
@@ -140,6 +150,42 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
             f"DAQP active-set iterations per robot-solve (hot start): median {np.median(it):.0f}, "
             f"p90 {np.percentile(it, 90):.0f}, p99 {np.percentile(it, 99):.0f}, max {it.max()}"
         )
+    return lines
+
+
+def batch_timing(steps: int = 26, skip: int = 5) -> list[str]:
+    """Part 0: the batched backend vs DAQP (and OSQP for the double integrator) on the same snapshots."""
+    from bvcnav.threads import set_threads
+
+    lines = [
+        f"batched condensed QP vs per-robot solves, T = 20, steps {skip}-{steps - 1}, same snapshots",
+        "",
+        "| case | threads | batch step (ms) | per robot (us) | batch CPU (ms) | baseline | baseline step (ms) "
+        "| per robot (us) | baseline / batch |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    cases = [
+        ("circle(n=100)", scenarios.circle(n=100), "single_integrator", "daqp"),
+        ("circle(n=1000, radius=200)", scenarios.circle(n=1000, radius=200.0), "single_integrator", "daqp"),
+        ("circle(n=100) double integrator", scenarios.circle(n=100), "double_integrator", "osqp"),
+    ]
+    for n_threads in (1, None):
+        set_threads(n_threads)
+        for label, sc, dyn, base in cases:
+            batch = make_controller("mpc", dynamics=dyn)
+            other = make_controller("mpc", dynamics=dyn, solver=base)
+            timed = _Timed(batch, [other])
+            simulate(sc, timed, max_steps=steps)
+            b = np.median(timed.step_times[skip:]) * 1e3
+            o = np.median(timed.shadow_times[0][skip:]) * 1e3
+            cpu = np.median(timed.cpu_times[skip:]) * 1e3
+            n = sc.n_robots
+            lines.append(
+                f"| {label} | {n_threads or 'all'} | {b:.2f} | {b / n * 1e3:.1f} | {cpu:.2f} | {base} | {o:.2f} | "
+                f"{o / n * 1e3:.1f} | {o / b:.1f}x |"
+            )
+            print(lines[-1], flush=True)
+    set_threads(None)
     return lines
 
 
@@ -171,6 +217,7 @@ def scenario_table(
     runs = [
         ("geometric", "geometric", {}),
         ("mpc", "mpc", {}),
+        ("mpc solver=daqp", "mpc", {"solver": "daqp"}),
         ("mpc solver=osqp", "mpc", {"solver": "osqp"}),
         ("mpc double integrator", "mpc", {"dynamics": "double_integrator"}),
         ("ilqr", "ilqr", {}),
@@ -194,6 +241,7 @@ def main(argv=None):
     ap.add_argument("--batched", action="store_true", help="part 1: also time the OSQP batched layout")
     ap.add_argument("--circle-double", action="store_true", help="also run the double integrator on circle(n=100)")
     ap.add_argument("--skip-table", action="store_true")
+    ap.add_argument("--batch-only", action="store_true", help="only part 0 (batched backend vs DAQP / OSQP)")
     ap.add_argument("--skip-timing", action="store_true")
     ap.add_argument(
         "--circle-steps", type=int, default=1500, help="step cap for circle(n=100) runs (the scenario allows 5000)"
@@ -202,9 +250,14 @@ def main(argv=None):
     ap.add_argument("--markdown", help="also write the output to this file")
     args = ap.parse_args(argv)
     steps = 10 if args.quick else args.timing_steps
-    out = []
+    out = batch_timing(12 if args.quick else 26)
+    if args.batch_only:
+        if args.markdown:
+            with open(args.markdown, "w") as fh:
+                fh.write("\n".join(out) + "\n")
+        return
     if not args.skip_timing:
-        out = solver_timing(steps or None, args.batched)
+        out += solver_timing(steps or None, args.batched)
         print("\n".join(out), flush=True)
     if not args.skip_table:
         out += ["", *scenario_table(30 if args.quick else None, args.circle_double, args.circle_steps, args.only)]

@@ -70,8 +70,9 @@ INFEASIBLE = -1
 ITERATION_LIMIT = -4
 SKIPPED = 0
 
-#: Fewest robots for which the solve runs multi-threaded (a QP costs ~100x a cell clip).
-PARALLEL_MIN_N = 64
+#: Fewest robots for which the solve runs multi-threaded (a QP costs ~100x a cell clip;
+#: below this the threads' start and spin cost more than they save on a loaded machine).
+PARALLEL_MIN_N = 512
 #: A new row is dependent on the working set if its pivot is below this fraction of its squared norm.
 _SINGULAR = 1e-10
 #: Hot start: a stored cell row is matched to the current edge of most similar normal, if cos >= this.
