@@ -3,9 +3,10 @@
 Part 0, the batched backend (``solver="batch"``, the default) against DAQP
 (``solver="daqp"``) on identical snapshots of one run, at N = 100
 (``circle(n=100)``) and N = 1,000 (``circle(n=1000, radius=200)``), steps
-5-25, T = 20: median controller step, per-robot time (step / N), the
-ratio DAQP / batch, on one thread and on all threads; and the double
-integrator (batch vs OSQP) at N = 100.
+5-25, T = 20: median controller step, per-robot time (step / N), its CPU
+time (all threads), the ratio DAQP / batch, on one thread and on all
+threads; the double integrator (batch vs OSQP) at N = 100; and the compiled
+iLQR against its batched numpy reference (``compiled=False``).
 
 Part 1, solver timing on ``circle(n=100)`` (T = 20, single integrator): every
 step of a run of the default MPC (``solver="daqp"``, condensed QP) is also
@@ -168,12 +169,17 @@ def batch_timing(steps: int = 26, skip: int = 5) -> list[str]:
         ("circle(n=100)", scenarios.circle(n=100), "single_integrator", "daqp"),
         ("circle(n=1000, radius=200)", scenarios.circle(n=1000, radius=200.0), "single_integrator", "daqp"),
         ("circle(n=100) double integrator", scenarios.circle(n=100), "double_integrator", "osqp"),
+        ("circle(n=100) ilqr", scenarios.circle(n=100), "ilqr", "numpy"),
+        ("circle(n=1000, radius=200) ilqr", scenarios.circle(n=1000, radius=200.0), "ilqr", "numpy"),
     ]
     for n_threads in (1, None):
         set_threads(n_threads)
         for label, sc, dyn, base in cases:
-            batch = make_controller("mpc", dynamics=dyn)
-            other = make_controller("mpc", dynamics=dyn, solver=base)
+            if dyn == "ilqr":  # compiled iLQR vs its batched numpy reference (same iterates)
+                batch, other = make_controller("ilqr"), make_controller("ilqr", compiled=False)
+            else:
+                batch = make_controller("mpc", dynamics=dyn)
+                other = make_controller("mpc", dynamics=dyn, solver=base)
             timed = _Timed(batch, [other])
             simulate(sc, timed, max_steps=steps)
             b = np.median(timed.step_times[skip:]) * 1e3

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 from scipy import sparse
 
-from bvcnav import compute_cells, scenarios, simulate
+from bvcnav import Simulator, compute_cells, scenarios, simulate
 from bvcnav.cells import open_plane_bounds
 from bvcnav.controllers.ilqr import (
     BarrierProblem,
     ilqr_solve,
+    ilqr_solve_numpy,
     interior_inputs,
     rollout,
     stage_derivatives,
@@ -178,3 +179,37 @@ def test_ilqr_runs_intersection(opts):
     assert res.metrics["collisions"] == 0
     v = np.linalg.norm(np.diff(res.positions, axis=0), axis=2) / res.scenario.dt
     assert v.max() <= res.scenario.max_speed + 1e-9
+
+
+@pytest.mark.parametrize("steps", [0, 40, 120])
+def test_compiled_iterates_equal_numpy_reference(steps):
+    # snapshots of a circle run: free motion, then the crowded centre (cells and speed bind)
+    sc = scenarios.circle(n=24, radius=4.0)
+    sim = Simulator(sc, "geometric")
+    for _ in range(steps):
+        sim.step()
+    hp = cell_halfplanes(sim.cells)
+    pb = BarrierProblem(hp.A, hp.b, hp.mask, sim.positions, sim.targets, sc.dt, sc.max_speed, 1.0, 0.1, 10.0, 0.1)
+    u0 = interior_inputs(sim.cells, hp, sim.positions, 20, sc.dt, sc.max_speed)
+    for opts in ({"iters_per_mu": 6}, {"mu_schedule": (1e-1,), "iters_per_mu": 3}):
+        ref = ilqr_solve_numpy(pb, u0, **opts)
+        got = ilqr_solve(pb, u0, **opts)
+        assert got.iterations == ref.iterations
+        np.testing.assert_allclose(got.x, ref.x, atol=1e-9)
+        np.testing.assert_allclose(got.u, ref.u, atol=1e-9)
+        np.testing.assert_allclose(got.cost, ref.cost, rtol=1e-12, atol=1e-9)
+        # every iterate stays strictly inside the cells (the barrier's guarantee)
+        s = hp.b[:, None, :] - np.einsum("nkd,ntd->ntk", hp.A, got.x[:, 1:])
+        assert (np.where(hp.mask[:, None, :], s, 1.0) > 0).all()
+
+
+def test_compiled_threads_equal_serial(monkeypatch):
+    from bvcnav.controllers import ilqr
+
+    pb, u0, _ = _problem()
+    monkeypatch.setattr(ilqr, "PARALLEL_MIN_N", 10**9)
+    a = ilqr_solve(pb, u0)
+    monkeypatch.setattr(ilqr, "PARALLEL_MIN_N", 1)
+    b = ilqr_solve(pb, u0)
+    np.testing.assert_array_equal(a.x, b.x)
+    assert np.isfinite(a.cost).all()

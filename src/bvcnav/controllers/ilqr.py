@@ -18,8 +18,13 @@ search on ``alpha`` (per robot, all candidate ``alpha`` rolled out at once);
 only strictly feasible trajectories are accepted, so every iterate stays in
 the open cell. ``mu`` is decreased over a short schedule (a barrier method).
 The dynamics are linear and the barrier cost is convex, so iLQR is Newton's
-method here. All robots are solved together with batched numpy arrays; the
-only Python loops run over the horizon and the iterations.
+method here. :func:`ilqr_solve` runs each iteration for all robots in one
+compiled (numba) call, a ``prange`` over robots; per robot it is the scalar
+form of the batched numpy reference :func:`ilqr_solve_numpy` (same iterates:
+the line search visits ``alpha = 1, 1/2, ..`` in order and stops at the first
+accepted one, which is the one the batched search picks). The stopping test
+(every robot's expected decrease below ``tol``) stays global, as in the
+reference.
 
 Safety: the executed position is checked against the cell (tolerance
 1e-9 m) and projected into it if needed (``projections``); a robot without a
@@ -29,16 +34,32 @@ strictly feasible starting trajectory takes the geometric step
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
+from .. import threads
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes
 from .base import Controller, StepInput, StepOutput
 from .safety import finish_step
 
-__all__ = ["ILQRController", "BarrierProblem", "stage_derivatives", "trajectory_cost", "ilqr_solve", "ILQRResult"]
+__all__ = [
+    "ILQRController",
+    "BarrierProblem",
+    "stage_derivatives",
+    "trajectory_cost",
+    "ilqr_solve",
+    "ilqr_solve_numpy",
+    "ILQRResult",
+]
+
+#: Fewest robots for which an iteration runs multi-threaded.
+PARALLEL_MIN_N = 256
+#: Armijo constant of the line search.
+_ARMIJO = 1e-4
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,7 +241,7 @@ def _forward(pb: BarrierProblem, x, u, k, K):
     return xs, us, trajectory_cost(pb, xs, us)
 
 
-def ilqr_solve(
+def ilqr_solve_numpy(
     pb: BarrierProblem,
     u_init,
     *,
@@ -229,7 +250,7 @@ def ilqr_solve(
     tol: float = 1e-7,
     reg: float = 1e-9,
 ) -> ILQRResult:
-    """iLQR on the barrier problem for all robots at once.
+    """iLQR on the barrier problem for all robots at once (batched numpy; the reference of :func:`ilqr_solve`).
 
     Parameters
     ----------
@@ -257,13 +278,290 @@ def ilqr_solve(
             k, K, d1, d2 = _backward(p, x, u, reg)
             xs, us, Js = _forward(p, x, u, k, K)
             expected = -(_ALPHAS[:, None] * d1[None] + _ALPHAS[:, None] ** 2 * d2[None])  # >= 0
-            accept = Js <= J[None] - 1e-4 * np.maximum(expected, 0.0)
+            accept = Js <= J[None] - _ARMIJO * np.maximum(expected, 0.0)
             first = np.argmax(accept, axis=0)
             has = accept[first, np.arange(len(J))]
             idx = np.arange(len(J))
             x = np.where(has[:, None, None], xs[first, idx], x)
             u = np.where(has[:, None, None], us[first, idx], u)
             J = np.where(has, Js[first, idx], J)
+            if np.all(np.abs(d1) < tol):
+                break
+    return ILQRResult(x, u, J, it)
+
+
+# ------------------------------------------------------------------ compiled path
+@njit(cache=True)
+def _cost_one(A, b, mask, goal, vmax, q, r, qf, mu, x, u):
+    """Barrier cost J of one robot's trajectory ``x (T+1, 2)``, ``u (T, 2)``; inf if not strictly feasible.
+
+    The barrier terms of a stage are summed as one logarithm of their product
+    (``w_t prod_k s_{t+1,k}``; a stage has a few positive factors, far from
+    under- or overflow), which is the same sum to rounding at a tenth of the cost.
+    """
+    T = u.shape[0]
+    V2 = vmax * vmax
+    d0 = x[0, 0] - goal[0]
+    d1 = x[0, 1] - goal[1]
+    J = q * (d0 * d0 + d1 * d1)
+    uu = 0.0
+    logs = 0.0
+    for t in range(T):
+        n2 = u[t, 0] * u[t, 0] + u[t, 1] * u[t, 1]
+        uu += n2
+        prod = 1.0 - n2 / V2
+        if not prod > 0.0:
+            return np.inf
+        for k in range(A.shape[0]):
+            if mask[k]:
+                s = b[k] - (A[k, 0] * x[t + 1, 0] + A[k, 1] * x[t + 1, 1])
+                if not s > 0.0:
+                    return np.inf
+                prod *= s
+        logs += np.log(prod)
+        d0 = x[t + 1, 0] - goal[0]
+        d1 = x[t + 1, 1] - goal[1]
+        J += (qf if t == T - 1 else q) * (d0 * d0 + d1 * d1)
+    return J + r * uu - mu * logs
+
+
+@njit(cache=True)
+def _iterate_one(A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, k, Kg, xs, us):
+    """One iLQR iteration of one robot (backward pass, line search); updates ``x``, ``u``; returns (J, d1)."""
+    T = u.shape[0]
+    V2 = vmax * vmax
+    # terminal value: V = qf ||x_T - g||^2 - mu sum_k log s_{T,k}
+    Vx0 = 2.0 * qf * (x[T, 0] - goal[0])
+    Vx1 = 2.0 * qf * (x[T, 1] - goal[1])
+    V00 = 2.0 * qf
+    V01 = 0.0
+    V11 = 2.0 * qf
+    for kk in range(A.shape[0]):
+        if mask[kk]:
+            inv = 1.0 / (b[kk] - (A[kk, 0] * x[T, 0] + A[kk, 1] * x[T, 1]))
+            Vx0 += mu * inv * A[kk, 0]
+            Vx1 += mu * inv * A[kk, 1]
+            V00 += mu * inv * inv * A[kk, 0] * A[kk, 0]
+            V01 += mu * inv * inv * A[kk, 0] * A[kk, 1]
+            V11 += mu * inv * inv * A[kk, 1] * A[kk, 1]
+    d1 = 0.0
+    d2 = 0.0
+    for t in range(T - 1, -1, -1):
+        # state terms of stage t (barrier for t >= 1)
+        lx0 = 2.0 * q * (x[t, 0] - goal[0])
+        lx1 = 2.0 * q * (x[t, 1] - goal[1])
+        l00 = 2.0 * q
+        l01 = 0.0
+        l11 = 2.0 * q
+        if t > 0:
+            for kk in range(A.shape[0]):
+                if mask[kk]:
+                    inv = 1.0 / (b[kk] - (A[kk, 0] * x[t, 0] + A[kk, 1] * x[t, 1]))
+                    lx0 += mu * inv * A[kk, 0]
+                    lx1 += mu * inv * A[kk, 1]
+                    l00 += mu * inv * inv * A[kk, 0] * A[kk, 0]
+                    l01 += mu * inv * inv * A[kk, 0] * A[kk, 1]
+                    l11 += mu * inv * inv * A[kk, 1] * A[kk, 1]
+        # input terms: r ||u||^2 - mu log(1 - ||u||^2 / v^2)
+        w = 1.0 - (u[t, 0] * u[t, 0] + u[t, 1] * u[t, 1]) / V2
+        g0 = (2.0 / V2) * u[t, 0]
+        g1 = (2.0 / V2) * u[t, 1]
+        lu0 = 2.0 * r * u[t, 0] + mu * g0 / w
+        lu1 = 2.0 * r * u[t, 1] + mu * g1 / w
+        diag = 2.0 * r + mu * (2.0 / V2) / w
+        ww = w * w
+        Qx0 = lx0 + Vx0
+        Qx1 = lx1 + Vx1
+        Qu0 = lu0 + dt * Vx0
+        Qu1 = lu1 + dt * Vx1
+        Qxx00 = l00 + V00
+        Qxx01 = l01 + V01
+        Qxx11 = l11 + V11
+        Quu00 = diag + mu * g0 * g0 / ww + dt * dt * V00 + reg
+        Quu01 = mu * g0 * g1 / ww + dt * dt * V01
+        Quu11 = diag + mu * g1 * g1 / ww + dt * dt * V11 + reg
+        # Qux = dt Vxx (symmetric)
+        X00 = dt * V00
+        X01 = dt * V01
+        X11 = dt * V11
+        det = Quu00 * Quu11 - Quu01 * Quu01
+        i00 = Quu11 / det
+        i01 = -Quu01 / det
+        i11 = Quu00 / det
+        k0 = -(i00 * Qu0 + i01 * Qu1)
+        k1 = -(i01 * Qu0 + i11 * Qu1)
+        K00 = -(i00 * X00 + i01 * X01)
+        K01 = -(i00 * X01 + i01 * X11)
+        K10 = -(i01 * X00 + i11 * X01)
+        K11 = -(i01 * X01 + i11 * X11)
+        k[t, 0] = k0
+        k[t, 1] = k1
+        Kg[t, 0, 0] = K00
+        Kg[t, 0, 1] = K01
+        Kg[t, 1, 0] = K10
+        Kg[t, 1, 1] = K11
+        d1 += k0 * Qu0 + k1 * Qu1
+        d2 += 0.5 * (k0 * (Quu00 * k0 + Quu01 * k1) + k1 * (Quu01 * k0 + Quu11 * k1))
+        # Quu k, Quu K
+        Qk0 = Quu00 * k0 + Quu01 * k1
+        Qk1 = Quu01 * k0 + Quu11 * k1
+        QK00 = Quu00 * K00 + Quu01 * K10
+        QK01 = Quu00 * K01 + Quu01 * K11
+        QK10 = Quu01 * K00 + Quu11 * K10
+        QK11 = Quu01 * K01 + Quu11 * K11
+        # Vx = Qx + K'Qu + Qux'k + K'Quu k
+        Vx0 = Qx0 + (K00 * Qu0 + K10 * Qu1) + (X00 * k0 + X01 * k1) + (K00 * Qk0 + K10 * Qk1)
+        Vx1 = Qx1 + (K01 * Qu0 + K11 * Qu1) + (X01 * k0 + X11 * k1) + (K01 * Qk0 + K11 * Qk1)
+        # Vxx = Qxx + K'Quu K + K'Qux + Qux'K, symmetrised
+        a00 = Qxx00 + (K00 * QK00 + K10 * QK10) + (K00 * X00 + K10 * X01) + (X00 * K00 + X01 * K10)
+        a01 = Qxx01 + (K00 * QK01 + K10 * QK11) + (K00 * X01 + K10 * X11) + (X00 * K01 + X01 * K11)
+        a10 = Qxx01 + (K01 * QK00 + K11 * QK10) + (K01 * X00 + K11 * X01) + (X01 * K00 + X11 * K10)
+        a11 = Qxx11 + (K01 * QK01 + K11 * QK11) + (K01 * X01 + K11 * X11) + (X01 * K01 + X11 * K11)
+        V00 = a00
+        V01 = 0.5 * (a01 + a10)
+        V11 = a11
+    # line search: the largest alpha (1, 1/2, ...) whose rollout is strictly feasible and decreases J
+    for a in alphas:
+        xs[0, 0] = x0[0]
+        xs[0, 1] = x0[1]
+        for t in range(T):
+            dx0 = xs[t, 0] - x[t, 0]
+            dx1 = xs[t, 1] - x[t, 1]
+            us[t, 0] = u[t, 0] + a * k[t, 0] + (Kg[t, 0, 0] * dx0 + Kg[t, 0, 1] * dx1)
+            us[t, 1] = u[t, 1] + a * k[t, 1] + (Kg[t, 1, 0] * dx0 + Kg[t, 1, 1] * dx1)
+            xs[t + 1, 0] = xs[t, 0] + dt * us[t, 0]
+            xs[t + 1, 1] = xs[t, 1] + dt * us[t, 1]
+        Js = _cost_one(A, b, mask, goal, vmax, q, r, qf, mu, xs, us)
+        expected = -(a * d1 + a * a * d2)
+        if Js <= J - _ARMIJO * max(expected, 0.0):
+            x[:, :] = xs
+            u[:, :] = us
+            return Js, d1
+    return J, d1
+
+
+@njit(cache=True)
+def _iterate_range(lo, hi, A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1):
+    T = u.shape[1]
+    k = np.empty((T, 2))
+    Kg = np.empty((T, 2, 2))
+    xs = np.empty((T + 1, 2))
+    us = np.empty((T, 2))
+    for i in range(lo, hi):
+        J[i], d1[i] = _iterate_one(
+            A[i], b[i], mask[i], x0[i], goal[i], dt, vmax, q, r, qf, mu, reg, alphas, x[i], u[i], J[i], k, Kg, xs, us
+        )
+
+
+@njit(cache=True)
+def _iterate_serial(A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1):
+    _iterate_range(0, A.shape[0], A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1)
+
+
+@njit(cache=True, parallel=True)
+def _iterate_threaded(A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1, chunks):
+    N = A.shape[0]
+    for c in prange(chunks):
+        _iterate_range(
+            c * N // chunks,
+            (c + 1) * N // chunks,
+            A,
+            b,
+            mask,
+            x0,
+            goal,
+            dt,
+            vmax,
+            q,
+            r,
+            qf,
+            mu,
+            reg,
+            alphas,
+            x,
+            u,
+            J,
+            d1,
+        )
+
+
+@njit(cache=True)
+def _costs(A, b, mask, goal, vmax, q, r, qf, mu, x, u, out):
+    for i in range(A.shape[0]):
+        out[i] = _cost_one(A[i], b[i], mask[i], goal[i], vmax, q, r, qf, mu, x[i], u[i])
+
+
+def _strictly_feasible(pb: BarrierProblem, u) -> np.ndarray:
+    """Per robot ``(N,)``: the rollout of ``u (N, T, 2)`` is strictly inside the cell and the speed disc."""
+    x = np.ascontiguousarray(rollout(pb.x0, u, pb.dt))
+    J = np.empty(len(x))
+    _costs(
+        np.ascontiguousarray(pb.A, dtype=float),
+        np.ascontiguousarray(pb.b, dtype=float),
+        np.ascontiguousarray(pb.mask, dtype=np.bool_),
+        np.ascontiguousarray(pb.goal, dtype=float),
+        float(pb.v_max),
+        float(pb.q),
+        float(pb.r),
+        float(pb.qf),
+        float(pb.mu),
+        x,
+        np.ascontiguousarray(u, dtype=float),
+        J,
+    )
+    return np.isfinite(J)
+
+
+def ilqr_solve(
+    pb: BarrierProblem,
+    u_init,
+    *,
+    mu_schedule=(1e-1, 1e-2, 1e-3),
+    iters_per_mu: int = 8,
+    tol: float = 1e-7,
+    reg: float = 1e-9,
+) -> ILQRResult:
+    """iLQR on the barrier problem for all robots, compiled (same iterates as :func:`ilqr_solve_numpy`).
+
+    Parameters
+    ----------
+    pb : BarrierProblem (its ``mu`` is replaced by the schedule)
+    u_init : (N, T, 2) strictly feasible initial inputs, m/s
+    mu_schedule : sequence of float
+        Barrier weights, decreasing.
+    iters_per_mu : int
+        iLQR iterations per barrier weight (stops early when the expected
+        decrease of every robot is below ``tol``).
+
+    Returns
+    -------
+    ILQRResult
+    """
+    u = np.array(u_init, dtype=float)
+    A = np.ascontiguousarray(pb.A, dtype=float)
+    b = np.ascontiguousarray(pb.b, dtype=float)
+    mask = np.ascontiguousarray(pb.mask, dtype=np.bool_)
+    x0 = np.ascontiguousarray(pb.x0, dtype=float)
+    goal = np.ascontiguousarray(pb.goal, dtype=float)
+    x = np.ascontiguousarray(rollout(x0, u, pb.dt))
+    N = len(x0)
+    J = np.empty(N)
+    d1 = np.zeros(N)
+    scal = (float(pb.dt), float(pb.v_max), float(pb.q), float(pb.r), float(pb.qf))
+    chunks = 1
+    if N >= PARALLEL_MIN_N and threading.current_thread() is threading.main_thread():
+        chunks = min(threads.n_chunks(threads.PARALLEL_MIN_N), N)
+    it = 0
+    _costs(A, b, mask, goal, scal[1], scal[2], scal[3], scal[4], float(pb.mu), x, u, J)
+    for mu in mu_schedule:
+        _costs(A, b, mask, goal, scal[1], scal[2], scal[3], scal[4], float(mu), x, u, J)
+        for _ in range(iters_per_mu):
+            it += 1
+            args = (A, b, mask, x0, goal, *scal, float(mu), float(reg), _ALPHAS, x, u, J, d1)
+            if chunks == 1:
+                _iterate_serial(*args)
+            else:
+                _iterate_threaded(*args, chunks)
             if np.all(np.abs(d1) < tol):
                 break
     return ILQRResult(x, u, J, it)
@@ -305,6 +603,9 @@ class ILQRController(Controller):
         iLQR iterations per barrier weight.
     speed_fraction : float
         The barrier keeps ``||u|| < speed_fraction * max_speed``.
+    compiled : bool
+        Solve with the compiled kernel (:func:`ilqr_solve`); ``False`` uses the
+        batched numpy reference (:func:`ilqr_solve_numpy`, same iterates, slower).
     """
 
     name = "ilqr"
@@ -320,7 +621,9 @@ class ILQRController(Controller):
         mu_schedule: tuple = (1e-1, 1e-2, 1e-3),
         iters_per_mu: int = 6,
         speed_fraction: float = 1.0,
+        compiled: bool = True,
     ):
+        self.compiled = compiled
         self.horizon = horizon
         self.q = q
         self.r = r
@@ -356,9 +659,9 @@ class ILQRController(Controller):
         if self._u is not None and self._u.shape == u0.shape:
             # warm start: the previous plan advanced one stage, if still strictly feasible
             uw = np.concatenate([self._u[:, 1:], np.zeros((n, 1, 2))], axis=1)
-            feas = np.isfinite(trajectory_cost(pb, rollout(p, uw, dt), uw))
+            feas = _strictly_feasible(pb, uw)
             u0 = np.where(feas[:, None, None], uw, u0)
-        usable = np.isfinite(trajectory_cost(pb, rollout(p, u0, dt), u0)) & ~hp.empty
+        usable = _strictly_feasible(pb, u0) & ~hp.empty
         u0 = np.where(usable[:, None, None], u0, 0.0)
         # robots without a strictly feasible start are solved on a dummy problem and replaced
         A = np.where(usable[:, None, None], hp.A, np.array([1.0, 0.0]))
@@ -367,7 +670,8 @@ class ILQRController(Controller):
         mask[~usable, 0] = True
         b[~usable, 0] = p[~usable, 0] + 1.0
         pb = BarrierProblem(A, b, mask, p, tg, dt, vmax, self.q, self.r, self.qf, self.mu_schedule[0])
-        res = ilqr_solve(pb, u0, mu_schedule=self.mu_schedule, iters_per_mu=int(self.iters_per_mu))
+        solve = ilqr_solve if self.compiled else ilqr_solve_numpy
+        res = solve(pb, u0, mu_schedule=self.mu_schedule, iters_per_mu=int(self.iters_per_mu))
         self.diagnostics.solve_times.append(time.perf_counter() - t0)
         ok = usable & np.isfinite(res.cost) & np.isfinite(res.x).all(axis=(1, 2))
         p1 = np.where(ok[:, None], res.x[:, 1], p)
