@@ -170,7 +170,6 @@ def batch_timing(steps: int = 26, skip: int = 5) -> list[str]:
         ("circle(n=1000, radius=200)", scenarios.circle(n=1000, radius=200.0), "single_integrator", "daqp"),
         ("circle(n=100) double integrator", scenarios.circle(n=100), "double_integrator", "osqp"),
         ("circle(n=100) ilqr", scenarios.circle(n=100), "ilqr", "numpy"),
-        ("circle(n=1000, radius=200) ilqr", scenarios.circle(n=1000, radius=200.0), "ilqr", "numpy"),
     ]
     for n_threads in (1, None):
         set_threads(n_threads)
