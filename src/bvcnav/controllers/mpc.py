@@ -57,16 +57,18 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes, max_violation
 from .base import Controller, StepInput, StepOutput
 from .mpc_dense import CH_INPUT, CH_POSITION, CH_VELOCITY, OCTAGON_DIRS, CondensedSingleIntegrator, condensed_qp
 from .qp_batch import SOLVED, BatchedQP
 from .safety import finish_step
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["MPCController", "QPLayout", "build_qp_layout", "qp_vectors", "DYNAMICS", "LAYOUTS", "SOLVERS"]
 
@@ -77,8 +79,14 @@ SOLVERS = ("batch", "daqp", "osqp")
 #: Apothem / circumradius of the regular octagon.
 OCTAGON_APOTHEM = math.cos(math.pi / 8)
 
-_SOLVED = osqp.SolverStatus.OSQP_SOLVED.value
-_SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE.value
+
+def _osqp():
+    """OSQP and its two accepted status values, imported on first use (it costs 70 ms at import)."""
+    import osqp
+
+    return osqp, osqp.SolverStatus.OSQP_SOLVED.value, osqp.SolverStatus.OSQP_SOLVED_INACCURATE.value
+
+
 #: A plan from an inaccurate solve is used only if it violates the cell by less (m).
 _INACCURATE_TOL = 1e-6
 #: Inside-cell tolerance of the executed position (m).
@@ -134,6 +142,8 @@ class QPLayout:
 
     def marker_matrix(self, offset: int = 0) -> sp.coo_matrix:
         """COO matrix whose entry ``e`` holds ``e + 1 + offset`` (to track order)."""
+        import scipy.sparse as sp
+
         data = np.arange(len(self.rows), dtype=float) + 1.0 + offset
         return sp.coo_matrix((data, (self.rows, self.cols)), shape=(self.m, self.n))
 
@@ -209,6 +219,8 @@ def build_qp_layout(
     rows_a = np.array(rows, dtype=np.int64)
     cols_a = np.array(cols, dtype=np.int64)
     src_a = np.array(src, dtype=np.int64)
+    import scipy.sparse as sp
+
     marker = sp.coo_matrix((np.arange(len(rows_a), dtype=float) + 1.0, (rows_a, cols_a)), shape=(m, n)).tocsc()
     csc_perm = marker.data.astype(np.int64) - 1
     if len(csc_perm) != len(rows_a):
@@ -452,6 +464,9 @@ class MPCController(Controller):
         )
         A1 = L.marker_matrix().tocsc()
         A1.data = L.fixed[L.csc_perm].copy()
+        import scipy.sparse as sp
+
+        osqp, _, _ = _osqp()
         P1 = sp.diags(L.P_diag, format="csc")
         zero_l = np.full(L.m, -np.inf)
         zero_u = np.full(L.m, np.inf)
@@ -495,6 +510,7 @@ class MPCController(Controller):
         if self.backend == "daqp":
             return self._step_daqp(inp, p, tg, cells, n, dt, max_step)
         solvers = self._solvers
+        _, _SOLVED, _SOLVED_INACCURATE = _osqp()
         assert solvers is not None  # built above
         hp = cell_halfplanes(cells, self._K)
         q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, sc.max_speed, self.max_accel, self.cell_margin)

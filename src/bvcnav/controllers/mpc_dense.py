@@ -32,11 +32,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-try:  # optional at import time: OSQP remains usable without it
-    import daqp
-except ImportError:  # pragma: no cover - depends on the environment
-    daqp = None
-
 from ..geometry.halfplanes import HalfPlanes
 from .qp_batch import RowPattern
 
@@ -227,8 +222,11 @@ class CondensedSingleIntegrator:
         iter_limit: int = 1000,
         hot_start: bool = True,
     ):
-        if daqp is None:
-            raise ImportError("solver='daqp' needs the daqp package (pip install daqp)")
+        try:  # imported on first use: the other backends do not need it
+            import daqp
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError("solver='daqp' needs the daqp package (pip install daqp)") from exc
+        self._daqp = daqp
         T, K = int(horizon), int(n_rows_cell)
         self.T, self.K, self.n = T, K, int(n_robots)
         self.dt = float(dt)
@@ -332,7 +330,7 @@ class CondensedSingleIntegrator:
             if flag >= 1:
                 return np.array(x), flag, iters
         # first solve, cold start, or retry of a failed hot start from an empty working set
-        m = daqp.Model()
+        m = self._daqp.Model()
         m.settings = self.settings
         flag = m.setup(self.Iv, f, A, bu, bl, np.zeros(len(bu), dtype=np.int32))
         flag = flag[0] if isinstance(flag, tuple) else flag
