@@ -188,7 +188,12 @@ def condensed_qp(dynamics: str, horizon: int, dt: float, q: float, r: float, qf:
     octagon(CH_INPUT, range(T))
     if double:
         octagon(CH_VELOCITY, range(T - 1))
-    pattern = RowPattern(Y, ch, st, np.array(dr), coef, n_eq, CH_POSITION)
+    j = np.arange(T)
+    lags = np.zeros((len(chans), T))
+    lags[CH_POSITION] = dt * dt * (j + 0.5) if double else dt  # u_s enters p_{t+1} with lag t - s
+    if double:
+        lags[CH_VELOCITY] = dt
+    pattern = RowPattern(Y, ch, st, np.array(dr), coef, n_eq, CH_POSITION, lags)
     return CondensedQP(dynamics, T, 2 * T, Rinv, Fg, Fv0, Sp, Cv, Sv, pattern)
 
 

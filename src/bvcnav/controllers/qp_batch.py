@@ -75,6 +75,10 @@ SKIPPED = 0
 PARALLEL_MIN_N = 512
 #: A new row is dependent on the working set if its pivot is below this fraction of its squared norm.
 _SINGULAR = 1e-10
+#: Floating-point licence of the kernels: reassociation lets LLVM vectorise the dot
+#: products and triangular solves (latency-bound otherwise); no "nnan"/"ninf", since
+#: absent rows carry infinite bounds.
+_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 #: Hot start: a stored cell row is matched to the current edge of most similar normal, if cos >= this.
 _MATCH_COS = 0.9
 
@@ -96,9 +100,15 @@ class RowPattern:
         The first ``n_eq`` fixed rows are equalities.
     cell_channel : int
         Channel the cell half-planes apply to (the positions), at every stage.
+    lags : (C, T) float array
+        Channel 0 is the inputs ``u_t`` (no offset); every other channel is a
+        causal convolution of them, ``y_c[t] = off_c[t] + sum_{s<=t} lags[c, t-s] u_s``
+        (``p_{t+1}``: ``dt``, or ``dt^2 (j + 1/2)`` for the double integrator),
+        which is how the kernel evaluates it (``O(T^2)``, not ``O(T n)``).
+        Checked against ``Y``.
     """
 
-    def __init__(self, Y, channel, stage, direction, bound_coef, n_eq: int, cell_channel: int):
+    def __init__(self, Y, channel, stage, direction, bound_coef, n_eq: int, cell_channel: int, lags):
         self.Y = np.ascontiguousarray(Y, dtype=float)
         self.channel = np.ascontiguousarray(channel, dtype=np.int64)
         self.stage = np.ascontiguousarray(stage, dtype=np.int64)
@@ -110,32 +120,72 @@ class RowPattern:
         if two != 2 or not (0 <= self.cell_channel < C):
             raise ValueError(f"Y: expected shape (C, T, 2, n) with cell_channel < C, got {self.Y.shape}")
         self.n_channels, self.horizon, self.n = C, T, n
+        self.lags = np.ascontiguousarray(lags, dtype=float)
+        conv = np.zeros_like(self.Y)
+        for c in range(1, C):
+            for t in range(T):
+                conv[c, t] = np.tensordot(self.lags[c, t::-1], self.Y[0, : t + 1], axes=1)
+        if self.lags.shape != (C, T) or not np.allclose(conv[1:], self.Y[1:], rtol=1e-12, atol=1e-12):
+            raise ValueError("lags: the channels are not the stated convolutions of the inputs")
+        nz = np.abs(self.Y[0]) > 0.0
+        #: first nonzero column of each input row (R^-1 is upper triangular)
+        self.first = np.ascontiguousarray(np.where(nz.any(-1), nz.argmax(-1), n), dtype=np.int64)
         #: channel Gram matrix Y Y' (C, T, 2, C, T, 2): inner products of rows
         self.gram = np.einsum("ctea,sufa->ctesuf", self.Y, self.Y)
+        self.gram2 = np.ascontiguousarray(self.gram.reshape(2 * C * T, 2 * C * T))
         g = self.gram[self.channel, self.stage, :, self.channel, self.stage, :]  # (F, 2, 2)
+        jb = 2 * (self.channel * T + self.stage)
+        #: d_j' Gamma[jb_j] of each fixed row (F, 2 C T): its inner products with every row
+        self.fixed_gv = np.ascontiguousarray(
+            self.direction[:, 0:1] * self.gram2[jb] + self.direction[:, 1:2] * self.gram2[jb + 1]
+        )
         #: 1 / norm of each fixed row in v-space
         self.fixed_inv_norm = 1.0 / np.sqrt(np.einsum("fe,feg,fg->f", self.direction, g, self.direction))
 
 
 # --------------------------------------------------------------------------- kernel
-# A row is (channel c, stage t, direction d): its v-space vector is d' Y[c, t], and the
-# inner product of two rows is d1' Gamma[c1, t1, :, c2, t2, :] d2 with the channel Gram
-# matrix Gamma = Y Y' (precomputed), so the working set never stores row vectors.
+# A row is (channel c, stage t, direction d): its v-space vector is d' Y[c, t]. With the
+# channel Gram matrix Gamma = Y Y' flattened to (C T 2, C T 2) (precomputed, G2) and
+# jb = 2 (c T + t), the working set keeps for each row q the vector GV[q] = d_q' Gamma[jb_q],
+# so the inner product of row q with a new row (jb, d) is GV[q, jb] d0 + GV[q, jb + 1] d1.
 
 
-@njit(cache=True)
-def _inner(G, c1, t1, a0, a1, c2, t2, b0, b1):
-    return a0 * (G[c1, t1, 0, c2, t2, 0] * b0 + G[c1, t1, 0, c2, t2, 1] * b1) + a1 * (
-        G[c1, t1, 1, c2, t2, 0] * b0 + G[c1, t1, 1, c2, t2, 1] * b1
-    )
+@njit(cache=True, fastmath=_FASTMATH)
+def _self_inner(G2, jb, d0, d1):
+    return d0 * (G2[jb, jb] * d0 + G2[jb, jb + 1] * d1) + d1 * (G2[jb + 1, jb] * d0 + G2[jb + 1, jb + 1] * d1)
 
 
-@njit(cache=True)
-def _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z):
-    """Pivot of appending row (c, t, d) to the ``LDL'`` of the working set's Gram; fills ``L[nw, :nw]``, ``z``."""
-    gjj = _inner(G, c, t, d0, d1, c, t, d0, d1)
+@njit(cache=True, fastmath=_FASTMATH)
+def _store_row(G2, GV, q, jb, d0, d1):
+    for a in range(GV.shape[1]):
+        GV[q, a] = d0 * G2[jb, a] + d1 * G2[jb + 1, a]
+
+
+@njit(cache=True, fastmath=_FASTMATH)
+def _channels(Y, lags, first, x, off_i, use_off, y):
+    """All channels ``y (C, T, 2)`` of the point ``x (n,)``: inputs ``Y[0] x``, the rest by convolution."""
+    C, T, _, n = Y.shape
+    for t in range(T):
+        for e in range(2):
+            s = 0.0
+            for a in range(first[t, e], n):
+                s += Y[0, t, e, a] * x[a]
+            y[0, t, e] = s
+    for c in range(1, C):
+        for t in range(T):
+            for e in range(2):
+                s = off_i[c, t, e] if use_off else 0.0
+                for q in range(t + 1):
+                    s += lags[c, t - q] * y[0, q, e]
+                y[c, t, e] = s
+
+
+@njit(cache=True, fastmath=_FASTMATH)
+def _append(G2, GV, L, D, nw, jb, d0, d1, z):
+    """Pivot of appending row (jb, d) to the ``LDL'`` of the working set's Gram; fills ``L[nw, :nw]``, ``z``."""
+    gjj = _self_inner(G2, jb, d0, d1)
     for i in range(nw):
-        g = _inner(G, wc[i], wt[i], wd[i, 0], wd[i, 1], c, t, d0, d1)
+        g = GV[i, jb] * d0 + GV[i, jb + 1] * d1
         for m in range(i):
             g -= L[i, m] * z[m]
         z[i] = g  # z = L^-1 g
@@ -146,7 +196,19 @@ def _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z):
     return dnew, gjj
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
+def _save_prefix(i, nw, widx, L, D, pre_n, pre_rows, pre_L, pre_D):
+    """Keep the ``LDL'`` rows of the first ``nw`` working-set rows (all fixed) of robot ``i``."""
+    nw = min(nw, pre_L.shape[1])
+    for q in range(nw):
+        pre_rows[i, q] = widx[q]
+        pre_D[i, q] = D[q]
+        for m in range(q):
+            pre_L[i, q, m] = L[q, m]
+    pre_n[i] = nw
+
+
+@njit(cache=True, fastmath=_FASTMATH)
 def _ldl_solve(L, D, nw, rhs, out):
     for i in range(nw):
         s = rhs[i]
@@ -162,8 +224,8 @@ def _ldl_solve(L, D, nw, rhs, out):
         out[i] = s
 
 
-@njit(cache=True)
-def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, w):
+@njit(cache=True, fastmath=_FASTMATH)
+def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, GV, w):
     """Remove working-set entry ``q`` (delete its row and column of ``LDL'``, rank-1 update the rest)."""
     alpha = D[q]
     for r in range(q + 1, nw):
@@ -177,6 +239,8 @@ def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, w):
         lam[r - 1] = lam[r]
         dW[r - 1] = dW[r]
         D[r - 1] = D[r]
+        for a in range(GV.shape[1]):
+            GV[r - 1, a] = GV[r, a]
         for m in range(q):
             L[r - 1, m] = L[r, m]
         for m in range(q + 1, r):
@@ -195,11 +259,13 @@ def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, w):
     return nw
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _solve_one(
     i,
     Y,
-    G,
+    lags,
+    first,
+    G2,
     ch,
     st,
     dr,
@@ -215,6 +281,11 @@ def _solve_one(
     ws,
     ws_dir,
     ws_n,
+    pre_n,
+    pre_rows,
+    pre_L,
+    pre_D,
+    GVF,
     iter_limit,
     primal_tol,
     v_out,
@@ -230,26 +301,21 @@ def _solve_one(
     lim_i = lim[i]
     off_i = off[i]
     f_i = f[i]
-    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, cnorm, inW = work
+    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, GV, inW = work
     maxw = D.shape[0] - 1
     v = v_out[i]
-    # Y f (for M_W f) and the norms of the cell rows (violations are compared per unit row norm)
-    for c in range(C):
-        for t in range(T):
-            for e in range(2):
-                s = 0.0
-                for a in range(n):
-                    s += Y[c, t, e, a] * f_i[a]
-                yf[c, t, e] = s
-    for t in range(T):
-        for k in range(K):
-            nr = _inner(G, cell_ch, t, A_i[k, 0], A_i[k, 1], cell_ch, t, A_i[k, 0], A_i[k, 1])
-            cnorm[t * K + k] = 1.0 / np.sqrt(max(nr, 1e-300))
+    _channels(Y, lags, first, f_i, off_i, False, yf)  # Y f, for M_W f
     for j in range(nF + T * K):
         inW[j] = False
     nw = 0
     # equalities first, then the previous working set (hot start), all with lambda = 0 (dual feasible)
+    # Stored working sets list their fixed rows first, ascending, then their cell rows. The
+    # LDL' rows of a prefix of fixed rows equal to the previous step's prefix are reused
+    # (fixed rows do not change between steps; a steady working set costs no factorisation).
     n_prev = ws_n[i]
+    n_pre = pre_n[i]
+    reuse = True
+    saved = False
     for q in range(n_eq + n_prev):
         if q < n_eq:
             j = q
@@ -270,6 +336,9 @@ def _solve_one(
                 if best < 0:
                     continue
                 j = nF + t * K + best
+        if j >= nF and not saved:  # end of the fixed rows: keep their factor for the next step
+            _save_prefix(i, nw, widx, L, D, pre_n, pre_rows, pre_L, pre_D)
+            saved = True
         if inW[j] or nw >= maxw:
             continue
         if j < nF:
@@ -283,17 +352,31 @@ def _solve_one(
         d -= d0 * off_i[c, t, 0] + d1 * off_i[c, t, 1]
         if not np.isfinite(d):
             continue
-        dnew, gjj = _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z)
-        if dnew <= _SINGULAR * gjj:
-            if q < n_eq:
-                return INFEASIBLE, 0  # dependent equalities (not produced by the builders)
-            continue
-        D[nw] = dnew
+        jb = 2 * (c * T + t)
+        if reuse and j < nF and nw < n_pre and pre_rows[i, nw] == j:
+            for m in range(nw):
+                L[nw, m] = pre_L[i, nw, m]
+            D[nw] = pre_D[i, nw]
+        else:
+            reuse = False
+            dnew, gjj = _append(G2, GV, L, D, nw, jb, d0, d1, z)
+            if dnew <= _SINGULAR * gjj:
+                if q < n_eq:
+                    return INFEASIBLE, 0  # dependent equalities (not produced by the builders)
+                continue
+            D[nw] = dnew
+        if j < nF:
+            for a in range(GV.shape[1]):
+                GV[nw, a] = GVF[j, a]
+        else:
+            _store_row(G2, GV, nw, jb, d0, d1)
         widx[nw], wc[nw], wt[nw], wd[nw, 0], wd[nw, 1] = j, c, t, d0, d1
         lam[nw] = 0.0
         dW[nw] = d
         inW[j] = True
         nw += 1
+    if not saved:
+        _save_prefix(i, nw, widx, L, D, pre_n, pre_rows, pre_L, pre_D)
     flag = ITERATION_LIMIT
     it = 0
     while it < iter_limit:
@@ -314,7 +397,7 @@ def _solve_one(
             for q in range(nw):
                 lam[q] += alpha * (lstar[q] - lam[q])
             inW[widx[block]] = False
-            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, z)
+            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, GV, z)
             continue
         for q in range(nw):
             lam[q] = lstar[q]
@@ -325,13 +408,7 @@ def _solve_one(
             c, t, d0, d1, lq = wc[q], wt[q], wd[q, 0], wd[q, 1], lam[q]
             for a in range(n):
                 v[a] -= lq * (d0 * Y[c, t, 0, a] + d1 * Y[c, t, 1, a])
-        for c in range(C):
-            for t in range(T):
-                for e in range(2):
-                    s = off_i[c, t, e]
-                    for a in range(n):
-                        s += Y[c, t, e, a] * v[a]
-                    y[c, t, e] = s
+        _channels(Y, lags, first, v, off_i, True, y)
         worst = 0.0
         jw = -1
         for j in range(nF):
@@ -343,13 +420,16 @@ def _solve_one(
                     worst = g * fnorm[j]
                     jw = j
         for t in range(T):
+            jb = 2 * (cell_ch * T + t)
             for k in range(K):
                 j = nF + t * K + k
                 if not inW[j]:
                     g = A_i[k, 0] * y[cell_ch, t, 0] + A_i[k, 1] * y[cell_ch, t, 1] - b_i[k]
-                    if g > primal_tol and g * cnorm[t * K + k] > worst:
-                        worst = g * cnorm[t * K + k]
-                        jw = j
+                    if g > primal_tol:  # per unit row norm (computed only for violated rows)
+                        g /= np.sqrt(_self_inner(G2, jb, A_i[k, 0], A_i[k, 1]))
+                        if g > worst:
+                            worst = g
+                            jw = j
         if jw < 0:
             flag = SOLVED
             for c in range(C):
@@ -366,7 +446,8 @@ def _solve_one(
             c, d0, d1 = cell_ch, A_i[k, 0], A_i[k, 1]
             d = b_i[k]
         d -= d0 * off_i[c, t, 0] + d1 * off_i[c, t, 1]
-        dnew, gjj = _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z)
+        jb = 2 * (c * T + t)
+        dnew, gjj = _append(G2, GV, L, D, nw, jb, d0, d1, z)
         lam_new = 0.0
         if dnew <= _SINGULAR * gjj or nw >= maxw:
             # m_j = M_W' x: move lambda along (-x, 1) until an inequality multiplier of W reaches 0
@@ -391,39 +472,49 @@ def _solve_one(
             for q in range(nw):
                 lam[q] -= alpha * lstar[q]
             inW[widx[block]] = False
-            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, rhs)
+            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, GV, rhs)
             lam_new = alpha
-            dnew, gjj = _append(G, wc, wt, wd, L, D, nw, c, t, d0, d1, z)
+            dnew, gjj = _append(G2, GV, L, D, nw, jb, d0, d1, z)
             if dnew <= _SINGULAR * gjj:
                 flag = INFEASIBLE
                 break
+        _store_row(G2, GV, nw, jb, d0, d1)
         D[nw] = dnew
         widx[nw], wc[nw], wt[nw], wd[nw, 0], wd[nw, 1] = jw, c, t, d0, d1
         lam[nw] = lam_new
         dW[nw] = d
         inW[jw] = True
         nw += 1
-    # keep the working set (inequalities with lambda > 0) for the next step's hot start
+    # keep the working set (inequalities with lambda > 0) for the next step's hot start:
+    # fixed rows first, ascending (insertion sort; the order is usually unchanged), then cell rows
     m = 0
     for q in range(n_eq, nw):
-        if lam[q] > 0.0:
-            j = widx[q]
-            ws[i, m] = j
-            if j >= nF:  # stored as its stage and normal: the next cell has other edges (and K)
-                ws[i, m] = nF + wt[q]
-                ws_dir[i, m, 0] = wd[q, 0]
-                ws_dir[i, m, 1] = wd[q, 1]
+        j = widx[q]
+        if lam[q] > 0.0 and j < nF:
+            p = m
+            while p > 0 and ws[i, p - 1] > j:
+                ws[i, p] = ws[i, p - 1]
+                p -= 1
+            ws[i, p] = j
+            m += 1
+    for q in range(n_eq, nw):
+        if lam[q] > 0.0 and widx[q] >= nF:  # stored as its stage and normal: the next cell has other edges
+            ws[i, m] = nF + wt[q]
+            ws_dir[i, m, 0] = wd[q, 0]
+            ws_dir[i, m, 1] = wd[q, 1]
             m += 1
     ws_n[i] = m
     return flag, it
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _solve_range(
     lo,
     hi,
     Y,
-    G,
+    lags,
+    first,
+    G2,
     ch,
     st,
     dr,
@@ -440,6 +531,11 @@ def _solve_range(
     ws,
     ws_dir,
     ws_n,
+    pre_n,
+    pre_rows,
+    pre_L,
+    pre_D,
+    GVF,
     iter_limit,
     primal_tol,
     v_out,
@@ -464,7 +560,7 @@ def _solve_range(
         np.empty(maxw + 1),
         np.empty((C, T, 2)),
         np.empty((C, T, 2)),
-        np.empty(T * K),
+        np.empty((maxw + 1, 2 * C * T)),
         np.empty(ch.shape[0] + T * K, dtype=np.bool_),
     )
     for i in range(lo, hi):
@@ -476,7 +572,9 @@ def _solve_range(
         fl, it = _solve_one(
             i,
             Y,
-            G,
+            lags,
+            first,
+            G2,
             ch,
             st,
             dr,
@@ -492,6 +590,11 @@ def _solve_range(
             ws,
             ws_dir,
             ws_n,
+            pre_n,
+            pre_rows,
+            pre_L,
+            pre_D,
+            GVF,
             iter_limit,
             primal_tol,
             v_out,
@@ -502,10 +605,12 @@ def _solve_range(
         iters[i] = it
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _solve_serial(
     Y,
-    G,
+    lags,
+    first,
+    G2,
     ch,
     st,
     dr,
@@ -522,6 +627,11 @@ def _solve_serial(
     ws,
     ws_dir,
     ws_n,
+    pre_n,
+    pre_rows,
+    pre_L,
+    pre_D,
+    GVF,
     iter_limit,
     primal_tol,
     v_out,
@@ -533,7 +643,9 @@ def _solve_serial(
         0,
         A.shape[0],
         Y,
-        G,
+        lags,
+        first,
+        G2,
         ch,
         st,
         dr,
@@ -550,6 +662,11 @@ def _solve_serial(
         ws,
         ws_dir,
         ws_n,
+        pre_n,
+        pre_rows,
+        pre_L,
+        pre_D,
+        GVF,
         iter_limit,
         primal_tol,
         v_out,
@@ -559,10 +676,12 @@ def _solve_serial(
     )
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=_FASTMATH)
 def _solve_threaded(
     Y,
-    G,
+    lags,
+    first,
+    G2,
     ch,
     st,
     dr,
@@ -579,6 +698,11 @@ def _solve_threaded(
     ws,
     ws_dir,
     ws_n,
+    pre_n,
+    pre_rows,
+    pre_L,
+    pre_D,
+    GVF,
     iter_limit,
     primal_tol,
     v_out,
@@ -593,7 +717,9 @@ def _solve_threaded(
             c * N // chunks,
             (c + 1) * N // chunks,
             Y,
-            G,
+            lags,
+            first,
+            G2,
             ch,
             st,
             dr,
@@ -610,6 +736,11 @@ def _solve_threaded(
             ws,
             ws_dir,
             ws_n,
+            pre_n,
+            pre_rows,
+            pre_L,
+            pre_D,
+            GVF,
             iter_limit,
             primal_tol,
             v_out,
@@ -668,6 +799,7 @@ class BatchedQP:
         self._ws = np.zeros((0, pattern.n), dtype=np.int64)
         self._ws_dir = np.zeros((0, pattern.n, 2))
         self._ws_n = np.zeros(0, dtype=np.int64)
+        self.reset_warm_start(0)
         #: exit flag and active-set iterations of each robot's last solve
         self.flags = np.zeros(0, dtype=np.int64)
         self.iterations = np.zeros(0, dtype=np.int64)
@@ -678,6 +810,11 @@ class BatchedQP:
         self._ws = np.zeros((n_robots, n), dtype=np.int64)
         self._ws_dir = np.zeros((n_robots, n, 2))
         self._ws_n = np.zeros(n_robots, dtype=np.int64)
+        # factor of each robot's leading fixed rows (n x n floats per robot: 12.8 kB at T = 20)
+        self._pre_n = np.zeros(n_robots, dtype=np.int64)
+        self._pre_rows = np.zeros((n_robots, n), dtype=np.int64)
+        self._pre_L = np.zeros((n_robots, n, n))
+        self._pre_D = np.zeros((n_robots, n))
 
     def solve(self, f, A, b, limits, offsets, skip):
         """Solve every robot's QP.
@@ -709,7 +846,9 @@ class BatchedQP:
         iters = np.zeros(N, dtype=np.int64)
         args = (
             P.Y,
-            P.gram,
+            P.lags,
+            P.first,
+            P.gram2,
             P.channel,
             P.stage,
             P.direction,
@@ -726,6 +865,11 @@ class BatchedQP:
             self._ws,
             self._ws_dir,
             self._ws_n,
+            self._pre_n,
+            self._pre_rows,
+            self._pre_L,
+            self._pre_D,
+            P.fixed_gv,
             self.iter_limit,
             self.primal_tol,
             v,
