@@ -19,7 +19,8 @@ only strictly feasible trajectories are accepted, so every iterate stays in
 the open cell. ``mu`` is decreased over a short schedule (a barrier method).
 The dynamics are linear and the barrier cost is convex, so iLQR is Newton's
 method here. :func:`ilqr_solve` runs each iteration for all robots in one
-compiled (numba) call, a ``prange`` over robots; per robot it is the scalar
+compiled (numba) call, over chunks of robots in threads above
+:data:`PARALLEL_MIN_N` robots; per robot it is the scalar
 form of the batched numpy reference :func:`ilqr_solve_numpy` (same iterates:
 the line search visits ``alpha = 1, 1/2, ..`` in order and stops at the first
 accepted one, which is the one the batched search picks). The stopping test
@@ -39,7 +40,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .. import threads
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes
@@ -440,7 +441,7 @@ def _iterate_one(A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u
     return J, d1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _iterate_range(lo, hi, A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1):
     T = u.shape[1]
     k = np.empty((T, 2))
@@ -450,38 +451,6 @@ def _iterate_range(lo, hi, A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, al
     for i in range(lo, hi):
         J[i], d1[i] = _iterate_one(
             A[i], b[i], mask[i], x0[i], goal[i], dt, vmax, q, r, qf, mu, reg, alphas, x[i], u[i], J[i], k, Kg, xs, us
-        )
-
-
-@njit(cache=True)
-def _iterate_serial(A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1):
-    _iterate_range(0, A.shape[0], A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1)
-
-
-@njit(cache=True, parallel=True)
-def _iterate_threaded(A, b, mask, x0, goal, dt, vmax, q, r, qf, mu, reg, alphas, x, u, J, d1, chunks):
-    N = A.shape[0]
-    for c in prange(chunks):
-        _iterate_range(
-            c * N // chunks,
-            (c + 1) * N // chunks,
-            A,
-            b,
-            mask,
-            x0,
-            goal,
-            dt,
-            vmax,
-            q,
-            r,
-            qf,
-            mu,
-            reg,
-            alphas,
-            x,
-            u,
-            J,
-            d1,
         )
 
 
@@ -558,10 +527,16 @@ def ilqr_solve(
         for _ in range(iters_per_mu):
             it += 1
             args = (A, b, mask, x0, goal, *scal, float(mu), float(reg), _ALPHAS, x, u, J, d1)
-            if chunks == 1:
-                _iterate_serial(*args)
-            else:
-                _iterate_threaded(*args, chunks)
+            # threads over contiguous chunks of robots (the kernel releases the GIL)
+            workers = [
+                threading.Thread(target=_iterate_range, args=(c * N // chunks, (c + 1) * N // chunks, *args))
+                for c in range(1, chunks)
+            ]
+            for w in workers:
+                w.start()
+            _iterate_range(0, N // chunks, *args)
+            for w in workers:
+                w.join()
             if np.all(np.abs(d1) < tol):
                 break
     return ILQRResult(x, u, J, it)

@@ -617,8 +617,7 @@ class MPCController(Controller):
         )
         self.diagnostics.solve_times.append(time.perf_counter() - t0)
         self.diagnostics.iterations.append(sol.iterations)
-        # the channels at the optimum: inputs, positions p_1..p_T - p_0, velocities (no BLAS
-        # here: OpenMP threads of the solve still spin and a threaded matmul would fight them)
+        # the channels at the optimum: inputs, positions p_1..p_T - p_0, velocities
         ok = (sol.flags == SOLVED) & np.isfinite(sol.channels).all(axis=(1, 2, 3))
         u = sol.channels[:, CH_INPUT].reshape(n, 2 * T)
         rel = np.where(ok[:, None, None], sol.channels[:, CH_POSITION], 0.0)

@@ -50,7 +50,7 @@ import threading
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .. import threads
 
@@ -507,7 +507,7 @@ def _solve_one(
     return flag, it
 
 
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, fastmath=_FASTMATH, nogil=True)
 def _solve_range(
     lo,
     hi,
@@ -603,151 +603,6 @@ def _solve_range(
         )
         flags[i] = fl
         iters[i] = it
-
-
-@njit(cache=True, fastmath=_FASTMATH)
-def _solve_serial(
-    Y,
-    lags,
-    first,
-    G2,
-    ch,
-    st,
-    dr,
-    coef,
-    fnorm,
-    n_eq,
-    cell_ch,
-    A,
-    b,
-    lim,
-    off,
-    f,
-    skip,
-    ws,
-    ws_dir,
-    ws_n,
-    pre_n,
-    pre_rows,
-    pre_L,
-    pre_D,
-    GVF,
-    iter_limit,
-    primal_tol,
-    v_out,
-    y_out,
-    flags,
-    iters,
-):
-    _solve_range(
-        0,
-        A.shape[0],
-        Y,
-        lags,
-        first,
-        G2,
-        ch,
-        st,
-        dr,
-        coef,
-        fnorm,
-        n_eq,
-        cell_ch,
-        A,
-        b,
-        lim,
-        off,
-        f,
-        skip,
-        ws,
-        ws_dir,
-        ws_n,
-        pre_n,
-        pre_rows,
-        pre_L,
-        pre_D,
-        GVF,
-        iter_limit,
-        primal_tol,
-        v_out,
-        y_out,
-        flags,
-        iters,
-    )
-
-
-@njit(cache=True, parallel=True, fastmath=_FASTMATH)
-def _solve_threaded(
-    Y,
-    lags,
-    first,
-    G2,
-    ch,
-    st,
-    dr,
-    coef,
-    fnorm,
-    n_eq,
-    cell_ch,
-    A,
-    b,
-    lim,
-    off,
-    f,
-    skip,
-    ws,
-    ws_dir,
-    ws_n,
-    pre_n,
-    pre_rows,
-    pre_L,
-    pre_D,
-    GVF,
-    iter_limit,
-    primal_tol,
-    v_out,
-    y_out,
-    flags,
-    iters,
-    chunks,
-):
-    N = A.shape[0]
-    for c in prange(chunks):
-        _solve_range(
-            c * N // chunks,
-            (c + 1) * N // chunks,
-            Y,
-            lags,
-            first,
-            G2,
-            ch,
-            st,
-            dr,
-            coef,
-            fnorm,
-            n_eq,
-            cell_ch,
-            A,
-            b,
-            lim,
-            off,
-            f,
-            skip,
-            ws,
-            ws_dir,
-            ws_n,
-            pre_n,
-            pre_rows,
-            pre_L,
-            pre_D,
-            GVF,
-            iter_limit,
-            primal_tol,
-            v_out,
-            y_out,
-            flags,
-            iters,
-        )
 
 
 def _chunks(n_robots: int) -> int:
@@ -878,10 +733,18 @@ class BatchedQP:
             iters,
         )
         chunks = _chunks(N)
-        if chunks == 1:
-            _solve_serial(*args)
-        else:
-            _solve_threaded(*args, chunks)
+        # Threads over contiguous chunks of robots (the kernel releases the GIL). A numba
+        # prange version measured 1.5x slower per robot: its parfor body is compiled for
+        # arrays of unknown layout.
+        workers = [
+            threading.Thread(target=_solve_range, args=(c * N // chunks, (c + 1) * N // chunks, *args))
+            for c in range(1, chunks)
+        ]
+        for w in workers:
+            w.start()
+        _solve_range(0, N // chunks, *args)
+        for w in workers:
+            w.join()
         bad = flags != SOLVED
         v[bad] = np.nan
         y[bad] = np.nan
