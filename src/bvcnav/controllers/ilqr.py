@@ -45,6 +45,7 @@ from numba import njit
 from .. import threads
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes
 from .base import Controller, StepInput, StepOutput
+from .qp_batch import run_chunked
 from .safety import finish_step
 
 __all__ = [
@@ -58,7 +59,7 @@ __all__ = [
 ]
 
 #: Fewest robots for which an iteration runs multi-threaded.
-PARALLEL_MIN_N = 256
+PARALLEL_MIN_N = 1024
 #: Armijo constant of the line search.
 _ARMIJO = 1e-4
 
@@ -527,16 +528,7 @@ def ilqr_solve(
         for _ in range(iters_per_mu):
             it += 1
             args = (A, b, mask, x0, goal, *scal, float(mu), float(reg), _ALPHAS, x, u, J, d1)
-            # threads over contiguous chunks of robots (the kernel releases the GIL)
-            workers = [
-                threading.Thread(target=_iterate_range, args=(c * N // chunks, (c + 1) * N // chunks, *args))
-                for c in range(1, chunks)
-            ]
-            for w in workers:
-                w.start()
-            _iterate_range(0, N // chunks, *args)
-            for w in workers:
-                w.join()
+            run_chunked(_iterate_range, N, chunks, args)  # threads over chunks of robots (nogil kernel)
             if np.all(np.abs(d1) < tol):
                 break
     return ILQRResult(x, u, J, it)

@@ -46,6 +46,7 @@ Exit flags: :data:`SOLVED`, :data:`INFEASIBLE`, :data:`ITERATION_LIMIT`,
 
 from __future__ import annotations
 
+import itertools
 import threading
 from dataclasses import dataclass
 
@@ -63,6 +64,7 @@ __all__ = [
     "RowPattern",
     "BatchedQP",
     "QPSolution",
+    "run_chunked",
 ]
 
 SOLVED = 1
@@ -605,6 +607,32 @@ def _solve_range(
         iters[i] = it
 
 
+def run_chunked(kernel, n_items: int, n_threads: int, args: tuple, grain: int = 4) -> None:
+    """Call ``kernel(lo, hi, *args)`` over ``[0, n_items)`` in ``n_threads`` threads.
+
+    The range is cut into ``grain * n_threads`` contiguous chunks that the
+    threads take in turn, so a thread whose core is busy with another process
+    does fewer of them (a fixed split waits for the slowest). ``kernel`` must
+    release the GIL (``nogil=True``) and write disjoint rows per chunk.
+    """
+    if n_threads <= 1 or n_items <= 1:
+        kernel(0, n_items, *args)
+        return
+    n_chunks = min(n_items, grain * n_threads)
+    counter = itertools.count()  # next() is atomic under the GIL
+
+    def work():
+        while (c := next(counter)) < n_chunks:
+            kernel(c * n_items // n_chunks, (c + 1) * n_items // n_chunks, *args)
+
+    workers = [threading.Thread(target=work) for _ in range(n_threads - 1)]
+    for w in workers:
+        w.start()
+    work()
+    for w in workers:
+        w.join()
+
+
 def _chunks(n_robots: int) -> int:
     """Threads for a solve over ``n_robots`` (the policy of :mod:`bvcnav.threads`, lower threshold)."""
     if n_robots < PARALLEL_MIN_N or threading.current_thread() is not threading.main_thread():
@@ -732,19 +760,10 @@ class BatchedQP:
             flags,
             iters,
         )
-        chunks = _chunks(N)
-        # Threads over contiguous chunks of robots (the kernel releases the GIL). A numba
-        # prange version measured 1.5x slower per robot: its parfor body is compiled for
-        # arrays of unknown layout.
-        workers = [
-            threading.Thread(target=_solve_range, args=(c * N // chunks, (c + 1) * N // chunks, *args))
-            for c in range(1, chunks)
-        ]
-        for w in workers:
-            w.start()
-        _solve_range(0, N // chunks, *args)
-        for w in workers:
-            w.join()
+        # threads over chunks of robots (the kernel releases the GIL); a numba prange
+        # version measured 1.5x slower per robot (its parfor body is compiled for arrays
+        # of unknown layout)
+        run_chunked(_solve_range, N, _chunks(N), args)
         bad = flags != SOLVED
         v[bad] = np.nan
         y[bad] = np.nan
