@@ -169,3 +169,13 @@ def test_kinetic_neighbours_give_the_same_mixed_cells():
     assert np.array_equal(a.counts, b.counts)
     assert np.allclose(a.vertices, b.vertices, atol=1e-9)
     assert fleet_separation(p, sc.robot_radii).collisions == 0
+
+
+@pytest.mark.parametrize("controller", ["mpc", "ilqr", "orca+shield", "geometric"])
+def test_every_controller_keeps_each_robot_at_its_own_speed_and_apart(controller):
+    sc = scenarios.mixed(n=12)
+    res = simulate(sc, controller, max_steps=40)
+    step = np.linalg.norm(np.diff(res.positions, axis=0), axis=2)  # (T, N) m
+    tol = 1e-6 if controller.startswith("orca") else 1e-9  # RVO2 computes velocities in single precision
+    assert np.all(step <= np.asarray(sc.robot_speeds) * sc.dt + tol)
+    assert res.metrics["collisions"] == 0 and res.metrics["min_normalised_distance"] >= 1.0 - 1e-9

@@ -642,6 +642,7 @@ class ILQRController(Controller):
         self.diagnostics.solve_times.append(time.perf_counter() - t0)
         ok = usable & np.isfinite(res.cost) & np.isfinite(res.x).all(axis=(1, 2))
         p1 = np.where(ok[:, None], res.x[:, 1], p)
-        safe = finish_step(cells, p, p1, max_step=sc.max_speed * dt, failed=~ok, targets=tg, halfplanes=hp)
+        speeds = sc.robot_speeds if len(p) == sc.n_robots else sc.max_speed
+        safe = finish_step(cells, p, p1, max_step=np.asarray(speeds) * dt, failed=~ok, targets=tg, halfplanes=hp)
         self._u = np.where(ok[:, None, None], res.u, 0.0)
         return StepOutput(safe.positions, solver_failures=safe.failed, projections=safe.projected)

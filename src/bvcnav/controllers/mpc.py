@@ -435,8 +435,11 @@ class MPCController(Controller):
         self._batch: BatchedQP | None = None
 
     def _max_speeds(self, n: int) -> np.ndarray:
-        """Speed limit of each robot ``(N,)``, m/s (the one place the MPC reads it)."""
-        return np.broadcast_to(np.asarray(self.scenario.max_speed, dtype=float), (n,))
+        """Speed limit of each robot ``(N,)``, m/s (the one place the MPC reads it; per robot in a mixed fleet)."""
+        sc = self.scenario
+        if n == sc.n_robots:
+            return np.asarray(sc.robot_speeds, dtype=float)
+        return np.broadcast_to(np.asarray(sc.max_speed, dtype=float), (n,))
 
     def _build(self, K: int, n: int):
         sc = self.scenario
@@ -499,7 +502,7 @@ class MPCController(Controller):
         cells = self.cells_of(inp)
         n = len(p)
         dt = sc.dt
-        max_step = sc.max_speed * dt
+        max_step = self._max_speeds(n) * dt  # (N,): the safety tail caps every robot at its own speed
         if self.backend == "batch":
             return self._step_batch(p, tg, cells, n, dt, max_step)
         counts = cells.counts
