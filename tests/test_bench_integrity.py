@@ -108,7 +108,7 @@ def test_run_ids_are_injective_over_accepted_labels(one, two):
 def test_bad_controller_option_names_the_field_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "out"
     assert _bench(DATA / "bench_ctrl_bad_option.toml", out) == 2
-    assert _one_error(capsys) == "bvcnav: error: controllers[0].options.horizon: expected an integer >= 1, got 0"
+    assert _one_error(capsys) == "bvcnav: error: controllers[0].options.horizon: expected an integer in 1..500, got 0"
     assert not out.exists()  # no runs/ directory either
 
 
@@ -121,7 +121,8 @@ def test_option_of_the_wrong_type_names_the_field(tmp_path, capsys):
     )
     out = tmp_path / "out"
     assert _bench(suite, out) == 2
-    assert _one_error(capsys).startswith("bvcnav: error: controllers[0].options.horizon: invalid value {'a': 1}")
+    line = _one_error(capsys)
+    assert line.startswith("bvcnav: error: controllers[0].options.horizon: ") and "{'a': 1}" in line
     assert not out.exists()
 
 

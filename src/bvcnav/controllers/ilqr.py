@@ -64,6 +64,10 @@ PARALLEL_MIN_N = 1024
 _ARMIJO = 1e-4
 
 
+#: Longest planning horizon (steps): the dense matrices grow as T^2 per robot.
+MAX_HORIZON = 500
+
+
 @dataclass(frozen=True, eq=False)
 class BarrierProblem:
     """The barrier problem of all robots (see the module docstring).
@@ -601,8 +605,13 @@ class ILQRController(Controller):
 
     def reset(self, scenario) -> None:
         super().reset(scenario)
-        if int(self.horizon) != self.horizon or self.horizon < 1:
-            raise ValueError(f"horizon: expected an integer >= 1, got {self.horizon!r}")
+        if (
+            isinstance(self.horizon, bool)
+            or not isinstance(self.horizon, (int, float, np.integer))
+            or int(self.horizon) != self.horizon
+            or not 1 <= self.horizon <= MAX_HORIZON
+        ):
+            raise ValueError(f"horizon: expected an integer in 1..{MAX_HORIZON}, got {self.horizon!r}")
         if not (0 < self.speed_fraction <= 1):
             raise ValueError(f"speed_fraction: expected a number in (0, 1], got {self.speed_fraction!r}")
         mus = tuple(float(m) for m in self.mu_schedule)

@@ -92,6 +92,10 @@ _INACCURATE_TOL = 1e-6
 #: Inside-cell tolerance of the executed position (m).
 
 
+#: Longest planning horizon (steps): the dense matrices grow as T^2 per robot.
+MAX_HORIZON = 500
+
+
 @dataclass(frozen=True, eq=False)
 class QPLayout:
     """Fixed sparsity pattern of one robot's QP (variables ``z``, rows ``A z``).
@@ -408,8 +412,13 @@ class MPCController(Controller):
             raise ValueError("solver: 'daqp' supports only dynamics='single_integrator' (hint: solver='osqp')")
         if self.layout not in LAYOUTS:
             raise ValueError(f"layout: expected one of {', '.join(LAYOUTS)}, got {self.layout!r}")
-        if int(self.horizon) != self.horizon or self.horizon < 1:
-            raise ValueError(f"horizon: expected an integer >= 1, got {self.horizon!r}")
+        if (
+            isinstance(self.horizon, bool)
+            or not isinstance(self.horizon, (int, float, np.integer))
+            or int(self.horizon) != self.horizon
+            or not 1 <= self.horizon <= MAX_HORIZON
+        ):
+            raise ValueError(f"horizon: expected an integer in 1..{MAX_HORIZON}, got {self.horizon!r}")
         for name in ("q", "qf", "r"):
             if not (getattr(self, name) >= 0):
                 raise ValueError(f"{name}: expected a number >= 0, got {getattr(self, name)!r}")
