@@ -208,3 +208,26 @@ def test_fleet_changes_carry_mission_state():
     res = sim.run(100)
     assert res.metrics["collisions"] == 0
     assert bvcnav.Simulator is Simulator
+
+
+def test_goal_history_is_saved_and_drawn(tmp_path):
+    from bvcnav import viz
+    from bvcnav.io import load_result, save_result
+
+    sc = load_scenario(EXAMPLES / "lifelong.toml")
+    res = simulate(sc, max_steps=150)
+    hist = res.goal_history
+    assert hist is not None and hist.shape[1] == 4 and len(hist) > sc.n_robots
+    assert np.all(hist[: sc.n_robots, 0] == 0) and np.all(np.diff(hist[:, 0]) >= 0)  # in step order
+    # each robot's last goal in the history is its current goal
+    for i in range(sc.n_robots):
+        np.testing.assert_array_equal(hist[hist[:, 1] == i][-1, 2:], res.scenario.goals[i])
+    files = save_result(res, tmp_path)
+    lines = files["goals_csv"].read_text().splitlines()
+    assert lines[0] == "step,t,robot,goal_x,goal_y" and len(lines) == len(hist) + 1
+    np.testing.assert_allclose(load_result(tmp_path).goal_history, hist)
+    ax = viz.plot_trajectories(res)
+    assert "goals given" in [t.get_text() for t in ax.get_legend().get_texts()]
+    unl = simulate(scenarios.formation(n=20), max_steps=5)
+    ax = viz.plot_trajectories(unl)
+    assert "assignment" in [t.get_text() for t in ax.get_legend().get_texts()]

@@ -694,7 +694,8 @@ def _cmd_run(args) -> int:
             with contextlib.suppress(OSError):
                 out.rmdir()  # only if still empty
         raise
-    files = [TRAJECTORY_NPZ, TRAJECTORY_CSV, *[f for f in _PICTURES if f in timings], METRICS_JSON]
+    extra = ["goals.csv"] if result.goal_history is not None else []
+    files = [TRAJECTORY_NPZ, TRAJECTORY_CSV, *extra, *[f for f in _PICTURES if f in timings], METRICS_JSON]
     if not args.quiet:
         print(_summary(result, out, files, timings, time.perf_counter() - t_start))
     return _exit_status(result.metrics)

@@ -22,6 +22,7 @@ status              (N,) str        ``reached`` / ``deadlock`` / ``timeout``
 targets             (T, N, 2)       m, the point each robot aimed at
 flagged_counts      (T,) int        robots flagged stuck after each step
 robot_regions       (T+1, N) int    region each cell was clipped from (regions / obstacles only)
+goal_history        (K, 4)          ``[step, robot, x, y]`` of every goal given (only when goals changed)
 step_times          (T,)            s, wall time of each step
 dt, safety_radius   ()              s, m
 max_speed           ()              m/s
@@ -78,12 +79,13 @@ __all__ = [
 
 TRAJECTORY_NPZ = "trajectory.npz"
 TRAJECTORY_CSV = "trajectory.csv"
+GOALS_CSV = "goals.csv"
 METRICS_JSON = "metrics.json"
 FORMAT_VERSION = 1
 #: Final statuses of a robot (as in :data:`bvcnav.simulation.STATUSES`).
 _STATUSES = ("reached", "deadlock", "timeout")
 #: The files of a result directory; only their temporaries are ever cleaned up.
-RESULT_FILES = (TRAJECTORY_NPZ, TRAJECTORY_CSV, METRICS_JSON, "snapshots.png", "final.png", "animation.gif")
+RESULT_FILES = (TRAJECTORY_NPZ, TRAJECTORY_CSV, GOALS_CSV, METRICS_JSON, "snapshots.png", "final.png", "animation.gif")
 
 #: npz key -> (kind, ndim): kind "f" any real number, "i" integer, "b" bool, "U" text.
 _REQUIRED_KEYS = {
@@ -104,6 +106,7 @@ _OPTIONAL_KEYS = {
     "targets": ("f", 3),
     "flagged_counts": ("i", 1),
     "robot_regions": ("i", 2),
+    "goal_history": ("f", 2),
     "step_times": ("f", 1),
     "workspace": ("f", 2),
     "center_position": ("f", 1),
@@ -299,6 +302,8 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
     )
     if result.regions is not None:
         arrays["robot_regions"] = np.asarray(result.regions, dtype=np.int32)
+    if result.goal_history is not None:
+        arrays["goal_history"] = np.asarray(result.goal_history, dtype=float)
     for attr in _FLEET_KEYS:
         value = getattr(sc, attr, None)
         if value is not None:
@@ -317,6 +322,36 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
+    return path
+
+
+def _goal_history(path: Path, saved) -> np.ndarray | None:
+    if "goal_history" not in saved:
+        return None
+    g = saved["goal_history"]
+    if g.ndim != 2 or g.shape[1] != 4 or not np.isfinite(g).all():
+        raise ValueError(f"{path}: goal_history: expected finite values of shape (K, 4), got {g.shape}")
+    return g.astype(float)
+
+
+def save_goals_csv(result: SimulationResult, path) -> Path:
+    """Write the goal history as CSV ``step,t,robot,goal_x,goal_y``, atomically.
+
+    One row each time a robot was given a goal (its first at step 0, then
+    missions, lifelong tasks, goal swaps); see ``SimulationResult.goal_history``.
+    """
+    hist = np.asarray(result.goal_history, dtype=float).reshape(-1, 4)
+    table = np.column_stack([hist[:, 0], hist[:, 0] * result.scenario.dt, hist[:, 1], hist[:, 2:]])
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        np.savetxt(
+            tmp,
+            table,
+            fmt=["%d", "%.10g", "%d", "%.10g", "%.10g"],
+            delimiter=",",
+            header="step,t,robot,goal_x,goal_y",
+            comments="",
+        )
     return path
 
 
@@ -379,7 +414,7 @@ def save_metrics(result: SimulationResult, path) -> Path:
 
 
 def save_result(result: SimulationResult, directory) -> dict[str, Path]:
-    """Write ``trajectory.npz``, ``trajectory.csv`` and (last) ``metrics.json`` into ``directory``.
+    """Write ``trajectory.npz``, ``trajectory.csv``, ``goals.csv`` (if goals changed) and (last) ``metrics.json``.
 
     The directory is created if needed. A ``metrics.json`` from an earlier run
     is removed first, so it only exists once all three files are complete.
@@ -392,15 +427,18 @@ def save_result(result: SimulationResult, directory) -> dict[str, Path]:
     Returns
     -------
     dict
-        ``{"npz": path, "csv": path, "metrics": path}``.
+        ``{"npz": path, "csv": path, "metrics": path}`` (and ``"goals_csv"``).
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     (directory / METRICS_JSON).unlink(missing_ok=True)
     npz = save_trajectory_npz(result, directory / TRAJECTORY_NPZ)
     csv = save_trajectory_csv(result, directory / TRAJECTORY_CSV)
-    metrics = save_metrics(result, directory / METRICS_JSON)
-    return {"npz": npz, "csv": csv, "metrics": metrics}
+    out = {"npz": npz, "csv": csv}
+    if result.goal_history is not None:  # goals changed during the run
+        out["goals_csv"] = save_goals_csv(result, directory / GOALS_CSV)
+    out["metrics"] = save_metrics(result, directory / METRICS_JSON)
+    return out
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
@@ -562,6 +600,7 @@ def load_result(path) -> SimulationResult:
             "controller_options": _json_field(path, saved, "controller_options"),
             "deadlock": deadlock_options,
         },
+        goal_history=_goal_history(path, saved),
         regions=_array_of_shape(path, saved, "robot_regions", (steps + 1, n), np.zeros(0))
         if "robot_regions" in saved
         else None,

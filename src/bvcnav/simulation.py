@@ -76,6 +76,10 @@ class SimulationResult:
         (worlds with regions or obstacles; -1 where a robot was absent), so
         the cells of any step can be recomputed exactly
         (:meth:`bvcnav.world.World.cells`).
+    goal_history : (K, 4) float array or None
+        ``[step, robot, x, y]`` each time a robot got a goal (step 0: its
+        first, after an unlabelled assignment; later: missions, ``set_goals``,
+        robots joining), in order; None when no goal ever changed.
     """
 
     scenario: Scenario
@@ -89,6 +93,7 @@ class SimulationResult:
     cells: list[Cells] | None = None
     options: dict = field(default_factory=dict)
     regions: np.ndarray | None = None
+    goal_history: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -329,6 +334,10 @@ class Simulator:
             self._current = scenario.replace(goals=_unlabelled_goals(scenario))
             self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(self._current.goals, dtype=float))}
         self._nav = Navigator(self._current, self._deadlock, world=self.world)
+        #: [step, robot id, x, y] of every goal a robot was given
+        self._goal_events: list[np.ndarray] = [
+            np.column_stack([np.zeros(len(self._ids)), self._ids, np.asarray(self._current.goals, dtype=float)])
+        ]
         self.controller.reset(scenario)
         self._kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
         if use_threads(scenario.n_robots):
@@ -554,6 +563,7 @@ class Simulator:
         self._cells = None
         for r in rows:
             self._goal_of[int(self._ids[r])] = new_goals[r]
+        self._log_goals(rows, new_goals[rows])
 
     def _check_goals(self, goals: np.ndarray, rows: np.ndarray) -> None:
         """New goals ``goals[rows]`` keep ``r_i + r_j`` from every other goal and lie in the free space."""
@@ -609,6 +619,7 @@ class Simulator:
         self._last_violations = v
         for i, a, b in zip(new_ids, s, g):
             self._start_of[int(i)], self._goal_of[int(i)] = a, b
+        self._log_goals(np.arange(n, n + len(s)), g)
         return new_ids
 
     def remove_robots(self, robots) -> None:
@@ -645,6 +656,10 @@ class Simulator:
                 col[new] = g
             out[a] = col
         return out
+
+    def _log_goals(self, rows: np.ndarray, goals: np.ndarray) -> None:
+        ids = self._ids[np.asarray(rows, dtype=np.int64)]
+        self._goal_events.append(np.column_stack([np.full(len(ids), float(self.step_count)), ids, goals]))
 
     def _rows(self, robots, name: str) -> np.ndarray:
         """(K,) int64 row indices in the caller's order; distinct and in range."""
@@ -754,7 +769,14 @@ class Simulator:
             cells=cells_log,
             options={"controller_options": dict(self._controller_options), "deadlock": self._deadlock},
             regions=regions,
+            goal_history=self._goal_history(),
         )
+
+    def _goal_history(self) -> np.ndarray | None:
+        """(K, 4) ``[step, robot, x, y]`` of every goal given, or None if goals never changed."""
+        if len(self._goal_events) == 1 and self._next_id == self.scenario.n_robots:
+            return None
+        return np.concatenate(self._goal_events)
 
     def _padded(self, status_now: np.ndarray):
         """Trajectory, targets, scenario and status over every robot that took part."""

@@ -174,11 +174,27 @@ def plot_trajectories(result, ax=None, *, view=None):
     edges[failed] = (0.85, 0.0, 0.0, 1.0)
     scene.robots.set_edgecolors(edges)
     scene.robots.set_linewidths(np.where(failed, 1.5, scene.robots.get_linewidths()[0]))
+    _draw_goal_changes(ax, result)
     counts = {s: int(np.count_nonzero(np.asarray(result.status) == s)) for s in ("reached", "deadlock", "timeout")}
     summary = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
     scene.title.set_text(f"{display_name(result.scenario.name)}: trajectories, {last} steps ({summary})")
     ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
     return ax
+
+
+def _draw_goal_changes(ax, result) -> None:
+    """Unlabelled assignments (start to assigned goal, dotted) and every goal a robot was given (small x)."""
+    from matplotlib.collections import LineCollection
+
+    sc = result.scenario
+    if getattr(sc, "assignment", "labelled") == "unlabelled":
+        segs = np.stack([np.asarray(sc.starts), np.asarray(sc.goals)], axis=1)
+        ax.add_collection(
+            LineCollection(list(segs), colors="0.45", linestyles=":", linewidths=0.6, zorder=1, label="assignment")
+        )
+    hist = getattr(result, "goal_history", None)
+    if hist is not None and len(hist) > sc.n_robots:
+        ax.scatter(hist[:, 2], hist[:, 3], marker="x", s=8, c="0.55", linewidths=0.6, zorder=1, label="goals given")
 
 
 def save_png(fig, path, *, colors: int | None = 256) -> Path:
