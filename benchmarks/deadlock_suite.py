@@ -37,7 +37,13 @@ SCENARIO_DIR = HERE / "scenarios"
 
 #: Options of the "without resolution" column: detection only.
 NO_RESOLUTION = dict(
-    right_hand=False, vertex_rule=False, yield_parked=False, priority=False, right_offset=False, via_offset=False
+    right_hand=False,
+    vertex_rule=False,
+    yield_parked=False,
+    priority=False,
+    right_offset=False,
+    via_offset=False,
+    packing=False,
 )
 
 

@@ -67,7 +67,13 @@ import numpy as np
 from bvcnav import DeadlockOptions, Scenario, scenarios, simulate
 
 NO_RESOLUTION = dict(
-    right_hand=False, vertex_rule=False, yield_parked=False, priority=False, right_offset=False, via_offset=False
+    right_hand=False,
+    vertex_rule=False,
+    yield_parked=False,
+    priority=False,
+    right_offset=False,
+    via_offset=False,
+    packing=False,
 )
 
 

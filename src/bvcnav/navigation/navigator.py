@@ -152,6 +152,19 @@ class DeadlockOptions:
     via_min_crowd : int
     via_carrot_steps : float, units of max_speed * dt
         A robot heading for its via point aims at most this far ahead.
+    packing : bool
+        Dense goal packings spread out, then contract on one shared scale
+        (:mod:`bvcnav.navigation.packing`); open plane or convex workspace
+        without routes or a center region only.
+    pack_gap_rs : float, units of r_s
+        Goals closer than this belong to one packing (a robot cannot pass
+        between two robots parked closer than ``4 r_s``).
+    pack_spread_rs : float, units of r_s
+        Smallest goal distance of the spread copy of a packing.
+    pack_min_robots : int
+        Smaller groups of close goals are no packing.
+    pack_tolerance_steps : float, units of max_speed * dt
+        The shared scale drops only when every member is this close to its target.
     """
 
     right_hand: bool = True
@@ -181,6 +194,11 @@ class DeadlockOptions:
     via_gap_steps: float = 2.5
     via_carrot_steps: float = 2.0
     via_min_crowd: int = 4
+    packing: bool = True
+    pack_gap_rs: float = 3.0
+    pack_spread_rs: float = 6.0
+    pack_min_robots: int = 4
+    pack_tolerance_steps: float = 0.05
 
     def __post_init__(self):
         for f in fields(self):
@@ -193,7 +211,14 @@ class DeadlockOptions:
             raise ValueError(
                 f"deadlock.stall_speed_fraction: expected a number in (0, 1), got {self.stall_speed_fraction}"
             )
-        for name in ("max_escalation", "progress_window", "offset_angles", "offset_neighbours", "via_min_crowd"):
+        for name in (
+            "max_escalation",
+            "progress_window",
+            "offset_angles",
+            "offset_neighbours",
+            "via_min_crowd",
+            "pack_min_robots",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"deadlock.{name}: expected an integer >= 1, got {getattr(self, name)}")
         for name in (
@@ -204,11 +229,17 @@ class DeadlockOptions:
             "yield_distance_rs",
             "progress_tolerance_steps",
             "offset_horizon_steps",
+            "pack_tolerance_steps",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
         if not self.offset_clearance_rs > 2:
             raise ValueError(f"deadlock.offset_clearance_rs: expected a number > 2, got {self.offset_clearance_rs}")
+        if not self.pack_gap_rs > 2 or not self.pack_spread_rs > 2:
+            raise ValueError(
+                f"deadlock.pack_gap_rs, pack_spread_rs: expected numbers > 2, got {self.pack_gap_rs}, "
+                f"{self.pack_spread_rs}"
+            )
         if not self.via_gap_steps > 0:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
         if not 0 <= self.offset_max_deg <= 90:
@@ -267,10 +298,12 @@ class Navigator:
         self.yield_left = np.zeros(n, dtype=np.int64)
         self.ever_stuck = np.zeros(n, dtype=bool)
         self._reached = np.zeros(n, dtype=bool)
+        self._holding = np.zeros(n, dtype=bool)  # packing members waiting on purpose (not stalled)
         self.deadlock_events = 0
         self.yield_events = 0
         self.vertex_detours = 0
         self.step = 0
+        self.packings = self._plan_packings(scenario)
         self.via = np.full((n, 2), np.nan)  # right-offset via points (NaN: none or passed)
         if options.via_offset and router is None and scenario.center is None:
             from .flow import via_points
@@ -278,7 +311,7 @@ class Navigator:
             self._via_clearance = 2 * scenario.safety_radius + options.via_gap_steps * scenario.max_speed * scenario.dt
             self.via = via_points(
                 scenario.starts,
-                scenario.goals,
+                self._goal_targets(),
                 scenario.max_speed,
                 self._via_clearance,
                 options.via_min_crowd,
@@ -316,6 +349,11 @@ class Navigator:
             self.router.replan(rows, positions, np.asarray(scenario.goals)[rows])
         self.scenario = scenario
         self._nominal = None
+        old = self.packings
+        self.packings = self._plan_packings(scenario)
+        if old is not None and self.packings is not None:
+            self.packings.carry_from(old)
+        self._holding = np.zeros(scenario.n_robots, dtype=bool) if self.packings is None else self._holding
         if scenario.center is not None:
             self.goal_phase[rows] = self._in_center(np.asarray(positions)[rows])
         self.stall_count[rows] = 0
@@ -331,6 +369,34 @@ class Navigator:
         self.best_distance[rows] = distances(np.asarray(positions)[rows], self.nominal_targets()[rows])
         self.last_progress[rows] = self.step
 
+    def _plan_packings(self, scenario: Scenario):
+        """The :class:`.packing.Packings` of ``scenario``'s goals, or None (off, routes, center region)."""
+        opt = self.options
+        if not opt.packing or self.router is not None or scenario.center is not None:
+            return None
+        from .packing import Packings
+
+        rs = scenario.safety_radius
+        step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
+        ws = None if scenario.workspace is None else np.asarray(scenario.workspace, dtype=float)
+        plan = Packings(
+            scenario.goals,
+            safety_radius=rs,
+            step=step,
+            goal_tolerance=scenario.goal_tolerance,
+            gap=opt.pack_gap_rs * rs,
+            spread=opt.pack_spread_rs * rs,
+            min_robots=opt.pack_min_robots,
+            tolerance=opt.pack_tolerance_steps * step,
+            workspace=ws,
+        )
+        return plan if plan.n_packings else None
+
+    def _goal_targets(self) -> np.ndarray:
+        """(N, 2) goals, members of unfinished packings at their spread / contracting point, m."""
+        goals = np.asarray(self.scenario.goals)
+        return goals if self.packings is None else self.packings.targets(goals)
+
     def _in_center(self, positions: np.ndarray) -> np.ndarray:
         c = self.scenario.center
         assert c is not None  # only called for scenarios with a center region
@@ -343,8 +409,8 @@ class Navigator:
             return self.router.targets()
         if sc.center is None:
             if self._via_active.any():
-                return np.where(self._via_active[:, None], self.via, sc.goals)
-            return np.asarray(sc.goals)
+                return np.where(self._via_active[:, None], self.via, self._goal_targets())
+            return self._goal_targets()
         if self._nominal is None:
             nominal = np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
             nominal.setflags(write=False)  # shared by every step until a phase switch
@@ -389,6 +455,8 @@ class Navigator:
         rel = nominal - p
         dist = np.hypot(rel[:, 0], rel[:, 1])
         active = free & (dist > self._offset_clearance) & ~self._reached
+        if self.packings is not None:
+            active &= ~self.packings.contracting()  # contraction targets are exact
         if not active.any():
             return None
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -434,7 +502,7 @@ class Navigator:
         """Robots within one step (or the via clearance) of their via point, or past it, head for the goal."""
         sc = self.scenario
         act = np.flatnonzero(self._via_active)
-        g = np.asarray(sc.goals)[act]
+        g = self._goal_targets()[act]
         m = self.via[act]
         reach = max(sc.max_speed * sc.dt, self._offset_clearance)
         past = np.einsum("ij,ij->i", p[act] - m, g - m) >= 0  # beyond the line through m normal to m -> g
@@ -456,7 +524,7 @@ class Navigator:
     @property
     def no_progress(self) -> np.ndarray:
         """(N,) bool, unfinished robots without progress for progress_window steps."""
-        return (self.step - self.last_progress >= self.options.progress_window) & ~self._reached
+        return (self.step - self.last_progress >= self.options.progress_window) & ~self._reached & ~self._holding
 
     @property
     def flagged(self) -> np.ndarray:
@@ -493,13 +561,17 @@ class Navigator:
             self.best_distance[switched] = np.inf
         if self.router is not None:
             self.best_distance[self.router.update(after)] = np.inf  # a new waypoint
+        if self.packings is not None:
+            self.packings.update(after)
+            self._holding = self.packings.holding(after)
+            self.best_distance[self._holding] = np.inf  # the contraction moves their targets
         if self._via_active.any():
             self._drop_passed_via(after)
         nominal = self.nominal_targets()
         dist = distances(after, nominal)
         improved = dist < self.best_distance - self._progress_tol
         self.best_distance = np.where(improved, dist, self.best_distance)
-        progressed = improved | self._reached
+        progressed = improved | self._reached | self._holding
         self.last_progress = np.where(progressed, self.step, self.last_progress)
         # Progress since the last attempt means the last detour worked.
         self.attempts[progressed & (self.detour_left == 0)] = 0
@@ -507,6 +579,7 @@ class Navigator:
         self.velocity = np.asarray(after, dtype=float) - before
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
         stalled = (moved < opt.stall_speed_fraction * self._step_lengths) & ~self._reached & (self.yield_left == 0)
+        stalled &= ~self._holding
         self.stall_count = np.where(stalled, self.stall_count + 1, 0)
         self.detour_left = np.maximum(self.detour_left - 1, 0)
         self.yield_left = np.maximum(self.yield_left - 1, 0)
@@ -569,6 +642,7 @@ class Navigator:
     def _make_blockers_yield(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         opt = self.options
         remaining = distances(p, self.scenario.goals)
+        contracting = np.zeros(len(p), dtype=bool) if self.packings is None else self.packings.contracting()
         tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
         for i, near in zip(idx, tree.query_ball_point(p[idx], self._yield_radius, return_sorted=True)):
             if dist[i] <= 0:
@@ -577,7 +651,9 @@ class Navigator:
             for j in near:
                 if j == i or self.yield_left[j] > 0 or self.detour_left[j] > 0:
                     continue
-                if self._reached[j]:
+                if contracting[j]:
+                    continue  # the contraction waits for it; moving it away only stalls the packing
+                if self._reached[j] or self._holding[j]:
                     if not opt.yield_parked:
                         continue
                 elif not opt.priority:
