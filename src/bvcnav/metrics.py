@@ -42,6 +42,14 @@ Definitions (keys of ``SimulationResult.metrics``):
 ``solver_failures``, ``projections``
     Robot-steps where an optimiser failed and fell back to a safe step, or
     where a planned step was projected back into its cell.
+``collision_rate``, ``pair_steps`` (runs with sensing)
+    Pair-steps ``(i, j, t)`` whose pair was within sensing range at ``t``
+    and closer than ``2 r_s - 1e-9`` at ``t + 1``, over all such pair-steps
+    (:func:`collision_rate`); compare with the collision probability delta.
+``collision_rate_near``, ``near_pair_steps``
+    The same among pairs that could collide in that step (closer than
+    ``2 (r_s + max_speed * dt)`` at ``t``): the rate a per-pair chance
+    constraint bounds, without diluting it by far pairs.
 """
 
 from __future__ import annotations
@@ -63,6 +71,7 @@ __all__ = [
     "workspace_violations",
     "path_lengths",
     "run_metrics",
+    "collision_rate",
 ]
 
 
@@ -289,3 +298,65 @@ def run_metrics(
         "solver_failures": int(solver_failures),
         "projections": int(projections),
     }
+
+
+def _pairs_within(p: np.ndarray, radius: float) -> np.ndarray:
+    """(P, 2) int pairs ``i < j`` of ``p`` at most ``radius`` apart (every pair for inf)."""
+    n = len(p)
+    if np.isinf(radius):
+        return np.stack(np.triu_indices(n, 1), axis=1)
+    return cKDTree(p).query_pairs(radius, output_type="ndarray")
+
+
+def collision_rate(positions, safety_radius: float, sensing_range: float = np.inf, near: float | None = None) -> dict:
+    """Collisions per pair-step among pairs within ``sensing_range`` (module docstring).
+
+    Parameters
+    ----------
+    positions : (T+1, N, 2) array_like, m
+        True positions; NaN rows (absent robots) are skipped.
+    safety_radius : float, m
+        A pair closer than ``2 r_s - 1e-9`` collides.
+    sensing_range : float, m
+        Pairs farther apart at the start of a step are not counted.
+    near : float, m, optional
+        Also count among pairs closer than this at the start of a step
+        (``2 (r_s + max_speed * dt)``: the pairs that can collide).
+
+    Returns
+    -------
+    dict with ``collision_rate``, ``pair_steps``, ``collision_pair_steps``
+    and, with ``near``, ``collision_rate_near``, ``near_pair_steps``,
+    ``near_collision_pair_steps``.
+    """
+    traj = np.asarray(positions, dtype=float)
+    threshold = 2.0 * float(safety_radius) - COLLISION_TOL
+    counts = {"pair": 0, "hit": 0, "near": 0, "near_hit": 0}
+    for t in range(len(traj) - 1):
+        ok = np.flatnonzero(np.isfinite(traj[t]).all(axis=1) & np.isfinite(traj[t + 1]).all(axis=1))
+        if len(ok) < 2:
+            continue
+        p0, p1 = traj[t, ok], traj[t + 1, ok]
+        pairs = _pairs_within(p0, sensing_range)
+        counts["pair"] += len(pairs)
+        hits = cKDTree(p1).query_pairs(threshold, output_type="ndarray") if threshold > 0 else np.zeros((0, 2), int)
+        if len(hits) == 0 and near is None:
+            continue
+        seen = np.linalg.norm(p0[hits[:, 0]] - p0[hits[:, 1]], axis=1) <= sensing_range
+        counts["hit"] += int(seen.sum())
+        if near is not None:
+            counts["near"] += len(_pairs_within(p0, min(near, sensing_range)))
+            d0 = np.linalg.norm(p0[hits[:, 0]] - p0[hits[:, 1]], axis=1)
+            counts["near_hit"] += int((seen & (d0 <= near)).sum())
+    out = {
+        "collision_rate": counts["hit"] / counts["pair"] if counts["pair"] else 0.0,
+        "pair_steps": counts["pair"],
+        "collision_pair_steps": counts["hit"],
+    }
+    if near is not None:
+        out |= {
+            "collision_rate_near": counts["near_hit"] / counts["near"] if counts["near"] else 0.0,
+            "near_pair_steps": counts["near"],
+            "near_collision_pair_steps": counts["near_hit"],
+        }
+    return out

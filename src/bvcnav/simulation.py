@@ -36,8 +36,10 @@ from .missions import Mission, mission_of
 from .navigation import DeadlockOptions, Navigator
 from .navigation.routing import NoRouteError
 from .scenarios.model import Scenario
+from .sensing import SensingModel
 from .threads import PARALLEL_MIN_N, use_threads
 from .tolerances import INSIDE_TOL
+from .uncertain_cells import SensedCells
 from .world import World
 
 __all__ = ["simulate", "Simulator", "SimulationResult", "STATUSES", "KINETIC_MIN_N"]
@@ -264,6 +266,10 @@ class Simulator:
         Changes goals after every step (:mod:`bvcnav.missions`); default the
         scenario's own (waypoints, lifelong tasks, unlabelled goal swaps).
         Unlabelled scenarios get their CAPT assignment here.
+    sensing : SensingModel, optional
+        Noisy, range-limited, delayed sensing; default ``scenario.sensing``.
+        Each robot's cell is then built from its own estimates
+        (:mod:`bvcnav.uncertain_cells`); true positions are recorded and checked.
     **options
         Controller options (an unknown option raises ``ValueError``).
 
@@ -296,6 +302,7 @@ class Simulator:
         neighbours: str = "auto",
         record_cells: bool = False,
         mission: Mission | None = None,
+        sensing: SensingModel | None = None,
         **options,
     ):
         if not isinstance(scenario, Scenario):
@@ -313,6 +320,8 @@ class Simulator:
         _warm_up()
         self.scenario = scenario
         self.world = World(scenario)
+        sensing = scenario.sensing if sensing is None else sensing
+        self._sensing = None if sensing is None else SensedCells(sensing, scenario)
         self.mission = mission_of(scenario, self.world) if mission is None else mission
         self._threshold = 2 * scenario.safety_radius - COLLISION_TOL
         self._current = scenario  # the scenario of the robots present now (starts: where they joined)
@@ -434,6 +443,9 @@ class Simulator:
 
     def _compute_cells(self, p: np.ndarray, targets: np.ndarray) -> Cells:
         router = self._nav.router
+        if self._sensing is not None:  # each robot's cell from its own estimates (bvcnav.uncertain_cells)
+            base = self.world.base(p, targets, None if router is None else router.region)
+            return self._sensing.cells(self._current, p, base, self._neighbours)
         return self.world.cells(
             p,
             targets,
@@ -742,6 +754,8 @@ class Simulator:
         )
         if self.mission is not None:
             metrics.update(self.mission.metrics(self))
+        if self._sensing is not None:
+            metrics.update(self._sensing.metrics(positions, self._current))
         return SimulationResult(
             scenario=result_sc if result_sc is not None else sc,
             controller=self.controller.name or type(self.controller).__name__,
@@ -797,6 +811,7 @@ def simulate(
     deadlock: DeadlockOptions | dict | None = None,
     progress: Callable[[int, int], None] | None = None,
     neighbours: str = "auto",
+    sensing: SensingModel | None = None,
     **options,
 ) -> SimulationResult:
     """Run ``scenario`` with a controller: a :class:`Simulator` stepped until done.
@@ -825,6 +840,8 @@ def simulate(
         from :data:`KINETIC_MIN_N` robots on when the ``fast`` extra is
         installed, else a fresh triangulation. All give the same cells, up to
         rounding.
+    sensing : SensingModel, optional
+        See :class:`Simulator`.
     **options
         Controller options (an unknown option raises ``ValueError``).
 
@@ -844,6 +861,12 @@ def simulate(
     if max_steps is not None and int(max_steps) < 0:
         raise ValueError(f"max_steps: expected an integer >= 0, got {max_steps}")
     sim = Simulator(
-        scenario, controller, deadlock=deadlock, neighbours=neighbours, record_cells=record_cells, **options
+        scenario,
+        controller,
+        deadlock=deadlock,
+        neighbours=neighbours,
+        record_cells=record_cells,
+        sensing=sensing,
+        **options,
     )
     return sim.run(max_steps, progress)

@@ -61,6 +61,7 @@ _TOP_KEYS = {
     "assignment",
     "groups",
     "lifelong",
+    "sensing",
 }
 _REQUIRED = ("name",)
 
@@ -142,6 +143,7 @@ def scenario_from_dict(data: dict) -> Scenario:
     kwargs = {k: data[k] for k in ("dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps") if k in data}
     kwargs.update(_fleet(robots, data))
     kwargs.update(_mission_kwargs(data, starts, goals, waypoints, loop))
+    kwargs.update(_sensing_kwargs(data))
     for attr, key, _ in FLEET_FIELDS:  # robots of [[groups]] take the scenario's values
         if attr in kwargs and len(kwargs[attr]) < len(starts):
             kwargs[attr] = kwargs[attr] + [_fleet_defaults(data)[key]] * (len(starts) - len(kwargs[attr]))
@@ -181,6 +183,20 @@ def scenario_from_dict(data: dict) -> Scenario:
                 raise ScenarioError(f"center.{key}: missing required key")
         kwargs["center"] = CenterRegion(as_vector_field(c["position"], "center.position"), c["radius"])
     return Scenario(name=data["name"], starts=np.array(starts), goals=np.array(goals), **kwargs)
+
+
+def _sensing_kwargs(data: dict) -> dict:
+    """``[sensing]``: noisy, range-limited, delayed sensing (:class:`bvcnav.sensing.SensingModel`)."""
+    if "sensing" not in data:
+        return {}
+    from ..sensing import SensingModel
+
+    try:
+        return {"sensing": SensingModel.from_dict(_table(data["sensing"], "sensing"))}
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def _mission_kwargs(data: dict, starts: list, goals: list, waypoints: list, loop: list) -> dict:

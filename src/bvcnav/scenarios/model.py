@@ -18,6 +18,7 @@ from ..geometry.polygon import as_convex_polygon, points_in_polygon
 from ..tolerances import INSIDE_TOL
 
 if TYPE_CHECKING:
+    from ..sensing import SensingModel
     from .missions import Lifelong
 
 __all__ = [
@@ -474,6 +475,14 @@ def _check_mixed_separation(points: np.ndarray, radii: np.ndarray, kind: str, to
         )
 
 
+def _check_sensing(sensing) -> None:
+    """``sensing`` must be a :class:`bvcnav.sensing.SensingModel` or None."""
+    from ..sensing import SensingModel
+
+    if sensing is not None and not isinstance(sensing, SensingModel):
+        raise ScenarioError(f"sensing: expected a SensingModel or None, got {type(sensing).__name__}")
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A multi-robot navigation task (immutable; validated on construction).
@@ -523,6 +532,9 @@ class Scenario:
         Robots that start their waypoints again after the last.
     lifelong : Lifelong or None
         New tasks on arrival for a time budget.
+    sensing : SensingModel or None
+        Noisy, range-limited, delayed sensing (:mod:`bvcnav.sensing`); None:
+        every robot knows every position exactly.
 
     Raises
     ------
@@ -551,6 +563,7 @@ class Scenario:
     waypoints: tuple | None = None
     loop: np.ndarray | None = None
     lifelong: Lifelong | None = None
+    sensing: SensingModel | None = None
 
     def __post_init__(self):
         with np.errstate(all="ignore"):  # nothing below may warn: errors are raised, one line each
@@ -622,6 +635,7 @@ class Scenario:
         from .missions import check_mission_fields  # it imports this module's helpers
 
         check_mission_fields(self, set_)
+        _check_sensing(self.sensing)
 
     def _check_step(self, points: np.ndarray, big: float) -> None:
         """One step, ``max_speed * dt``, must be resolvable and at most the scene size.
