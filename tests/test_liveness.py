@@ -154,3 +154,48 @@ def test_lengths_scale_with_the_safety_radius():
     a, b = Navigator(base, DeadlockOptions()), Navigator(big, DeadlockOptions())
     assert b._yield_radius == pytest.approx(10 * a._yield_radius)
     assert b._yield_distance == pytest.approx(10 * a._yield_distance)
+
+
+def _right_offset_reference(p, steps, velocities, active, clearance, horizon, max_angle, n_angles, k_neighbours):
+    """The array form of the rule (the compiled kernel must choose the same angles)."""
+    from scipy.spatial import cKDTree
+
+    from bvcnav.navigation.flow import first_conflict_times
+
+    n = len(p)
+    out = np.zeros(n)
+    idx = np.flatnonzero(active)
+    k = min(k_neighbours, n - 1)
+    reach = clearance + horizon * (np.linalg.norm(steps[idx], axis=1).max() + np.linalg.norm(velocities, axis=1).max())
+    dist, nb = cKDTree(p).query(p[idx], k=k + 1, distance_upper_bound=reach)
+    dist, nb = dist[:, 1:], nb[:, 1:]
+    valid = np.isfinite(dist)
+    nb = np.where(valid, nb, 0)
+    d = p[nb] - p[idx, None, :]
+    angles = np.linspace(0.0, max_angle, n_angles + 1)
+    c, s = np.cos(angles), np.sin(angles)
+    si = steps[idx]
+    cand = np.stack([c * si[:, :1] + s * si[:, 1:], -s * si[:, :1] + c * si[:, 1:]], axis=-1)
+    r = velocities[nb][:, None, :, :] - cand[:, :, None, :]
+    t = np.where(valid[:, None, :], first_conflict_times(d[:, None], r, clearance, horizon), np.inf).min(axis=2)
+    free = t > horizon
+    out[idx] = angles[np.where(free.any(axis=1), np.argmax(free, axis=1), np.argmax(t, axis=1))]
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 60))
+def test_compiled_right_offset_chooses_the_reference_angles(seed, n):
+    from bvcnav.navigation.flow import right_offset_angles
+
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-3, 3, (n, 2))
+    steps = rng.normal(0, 0.2, (n, 2))
+    vel = rng.normal(0, 0.2, (n, 2))
+    active = rng.random(n) < 0.8
+    if not active.any():
+        active[0] = True
+    args = dict(clearance=0.6, horizon=20.0, max_angle=np.pi / 3, n_angles=4, k_neighbours=8)
+    got = right_offset_angles(p, steps, vel, active, **args)
+    want = _right_offset_reference(p, steps, vel, active, 0.6, 20.0, np.pi / 3, 4, 8)
+    np.testing.assert_array_equal(got, want)

@@ -32,6 +32,7 @@ untouched.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 __all__ = ["first_conflict_times", "right_offset_angles"]
@@ -65,6 +66,47 @@ def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon
     # Already closer than the clearance: a conflict now if still closing.
     t = np.where(hit, t1, np.inf)
     return np.where(inside, np.where(dr < 0, 0.0, np.inf), t)
+
+
+@njit(cache=True)
+def _offset_kernel(p, steps, vel, idx, nb, valid, cos_a, sin_a, c2, horizon, choice):
+    """Per active robot: index of the smallest conflict-free angle, else of the latest conflict.
+
+    The loops of :func:`first_conflict_times` over angles and neighbours, with
+    the same arithmetic; compiled because they run every step for every robot.
+    """
+    n_active, k_max = nb.shape
+    for m in range(n_active):
+        i = idx[m]
+        sx, sy = steps[i, 0], steps[i, 1]
+        best, best_t, chosen = 0, -1.0, -1
+        for a in range(len(cos_a)):
+            cx = cos_a[a] * sx + sin_a[a] * sy  # R(-a) s_i
+            cy = -sin_a[a] * sx + cos_a[a] * sy
+            t_min = np.inf
+            for k in range(k_max):
+                if not valid[m, k]:
+                    continue
+                j = nb[m, k]
+                dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+                rx, ry = vel[j, 0] - cx, vel[j, 1] - cy
+                dd, dr, rr = dx * dx + dy * dy, dx * rx + dy * ry, rx * rx + ry * ry
+                if dd < c2:
+                    t = 0.0 if dr < 0 else np.inf  # already too close: a conflict now if still closing
+                else:
+                    t = np.inf
+                    disc = dr * dr - rr * (dd - c2)
+                    if disc > 0 and rr > 0:
+                        t1 = (-dr - np.sqrt(disc)) / rr
+                        if 0 <= t1 <= horizon:
+                            t = t1
+                t_min = min(t_min, t)
+            if t_min > horizon:
+                chosen = a
+                break
+            if t_min > best_t:  # ties: the smallest angle
+                best, best_t = a, t_min
+        choice[m] = chosen if chosen >= 0 else best
 
 
 def right_offset_angles(
@@ -118,20 +160,21 @@ def right_offset_angles(
     dist, nb = dist[:, 1:], nb[:, 1:]  # column 0 is the robot itself
     valid = np.isfinite(dist)
     nb = np.where(valid, nb, 0)
-    d = p[nb] - p[idx, None, :]  # (M, K, 2)
-    wj = velocities[nb]  # (M, K, 2)
     angles = np.linspace(0.0, max_angle, n_angles + 1)  # (C,)
-    c, s = np.cos(angles), np.sin(angles)
-    si = steps[idx]  # (M, 2)
-    # R(-a) s_i for every candidate: (M, C, 2)
-    cand = np.stack([c * si[:, :1] + s * si[:, 1:], -s * si[:, :1] + c * si[:, 1:]], axis=-1)
-    r = wj[:, None, :, :] - cand[:, :, None, :]  # (M, C, K, 2)
-    t = first_conflict_times(d[:, None], r, clearance, horizon)
-    t = np.where(valid[:, None, :], t, np.inf).min(axis=2)  # (M, C)
-    free = t > horizon
-    first_free = np.argmax(free, axis=1)
-    latest = np.argmax(t, axis=1)  # ties: the smallest angle
-    choice = np.where(free.any(axis=1), first_free, latest)
+    choice = np.empty(len(idx), dtype=np.int64)
+    _offset_kernel(
+        p,
+        np.ascontiguousarray(steps, dtype=float),
+        np.ascontiguousarray(velocities, dtype=float),
+        idx.astype(np.int64),
+        np.ascontiguousarray(nb, dtype=np.int64),
+        np.ascontiguousarray(valid),
+        np.cos(angles),
+        np.sin(angles),
+        float(clearance) ** 2,
+        float(horizon),
+        choice,
+    )
     out[idx] = angles[choice]
     return out
 
