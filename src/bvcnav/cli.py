@@ -62,6 +62,8 @@ MAX_TRAJECTORY_BYTES = 4 * 2**30
 MAX_NAME_LENGTH = 64
 
 _PICTURES = ("snapshots.png", "final.png", "animation.gif")
+#: The interactive replay page (``run --html``, ``view``).
+REPLAY_HTML = "replay.html"
 
 #: Where a pip user finds the scenario file format (the loader's docstring).
 _FORMAT_HELP = "python -m pydoc bvcnav.scenarios.loader"
@@ -100,6 +102,7 @@ SCENARIO is a TOML file (format: {_FORMAT_HELP}) or a built-in:
 Files written to DIR (default out/<scenario name>/, the name reduced to
 letters, digits, '.', '_' and '-'):
   trajectory.npz  trajectory.csv  snapshots.png  final.png  animation.gif
+  replay.html     (with --html: the interactive replay page, opens from disk)
   metrics.json    (written last: its presence means the run completed)
 
 {_EXIT_EPILOG}
@@ -107,6 +110,7 @@ examples:
   bvcnav run intersection
   bvcnav run circle --n 50 --seed 3 --out out/c50
   bvcnav run random --n 20 --no-gif --quiet
+  bvcnav run circle --html           also write out/circle/replay.html
   bvcnav run my_scenario.toml --controller geometric --option KEY=VALUE
 """
 
@@ -120,11 +124,26 @@ examples:
   bvcnav render out/circle --no-gif
 """
 
+_VIEW_EPILOG = """\
+Writes DIR/replay.html (or --out FILE) from DIR's trajectory.npz: one
+self-contained page (data and script inlined, no network) to play, pause,
+scrub, pan and zoom the run, toggle cells, paths, targets and goals, and
+click a robot for its id, status, speed and distances. Cells are recomputed
+for every K-th step (--cells-every; default: every step up to 200,000
+robot-cells, else the smallest K that fits). Exit status 0, or 2 when DIR
+holds no readable trajectory.npz.
+
+examples:
+  bvcnav view out/circle
+  bvcnav view out/circle --cells-every 5 --out circle.html
+"""
+
 _MAIN_EPILOG = f"""\
 examples:
   bvcnav run intersection            simulate and write results to out/intersection/
   bvcnav run circle --n 100          Guo & Zuo's 100-robot circle swap
   bvcnav render out/circle           re-draw the pictures of a saved run
+  bvcnav view out/circle             write out/circle/replay.html, the interactive replay
   bvcnav run --help                  all options of a command
 
 {_EXIT_EPILOG}"""
@@ -397,6 +416,8 @@ class _RunPlan:
 
 def _plan(args) -> _RunPlan:
     """Validate every input of ``bvcnav run``; warnings raised meanwhile are shown only if it succeeds."""
+    if args.cells_every is not None and not args.html:
+        raise UsageError("--cells-every: applies only with --html")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         options = _controller_options(args.option)
@@ -648,6 +669,8 @@ def _cmd_run(args) -> int:
         remove_stale_temporaries(out)
         (out / METRICS_JSON).unlink(missing_ok=True)  # absent until this run is complete
         timings.update(_render(result, out, gif=not args.no_gif, show_progress=show_progress))
+        if args.html:
+            timings[REPLAY_HTML] = _write_replay(result, out / REPLAY_HTML, args.cells_every)
         t_save = time.perf_counter()
         save_result(result, out)  # npz, csv, then metrics.json last
         timings["save"] = time.perf_counter() - t_save
@@ -656,7 +679,7 @@ def _cmd_run(args) -> int:
             with contextlib.suppress(OSError):
                 out.rmdir()  # only if still empty
         raise
-    files = [TRAJECTORY_NPZ, TRAJECTORY_CSV, *[f for f in _PICTURES if f in timings], METRICS_JSON]
+    files = [TRAJECTORY_NPZ, TRAJECTORY_CSV, *[f for f in (*_PICTURES, REPLAY_HTML) if f in timings], METRICS_JSON]
     if not args.quiet:
         print(_summary(result, out, files, timings, time.perf_counter() - t_start))
     return _exit_status(result.metrics)
@@ -674,6 +697,49 @@ def _cmd_render(args) -> int:
     if not args.quiet:
         files = ", ".join(f"{k} ({v:.1f} s)" for k, v in timings.items())
         print(f"bvcnav render: {out}/: {files}; {time.perf_counter() - t_start:.1f} s")
+    return EXIT_OK
+
+
+def _write_replay(result, path: Path, cells_every: int | None) -> float:
+    """Write the replay page to ``path`` atomically; returns the seconds it took."""
+    from .viz.replay import write_replay
+
+    t0 = time.perf_counter()
+    write_replay(result, path, cells_every)
+    return time.perf_counter() - t0
+
+
+def _view_target(args) -> Path:
+    """Where ``bvcnav view`` writes: ``--out FILE`` or ``DIR/replay.html``; checked before any work."""
+    if args.out is None:
+        return Path(args.dir) / REPLAY_HTML
+    if not args.out.strip() or "\0" in args.out:
+        raise UsageError(f"--out: expected a file name, got {args.out!r}")
+    path = Path(args.out)
+    if path.is_dir():
+        raise UsageError(f"--out: {path} is a directory (expected a file such as {path / REPLAY_HTML})")
+    if not path.parent.is_dir():
+        raise UsageError(f"--out: {path.parent} is not an existing directory")
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        raise UsageError(f"--out: {path.parent} is not writable")
+    return path
+
+
+def _cmd_view(args) -> int:
+    from .io import load_result
+
+    t_start = time.perf_counter()
+    target = _view_target(args)
+    result = load_result(Path(args.dir))
+    _write_replay(result, target, args.cells_every)
+    if not args.quiet:
+        size = target.stat().st_size / 2**20
+        wall = time.perf_counter() - t_start
+        print(f"bvcnav view: {target} ({size:.1f} MiB, {wall:.1f} s); open it in a browser")
+    if args.open:
+        import webbrowser
+
+        webbrowser.open(target.resolve().as_uri())
     return EXIT_OK
 
 
@@ -712,8 +778,35 @@ def _add_run_parser(sub) -> None:
         help="kernel threads for runs of >= 2,048 robots (default: all cores)",
     )
     p.add_argument("--no-gif", action="store_true", help="skip animation.gif (the slowest file)")
+    p.add_argument("--html", action="store_true", help="also write replay.html, the interactive replay page")
+    _add_cells_every(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary, no solver output")
     p.set_defaults(func=_cmd_run)
+
+
+def _add_cells_every(p) -> None:
+    p.add_argument(
+        "--cells-every",
+        type=_int_in("cells-every", 1, 10**9),
+        metavar="K",
+        help="replay page: store the cells of every K-th step (default: all up to 200,000 robot-cells)",
+    )
+
+
+def _add_view_parser(sub) -> None:
+    p = sub.add_parser(
+        "view",
+        help="write the interactive replay page of a saved run",
+        description="Write replay.html, an interactive replay of a run saved by 'bvcnav run'.",
+        epilog=_VIEW_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("dir", metavar="DIR", help="a directory holding trajectory.npz")
+    _add_cells_every(p)
+    p.add_argument("--out", metavar="FILE", help="the page to write (default DIR/replay.html)")
+    p.add_argument("--open", action="store_true", help="open the page in the default browser")
+    p.add_argument("--quiet", action="store_true", help="no summary line")
+    p.set_defaults(func=_cmd_view)
 
 
 def _add_render_parser(sub) -> None:
@@ -762,6 +855,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
     _add_run_parser(sub)
     _add_render_parser(sub)
+    _add_view_parser(sub)
     command = next((a for a in argv if not a.startswith("-")), None) if argv is not None else "bench"
     _add_bench_parser(sub, command)
     return parser
