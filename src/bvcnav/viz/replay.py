@@ -35,8 +35,8 @@ says which step they belong to.
 ``stuck`` is the simulator's deadlock flag (``stuck | no_progress``, see
 :mod:`bvcnav.navigation.navigator`), recovered per robot by replaying the
 Navigator over the recorded positions (it is a deterministic function of
-them); the replay is checked against the recorded ``flagged_counts``. When it
-does not match (robots added or removed, goals changed mid-run) the page falls
+them); the replay is checked against the recorded targets of every step and
+the recorded ``flagged_counts``. When it does not match (robots added or removed, goals changed mid-run) the page falls
 back to the stall rule alone: a robot that moved less than
 ``stall_speed_fraction * max_speed * dt`` for ``stall_steps`` consecutive
 steps.
@@ -122,11 +122,14 @@ def _navigator_flags(result) -> np.ndarray | None:
 
     p = np.asarray(result.positions, dtype=float)
     counts = np.asarray(result.flagged_counts)
-    if not np.isfinite(p).all() or len(counts) != len(p) - 1:
+    targets = np.asarray(result.targets)
+    if not np.isfinite(p).all() or len(counts) != len(p) - 1 or len(targets) != len(p) - 1:
         return None
     nav = Navigator(result.scenario, _deadlock_options(result))
     flags = np.zeros(p.shape[:2], dtype=bool)
     for t in range(len(p) - 1):  # one vectorised update per step, as in the run
+        if not np.array_equal(nav.targets(p[t]), targets[t]):
+            return None  # not the run's navigation (goals changed, robots added or removed)
         nav.update(p[t], p[t + 1])
         flags[t + 1] = nav.flagged
     return flags if np.array_equal(flags[1:].sum(axis=1), counts) else None
