@@ -59,9 +59,13 @@ def test_status_is_arrival_and_the_simulators_deadlock_flags(circle):
     assert source == "navigator"
     dist = np.linalg.norm(circle.positions - sc.goals, axis=2)
     np.testing.assert_array_equal(status == replay.ARRIVED, dist <= sc.goal_tolerance)
-    # stuck robots per step are exactly the simulator's flagged counts (arrived robots are never flagged)
-    np.testing.assert_array_equal((status[1:] == replay.STUCK).sum(axis=1), circle.flagged_counts)
-    assert circle.flagged_counts.sum() > 0, "the ring has deadlock events, so the flags are exercised"
+    # every robot the simulator flagged is shown stuck, and robots are shown stuck from a deadlock event on
+    stuck = (status[1:] == replay.STUCK).sum(axis=1)
+    assert np.all(stuck >= circle.flagged_counts)
+    # a detour starts only when a robot is flagged: the robots ever shown stuck are those ever flagged
+    assert (status == replay.STUCK).any(axis=0).sum() == circle.metrics["robots_ever_stuck"] > 0
+    became_stuck = ((status[1:] == replay.STUCK) & (status[:-1] != replay.STUCK)).sum()
+    assert 0 < became_stuck <= circle.metrics["deadlock_events"]
     assert (status[-1] == replay.ARRIVED).all() == bool(circle.metrics["success"])
 
 

@@ -32,11 +32,14 @@ else the smallest ``K`` that fits) and recomputed for exactly those steps with
 the run used). Between stored steps the page draws the last stored cells and
 says which step they belong to.
 
-``stuck`` is the simulator's deadlock flag (``stuck | no_progress``, see
-:mod:`bvcnav.navigation.navigator`), recovered per robot by replaying the
-Navigator over the recorded positions (it is a deterministic function of
-them); the replay is checked against the recorded targets of every step and
-the recorded ``flagged_counts``. When it does not match (robots added or removed, goals changed mid-run) the page falls
+``stuck`` is the simulator's deadlock detection (see
+:mod:`bvcnav.navigation.navigator`): a robot flagged ``stuck | no_progress``,
+from the step it is flagged until the detour that resolves it ends (resolution
+clears the flag in the step it is raised, so the flag alone is rarely seen).
+It is recovered per robot by replaying the Navigator over the recorded
+positions (navigation is a deterministic function of them); the replay is
+checked against the recorded targets of every step and the recorded
+``flagged_counts``. When it does not match (robots added or removed, goals changed mid-run) the page falls
 back to the stall rule alone: a robot that moved less than
 ``stall_speed_fraction * max_speed * dt`` for ``stall_steps`` consecutive
 steps.
@@ -127,12 +130,15 @@ def _navigator_flags(result) -> np.ndarray | None:
         return None
     nav = Navigator(result.scenario, _deadlock_options(result))
     flags = np.zeros(p.shape[:2], dtype=bool)
+    flagged = np.zeros(len(p) - 1, dtype=np.int64)
     for t in range(len(p) - 1):  # one vectorised update per step, as in the run
         if not np.array_equal(nav.targets(p[t]), targets[t]):
             return None  # not the run's navigation (goals changed, robots added or removed)
         nav.update(p[t], p[t + 1])
-        flags[t + 1] = nav.flagged
-    return flags if np.array_equal(flags[1:].sum(axis=1), counts) else None
+        flagged[t] = nav.flagged.sum()
+        # Resolution clears a robot's flag the step it is raised; its detour shows it is stuck.
+        flags[t + 1] = nav.flagged | (nav.detour_left > 0)
+    return flags if np.array_equal(flagged, counts) else None
 
 
 def _stall_flags(result, reached: np.ndarray) -> np.ndarray:
@@ -160,7 +166,7 @@ def step_status(result) -> tuple[np.ndarray, str]:
     Returns
     -------
     status : (T+1, N) uint8 array
-        :data:`MOVING`, :data:`STUCK` (flagged by deadlock detection),
+        :data:`MOVING`, :data:`STUCK` (flagged by deadlock detection, until its detour ends),
         :data:`ARRIVED` (within ``goal_tolerance`` of its goal) or
         :data:`ABSENT` (NaN position).
     source : str
