@@ -116,7 +116,7 @@ def _set_slider(driver, k: int) -> None:
 
 
 def _pixels(driver) -> str:
-    return driver.execute_script("return document.getElementById('view').toDataURL('image/png')")
+    return driver.execute_script("return window.bvcReplay.snapshot()")  # both canvases, as seen
 
 
 def _screen(driver, x: float, y: float) -> tuple[float, float]:
@@ -309,15 +309,20 @@ def take_doc_screenshots(directory: Path) -> list[Path]:
     with tempfile.TemporaryDirectory() as tmp:
         driver = start_browser(str(Path(tmp) / "profile"))
         try:
-            for name, args, step, robot in (
-                ("circle", ["circle"], 170, 12),
-                ("obstacles", ["obstacles"], 60, 4),
+            # the circle zoomed into the jam at the center region; the obstacle field whole, with targets
+            for name, args, step, robot, box, targets in (
+                ("circle", ["circle"], 170, 12, [[-6.5, -5.0], [6.5, 5.0]], False),
+                ("obstacles", ["obstacles"], 60, 4, None, True),
             ):
                 run = _run(Path(tmp) / name, *args)
                 open_page(driver, run)
                 _set_slider(driver, step)
                 driver.execute_script(
-                    "window.bvcReplay.setLayer('targets', true); window.bvcReplay.select(arguments[0]);", robot
+                    "const r = window.bvcReplay; r.setLayer('targets', arguments[1]); r.select(arguments[0]);"
+                    "if (arguments[2]) r.showBox(arguments[2]);",
+                    robot,
+                    targets,
+                    box,
                 )
                 _settle(driver)
                 path = directory / f"replay_{name}.png"

@@ -191,6 +191,11 @@ def step_status(result) -> tuple[np.ndarray, str]:
 def min_distances(positions) -> np.ndarray:
     """(T+1,) minimum pairwise distance at each configuration, m (inf with fewer than 2 robots).
 
+    Each step looks only at pairs closer than ``d[t-1] + 2 max|p[t] - p[t-1]|``
+    (the previous closest pair cannot have separated by more); any pair found
+    that way gives the exact minimum, and when none is found a nearest-neighbour
+    query over all robots does.
+
     Parameters
     ----------
     positions : (T+1, N, 2) array_like, m
@@ -200,11 +205,20 @@ def min_distances(positions) -> np.ndarray:
 
     p = np.asarray(positions, dtype=float)
     out = np.full(len(p), np.inf)
-    for t, q in enumerate(p):  # one k-d tree query over all robots per step
+    with np.errstate(invalid="ignore"):
+        moves = np.nanmax(np.linalg.norm(np.diff(p, axis=0), axis=2), axis=1, initial=0.0) if p.shape[1] else None
+    for t, q in enumerate(p):  # one k-d tree over all robots per step
         q = q[np.isfinite(q).all(axis=1)]
-        if len(q) >= 2:
-            d, _ = cKDTree(q).query(q, k=2)
-            out[t] = d[:, 1].min()
+        if len(q) < 2:
+            continue
+        tree = cKDTree(q, balanced_tree=False, compact_nodes=False)
+        if t > 0 and np.isfinite(out[t - 1]) and moves is not None:
+            pairs = tree.query_pairs(out[t - 1] + 2 * moves[t - 1], output_type="ndarray")
+            if len(pairs):
+                out[t] = np.linalg.norm(q[pairs[:, 0]] - q[pairs[:, 1]], axis=1).min()
+                continue
+        d, _ = tree.query(q, k=2)
+        out[t] = d[:, 1].min()
     return out
 
 

@@ -39,8 +39,10 @@
   const FINAL_NAMES = ["reached", "deadlock", "timeout"];
 
   const $ = (id) => document.getElementById(id);
-  const canvas = $("view");
+  const canvas = $("view"); // front: moving things
   const ctx = canvas.getContext("2d");
+  const back = $("back"); // back: scene and cells
+  const backCtx = back.getContext("2d");
   const chart = $("chart");
   const chartCtx = chart.getContext("2d");
   const slider = $("slider");
@@ -60,7 +62,7 @@
     selected: -1,
     hover: -1,
   };
-  const perf = { draw: [], interval: [] };
+  const perf = { draw: [], interval: [], back: [] }; // ms: every frame, between frames, back canvas
   let width = 1;
   let height = 1;
   let dpr = 1;
@@ -128,74 +130,109 @@
 
   // ------------------------------------------------------------------ drawing
 
-  function pathPolygon(poly) {
-    ctx.moveTo(poly[0][0], poly[0][1]);
-    for (let v = 1; v < poly.length; v++) ctx.lineTo(poly[v][0], poly[v][1]);
-    ctx.closePath();
+  function pathPolygon(c, poly) {
+    c.moveTo(poly[0][0], poly[0][1]);
+    for (let v = 1; v < poly.length; v++) c.lineTo(poly[v][0], poly[v][1]);
+    c.closePath();
   }
 
-  function drawScene(unit) {
+  function drawScene(c, unit) {
     const sc = D.scene;
     if (layers.regions && sc.regions.length) {
-      ctx.fillStyle = "rgba(51,102,204,0.07)";
-      ctx.strokeStyle = "rgba(26,51,128,0.8)";
-      ctx.lineWidth = unit;
+      c.fillStyle = "rgba(51,102,204,0.07)";
+      c.strokeStyle = "rgba(26,51,128,0.8)";
+      c.lineWidth = unit;
       for (const r of sc.regions) {
-        ctx.beginPath();
-        pathPolygon(r);
-        ctx.fill();
-        ctx.stroke();
+        c.beginPath();
+        pathPolygon(c, r);
+        c.fill();
+        c.stroke();
       }
     }
     if (sc.workspace) {
-      ctx.strokeStyle = "#000";
-      ctx.lineWidth = 1.5 * unit;
-      ctx.beginPath();
-      pathPolygon(sc.workspace);
-      ctx.stroke();
-    }
-    if (layers.obstacles && sc.obstacles.length) {
-      ctx.fillStyle = "#737373";
-      ctx.strokeStyle = "#262626";
-      ctx.lineWidth = unit;
-      ctx.beginPath();
-      for (const o of sc.obstacles) pathPolygon(o);
-      ctx.fill();
-      ctx.stroke();
+      c.strokeStyle = "#000";
+      c.lineWidth = 1.5 * unit;
+      c.beginPath();
+      pathPolygon(c, sc.workspace);
+      c.stroke();
     }
     if (layers.center && sc.center) {
-      ctx.beginPath();
-      ctx.arc(sc.center.position[0], sc.center.position[1], sc.center.radius, 0, 2 * Math.PI);
-      ctx.fillStyle = "rgba(128,128,128,0.12)";
-      ctx.fill();
-      ctx.setLineDash([6 * unit, 4 * unit]);
-      ctx.strokeStyle = "#404040";
-      ctx.lineWidth = 1.2 * unit;
-      ctx.stroke();
-      ctx.setLineDash([]);
+      c.beginPath();
+      c.arc(sc.center.position[0], sc.center.position[1], sc.center.radius, 0, 2 * Math.PI);
+      c.fillStyle = "rgba(128,128,128,0.12)";
+      c.fill();
+      c.setLineDash([6 * unit, 4 * unit]);
+      c.strokeStyle = "#404040";
+      c.lineWidth = 1.2 * unit;
+      c.stroke();
+      c.setLineDash([]);
     }
   }
 
-  function drawCells(k, unit) {
-    const s = cellIndex(k);
+  function drawObstacles(c, unit) {
+    c.fillStyle = "#737373";
+    c.strokeStyle = "#262626";
+    c.lineWidth = unit;
+    c.beginPath();
+    for (const o of D.scene.obstacles) pathPolygon(c, o);
+    c.fill();
+    c.stroke();
+  }
+
+  // Two stacked canvases: the back one (white, scene, cells) changes only at stored cell steps
+  // or when the view moves; the front one (paths, goals, targets, robots) every frame. The
+  // browser composites them, so 1,000 translucent cells are rasterised once per stored step.
+  let backKey = "";
+
+  function drawBack(k) {
+    const s = layers.cells ? cellIndex(k) : -1;
+    const sc = D.scene;
+    const key = [s, state.scale, state.cx, state.cy, width, height, dpr, layers.regions, layers.obstacles, layers.center].join();
+    if (key === backKey) return s < 0 ? -1 : cellSteps[s];
+    backKey = key;
+    const t0 = performance.now();
+    const c = backCtx;
+    c.setTransform(1, 0, 0, 1, 0, 0);
+    c.fillStyle = "#fff";
+    c.fillRect(0, 0, back.width, back.height);
+    worldTransform(c);
+    const unit = 1 / state.scale;
+    drawScene(c, unit);
+    if (s < 0) {
+      if (sc.obstacles.length && layers.obstacles) drawObstacles(c, unit);
+      return -1;
+    }
     const base = s * N;
+    const at = cellSteps[s] * N; // coloured by the status at the cells' own step
+    // One fill per cell (a convex polygon: the rasteriser's fast path; one path of 1,000
+    // translucent cells is ten times slower to fill), then one stroke of all outlines.
+    const outlines = new Path2D();
     for (let code = 0; code < 3; code++) {
-      ctx.beginPath();
+      c.fillStyle = CELL_FILLS[code];
       for (let i = 0; i < N; i++) {
         const m = cellCounts[base + i];
-        if (m < 3 || S[k * N + i] !== code) continue;
+        if (m < 3 || S[at + i] !== code) continue;
         const v0 = cellStart[base + i] * 2;
-        ctx.moveTo(cellVerts[v0], cellVerts[v0 + 1]);
-        for (let v = 1; v < m; v++) ctx.lineTo(cellVerts[v0 + 2 * v], cellVerts[v0 + 2 * v + 1]);
-        ctx.closePath();
+        const cell = new Path2D();
+        cell.moveTo(cellVerts[v0], cellVerts[v0 + 1]);
+        for (let v = 1; v < m; v++) cell.lineTo(cellVerts[v0 + 2 * v], cellVerts[v0 + 2 * v + 1]);
+        cell.closePath();
+        c.fill(cell);
+        outlines.addPath(cell);
       }
-      ctx.fillStyle = CELL_FILLS[code];
-      ctx.fill();
-      ctx.strokeStyle = "rgba(40,40,60,0.55)";
-      ctx.lineWidth = 0.7 * unit;
-      ctx.stroke();
     }
+    c.strokeStyle = "rgba(40,40,60,0.55)";
+    c.lineWidth = 0.7 * unit;
+    c.stroke(outlines);
+    if (sc.obstacles.length && layers.obstacles) drawObstacles(c, unit); // obstacles above the cells
+    record(perf.back, performance.now() - t0);
     return cellSteps[s];
+  }
+
+  function worldTransform(c) {
+    // world (m, y up) -> device pixels
+    const s = state.scale;
+    c.setTransform(dpr * s, 0, 0, -dpr * s, dpr * (width / 2 - state.cx * s), dpr * (height / 2 + state.cy * s));
   }
 
   function trailSteps() {
@@ -320,16 +357,11 @@
   function draw() {
     const t0 = performance.now();
     const k = state.step;
-    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    ctx.fillStyle = "#fff";
-    ctx.fillRect(0, 0, width, height);
-    const s = state.scale;
-    // world (m, y up) -> device pixels
-    ctx.setTransform(dpr * s, 0, 0, -dpr * s, dpr * (width / 2 - state.cx * s), dpr * (height / 2 + state.cy * s));
-    const unit = 1 / s; // one CSS pixel in metres
-    drawScene(unit);
-    let cellStep = -1;
-    if (layers.cells) cellStep = drawCells(k, unit);
+    const cellStep = drawBack(k);
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.clearRect(0, 0, canvas.width, canvas.height);
+    worldTransform(ctx);
+    const unit = 1 / state.scale; // one CSS pixel in metres
     if (layers.paths) drawPaths(k, unit);
     if (layers.starts) drawCrosses(starts, 2.5 * unit, "rgba(0,0,0,0.35)", unit);
     if (layers.goals) drawCrosses(goals, 3 * unit, "rgba(20,20,20,0.75)", unit);
@@ -344,6 +376,17 @@
     updateText(k);
     drawChartCursor(k);
     record(perf.draw, performance.now() - t0);
+  }
+
+  function snapshot() {
+    // both canvases as one PNG data URL (what the user sees in the drawing area)
+    const c = document.createElement("canvas");
+    c.width = canvas.width;
+    c.height = canvas.height;
+    const g = c.getContext("2d");
+    g.drawImage(back, 0, 0);
+    g.drawImage(canvas, 0, 0);
+    return c.toDataURL("image/png");
   }
 
   function record(list, value) {
@@ -519,7 +562,11 @@
   }
 
   function fit() {
-    const v = D.scene.view;
+    showBox(D.scene.view);
+  }
+
+  function showBox(v) {
+    // v = [[xmin, ymin], [xmax, ymax]], m
     const w = Math.max(v[1][0] - v[0][0], 1e-9);
     const h = Math.max(v[1][1] - v[0][1], 1e-9);
     state.scale = 0.96 * Math.min(width / w, height / h);
@@ -533,8 +580,9 @@
     const first = width === 1;
     width = Math.max(1, canvas.clientWidth);
     height = Math.max(1, canvas.clientHeight);
-    canvas.width = Math.round(width * dpr);
-    canvas.height = Math.round(height * dpr);
+    canvas.width = back.width = Math.round(width * dpr);
+    canvas.height = back.height = Math.round(height * dpr);
+    backKey = "";
     drawChartBackground();
     if (first) fit();
     requestDraw();
@@ -566,6 +614,7 @@
       if (v === best) o.selected = true;
       speedSelect.appendChild(o);
     }
+    speedSelect.dataset.default = String(best);
     const tenSeconds = Math.max(1, Math.round(10 / dt));
     trailSelect.options[0].value = String(tenSeconds);
     trailSelect.options[1].value = String(6 * tenSeconds);
@@ -682,11 +731,13 @@
     setLayer: setLayer,
     select: select,
     fit: fit,
+    showBox: showBox,
     // positions (x0, y0, x1, y1, ...) of every robot at step k (default: the shown step), m
     positionsAt: (k) => Array.from(P.subarray((k ?? state.step) * N * 2, ((k ?? state.step) + 1) * N * 2)),
     statusAt: (k) => Array.from(S.subarray((k ?? state.step) * N, ((k ?? state.step) + 1) * N)),
     worldToScreen: worldToScreen,
     drawNow: draw,
+    snapshot: snapshot,
   };
 
   writeMeta();
