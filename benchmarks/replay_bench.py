@@ -67,7 +67,7 @@ def timed(label: str, fn, timings: dict):
 
 
 def play(driver, layers: dict, seconds: float) -> tuple[list[float], list[float]]:
-    """Play from step 0 at 1-2 steps per frame for ``seconds``; returns draw and interval times, ms."""
+    """Play from step 0 for ``seconds``; returns the draw, frame-interval and back-canvas times, ms."""
     driver.execute_script(
         """
         const r = window.bvcReplay, opts = arguments[0];
@@ -136,18 +136,23 @@ def main() -> None:
                     time.sleep(0.02)
                 loads.append(time.perf_counter() - t0)
             print(f"browser: page load to first frame {statistics.median(loads):.2f} s (median of {args.repeat})")
-            print("| layers | draw median (ms) | draw p95 (ms) | frame interval median (ms) | fps |")
-            print("|---|---:|---:|---:|---:|")
+            speed = driver.execute_script("return document.getElementById('speed').dataset.default")
+            print(f"playback at the page's default speed {speed}x real time (the whole run in about 20 s)")
+            print(
+                "| layers | draw median (ms) | draw p95 (ms) | back canvas (ms, redraws) |"
+                " frame interval median (ms) | interval p95 (ms) | fps |"
+            )
+            print("|---|---:|---:|---:|---:|---:|---:|")
             for label, layers in LAYERS.items():
-                draws, intervals = [], []
-                for _ in range(args.repeat):
-                    d, i = play(driver, layers, args.seconds)
-                    draws.append(d)
-                    intervals.append(i)
-                dm = statistics.median(float(np.median(d)) for d in draws)
-                dp = statistics.median(float(np.percentile(d, 95)) for d in draws)
-                im = statistics.median(float(np.median(i)) for i in intervals)
-                print(f"| {label} | {dm:.1f} | {dp:.1f} | {im:.1f} | {1000 / im:.0f} |")
+                runs = [play(driver, layers, args.seconds) for _ in range(args.repeat)]
+                med = lambda xs, q=50: statistics.median(float(np.percentile(x, q)) if len(x) else 0.0 for x in xs)  # noqa: E731
+                draws, intervals, backs = zip(*runs)
+                im = med(intervals)
+                redraws = statistics.median(len(b) / max(len(d), 1) for b, d in zip(backs, draws))
+                print(
+                    f"| {label} | {med(draws):.1f} | {med(draws, 95):.1f} | {med(backs):.1f} ({redraws:.0%} of"
+                    f" frames) | {im:.1f} | {med(intervals, 95):.1f} | {1000 / im:.0f} |"
+                )
         finally:
             driver.quit()
 
