@@ -334,7 +334,7 @@ def replay_payload(result, cells_every: int | None = None) -> dict:
             "metrics": _finite_json(dict(result.metrics)),
         },
         "scene": _scene(result),
-        "radius": _b64(np.full(n, sc.safety_radius), "f4"),
+        "radius": _b64(_radii(sc), "f4"),
         "starts": _b64(sc.starts, "f4"),
         "goals": _b64(sc.goals, "f4"),
         "final_status": _b64(final_code, "u1"),
@@ -352,6 +352,13 @@ def replay_payload(result, cells_every: int | None = None) -> dict:
             "min_distance": _b64(np.minimum(min_distances(p), np.finfo(np.float32).max), "f4"),
         },
     }
+
+
+def _radii(scenario) -> np.ndarray:
+    """(N,) drawn radius of each robot, m: its own radius in a mixed fleet, else ``safety_radius``."""
+    radii = getattr(scenario, "radii", None)
+    n = scenario.n_robots
+    return np.full(n, scenario.safety_radius) if radii is None else np.broadcast_to(np.asarray(radii, float), (n,))
 
 
 def _template(name: str) -> str:
