@@ -85,7 +85,16 @@ FORMAT_VERSION = 1
 #: Final statuses of a robot (as in :data:`bvcnav.simulation.STATUSES`).
 _STATUSES = ("reached", "deadlock", "timeout")
 #: The files of a result directory; only their temporaries are ever cleaned up.
-RESULT_FILES = (TRAJECTORY_NPZ, TRAJECTORY_CSV, GOALS_CSV, METRICS_JSON, "snapshots.png", "final.png", "animation.gif")
+RESULT_FILES = (
+    TRAJECTORY_NPZ,
+    TRAJECTORY_CSV,
+    GOALS_CSV,
+    METRICS_JSON,
+    "snapshots.png",
+    "final.png",
+    "animation.gif",
+    "replay.html",
+)
 
 #: npz key -> (kind, ndim): kind "f" any real number, "i" integer, "b" bool, "U" text.
 _REQUIRED_KEYS = {
