@@ -76,6 +76,9 @@ class SimulationResult:
         (worlds with regions or obstacles; -1 where a robot was absent), so
         the cells of any step can be recomputed exactly
         (:meth:`bvcnav.world.World.cells`).
+    headings : (T+1, N) float array or None, rad
+        Heading of every robot at every configuration (controllers of robots
+        with a heading, e.g. ``diffdrive``; NaN where a robot was absent).
     """
 
     scenario: Scenario
@@ -89,6 +92,7 @@ class SimulationResult:
     cells: list[Cells] | None = None
     options: dict = field(default_factory=dict)
     regions: np.ndarray | None = None
+    headings: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -300,6 +304,8 @@ class Simulator:
     ):
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+        if controller == "geometric" and getattr(scenario, "kinematics", "") == "diff_drive":
+            controller = "diffdrive"  # the geometric BVC controller for unicycles
         self.controller = make_controller(controller, **options) if isinstance(controller, str) else controller
         self._controller_options = dict(options)
         self._deadlock = _deadlock_options(deadlock)
@@ -330,11 +336,18 @@ class Simulator:
             self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(self._current.goals, dtype=float))}
         self._nav = Navigator(self._current, self._deadlock, world=self.world)
         self.controller.reset(scenario)
+        if scenario.kinematics == "diff_drive" and self.controller.headings is None:
+            raise ValueError(
+                f'controller: {self.controller.name!r} moves holonomic robots; kinematics = "diff_drive" '
+                "needs a controller that keeps headings (diffdrive)"
+            )
         self._kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
         if use_threads(scenario.n_robots):
             _warm_up_threads()
         self.step_count = 0
         self._traj: list[np.ndarray] = [self._p]
+        h0 = self.controller.headings
+        self._headings_log: list[np.ndarray] | None = None if h0 is None else [np.array(h0, dtype=float)]
         self._regions_log: list[np.ndarray] = []  # router regions of each configuration (regions worlds)
         self._log_regions()
         self._traj_ids: list[np.ndarray] = [self._ids]
@@ -492,6 +505,9 @@ class Simulator:
             assert cells is not None
             self._cells_log.append(cells)
         self._traj.append(p_next)
+        if self._headings_log is not None:
+            h = out.headings if out.headings is not None else ctrl.headings
+            self._headings_log.append(np.array(h, dtype=float))
         self._traj_ids.append(self._ids)
         self._log_regions()
         self._p = p_next
@@ -601,6 +617,8 @@ class Simulator:
         self._next_id += len(s)
         self._ids = np.concatenate([self._ids, new_ids])
         self._traj[-1], self._traj_ids[-1] = p, self._ids  # they are there from this time on
+        if self._headings_log is not None and self.controller.headings is not None:
+            self._headings_log[-1] = np.array(self.controller.headings, dtype=float)
         if self._regions_log:
             self._regions_log.pop()
             self._log_regions()
@@ -674,6 +692,8 @@ class Simulator:
         if not same_robots:  # per-robot fields follow the robots
             changes.update(self._fleet_rows(carry, extra or {}))
             sc = self._current
+            if sc.headings is not None:  # the controller carries the headings of robots that stay
+                changes["headings"] = None
             if sc.group is not None:
                 changes["group"] = np.where(carry >= 0, sc.group[np.maximum(carry, 0)], -1)
             if sc.waypoints is not None:
@@ -754,7 +774,20 @@ class Simulator:
             cells=cells_log,
             options={"controller_options": dict(self._controller_options), "deadlock": self._deadlock},
             regions=regions,
+            headings=self._padded_headings(),
         )
+
+    def _padded_headings(self) -> np.ndarray | None:
+        """(T+1, N) headings over every robot that took part (NaN while absent), or None."""
+        log = self._headings_log
+        if log is None:
+            return None
+        if all(len(h) == len(log[0]) for h in log) and self._next_id == self.scenario.n_robots:
+            return np.stack(log)
+        out = np.full((len(log), self._next_id), np.nan)
+        for t, (ids, h) in enumerate(zip(self._traj_ids, log)):
+            out[t, ids] = h
+        return out
 
     def _padded(self, status_now: np.ndarray):
         """Trajectory, targets, scenario and status over every robot that took part."""

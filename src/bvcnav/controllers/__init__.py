@@ -63,4 +63,7 @@ register_controller("mpc", MPCController)
 from .ilqr import ILQRController  # noqa: E402
 
 register_controller("ilqr", ILQRController)
+from .diffdrive import DiffDriveController  # noqa: E402
+
+register_controller("diffdrive", DiffDriveController)
 from . import baselines as _baselines  # noqa: F401,E402  (registers orca, cbf, apf, straight and X+shield)

@@ -66,11 +66,15 @@ class StepOutput:
         Robots whose optimiser failed this step and used the safe fallback.
     projections : int
         Robots whose planned step left the cell and was projected back.
+    headings : (N,) float array or None, rad
+        Headings at the next positions, for controllers of robots with a
+        heading (differential drive); the simulator records them.
     """
 
     positions: np.ndarray
     solver_failures: int = 0
     projections: int = 0
+    headings: np.ndarray | None = None
 
 
 @dataclass(eq=False)
@@ -117,6 +121,8 @@ class Controller(ABC):
     name: str = ""
     #: Whether the simulator must compute buffered Voronoi cells for it.
     uses_cells: bool = True
+    #: Current per-robot headings (rad) of a controller that keeps them (set by ``reset``), else None.
+    headings: np.ndarray | None = None
 
     def reset(self, scenario: Scenario) -> None:
         """Prepare for a new run of ``scenario`` (allocate solvers, etc.)."""

@@ -9,6 +9,8 @@ default to the values shown; any key not listed here is an error)::
     max_speed = 1.0           # m/s
     goal_tolerance = 0.05     # m
     max_steps = 2000
+    kinematics = "single_integrator"   # or "diff_drive" (unicycles with a heading)
+    # max_turn_rate = 5.0     # rad/s, diff_drive only (default max_speed / safety_radius)
     [workspace]               # optional; convex polygon, CCW or CW
     polygon = [[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]]
     # or, instead of polygon, a non-convex workspace as a union of convex regions:
@@ -26,6 +28,7 @@ default to the values shown; any key not listed here is an error)::
     # radius = 0.3            # optional, m: this robot's radius (default safety_radius)
     # max_speed = 0.5         # optional, m/s (default the top-level max_speed)
     # weight = 2.0            # optional, > 0: share of each pair's free gap (default 1)
+    # heading = 1.57          # optional, rad, diff_drive only (default: facing the first target)
 
 A document whose first robot has a 3-number ``start`` is a 3D scenario
 (:mod:`bvcnav.space3d.scenario`: ``[workspace] box``, a center ball,
@@ -61,6 +64,8 @@ _TOP_KEYS = {
     "assignment",
     "groups",
     "lifelong",
+    "kinematics",
+    "max_turn_rate",
 }
 _REQUIRED = ("name",)
 
@@ -127,7 +132,8 @@ def scenario_from_dict(data: dict) -> Scenario:
     loop: list[bool] = []
     for i, robot in enumerate(robots):
         robot = _table(robot, f"robots[{i}]")
-        _unknown(robot, {"start", "goal", "waypoints", "loop", *(key for _, key, _ in FLEET_FIELDS)}, f"robots[{i}]")
+        allowed = {"start", "goal", "waypoints", "loop", "heading", *(key for _, key, _ in FLEET_FIELDS)}
+        _unknown(robot, allowed, f"robots[{i}]")
         for key, dest in (("start", starts), ("goal", goals)):
             if key not in robot:
                 raise ScenarioError(f"robots[{i}].{key}: missing required key")
@@ -142,6 +148,7 @@ def scenario_from_dict(data: dict) -> Scenario:
     kwargs = {k: data[k] for k in ("dt", "safety_radius", "max_speed", "goal_tolerance", "max_steps") if k in data}
     kwargs.update(_fleet(robots, data))
     kwargs.update(_mission_kwargs(data, starts, goals, waypoints, loop))
+    kwargs.update(_kinematics_kwargs(data, robots, len(starts)))
     for attr, key, _ in FLEET_FIELDS:  # robots of [[groups]] take the scenario's values
         if attr in kwargs and len(kwargs[attr]) < len(starts):
             kwargs[attr] = kwargs[attr] + [_fleet_defaults(data)[key]] * (len(starts) - len(kwargs[attr]))
@@ -181,6 +188,18 @@ def scenario_from_dict(data: dict) -> Scenario:
                 raise ScenarioError(f"center.{key}: missing required key")
         kwargs["center"] = CenterRegion(as_vector_field(c["position"], "center.position"), c["radius"])
     return Scenario(name=data["name"], starts=np.array(starts), goals=np.array(goals), **kwargs)
+
+
+def _kinematics_kwargs(data: dict, robots: list, n: int) -> dict:
+    """``kinematics``, ``max_turn_rate`` and ``[[robots]] heading`` for all ``n`` robots.
+
+    Robots without a heading (also those of ``[[groups]]``) get NaN: facing their first target.
+    """
+    out = {k: data[k] for k in ("kinematics", "max_turn_rate") if k in data}
+    if any("heading" in robot for robot in robots):
+        given = [robot.get("heading", float("nan")) for robot in robots]
+        out["headings"] = given + [float("nan")] * (n - len(given))
+    return out
 
 
 def _mission_kwargs(data: dict, starts: list, goals: list, waypoints: list, loop: list) -> dict:

@@ -24,6 +24,7 @@ __all__ = [
     "Scenario",
     "CenterRegion",
     "FLEET_FIELDS",
+    "KINEMATICS",
     "ScenarioError",
     "MAX_COORDINATE",
     "MAX_DT",
@@ -474,6 +475,37 @@ def _check_mixed_separation(points: np.ndarray, radii: np.ndarray, kind: str, to
         )
 
 
+#: Robot models: holonomic discs ``p' = u``, or unicycles (differential drive).
+KINEMATICS = ("single_integrator", "diff_drive")
+
+
+def _check_kinematics(sc: Scenario, set_, n: int) -> None:
+    """Validate ``kinematics``, ``max_turn_rate`` and ``headings`` (NaN: facing the first target)."""
+    if sc.kinematics not in KINEMATICS:
+        raise ScenarioError(f"kinematics: expected one of {', '.join(KINEMATICS)}, got {show_value(sc.kinematics)}")
+    diff = sc.kinematics == "diff_drive"
+    if sc.max_turn_rate is not None:
+        if not diff:
+            raise ScenarioError('max_turn_rate: only for kinematics = "diff_drive"')
+        set_("max_turn_rate", _number(sc.max_turn_rate, "max_turn_rate", positive=True))
+    if sc.headings is None:
+        return
+    if not diff:
+        raise ScenarioError('robots[0].heading: headings are only for kinematics = "diff_drive"')
+    seq = sc.headings.tolist() if isinstance(sc.headings, np.ndarray) else sc.headings
+    if not isinstance(seq, (list, tuple)) or len(seq) != n:
+        got = f"{len(seq)} values" if isinstance(seq, (list, tuple)) else type(sc.headings).__name__
+        raise ScenarioError(f"headings: expected one number per robot ({n}), got {got}")
+    out = np.empty(n)
+    for i, x in enumerate(seq):
+        is_nan = isinstance(x, (float, np.floating)) and math.isnan(x)
+        out[i] = np.nan if is_nan else _number(x, f"robots[{i}].heading")
+        if abs(out[i]) > 1e6:
+            raise ScenarioError(f"robots[{i}].heading: expected an angle in rad (|heading| <= 1e6), got {out[i]:.3g}")
+    out.setflags(write=False)
+    set_("headings", out)
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A multi-robot navigation task (immutable; validated on construction).
@@ -523,6 +555,15 @@ class Scenario:
         Robots that start their waypoints again after the last.
     lifelong : Lifelong or None
         New tasks on arrival for a time budget.
+    kinematics : {"single_integrator", "diff_drive"}
+        Holonomic robots, or differential-drive robots (unicycles with a
+        heading; :mod:`bvcnav.controllers.diffdrive`).
+    max_turn_rate : float or None, rad/s
+        Differential drive: ``|omega|`` limit; None means
+        ``max_speed / safety_radius`` (wheels at the rim of the robot disc).
+    headings : (N,) float array or None, rad (read-only)
+        Differential drive: start headings; NaN (or None for all) means
+        facing the robot's first navigation target.
 
     Raises
     ------
@@ -551,6 +592,9 @@ class Scenario:
     waypoints: tuple | None = None
     loop: np.ndarray | None = None
     lifelong: Lifelong | None = None
+    kinematics: str = "single_integrator"
+    max_turn_rate: float | None = None
+    headings: np.ndarray | None = None
 
     def __post_init__(self):
         with np.errstate(all="ignore"):  # nothing below may warn: errors are raised, one line each
@@ -579,6 +623,7 @@ class Scenario:
         set_("starts", starts)
         set_("goals", goals)
         _check_fleet_fields(self, set_, len(starts))
+        _check_kinematics(self, set_, len(starts))
         check_run_size(len(starts), self.max_steps)  # trajectories are (max_steps + 1, N, 2) float64
         fields: list[tuple[str, np.ndarray]] = [("robots[].start", starts), ("robots[].goal", goals)]
         if self.workspace is not None:
