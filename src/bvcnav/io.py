@@ -4,6 +4,7 @@ Layout of a result directory (what ``bvcnav run`` writes)::
 
     trajectory.npz   everything needed to rebuild the SimulationResult (no cells)
     trajectory.csv   step,t,robot,x,y  -- one row per step per robot, (T+1)*N rows
+                     (step,t,robot,x,y,theta for robots with headings, theta in rad)
     metrics.json     result.metrics + scenario, controller, status_counts, bvcnav_version
     *.png, *.gif     pictures (see :mod:`bvcnav.viz`)
 
@@ -38,6 +39,10 @@ erode               () bool         whether the workspace is eroded by r_s
 robot_radii         (N,)            m, per-robot radii (mixed fleets only)
 robot_speeds        (N,)            m/s, per-robot top speeds (mixed fleets only)
 robot_weights       (N,)            per-robot weights (weighted cells only)
+headings            (T+1, N)        rad, heading at every configuration (differential drive only)
+kinematics          () str          ``single_integrator`` or ``diff_drive`` (diff_drive only)
+max_turn_rate       ()              rad/s, the scenario's turn-rate limit (when given)
+robot_headings      (N,)            rad, the scenario's start headings, NaN: facing the first target
 scenario            () str          scenario name
 controller          () str          controller name
 controller_options  () str          JSON object
@@ -116,6 +121,10 @@ _OPTIONAL_KEYS = {
     "robot_radii": ("f", 1),
     "robot_speeds": ("f", 1),
     "robot_weights": ("f", 1),
+    "headings": ("f", 2),
+    "kinematics": ("U", 0),
+    "max_turn_rate": ("f", 0),
+    "robot_headings": ("f", 1),
     "controller_options": ("U", 0),
     "deadlock_options": ("U", 0),
     "metrics": ("U", 0),
@@ -314,17 +323,34 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
             arrays[f"{key}_vertices"] = np.concatenate([np.asarray(q, dtype=float) for q in polys])
             arrays[f"{key}_offsets"] = np.cumsum([0] + [len(q) for q in polys]).astype(np.int64)
     arrays["erode"] = np.bool_(getattr(sc, "erode", False))
+    arrays.update(_heading_arrays(result))
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
     return path
 
 
+def _heading_arrays(result: SimulationResult) -> dict[str, Any]:
+    """The npz keys of robots with a heading (``headings``, ``kinematics``, ...); none for holonomic runs."""
+    sc = result.scenario
+    out: dict[str, Any] = {}
+    if getattr(result, "headings", None) is not None:
+        out["headings"] = np.asarray(result.headings, dtype=float)
+    if getattr(sc, "kinematics", "single_integrator") != "single_integrator":
+        out["kinematics"] = np.str_(sc.kinematics)
+    if getattr(sc, "max_turn_rate", None) is not None:
+        out["max_turn_rate"] = np.float64(sc.max_turn_rate)
+    if getattr(sc, "headings", None) is not None:
+        out["robot_headings"] = np.asarray(sc.headings, dtype=float)
+    return out
+
+
 def save_trajectory_csv(result: SimulationResult, path) -> Path:
     """Write the positions as CSV ``step,t,robot,x,y``, atomically.
 
     One row per step per robot, step-major: ``(T+1) * N`` rows after the
-    header. ``t`` in s, ``x, y`` in m.
+    header. ``t`` in s, ``x, y`` in m. Results with headings (differential
+    drive) add a column ``theta`` (rad).
 
     Parameters
     ----------
@@ -346,14 +372,19 @@ def save_trajectory_csv(result: SimulationResult, path) -> Path:
             pos.reshape(-1, 2),
         ]
     )
+    fmt, header = ["%d", "%.10g", "%d", "%.10g", "%.10g"], "step,t,robot,x,y"
+    headings = getattr(result, "headings", None)
+    if headings is not None:
+        table = np.column_stack([table, np.asarray(headings, dtype=float).reshape(-1)])
+        fmt, header = [*fmt, "%.10g"], header + ",theta"
     path = Path(path)
     with atomic_path(path) as tmp:
         np.savetxt(
             tmp,
             table,
-            fmt=["%d", "%.10g", "%d", "%.10g", "%.10g"],
+            fmt=fmt,
             delimiter=",",
-            header="step,t,robot,x,y",
+            header=header,
             comments="",
         )
     return path
@@ -473,6 +504,9 @@ def _scenario_of(path: Path, saved: dict[str, np.ndarray]):
     for attr in _FLEET_KEYS:
         if f"robot_{attr}" in saved:
             extra[attr] = saved[f"robot_{attr}"]
+    for key, attr in (("kinematics", "kinematics"), ("max_turn_rate", "max_turn_rate"), ("robot_headings", "headings")):
+        if key in saved:
+            extra[attr] = saved[key] if saved[key].ndim else saved[key].item()
     try:
         return Scenario(
             name=str(saved["scenario"]),
@@ -564,5 +598,8 @@ def load_result(path) -> SimulationResult:
         },
         regions=_array_of_shape(path, saved, "robot_regions", (steps + 1, n), np.zeros(0))
         if "robot_regions" in saved
+        else None,
+        headings=_array_of_shape(path, saved, "headings", (steps + 1, n), np.zeros(0)).astype(float)
+        if "headings" in saved
         else None,
     )

@@ -277,6 +277,11 @@ class SceneArtists:
             zorder=6,
         )
         ax.add_collection(self.robots)
+        self.heading_marks = None  # robots with a heading (differential drive): a radius toward it
+        if getattr(result, "headings", None) is not None:
+            self._mark_length = d / 2
+            self.heading_marks = LineCollection([], colors="black", linewidths=0.5 if small else 1.2, zorder=7)
+            ax.add_collection(self.heading_marks)
         self.title = ax.set_title("")
 
     def update(self, step: int, cells: Cells | None = None) -> list:
@@ -293,6 +298,11 @@ class SceneArtists:
         p = pos[step]
         self.robots.set_offsets(p)
         changed = [self.robots, self.title]
+        if self.heading_marks is not None:
+            th = np.asarray(self.result.headings[step], dtype=float)
+            tip = p + self._mark_length[:, None] * np.column_stack([np.cos(th), np.sin(th)])
+            self.heading_marks.set_segments(list(np.stack([p, tip], axis=1)))
+            changed.append(self.heading_marks)
         if self.cells is not None:
             cells = cells_at(self.result, step, self.view) if cells is None else cells
             self.cells.set_verts(cells.as_list())
