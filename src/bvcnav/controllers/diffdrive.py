@@ -62,16 +62,18 @@ def _safe_arcs_kernel(vertices, offsets, p, theta, v, w, dt, tol, out_p, out_the
         elif vi != 0.0:
             px = p[i, 0]
             py = p[i, 1]
-            if arc_violation_one(vertices, a, k, px, py, theta[i], vi, wi, dt) > tol:
+            # never further out than the robot already is (rounding can leave it a hair outside)
+            allowed = max(0.0, arc_violation_one(vertices, a, k, px, py, theta[i], 0.0, 0.0, dt))
+            if arc_violation_one(vertices, a, k, px, py, theta[i], vi, wi, dt) > allowed:
                 shortened += 1
-                if arc_violation_one(vertices, a, k, px, py, theta[i], 0.0, 0.0, dt) > tol:
-                    vi = 0.0  # the robot itself is outside (rounding, or measured positions): turn only
+                if allowed > tol:
+                    vi = 0.0  # the robot itself is outside (a measured position): turn only
                 else:
                     lo = 0.0
                     hi = 1.0
                     for _ in range(_BISECTIONS):
                         mid = 0.5 * (lo + hi)
-                        if arc_violation_one(vertices, a, k, px, py, theta[i], mid * vi, mid * wi, dt) <= tol:
+                        if arc_violation_one(vertices, a, k, px, py, theta[i], mid * vi, mid * wi, dt) <= allowed:
                             lo = mid
                         else:
                             hi = mid
