@@ -187,7 +187,8 @@ class DiffDriveController(Controller):
     max_turn_rate : float, optional
         rad/s; default the scenario's ``max_turn_rate``.
     turn_angle : float
-        rad in ``(0, pi/2)``; heading errors above it turn in place (default pi/4).
+        rad in ``(0, pi/2)``; heading errors above it turn in place (default pi/8: measured
+        best of pi/16..1.4 rad on the intersection, the 100-robot circle and random(50) crowds).
     max_accel, max_turn_accel : float, optional
         m/s^2 and rad/s^2 limits on the nominal command (None: unlimited).
 
@@ -205,7 +206,7 @@ class DiffDriveController(Controller):
     def __init__(
         self,
         max_turn_rate: float | None = None,
-        turn_angle: float = math.pi / 4,
+        turn_angle: float = math.pi / 8,
         max_accel: float | None = None,
         max_turn_accel: float | None = None,
     ):
