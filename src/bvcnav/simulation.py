@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .cells import Cells, compute_cells
-from .controllers import Controller, StepInput, make_controller
+from .controllers import Controller, StepInput, controller_for_kinematics, make_controller
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
 from .metrics import COLLISION_TOL, fleet_separation, run_metrics, separation
@@ -304,8 +304,7 @@ class Simulator:
     ):
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
-        if controller == "geometric" and getattr(scenario, "kinematics", "") == "diff_drive":
-            controller = "diffdrive"  # the geometric BVC controller for unicycles
+        controller = controller_for_kinematics(controller, scenario)
         self.controller = make_controller(controller, **options) if isinstance(controller, str) else controller
         self._controller_options = dict(options)
         self._deadlock = _deadlock_options(deadlock)

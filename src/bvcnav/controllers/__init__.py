@@ -19,6 +19,7 @@ __all__ = [
     "register_controller",
     "make_controller",
     "available_controllers",
+    "controller_for_kinematics",
 ]
 
 _REGISTRY: dict[str, Callable[..., Controller]] = {}
@@ -54,6 +55,18 @@ def make_controller(name: str, **options) -> Controller:
                     f"controller {name!r}: unknown option {key!r} (valid options: {', '.join(valid) or 'none'})"
                 )
     return factory(**options)
+
+
+def controller_for_kinematics(name, scenario):
+    """``name``, or ``"diffdrive"`` for ``"geometric"`` on a ``kinematics = "diff_drive"`` scenario.
+
+    "geometric" names the geometric BVC controller of the scenario's robots
+    (Zhou et al. 2017, Alg. 1 for single integrators; its unicycle form for
+    differential drive). Anything but a name is returned unchanged.
+    """
+    if name == "geometric" and getattr(scenario, "kinematics", "") == "diff_drive":
+        return "diffdrive"
+    return name
 
 
 register_controller("geometric", GeometricController)
