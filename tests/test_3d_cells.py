@@ -100,7 +100,11 @@ def test_closest_point_matches_a_reference_qp(cfg, tseed):
     assert cells.violation(x).max() <= 1e-10
     for i in range(min(n, 8)):
         a, b = cells.halfspaces(i)
-        assert np.linalg.norm(x[i] - _reference_qp(a, b, g[i])) <= 1e-5
+        ref = _reference_qp(a, b, g[i])
+        # ours is exact and feasible: no farther from the target than the interior-point
+        # reference (up to its tolerance), and at the same point (the projection is unique)
+        assert np.linalg.norm(x[i] - g[i]) <= np.linalg.norm(ref - g[i]) + 1e-6
+        assert np.linalg.norm(x[i] - ref) <= 1e-4
 
 
 def test_active_set_solver_on_random_polyhedra_vs_reference():

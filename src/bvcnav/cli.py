@@ -64,7 +64,9 @@ BUILTIN_NAMES = (
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)
 #: The registered controllers as listed in ``--help`` (tests check it against the registry).
-CONTROLLER_HELP = "geometric (default), mpc, ilqr, orca, cbf, apf, straight; NAME+shield for orca, cbf, apf, straight"
+CONTROLLER_HELP = (
+    "geometric (default), mpc, ilqr, diffdrive, orca, cbf, apf, straight; NAME+shield for orca, cbf, apf, straight"
+)
 
 #: Bounds checked before simulating (a run beyond them would exhaust memory or time).
 MAX_ROBOTS = 1_000_000
@@ -268,9 +270,10 @@ def _checked_controller(name: str, options: dict, scenario):
     against the scenario and allocate their solvers) is bad input; the message
     names the option that fails on its own, or the controller.
     """
-    from .controllers import make_controller
+    from .controllers import controller_for_kinematics, make_controller
 
     try:
+        name = controller_for_kinematics(name, scenario)  # "geometric" means "diffdrive" for wheeled robots
         controller = make_controller(name, **options)
         controller.reset(scenario)
     except Exception as exc:
@@ -454,7 +457,7 @@ def _plan(args) -> _RunPlan:
         controller = _checked_controller(args.controller, options, scenario)
     for w in caught:
         warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-    return _RunPlan(scenario, args.controller, controller, options, out)
+    return _RunPlan(scenario, controller.name or args.controller, controller, options, out)
 
 
 # --------------------------------------------------------------------- progress and output

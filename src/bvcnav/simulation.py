@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .cells import Cells, compute_cells
-from .controllers import Controller, StepInput, make_controller
+from .controllers import Controller, StepInput, controller_for_kinematics, make_controller
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
 from .metrics import COLLISION_TOL, fleet_separation, run_metrics, separation
@@ -82,6 +82,9 @@ class SimulationResult:
         ``[step, robot, x, y]`` each time a robot got a goal (step 0: its
         first, after an unlabelled assignment; later: missions, ``set_goals``,
         robots joining), in order; None when no goal ever changed.
+    headings : (T+1, N) float array or None, rad
+        Heading of every robot at every configuration (controllers of robots
+        with a heading, e.g. ``diffdrive``; NaN where a robot was absent).
     """
 
     scenario: Scenario
@@ -96,6 +99,7 @@ class SimulationResult:
     options: dict = field(default_factory=dict)
     regions: np.ndarray | None = None
     goal_history: np.ndarray | None = None
+    headings: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -312,6 +316,7 @@ class Simulator:
     ):
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+        controller = controller_for_kinematics(controller, scenario)
         self.controller = make_controller(controller, **options) if isinstance(controller, str) else controller
         self._controller_options = dict(options)
         self._deadlock = _deadlock_options(deadlock)
@@ -348,11 +353,18 @@ class Simulator:
             np.column_stack([np.zeros(len(self._ids)), self._ids, np.asarray(self._current.goals, dtype=float)])
         ]
         self.controller.reset(scenario)
+        if scenario.kinematics == "diff_drive" and self.controller.headings is None:
+            raise ValueError(
+                f'controller: {self.controller.name!r} moves holonomic robots; kinematics = "diff_drive" '
+                "needs a controller that keeps headings (diffdrive)"
+            )
         self._kinetic = _kinetic_delaunay(neighbours, scenario.n_robots)
         if use_threads(scenario.n_robots):
             _warm_up_threads()
         self.step_count = 0
         self._traj: list[np.ndarray] = [self._p]
+        h0 = self.controller.headings
+        self._headings_log: list[np.ndarray] | None = None if h0 is None else [np.array(h0, dtype=float)]
         self._regions_log: list[np.ndarray] = []  # router regions of each configuration (regions worlds)
         self._log_regions()
         self._traj_ids: list[np.ndarray] = [self._ids]
@@ -513,6 +525,9 @@ class Simulator:
             assert cells is not None
             self._cells_log.append(cells)
         self._traj.append(p_next)
+        if self._headings_log is not None:
+            h = out.headings if out.headings is not None else ctrl.headings
+            self._headings_log.append(np.array(h, dtype=float))
         self._traj_ids.append(self._ids)
         self._log_regions()
         self._p = p_next
@@ -623,6 +638,8 @@ class Simulator:
         self._next_id += len(s)
         self._ids = np.concatenate([self._ids, new_ids])
         self._traj[-1], self._traj_ids[-1] = p, self._ids  # they are there from this time on
+        if self._headings_log is not None and self.controller.headings is not None:
+            self._headings_log[-1] = np.array(self.controller.headings, dtype=float)
         if self._regions_log:
             self._regions_log.pop()
             self._log_regions()
@@ -701,6 +718,8 @@ class Simulator:
         if not same_robots:  # per-robot fields follow the robots
             changes.update(self._fleet_rows(carry, extra or {}))
             sc = self._current
+            if sc.headings is not None:  # the controller carries the headings of robots that stay
+                changes["headings"] = None
             if sc.group is not None:
                 changes["group"] = np.where(carry >= 0, sc.group[np.maximum(carry, 0)], -1)
             if sc.waypoints is not None:
@@ -784,6 +803,7 @@ class Simulator:
             options={"controller_options": dict(self._controller_options), "deadlock": self._deadlock},
             regions=regions,
             goal_history=self._goal_history(),
+            headings=self._padded_headings(),
         )
 
     def _goal_history(self) -> np.ndarray | None:
@@ -791,6 +811,18 @@ class Simulator:
         if len(self._goal_events) == 1 and self._next_id == self.scenario.n_robots:
             return None
         return np.concatenate(self._goal_events)
+
+    def _padded_headings(self) -> np.ndarray | None:
+        """(T+1, N) headings over every robot that took part (NaN while absent), or None."""
+        log = self._headings_log
+        if log is None:
+            return None
+        if all(len(h) == len(log[0]) for h in log) and self._next_id == self.scenario.n_robots:
+            return np.stack(log)
+        out = np.full((len(log), self._next_id), np.nan)
+        for t, (ids, h) in enumerate(zip(self._traj_ids, log)):
+            out[t, ids] = h
+        return out
 
     def _padded(self, status_now: np.ndarray):
         """Trajectory, targets, scenario and status over every robot that took part."""
