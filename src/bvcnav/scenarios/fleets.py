@@ -116,7 +116,7 @@ def warehouse(
     *,
     duration_s: float = 120.0,
     seed=0,
-    aisles: int = 4,
+    aisles: int | None = None,
     dt: float = 0.2,
     safety_radius: float = 0.2,
     max_speed: float = 1.0,
@@ -124,15 +124,16 @@ def warehouse(
 ) -> Scenario:
     """Lifelong pick-and-drop in a warehouse: shelves as obstacles, tasks at stations along the aisles.
 
-    A room of ``(aisles + 1) * 4`` m by 16 m (scaled with ``n``) holds
-    ``aisles`` shelf rows (obstacles); stations line both sides of every
-    shelf; each robot that reaches its station gets a new one (seeded), for
+    A room of ``(aisles + 1) * 4`` m by ``16 sqrt(n / 50)`` m holds ``aisles``
+    shelf rows (obstacles; default ``4 sqrt(n / 50)``, 4 for ``n <= 50``);
+    stations line both sides of every shelf; each robot that reaches its station gets a new one (seeded), for
     ``duration_s`` seconds (:class:`bvcnav.missions.LifelongMission`).
     """
     n = builtin_count(n, "n")
     rs = builtin_length(safety_radius, "safety_radius")
     scale = max(1.0, float(np.sqrt(n / 50.0)))
-    gap = 4.0 * scale
+    aisles = max(1, round(4 * scale)) if aisles is None else builtin_count(aisles, "aisles")
+    gap = 4.0
     width, height = (aisles + 1) * gap, 16.0 * scale
     room = np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]])
     shelves, stations = [], []
@@ -145,14 +146,15 @@ def warehouse(
         stations += [np.stack([np.full_like(ys, x + 0.4 + 2 * rs), ys], 1)]
     st = np.concatenate(stations)
     rng = np.random.default_rng(seed)
-    # robots start in two rows along the bottom and top walls, goals: distinct stations
-    per_row = int(np.ceil(n / 2))
-    xs = np.linspace(2 * rs + 0.3, width - 2 * rs - 0.3, per_row)
-    if per_row > 1 and xs[1] - xs[0] < 2 * rs + 0.05:
-        raise ScenarioError(f"n: {n} robots do not fit along the walls of this warehouse")
-    starts = np.concatenate(
-        [np.stack([xs, np.full(per_row, 1.0)], 1), np.stack([xs, np.full(per_row, height - 1.0)], 1)]
-    )[:n]
+    # robots start on a grid (spacing 4 r_s) in the free bands below and above the shelves
+    pitch = 4 * rs + 0.1
+    xs = np.arange(2 * rs + 0.3, width - 2 * rs - 0.3 + 1e-9, pitch)
+    band = np.arange(2 * rs + 0.3, 0.25 * height - 3 * rs - 0.3 + 1e-9, pitch)
+    grid = [np.stack(np.meshgrid(xs, y), -1).reshape(-1, 2) for y in (band, height - band)]
+    slots = np.concatenate(grid)
+    if len(slots) < n:
+        raise ScenarioError(f"n: {n} robots do not fit in the free bands of this warehouse ({len(slots)} places)")
+    starts = slots[np.argsort(np.abs(slots[:, 1] - 0.5 * height), kind="stable")[::-1][:n]]
     if len(st) < n + 1:
         raise ScenarioError(f"n: {n} robots need more than the {len(st)} stations")
     goals = st[rng.choice(len(st), n, replace=False)]
