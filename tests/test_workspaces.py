@@ -349,3 +349,29 @@ def test_plain_workspace_keeps_centres_only_unless_eroded():
     assert ws.margin == sc.safety_radius
     r = simulate(er)
     assert r.metrics["success"] and r.metrics["workspace_violations"] == 0
+
+
+def test_obstacles_in_the_open_plane_are_routed_around_safely():
+    """RVO2's Blocks has no workspace: four square blocks in the open plane, groups crossing."""
+    from bvcnav import Scenario, simulate
+    from bvcnav.viz import cells_at
+
+    blocks = tuple(
+        np.array([[x0, y0], [x0 + 30.0, y0], [x0 + 30.0, y0 + 30.0], [x0, y0 + 30.0]])
+        for x0, y0 in ((10, 10), (-40, 10), (10, -40), (-40, -40))
+    )
+    corners = [np.array([sx * (55.0 + 5 * i), sy * 55.0]) for sx in (1, -1) for sy in (1, -1) for i in range(3)]
+    sc = Scenario(
+        name="blocks_open", starts=corners, goals=[-c for c in corners], safety_radius=1.0, dt=0.25,
+        max_speed=2.0, goal_tolerance=0.5, max_steps=2000, obstacles=blocks,
+    )  # fmt: skip
+    assert sc.workspace is None and sc.erode  # eroded obstacles: whole discs stay off the blocks
+    res = simulate(sc, record_cells=True)
+    assert res.metrics["success"]
+    assert res.metrics["collisions"] == 0 and res.metrics["workspace_violations"] == 0
+    for t in (0, res.steps // 2):  # every cell keeps r_s off every block
+        cells = cells_at(res, t)
+        for i in range(sc.n_robots):
+            for o in blocks:
+                poly = Polygon(o)
+                assert all(poly.distance(Point(v)) >= sc.safety_radius - 1e-6 for v in cells.cell(i))

@@ -49,7 +49,7 @@ from .geometry.convex import erode_polygon, pad_halfplanes, pad_vertices
 from .geometry.polygon import as_convex_polygon
 from .tolerances import INSIDE_TOL
 
-__all__ = ["Workspace", "workspace_of", "uses_workspace_model"]
+__all__ = ["Workspace", "workspace_of", "uses_workspace_model", "open_plane_region"]
 
 
 # ------------------------------------------------------------- the kernel
@@ -352,6 +352,22 @@ def uses_workspace_model(scenario) -> bool:
     )
 
 
+def open_plane_region(scenario) -> np.ndarray:
+    """The box that stands for the open plane around obstacles without a workspace, (4, 2) CCW, m.
+
+    It holds every start, goal and obstacle vertex with a margin of
+    ``max(extent, 10 r_s, 1 m)`` on each side (``extent``: the larger side of
+    their bounding box): cells are clipped to it like the open plane's box of
+    :func:`bvcnav.cells.open_plane_bounds`, and routes around the obstacles
+    have room on every side.
+    """
+    pts = np.concatenate([np.asarray(scenario.starts), np.asarray(scenario.goals), *scenario.obstacles])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    margin = max(float((hi - lo).max()), 10 * float(scenario.safety_radius), 1.0)
+    lo, hi = lo - margin, hi + margin
+    return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
 def workspace_of(scenario) -> Workspace | None:
     """The :class:`Workspace` of a scenario, or None for Guo & Zuo's convex / open workspace.
 
@@ -362,7 +378,12 @@ def workspace_of(scenario) -> Workspace | None:
         return None
     if scenario in _MODELS:  # built once per scenario (validation, router, world, pictures)
         return _MODELS[scenario]
-    regions = scenario.regions if scenario.regions else (scenario.workspace,)
+    if scenario.regions:
+        regions = scenario.regions
+    elif scenario.workspace is not None:
+        regions = (scenario.workspace,)
+    else:  # obstacles in the open plane
+        regions = (open_plane_region(scenario),)
     margin = scenario.safety_radius if scenario.erode else 0.0
     ws = Workspace.build(regions, scenario.obstacles or (), margin)
     _MODELS[scenario] = ws

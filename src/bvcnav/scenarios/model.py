@@ -328,15 +328,13 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
 
     if sc.regions is not None and sc.workspace is not None:
         raise ScenarioError("workspace.regions: give either workspace.polygon or workspace.regions, not both")
-    if sc.obstacles is not None and sc.workspace is None and sc.regions is None:
-        raise ScenarioError("obstacles: need a bounded workspace (workspace.polygon or workspace.regions)")
     if sc.erode is None:
         set_("erode", sc.regions is not None or sc.obstacles is not None)
     elif not isinstance(sc.erode, (bool, np.bool_)):
         raise ScenarioError(f"workspace.erode: expected true or false, got {sc.erode!r}")
     set_("erode", bool(sc.erode))
-    if sc.erode and sc.workspace is None and sc.regions is None:
-        raise ScenarioError("workspace.erode: needs workspace.polygon or workspace.regions")
+    if sc.erode and sc.workspace is None and sc.regions is None and sc.obstacles is None:
+        raise ScenarioError("workspace.erode: needs workspace.polygon, workspace.regions or obstacles")
     if sc.regions is None and sc.obstacles is None and not sc.erode:
         return
     if sc.center is not None and (sc.regions is not None or sc.obstacles is not None):
@@ -345,6 +343,8 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
             "(routing through the regions replaces the two-phase strategy)"
         )
     field = "workspace.regions" if sc.regions is not None else "workspace.polygon"
+    if sc.workspace is None and sc.regions is None:
+        field = "the open plane"
     margin = sc.safety_radius if sc.erode else 0.0
     ws = workspace_of(sc)  # built once per scenario and shared with the run
     assert ws is not None
@@ -369,7 +369,7 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
             f"workspace.regions[{k}]: does not overlap the rest of the workspace{eroded} (the union must be connected)"
         )
     fit = " (eroded by safety_radius: the whole robot disc must fit)" if margin > 0 else ""
-    where = "every region of workspace.regions" if sc.regions is not None else "workspace.polygon"
+    where = "every region of workspace.regions" if sc.regions is not None else field
     for kind, pts in (("start", sc.starts), ("goal", sc.goals)):
         out = np.flatnonzero(~ws.in_regions(pts, tol).any(axis=1))
         if len(out):
@@ -541,7 +541,8 @@ class Scenario:
         exclusive with ``workspace``. The union (after erosion) must be
         connected through overlaps. See :mod:`bvcnav.workspace`.
     obstacles : tuple of (E_j, 2) float arrays or None
-        Static convex obstacles (stored CCW); need ``workspace`` or ``regions``.
+        Static convex obstacles (stored CCW); without ``workspace`` or ``regions`` they
+        stand in the open plane (a generous box, :func:`bvcnav.workspace.open_plane_region`).
     erode : bool or None
         Keep the whole robot disc inside (regions eroded and obstacles grown
         by ``r_s``). None means True with ``regions`` or ``obstacles`` and

@@ -122,7 +122,8 @@ def draw_workspace_model(ax, scenario) -> None:
                 label="regions" if k == 0 else None,
             )
         )
-    ws = workspace_of(scenario) if scenario.erode and scenario.workspace is None else None
+    # eroded regions (not the stand-in box of obstacles in the open plane)
+    ws = workspace_of(scenario) if scenario.erode and scenario.regions else None
     if ws is not None:
         for r in ws.free_regions:
             if len(r):
