@@ -341,3 +341,28 @@ if __name__ == "__main__":
         sys.exit("chromium and chromedriver are not installed (Debian: apt-get install chromium chromium-driver)")
     for p in take_doc_screenshots(Path(sys.argv[1] if len(sys.argv) > 1 else "docs")):
         print(p)
+
+
+def test_differential_drive_runs_show_their_headings(browser, tmp_path, circle_dir):
+    """A diff-drive run's page carries the recorded headings and draws them without errors."""
+    import numpy as np
+
+    from bvcnav.io import load_result
+
+    toml = tmp_path / "dd.toml"
+    toml.write_text(
+        'name = "dd"\nkinematics = "diff_drive"\nmax_steps = 400\n'
+        "[[robots]]\nstart = [-3.0, 0.0]\ngoal = [3.0, 0.5]\n"
+        "[[robots]]\nstart = [3.0, 0.0]\ngoal = [-3.0, -0.5]\n"
+    )
+    out = _run(tmp_path / "dd", str(toml))
+    log = open_page(browser, out)
+    assert not [e for e in log if e["level"] in ("SEVERE", "WARNING")], log
+    assert browser.execute_script("return window.bvcReplay.hasHeadings")
+    headings = load_result(out).headings
+    k = 7
+    _set_slider(browser, k)
+    got = [browser.execute_script("return window.bvcReplay.heading(arguments[0], arguments[1])", k, i) for i in (0, 1)]
+    np.testing.assert_allclose(got, headings[k], atol=1e-6)
+    open_page(browser, circle_dir)
+    assert not browser.execute_script("return window.bvcReplay.hasHeadings")

@@ -339,6 +339,7 @@ def replay_payload(result, cells_every: int | None = None) -> dict:
         "goals": _b64(sc.goals, "f4"),
         "final_status": _b64(final_code, "u1"),
         "positions": _b64(p, "f4"),
+        "headings": _headings(result, p.shape[:2]),
         "status": _b64(status, "u1"),
         "cells": {
             "every": int(every),
@@ -352,6 +353,17 @@ def replay_payload(result, cells_every: int | None = None) -> dict:
             "min_distance": _b64(np.minimum(min_distances(p), np.finfo(np.float32).max), "f4"),
         },
     }
+
+
+def _headings(result, shape: tuple) -> str | None:
+    """(T+1) * N float32 headings (rad, base64) of robots that have one (differential drive), else None."""
+    h = getattr(result, "headings", None)
+    if h is None:
+        return None
+    h = np.asarray(h, dtype=float)
+    if h.shape != tuple(shape):
+        return None
+    return _b64(np.nan_to_num(h, nan=0.0), "f4")
 
 
 def _radii(scenario) -> np.ndarray:

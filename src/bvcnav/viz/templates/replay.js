@@ -20,6 +20,7 @@
   const P = decode(D.positions, Float32Array); // (T+1) * N * 2
   const S = decode(D.status, Uint8Array); // (T+1) * N
   const R = decode(D.radius, Float32Array);
+  const H = D.headings ? decode(D.headings, Float32Array) : null; // (T+1) * N rad, differential drive
   const goals = decode(D.goals, Float32Array);
   const starts = decode(D.starts, Float32Array);
   const finalStatus = decode(D.final_status, Uint8Array);
@@ -317,6 +318,21 @@
         ctx.lineWidth = 0.6 * unit;
         ctx.stroke();
       }
+    }
+    if (H) {  // heading ticks: centre to rim along the heading
+      ctx.beginPath();
+      for (let i = 0; i < N; i++) {
+        if (S[k * N + i] === 3) continue;
+        const x = px(k, i);
+        const y = py(k, i);
+        const r = Math.max(R[i], minR);
+        const a = H[k * N + i];
+        ctx.moveTo(x, y);
+        ctx.lineTo(x + r * Math.cos(a), y + r * Math.sin(a));
+      }
+      ctx.strokeStyle = "#111";
+      ctx.lineWidth = 1.2 * unit;
+      ctx.stroke();
     }
   }
 
@@ -713,6 +729,8 @@
   window.bvcReplay = {
     n: N,
     steps: T,
+    hasHeadings: Boolean(H),
+    heading: (k, i) => (H ? H[k * N + i] : null),
     meta: meta,
     cellSteps: cellSteps,
     get step() {
