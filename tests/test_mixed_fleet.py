@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import bvcnav
 from bvcnav import scenarios, simulate
@@ -179,3 +181,37 @@ def test_every_controller_keeps_each_robot_at_its_own_speed_and_apart(controller
     tol = 1e-6 if controller.startswith("orca") else 1e-9  # RVO2 computes velocities in single precision
     assert np.all(step <= np.asarray(sc.robot_speeds) * sc.dt + tol)
     assert res.metrics["collisions"] == 0 and res.metrics["min_normalised_distance"] >= 1.0 - 1e-9
+
+
+def _mixed_configuration(seed: int, n: int):
+    rng = np.random.default_rng(seed)
+    radii = rng.choice([0.1, 0.2, 0.35, 0.6], n)
+    pts = []
+    while len(pts) < n:
+        c = rng.uniform(-4, 4, 2)
+        k = len(pts)
+        if all(np.linalg.norm(c - q) >= radii[k] + radii[j] for j, q in enumerate(pts)):
+            pts.append(c)
+    goals = -np.array(pts)[::-1]
+    return np.array(pts), goals, radii, rng.choice([0.5, 1.0, 1.5], n)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(2, 14), controller=st.sampled_from(
+    ["geometric", "mpc", "ilqr", "orca+shield", "cbf+shield"]
+))  # fmt: skip
+def test_one_step_from_any_safe_mixed_configuration_stays_safe_for_every_controller(seed, n, controller):
+    starts, goals, radii, speeds = _mixed_configuration(seed, n)
+    try:
+        sc = bvcnav.Scenario(name="mix", starts=starts, goals=goals, radii=radii, speeds=speeds, safety_radius=0.6)
+    except ScenarioError:
+        return  # goals too close for these radii: not a scenario
+    sim = bvcnav.Simulator(sc, controller)
+    for _ in range(3):
+        before = np.array(sim.positions)
+        after = np.array(sim.step())
+        assert np.all(np.linalg.norm(after - before, axis=1) <= speeds * sc.dt + 1e-6)
+        d = np.linalg.norm(after[:, None] - after[None], axis=2)
+        need = radii[:, None] + radii[None]
+        iu = np.triu_indices(n, 1)
+        assert np.all(d[iu] >= need[iu] - 1e-9)

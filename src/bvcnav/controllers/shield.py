@@ -154,6 +154,14 @@ class ShieldedController(Controller):
         desired = np.array(out.positions, dtype=float)
         broken = ~np.isfinite(desired).all(axis=1)  # a base controller's NaN: stay put
         desired[broken] = inp.positions[broken]
+        # each robot's own speed limit (mixed fleets), whatever the base controller assumed
+        sc = self.scenario
+        speeds = np.asarray(sc.robot_speeds if len(desired) == sc.n_robots else sc.max_speed, dtype=float)
+        step = desired - inp.positions
+        length = np.hypot(step[:, 0], step[:, 1])
+        cap = np.broadcast_to(speeds * sc.dt, length.shape)
+        over = length > cap
+        desired[over] = inp.positions[over] + step[over] * (cap[over] / length[over])[:, None]
         cells = inp.cells
         world = inp.world if inp.world is not None else World(self.scenario)
         if cells is None or not world.holds(inp.positions, inp.targets, desired):
