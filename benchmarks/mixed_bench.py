@@ -141,6 +141,40 @@ def scaling_table(sizes, repeats) -> list[str]:
     return rows
 
 
+def weights_table(n: int, seeds=(0, 1, 2)) -> list[str]:
+    """Egoistic vs altruistic robots (Pierson et al. 2020): weight 3 vs 1 in the same crowd.
+
+    A robot's weight is its share of each pair's free gap, so heavier robots get
+    larger cells. Every second robot of ``scenarios.circle(n)`` (no center region)
+    is egoistic; path length ratio and arrival time per class, over seeds.
+    """
+    rows = [
+        "| robots | class | weight | path length ratio (mean over robots) | mean arrival time s | collisions |",
+        "|---:|---|---:|---:|---:|---:|",
+    ]
+    stats: dict[str, list] = {"egoistic": [], "altruistic": []}
+    arrivals: dict[str, list] = {"egoistic": [], "altruistic": []}
+    collisions = 0
+    for seed in seeds:
+        base = scenarios.circle(n=n, center_radius=None, seed=seed)
+        w = np.where(np.arange(n) % 2 == 0, 3.0, 1.0)
+        res = simulate(base.replace(weights=w))
+        collisions += res.metrics["collisions"]
+        p = res.positions
+        length = np.linalg.norm(np.diff(p, axis=0), axis=2).sum(axis=0)
+        straight = np.linalg.norm(base.goals - base.starts, axis=1)
+        near = np.linalg.norm(p - base.goals[None], axis=2) <= base.goal_tolerance
+        first = np.where(near.any(axis=0), near.argmax(axis=0), len(p) - 1) * base.dt
+        for name, mask in (("egoistic", w > 1), ("altruistic", w == 1)):
+            stats[name].extend((length / straight)[mask])
+            arrivals[name].extend(first[mask])
+    for name, weight in (("egoistic", 3.0), ("altruistic", 1.0)):
+        rows.append(
+            f"| {n} | {name} | {weight:g} | {np.mean(stats[name]):.3f} | {np.mean(arrivals[name]):.1f} | {collisions} |"
+        )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000])
@@ -150,6 +184,8 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, neighbours backend {default_backend()}")
     print()
     print("\n".join(runs_table(args.robots)))
+    print()
+    print("\n".join(weights_table(args.robots)))
     print()
     print("\n".join(scaling_table(args.sizes, args.repeats)))
 
