@@ -165,6 +165,20 @@ class DeadlockOptions:
         Smaller groups of close goals are no packing.
     pack_tolerance_steps : float, units of max_speed * dt
         The shared scale drops only when every member is this close to its target.
+    passage_rule : bool
+        One-lane passages between obstacles get a direction token
+        (:mod:`bvcnav.navigation.passages`): robots of one direction at a
+        time cross, the others park beside the mouth.
+    passage_width_rs : float, units of r_s
+        A gap between two obstacles is one lane when its width minus
+        ``2 r_s`` (where centres may be) is below this (two robots side by
+        side need ``2 r_s`` between centres plus room to pass).
+    passage_approach_rs : float, units of r_s
+        Robots request a passage this far (plus two steps) from its mouth.
+    passage_park_rs : float, units of r_s
+        Waiting robots park this far back from the mouth and beside it.
+    passage_exit_rs : float, units of r_s
+        An admitted robot frees the passage this far (plus one step) beyond the far mouth.
     """
 
     right_hand: bool = True
@@ -199,6 +213,11 @@ class DeadlockOptions:
     pack_spread_rs: float = 6.0
     pack_min_robots: int = 4
     pack_tolerance_steps: float = 0.05
+    passage_rule: bool = True
+    passage_width_rs: float = 4.0
+    passage_approach_rs: float = 8.0
+    passage_park_rs: float = 3.0
+    passage_exit_rs: float = 2.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -230,6 +249,10 @@ class DeadlockOptions:
             "progress_tolerance_steps",
             "offset_horizon_steps",
             "pack_tolerance_steps",
+            "passage_width_rs",
+            "passage_approach_rs",
+            "passage_park_rs",
+            "passage_exit_rs",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
@@ -304,6 +327,7 @@ class Navigator:
         self.vertex_detours = 0
         self.step = 0
         self.packings = self._plan_packings(scenario)
+        self.passages = self._plan_passages(scenario)
         self.via = np.full((n, 2), np.nan)  # right-offset via points (NaN: none or passed)
         if options.via_offset and router is None and scenario.center is None:
             from .flow import via_points
@@ -366,8 +390,42 @@ class Navigator:
         self.via[rows] = np.nan  # via points belong to the first goals
         self._via_active[rows] = False
         self.offset_angle[rows] = 0.0
+        if self.passages is not None:
+            self.passages.release(rows)
         self.best_distance[rows] = distances(np.asarray(positions)[rows], self.nominal_targets()[rows])
         self.last_progress[rows] = self.step
+
+    def _plan_passages(self, scenario: Scenario):
+        """The :class:`.passages.PassageRule` of the one-lane gaps between obstacles, or None."""
+        opt = self.options
+        ws = self.world.model
+        if not opt.passage_rule or self.router is None or ws is None or len(ws.obstacles) < 2:
+            return None
+        from .passages import PassageRule, find_passages
+        from .routing import inflated_obstacles
+
+        rs = scenario.safety_radius
+        step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
+        unit = rs if rs > 0 else step
+        found = find_passages(ws.obstacles, ws.margin, opt.passage_width_rs * unit)
+        if not found:
+            return None
+        A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
+
+        def free(pts):
+            s = np.einsum("kej,nj->nke", A, pts) - b[None]
+            return ws.in_regions(pts).any(axis=1) & ~(s.max(axis=2) < 0).any(axis=1)
+
+        return PassageRule(
+            found,
+            scenario.n_robots,
+            unit,
+            step,
+            approach=opt.passage_approach_rs,
+            park=opt.passage_park_rs,
+            exit=opt.passage_exit_rs,
+            free=free,
+        )
 
     def _plan_packings(self, scenario: Scenario):
         """The :class:`.packing.Packings` of ``scenario``'s goals, or None (off, routes, center region)."""
@@ -420,11 +478,16 @@ class Navigator:
     def targets(self, positions: np.ndarray) -> np.ndarray:
         """(N, 2) target points for this step, m.
 
-        Yielding robots aim at their waypoint; detouring robots at their
+        Robots waiting for a one-lane passage aim at their parking slot
+        (:mod:`.passages`); otherwise yielding robots aim at their waypoint; detouring robots at their
         vertex-rule waypoint if they hold one, else at the nominal target
         rotated about themselves to their detour side; all others at the
         nominal target.
         """
+        out = self._targets(positions)
+        return out if self.passages is None else self.passages.targets(out)
+
+    def _targets(self, positions: np.ndarray) -> np.ndarray:
         nominal = self.nominal_targets()
         if self._via_active.any():
             nominal = self._carrot(positions, nominal, self._via_active)
@@ -561,6 +624,11 @@ class Navigator:
             self.best_distance[switched] = np.inf
         if self.router is not None:
             self.best_distance[self.router.update(after)] = np.inf  # a new waypoint
+        if self.passages is not None:
+            assert self.router is not None  # passages come with routes
+            self.passages.update(after, self.router._wp, self.router.leg)
+            self._holding = self.passages.holding.copy()
+            self.best_distance[self._holding] = np.inf  # parked on purpose; progress restarts after
         if self.packings is not None:
             self.packings.update(after)
             self._holding = self.packings.holding(after)

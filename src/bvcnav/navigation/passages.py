@@ -1,0 +1,279 @@
+"""One-lane passages: detection and a direction token per passage.
+
+Two buffered Voronoi cells cannot pass each other where the free width
+(wall to wall) is below ``4 r_s``: the centres would need ``2 r_s`` across
+after each wall's ``r_s`` margin. In a door one robot wide, robots from both
+sides meet head-on in the middle and stay there (every cell is safe, none
+makes progress). This module serialises such passages, like a single-lane
+bridge with traffic lights on both ends.
+
+Detection
+---------
+A *passage* is the gap between two obstacles whose free width ``w`` (the
+distance between the two polygons) exceeds ``2 margin`` (a centre fits) but
+leaves an eroded width ``w - 2 margin < width`` (default ``4 r_s``: two
+lanes of robots ``2 r_s`` apart need that much). Its *gate* is the segment
+between the two closest points; ``u`` is the crossing direction (the gate's
+normal), ``c`` the gate's midpoint and ``half_length`` half the overlap of
+the two obstacles' extents along ``u`` (the door's depth).
+
+Traffic rule (targets only)
+---------------------------
+A robot *uses* passage ``p`` while its remaining route (from where it is
+through its waypoints) crosses ``p``'s gate; its direction is the side it is
+on, ``d = -sign((x - c).u)``. Within ``approach`` of the mouth it requests
+the passage:
+
+* the token of ``p`` is a direction; robots of the token's direction are
+  *admitted* and follow their route; an admitted robot is released once it
+  is ``exit`` beyond the far mouth;
+* others *wait*: their target becomes a parking slot ``park`` back from the
+  mouth and to their right (outside the exit path, which is the strip of
+  the passage's width in front of the mouth); waiting robots are "holding"
+  (never flagged stuck, so no detour pushes them into the door);
+* when the passage holds no admitted robot and some robot waits, the token
+  goes to the waiting side; when both sides wait it goes to the side that
+  was not served last (alternation). While the other side waits, no new
+  robot of the current direction is admitted, so the passage empties.
+
+Everything here moves targets only, so safety (Zhou et al. 2017, Lemma 1)
+is untouched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .routing import _point_segment_distance
+
+__all__ = ["Passage", "find_passages", "PassageRule"]
+
+
+class Passage:
+    """A one-lane gap between two obstacles.
+
+    Attributes
+    ----------
+    a, b : (2,) arrays, m
+        Closest points of the two obstacles (the gate).
+    center : (2,) array, m
+    u : (2,) array
+        Unit crossing direction (normal to the gate).
+    n : (2,) array
+        Unit direction along the gate, ``u`` rotated by +90 degrees.
+    width : float, m
+        Free width ``||b - a||`` (wall to wall).
+    half_length : float, m
+        Half the depth of the passage along ``u``.
+    """
+
+    def __init__(self, a, b, half_length: float):
+        self.a = np.asarray(a, dtype=float)
+        self.b = np.asarray(b, dtype=float)
+        self.center = 0.5 * (self.a + self.b)
+        g = self.b - self.a
+        self.width = float(np.hypot(*g))
+        self.n = g / self.width
+        self.u = np.array([self.n[1], -self.n[0]])
+        self.half_length = float(half_length)
+
+    def __repr__(self) -> str:
+        c = np.round(self.center, 3).tolist()
+        return f"Passage(center={c}, width={self.width:.3g}, half_length={self.half_length:.3g})"
+
+
+def _polygon_gap(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Distance between two disjoint convex polygons and a pair of closest points (vertex-to-edge)."""
+    best = (np.inf, p[0], q[0])
+    for s, t, flip in ((p, q, False), (q, p, True)):
+        a, b = t, np.roll(t, -1, axis=0)  # edges of t
+        d = _point_segment_distance(s[:, None, :], a[None], b[None])  # (|s|, |t|)
+        i, j = np.unravel_index(np.argmin(d), d.shape)
+        if d[i, j] < best[0]:
+            e = b[j] - a[j]
+            ll = float(e @ e)
+            tt = 0.0 if ll == 0 else float(np.clip((s[i] - a[j]) @ e / ll, 0.0, 1.0))
+            foot = a[j] + tt * e
+            best = (float(d[i, j]), foot, s[i]) if flip else (float(d[i, j]), s[i], foot)
+    return best
+
+
+def find_passages(obstacles, margin: float, width: float) -> list[Passage]:
+    """One-lane passages between pairs of obstacles.
+
+    Parameters
+    ----------
+    obstacles : sequence of (E, 2) convex polygons, m
+    margin : float, m
+        Erosion of the free space (``r_s``).
+    width : float, m
+        Gaps whose eroded width ``w - 2 margin`` is below this are one lane.
+
+    Returns
+    -------
+    list of Passage
+    """
+    obs = [np.asarray(o, dtype=float) for o in obstacles]
+    out = []
+    for i in range(len(obs)):
+        for j in range(i + 1, len(obs)):
+            w, a, b = _polygon_gap(obs[i], obs[j])
+            if not (w > 2 * margin and w - 2 * margin < width):
+                continue
+            p = Passage(a, b, 0.0)
+            # depth: overlap of the two obstacles' extents along u
+            si, sj = (obs[i] - p.center) @ p.u, (obs[j] - p.center) @ p.u
+            lo, hi = max(si.min(), sj.min()), min(si.max(), sj.max())
+            p.half_length = max(0.0, 0.5 * (hi - lo))
+            p.center = p.center + 0.5 * (hi + lo) * p.u if hi > lo else p.center
+            out.append(p)
+    return out
+
+
+def _crosses(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether segments ``p0 -> p1`` (..., 2) properly cross the segment ``a -> b``."""
+
+    def orient(x, y, z):
+        return (y[..., 0] - x[..., 0]) * (z[..., 1] - x[..., 1]) - (y[..., 1] - x[..., 1]) * (z[..., 0] - x[..., 0])
+
+    o1, o2 = orient(a, b, p0), orient(a, b, p1)
+    o3, o4 = orient(p0, p1, a), orient(p0, p1, b)
+    return (o1 * o2 < 0) & (o3 * o4 <= 0)
+
+
+class PassageRule:
+    """Direction tokens for the one-lane passages of a scenario.
+
+    Parameters
+    ----------
+    passages : list of Passage
+    n_robots : int
+    unit : float, m
+        ``r_s``; ``approach``, ``park``, ``exit`` are in this unit.
+    step : float, m
+        ``max_speed * dt``.
+    approach, park, exit : float, units of r_s
+        Request distance before the mouth, how far back (and aside) waiting
+        robots park, and how far beyond the far mouth an admitted robot is released.
+    free : callable, optional
+        ``free(points (K, 2)) -> (K,) bool``: where a centre may park.
+    """
+
+    def __init__(self, passages, n_robots: int, unit: float, step: float, approach=8.0, park=3.0, exit=2.0, free=None):
+        self.passages = list(passages)
+        P = len(self.passages)
+        self.unit = float(unit)
+        self._approach = approach * unit + 2 * step
+        self._exit = exit * unit + step
+        self.token = np.zeros(P, dtype=np.int64)  # +1 / -1 direction, 0 free
+        self.last_served = np.zeros(P, dtype=np.int64)
+        self.admitted = np.full(n_robots, -1, dtype=np.int64)  # passage index, -1 none
+        self.direction = np.zeros(n_robots, dtype=np.int64)
+        self.waiting = np.full(n_robots, -1, dtype=np.int64)
+        self.slot = np.full((n_robots, 2), np.nan)
+        self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
+        self.admissions = 0
+
+    def _make_slots(self, p: Passage, back: float, free) -> dict:
+        """Parking slots per direction, best first: to the right of the mouth, back ``back``."""
+        u = self.unit
+        out = {}
+        for d in (1, -1):
+            mouth = p.center - d * (p.half_length + back) * p.u
+            right = -d * p.n
+            cand = []
+            for side in (1, -1):  # right of the approaching robot first, then left
+                for row in range(4):
+                    for col in range(4):
+                        lat = p.width / 2 + 2 * u + 2.5 * u * col
+                        point = mouth - d * 2.5 * u * row * p.u + side * lat * right
+                        cand.append((side < 0, row + col, row, tuple(point)))
+            pts = np.array([c[3] for c in sorted(cand)])
+            if free is not None:
+                pts = pts[free(pts)]
+            out[d] = pts if len(pts) else mouth[None]
+        return out
+
+    def update(self, positions: np.ndarray, wp: np.ndarray, leg: np.ndarray) -> None:
+        """Requests, releases and token passes after a step.
+
+        Parameters
+        ----------
+        positions : (N, 2) array, m
+        wp : (N, m, 2) array, m
+            Each robot's padded waypoint table (last repeated).
+        leg : (N,) int array
+            Index of each robot's current waypoint.
+        """
+        x = np.asarray(positions, dtype=float)
+        m = wp.shape[1]
+        k = np.arange(m)[None, :]
+        # remaining route: x -> wp[leg], wp[j] -> wp[j + 1] for j >= leg
+        here = (k == leg[:, None])[..., None]
+        start = np.where(here, x[:, None, :], np.roll(np.asarray(wp, dtype=float), 1, axis=1))
+        live = k >= leg[:, None]
+        for q, p in enumerate(self.passages):
+            s = (x - p.center) @ p.u
+            uses = (_crosses(start, wp, p.a, p.b) & live).any(axis=1)
+            # release admitted robots beyond the far mouth (or no longer using it and outside)
+            mine = self.admitted == q
+            out = np.abs(s) > p.half_length + self._exit
+            done = mine & ((self.direction * s > p.half_length + self._exit) | (~uses & out))
+            self.admitted[done] = -1
+            mine &= ~done
+            # requests
+            near = uses & (np.abs(s) <= p.half_length + self._approach) & (self.admitted < 0)
+            d = np.where(s < 0, 1, -1)
+            self.direction[near] = d[near]
+            req = near | ((self.waiting == q) & uses & (self.admitted < 0))
+            self.waiting[(self.waiting == q) & ~uses] = -1
+            waiting_dirs = set(np.unique(d[req]).tolist())
+            occupied = mine.any()
+            if not occupied and waiting_dirs:
+                if len(waiting_dirs) == 2:
+                    self.token[q] = -self.last_served[q] if self.last_served[q] else 1
+                else:
+                    self.token[q] = waiting_dirs.pop()
+            elif not occupied:
+                self.token[q] = 0
+            t = self.token[q]
+            other_waits = bool((req & (d == -t)).any())
+            grant = req & (d == t) & (not occupied or not other_waits)
+            if grant.any():
+                self.admitted[grant] = q
+                self.last_served[q] = t
+                self.admissions += int(grant.sum())
+            wait = req & ~grant
+            self.waiting[grant] = -1
+            new = wait & (self.waiting != q)
+            self.waiting[wait] = q
+            # parking slots: the waiters of each side, nearest the mouth first
+            if new.any() or (wait.any() and grant.any()):
+                for side in (1, -1):
+                    w = np.flatnonzero(wait & (d == side))
+                    if len(w):
+                        slots = self._slots[q][side]
+                        order = w[np.argsort(np.abs(s[w]))]
+                        self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
+        self.waiting[self.admitted >= 0] = -1
+        self.slot[self.waiting < 0] = np.nan
+
+    def release(self, rows) -> None:
+        """Robots ``rows`` got new goals: they hold no token and wait nowhere."""
+        self.admitted[rows] = -1
+        self.waiting[rows] = -1
+        self.slot[rows] = np.nan
+
+    @property
+    def holding(self) -> np.ndarray:
+        """(N,) bool, robots waiting for a passage (parked on purpose)."""
+        return self.waiting >= 0
+
+    def targets(self, targets: np.ndarray) -> np.ndarray:
+        """(N, 2) ``targets`` with waiting robots sent to their parking slots, m."""
+        h = self.holding
+        if not h.any():
+            return targets
+        out = np.array(targets, dtype=float, copy=True)
+        out[h] = self.slot[h]
+        return out
