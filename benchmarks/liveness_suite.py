@@ -35,7 +35,7 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
     center region), N = 100, 300 (and 1,000 with ``--full``).
 ``door_k``
     Two 6 m rooms joined by a 1 m long door one robot wide (3 r_s; centres have
-    r_s of width after erosion), k = 1..6 robots each way.
+    r_s of width after erosion), k = 1..6 robots each way (seeds 0-2 with ``--full``).
 ``hallway_k``
     A 10 m hallway 6 r_s wide (two lanes: >= 4 r_s), k = 4 robots each way.
 ``hex_pack``, ``grid_pack``
@@ -344,7 +344,7 @@ def families(full: bool = False) -> dict[str, list[Scenario]]:
         "rvo2_circle": [rvo2_circle(s) for s in (range(2) if full else range(1))],
         "circle_100": [circle_n(100, s) for s in seeds],
         "circle_300": [circle_n(300, s) for s in (range(2) if full else range(1))],
-        "door": [door(k) for k in range(1, 7)],
+        "door": [door(k, s) for s in (seeds if full else range(1)) for k in range(1, 7)],
         "hallway": [hallway(4, s) for s in seeds],
         "hex_pack": [hex_pack(s) for s in seeds],
         "grid_pack": [grid_pack(s) for s in seeds],
