@@ -323,7 +323,9 @@ class Simulator:
         if deadlock is None and not self.controller.uses_cells:
             # baselines without cells (orca, cbf, apf, straight) run as published: bvcnav's
             # predictive flow rules steer BVC robots only (deadlock resolution stays on)
-            self._deadlock = dataclasses.replace(self._deadlock, right_offset=False, via_offset=False, packing=False)
+            self._deadlock = dataclasses.replace(
+                self._deadlock, right_offset=False, via_offset=False, packing=False, passage_rule=False
+            )
         _kinetic_delaunay(neighbours, 0)  # validate the choice before any work
         self._neighbours = neighbours
         self._record_cells = bool(record_cells)
