@@ -218,6 +218,12 @@ class DeadlockOptions:
     passage_approach_rs: float = 8.0
     passage_park_rs: float = 3.0
     passage_exit_rs: float = 2.0
+    # Roundabout paths around predicted crowds (symmetric crowds, flow.roundabout_paths).
+    roundabout: bool = True
+    roundabout_gap_steps: float = 2.0
+    roundabout_max_fraction: float = 0.9
+    offset_until_target: bool = True
+    roundabout_min_crowd: int = 4
 
     def __post_init__(self):
         for f in fields(self):
@@ -237,6 +243,7 @@ class DeadlockOptions:
             "offset_neighbours",
             "via_min_crowd",
             "pack_min_robots",
+            "roundabout_min_crowd",
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"deadlock.{name}: expected an integer >= 1, got {getattr(self, name)}")
@@ -262,6 +269,12 @@ class DeadlockOptions:
             raise ValueError(
                 f"deadlock.pack_gap_rs, pack_spread_rs: expected numbers > 2, got {self.pack_gap_rs}, "
                 f"{self.pack_spread_rs}"
+            )
+        if not self.roundabout_gap_steps > 0:
+            raise ValueError(f"deadlock.roundabout_gap_steps: expected a number > 0, got {self.roundabout_gap_steps}")
+        if not 0 < self.roundabout_max_fraction < 1:
+            raise ValueError(
+                f"deadlock.roundabout_max_fraction: expected a number in (0, 1), got {self.roundabout_max_fraction}"
             )
         if not self.via_gap_steps > 0:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
@@ -341,7 +354,35 @@ class Navigator:
                 options.via_min_crowd,
             )
         self._via_active = ~np.isnan(self.via[:, 0])
-        self.best_distance = distances(scenario.starts, self.nominal_targets())
+        self.paths = None  # roundabout paths replacing the via polylines (flow.roundabout_paths)
+        self._path_active = np.zeros(n, dtype=bool)
+        self._path_sigma = np.zeros(n)  # arc length reached along the path, m
+        self._path_target = np.full((n, 2), np.nan)  # the path point followed this step, m
+        if options.roundabout and self._via_active.any():
+            from .flow import roundabout_paths
+
+            ring = 2 * scenario.safety_radius + options.roundabout_gap_steps * scenario.max_speed * scenario.dt
+            self.paths = roundabout_paths(
+                scenario.starts,
+                self._goal_targets(),
+                self.via,
+                radius_scale=ring / self._via_clearance,
+                max_radius_fraction=options.roundabout_max_fraction,
+            )
+            self._path_active = self.paths.active.copy()
+            # K_i = 2 pi b_i / c from the via point's right offset b_i (flow.via_points)
+            crowd = 2 * np.pi * self.paths.radius / ring
+            self._path_active &= crowd >= options.roundabout_min_crowd - 1e-9
+            if scenario.workspace is not None:  # the disc must fit the workspace (r_s clear of its walls)
+                from ..geometry.polygon import polygon_halfplanes
+
+                A, b = polygon_halfplanes(np.asarray(scenario.workspace, dtype=float))
+                room = (b[None, :] - self.paths.centre @ A.T).min(axis=1) - scenario.safety_radius
+                self._path_active &= self.paths.radius <= room
+            self._via_active &= ~self._path_active
+            self._advance_paths(np.asarray(scenario.starts, dtype=float))
+        start_dist = distances(scenario.starts, self.nominal_targets())
+        self.best_distance = self._path_remaining(np.asarray(scenario.starts, dtype=float), start_dist)
         self.last_progress = np.zeros(n, dtype=np.int64)
         a = np.deg2rad(options.detour_angle_deg)
         # Lengths in units of r_s (of one step when r_s = 0) and of one step max_speed * dt.
@@ -389,6 +430,8 @@ class Navigator:
         self.yield_left[rows] = 0
         self.via[rows] = np.nan  # via points belong to the first goals
         self._via_active[rows] = False
+        self._path_active[rows] = False
+        self._path_target[rows] = np.nan
         self.offset_angle[rows] = 0.0
         if self.passages is not None:
             self.passages.release(rows)
@@ -466,9 +509,12 @@ class Navigator:
         if self.router is not None:
             return self.router.targets()
         if sc.center is None:
+            out = self._goal_targets()
             if self._via_active.any():
-                return np.where(self._via_active[:, None], self.via, self._goal_targets())
-            return self._goal_targets()
+                out = np.where(self._via_active[:, None], self.via, out)
+            if self._path_active.any():
+                out = np.where(self._path_active[:, None], self._path_target, out)
+            return out
         if self._nominal is None:
             nominal = np.where(self.goal_phase[:, None], sc.goals, sc.center.position)
             nominal.setflags(write=False)  # shared by every step until a phase switch
@@ -512,7 +558,7 @@ class Navigator:
         self.offset_angle[:] = 0.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
-        from .flow import right_offset_angles
+        from .flow import right_offset_angles, right_offset_angles_until
 
         sc = self.scenario
         rel = nominal - p
@@ -524,17 +570,33 @@ class Navigator:
             return None
         with np.errstate(invalid="ignore", divide="ignore"):
             steps = rel * (np.minimum(dist, sc.max_speed * sc.dt) / np.where(dist > 0, dist, 1.0))[:, None]
-        a = right_offset_angles(
-            p,
-            steps,
-            self.velocity,
-            active,
-            clearance=self._offset_clearance,
-            horizon=opt.offset_horizon_steps,
-            max_angle=np.deg2rad(opt.offset_max_deg),
-            n_angles=opt.offset_angles,
-            k_neighbours=opt.offset_neighbours,
-        )
+        if opt.offset_until_target:
+            # Only conflicts before the robot reaches its target (the center region's rim in phase 1).
+            left = dist if sc.center is None else np.where(self.goal_phase, dist, dist - sc.center.radius)
+            horizons = np.minimum(opt.offset_horizon_steps, np.maximum(left, 0.0) / (sc.max_speed * sc.dt))
+            a = right_offset_angles_until(
+                p,
+                steps,
+                self.velocity,
+                active,
+                horizons,
+                clearance=self._offset_clearance,
+                max_angle=np.deg2rad(opt.offset_max_deg),
+                n_angles=opt.offset_angles,
+                k_neighbours=opt.offset_neighbours,
+            )
+        else:
+            a = right_offset_angles(
+                p,
+                steps,
+                self.velocity,
+                active,
+                clearance=self._offset_clearance,
+                horizon=opt.offset_horizon_steps,
+                max_angle=np.deg2rad(opt.offset_max_deg),
+                n_angles=opt.offset_angles,
+                k_neighbours=opt.offset_neighbours,
+            )
         self.offset_angle[:] = a
         turned = a > 0
         if not turned.any():
@@ -559,6 +621,36 @@ class Navigator:
         scale = np.where(d > reach, reach / np.where(d > 0, d, 1.0), 1.0)
         out = nominal.copy()
         out[rows] = p[rows] + rel * scale[:, None]
+        return out
+
+    def _advance_paths(self, p: np.ndarray) -> np.ndarray:
+        """Move each path follower's progress to its closest path point and its target ``via_carrot_steps`` on.
+
+        Progress never goes back (a robot pushed off its path is pulled on
+        from where it got to); a robot whose target reaches the goal leaves
+        the path and heads for the goal. Returns those robots' indices.
+        """
+        assert self.paths is not None
+        sc = self.scenario
+        rows = np.flatnonzero(self._path_active)
+        reach = self.options.via_carrot_steps * sc.max_speed * sc.dt
+        sigma = np.maximum(self._path_sigma[rows], self.paths.project(p[rows], rows))
+        self._path_sigma[rows] = sigma
+        done = sigma + reach >= self.paths.length[rows]
+        self._path_target[rows] = self.paths.point(sigma + reach, rows)
+        self._path_active[rows[done]] = False
+        self._path_target[rows[done]] = np.nan
+        return rows[done]
+
+    def _path_remaining(self, p: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """``dist`` with path followers' distance replaced by what is left of their path, m."""
+        if not self._path_active.any():
+            return dist
+        assert self.paths is not None
+        rows = self._path_active
+        out = dist.copy()
+        left = self.paths.length[rows] - self._path_sigma[rows]
+        out[rows] = left + distances(p[rows], self._path_target[rows])
         return out
 
     def _drop_passed_via(self, p: np.ndarray) -> None:
@@ -635,10 +727,13 @@ class Navigator:
             self.best_distance[self._holding] = np.inf  # the contraction moves their targets
         if self._via_active.any():
             self._drop_passed_via(after)
+        if self._path_active.any():
+            self.best_distance[self._advance_paths(after)] = np.inf  # now heading for the goal
         nominal = self.nominal_targets()
         dist = distances(after, nominal)
-        improved = dist < self.best_distance - self._progress_tol
-        self.best_distance = np.where(improved, dist, self.best_distance)
+        left = self._path_remaining(after, dist)  # a path target moves on: progress is along the path
+        improved = left < self.best_distance - self._progress_tol
+        self.best_distance = np.where(improved, left, self.best_distance)
         progressed = improved | self._reached | self._holding
         self.last_progress = np.where(progressed, self.step, self.last_progress)
         # Progress since the last attempt means the last detour worked.
