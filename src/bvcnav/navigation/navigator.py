@@ -65,6 +65,19 @@ each part can be turned off in :class:`DeadlockOptions`)
   remaining distance to the goal (farther goes first), ties broken by
   index (a deterministic symmetry breaker).
 
+Preventive rules (targets only, the same rule for every robot; :mod:`.flow`)
+----------
+* **Predictive right offset** (``right_offset``): the target turns clockwise
+  by the smallest angle whose straight-line prediction is conflict-free
+  within ``offset_horizon_steps`` (and, with ``offset_until_target``, before
+  the robot reaches its target).
+* **Roundabout paths** (``via_offset`` + ``roundabout``): where straight-line
+  motion would bring ``K >= roundabout_min_crowd`` robots together, a robot
+  follows the shortest path round a disc about that crowd point (radius
+  ``K (2 r_s + roundabout_gap_steps v dt) / (2 pi)``) counter-clockwise, its
+  target ``via_carrot_steps`` along the path ahead of its progress; robots
+  whose disc would not fit the workspace aim at a right-offset via point.
+
 Everything is vectorised over robots; the only Python loops run over the few
 robots that start a detour in a step.
 """
@@ -179,6 +192,27 @@ class DeadlockOptions:
         Waiting robots park this far back from the mouth and beside it.
     passage_exit_rs : float, units of r_s
         An admitted robot frees the passage this far (plus one step) beyond the far mouth.
+    roundabout : bool
+        Robots with a via point instead follow the shortest path round the
+        crowd point keeping a disc on their left (tangent, counter-clockwise
+        arc, tangent; :func:`bvcnav.navigation.flow.roundabout_paths`), their
+        target ``via_carrot_steps`` ahead of their progress along it. Robots
+        whose disc does not fit the workspace ``r_s`` clear of its walls keep
+        the via point.
+    roundabout_gap_steps : float, units of max_speed * dt
+        The disc of a crowd of ``K`` is the circle on which ``K`` robots are
+        ``2 r_s + roundabout_gap_steps * max_speed * dt`` apart: two steps let
+        a robot on the arc move at full speed towards the one ahead inside its
+        cell.
+    roundabout_max_fraction : float in (0, 1)
+        The disc radius is at most this fraction of the distance from the
+        crowd point to the start and to the goal.
+    roundabout_min_crowd : int
+        Smaller predicted crowds (``K``) keep the via point.
+    offset_until_target : bool
+        The right offset's look-ahead ends when the robot reaches its target
+        (the center region's rim in phase 1): conflicts predicted past it,
+        where the robot stops or turns to its goal, are not avoided.
     """
 
     right_hand: bool = True
