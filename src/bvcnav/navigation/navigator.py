@@ -179,6 +179,20 @@ class DeadlockOptions:
         Waiting robots park this far back from the mouth and beside it.
     passage_exit_rs : float, units of r_s
         An admitted robot frees the passage this far (plus one step) beyond the far mouth.
+    route_congestion : float
+        Congestion-aware routing (:mod:`bvcnav.navigation.congestion`): extra
+        route cost per unit length for each robot per lane already planned
+        through the same place with a conflicting heading (0: shortest paths).
+    route_cell_rs : float, units of r_s
+        Side of the load grid of the congestion cost.
+    route_same_direction : float
+        Share of the congestion cost charged for traffic going the same way (in [0, 1]).
+    route_passes : int
+        Assignment passes (the first loads robots one by one, later ones re-plan each).
+    route_lane_rs : float, units of r_s
+        Keep-right lanes (:mod:`bvcnav.navigation.lanes`): interior route
+        waypoints move this far to the right of the direction of travel where
+        the legs stay clear (0: off).
     """
 
     right_hand: bool = True
@@ -218,6 +232,11 @@ class DeadlockOptions:
     passage_approach_rs: float = 8.0
     passage_park_rs: float = 3.0
     passage_exit_rs: float = 2.0
+    route_congestion: float = 8.0
+    route_cell_rs: float = 5.0
+    route_same_direction: float = 0.2
+    route_passes: int = 2
+    route_lane_rs: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -253,6 +272,8 @@ class DeadlockOptions:
             "passage_approach_rs",
             "passage_park_rs",
             "passage_exit_rs",
+            "route_congestion",
+            "route_lane_rs",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
@@ -262,6 +283,12 @@ class DeadlockOptions:
             raise ValueError(
                 f"deadlock.pack_gap_rs, pack_spread_rs: expected numbers > 2, got {self.pack_gap_rs}, "
                 f"{self.pack_spread_rs}"
+            )
+        if not self.route_cell_rs > 0 or not 0 <= self.route_same_direction <= 1 or self.route_passes < 1:
+            raise ValueError(
+                "deadlock.route_cell_rs, route_same_direction, route_passes: expected a number > 0, a number "
+                f"in [0, 1] and an integer >= 1, got {self.route_cell_rs}, {self.route_same_direction}, "
+                f"{self.route_passes}"
             )
         if not self.via_gap_steps > 0:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
@@ -303,9 +330,10 @@ class Navigator:
         #: (N,) one step ``max_speed * dt`` of each robot, m (per robot in a mixed fleet)
         self._step_lengths = np.asarray(scenario.robot_speeds, dtype=float) * scenario.dt
         if router is None and (scenario.regions or scenario.obstacles):
+            from .congestion import router_options
             from .routing import Router
 
-            router = Router(scenario, workspace=self.world.model)
+            router = Router(scenario, workspace=self.world.model, **router_options(options, scenario))
         self.router = router
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)

@@ -262,6 +262,19 @@ class Router:
     reach : float, m, optional
         A waypoint counts as reached within this distance; default
         ``max(max_speed * dt, goal_tolerance)``.
+    congestion : float, optional
+        ``beta`` of :mod:`bvcnav.navigation.congestion`: when > 0 routes are
+        assigned one robot at a time with edge costs that grow with the
+        robots already planned through the same place, weighted by heading
+        conflict (0: shortest paths).
+    congestion_cell : float, m, optional
+        Side of the load grid; default ``5 max(r_s, 0.1)``.
+    same_direction : float, optional
+        ``kappa``: share of the congestion cost charged for traffic going the same way.
+    passes : int, optional
+        Assignment passes (the first loads robots one by one, later ones re-plan each against the others).
+    lane : float, m, optional
+        Keep-right offset of interior waypoints (:func:`bvcnav.navigation.lanes.keep_right`); 0: none.
 
     Attributes
     ----------
@@ -280,6 +293,11 @@ class Router:
         clearance: float | None = None,
         reach: float | None = None,
         workspace: Workspace | None = None,
+        congestion: float = 0.0,
+        congestion_cell: float | None = None,
+        same_direction: float = 0.2,
+        passes: int = 2,
+        lane: float = 0.0,
     ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
@@ -289,7 +307,12 @@ class Router:
         rs = scenario.safety_radius
         self.clearance = max(rs, 0.1) if clearance is None else float(clearance)
         self.reach = max(scenario.max_speed * scenario.dt, scenario.goal_tolerance) if reach is None else float(reach)
-        key = self.clearance
+        self.congestion = float(congestion)
+        self.congestion_cell = 5 * max(rs, 0.1) if congestion_cell is None else float(congestion_cell)
+        self.same_direction = float(same_direction)
+        self.passes = int(passes)
+        self.lane = float(lane)
+        key = (self.clearance, self.congestion, self.congestion_cell, self.same_direction, self.passes, self.lane)
         cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
         if cached is not None and cached[0] == key:
             # planned already (validation builds a router for every accepted scenario)
@@ -335,7 +358,13 @@ class Router:
             A goal is not reachable through the free space (``robot`` is its index in ``rows``).
         """
         rows = np.asarray(rows, dtype=np.int64)
-        routes, regions = self._plan(np.asarray(positions, dtype=float)[rows], np.asarray(goals, dtype=float))
+        p = np.asarray(positions, dtype=float)
+        fixed = []
+        if self.congestion > 0:  # the other robots' remaining routes load the grid
+            for i in np.setdiff1d(np.arange(len(self.routes)), rows):
+                q = np.vstack([p[i][None], self.routes[i][self.leg[i] :]])
+                fixed.append((q[:-1], q[1:]))
+        routes, regions = self._plan(p[rows], np.asarray(goals, dtype=float), fixed)
         self.routes, self.leg_regions = list(self.routes), list(self.leg_regions)  # plans may be shared
         for k, i in enumerate(rows):
             self.routes[i], self.leg_regions[i] = routes[k], regions[k]
@@ -354,7 +383,7 @@ class Router:
             rm.connect(starts, goals, exact=exact, pairwise=True),
         )
 
-    def _plan(self, starts: np.ndarray, goals: np.ndarray):
+    def _plan(self, starts: np.ndarray, goals: np.ndarray, fixed=()):
         rm = self.roadmap
         n = len(starts)
         dist = pred = None
@@ -364,6 +393,7 @@ class Router:
         routes: list = [None] * n
         regions: list = [None] * n
         todo = np.arange(n)
+        first = None  # (robots, legs) routed with the roadmap's clearance
         # First with the roadmap's clearance; then, for robots left without a route,
         # with legs from where they are that need only miss the obstacles grown by
         # the margin (a robot may stand closer to an obstacle than the clearance).
@@ -376,15 +406,56 @@ class Router:
                     failed.append(i)
                 else:
                     routes[i], regions[i] = found
+            if not exact:
+                ok = np.setdiff1d(todo, failed)
+                first = (ok, todo, legs)
             todo = np.array(failed, dtype=np.int64)
             if not len(todo):
-                return routes, regions
-        raise NoRouteError(int(todo[0]))
+                break
+        if len(todo):
+            raise NoRouteError(int(todo[0]))
+        if self.congestion > 0 and first is not None and len(rm.nodes):
+            self._congested(starts, goals, routes, regions, first, fixed)
+        if self.lane > 0:
+            from .lanes import keep_right
+
+            routes = [keep_right(r, starts[i], self.lane, rm) for i, r in enumerate(routes)]
+        return routes, regions
+
+    def _congested(self, starts, goals, routes, regions, first, fixed) -> None:
+        """Replace the shortest routes of robots ``first[0]`` by congestion-aware ones (in place)."""
+        from .congestion import assign_routes
+
+        rm = self.roadmap
+        ok, todo, legs = first
+        pos = np.searchsorted(todo, ok)  # rows of ``ok`` in the legs (todo is sorted)
+        (w_sn, r_sn), (w_ng, r_ng), (direct, direct_reg) = legs
+        sub = ((w_sn[pos], r_sn[pos]), (w_ng[:, pos], r_ng[:, pos]), (direct[pos], direct_reg[pos]))
+        others = list(fixed)
+        for i in np.setdiff1d(np.arange(len(starts)), ok):  # routed with exact legs: load only
+            p = np.vstack([starts[i][None], routes[i]])
+            others.append((p[:-1], p[1:]))
+        rs = max(self.scenario.safety_radius, 1e-9)
+        paths = assign_routes(
+            rm.nodes,
+            rm.weights,
+            sub,
+            starts[ok],
+            goals[ok],
+            ok,
+            cell=self.congestion_cell,
+            lanes=self.congestion_cell / (2 * rs),
+            congestion=self.congestion,
+            same_direction=self.same_direction,
+            passes=self.passes,
+            fixed=others,
+        )
+        for k, i in enumerate(ok):
+            routes[i], regions[i] = self._route_from_path(k, goals[i], sub, paths[int(i)])
 
     def _route(self, k: int, goal: np.ndarray, legs, dist, pred):
         """Shortest route of the k-th robot of ``legs`` (waypoints, leg regions), or None."""
-        rm = self.roadmap
-        (w_sn, r_sn), (w_ng, r_ng), (direct, direct_reg) = legs
+        (w_sn, _), (w_ng, _), (direct, _) = legs
         best = direct[k]
         path = None
         if dist is not None:
@@ -399,7 +470,13 @@ class Router:
                 path = path[::-1]
         if not np.isfinite(best):
             return None
-        if path is None:
+        return self._route_from_path(k, goal, legs, path)
+
+    def _route_from_path(self, k: int, goal: np.ndarray, legs, path):
+        """Waypoints and leg regions of the k-th robot of ``legs`` along roadmap nodes ``path``."""
+        rm = self.roadmap
+        (_, r_sn), (_, r_ng), (_, direct_reg) = legs
+        if not path:
             return goal[None].copy(), np.array([direct_reg[k]])
         pts = [rm.nodes[j] for j in path] + [goal]
         regs = [r_sn[k, path[0]]] + [rm.leg_region[path[j], path[j + 1]] for j in range(len(path) - 1)]
