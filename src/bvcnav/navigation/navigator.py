@@ -427,7 +427,8 @@ class Navigator:
         """The :class:`.passages.PassageRule` of the one-lane gaps between obstacles, or None."""
         opt = self.options
         ws = self.world.model
-        if not opt.passage_rule or self.router is None or ws is None or len(ws.obstacles) < 2:
+        walls = None if scenario.regions is not None or scenario.workspace is None else scenario.workspace
+        if not opt.passage_rule or self.router is None or ws is None or len(ws.obstacles) < (2 if walls is None else 1):
             return None
         from .passages import PassageRule, find_passages
         from .routing import inflated_obstacles
@@ -435,7 +436,7 @@ class Navigator:
         rs = scenario.safety_radius
         step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
         unit = rs if rs > 0 else step
-        found = find_passages(ws.obstacles, ws.margin, opt.passage_width_rs * unit)
+        found = find_passages(ws.obstacles, ws.margin, opt.passage_width_rs * unit, walls=walls)
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls

@@ -9,7 +9,8 @@ bridge with traffic lights on both ends.
 
 Detection
 ---------
-A *passage* is the gap between two obstacles whose free width ``w`` (the
+A *passage* is the gap between two obstacles, or between an obstacle and
+an edge of a convex workspace (a wall), whose free width ``w`` (the
 distance between the two polygons) exceeds ``2 margin`` (a centre fits) but
 leaves an eroded width ``w - 2 margin < width`` (default ``4 r_s``: two
 lanes of robots ``2 r_s`` apart need that much). Its *gate* is the segment
@@ -98,8 +99,8 @@ def _polygon_gap(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray, np.nd
     return best
 
 
-def find_passages(obstacles, margin: float, width: float) -> list[Passage]:
-    """One-lane passages between pairs of obstacles.
+def find_passages(obstacles, margin: float, width: float, walls=None) -> list[Passage]:
+    """One-lane passages between pairs of obstacles, and between an obstacle and a wall.
 
     Parameters
     ----------
@@ -108,14 +109,22 @@ def find_passages(obstacles, margin: float, width: float) -> list[Passage]:
         Erosion of the free space (``r_s``).
     width : float, m
         Gaps whose eroded width ``w - 2 margin`` is below this are one lane.
+    walls : (V, 2) array, m, optional
+        A convex workspace polygon: each of its edges is a wall (a segment
+        treated like an obstacle; only gaps between an obstacle and a wall
+        count, two walls always meet at a corner).
 
     Returns
     -------
     list of Passage
     """
     obs = [np.asarray(o, dtype=float) for o in obstacles]
+    n_obs = len(obs)
+    if walls is not None:
+        w = np.asarray(walls, dtype=float)
+        obs += [np.array([w[k], w[(k + 1) % len(w)]]) for k in range(len(w))]
     out = []
-    for i in range(len(obs)):
+    for i in range(n_obs):
         for j in range(i + 1, len(obs)):
             w, a, b = _polygon_gap(obs[i], obs[j])
             if not (w > 2 * margin and w - 2 * margin < width):
