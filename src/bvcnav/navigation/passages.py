@@ -121,8 +121,8 @@ def find_passages(obstacles, margin: float, width: float, walls=None) -> list[Pa
     obs = [np.asarray(o, dtype=float) for o in obstacles]
     n_obs = len(obs)
     if walls is not None:
-        w = np.asarray(walls, dtype=float)
-        obs += [np.array([w[k], w[(k + 1) % len(w)]]) for k in range(len(w))]
+        poly = np.asarray(walls, dtype=float)
+        obs += [np.array([poly[k], poly[(k + 1) % len(poly)]]) for k in range(len(poly))]
     out = []
     for i in range(n_obs):
         for j in range(i + 1, len(obs)):
