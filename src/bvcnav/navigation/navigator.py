@@ -213,6 +213,20 @@ class DeadlockOptions:
         The right offset's look-ahead ends when the robot reaches its target
         (the center region's rim in phase 1): conflicts predicted past it,
         where the robot stops or turns to its goal, are not avoided.
+    route_congestion : float
+        Congestion-aware routing (:mod:`bvcnav.navigation.congestion`): extra
+        route cost per unit length for each robot per lane already planned
+        through the same place with a conflicting heading (0: shortest paths).
+    route_cell_rs : float, units of r_s
+        Side of the load grid of the congestion cost.
+    route_same_direction : float
+        Share of the congestion cost charged for traffic going the same way (in [0, 1]).
+    route_passes : int
+        Assignment passes (the first loads robots one by one, later ones re-plan each).
+    route_lane_rs : float, units of r_s
+        Keep-right lanes (:mod:`bvcnav.navigation.lanes`): interior route
+        waypoints move this far to the right of the direction of travel where
+        the legs stay clear (0: off).
     """
 
     right_hand: bool = True
@@ -258,6 +272,11 @@ class DeadlockOptions:
     roundabout_max_fraction: float = 0.9
     offset_until_target: bool = True
     roundabout_min_crowd: int = 4
+    route_congestion: float = 8.0
+    route_cell_rs: float = 5.0
+    route_same_direction: float = 0.2
+    route_passes: int = 2
+    route_lane_rs: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -294,6 +313,8 @@ class DeadlockOptions:
             "passage_approach_rs",
             "passage_park_rs",
             "passage_exit_rs",
+            "route_congestion",
+            "route_lane_rs",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
@@ -309,6 +330,12 @@ class DeadlockOptions:
         if not 0 < self.roundabout_max_fraction < 1:
             raise ValueError(
                 f"deadlock.roundabout_max_fraction: expected a number in (0, 1), got {self.roundabout_max_fraction}"
+            )
+        if not self.route_cell_rs > 0 or not 0 <= self.route_same_direction <= 1 or self.route_passes < 1:
+            raise ValueError(
+                "deadlock.route_cell_rs, route_same_direction, route_passes: expected a number > 0, a number "
+                f"in [0, 1] and an integer >= 1, got {self.route_cell_rs}, {self.route_same_direction}, "
+                f"{self.route_passes}"
             )
         if not self.via_gap_steps > 0:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
@@ -350,9 +377,10 @@ class Navigator:
         #: (N,) one step ``max_speed * dt`` of each robot, m (per robot in a mixed fleet)
         self._step_lengths = np.asarray(scenario.robot_speeds, dtype=float) * scenario.dt
         if router is None and (scenario.regions or scenario.obstacles):
+            from .congestion import router_options
             from .routing import Router
 
-            router = Router(scenario, workspace=self.world.model)
+            router = Router(scenario, workspace=self.world.model, **router_options(options, scenario))
         self.router = router
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
@@ -476,7 +504,8 @@ class Navigator:
         """The :class:`.passages.PassageRule` of the one-lane gaps between obstacles, or None."""
         opt = self.options
         ws = self.world.model
-        if not opt.passage_rule or self.router is None or ws is None or len(ws.obstacles) < 2:
+        walls = None if scenario.regions is not None or scenario.workspace is None else scenario.workspace
+        if not opt.passage_rule or self.router is None or ws is None or len(ws.obstacles) < (2 if walls is None else 1):
             return None
         from .passages import PassageRule, find_passages
         from .routing import inflated_obstacles
@@ -484,7 +513,7 @@ class Navigator:
         rs = scenario.safety_radius
         step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
         unit = rs if rs > 0 else step
-        found = find_passages(ws.obstacles, ws.margin, opt.passage_width_rs * unit)
+        found = find_passages(ws.obstacles, ws.margin, opt.passage_width_rs * unit, walls=walls)
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
