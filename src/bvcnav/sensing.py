@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -44,7 +44,35 @@ def _nonneg(value, name: str, *, allow_inf: bool = False) -> float:
     return v
 
 
-@dataclass(frozen=True)
+def _covariances(value) -> np.ndarray:
+    """(N, 2, 2) read-only float copy of ``value``: finite, symmetric, positive semi-definite."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"sensing.noise_cov: expected real numbers, got dtype {arr.dtype}")
+    arr = np.array(arr, dtype=float)
+    if arr.ndim != 3 or arr.shape[1:] != (2, 2) or len(arr) == 0:
+        raise ValueError(f"sensing.noise_cov: expected an array of shape (N, 2, 2), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError("sensing.noise_cov: expected finite numbers, got inf or nan")
+    scale = np.abs(arr).max(axis=(1, 2))
+    asym = np.abs(arr[:, 0, 1] - arr[:, 1, 0]) > 1e-12 * np.maximum(scale, 1e-300)
+    if asym.any():
+        i = int(np.flatnonzero(asym)[0])
+        raise ValueError(f"sensing.noise_cov[{i}]: expected a symmetric matrix, got {arr[i].tolist()}")
+    arr[:, 1, 0] = arr[:, 0, 1]
+    a, b, c = arr[:, 0, 0], arr[:, 0, 1], arr[:, 1, 1]
+    low = 0.5 * (a + c) - np.hypot(0.5 * (a - c), b)  # smallest eigenvalue
+    bad = low < -1e-12 * np.maximum(scale, 1e-300)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"sensing.noise_cov[{i}]: expected a positive semi-definite matrix (m^2), got {arr[i].tolist()}"
+        )
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
 class SensingModel:
     """Noisy, range-limited, delayed sensing of neighbours (validated on construction).
 
@@ -60,6 +88,11 @@ class SensingModel:
         A robot sees only neighbours within this true distance (inf: all).
     delay_steps : int
         Neighbour estimates are this many steps old.
+    noise_cov : (N, 2, 2) array_like, m^2, optional
+        Gaussian noise with a covariance per robot (API only): every estimate
+        of robot ``k``'s position (its own and its neighbours') is off by
+        ``N(0, noise_cov[k])``; symmetric positive semi-definite. Exclusive
+        with ``noise_std`` and ``noise_bound``; the run must have N robots.
     collision_probability : float
         ``delta`` in (0, 0.5): the chance-constrained cells (Gaussian noise)
         keep the probability that a pair collides in one step below it.
@@ -83,6 +116,7 @@ class SensingModel:
     collision_probability: float = 1e-2
     seed: int = 0
     compensate: bool = True
+    noise_cov: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -90,6 +124,10 @@ class SensingModel:
         set_("noise_bound", _nonneg(self.noise_bound, "sensing.noise_bound"))
         if self.noise_std > 0 and self.noise_bound > 0:
             raise ValueError("sensing.noise_bound: give either noise_std (Gaussian) or noise_bound (bounded), not both")
+        if self.noise_cov is not None:
+            if self.noise_std > 0 or self.noise_bound > 0:
+                raise ValueError("sensing.noise_cov: give one of noise_std, noise_bound or noise_cov, not several")
+            set_("noise_cov", _covariances(self.noise_cov))
         set_("range", _nonneg(self.range, "sensing.range", allow_inf=True))
         if self.range == 0:
             raise ValueError("sensing.range: expected a number > 0 (inf: unlimited), got 0")
@@ -109,10 +147,47 @@ class SensingModel:
             raise ValueError(f"sensing.compensate: expected true or false, got {self.compensate!r}")
         set_("compensate", bool(self.compensate))
 
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, SensingModel):
+            return NotImplemented
+        names = [f.name for f in fields(self) if f.name != "noise_cov"]
+        if any(getattr(self, k) != getattr(other, k) for k in names):
+            return False
+        a, b = self.noise_cov, other.noise_cov
+        return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+    __hash__ = None  # type: ignore[assignment]
+
     @property
     def kind(self) -> str:
         """``"gaussian"``, ``"bounded"`` or ``"exact"`` (no noise)."""
-        return "gaussian" if self.noise_std > 0 else "bounded" if self.noise_bound > 0 else "exact"
+        if self.noise_std > 0 or self.noise_cov is not None:
+            return "gaussian"
+        return "bounded" if self.noise_bound > 0 else "exact"
+
+    @property
+    def noise_scale(self) -> float:
+        """Largest standard deviation of an estimate in any direction (Gaussian), m."""
+        if self.noise_cov is None:
+            return self.noise_std
+        a, b, c = self.noise_cov[:, 0, 0], self.noise_cov[:, 0, 1], self.noise_cov[:, 1, 1]
+        return float(np.sqrt(np.max(0.5 * (a + c) + np.hypot(0.5 * (a - c), b))))
+
+    def covariances(self, n: int) -> np.ndarray | None:
+        """(n, 2, 2) per-robot covariances, m^2, or None for isotropic ``noise_std``.
+
+        Raises
+        ------
+        ValueError
+            When ``noise_cov`` is given for a different number of robots.
+        """
+        if self.noise_cov is None:
+            return None
+        if len(self.noise_cov) != n:
+            raise ValueError(
+                f"sensing.noise_cov: expected one covariance per robot ({n}, 2, 2), got {self.noise_cov.shape}"
+            )
+        return self.noise_cov
 
     @classmethod
     def from_dict(cls, table: dict, prefix: str = "sensing") -> SensingModel:
@@ -152,6 +227,12 @@ def _disc(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
     return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
 
 
+def _psd_factors(cov: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) ``L`` with ``L L' = cov`` (symmetric square roots; semi-definite allowed)."""
+    vals, vecs = np.linalg.eigh(cov)
+    return vecs * np.sqrt(np.clip(vals, 0.0, None))[:, None, :]
+
+
 class Sensor:
     """The sensing state of one run: random generator and the delayed history.
 
@@ -168,6 +249,7 @@ class Sensor:
         self.model = model
         self.rng = np.random.default_rng(model.seed if rng is None else rng)
         self._history: deque[np.ndarray] = deque(maxlen=model.delay_steps + 1)
+        self._factors: np.ndarray | None = None if model.noise_cov is None else _psd_factors(model.noise_cov)
 
     def record(self, positions: np.ndarray) -> None:
         """Note the true positions of a new step (once per step; the fleet size resets the history)."""
@@ -181,8 +263,13 @@ class Sensor:
         """(N, 2) the positions ``delay_steps`` ago (the oldest recorded before that many steps ran), m."""
         return self._history[0]
 
-    def _noise(self, n: int) -> np.ndarray:
+    def _noise(self, n: int, robots: np.ndarray | None = None) -> np.ndarray:
+        """(n, 2) errors of estimates of ``robots`` (their covariances), m."""
         m = self.model
+        factors = self._factors
+        if factors is not None and robots is not None:
+            z = self.rng.normal(0.0, 1.0, (n, 2, 1))
+            return np.matmul(factors[robots], z)[:, :, 0]
         if m.kind == "gaussian":
             return self.rng.normal(0.0, m.noise_std, (n, 2))
         if m.kind == "bounded":
@@ -205,7 +292,27 @@ class Sensor:
         """
         p = np.array(positions, dtype=float)
         self.record(p)
-        own = p + self._noise(len(p))
+        self.model.covariances(len(p))  # one per robot present
+        own = p + self._noise(len(p), np.arange(len(p)))
         rows = np.repeat(np.arange(len(p)), np.diff(ptr))
-        seen = self.delayed()[idx] + self._noise(len(idx))
+        seen = self.delayed()[idx] + self._noise(len(idx), np.asarray(idx, dtype=np.int64))
         return Estimates(own, np.asarray(ptr, dtype=np.int64), np.asarray(idx, dtype=np.int64), seen - own[rows])
+
+    def snapshot(self, positions) -> np.ndarray:
+        """(N, 2) one shared estimate of every robot: its position ``delay_steps`` ago plus its noise, m.
+
+        For controllers that take one position per robot (ORCA through RVO2):
+        robot ``j`` is seen by everyone at ``p_j(t - k) + e_j``. Per pair the
+        relative error ``e_j - e_i`` has the distribution of the cells'
+        ``e_ij - e_ii`` (no delay); the errors are shared by all observers, and
+        with a delay the robot's own position is as old as its neighbours'.
+
+        Parameters
+        ----------
+        positions : (N, 2) array_like, m
+            True positions now (recorded for the delay).
+        """
+        p = np.array(positions, dtype=float)
+        self.record(p)
+        self.model.covariances(len(p))
+        return self.delayed() + self._noise(len(p), np.arange(len(p)))

@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -111,8 +112,132 @@ def _quantile(delta: float) -> float:
     return float(ndtri(1.0 - delta))
 
 
+#: Largest ``|n - n_hat|`` whatever the error (two unit vectors): the direction is unknown.
+CHI_UNKNOWN = 2.0
+
+
+def _chi(q: np.ndarray) -> np.ndarray:
+    """:func:`direction_error` capped at :data:`CHI_UNKNOWN` (``q >= 1``: any direction)."""
+    return np.minimum(direction_error(q), CHI_UNKNOWN)
+
+
+def _largest_eigenvalue(cov: np.ndarray) -> np.ndarray:
+    """(E,) largest eigenvalue of symmetric (E, 2, 2) matrices, closed form."""
+    a, b, c = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
+    return 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
+
+
+def _cone_variance(cov: np.ndarray, normals: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(E,) ``max n' S n`` over unit ``n`` within ``theta = asin(q)`` of ``normals`` (``q >= 1``: all of them).
+
+    With ``n`` at angle ``phi`` from ``n_hat`` and ``t = perp(n_hat)``,
+    ``n' S n = (a + c)/2 + R cos(2 phi - psi)``, ``a = n_hat' S n_hat``,
+    ``c = t' S t``, ``R = hypot((a - c)/2, t' S n_hat)``, ``psi`` its angle: the
+    maximum over ``|2 phi| <= 2 theta`` is ``R`` if ``|psi| <= 2 theta``, else
+    ``R cos(|psi| - 2 theta)``.
+    """
+    nx, ny = normals[:, 0], normals[:, 1]
+    sx = cov[:, 0, 0] * nx + cov[:, 0, 1] * ny
+    sy = cov[:, 1, 0] * nx + cov[:, 1, 1] * ny
+    a = nx * sx + ny * sy
+    b = -ny * sx + nx * sy  # t' S n_hat, t = (-ny, nx)
+    c = np.trace(cov, axis1=1, axis2=2) - a
+    r = np.hypot(0.5 * (a - c), b)
+    psi = np.abs(np.arctan2(b, 0.5 * (a - c)))
+    two_theta = 2.0 * np.arcsin(np.clip(q, 0.0, 1.0))
+    top = 0.5 * (a + c) + np.where(psi <= two_theta, r, r * np.cos(psi - two_theta))
+    return np.where(q >= 1.0, _largest_eigenvalue(cov), top)
+
+
+@dataclass(frozen=True, eq=False)
+class PairConstraints:
+    """Robot i's constraint on its displacement ``x_i`` for each seen neighbour j (module docstring).
+
+    ``n_hat . x_i + chi |x_i| <= max(offset, 0)`` (compensated cells; plain
+    cells: ``n_hat . x_i <= offset``, ``chi = 0``).
+
+    Attributes
+    ----------
+    normals : (E, 2) float array
+        ``n_hat``, unit; zero where ``D_hat = 0``.
+    offset : (E,) float array, m
+        ``D_hat / 2 - (r_i + r_j) / 2 - kappa_ij`` (before the clamp at 0;
+        margin not included); -inf where ``D_hat = 0``.
+    chi : (E,) float array
+        Bound on ``|n - n_hat|``, in ``[0, 2]``.
+    kappa : (E,) float array, m
+        The part of the buffer that does not depend on ``x_i``.
+    """
+
+    normals: np.ndarray
+    offset: np.ndarray
+    chi: np.ndarray
+    kappa: np.ndarray
+
+    def buffer(self, step_i) -> np.ndarray:
+        """(E,) ``beta = kappa + chi s_i``: the half-plane buffer equivalent for steps up to ``s_i``, m."""
+        return self.kappa + self.chi * np.asarray(step_i, dtype=float)
+
+
+def pair_constraints(
+    model: SensingModel, relative, radius_i, radius_j, step_j, cov_i=None, cov_j=None
+) -> PairConstraints:
+    """The constraint of every seen pair on the observer's displacement (module docstring).
+
+    Parameters
+    ----------
+    model : SensingModel
+    relative : (E, 2) array_like, m
+        ``d_hat_ij``, the estimated relative position of each neighbour.
+    radius_i, radius_j : (E,) array_like, m
+    step_j : (E,) array_like, m
+        ``max_speed * dt`` of the neighbour (the delay term ``w = k s_j``).
+    cov_i, cov_j : (E, 2, 2) array_like, m^2, optional
+        Covariance of estimates of the observer's and of the neighbour's
+        position (Gaussian noise); default ``noise_std^2 I``.
+
+    Returns
+    -------
+    PairConstraints
+    """
+    rel = np.asarray(relative, dtype=float).reshape(-1, 2)
+    dh = np.linalg.norm(rel, axis=1)
+    e = len(dh)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normals = np.where((dh > 0)[:, None], rel / np.where(dh > 0, dh, 1.0)[:, None], 0.0)
+        q_scale = 1.0 / dh
+    half_r = 0.5 * (np.broadcast_to(np.asarray(radius_i, dtype=float), (e,)) + np.asarray(radius_j, dtype=float))
+    w = model.delay_steps * np.broadcast_to(np.asarray(step_j, dtype=float), (e,))
+    if not model.compensate:
+        zero = np.zeros(e)
+        kappa, chi = zero, zero
+    elif model.kind == "gaussian":
+        # eps = g + w: Gaussian part g ~ N(0, S), S = Sigma_i + Sigma_j; |w| <= k s_j
+        if cov_i is None or cov_j is None:
+            s = np.broadcast_to(2.0 * model.noise_std**2 * np.eye(2), (e, 2, 2))
+        else:
+            s = np.asarray(cov_i, dtype=float) + np.asarray(cov_j, dtype=float)
+        delta = model.collision_probability
+        r_g = np.sqrt(2.0 * _largest_eigenvalue(s) * math.log(4.0 / delta))  # P(|g| > r_g) <= delta / 4
+        q = (r_g + w) * q_scale
+        chi = _chi(q)
+        # B-UAVC's closed form for the pair: (n.g_i - n.g_j) / 2 ~ N(0, n' S n / 2), split evenly
+        radial = 0.5 * _quantile(0.5 * delta) * np.sqrt(0.5 * _cone_variance(s, normals, q))
+        kappa = radial + 0.5 * w + 0.5 * chi * r_g
+    else:
+        rho = 2.0 * model.noise_bound + w
+        chi = np.where(rho > 0, _chi(rho * q_scale), 0.0)
+        kappa = 0.5 * rho
+    offset = np.where(dh > 0, 0.5 * dh - half_r - kappa, -np.inf)
+    return PairConstraints(normals, offset, np.where(dh > 0, chi, 0.0), kappa)
+
+
 def pair_buffers(model: SensingModel, distance_hat, step_i, step_j) -> np.ndarray:
-    """The extra buffer ``beta_ij`` of every seen pair (module docstring), m.
+    """The one-step buffer ``beta_ij = kappa_ij + chi_ij s_i`` of every seen pair (isotropic noise), m.
+
+    A robot moving at most ``s_i`` satisfies its constraint when ``n_hat . x <=
+    D_hat / 2 - (r_i + r_j) / 2 - beta``: the half-plane equivalent, used for
+    the range conditions.
 
     Parameters
     ----------
@@ -124,25 +249,16 @@ def pair_buffers(model: SensingModel, distance_hat, step_i, step_j) -> np.ndarra
 
     Returns
     -------
-    (E,) float array, m; inf where the direction to the neighbour is unknown
-    (the observer's cell is then empty).
+    (E,) float array, m
     """
-    dh = np.asarray(distance_hat, dtype=float)
-    if not model.compensate:
-        return np.zeros(dh.shape)
-    si = np.broadcast_to(np.asarray(step_i, dtype=float), dh.shape)
-    w = model.delay_steps * np.broadcast_to(np.asarray(step_j, dtype=float), dh.shape)
-    with np.errstate(divide="ignore"):
-        if model.kind == "gaussian":
-            sigma, delta = model.noise_std, model.collision_probability
-            r_g = 2.0 * sigma * math.sqrt(math.log(4.0 / delta))
-            chi = direction_error((r_g + w) / dh)
-            beta = math.sqrt(2.0) * sigma * _quantile(delta) + 0.5 * w + chi * (0.5 * r_g + si)
-        else:
-            rho = 2.0 * model.noise_bound + w
-            chi = direction_error(rho / dh)
-            beta = 0.5 * rho + np.where(chi == 0.0, 0.0, chi * si)
-    return np.where(np.isfinite(beta), beta, np.inf)
+    dh = np.atleast_1d(np.asarray(distance_hat, dtype=float))
+    rel = np.stack([dh, np.zeros_like(dh)], axis=1)
+    cov = None
+    if model.noise_cov is not None:  # the isotropic bound of the noisiest robot
+        cov = np.broadcast_to(model.noise_scale**2 * np.eye(2), (len(dh), 2, 2))
+    step = np.broadcast_to(np.asarray(step_j, dtype=float), dh.shape)
+    pc = pair_constraints(model, rel, 0.0, np.zeros(len(dh)), step, cov, cov)
+    return pc.buffer(np.broadcast_to(np.asarray(step_i, dtype=float), dh.shape))
 
 
 def _merge_pairs(n: int, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -196,20 +312,30 @@ def _within(positions: np.ndarray, ptr: np.ndarray, idx: np.ndarray, radius: flo
 
 
 @njit(cache=True)
-def _estimate_cells_kernel(own, true_p, ptr, normals, offset, base, base_start, base_count, reach, out, offsets):
-    """Clip each robot's base polygon (around its own estimate) by its half-planes; write it around ``true_p``.
+def _estimate_cells_kernel(
+    own, true_p, ptr, normals, offset, chi, base, base_start, base_count, reach, slack, out, offsets
+):
+    """Clip each robot's base polygon (around its own estimate) by its constraints; write it around ``true_p``.
 
-    A robot outside its own cell (its buffers grew past it) gets the cell cut
-    by the regular ``REACH_SIDES``-gon inscribed in the disc of radius
-    ``reach[i]``, so that any point of the cell, including a projection, is
-    within one step of it: the displacement bound the safety argument needs.
+    Neighbour ``e`` contributes ``n . x + chi ell(x) <= offset`` with the gauge
+    ``ell(x) = max_k u_k . x / cos(pi / GAUGE_SIDES) >= |x|`` (``u_k`` the
+    ``GAUGE_SIDES`` unit vectors at equal angles from ``n``): the half-planes
+    ``(n + chi u_k / cos(pi / GAUGE_SIDES)) . x <= offset``, an inner polygon
+    of ``n . x + chi |x| <= offset`` (one half-plane when ``chi = 0``).
+
+    A robot outside its own cell by more than ``slack`` (plain cells, or a
+    base polygon that its own estimate left) gets the cell cut by the regular
+    ``REACH_SIDES``-gon inscribed in the disc of radius ``reach[i]``, so that
+    any point of the cell, including a projection, is within one step of it:
+    the displacement bound the delay term needs.
     """
     n = own.shape[0]
     maxdeg = 0
     for i in range(n):
-        maxdeg = max(maxdeg, ptr[i + 1] - ptr[i] + base_count[i] + REACH_SIDES)
+        maxdeg = max(maxdeg, (ptr[i + 1] - ptr[i]) * GAUGE_SIDES + base_count[i] + REACH_SIDES)
     buf = np.empty((2, 3, 2 * maxdeg + 2))
     apothem = np.cos(np.pi / REACH_SIDES)
+    gauge = 1.0 / np.cos(np.pi / GAUGE_SIDES)
     o = 0
     for i in range(n):
         b0 = base_start[i]
@@ -218,21 +344,33 @@ def _estimate_cells_kernel(own, true_p, ptr, normals, offset, base, base_start, 
             buf[0, 0, k] = base[b0 + k, 0] - own[i, 0]
             buf[0, 1, k] = base[b0 + k, 1] - own[i, 1]
         src = 0
-        room = m + ptr[i + 1] - ptr[i] + REACH_SIDES
+        room = m + (ptr[i + 1] - ptr[i]) * GAUGE_SIDES + REACH_SIDES
         outside = False
         for e in range(ptr[i], ptr[i + 1]):
             c = offset[e]
             if not np.isfinite(c):  # direction to this neighbour unknown: stay put
                 m = 0
                 break
-            outside = outside or c < 0.0
-            q = clip_buffer(buf, src, m, normals[e, 0], normals[e, 1], c)
-            if q < 0:
-                continue
-            m = q
-            src = 1 - src
-            if m == 0 or m > room:
-                m = 0
+            outside = outside or c < -slack
+            sides = 1 if chi[e] == 0.0 else GAUGE_SIDES
+            for k in range(sides):
+                nx = normals[e, 0]
+                ny = normals[e, 1]
+                if sides > 1:
+                    a = 2.0 * np.pi * k / GAUGE_SIDES
+                    ca = np.cos(a)
+                    sa = np.sin(a)
+                    nx += chi[e] * gauge * (ca * normals[e, 0] - sa * normals[e, 1])
+                    ny += chi[e] * gauge * (sa * normals[e, 0] + ca * normals[e, 1])
+                q = clip_buffer(buf, src, m, nx, ny, c)
+                if q < 0:
+                    continue
+                m = q
+                src = 1 - src
+                if m == 0 or m > room:
+                    m = 0
+                    break
+            if m == 0:
                 break
         for k in range(m):  # the base polygon must hold the robot too (CCW: origin left of every edge)
             k2 = k + 1 if k + 1 < m else 0
@@ -284,6 +422,8 @@ def _estimate_cells_kernel(own, true_p, ptr, normals, offset, base, base_start, 
 
 #: Sides of the polygon inscribed in the one-step disc that bounds the cell of a robot outside it.
 REACH_SIDES = 16
+#: Directions of the polygonal gauge that bounds ``|x|`` from above in the direction term.
+GAUGE_SIDES = 8
 
 
 def _base_csr(base: dict, n: int):
@@ -341,20 +481,34 @@ def cells_from_estimates(
     rows = np.repeat(np.arange(n), np.diff(ptr))
     r = np.broadcast_to(np.asarray(radii, dtype=float), (n,))
     s = np.broadcast_to(np.asarray(max_step, dtype=float), (n,))
-    dh = np.linalg.norm(rel, axis=1)
     verts, start, count = _base_csr(base, n)
     margin = effective_margin(max(max_abs(p), max_abs(verts) if len(verts) else 0.0), numerical_margin)
-    beta = pair_buffers(model, dh, s[rows], s[idx])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        normals = rel / dh[:, None]
-        offset = 0.5 * dh - 0.5 * (r[rows] + r[idx]) - beta - margin
-    offset = np.where((dh > 0) & np.isfinite(offset), offset, -np.inf)
-    normals = np.where(np.isfinite(normals), normals, 0.0)
-    out = np.empty((int((count + np.diff(ptr) + REACH_SIDES).sum()), 2))
+    cov = model.covariances(n)
+    pc = pair_constraints(
+        model, rel, r[rows], r[idx], s[idx], None if cov is None else cov[rows], None if cov is None else cov[idx]
+    )
+    # compensated: 0 is always allowed (D >= r_i + r_j now), see the module docstring
+    offset = np.maximum(pc.offset, 0.0) if model.compensate else pc.offset
+    offset = np.where(np.isfinite(pc.offset), offset - margin, -np.inf)
+    out = np.empty((int((count + np.diff(ptr) * GAUGE_SIDES + REACH_SIDES).sum()), 2))
     offsets = np.zeros(n + 1, dtype=np.int64)
     own = np.ascontiguousarray(estimates.own, dtype=float)
     reach = np.ascontiguousarray(s, dtype=float)
-    _estimate_cells_kernel(own, p, ptr, np.ascontiguousarray(normals), offset, verts, start, count, reach, out, offsets)
+    _estimate_cells_kernel(
+        own,
+        p,
+        ptr,
+        np.ascontiguousarray(pc.normals),
+        np.ascontiguousarray(offset),
+        np.ascontiguousarray(pc.chi),
+        verts,
+        start,
+        count,
+        reach,
+        4.0 * margin,
+        out,
+        offsets,
+    )
     gptr, gidx = (ptr, idx) if graph is None else graph
     return Cells(out[: offsets[-1]].copy(), offsets, gptr, gidx)
 
@@ -368,7 +522,7 @@ def _error_radius(model: SensingModel, max_step: float) -> float:
     """``rho``: how far a true relative position can be from its estimate (Gaussian: the ``r_g`` quantile), m."""
     w = model.delay_steps * max_step
     if model.kind == "gaussian":
-        return 2.0 * model.noise_std * math.sqrt(math.log(4.0 / model.collision_probability)) + w
+        return 2.0 * model.noise_scale * math.sqrt(math.log(4.0 / model.collision_probability)) + w
     return 2.0 * model.noise_bound + w
 
 
@@ -424,6 +578,7 @@ class SensedCells:
 
     def __init__(self, model: SensingModel, scenario) -> None:
         self.model = model
+        model.covariances(scenario.n_robots)  # noise_cov: one per robot
         self.sensor = Sensor(model)
         self._check_range(scenario)
 
@@ -466,6 +621,10 @@ class SensedCells:
         ptr, idx = _within(positions, gptr, gidx, self.model.range)
         est = self.sensor.observe(positions, ptr, idx)
         return cells_from_estimates(positions, est, self.model, radii, steps, base, graph=(gptr, gidx))
+
+    def snapshot(self, positions: np.ndarray) -> np.ndarray:
+        """(N, 2) the positions a controller without cells sees (:meth:`bvcnav.sensing.Sensor.snapshot`), m."""
+        return self.sensor.snapshot(positions)
 
     def metrics(self, positions: np.ndarray, scenario) -> dict:
         """:func:`bvcnav.metrics.collision_rate` of a run's true ``(T+1, N, 2)`` positions under this model."""
