@@ -511,8 +511,11 @@ class Simulator:
         self._separation(p, cells)
         router = self._nav.router
         region = None if router is None else router.region
-        out = ctrl.step(StepInput(p, targets, cells if ctrl.uses_cells else None, self.step_count, self.world, region))
-        p_next = np.array(out.positions, dtype=float)
+        # controllers without cells (baselines) decide from the sensed positions; their step is a displacement
+        seen = p if self._sensing is None or ctrl.uses_cells else self._sensing.snapshot(p)
+        aim = targets + (seen - p)  # navigation stays on the true positions
+        out = ctrl.step(StepInput(seen, aim, cells if ctrl.uses_cells else None, self.step_count, self.world, region))
+        p_next = np.array(out.positions, dtype=float) + (p - seen)
         self._nav.update(p, p_next)  # also advances the router's waypoints and regions
         self._times.append(time.perf_counter() - t0)
 
