@@ -204,5 +204,6 @@ def test_orca_under_noise_is_measured_on_true_positions():
     noisy = bvcnav.simulate(sc, "orca", sensing=SensingModel(noise_std=0.05, seed=0), max_steps=400)
     exact = bvcnav.simulate(sc, "orca", max_steps=400)
     assert noisy.metrics["pair_steps"] > 0 and "collision_rate" in noisy.metrics
-    assert not np.allclose(noisy.positions[:50], exact.positions[:50])  # the noise reached ORCA's decisions
+    t = min(len(noisy.positions), len(exact.positions))
+    assert not np.allclose(noisy.positions[:t], exact.positions[:t])  # the noise reached ORCA's decisions
     np.testing.assert_array_equal(noisy.positions[0], sc.starts)
