@@ -8,45 +8,38 @@ Notation (robot ``i``, seen neighbour ``j``; see :mod:`bvcnav.sensing`)::
     s_i = max_speed_i * dt                     robot i moves at most s_i per step (every controller caps it)
     w_ij = k * s_j                             how far j can move during the delay of k steps
 
-Robot i's half-plane for j, in its own displacement ``x_i`` (it moves by
-``x_i`` from wherever it truly is)::
+Robot i's constraint for j on its own displacement ``x_i`` (it moves by
+``x_i`` from wherever it truly is), ``chi_ij >= |n - n_hat|``::
 
-    n_hat . x_i <= D_hat / 2 - (r_i + r_j) / 2 - beta_ij - margin
+    n_hat . x_i + chi_ij |x_i| <= max(D_hat / 2 - (r_i + r_j) / 2 - kappa_ij, 0) - margin
 
-Cells are clipped from the base polygon around the robot's own estimate and
-then handed to the controller around its *true* position (the robot executes
-displacements), so controllers run unchanged and true positions are what is
-recorded and checked.
+Why it keeps the pair apart (derivation in ``docs/sensing.md``):
+``n . x_i <= n_hat . x_i + |n - n_hat| |x_i| <= max(...)``. If the offset is
+positive, ``kappa_ij >= (D_hat - D) / 2`` gives ``n . x_i <= D/2 - (r_i + r_j)/2``;
+if it is clamped, ``n . x_i <= 0 <= D/2 - (r_i + r_j)/2`` since the pair is
+apart now: a robot may always stay or back away, so crowds never freeze on
+empty cells. Adding robot j's mirror inequality gives
+``n . (x_i - x_j) <= D - r_i - r_j``, so ``|d + x_j - x_i| >= r_i + r_j``. A
+true ``d`` in the disc of radius ``rho`` around ``d_hat`` is at most
+``theta = asin(rho / D_hat)`` off in direction: ``chi = chi(rho / D_hat) =
+2 sin(theta / 2)``, 2 when ``rho >= D_hat`` (then only ``x_i = 0`` is allowed).
+Cells use the inner polygon of ``GAUGE_SIDES`` half-planes
+``(n_hat + chi u_k / cos(pi / GAUGE_SIDES)) . x <= offset``.
 
-Why ``beta`` keeps the pair apart (derivation in ``docs/sensing.md``). With
-``|x_i| <= s_i`` and ``|n - n_hat| <= chi``::
+``bounded`` (``|e| <= b``): ``rho = 2 b + w_ij``, ``kappa = rho / 2``: safe for
+    every error in the bound.
+``gaussian`` (estimates of robot k off by ``N(0, Sigma_k)``): ``S = Sigma_i + Sigma_j``,
+    ``r_g = sqrt(2 lambda_max(S) ln(4 / delta))`` (``P(|g| > r_g) <= delta / 4``),
+    ``rho = r_g + w``::
 
-    n . x_i <= n_hat . x_i + s_i |n - n_hat| <= D/2 + |eps|/2 - (r_i + r_j)/2 - beta_ij + s_i chi
+        kappa = Phi^-1(1 - delta/2) sqrt(v / 2) / 2 + w / 2 + chi r_g / 2
+        v     = max n' S n over n within theta of n_hat
 
-If ``beta_ij >= |eps|/2 + s_i chi`` the right side is ``D/2 - (r_i + r_j)/2``;
-adding robot j's mirror inequality gives ``n . (x_i - x_j) <= D - r_i - r_j``,
-so ``|d + x_j - x_i| >= n . (d + x_j - x_i) >= r_i + r_j``. A true ``d`` in the
-disc of radius ``rho`` around ``d_hat`` is at most ``theta = asin(rho / D_hat)``
-off in direction, so ``|n - n_hat| <= chi(rho / D_hat) = 2 sin(theta / 2) =
-sqrt(2 - 2 sqrt(1 - q^2))`` with ``q = rho / D_hat``.
-
-``bounded`` (``|e| <= b``): ``|eps| <= rho = 2 b + w_ij``, ``beta = rho/2 + s_i chi(rho / D_hat)``:
-    safe for every error in the bound.
-``gaussian`` (``e ~ N(0, sigma^2 I)``): the B-UAVC chance-constrained buffer
-    (Zhu & Alonso-Mora 2022, eq. for a half-plane ``P(a.x > b) <= delta``: grow
-    by ``Phi^-1(1 - delta) sqrt(a' S a)``, ``S = 2 sigma^2 I`` the covariance
-    of the relative position) plus the delay and direction terms::
-
-        beta = sqrt(2) sigma Phi^-1(1 - delta) + w/2 + chi((r_g + w) / D_hat) (r_g / 2 + s_i)
-        r_g  = 2 sigma sqrt(ln(4 / delta))      P(|g| > r_g) = delta / 4 for g ~ N(0, 2 sigma^2 I)
-
-    A pair collides only if a direction bound fails (``<= delta/4`` each) or
-    ``(n.g_i - n.g_j)/2 ~ N(0, sigma^2)`` exceeds ``2 sqrt(2) sigma Phi^-1(1 - delta)``
-    (``<= delta/2``): per pair-step probability ``<= delta``.
-
-When ``rho >= D_hat`` (the neighbour may be anywhere around the robot) the
-direction is unknown: the cell is empty and the robot stays put, which is safe
-(its share ``n . x_i = 0 <= D/2 - (r_i + r_j)/2``).
+    the B-UAVC closed form for a half-plane (Zhu & Alonso-Mora 2022,
+    ``Phi^-1(1 - delta') sqrt(n' S n)``) applied to the pair's summed error
+    ``(n.g_i - n.g_j) / 2 ~ N(0, n' S n / 2)`` and split evenly; with the two
+    direction bounds (``delta / 4`` each) a pair apart now collides in the next
+    step with probability ``<= delta``.
 
 Range. Only pairs closer than ``r_i + r_j + s_i + s_j`` can collide within one
 step, so ``range >= 2 (r_max + s_max)`` (true distance) keeps every pair that
