@@ -38,11 +38,16 @@ def _min_pair(p):
     return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
+def _turn(a: np.ndarray, b: np.ndarray) -> float:
+    """z of the cross product of two 2D vectors (> 0: counter-clockwise turn)."""
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
 def _mini_blocks(per_side: int = 2, scale: float = 0.1) -> Scenario:
     """RVO2's Blocks scaled by ``scale`` (r_s = 2 m * scale): 4 groups of per_side**2 to the opposite corner."""
     s = scale
     blocks = [_box(10 * s, 10 * s, 40 * s, 40 * s) * np.array(q) for q in ((1, 1), (-1, 1), (1, -1), (-1, -1))]
-    blocks = [b if np.cross(b[1] - b[0], b[2] - b[1]) > 0 else b[::-1] for b in blocks]
+    blocks = [b if _turn(b[1] - b[0], b[2] - b[1]) > 0 else b[::-1] for b in blocks]
     starts = []
     for i in range(per_side):
         for j in range(per_side):

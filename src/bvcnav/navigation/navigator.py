@@ -602,7 +602,10 @@ class Navigator:
             nominal = self._carrot(positions, nominal, self._via_active)
         detour = (self.detour_left > 0) & self.rotating
         yielding = self.yield_left > 0
-        offset = self._offset_targets(positions, nominal, ~(detour | yielding | (self.detour_left > 0)))
+        # a robot without progress for progress_window steps drops the offset (it can livelock
+        # against parked robots); if it then stalls, the deadlock resolution takes over
+        free = ~(detour | yielding | (self.detour_left > 0) | self.no_progress)
+        offset = self._offset_targets(positions, nominal, free)
         if not (detour.any() or yielding.any()):
             return nominal if offset is None else offset
         out = nominal.copy() if offset is None else offset
@@ -817,6 +820,13 @@ class Navigator:
             return
         trigger = flagged if opt.resolve_livelock else self.stuck
         start = trigger & (self.detour_left == 0) & (self.yield_left == 0)
+        abandon = start & self._path_active  # a roundabout path that got a robot stuck: head for the goal
+        if abandon.any():
+            self._path_active[abandon] = False
+            self._path_target[abandon] = np.nan
+            self.best_distance[abandon] = np.inf
+            nominal = self.nominal_targets()
+            dist = distances(after, nominal)
         if start.any():
             self._start_resolution(np.flatnonzero(start), after, nominal, dist)
 
