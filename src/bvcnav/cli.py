@@ -135,6 +135,8 @@ examples:
   bvcnav run circle --n 50 --seed 3 --out out/c50
   bvcnav run random --n 20 --no-gif --quiet
   bvcnav run circle --html           also write out/circle/replay.html
+  bvcnav run random --n 100000 --record-every 50 --no-gif
+                                     keep every 50th step (and the last)
   bvcnav run my_scenario.toml --controller geometric --option KEY=VALUE
 """
 
@@ -374,21 +376,29 @@ def _scenario(args):
         raise
     except (ArithmeticError, TypeError, MemoryError, RecursionError) as exc:  # trouble inside validation
         raise UsageError(f"SCENARIO {spec}: {_one_line(exc)}") from None
-    _check_run_size(scenario, "--max-steps" if args.max_steps is not None else "max_steps")
+    _check_run_size(
+        scenario, "--max-steps" if args.max_steps is not None else "max_steps", getattr(args, "record_every", 1)
+    )
     return scenario
 
 
-def _check_run_size(scenario, field: str) -> None:
-    """The run's duration is finite and its trajectory fits in :data:`MAX_TRAJECTORY_BYTES`."""
+def _check_run_size(scenario, field: str, record_every: int = 1) -> None:
+    """The run's duration is finite and its recorded trajectory fits in :data:`MAX_TRAJECTORY_BYTES`.
+
+    With ``--record-every K`` the run keeps ``ceil(steps / K) + 1`` configurations.
+    """
     steps, n = scenario.max_steps, scenario.n_robots
     if not math.isfinite(steps * scenario.dt):
         raise UsageError(f"dt: {scenario.dt:g} s times {field} {steps} overflows")
-    need = 2 * (steps + 1) * n * 2 * 8
+    kept = -(-steps // record_every) + 1
+    need = 2 * kept * n * 2 * 8
     if need > MAX_TRAJECTORY_BYTES:
-        most = MAX_TRAJECTORY_BYTES // (2 * n * 2 * 8) - 1
+        most = (MAX_TRAJECTORY_BYTES // (2 * n * 2 * 8) - 1) * record_every
+        hint = "" if most < 1 else f"at most {most:,} steps for {n:,} robots"
+        if record_every == 1:
+            hint += ", or keep fewer steps with --record-every K"
         raise UsageError(
-            f"{field}: {steps:,} steps of {n:,} robots need {need / 2**30:.1f} GiB of trajectory; "
-            f"at most {most:,} steps for {n:,} robots"
+            f"{field}: {steps:,} steps of {n:,} robots need {need / 2**30:.1f} GiB of trajectory; {hint.lstrip(', ')}"
         )
 
 
@@ -443,6 +453,7 @@ class _RunPlan:
     controller: Any
     options: dict
     out: Path
+    record_every: int = 1
 
 
 def _plan(args) -> _RunPlan:
@@ -457,7 +468,7 @@ def _plan(args) -> _RunPlan:
         controller = _checked_controller(args.controller, options, scenario)
     for w in caught:
         warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-    return _RunPlan(scenario, controller.name or args.controller, controller, options, out)
+    return _RunPlan(scenario, controller.name or args.controller, controller, options, out, args.record_every)
 
 
 # --------------------------------------------------------------------- progress and output
@@ -596,7 +607,9 @@ def _simulate(plan: _RunPlan, threads: int | None, show_progress: bool, quiet: b
         if threads is not None:
             set_threads(threads)
         with _stdout_silenced(quiet):
-            sim = Simulator(scenario, cast(Any, _OptionErrors(plan.controller, plan.options)))
+            sim = Simulator(
+                scenario, cast(Any, _OptionErrors(plan.controller, plan.options)), record_every=plan.record_every
+            )
             limit = sim.step_limit
             while sim.step_count < limit and not sim.done:
                 sim.step()
@@ -692,6 +705,8 @@ def _cmd_run(args) -> int:
     from .space3d.cli3d import run_3d, wants_3d  # standard library only
 
     if wants_3d(args.scenario):
+        if args.record_every != 1:
+            raise UsageError("--record-every: 3D scenarios record every step (not supported for them yet)")
         return run_3d(args)
     t_start = time.perf_counter()
     plan = _plan(args)  # everything validated before anything is written
@@ -834,6 +849,14 @@ def _add_run_parser(sub) -> None:
         type=_int_in("threads", 1, 4096),
         metavar="T",
         help="kernel threads for runs of >= 2,048 robots (default: all cores)",
+    )
+    p.add_argument(
+        "--record-every",
+        type=_int_in("record-every", 1, 10**9),
+        default=1,
+        metavar="K",
+        help="keep every K-th step in the trajectory files and pictures (always the first and the last; "
+        "metrics still cover every step; default 1)",
     )
     p.add_argument("--no-gif", action="store_true", help="skip animation.gif (the slowest file)")
     p.add_argument("--html", action="store_true", help="also write replay.html, the interactive replay page")

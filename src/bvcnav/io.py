@@ -3,7 +3,7 @@
 Layout of a result directory (what ``bvcnav run`` writes)::
 
     trajectory.npz   everything needed to rebuild the SimulationResult (no cells)
-    trajectory.csv   step,t,robot,x,y  -- one row per step per robot, (T+1)*N rows
+    trajectory.csv   step,t,robot,x,y  -- one row per recorded step per robot, M*N rows
                      (step,t,robot,x,y,theta for robots with headings, theta in rad)
     metrics.json     result.metrics + scenario, controller, status_counts, bvcnav_version
     *.png, *.gif     pictures (see :mod:`bvcnav.viz`)
@@ -17,12 +17,13 @@ file. ``metrics.json`` is written last: its presence means the run completed.
 ==================  ==============  =========================================
 key                 shape           meaning
 ==================  ==============  =========================================
-positions           (T+1, N, 2)     m, from the starts
+positions           (M, N, 2)       m, from the starts, at the recorded steps (M = T+1: every step)
+steps               (M,) int        step index of each row of positions (only when not every step was kept)
 starts, goals       (N, 2)          m
 status              (N,) str        ``reached`` / ``deadlock`` / ``timeout``
-targets             (T, N, 2)       m, the point each robot aimed at
-flagged_counts      (T,) int        robots flagged stuck after each step
-robot_regions       (T+1, N) int    region each cell was clipped from (regions / obstacles only)
+targets             (M-1, N, 2)     m, the point each robot aimed at in each recorded step but the last
+flagged_counts      (T,) int        robots flagged stuck after each step (every step)
+robot_regions       (M, N) int      region each cell was clipped from (regions / obstacles only)
 goal_history        (K, 4)          ``[step, robot, x, y]`` of every goal given (only when goals changed)
 step_times          (T,)            s, wall time of each step
 dt, safety_radius   ()              s, m
@@ -40,7 +41,7 @@ erode               () bool         whether the workspace is eroded by r_s
 robot_radii         (N,)            m, per-robot radii (mixed fleets only)
 robot_speeds        (N,)            m/s, per-robot top speeds (mixed fleets only)
 robot_weights       (N,)            per-robot weights (weighted cells only)
-headings            (T+1, N)        rad, heading at every configuration (differential drive only)
+headings            (M, N)          rad, heading at every recorded configuration (differential drive only)
 kinematics          () str          ``single_integrator`` or ``diff_drive`` (diff_drive only)
 max_turn_rate       ()              rad/s, the scenario's turn-rate limit (when given)
 robot_headings      (N,)            rad, the scenario's start headings, NaN: facing the first target
@@ -117,6 +118,7 @@ _REQUIRED_KEYS = {
     "controller": ("U", 0),
 }
 _OPTIONAL_KEYS = {
+    "steps": ("i", 1),
     "targets": ("f", 3),
     "flagged_counts": ("i", 1),
     "robot_regions": ("i", 2),
@@ -338,6 +340,9 @@ def save_trajectory_npz(result: SimulationResult, path) -> Path:
             arrays[f"{key}_offsets"] = np.cumsum([0] + [len(q) for q in polys]).astype(np.int64)
     arrays["erode"] = np.bool_(getattr(sc, "erode", False))
     arrays.update(_heading_arrays(result))
+    recorded = getattr(result, "recorded_steps", None)
+    if recorded is not None:  # record_every > 1: the kept steps
+        arrays["steps"] = np.asarray(recorded, dtype=np.int64)
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
@@ -389,12 +394,20 @@ def _heading_arrays(result: SimulationResult) -> dict[str, Any]:
     return out
 
 
+def _step_indices(result: SimulationResult) -> np.ndarray:
+    """(M,) step index of each row of ``result.positions``."""
+    recorded = getattr(result, "recorded_steps", None)
+    return np.arange(len(result.positions)) if recorded is None else np.asarray(recorded, dtype=np.int64)
+
+
 def save_trajectory_csv(result: SimulationResult, path) -> Path:
     """Write the positions as CSV ``step,t,robot,x,y``, atomically.
 
-    One row per step per robot, step-major: ``(T+1) * N`` rows after the
-    header. ``t`` in s, ``x, y`` in m. Results with headings (differential
-    drive) add a column ``theta`` (rad).
+    One row per recorded step per robot, step-major: ``M * N`` rows after
+    the header (``M = T+1`` when every step was kept; else ``step`` is the
+    kept step's index). ``t`` in s, ``x, y`` in m. Results with headings
+    (differential drive) add a column ``theta`` (rad). Written one step at a
+    time, so memory stays at one configuration's table.
 
     Parameters
     ----------
@@ -405,32 +418,21 @@ def save_trajectory_csv(result: SimulationResult, path) -> Path:
     -------
     Path
     """
-    pos = np.asarray(result.positions, dtype=float)
-    steps, n = pos.shape[:2]
-    step = np.repeat(np.arange(steps), n)
-    table = np.column_stack(
-        [
-            step,
-            step * result.scenario.dt,
-            np.tile(np.arange(n), steps),
-            pos.reshape(-1, 2),
-        ]
-    )
+    pos = result.positions
+    n = pos.shape[1]
     fmt, header = ["%d", "%.10g", "%d", "%.10g", "%.10g"], "step,t,robot,x,y"
     headings = getattr(result, "headings", None)
     if headings is not None:
-        table = np.column_stack([table, np.asarray(headings, dtype=float).reshape(-1)])
         fmt, header = [*fmt, "%.10g"], header + ",theta"
+    robot = np.arange(n)
     path = Path(path)
-    with atomic_path(path) as tmp:
-        np.savetxt(
-            tmp,
-            table,
-            fmt=fmt,
-            delimiter=",",
-            header=header,
-            comments="",
-        )
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
+        fh.write(header + "\n")
+        for k, step in enumerate(_step_indices(result)):
+            columns = [np.full(n, step), np.full(n, step * result.scenario.dt), robot, np.asarray(pos[k], dtype=float)]
+            if headings is not None:
+                columns.append(np.asarray(headings[k], dtype=float))
+            np.savetxt(fh, np.column_stack(columns), fmt=fmt, delimiter=",")
     return path
 
 
@@ -618,7 +620,9 @@ def load_result(path) -> SimulationResult:
     positions = saved["positions"].astype(float)
     if positions.shape[1:] != (n, 2) or len(positions) < 1 or not np.isfinite(positions).all():
         raise ValueError(f"{path}: positions: expected finite values of shape (T+1, {n}, 2), got {positions.shape}")
-    steps = len(positions) - 1
+    rows = len(positions)
+    recorded = _recorded_steps(path, saved, rows)
+    steps = rows - 1 if recorded is None else int(recorded[-1])  # T
     status = saved["status"]
     if status.shape != (n,) or not np.isin(status, _STATUSES).all():
         raise ValueError(f"{path}: status: expected {n} of {', '.join(_STATUSES)}")
@@ -633,8 +637,8 @@ def load_result(path) -> SimulationResult:
         positions=positions,
         status=status.astype("<U8"),
         metrics=_json_field(path, saved, "metrics"),
-        targets=_array_of_shape(path, saved, "targets", (steps, n, 2), np.empty((steps, n, 2)))
-        if steps
+        targets=_array_of_shape(path, saved, "targets", (rows - 1, n, 2), np.empty((rows - 1, n, 2)))
+        if rows > 1
         else np.empty((0, n, 2)),
         flagged_counts=_array_of_shape(path, saved, "flagged_counts", (steps,), np.zeros(steps, dtype=np.int64)),
         step_times=_array_of_shape(path, saved, "step_times", (steps,), np.zeros(steps)),
@@ -644,10 +648,24 @@ def load_result(path) -> SimulationResult:
             "deadlock": deadlock_options,
         },
         goal_history=_goal_history(path, saved),
-        regions=_array_of_shape(path, saved, "robot_regions", (steps + 1, n), np.zeros(0))
+        regions=_array_of_shape(path, saved, "robot_regions", (rows, n), np.zeros(0))
         if "robot_regions" in saved
         else None,
-        headings=_array_of_shape(path, saved, "headings", (steps + 1, n), np.zeros(0)).astype(float)
+        headings=_array_of_shape(path, saved, "headings", (rows, n), np.zeros(0)).astype(float)
         if "headings" in saved
         else None,
+        recorded_steps=recorded,
     )
+
+
+def _recorded_steps(path: Path, saved, rows: int) -> np.ndarray | None:
+    """The ``steps`` key: (rows,) increasing step indices from 0, or None when absent (every step)."""
+    if "steps" not in saved:
+        return None
+    s = saved["steps"].astype(np.int64)
+    if len(s) != rows or s[0] != 0 or np.any(np.diff(s) <= 0):
+        raise ValueError(
+            f"{path}: steps: expected {rows} increasing step indices from 0 (one per row of positions), "
+            f"got shape {s.shape}"
+        )
+    return s

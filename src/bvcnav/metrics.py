@@ -249,6 +249,9 @@ def run_metrics(
     navigation: dict,
     solver_failures: int,
     projections: int,
+    steps: int | None = None,
+    lengths: np.ndarray | None = None,
+    smoothness: dict | None = None,
 ) -> dict:
     """The metrics dict of a run (definitions in the module docstring).
 
@@ -256,8 +259,9 @@ def run_metrics(
     ----------
     scenario : Scenario
         Starts and goals of every robot that took part.
-    positions : (T+1, N, 2) array, m
-        NaN where a robot was absent.
+    positions : (M, N, 2) array, m
+        NaN where a robot was absent; every configuration (M = T+1) unless
+        ``steps``, ``path_lengths`` and ``smoothness`` are given.
     status : (N,) str array
         ``reached`` / ``deadlock`` / ``timeout``.
     min_distance, collisions, workspace_violations
@@ -268,11 +272,19 @@ def run_metrics(
     navigation : dict
         ``deadlock_events``, ``robots_ever_stuck`` (:meth:`Navigator.metrics`).
     solver_failures, projections : int
+    steps : int, optional
+        Steps run, T; default ``len(positions) - 1``.
+    lengths : (N,) array, m, optional
+        Travelled length of each robot over every step (measured during a
+        run whose ``positions`` keep only some steps); default from ``positions``.
+    smoothness : dict, optional
+        ``mean_sq_accel`` and ``mean_sq_jerk`` over every step, likewise.
     """
-    from .smoothness import smoothness  # numpy only; kept here to read the metric list in one place
+    from .smoothness import smoothness as smoothness_of  # numpy only; kept here to read the metric list in one place
 
-    steps = len(positions) - 1
-    lengths = path_lengths(positions)
+    if steps is None:
+        steps = len(positions) - 1
+    lengths = path_lengths(positions) if lengths is None else np.asarray(lengths, dtype=float)
     straight = float(np.linalg.norm(scenario.goals - scenario.starts, axis=1).sum())
     reached = status == "reached"
     success = bool(reached.all())
@@ -293,7 +305,7 @@ def run_metrics(
         "path_length_total": float(lengths.sum()),
         "path_length_ratio": float(lengths.sum() / straight) if straight > 0 else 1.0,
         "mean_step_ms": float(np.mean(step_times) * 1e3) if len(step_times) else 0.0,
-        **smoothness(positions, scenario.dt),
+        **(smoothness_of(positions, scenario.dt) if smoothness is None else smoothness),
         **navigation,
         "solver_failures": int(solver_failures),
         "projections": int(projections),

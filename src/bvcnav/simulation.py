@@ -35,6 +35,7 @@ from .metrics import COLLISION_TOL, fleet_separation, run_metrics, separation
 from .missions import Mission, mission_of
 from .navigation import DeadlockOptions, Navigator
 from .navigation.routing import NoRouteError
+from .recording import Recording, record_every_arg, record_to_arg
 from .scenarios.model import Scenario
 from .sensing import SensingModel
 from .threads import PARALLEL_MIN_N, use_threads
@@ -57,23 +58,25 @@ class SimulationResult:
     scenario : Scenario
     controller : str
         Controller name.
-    positions : (T+1, N, 2) float array, m
-        Positions at every step, from the starts.
+    positions : (M, N, 2) float array, m
+        Positions at the recorded steps (:attr:`recorded_steps`; every step,
+        M = T+1, by default), from the starts. A read-only memmap for runs
+        streamed to disk (``record_to``).
     status : (N,) array of str
         ``reached``, ``deadlock`` or ``timeout`` per robot.
     metrics : dict
         See :mod:`bvcnav.metrics` for the definitions.
-    targets : (T, N, 2) float array, m
-        The target point each robot aimed at in each step.
+    targets : (M-1, N, 2) float array, m
+        The target point each robot aimed at in each recorded step but the last.
     flagged_counts : (T,) int array
         Robots flagged stuck or without progress after each step.
     step_times : (T,) float array, s
         Wall time of each step.
     cells : list of Cells or None
-        Cells of every step (``record_cells=True``), ``cells[t]`` for ``positions[t]``.
+        Cells of every recorded step (``record_cells=True``), ``cells[k]`` for ``positions[k]``.
     options : dict
         ``controller_options`` and ``deadlock`` settings of the run.
-    regions : (T+1, N) int array or None
+    regions : (M, N) int array or None
         Region each robot's cell was clipped from at each configuration
         (worlds with regions or obstacles; -1 where a robot was absent), so
         the cells of any step can be recomputed exactly
@@ -82,9 +85,13 @@ class SimulationResult:
         ``[step, robot, x, y]`` each time a robot got a goal (step 0: its
         first, after an unlabelled assignment; later: missions, ``set_goals``,
         robots joining), in order; None when no goal ever changed.
-    headings : (T+1, N) float array or None, rad
-        Heading of every robot at every configuration (controllers of robots
-        with a heading, e.g. ``diffdrive``; NaN where a robot was absent).
+    headings : (M, N) float array or None, rad
+        Heading of every robot at every recorded configuration (controllers
+        of robots with a heading, e.g. ``diffdrive``; NaN where a robot was absent).
+    recorded_steps : (M,) int array or None
+        Step index of each row of ``positions`` when not every step was kept
+        (``record_every`` > 1): the multiples of K, the last step, and any
+        step at which :meth:`Simulator.result` was taken. None: every step.
     """
 
     scenario: Scenario
@@ -100,16 +107,26 @@ class SimulationResult:
     regions: np.ndarray | None = None
     goal_history: np.ndarray | None = None
     headings: np.ndarray | None = None
+    recorded_steps: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
         """Number of steps run, T."""
+        if self.recorded_steps is not None:
+            return int(self.recorded_steps[-1])
         return len(self.positions) - 1
 
     @property
+    def step_indices(self) -> np.ndarray:
+        """(M,) step index of each recorded configuration (``arange(T+1)`` when every step was kept)."""
+        if self.recorded_steps is not None:
+            return np.asarray(self.recorded_steps)
+        return np.arange(len(self.positions))
+
+    @property
     def times(self) -> np.ndarray:
-        """(T+1,) time of each recorded configuration, s."""
-        return np.arange(len(self.positions)) * self.scenario.dt
+        """(M,) time of each recorded configuration, s."""
+        return self.step_indices * self.scenario.dt
 
 
 @functools.cache
@@ -270,7 +287,15 @@ class Simulator:
     neighbours : {"auto", "kinetic", "triangle", "qhull", "all_pairs"}
         How each step finds the Voronoi neighbours (see :func:`simulate`).
     record_cells : bool
-        Keep the cells of every step for :meth:`result` (pictures).
+        Keep the cells of every recorded step for :meth:`result` (pictures).
+    record_every : int
+        Keep every K-th configuration (and the first and the last) for
+        :meth:`result`; metrics are still measured at every step.
+    record_to : str or Path, optional
+        Stream the recorded configurations and targets into this directory
+        (created) as they are made instead of keeping them in memory;
+        :meth:`result` then returns read-only memmaps of the files
+        (:mod:`bvcnav.recording`). Cells (``record_cells``) stay in memory.
     mission : Mission, optional
         Changes goals after every step (:mod:`bvcnav.missions`); default the
         scenario's own (waypoints, lifelong tasks, unlabelled goal swaps).
@@ -310,6 +335,8 @@ class Simulator:
         deadlock: DeadlockOptions | dict | None = None,
         neighbours: str = "auto",
         record_cells: bool = False,
+        record_every: int = 1,
+        record_to=None,
         mission: Mission | None = None,
         sensing: SensingModel | None = None,
         **options,
@@ -329,6 +356,8 @@ class Simulator:
         _kinetic_delaunay(neighbours, 0)  # validate the choice before any work
         self._neighbours = neighbours
         self._record_cells = bool(record_cells)
+        self._record_every = record_every_arg(record_every)
+        record_dir = record_to_arg(record_to)
         _warm_up()
         self.scenario = scenario
         self.world = World(scenario)
@@ -364,17 +393,21 @@ class Simulator:
         if use_threads(scenario.n_robots):
             _warm_up_threads()
         self.step_count = 0
-        self._traj: list[np.ndarray] = [self._p]
         h0 = self.controller.headings
-        self._headings_log: list[np.ndarray] | None = None if h0 is None else [np.array(h0, dtype=float)]
-        self._regions_log: list[np.ndarray] = []  # router regions of each configuration (regions worlds)
-        self._log_regions()
-        self._traj_ids: list[np.ndarray] = [self._ids]
-        self._targets_log: list[np.ndarray] = []
-        self._step_ids: list[np.ndarray] = []  # robots present in each step
+        # the recorded configurations: every K-th, in memory or streamed (bvcnav.recording)
+        self._rec = Recording(
+            self._record_every,
+            record_dir,
+            scenario.dt,
+            headings=h0 is not None,
+            regions=self._nav.router is not None,
+            cells=self._record_cells,
+            sensing=self._sensing,
+            scenario_of=lambda: self._current,
+        )
+        self._rec.start(self._p, self._ids, None if h0 is None else np.array(h0, dtype=float), self._regions_now())
         self._flagged_log: list[int] = []
         self._times: list[float] = []
-        self._cells_log: list[Cells] | None = [] if self._record_cells else None
         self._cells: Cells | None = None  # cells of the current positions and targets (cache)
         self._min_dist, self._collisions = np.inf, 0
         self._last_violations = self.world.violations(self._p)
@@ -444,10 +477,10 @@ class Simulator:
 
     # ------------------------------------------------------------ stepping
 
-    def _log_regions(self) -> None:
+    def _regions_now(self) -> np.ndarray | None:
+        """(N,) int32 router region of each robot now (worlds with regions), else None."""
         router = self._nav.router
-        if router is not None:
-            self._regions_log.append(router.region.astype(np.int32))
+        return None if router is None else router.region.astype(np.int32)
 
     def _graph(self, p: np.ndarray, lo: np.ndarray, hi: np.ndarray):
         return self._kinetic.neighbours(p, lo, hi, self._current.max_radius)
@@ -496,7 +529,7 @@ class Simulator:
         if positions is not None:
             p = _points_arg(positions, "positions", self.n_robots)
             self._p = p
-            self._traj[-1] = p
+            self._rec.measure_tail(self._ids, p)
             self._cells = None
             v = self.world.violations(p)
             self._violations += v - self._last_violations
@@ -520,18 +553,12 @@ class Simulator:
         self._violations += self._last_violations
         self._failures += out.solver_failures
         self._projections += out.projections
-        self._targets_log.append(targets)
-        self._step_ids.append(self._ids)
         self._flagged_log.append(int(self._nav.flagged.sum()))
-        if self._cells_log is not None:
-            assert cells is not None
-            self._cells_log.append(cells)
-        self._traj.append(p_next)
-        if self._headings_log is not None:
-            h = out.headings if out.headings is not None else ctrl.headings
-            self._headings_log.append(np.array(h, dtype=float))
-        self._traj_ids.append(self._ids)
-        self._log_regions()
+        self._rec.log_step(targets, self._ids, cells)
+        h = None
+        if self._rec.headings is not None:
+            h = np.array(out.headings if out.headings is not None else ctrl.headings, dtype=float)
+        self._rec.push(p_next, self._ids, self._next_id, h, self._regions_now())
         self._p = p_next
         self._cells = None
         self.step_count += 1
@@ -639,12 +666,12 @@ class Simulator:
             self._fleet_of[a].extend(getattr(self._current, f"robot_{a}")[n:].tolist())
         self._next_id += len(s)
         self._ids = np.concatenate([self._ids, new_ids])
-        self._traj[-1], self._traj_ids[-1] = p, self._ids  # they are there from this time on
-        if self._headings_log is not None and self.controller.headings is not None:
-            self._headings_log[-1] = np.array(self.controller.headings, dtype=float)
-        if self._regions_log:
-            self._regions_log.pop()
-            self._log_regions()
+        tail: dict = {"positions": p, "ids": self._ids}  # they are there from this time on
+        if self._rec.headings is not None and self.controller.headings is not None:
+            tail["headings"] = np.array(self.controller.headings, dtype=float)
+        if self._rec.regions is not None:
+            tail["regions"] = self._regions_now()
+        self._rec.set_tail(**tail)
         v = self.world.violations(p)
         self._violations += v - self._last_violations
         self._last_violations = v
@@ -758,7 +785,9 @@ class Simulator:
 
         With robots added or removed, ``positions`` has one column per robot
         that ever took part (its id, :attr:`ids`), NaN while it was absent,
-        and ``scenario`` lists their first positions and last goals.
+        and ``scenario`` lists their first positions and last goals. With
+        ``record_every`` > 1 the current step is kept from now on (so a
+        result taken mid-run stays valid), and the metrics cover every step.
         """
         p = self._p
         if self._current.radii is None:
@@ -771,10 +800,16 @@ class Simulator:
         min_norm = min(self._min_norm, lam)
         sc = self.scenario
         status_now = self._final_status()
+        rec = self._rec
+        rec.pin()
         positions, targets, regions, result_sc, status = self._padded(status_now)
         cells_log = None
-        if self._cells_log is not None:
-            cells_log = [*self._cells_log, self._compute_cells(p, self._nav.targets(p))]
+        if rec.cells is not None:
+            cells_log = [*rec.cells, self._compute_cells(p, self._nav.targets(p))]
+        motion = rec.motion_with_tail(self._next_id)
+        online: dict = {}
+        if motion is not None:  # thinned or streamed rows: motion measured at every step
+            online = {"lengths": motion.lengths, "smoothness": motion.smoothness()}
         metrics = run_metrics(
             result_sc,
             positions,
@@ -787,11 +822,18 @@ class Simulator:
             navigation=self._nav.metrics(),
             solver_failures=self._failures,
             projections=self._projections,
+            steps=self.step_count,
+            **online,
         )
         if self.mission is not None:
             metrics.update(self.mission.metrics(self))
         if self._sensing is not None:
-            metrics.update(self._sensing.metrics(positions, self._current))
+            if motion is not None:
+                metrics.update(motion.collision_rates())
+            else:
+                metrics.update(self._sensing.metrics(positions, self._current))
+        kept = np.array(rec.steps, dtype=np.int64)
+        every_step = len(kept) == self.step_count + 1
         return SimulationResult(
             scenario=result_sc if result_sc is not None else sc,
             controller=self.controller.name or type(self.controller).__name__,
@@ -806,7 +848,13 @@ class Simulator:
             regions=regions,
             goal_history=self._goal_history(),
             headings=self._padded_headings(),
+            recorded_steps=None if every_step else kept,
         )
+
+    @property
+    def recorded_rows(self) -> int:
+        """Configurations and targets held in memory by the recording (0 when streaming to disk)."""
+        return self._rec.in_memory_rows()
 
     def _goal_history(self) -> np.ndarray | None:
         """(K, 4) ``[step, robot, x, y]`` of every goal given, or None if goals never changed."""
@@ -814,40 +862,32 @@ class Simulator:
             return None
         return np.concatenate(self._goal_events)
 
+    def _uniform_fleet(self) -> bool:
+        """Whether every recorded row holds the initial robots, in order."""
+        return self._rec.uniform and self._next_id == self.scenario.n_robots
+
     def _padded_headings(self) -> np.ndarray | None:
-        """(T+1, N) headings over every robot that took part (NaN while absent), or None."""
-        log = self._headings_log
+        """(M, N) headings over every robot that took part (NaN while absent), or None."""
+        log = self._rec.headings
         if log is None:
             return None
-        if all(len(h) == len(log[0]) for h in log) and self._next_id == self.scenario.n_robots:
-            return np.stack(log)
-        out = np.full((len(log), self._next_id), np.nan)
-        for t, (ids, h) in enumerate(zip(self._traj_ids, log)):
-            out[t, ids] = h
-        return out
+        if self._uniform_fleet():
+            return log.stacked()
+        return log.padded(self._rec.ids, self._next_id, np.nan, "headings_padded.npy")
 
     def _padded(self, status_now: np.ndarray):
         """Trajectory, targets, scenario and status over every robot that took part."""
-        n0 = self.scenario.n_robots
-        if all(ids is self._traj_ids[0] for ids in self._traj_ids) and self._next_id == n0:
-            positions = np.stack(self._traj)
-            empty = np.empty((0, n0, 2))
-            targets = np.stack(self._targets_log) if self._targets_log else empty
+        rec = self._rec
+        if self._uniform_fleet():
+            positions = rec.positions.stacked()
+            targets = rec.targets.stacked() if len(rec.targets) else np.empty((0, self.scenario.n_robots, 2))
             sc = self.scenario if self._current is self.scenario else self.scenario.replace(goals=self._current.goals)
-            regions = np.stack(self._regions_log) if self._regions_log else None
+            regions = None if rec.regions is None else rec.regions.stacked()
             return positions, targets, regions, sc, status_now
         m = self._next_id
-        positions = np.full((len(self._traj), m, 2), np.nan)
-        for t, (ids, q) in enumerate(zip(self._traj_ids, self._traj)):
-            positions[t, ids] = q
-        targets = np.full((len(self._targets_log), m, 2), np.nan)
-        for t, (ids, q) in enumerate(zip(self._step_ids, self._targets_log)):
-            targets[t, ids] = q
-        regions = None
-        if self._regions_log:
-            regions = np.full((len(self._traj), m), -1, dtype=np.int32)
-            for t, (ids, r) in enumerate(zip(self._traj_ids, self._regions_log)):
-                regions[t, ids] = r
+        positions = rec.positions.padded(rec.ids, m, np.nan, "positions_padded.npy")
+        targets = rec.targets.padded(rec.target_ids, m, np.nan, "targets_padded.npy")
+        regions = None if rec.regions is None else rec.regions.padded(rec.ids, m, -1, "regions_padded.npy")
         status = np.empty(m, dtype="<U8")
         for i, s in self._left.items():
             status[i] = s
@@ -864,6 +904,8 @@ def simulate(
     *,
     max_steps: int | None = None,
     record_cells: bool = False,
+    record_every: int = 1,
+    record_to=None,
     deadlock: DeadlockOptions | dict | None = None,
     progress: Callable[[int, int], None] | None = None,
     neighbours: str = "auto",
@@ -882,7 +924,13 @@ def simulate(
         Overrides ``scenario.max_steps`` (a lifelong scenario runs for its
         ``duration_s`` by default).
     record_cells : bool
-        Keep the cells of every step in the result (for pictures).
+        Keep the cells of every recorded step in the result (for pictures).
+    record_every : int
+        Keep every K-th configuration (always the first and the last); the
+        metrics still cover every step (see :class:`Simulator`).
+    record_to : str or Path, optional
+        Stream the recorded configurations into this directory instead of
+        memory; the result's arrays are memmaps of its files.
     deadlock : DeadlockOptions or dict, optional
         Deadlock detection / right-hand rule settings.
     progress : callable(step, max_steps), optional
@@ -922,6 +970,8 @@ def simulate(
         deadlock=deadlock,
         neighbours=neighbours,
         record_cells=record_cells,
+        record_every=record_every,
+        record_to=record_to,
         sensing=sensing,
         **options,
     )

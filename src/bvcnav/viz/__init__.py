@@ -177,7 +177,8 @@ def plot_trajectories(result, ax=None, *, view=None):
     _draw_goal_changes(ax, result)
     counts = {s: int(np.count_nonzero(np.asarray(result.status) == s)) for s in ("reached", "deadlock", "timeout")}
     summary = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
-    scene.title.set_text(f"{display_name(result.scenario.name)}: trajectories, {last} steps ({summary})")
+    steps = getattr(result, "steps", last)  # steps run (rows are the kept steps with record_every)
+    scene.title.set_text(f"{display_name(result.scenario.name)}: trajectories, {steps} steps ({summary})")
     ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
     return ax
 

@@ -313,5 +313,7 @@ class SceneArtists:
             self.trails.set_segments(list(pos[first : step + 1].transpose(1, 0, 2)) if step > first else [])
             changed.append(self.trails)
         sc = self.result.scenario
-        self.title.set_text(f"{display_name(sc.name)}: t = {step * sc.dt:.1f} s (step {step}/{len(pos) - 1})")
+        k = int(self.result.step_indices[step]) if hasattr(self.result, "step_indices") else step  # kept steps
+        last = int(self.result.steps) if hasattr(self.result, "step_indices") else len(pos) - 1
+        self.title.set_text(f"{display_name(sc.name)}: t = {k * sc.dt:.1f} s (step {k}/{last})")
         return changed
