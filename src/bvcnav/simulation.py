@@ -369,15 +369,19 @@ class Simulator:
         self._p = np.array(scenario.starts, dtype=float)
         self._ids = np.arange(scenario.n_robots)
         self._next_id = scenario.n_robots
-        self._start_of = {int(i): s for i, s in zip(self._ids, self._p.copy())}
-        self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(scenario.goals, dtype=float))}
+        # (ids, 2) first position and last goal of every robot that took part, row = id (arrays, not
+        # per-robot objects: a million robots' rows as Python objects cost 0.5 GB)
+        self._start_of = self._p.copy()
+        self._goal_of = np.array(scenario.goals, dtype=float)
         # per-id radius, speed and weight of every robot that took part (mixed fleets)
-        self._fleet_of = {a: list(getattr(scenario, f"robot_{a}")) for a in ("radii", "speeds", "weights")}
+        self._fleet_of = {
+            a: np.array(getattr(scenario, f"robot_{a}"), dtype=float) for a in ("radii", "speeds", "weights")
+        }
         self._min_norm = np.inf
         self._left: dict[int, str] = {}  # id -> status when it was removed
         if scenario.assignment == "unlabelled":
             self._current = scenario.replace(goals=_unlabelled_goals(scenario))
-            self._goal_of = {int(i): g for i, g in zip(self._ids, np.array(self._current.goals, dtype=float))}
+            self._goal_of = np.array(self._current.goals, dtype=float)
         self._nav = Navigator(self._current, self._deadlock, world=self.world)
         #: [step, robot id, x, y] of every goal a robot was given
         self._goal_events: list[np.ndarray] = [
@@ -617,8 +621,7 @@ class Simulator:
             ) from None
         self._current = current
         self._cells = None
-        for r in rows:
-            self._goal_of[int(self._ids[r])] = new_goals[r]
+        self._goal_of[self._ids[rows]] = new_goals[rows]
         self._log_goals(rows, new_goals[rows])
 
     def _check_goals(self, goals: np.ndarray, rows: np.ndarray) -> None:
@@ -663,7 +666,7 @@ class Simulator:
         extra = {"radii": radii, "speeds": speeds, "weights": weights}
         self._rebuild(p, np.vstack([self._current.goals, g]), carry, carry < 0, extra)
         for a in extra:
-            self._fleet_of[a].extend(getattr(self._current, f"robot_{a}")[n:].tolist())
+            self._fleet_of[a] = np.concatenate([self._fleet_of[a], getattr(self._current, f"robot_{a}")[n:]])
         self._next_id += len(s)
         self._ids = np.concatenate([self._ids, new_ids])
         tail: dict = {"positions": p, "ids": self._ids}  # they are there from this time on
@@ -675,8 +678,8 @@ class Simulator:
         v = self.world.violations(p)
         self._violations += v - self._last_violations
         self._last_violations = v
-        for i, a, b in zip(new_ids, s, g):
-            self._start_of[int(i)], self._goal_of[int(i)] = a, b
+        self._start_of = np.concatenate([self._start_of, s])  # rows new_ids
+        self._goal_of = np.concatenate([self._goal_of, g])
         self._log_goals(np.arange(n, n + len(s)), g)
         return new_ids
 
@@ -892,8 +895,7 @@ class Simulator:
         for i, s in self._left.items():
             status[i] = s
         status[self._ids] = status_now
-        starts = np.array([self._start_of[i] for i in range(m)])
-        goals = np.array([self._goal_of[i] for i in range(m)])
+        starts, goals = self._start_of[:m], self._goal_of[:m]
         fleet = {a: self._fleet_of[a] for a in ("radii", "speeds", "weights") if getattr(self._current, a) is not None}
         return positions, targets, regions, _unchecked_scenario(self.scenario, starts, goals, fleet), status
 
