@@ -202,3 +202,22 @@ def test_view_help_imports_no_heavy_module():
         [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(SRC)}
     )
     assert proc.stdout.strip() == "[0, 2, 2] []", proc.stderr
+
+
+def test_thinned_runs_carry_their_step_indices_and_stall_per_step():
+    """record_every K: the page data maps rows to steps; the stall fallback measures per step, not per row."""
+    from bvcnav.viz.replay import _stall_flags, replay_payload
+
+    sc = scenarios.circle(n=10)
+    full = simulate(sc)
+    thin = simulate(sc, record_every=4)
+    data = replay_payload(thin)
+    assert data["meta"]["row_steps"] == [int(s) for s in thin.step_indices]
+    assert data["meta"]["row_steps"][-1] == full.steps
+    assert replay_payload(full)["meta"]["row_steps"] is None
+    p = np.asarray(thin.positions)
+    reached = np.zeros(p.shape[:2], dtype=bool)
+    stalled = _stall_flags(thin, reached)
+    # a robot moving at full speed over 4 steps is not stalled, though it moved 4 steps per row
+    moving = np.linalg.norm(np.diff(p, axis=0), axis=2) > 0.5 * sc.max_speed * sc.dt * 4
+    assert not stalled[1:][moving].any()

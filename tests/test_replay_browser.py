@@ -366,3 +366,23 @@ def test_differential_drive_runs_show_their_headings(browser, tmp_path, circle_d
     np.testing.assert_allclose(got, headings[k], atol=1e-6)
     open_page(browser, circle_dir)
     assert not browser.execute_script("return window.bvcReplay.hasHeadings")
+
+
+def test_thinned_runs_show_true_step_numbers(browser, tmp_path):
+    """``--record-every 5``: the page's rows are every 5th step; the counter shows the true step."""
+    from selenium.webdriver.common.by import By
+
+    out = _run(tmp_path / "thin", "circle", "--n", "12", "--record-every", "5")
+    log = open_page(browser, out)
+    assert not [e for e in log if e["level"] in ("SEVERE", "WARNING")], log
+    with np.load(out / "trajectory.npz") as saved:
+        steps, positions = saved["steps"], saved["positions"]
+    assert len(steps) == len(positions) and np.all(np.diff(steps)[:-1] == 5)
+    rows = len(positions) - 1
+    for k in (0, 3, rows):
+        _set_slider(browser, k)
+        shown = np.array(browser.execute_script("return window.bvcReplay.positionsAt()")).reshape(-1, 2)
+        np.testing.assert_allclose(shown, positions[k], rtol=2e-7, atol=0)
+        assert browser.find_element(By.ID, "counter").text.startswith(f"step {steps[k]} / {steps[-1]}")
+    page = browser.execute_script("const r = window.bvcReplay; return r.statusAt(r.steps)")
+    assert set(page) == {2}, "every robot is shown arrived at the last recorded step"

@@ -273,7 +273,11 @@ def trajectories_figure(result, *, dpi: int = 100, size: float = 6.0):
 def _trail_steps(result, trail_seconds: float | None) -> int | None:
     if trail_seconds is None and result.scenario.n_robots > 30:
         trail_seconds = 10.0
-    return None if trail_seconds is None else max(1, round(trail_seconds / result.scenario.dt))
+    if trail_seconds is None:
+        return None
+    rows = np.asarray(result.step_indices)  # recorded steps (every K-th with record_every K)
+    row_dt = result.scenario.dt * (rows[-1] - rows[0]) / max(len(rows) - 1, 1) if len(rows) > 1 else result.scenario.dt
+    return max(1, round(trail_seconds / max(row_dt, result.scenario.dt)))  # in recorded rows
 
 
 def animation_job(

@@ -146,7 +146,8 @@ def _stall_flags(result, reached: np.ndarray) -> np.ndarray:
     sc = result.scenario
     opt = _deadlock_options(result)
     p = np.asarray(result.positions, dtype=float)
-    moved = np.linalg.norm(np.diff(p, axis=0), axis=2)
+    # mean distance per step between recorded rows (record_every K > 1 keeps every K-th step)
+    moved = np.linalg.norm(np.diff(p, axis=0), axis=2) / np.diff(_row_steps(result))[:, None]
     stalled = np.zeros(p.shape[:2], dtype=bool)
     with np.errstate(invalid="ignore"):
         stalled[1:] = (moved < opt.stall_speed_fraction * sc.max_speed * sc.dt) & ~reached[1:]
@@ -154,6 +155,13 @@ def _stall_flags(result, reached: np.ndarray) -> np.ndarray:
     t = np.arange(len(p))[:, None]
     last_break = np.maximum.accumulate(np.where(stalled, 0, t), axis=0)
     return (t - last_break) >= max(opt.stall_steps, 1)
+
+
+def _row_steps(result) -> np.ndarray:
+    """(T+1,) step index of each recorded row (``arange`` unless ``record_every`` thinned the run)."""
+    recorded = getattr(result, "recorded_steps", None)
+    n_rows = len(np.asarray(result.positions))
+    return np.arange(n_rows) if recorded is None else np.asarray(recorded, dtype=np.int64)
 
 
 def step_status(result) -> tuple[np.ndarray, str]:
@@ -327,6 +335,8 @@ def replay_payload(result, cells_every: int | None = None) -> dict:
             "n": n,
             "steps": steps,
             "dt": float(sc.dt),
+            # step index of each row when the run kept every K-th step only (else null)
+            "row_steps": None if getattr(result, "recorded_steps", None) is None else _row_steps(result).tolist(),
             "safety_radius": float(sc.safety_radius),
             "max_speed": float(sc.max_speed),
             "goal_tolerance": float(sc.goal_tolerance),

@@ -9,6 +9,10 @@
   const N = meta.n;
   const T = meta.steps;
   const dt = meta.dt;
+  // rows are recorded steps: every step, or every K-th (meta.row_steps, record_every K > 1)
+  const rowSteps = meta.row_steps;
+  const stepOf = (k) => (rowSteps ? rowSteps[k] : k);
+  const rowDt = rowSteps && rowSteps.length > 1 ? (dt * rowSteps[rowSteps.length - 1]) / (rowSteps.length - 1) : dt;
 
   function decode(text, Type) {
     const bin = atob(text);
@@ -414,7 +418,7 @@
 
   function updateText(k) {
     slider.value = String(k);
-    $("counter").textContent = `step ${k} / ${T} \u00b7 t = ${(k * dt).toFixed(1)} s`;
+    $("counter").textContent = `step ${stepOf(k)} / ${stepOf(T)} \u00b7 t = ${(stepOf(k) * dt).toFixed(1)} s`;
     const counts = [0, 0, 0, 0];
     for (let i = 0; i < N; i++) counts[S[k * N + i]]++;
     $("legend").innerHTML = [0, 1, 2]
@@ -431,7 +435,7 @@
     if (code !== 3) {
       const x = px(k, i);
       const y = py(k, i);
-      const speed = k > 0 ? Math.hypot(x - px(k - 1, i), y - py(k - 1, i)) / dt : 0;
+      const speed = k > 0 ? Math.hypot(x - px(k - 1, i), y - py(k - 1, i)) / ((stepOf(k) - stepOf(k - 1)) * dt) : 0;
       const [j, dnn] = nearestNeighbour(k, i);
       const s = cellIndex(k);
       const tx = cellTargets[(s * N + i) * 2];
@@ -457,7 +461,7 @@
     const m = meta.metrics;
     const rows = [
       `controller  ${meta.controller}`,
-      `robots      ${N}, ${T} steps of ${dt} s`,
+      `robots      ${N}, ${stepOf(T)} steps of ${dt} s${rowSteps ? ` (${T + 1} recorded)` : ""}`,
       `r_s         ${meta.safety_radius} m, max speed ${meta.max_speed} m/s`,
       `min dist    ${fmt(m.min_distance, 4)} m, collisions ${m.collisions}`,
       `makespan    ${m.makespan_s === null || m.makespan_s === undefined ? "-" : fmt(m.makespan_s, 1) + " s"}`,
@@ -548,7 +552,7 @@
       if (lastFrame !== null) {
         const elapsed = now - lastFrame;
         record(perf.interval, elapsed);
-        state.cursor += (elapsed / 1000) * (parseFloat(speedSelect.value) / dt);
+        state.cursor += (elapsed / 1000) * (parseFloat(speedSelect.value) / rowDt);
         if (state.cursor >= T) {
           state.cursor = T;
           setPlaying(false);
@@ -620,7 +624,7 @@
     slider.addEventListener("input", () => setStep(slider.value));
     playButton.addEventListener("click", () => setPlaying(!state.playing));
     const speeds = [0.25, 0.5, 1, 2, 5, 10, 20, 50, 100, 200];
-    const wanted = (T * dt) / 20; // the whole run in about 20 s
+    const wanted = (T * rowDt) / 20; // the whole run in about 20 s
     let best = speeds[0];
     for (const v of speeds) if (Math.abs(Math.log(v / wanted)) < Math.abs(Math.log(best / wanted))) best = v;
     for (const v of speeds) {
@@ -631,7 +635,7 @@
       speedSelect.appendChild(o);
     }
     speedSelect.dataset.default = String(best);
-    const tenSeconds = Math.max(1, Math.round(10 / dt));
+    const tenSeconds = Math.max(1, Math.round(10 / rowDt));
     trailSelect.options[0].value = String(tenSeconds);
     trailSelect.options[1].value = String(6 * tenSeconds);
     trailSelect.value = N <= 30 ? "all" : String(tenSeconds);
