@@ -79,6 +79,21 @@ class UnicycleLimits:
     max_turn_accel: float | None = None
     reverse: bool = False
 
+    def speed_cap(self, dt: float) -> np.ndarray | float:
+        """Largest ``|v|`` from which a stop is one step away: ``min(max_speed, max_accel dt)``.
+
+        With a deceleration limit, a robot whose cell shrinks to its own
+        position must still be able to stop (turning in place never moves the
+        centre). One-step cells promise nothing about the next cell, so a
+        braking manoeuvre longer than one step cannot be kept inside them;
+        capping the speed at ``max_accel dt`` makes ``v = 0`` always
+        reachable, so every shortening of an arc (down to a stop) stays
+        within the acceleration limit.
+        """
+        if self.max_accel is None:
+            return self.max_speed
+        return np.minimum(self.max_speed, self.max_accel * dt)
+
 
 def wrap_angle(a):
     """Angles wrapped to ``[-pi, pi)`` rad (array_like in, float64 array out)."""
@@ -101,6 +116,9 @@ def _as_vector(value, name: str, n: int) -> np.ndarray:
 def clip_commands(v, omega, limits: UnicycleLimits, dt: float, v_prev=None, omega_prev=None):
     """Commands clipped to the speed, turn-rate and (optional) acceleration limits.
 
+    The speed limit is :meth:`UnicycleLimits.speed_cap` (``max_speed``, or
+    ``max_accel dt`` if smaller: a stop is always one step away).
+
     Parameters
     ----------
     v, omega : (N,) array_like, m/s and rad/s
@@ -115,7 +133,7 @@ def clip_commands(v, omega, limits: UnicycleLimits, dt: float, v_prev=None, omeg
     """
     v = np.array(v, dtype=float)
     w = np.array(omega, dtype=float)
-    vmax = np.broadcast_to(np.asarray(limits.max_speed, dtype=float), v.shape)
+    vmax = np.broadcast_to(np.asarray(limits.speed_cap(dt), dtype=float), v.shape)
     lo = -vmax if limits.reverse else np.zeros_like(vmax)
     if limits.max_accel is not None and v_prev is not None:
         vp = np.asarray(v_prev, dtype=float)

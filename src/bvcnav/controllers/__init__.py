@@ -80,3 +80,6 @@ from .diffdrive import DiffDriveController  # noqa: E402
 
 register_controller("diffdrive", DiffDriveController)
 from . import baselines as _baselines  # noqa: F401,E402  (registers orca, cbf, apf, straight and X+shield)
+from .diffdrive_mpc import DiffDriveMPCController  # noqa: E402
+
+register_controller("diffdrive_mpc", DiffDriveMPCController)

@@ -23,10 +23,13 @@ an empty cell, turns or stops. Every point of every arc is then in the
 robot's cell, so pairs stay ``>= 2 r_s`` apart at every instant of the step
 (Lemma 1 of Zhou et al., applied along the arc).
 
-Acceleration limits (optional) shape the nominal command; the safety scaling
-may brake harder than ``max_accel`` (counted in ``diagnostics``): a hard
-acceleration limit together with a hard cell constraint needs a stopping
-distance, which one-step cells do not provide (Zhou et al., Sec. V).
+Acceleration limits (optional) hold for every executed command: with
+``max_accel`` the speed is capped at ``max_accel dt`` so that a stop (the
+shortest shortening) is always one step away; one-step cells give no room for
+a longer braking manoeuvre (Zhou et al., Sec. V: stopping distances can make
+collisions unavoidable). With ``max_turn_accel`` the turn rate is first
+limited, then only the speed is scaled (the arc shrunk about the robot's
+position: still monotone, still inside).
 """
 
 from __future__ import annotations
@@ -42,15 +45,19 @@ from ..tolerances import INSIDE_TOL
 from ..unicycle import UnicycleLimits, _chord, arc_violation_one, clip_commands, wrap_angle
 from .base import Controller, StepInput, StepOutput
 
-__all__ = ["DiffDriveController", "diffdrive_commands", "first_headings", "safe_arcs"]
+__all__ = ["DiffDriveController", "diffdrive_commands", "first_headings", "safe_arcs", "scenario_limits"]
 
 #: Bisection steps on the arc scale: 2^-40 of one step's arc length.
 _BISECTIONS = 40
 
 
 @njit(cache=True)
-def _safe_arcs_kernel(vertices, offsets, p, theta, v, w, dt, tol, out_p, out_theta, out_v, out_w):
-    """Scale (v, w) per robot to the longest safe arc prefix; returns the number of robots shortened."""
+def _safe_arcs_kernel(vertices, offsets, p, theta, v, w, dt, tol, scale_turn, out_p, out_theta, out_v, out_w):
+    """Scale (v, w) per robot to the longest safe arc; returns the number of robots shortened.
+
+    ``scale_turn``: scale ``(v, w)`` together (a prefix of the arc); else scale
+    ``v`` only (the arc shrunk about the robot's position, same heading change).
+    """
     shortened = 0
     for i in range(p.shape[0]):
         a = offsets[i]
@@ -73,12 +80,14 @@ def _safe_arcs_kernel(vertices, offsets, p, theta, v, w, dt, tol, out_p, out_the
                     hi = 1.0
                     for _ in range(_BISECTIONS):
                         mid = 0.5 * (lo + hi)
-                        if arc_violation_one(vertices, a, k, px, py, theta[i], mid * vi, mid * wi, dt) <= allowed:
+                        wm = mid * wi if scale_turn else wi
+                        if arc_violation_one(vertices, a, k, px, py, theta[i], mid * vi, wm, dt) <= allowed:
                             lo = mid
                         else:
                             hi = mid
                     vi *= lo
-                    wi *= lo
+                    if scale_turn:
+                        wi *= lo
         dx, dy = _chord(theta[i], vi, wi, dt)
         out_p[i, 0] = p[i, 0] + dx
         out_p[i, 1] = p[i, 1] + dy
@@ -88,8 +97,14 @@ def _safe_arcs_kernel(vertices, offsets, p, theta, v, w, dt, tol, out_p, out_the
     return shortened
 
 
-def safe_arcs(cells, positions, headings, v, omega, dt: float):
+def safe_arcs(cells, positions, headings, v, omega, dt: float, scale_turn: bool = True):
     """Shorten each robot's arc until all of it lies in its cell, then integrate it exactly.
+
+    Both ways of shortening are monotone, so a bisection finds the longest
+    safe one: scaling ``(v, omega)`` together gives a prefix of the arc;
+    scaling ``v`` alone shrinks the whole arc about the robot's position
+    (``dp(s; c v, omega) = c dp(s; v, omega)``), and a convex cell containing
+    the position and the arc contains the shrunk arc.
 
     Parameters
     ----------
@@ -100,6 +115,9 @@ def safe_arcs(cells, positions, headings, v, omega, dt: float):
     v, omega : (N,) array_like, m/s and rad/s
         Wanted commands (already within the robot's limits).
     dt : float, s
+    scale_turn : bool
+        Shorten by scaling ``(v, omega)`` together (default), or ``v`` only
+        (keeps ``omega``, so a turn-acceleration limit met by ``omega`` stays met).
 
     Returns
     -------
@@ -119,7 +137,9 @@ def safe_arcs(cells, positions, headings, v, omega, dt: float):
     vv = _as_vector(v, "v", n)
     ww = _as_vector(omega, "omega", n)
     out_p, out_th, out_v, out_w = np.empty_like(p), np.empty(n), np.empty(n), np.empty(n)
-    k = _safe_arcs_kernel(vertices, offsets, p, th, vv, ww, float(dt), INSIDE_TOL, out_p, out_th, out_v, out_w)
+    k = _safe_arcs_kernel(
+        vertices, offsets, p, th, vv, ww, float(dt), INSIDE_TOL, bool(scale_turn), out_p, out_th, out_v, out_w
+    )
     return out_p, wrap_angle(out_th), out_v, out_w, int(k)
 
 
@@ -144,7 +164,7 @@ def diffdrive_commands(positions, headings, aims, limits: UnicycleLimits, dt: fl
     e = np.asarray(aims, dtype=float) - np.asarray(positions, dtype=float)
     d = np.hypot(e[:, 0], e[:, 1])
     alpha = wrap_angle(np.arctan2(e[:, 1], e[:, 0]) - np.asarray(headings, dtype=float))
-    vmax = np.broadcast_to(np.asarray(limits.max_speed, dtype=float), d.shape)
+    vmax = np.broadcast_to(np.asarray(limits.speed_cap(dt), dtype=float), d.shape)
     wmax = float(limits.max_turn_rate)
     sin_a = np.sin(alpha)
     small = np.abs(alpha) < 1e-6
@@ -157,7 +177,10 @@ def diffdrive_commands(positions, headings, aims, limits: UnicycleLimits, dt: fl
     v, w = v * scale, w * scale
     turn = np.abs(alpha) > turn_angle
     v = np.where(turn, 0.0, v)
-    w = np.where(turn, np.clip(alpha / dt, -wmax, wmax), w)
+    spin = alpha / dt
+    if limits.max_turn_accel is not None:  # slow enough to stop turning at the heading: |w| <= sqrt(2 a |alpha|)
+        spin = np.sign(alpha) * np.minimum(np.abs(spin), np.sqrt(2.0 * limits.max_turn_accel * np.abs(alpha)))
+    w = np.where(turn, np.clip(spin, -wmax, wmax), w)
     # at the aim (to rounding of the step): stand still
     still = d <= 1e-12 * np.maximum(1.0, np.abs(np.asarray(positions, dtype=float)).max(axis=1))
     return np.where(still, 0.0, v), np.where(still, 0.0, w)
@@ -190,7 +213,12 @@ class DiffDriveController(Controller):
         rad in ``(0, pi/2)``; heading errors above it turn in place (default pi/8: measured
         best of pi/16..1.4 rad on the intersection, the 100-robot circle and random(50) crowds).
     max_accel, max_turn_accel : float, optional
-        m/s^2 and rad/s^2 limits on the nominal command (None: unlimited).
+        m/s^2 and rad/s^2 acceleration limits; default the scenario's
+        ``max_acceleration`` / ``max_turn_acceleration`` (None there: unlimited).
+        With ``max_accel`` the speed is capped at ``max_accel dt`` (a stop is one
+        step away, :meth:`~bvcnav.unicycle.UnicycleLimits.speed_cap`); with
+        ``max_turn_accel`` an unsafe arc is shortened by its speed only, keeping
+        ``omega``. Both limits then hold for every executed command.
 
     Attributes
     ----------
@@ -225,10 +253,7 @@ class DiffDriveController(Controller):
 
     def reset(self, scenario: Scenario) -> None:
         super().reset(scenario)
-        turn = self.max_turn_rate
-        if turn is None:
-            turn = getattr(scenario, "max_turn_rate", None) or default_turn_rate(scenario)
-        self.limits = UnicycleLimits(scenario.robot_speeds, float(turn), self.max_accel, self.max_turn_accel)
+        self.limits = scenario_limits(scenario, self.max_turn_rate, self.max_accel, self.max_turn_accel)
         h = first_headings(scenario)
         if self._last is not None:  # the fleet changed: robots still where they were keep their headings
             where = {tuple(q): t for q, t in zip(*self._last)}
@@ -237,26 +262,46 @@ class DiffDriveController(Controller):
         self.v = np.zeros(scenario.n_robots)
         self.omega = np.zeros(scenario.n_robots)
         self.diagnostics.shortened = 0  # type: ignore[attr-defined]
-        self.diagnostics.accel_overrides = 0  # type: ignore[attr-defined]
+
+    def geometric_arcs(self, cells, positions, headings, aims, v_prev, omega_prev):
+        """One step of the feedback law toward ``aims``, within the limits, shortened into the cells.
+
+        Parameters
+        ----------
+        cells : Cells
+        positions, aims : (N, 2) arrays, m
+        headings, v_prev, omega_prev : (N,) arrays (rad, m/s, rad/s)
+
+        Returns
+        -------
+        positions, headings, v, omega, shortened : as :func:`safe_arcs`
+        """
+        dt = self.scenario.dt
+        v, w = diffdrive_commands(positions, headings, aims, self.limits, dt, self.turn_angle)
+        v, w = clip_commands(v, w, self.limits, dt, v_prev, omega_prev)
+        return safe_arcs(cells, positions, headings, v, w, dt, self.limits.max_turn_accel is None)
 
     def step(self, inp: StepInput) -> StepOutput:
         cells = self.cells_of(inp)
         assert self.headings is not None
-        sc = self.scenario
         p = np.asarray(inp.positions, dtype=float)
         aims, _ = closest_points(cells, inp.targets)
         aims = np.where(np.isfinite(aims), aims, p)  # empty cells: no aim
-        v, w = diffdrive_commands(p, self.headings, aims, self.limits, sc.dt, self.turn_angle)
-        v, w = clip_commands(v, w, self.limits, sc.dt, self.v, self.omega)
-        nxt, th, v1, w1, k = safe_arcs(cells, p, self.headings, v, w, sc.dt)
-        if self.max_accel is not None:
-            self.diagnostics.accel_overrides += int(  # type: ignore[attr-defined]
-                np.count_nonzero(v1 < self.v - self.max_accel * sc.dt - 1e-12)
-            )
+        nxt, th, v1, w1, k = self.geometric_arcs(cells, p, self.headings, aims, self.v, self.omega)
         self.diagnostics.shortened += k  # type: ignore[attr-defined]
         self.headings, self.v, self.omega = th, v1, w1
         self._last = (nxt, th)
         return StepOutput(nxt, headings=th.copy())
+
+
+def scenario_limits(scenario: Scenario, max_turn_rate=None, max_accel=None, max_turn_accel=None) -> UnicycleLimits:
+    """The robots' :class:`~bvcnav.unicycle.UnicycleLimits`: the given values, else the scenario's, else defaults."""
+    turn = max_turn_rate
+    if turn is None:
+        turn = getattr(scenario, "max_turn_rate", None) or default_turn_rate(scenario)
+    acc = max_accel if max_accel is not None else getattr(scenario, "max_acceleration", None)
+    tacc = max_turn_accel if max_turn_accel is not None else getattr(scenario, "max_turn_acceleration", None)
+    return UnicycleLimits(scenario.robot_speeds, float(turn), acc, tacc)
 
 
 def default_turn_rate(scenario: Scenario) -> float:

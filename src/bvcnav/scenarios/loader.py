@@ -11,6 +11,8 @@ default to the values shown; any key not listed here is an error)::
     max_steps = 2000
     kinematics = "single_integrator"   # or "diff_drive" (unicycles with a heading)
     # max_turn_rate = 5.0     # rad/s, diff_drive only (default max_speed / safety_radius)
+    # max_acceleration = 2.0  # m/s^2, diff_drive only (default unlimited)
+    # max_turn_acceleration = 20.0  # rad/s^2, diff_drive only (default unlimited)
     [workspace]               # optional; convex polygon, CCW or CW
     polygon = [[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]]
     # or, instead of polygon, a non-convex workspace as a union of convex regions:
@@ -67,6 +69,8 @@ _TOP_KEYS = {
     "sensing",
     "kinematics",
     "max_turn_rate",
+    "max_acceleration",
+    "max_turn_acceleration",
 }
 _REQUIRED = ("name",)
 
@@ -212,6 +216,7 @@ def _kinematics_kwargs(data: dict, robots: list, n: int) -> dict:
     Robots without a heading (also those of ``[[groups]]``) get NaN: facing their first target.
     """
     out = {k: data[k] for k in ("kinematics", "max_turn_rate") if k in data}
+    out.update({k: data[k] for k in ("max_acceleration", "max_turn_acceleration") if k in data})
     if any("heading" in robot for robot in robots):
         given = [robot.get("heading", float("nan")) for robot in robots]
         out["headings"] = given + [float("nan")] * (n - len(given))

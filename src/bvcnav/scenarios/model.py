@@ -497,6 +497,11 @@ def _check_kinematics(sc: Scenario, set_, n: int) -> None:
         if not diff:
             raise ScenarioError('max_turn_rate: only for kinematics = "diff_drive"')
         set_("max_turn_rate", _number(sc.max_turn_rate, "max_turn_rate", positive=True))
+    for key in ("max_acceleration", "max_turn_acceleration"):
+        if getattr(sc, key) is not None:
+            if not diff:
+                raise ScenarioError(f'{key}: only for kinematics = "diff_drive"')
+            set_(key, _number(getattr(sc, key), key, positive=True))
     if sc.headings is None:
         return
     if not diff:
@@ -577,6 +582,10 @@ class Scenario:
     headings : (N,) float array or None, rad (read-only)
         Differential drive: start headings; NaN (or None for all) means
         facing the robot's first navigation target.
+    max_acceleration, max_turn_acceleration : float or None, m/s^2 and rad/s^2
+        Differential drive: ``|v_t - v_{t-1}| <= max_acceleration dt`` and
+        ``|omega_t - omega_{t-1}| <= max_turn_acceleration dt``; None: unlimited
+        (see ``docs/diffdrive.md`` for how a stop stays feasible).
 
     Raises
     ------
@@ -609,6 +618,8 @@ class Scenario:
     kinematics: str = "single_integrator"
     max_turn_rate: float | None = None
     headings: np.ndarray | None = None
+    max_acceleration: float | None = None
+    max_turn_acceleration: float | None = None
 
     def __post_init__(self):
         with np.errstate(all="ignore"):  # nothing below may warn: errors are raised, one line each
