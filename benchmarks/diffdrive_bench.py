@@ -5,6 +5,11 @@ Runs Guo & Zuo's intersection (3 robots) and 100-robot circle with
 * ``geometric``: holonomic robots (the reference),
 * ``diffdrive``: unicycles, every swept arc inside the cell
   (:mod:`bvcnav.controllers.diffdrive`),
+* ``diffdrive_mpc``: unicycles, sequential convex QPs over the unicycle model
+  (:mod:`bvcnav.controllers.diffdrive_mpc`), the first arc tested exactly,
+* ``diffdrive`` / ``diffdrive_mpc`` with ``max_acceleration = 5`` m/s^2 and
+  ``max_turn_acceleration = 50`` rad/s^2 (``+accel``: the speed cap
+  ``max_accel dt`` = 1 m/s equals ``max_speed``, so only the ramps differ),
 * ``orca+track``: ORCA (RVO2) computes holonomic velocities, a proportional
   heading controller tracks them with the same unicycle limits (the usual
   practice, RVO2 having no non-holonomic model); collisions are counted at
@@ -15,9 +20,14 @@ Columns: success (all robots arrived; collisions are counted separately), makesp
 ``2 r_s``), minimum distance (m), ms per step (whole simulation step, all
 robots; median of ``--repeats`` runs).
 
+``--deadlock``: the deadlock suite's small and dense scenes
+(benchmarks/scenarios/*.toml) with ``kinematics = "diff_drive"``, the
+``diffdrive`` controller with and without turning in place when the heading
+blocks the arc (``turn_when_blocked``): success, steps, robots ever flagged stuck.
+
 Usage::
 
-    python benchmarks/diffdrive_bench.py [--repeats 3]
+    python benchmarks/diffdrive_bench.py [--repeats 3] [--deadlock]
 """
 
 from __future__ import annotations
@@ -67,20 +77,63 @@ def _runs(sc, make, repeats: int) -> tuple[dict, float]:
     return r.metrics, float(np.median(ms))
 
 
+DEADLOCK_SCENES = [
+    "head_on",
+    "crossing_4",
+    "row_swap_6",
+    "circle_sym_4",
+    "circle_sym_8",
+    "circle_sym_16",
+    *(f"random_50_s{k}" for k in range(10)),
+]
+
+
+def deadlock_table(max_steps: int = 3000) -> None:
+    """Deadlock scenes with diff-drive robots: turning when blocked on and off."""
+    import sys
+    from pathlib import Path
+
+    from bvcnav.controllers import make_controller
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from deadlock_suite import load_suite
+
+    print("| scene | turn when blocked | success | steps | robots ever stuck | collisions |")
+    print("|---|---|---|---:|---:|---:|")
+    for sc in load_suite(only=DEADLOCK_SCENES):
+        dd = sc.replace(kinematics="diff_drive", max_steps=min(sc.max_steps, max_steps))
+        for on in (False, True):
+            r = simulate(dd, controller=make_controller("diffdrive", turn_when_blocked=on))
+            m = r.metrics
+            print(
+                f"| {sc.name} | {'yes' if on else 'no'} | {'yes' if m['success'] else 'no'} | {r.steps} | "
+                f"{m['robots_ever_stuck']} | {m['collisions']} |",
+                flush=True,
+            )
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--deadlock", action="store_true", help="the deadlock scenes instead of the main table")
     args = ap.parse_args(argv)
     print(f"machine: {platform.processor() or platform.machine()}, {platform.python_version()}")
+    if args.deadlock:
+        deadlock_table()
+        return
     cols = ["scenario", "robots", "controller", "all arrived", "makespan (s)", "path ratio", "collisions"]
     print("| " + " | ".join([*cols, "min distance (m)", "ms/step"]) + " |")
     print("|---|---|---|---|---:|---:|---:|---:|---:|")
     cases = [("intersection", scenarios.intersection()), ("circle(n=100)", scenarios.circle(n=100))]
     for name, sc in cases:
         dd = sc.replace(kinematics="diff_drive")
+        acc = dd.replace(max_acceleration=5.0, max_turn_acceleration=50.0)
         rows = [
             ("holonomic", "geometric", sc, lambda: "geometric"),
             ("diff-drive", "diffdrive", dd, lambda: "diffdrive"),
+            ("diff-drive", "diffdrive_mpc", dd, lambda: "diffdrive_mpc"),
+            ("diff-drive", "diffdrive+accel", acc, lambda: "diffdrive"),
+            ("diff-drive", "diffdrive_mpc+accel", acc, lambda: "diffdrive_mpc"),
             ("diff-drive", "orca+track", dd, ORCATracking),
         ]
         for robots, label, scen, make in rows:
@@ -91,7 +144,8 @@ def main(argv=None) -> None:
                 continue
             print(
                 f"| {name} | {robots} | {label} | {'yes' if m['success'] else 'no'} | {m['makespan_s']:.1f} | "
-                f"{m['path_length_ratio']:.3f} | {m['collisions']} | {m['min_distance']:.4f} | {ms:.2f} |"
+                f"{m['path_length_ratio']:.3f} | {m['collisions']} | {m['min_distance']:.4f} | {ms:.2f} |",
+                flush=True,
             )
 
 

@@ -159,3 +159,22 @@ def test_mpc_stays_safe_over_a_crowded_run():
     m = result.metrics
     assert m["collisions"] == 0 and m["min_distance"] >= 2 * sc.safety_radius - 1e-9
     assert m["success"]
+
+
+def test_a_robot_blocked_by_its_heading_turns_toward_its_aim_instead_of_freezing():
+    """On its cell's edge, facing slightly out, with the aim along the edge: the arc is cut to nothing."""
+    pts = np.array([[0.0, 0.0], [0.0, 0.4 + 1e-9]])  # robot 0's cell edge runs through it (y = 0)
+    sc = bvcnav.Scenario("blocked", pts, pts, kinematics="diff_drive")
+    world = World(sc)
+    targets = np.array([[3.0, 0.0], [0.0, 0.4 + 1e-9]])
+    cells = world.cells(pts, targets)
+    for on in (False, True):
+        ctrl = make_controller("diffdrive", turn_when_blocked=on)
+        ctrl.reset(sc)
+        ctrl.headings = np.array([0.2, 0.0])  # 0.2 rad left of the edge: within turn_angle, pointing out
+        out = ctrl.step(StepInput(pts, targets, cells, 0, world))
+        assert np.linalg.norm(out.positions[0] - pts[0]) < 0.1 * sc.max_speed * sc.dt  # cannot advance safely
+        turned = wrap_angle(out.headings[0] - 0.2)
+        assert (turned < -0.19) if on else (abs(turned) < 0.1 * 0.2)  # on: faces the aim; off: frozen
+    step2 = ctrl.step(StepInput(out.positions, targets, world.cells(out.positions, targets), 1, world))
+    assert step2.positions[0, 0] > 0.5 * sc.max_speed * sc.dt  # facing the aim, it drives along the edge

@@ -49,6 +49,9 @@ __all__ = ["DiffDriveController", "diffdrive_commands", "first_headings", "safe_
 
 #: Bisection steps on the arc scale: 2^-40 of one step's arc length.
 _BISECTIONS = 40
+#: An arc shortened below this fraction of the wanted one counts as blocked by the heading
+#: (the navigator's default stall fraction: such a step would count as a stall).
+BLOCKED_FRACTION = 0.1
 
 
 @njit(cache=True)
@@ -219,6 +222,10 @@ class DiffDriveController(Controller):
         step away, :meth:`~bvcnav.unicycle.UnicycleLimits.speed_cap`); with
         ``max_turn_accel`` an unsafe arc is shortened by its speed only, keeping
         ``omega``. Both limits then hold for every executed command.
+    turn_when_blocked : bool
+        A robot whose arc is cut below :data:`BLOCKED_FRACTION` of itself (it sits on
+        its cell's boundary facing out) turns in place toward its aim instead of
+        creeping (default True; ``diagnostics.heading_turns`` counts them).
 
     Attributes
     ----------
@@ -237,6 +244,7 @@ class DiffDriveController(Controller):
         turn_angle: float = math.pi / 8,
         max_accel: float | None = None,
         max_turn_accel: float | None = None,
+        turn_when_blocked: bool = True,
     ):
         limits = {"max_turn_rate": max_turn_rate, "max_accel": max_accel, "max_turn_accel": max_turn_accel}
         for key, val in limits.items():
@@ -248,6 +256,9 @@ class DiffDriveController(Controller):
         self.turn_angle = float(turn_angle)
         self.max_accel = max_accel
         self.max_turn_accel = max_turn_accel
+        if not isinstance(turn_when_blocked, bool):
+            raise ValueError(f"turn_when_blocked: expected true or false, got {turn_when_blocked!r}")
+        self.turn_when_blocked = turn_when_blocked
         self.headings: np.ndarray | None = None
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # positions, headings when last stepped
 
@@ -262,6 +273,7 @@ class DiffDriveController(Controller):
         self.v = np.zeros(scenario.n_robots)
         self.omega = np.zeros(scenario.n_robots)
         self.diagnostics.shortened = 0  # type: ignore[attr-defined]
+        self.diagnostics.heading_turns = 0  # type: ignore[attr-defined]
 
     def geometric_arcs(self, cells, positions, headings, aims, v_prev, omega_prev):
         """One step of the feedback law toward ``aims``, within the limits, shortened into the cells.
@@ -279,7 +291,21 @@ class DiffDriveController(Controller):
         dt = self.scenario.dt
         v, w = diffdrive_commands(positions, headings, aims, self.limits, dt, self.turn_angle)
         v, w = clip_commands(v, w, self.limits, dt, v_prev, omega_prev)
-        return safe_arcs(cells, positions, headings, v, w, dt, self.limits.max_turn_accel is None)
+        nxt, th, v1, w1, k = safe_arcs(cells, positions, headings, v, w, dt, self.limits.max_turn_accel is None)
+        # Blocked by its heading: an arc cut to under BLOCKED_FRACTION of itself (the robot sits on
+        # its cell's boundary facing out) turns in place toward the aim instead; the straight
+        # segment to the aim lies in the convex cell, so the robot can drive once it faces it.
+        blocked = (v > 0) & (v1 < BLOCKED_FRACTION * v)
+        if self.turn_when_blocked and blocked.any():
+            p = np.asarray(positions, dtype=float)
+            e = np.asarray(aims, dtype=float) - p
+            alpha = wrap_angle(np.arctan2(e[:, 1], e[:, 0]) - headings)
+            _, turn = clip_commands(np.zeros_like(alpha), alpha / dt, self.limits, dt, v_prev, omega_prev)
+            v1, w1 = np.where(blocked, 0.0, v1), np.where(blocked, turn, w1)
+            nxt = np.where(blocked[:, None], p, nxt)
+            th = np.where(blocked, wrap_angle(np.asarray(headings, dtype=float) + turn * dt), th)
+            self.diagnostics.heading_turns += int(blocked.sum())  # type: ignore[attr-defined]
+        return nxt, th, v1, w1, k
 
     def step(self, inp: StepInput) -> StepOutput:
         cells = self.cells_of(inp)

@@ -197,11 +197,15 @@ class DiffDriveMPCController(DiffDriveController):
     cell_margin : float
         Planned positions are kept this many steps inside the cell (absorbs the
         QP's tolerance).
-    max_turn_rate, turn_angle, max_accel, max_turn_accel
+    max_turn_rate, turn_angle, max_accel, max_turn_accel, turn_when_blocked
         As :class:`~bvcnav.controllers.diffdrive.DiffDriveController` (its
         geometric law gives the nominal plan and the fallback).
     eps, max_iter : float, int
-        OSQP absolute/relative tolerance and iteration limit.
+        OSQP absolute/relative tolerance (in steps and input units) and iteration
+        limit. A loose solve is safe: every QP plan is checked exactly and kept only
+        if it is feasible and cheaper than the nominal (on circle(100), 1e-3 / 100
+        iterations took 10 ms per solve versus 840 ms for 1e-5 / 4000, with the
+        same number of accepted plans).
     """
 
     name = "diffdrive_mpc"
@@ -219,10 +223,11 @@ class DiffDriveMPCController(DiffDriveController):
         turn_angle: float = math.pi / 8,
         max_accel: float | None = None,
         max_turn_accel: float | None = None,
-        eps: float = 1e-5,
-        max_iter: int = 4000,
+        turn_when_blocked: bool = True,
+        eps: float = 1e-3,
+        max_iter: int = 100,
     ):
-        super().__init__(max_turn_rate, turn_angle, max_accel, max_turn_accel)
+        super().__init__(max_turn_rate, turn_angle, max_accel, max_turn_accel, turn_when_blocked)
         if not (isinstance(horizon, int) and 1 <= horizon <= 50):
             raise ValueError(f"horizon: expected an integer in [1, 50], got {horizon!r}")
         if not (isinstance(iterations, int) and iterations >= 1):
