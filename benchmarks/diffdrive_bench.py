@@ -7,9 +7,10 @@ Runs Guo & Zuo's intersection (3 robots) and 100-robot circle with
   (:mod:`bvcnav.controllers.diffdrive`),
 * ``diffdrive_mpc``: unicycles, sequential convex QPs over the unicycle model
   (:mod:`bvcnav.controllers.diffdrive_mpc`), the first arc tested exactly,
-* ``diffdrive`` / ``diffdrive_mpc`` with ``max_acceleration = 5`` m/s^2 and
-  ``max_turn_acceleration = 50`` rad/s^2 (``+accel``: the speed cap
-  ``max_accel dt`` = 1 m/s equals ``max_speed``, so only the ramps differ),
+* ``diffdrive`` / ``diffdrive_mpc`` with ``max_acceleration = 2.5`` m/s^2 and
+  ``max_turn_acceleration = 10`` rad/s^2 (``+accel``): the speed is then capped
+  at ``max_accel dt`` = 0.5 m/s (a stop is one step away) and the turn rate
+  ramps by 2 rad/s per step,
 * ``orca+track``: ORCA (RVO2) computes holonomic velocities, a proportional
   heading controller tracks them with the same unicycle limits (the usual
   practice, RVO2 having no non-holonomic model); collisions are counted at
@@ -127,7 +128,7 @@ def main(argv=None) -> None:
     cases = [("intersection", scenarios.intersection()), ("circle(n=100)", scenarios.circle(n=100))]
     for name, sc in cases:
         dd = sc.replace(kinematics="diff_drive")
-        acc = dd.replace(max_acceleration=5.0, max_turn_acceleration=50.0)
+        acc = dd.replace(max_acceleration=2.5, max_turn_acceleration=10.0)
         rows = [
             ("holonomic", "geometric", sc, lambda: "geometric"),
             ("diff-drive", "diffdrive", dd, lambda: "diffdrive"),
