@@ -354,7 +354,7 @@ def test_static_name_lists_match_the_registries():
     from bvcnav.scenarios import BUILTINS
 
     assert set(cli.BUILTIN_NAMES) == set(BUILTINS)
-    listed = set(re.findall(r"[a-z]+", cli.CONTROLLER_HELP)) - {"default", "for"}
+    listed = set(re.findall(r"[a-z_]+", cli.CONTROLLER_HELP)) - {"default", "for"}
     for name in available_controllers():
         base, _, shield = name.partition("+")
         assert base in listed and (not shield or "NAME+shield" in cli.CONTROLLER_HELP), name

@@ -178,3 +178,16 @@ def test_a_robot_blocked_by_its_heading_turns_toward_its_aim_instead_of_freezing
         assert (turned < -0.19) if on else (abs(turned) < 0.1 * 0.2)  # on: faces the aim; off: frozen
     step2 = ctrl.step(StepInput(out.positions, targets, world.cells(out.positions, targets), 1, world))
     assert step2.positions[0, 0] > 0.5 * sc.max_speed * sc.dt  # facing the aim, it drives along the edge
+
+
+def test_saved_runs_keep_the_acceleration_limits(tmp_path):
+    """trajectory.npz round trip: a loaded run has the limits it ran with (re-rendering, replay)."""
+    from bvcnav.io import load_result, save_result
+
+    sc = scenarios.intersection().replace(kinematics="diff_drive", max_acceleration=4.0, max_turn_acceleration=30.0)
+    result = simulate(sc, controller="diffdrive")
+    assert result.metrics["success"]
+    save_result(result, tmp_path)
+    loaded = load_result(tmp_path)
+    assert loaded.scenario.max_acceleration == 4.0 and loaded.scenario.max_turn_acceleration == 30.0
+    np.testing.assert_array_equal(loaded.positions, result.positions)

@@ -65,7 +65,8 @@ BUILTIN_NAMES = (
 _FIXED_BUILTINS = ("intersection",)
 #: The registered controllers as listed in ``--help`` (tests check it against the registry).
 CONTROLLER_HELP = (
-    "geometric (default), mpc, ilqr, diffdrive, orca, cbf, apf, straight; NAME+shield for orca, cbf, apf, straight"
+    "geometric (default), mpc, ilqr, diffdrive, diffdrive_mpc, orca, cbf, apf, straight; "
+    "NAME+shield for orca, cbf, apf, straight"
 )
 
 #: Bounds checked before simulating (a run beyond them would exhaust memory or time).

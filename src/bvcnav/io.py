@@ -44,6 +44,8 @@ robot_weights       (N,)            per-robot weights (weighted cells only)
 headings            (M, N)          rad, heading at every recorded configuration (differential drive only)
 kinematics          () str          ``single_integrator`` or ``diff_drive`` (diff_drive only)
 max_turn_rate       ()              rad/s, the scenario's turn-rate limit (when given)
+max_acceleration    ()              m/s^2, the scenario's acceleration limit (when given)
+max_turn_acceleration () rad/s^2, the scenario's turn-acceleration limit (when given)
 robot_headings      (N,)            rad, the scenario's start headings, NaN: facing the first target
 scenario            () str          scenario name
 controller          () str          controller name
@@ -138,6 +140,8 @@ _OPTIONAL_KEYS = {
     "headings": ("f", 2),
     "kinematics": ("U", 0),
     "max_turn_rate": ("f", 0),
+    "max_acceleration": ("f", 0),
+    "max_turn_acceleration": ("f", 0),
     "robot_headings": ("f", 1),
     "controller_options": ("U", 0),
     "deadlock_options": ("U", 0),
@@ -389,6 +393,9 @@ def _heading_arrays(result: SimulationResult) -> dict[str, Any]:
         out["kinematics"] = np.str_(sc.kinematics)
     if getattr(sc, "max_turn_rate", None) is not None:
         out["max_turn_rate"] = np.float64(sc.max_turn_rate)
+    for key in ("max_acceleration", "max_turn_acceleration"):
+        if getattr(sc, key, None) is not None:
+            out[key] = np.float64(getattr(sc, key))
     if getattr(sc, "headings", None) is not None:
         out["robot_headings"] = np.asarray(sc.headings, dtype=float)
     return out
@@ -553,7 +560,13 @@ def _scenario_of(path: Path, saved: dict[str, np.ndarray]):
     for attr in _FLEET_KEYS:
         if f"robot_{attr}" in saved:
             extra[attr] = saved[f"robot_{attr}"]
-    for key, attr in (("kinematics", "kinematics"), ("max_turn_rate", "max_turn_rate"), ("robot_headings", "headings")):
+    for key, attr in (
+        ("kinematics", "kinematics"),
+        ("max_turn_rate", "max_turn_rate"),
+        ("robot_headings", "headings"),
+        ("max_acceleration", "max_acceleration"),
+        ("max_turn_acceleration", "max_turn_acceleration"),
+    ):
         if key in saved:
             extra[attr] = saved[key] if saved[key].ndim else saved[key].item()
     try:
