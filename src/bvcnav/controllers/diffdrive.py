@@ -304,7 +304,7 @@ class DiffDriveController(Controller):
             v1, w1 = np.where(blocked, 0.0, v1), np.where(blocked, turn, w1)
             nxt = np.where(blocked[:, None], p, nxt)
             th = np.where(blocked, wrap_angle(np.asarray(headings, dtype=float) + turn * dt), th)
-            self.diagnostics.heading_turns += int(blocked.sum())  # type: ignore[attr-defined]
+            self.diagnostics.heading_turns += int(blocked.sum())
         return nxt, th, v1, w1, k
 
     def step(self, inp: StepInput) -> StepOutput:
