@@ -227,6 +227,21 @@ class DeadlockOptions:
         Keep-right lanes (:mod:`bvcnav.navigation.lanes`): interior route
         waypoints move this far to the right of the direction of travel where
         the legs stay clear (0: off).
+    make_way : bool
+        Parked robots step off the predicted paths of unfinished robots
+        before anyone stalls (:mod:`bvcnav.navigation.yielding`): a robot
+        parked within ``2 r_s + make_way_clearance_steps * max_speed * dt``
+        of a mover's straight motion towards its target (the next
+        ``make_way_horizon_steps`` steps) moves across that line to the strip's
+        edge, and returns to its goal once the mover is past.
+    make_way_clearance_steps : float, units of max_speed * dt
+        Strip half width beyond ``2 r_s``.
+    make_way_horizon_steps : float, units of max_speed * dt
+        Length of each mover's predicted motion.
+    offset_ignores_parked : bool
+        The predictive right offset does not count robots parked at their
+        goals (or making way) as conflicts: those in the way make way, the
+        others are passed without turning.
     """
 
     right_hand: bool = True
@@ -277,6 +292,11 @@ class DeadlockOptions:
     route_same_direction: float = 0.2
     route_passes: int = 2
     route_lane_rs: float = 0.0
+    # Make way: parked robots leave the predicted paths of movers (navigation/yielding.py).
+    make_way: bool = True
+    make_way_clearance_steps: float = 1.0
+    make_way_horizon_steps: float = 10.0
+    offset_ignores_parked: bool = True
 
     def __post_init__(self):
         for f in fields(self):
@@ -341,6 +361,10 @@ class DeadlockOptions:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
         if not 0 <= self.offset_max_deg <= 90:
             raise ValueError(f"deadlock.offset_max_deg: expected a number in [0, 90], got {self.offset_max_deg}")
+        for name in ("make_way_clearance_steps", "make_way_horizon_steps"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v >= 0):
+                raise ValueError(f"deadlock.{name}: expected a finite number >= 0, got {v!r}")
 
     @property
     def resolution(self) -> bool:
@@ -455,6 +479,11 @@ class Navigator:
         self._vertex_tol = options.vertex_tolerance_rs * unit
         self._progress_tol = options.progress_tolerance_steps * step
         self._offset_clearance = options.offset_clearance_rs * unit
+        # make way (yielding.make_way_targets): parked robots off the movers' predicted strips
+        self._way_clearance = 2 * scenario.safety_radius + options.make_way_clearance_steps * step
+        self._way_reach = options.make_way_horizon_steps * step
+        self._aside = np.zeros(n, dtype=bool)  # parked robots off their goals to make way (or returning)
+        self._way_target = np.full((n, 2), np.nan)  # their make-way points this step (NaN: none), m
         self.velocity = np.zeros((n, 2))  # last step of each robot, m per step
         self.offset_angle = np.zeros(n)  # clockwise right-offset of this step's target, rad
         self._rot_right = _rotation(-a)
@@ -604,8 +633,12 @@ class Navigator:
         yielding = self.yield_left > 0
         # a robot without progress for progress_window steps drops the offset (it can livelock
         # against parked robots); if it then stalls, the deadlock resolution takes over
-        free = ~(detour | yielding | (self.detour_left > 0) | self.no_progress)
+        free = ~(detour | yielding | (self.detour_left > 0) | self.no_progress | self._aside)
         offset = self._offset_targets(positions, nominal, free)
+        way = ~np.isnan(self._way_target[:, 0]) & ~yielding
+        if way.any():
+            offset = nominal.copy() if offset is None else offset
+            offset[way] = self._way_target[way]
         if not (detour.any() or yielding.any()):
             return nominal if offset is None else offset
         out = nominal.copy() if offset is None else offset
@@ -624,8 +657,6 @@ class Navigator:
         self.offset_angle[:] = 0.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
-        from .flow import right_offset_angles, right_offset_angles_until
-
         sc = self.scenario
         rel = nominal - p
         dist = np.hypot(rel[:, 0], rel[:, 1])
@@ -636,33 +667,17 @@ class Navigator:
             return None
         with np.errstate(invalid="ignore", divide="ignore"):
             steps = rel * (np.minimum(dist, sc.max_speed * sc.dt) / np.where(dist > 0, dist, 1.0))[:, None]
-        if opt.offset_until_target:
-            # Only conflicts before the robot reaches its target (the center region's rim in phase 1).
-            left = dist if sc.center is None else np.where(self.goal_phase, dist, dist - sc.center.radius)
-            horizons = np.minimum(opt.offset_horizon_steps, np.maximum(left, 0.0) / (sc.max_speed * sc.dt))
-            a = right_offset_angles_until(
-                p,
-                steps,
-                self.velocity,
-                active,
-                horizons,
-                clearance=self._offset_clearance,
-                max_angle=np.deg2rad(opt.offset_max_deg),
-                n_angles=opt.offset_angles,
-                k_neighbours=opt.offset_neighbours,
-            )
-        else:
-            a = right_offset_angles(
-                p,
-                steps,
-                self.velocity,
-                active,
-                clearance=self._offset_clearance,
-                horizon=opt.offset_horizon_steps,
-                max_angle=np.deg2rad(opt.offset_max_deg),
-                n_angles=opt.offset_angles,
-                k_neighbours=opt.offset_neighbours,
-            )
+        # Look-ahead of each robot (with offset_until_target: until it reaches its target, the
+        # center region's rim in phase 1).
+        left = dist if sc.center is None else np.where(self.goal_phase, dist, dist - sc.center.radius)
+        horizons = np.minimum(opt.offset_horizon_steps, np.maximum(left, 0.0) / (sc.max_speed * sc.dt))
+        # Parked robots in the way make way (yielding.py); the others are passed: no conflict.
+        seen = ~(self._reached | self._aside) if opt.offset_ignores_parked and opt.make_way else None
+        if seen is not None and seen.all():
+            seen = None
+        rows = slice(None) if seen is None else seen
+        a = np.zeros(len(p))
+        a[rows] = self._offset_angles(p[rows], steps[rows], self.velocity[rows], active[rows], horizons[rows])
         self.offset_angle[:] = a
         turned = a > 0
         if not turned.any():
@@ -672,6 +687,23 @@ class Navigator:
         out = nominal.copy()
         out[turned] = p[turned] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
         return out
+
+    def _offset_angles(
+        self, p: np.ndarray, steps: np.ndarray, velocity: np.ndarray, active: np.ndarray, horizons: np.ndarray
+    ) -> np.ndarray:
+        """(M,) clockwise offset angles of robots ``p`` (the robots seen as conflicts), rad."""
+        from .flow import right_offset_angles, right_offset_angles_until
+
+        opt = self.options
+        kw = dict(
+            clearance=self._offset_clearance,
+            max_angle=np.deg2rad(opt.offset_max_deg),
+            n_angles=opt.offset_angles,
+            k_neighbours=opt.offset_neighbours,
+        )
+        if opt.offset_until_target:
+            return right_offset_angles_until(p, steps, velocity, active, horizons, **kw)
+        return right_offset_angles(p, steps, velocity, active, horizon=opt.offset_horizon_steps, **kw)
 
     def _carrot(self, p: np.ndarray, nominal: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Targets of robots ``rows`` pulled to at most ``via_carrot_steps`` steps away along ``nominal - p``.
@@ -745,7 +777,8 @@ class Navigator:
     @property
     def no_progress(self) -> np.ndarray:
         """(N,) bool, unfinished robots without progress for progress_window steps."""
-        return (self.step - self.last_progress >= self.options.progress_window) & ~self._reached & ~self._holding
+        idle = self._reached | self._holding | self._aside
+        return (self.step - self.last_progress >= self.options.progress_window) & ~idle
 
     @property
     def flagged(self) -> np.ndarray:
@@ -800,15 +833,17 @@ class Navigator:
         left = self._path_remaining(after, dist)  # a path target moves on: progress is along the path
         improved = left < self.best_distance - self._progress_tol
         self.best_distance = np.where(improved, left, self.best_distance)
-        progressed = improved | self._reached | self._holding
+        progressed = improved | self._reached | self._holding | self._aside
         self.last_progress = np.where(progressed, self.step, self.last_progress)
         # Progress since the last attempt means the last detour worked.
         self.attempts[progressed & (self.detour_left == 0)] = 0
         moved = distances(after, before)
         self.velocity = np.asarray(after, dtype=float) - before
+        if opt.make_way:
+            self._update_make_way(after, nominal, dist)
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
         stalled = (moved < opt.stall_speed_fraction * self._step_lengths) & ~self._reached & (self.yield_left == 0)
-        stalled &= ~self._holding
+        stalled &= ~(self._holding | self._aside)
         self.stall_count = np.where(stalled, self.stall_count + 1, 0)
         self.detour_left = np.maximum(self.detour_left - 1, 0)
         self.yield_left = np.maximum(self.yield_left - 1, 0)
@@ -829,6 +864,26 @@ class Navigator:
             dist = distances(after, nominal)
         if start.any():
             self._start_resolution(np.flatnonzero(start), after, nominal, dist)
+
+    def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
+        """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
+        from .yielding import make_way_targets
+
+        goals = np.asarray(self.scenario.goals, dtype=float)
+        self._aside &= ~self._reached  # back at the goal: parked again
+        busy = self._holding | (self.yield_left > 0) | (self.detour_left > 0)
+        if self.packings is not None:
+            busy = busy | self.packings.contracting()  # the contraction moves them
+        parked = (self._reached | self._aside) & ~busy
+        movers = ~(self._reached | self._aside | self._holding) & (self.yield_left == 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = (nominal - p) / np.where(dist > 0, dist, 1.0)[:, None]
+        remaining = distances(p, goals)
+        length = np.minimum(np.maximum(dist, remaining), self._way_reach)
+        mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance)
+        self._way_target[:] = np.nan
+        self._way_target[mw.rows] = mw.targets
+        self._aside[mw.rows] = True
 
     # ------------------------------------------------------------ resolution
 
