@@ -77,6 +77,11 @@ Preventive rules (targets only, the same rule for every robot; :mod:`.flow`)
   ``K (2 r_s + roundabout_gap_steps v dt) / (2 pi)``) counter-clockwise, its
   target ``via_carrot_steps`` along the path ahead of its progress; robots
   whose disc would not fit the workspace aim at a right-offset via point.
+* **Make way** (``make_way``; :mod:`.yielding`): a robot parked at its goal
+  within ``2 r_s + make_way_clearance_steps v dt`` of a mover's predicted
+  straight motion (``make_way_horizon_steps`` ahead) moves across that line
+  to the strip's edge, and returns once the mover is past; with
+  ``offset_ignores_parked`` the right offset does not turn for parked robots.
 
 Everything is vectorised over robots; the only Python loops run over the few
 robots that start a detour in a step.
