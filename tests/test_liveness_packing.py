@@ -122,7 +122,9 @@ def test_grid_packed_from_a_ring_finishes_only_with_the_rule(with_rule):
         safety_radius=RS,
         max_steps=600 if with_rule else 400,
     )
-    res = simulate(sc, deadlock=DeadlockOptions(packing=with_rule))
+    # without: the navigator before both rules (make way alone also finishes it, in 166 steps)
+    opts = DeadlockOptions() if with_rule else DeadlockOptions(packing=False, make_way=False)
+    res = simulate(sc, deadlock=opts)
     assert res.metrics["collisions"] == 0
     assert res.metrics["success"] is with_rule
 
