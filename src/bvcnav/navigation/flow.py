@@ -32,8 +32,9 @@ untouched.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-from scipy.spatial import cKDTree
+from numba import njit, prange
+
+from ..threads import n_chunks
 
 __all__ = ["first_conflict_times", "right_offset_angles"]
 
@@ -68,45 +69,193 @@ def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon
     return np.where(inside, np.where(dr < 0, 0.0, np.inf), t)
 
 
-@njit(cache=True)
-def _offset_kernel(p, steps, vel, idx, nb, valid, cos_a, sin_a, c2, horizon, choice):
-    """Per active robot: index of the smallest conflict-free angle, else of the latest conflict.
+#: Spatial hash of cells for the neighbour queries below: cell (cx, cy) goes to
+#: bucket ``(cx * H1 ^ cy * H2) & (M - 1)`` (Teschner et al. 2003's primes).
+_H1, _H2 = 73856093, 19349663
+#: Grid cell side: this fraction of the reach, at most this multiple of the mean spacing.
+_CELL_OF_REACH, _CELL_OF_SPACING = 1.0, 2.0
 
-    The loops of :func:`first_conflict_times` over angles and neighbours, with
-    the same arithmetic; compiled because they run every step for every robot.
+
+@njit(cache=True)
+def _hash_grid(p, x0, y0, h, mask):
+    """Robots sorted into hashed grid cells of side ``h``.
+
+    Returns ``(cx, cy, start, sid, sx, sy, scx, scy)``: each robot's cell, and
+    the robots of bucket ``b`` at ``start[b]:start[b + 1]`` of the sorted
+    arrays (index ``sid``, position ``sx, sy``, cell ``scx, scy``; in index
+    order within a bucket). Robots of other cells may share a bucket; queries
+    compare cells.
     """
-    n_active, k_max = nb.shape
-    for m in range(n_active):
+    n = p.shape[0]
+    cx = np.empty(n, dtype=np.int64)
+    cy = np.empty(n, dtype=np.int64)
+    bucket = np.empty(n, dtype=np.int64)
+    start = np.zeros(mask + 2, dtype=np.int64)
+    for i in range(n):
+        cx[i] = np.int64(np.floor((p[i, 0] - x0) / h))
+        cy[i] = np.int64(np.floor((p[i, 1] - y0) / h))
+        bucket[i] = ((cx[i] * _H1) ^ (cy[i] * _H2)) & mask
+        start[bucket[i] + 1] += 1
+    for b in range(mask + 1):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    sid = np.empty(n, dtype=np.int64)
+    sx = np.empty(n)
+    sy = np.empty(n)
+    scx = np.empty(n, dtype=np.int64)
+    scy = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        s = fill[bucket[i]]
+        fill[bucket[i]] += 1
+        sid[s], sx[s], sy[s], scx[s], scy[s] = i, p[i, 0], p[i, 1], cx[i], cy[i]
+    return cx, cy, start, sid, sx, sy, scx, scy
+
+
+@njit(cache=True)
+def _nearest(i, p, grid, x0, y0, h, mask, reach, nb_d2, nb_j):
+    """The <= k nearest other robots of robot ``i`` closer than ``reach``, into ``nb_j``; returns their count.
+
+    ``k = len(nb_j)``; robots at equal distance are taken in index order.
+    Rings of grid cells around robot ``i``'s cell are searched until the
+    ``k``-th distance is inside the block searched (or the block holds the
+    whole disc of radius ``reach``).
+    """
+    cx, cy, start, sid, sx, sy, scx, scy = grid
+    reach2 = reach * reach
+    k = nb_j.shape[0]
+    found = 0
+    xi, yi = p[i, 0], p[i, 1]
+    hx, hy = cx[i], cy[i]
+    # distance from robot i to the sides of its own cell (rounding margin: the cell index is a floor)
+    fx = xi - (x0 + hx * h)
+    fy = yi - (y0 + hy * h)
+    inner = min(fx, h - fx, fy, h - fy) - 1e-9 * h
+    ring = 0
+    while True:
+        for gx in range(hx - ring, hx + ring + 1):
+            edge = gx == hx - ring or gx == hx + ring
+            gy = hy - ring
+            while gy <= hy + ring:
+                b = ((gx * _H1) ^ (gy * _H2)) & mask
+                for s in range(start[b], start[b + 1]):
+                    if scx[s] != gx or scy[s] != gy:
+                        continue
+                    j = sid[s]
+                    dx, dy = sx[s] - xi, sy[s] - yi
+                    d2 = dx * dx + dy * dy
+                    if j == i or not d2 < reach2:
+                        continue
+                    if found == k and (d2 > nb_d2[k - 1] or (d2 == nb_d2[k - 1] and j > nb_j[k - 1])):
+                        continue
+                    m = found if found < k else k - 1  # insert (d2, j) into the sorted list
+                    while m > 0 and (nb_d2[m - 1] > d2 or (nb_d2[m - 1] == d2 and nb_j[m - 1] > j)):
+                        nb_d2[m] = nb_d2[m - 1]
+                        nb_j[m] = nb_j[m - 1]
+                        m -= 1
+                    nb_d2[m] = d2
+                    nb_j[m] = j
+                    if found < k:
+                        found += 1
+                gy += 1 if (edge or ring == 0) else 2 * ring
+        covered = inner + ring * h  # every robot this close to robot i has been seen
+        if covered >= reach:
+            return found
+        if found == k and covered > 0 and nb_d2[k - 1] < covered * covered:
+            return found
+        ring += 1
+
+
+@njit(cache=True)
+def _offset_one(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon):
+    """Index of robot ``i``'s smallest conflict-free angle, else of its latest conflict.
+
+    The loops of :func:`first_conflict_times` over angles and neighbours
+    ``nb[:count]``, with the same arithmetic.
+    """
+    sx, sy = steps[i, 0], steps[i, 1]
+    best, best_t = 0, -1.0
+    for a in range(len(cos_a)):
+        cx = cos_a[a] * sx + sin_a[a] * sy  # R(-a) s_i
+        cy = -sin_a[a] * sx + cos_a[a] * sy
+        t_min = np.inf
+        for kk in range(count):
+            j = nb[kk]
+            dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+            rx, ry = vel[j, 0] - cx, vel[j, 1] - cy
+            dd, dr, rr = dx * dx + dy * dy, dx * rx + dy * ry, rx * rx + ry * ry
+            if dd < c2:
+                t = 0.0 if dr < 0 else np.inf  # already too close: a conflict now if still closing
+            else:
+                t = np.inf
+                disc = dr * dr - rr * (dd - c2)
+                if disc > 0 and rr > 0:
+                    t1 = (-dr - np.sqrt(disc)) / rr
+                    if 0 <= t1 <= horizon:
+                        t = t1
+            t_min = min(t_min, t)
+            if t_min <= best_t:
+                break  # neither conflict-free nor later than the best so far: the choice cannot change
+        if t_min > horizon:
+            return a
+        if t_min > best_t:  # ties: the smallest angle
+            best, best_t = a, t_min
+    return best
+
+
+@njit(cache=True)
+def _offset_range(lo, hi, idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizon, choice):
+    nb_d2 = np.empty(k)
+    nb_j = np.empty(k, dtype=np.int64)
+    for m in range(lo, hi):
         i = idx[m]
-        sx, sy = steps[i, 0], steps[i, 1]
-        best, best_t, chosen = 0, -1.0, -1
-        for a in range(len(cos_a)):
-            cx = cos_a[a] * sx + sin_a[a] * sy  # R(-a) s_i
-            cy = -sin_a[a] * sx + cos_a[a] * sy
-            t_min = np.inf
-            for k in range(k_max):
-                if not valid[m, k]:
-                    continue
-                j = nb[m, k]
-                dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
-                rx, ry = vel[j, 0] - cx, vel[j, 1] - cy
-                dd, dr, rr = dx * dx + dy * dy, dx * rx + dy * ry, rx * rx + ry * ry
-                if dd < c2:
-                    t = 0.0 if dr < 0 else np.inf  # already too close: a conflict now if still closing
-                else:
-                    t = np.inf
-                    disc = dr * dr - rr * (dd - c2)
-                    if disc > 0 and rr > 0:
-                        t1 = (-dr - np.sqrt(disc)) / rr
-                        if 0 <= t1 <= horizon:
-                            t = t1
-                t_min = min(t_min, t)
-            if t_min > horizon:
-                chosen = a
-                break
-            if t_min > best_t:  # ties: the smallest angle
-                best, best_t = a, t_min
-        choice[m] = chosen if chosen >= 0 else best
+        count = _nearest(i, p, grid, x0, y0, h, mask, reach, nb_d2, nb_j)
+        choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizon)
+
+
+@njit(cache=True)
+def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
+    """Reach, grid cell side and hashed grid of the robots.
+
+    The reach ``clearance + horizon * (max |s_i| + max |w_j|)`` bounds where a
+    neighbour can conflict within the horizon (relative speed at most the
+    sum); the cell side is the reach, at most ``_CELL_OF_SPACING`` mean
+    spacings of the bounding box.
+    """
+    speed = 0.0
+    for m in range(len(idx)):
+        i = idx[m]
+        speed = max(speed, np.sqrt(steps[i, 0] * steps[i, 0] + steps[i, 1] * steps[i, 1]))
+    vmax = 0.0
+    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(p.shape[0]):
+        vmax = max(vmax, np.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]))
+        x0, x1 = min(x0, p[i, 0]), max(x1, p[i, 0])
+        y0, y1 = min(y0, p[i, 1]), max(y1, p[i, 1])
+    reach = clearance + horizon * (speed + vmax)
+    h = min(reach * _CELL_OF_REACH, _CELL_OF_SPACING * np.sqrt(max((x1 - x0) * (y1 - y0), 0.0) / p.shape[0]))
+    if not h > 0:
+        h = reach
+    mask = n_buckets - 1
+    return reach, x0, y0, h, mask, _hash_grid(p, x0, y0, h, mask)
+
+
+@njit(cache=True)
+def _offset_kernel(idx, p, steps, vel, k, cos_a, sin_a, clearance, horizon, n_buckets, choice):
+    """Angle index of every active robot ``idx``: its k nearest neighbours, then :func:`_offset_one`."""
+    reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets)
+    c2 = clearance * clearance
+    _offset_range(0, len(idx), idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizon, choice)
+
+
+@njit(cache=True, parallel=True)
+def _offset_kernel_threaded(idx, p, steps, vel, k, cos_a, sin_a, clearance, horizon, n_buckets, choice, chunks):
+    """:func:`_offset_kernel` over ``chunks`` contiguous blocks of active robots, one per thread."""
+    reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets)
+    c2 = clearance * clearance
+    n = len(idx)
+    for c in prange(chunks):
+        lo, hi = c * n // chunks, (c + 1) * n // chunks
+        _offset_range(lo, hi, idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizon, choice)
 
 
 def right_offset_angles(
@@ -152,31 +301,74 @@ def right_offset_angles(
     if len(idx) == 0 or n < 2:
         return out
     k = min(k_neighbours, n - 1)
-    speed = float(np.linalg.norm(steps[idx], axis=1).max(initial=0.0))
-    vmax = float(np.linalg.norm(velocities, axis=1).max(initial=0.0))
-    reach = clearance + horizon * (speed + vmax)
-    tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
-    dist, nb = tree.query(p[idx], k=k + 1, distance_upper_bound=reach)
-    dist, nb = dist[:, 1:], nb[:, 1:]  # column 0 is the robot itself
-    valid = np.isfinite(dist)
-    nb = np.where(valid, nb, 0)
     angles = np.linspace(0.0, max_angle, n_angles + 1)  # (C,)
     choice = np.empty(len(idx), dtype=np.int64)
-    _offset_kernel(
-        p,
+    args = (
+        idx,
+        np.ascontiguousarray(p),
         np.ascontiguousarray(steps, dtype=float),
         np.ascontiguousarray(velocities, dtype=float),
-        idx.astype(np.int64),
-        np.ascontiguousarray(nb, dtype=np.int64),
-        np.ascontiguousarray(valid),
+        k,
         np.cos(angles),
         np.sin(angles),
-        float(clearance) ** 2,
+        float(clearance),
         float(horizon),
+        1 << max(int(2 * n - 1).bit_length(), 4),  # >= 2n hash buckets
         choice,
     )
+    chunks = n_chunks(len(idx))
+    if chunks == 1:
+        _offset_kernel(*args)
+    else:
+        _offset_kernel_threaded(*args, chunks)
     out[idx] = angles[choice]
     return out
+
+
+@njit(cache=True)
+def _crowd_kernel(s, u, length, speed, times, clearance, n_buckets, best, when):
+    """Largest crowd ``K_i`` around each robot's predicted position over ``times``, and when (see :func:`via_points`).
+
+    Per sample: the robots still moving are hashed into cells a hair larger
+    than ``clearance`` (so a robot within ``clearance`` is in one of the 3 x 3
+    cells around), and each counts the moving robots within ``clearance`` of
+    it, itself included. ``best`` / ``when`` are updated in place.
+    """
+    n = s.shape[0]
+    mask = n_buckets - 1
+    c2 = clearance * clearance
+    h = clearance * (1.0 + 1e-9)
+    q = np.empty((n, 2))
+    rows = np.empty(n, dtype=np.int64)
+    for t in times:
+        reach = speed * t
+        m = 0
+        for i in range(n):
+            if reach < length[i]:  # robots already home are not part of a crossing crowd
+                q[m, 0] = s[i, 0] + reach * u[i, 0]
+                q[m, 1] = s[i, 1] + reach * u[i, 1]
+                rows[m] = i
+                m += 1
+        if m == 0:
+            continue
+        qm = q[:m]
+        x0, y0 = qm[:, 0].min(), qm[:, 1].min()
+        cx, cy, start, _, sx, sy, scx, scy = _hash_grid(qm, x0, y0, h, mask)
+        for a in range(m):
+            xa, ya = qm[a, 0], qm[a, 1]
+            count = 0
+            for gx in range(cx[a] - 1, cx[a] + 2):
+                for gy in range(cy[a] - 1, cy[a] + 2):
+                    b = ((gx * _H1) ^ (gy * _H2)) & mask
+                    for k in range(start[b], start[b + 1]):
+                        if scx[k] == gx and scy[k] == gy:
+                            dx, dy = sx[k] - xa, sy[k] - ya
+                            if dx * dx + dy * dy <= c2:
+                                count += 1
+            i = rows[a]
+            if count > best[i]:
+                best[i] = count
+                when[i] = t
 
 
 def via_points(
@@ -228,13 +420,8 @@ def via_points(
     times = np.arange(1, int(np.ceil(length.max() / speed / dt))) * dt
     best = np.zeros(n, dtype=np.int64)
     when = np.zeros(n)
-    for t in times:
-        q = s + np.minimum(speed * t, length)[:, None] * u
-        moving = speed * t < length  # robots already home are not part of a crossing crowd
-        count = cKDTree(q[moving]).query_ball_point(q, clearance, return_length=True)
-        better = moving & (count > best)
-        best = np.where(better, count, best)
-        when = np.where(better, t, when)
+    buckets = 1 << max(int(2 * n - 1).bit_length(), 4)  # >= 2n hash buckets
+    _crowd_kernel(np.ascontiguousarray(s), u, length, float(speed), times, float(clearance), buckets, best, when)
     has = best >= min_crowd
     b = np.minimum(best * clearance / (2 * np.pi), max_offset_fraction * length)
     right = np.column_stack([u[:, 1], -u[:, 0]])

@@ -1,0 +1,153 @@
+"""The compiled neighbour searches of the flow rules give the results of the k-d tree code they replaced.
+
+The references below are the previous implementations (SciPy's cKDTree),
+kept verbatim: the right-offset angles must be identical, the via points too
+(both only compare distances with the same arithmetic; a tie at exactly the
+k-th distance or at exactly the clearance is the only place they may differ,
+and none of these inputs has one unless constructed, as the grid cases are).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+
+from bvcnav import scenarios
+from bvcnav.navigation.flow import _offset_one, right_offset_angles, via_points
+from bvcnav.threads import set_threads
+
+OFFSET = dict(clearance=0.6, horizon=20.0, max_angle=np.pi / 3, n_angles=4, k_neighbours=8)
+
+
+def _offset_reference(p, steps, velocities, active, *, clearance, horizon, max_angle, n_angles, k_neighbours):
+    """right_offset_angles before the compiled grid: cKDTree k nearest, then the same per-robot rule."""
+    n = len(p)
+    out = np.zeros(n)
+    idx = np.flatnonzero(active)
+    if len(idx) == 0 or n < 2:
+        return out
+    k = min(k_neighbours, n - 1)
+    speed = float(np.linalg.norm(steps[idx], axis=1).max(initial=0.0))
+    vmax = float(np.linalg.norm(velocities, axis=1).max(initial=0.0))
+    reach = clearance + horizon * (speed + vmax)
+    dist, nb = cKDTree(p).query(p[idx], k=k + 1, distance_upper_bound=reach)
+    dist, nb = dist[:, 1:], nb[:, 1:]
+    angles = np.linspace(0.0, max_angle, n_angles + 1)
+    c, s = np.cos(angles), np.sin(angles)
+    for m, i in enumerate(idx):
+        near = nb[m][np.isfinite(dist[m])].astype(np.int64)
+        a = _offset_one(i, p, steps, velocities, near, len(near), c, s, clearance**2, horizon)
+        out[i] = angles[a]
+    return out
+
+
+def _via_reference(starts, goals, speed, clearance, min_crowd, max_offset_fraction=0.5):
+    """via_points before the compiled crowd count: one cKDTree per sample."""
+    s = np.asarray(starts, dtype=float)
+    g = np.asarray(goals, dtype=float)
+    n = len(s)
+    out = np.full((n, 2), np.nan)
+    rel = g - s
+    length = np.hypot(rel[:, 0], rel[:, 1])
+    if n < min_crowd or length.max(initial=0.0) <= 0:
+        return out
+    u = rel / np.where(length > 0, length, 1.0)[:, None]
+    dt = clearance / (2 * speed)
+    times = np.arange(1, int(np.ceil(length.max() / speed / dt))) * dt
+    best = np.zeros(n, dtype=np.int64)
+    when = np.zeros(n)
+    for t in times:
+        q = s + np.minimum(speed * t, length)[:, None] * u
+        moving = speed * t < length
+        count = cKDTree(q[moving]).query_ball_point(q, clearance, return_length=True)
+        better = moving & (count > best)
+        best = np.where(better, count, best)
+        when = np.where(better, t, when)
+    has = best >= min_crowd
+    b = np.minimum(best * clearance / (2 * np.pi), max_offset_fraction * length)
+    right = np.column_stack([u[:, 1], -u[:, 0]])
+    at = s + (speed * when)[:, None] * u
+    out[has] = at[has] + b[has, None] * right[has]
+    return out
+
+
+def _crowd(n, rng, spacing):
+    p = rng.uniform(0, spacing * np.sqrt(n), (n, 2))
+    return p, rng.normal(0, 0.1, (n, 2)), rng.normal(0, 0.1, (n, 2))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 400), spacing=st.sampled_from([0.5, 1.4, 5.0, 40.0]))
+def test_offset_angles_equal_the_kdtree_rule(seed, n, spacing):
+    rng = np.random.default_rng(seed)
+    p, steps, vel = _crowd(n, rng, spacing)
+    active = rng.random(n) < 0.8
+    got = right_offset_angles(p, steps, vel, active, **OFFSET)
+    np.testing.assert_array_equal(got, _offset_reference(p, steps, vel, active, **OFFSET))
+    assert np.all((got >= 0) & (got <= OFFSET["max_angle"] + 1e-12))
+
+
+@pytest.mark.parametrize("threads", [1, None])
+def test_offset_angles_equal_the_kdtree_rule_on_a_ring_and_a_large_crowd(threads):
+    """A ring (the circle scene: neighbours on a curve) and 3,000 robots (threaded chunks)."""
+    rng = np.random.default_rng(3)
+    ring = scenarios.circle(400, radius=80.0, seed=0)
+    p = np.array(ring.starts)
+    to_goal = ring.goals - p
+    steps = 0.2 * to_goal / np.linalg.norm(to_goal, axis=1, keepdims=True)
+    cases = [(p, steps, rng.normal(0, 0.05, p.shape))]
+    cases.append(_crowd(3000, rng, 1.4))
+    set_threads(threads)
+    try:
+        for p, steps, vel in cases:
+            active = np.ones(len(p), dtype=bool)
+            got = right_offset_angles(p, steps, vel, active, **OFFSET)
+            np.testing.assert_array_equal(got, _offset_reference(p, steps, vel, active, **OFFSET))
+    finally:
+        set_threads(None)
+
+
+def test_offset_angles_on_a_grid_take_the_nearest_by_distance_then_index():
+    """A square grid has many neighbours at exactly the same distance: the rule still sees the k nearest."""
+    g = np.stack(np.meshgrid(np.arange(12.0), np.arange(12.0)), -1).reshape(-1, 2) * 0.7
+    steps = np.tile([0.2, 0.0], (len(g), 1))
+    vel = -steps
+    got = right_offset_angles(g, steps, vel, np.ones(len(g), dtype=bool), **OFFSET)
+    want = _offset_reference(g, steps, vel, np.ones(len(g), dtype=bool), **OFFSET)
+    # head-on rows: everyone sees a conflict straight ahead and turns right by the same rule
+    np.testing.assert_array_equal(got, want)
+    assert (got > 0).mean() > 0.9
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: scenarios.circle(100, seed=0),
+        lambda: scenarios.random(300, seed=2),
+        lambda: scenarios.cross(),
+    ],
+)
+def test_via_points_equal_the_kdtree_crowd_count(make):
+    sc = make()
+    got = via_points(sc.starts, sc.goals, sc.max_speed, 0.9, 4)
+    want = _via_reference(sc.starts, sc.goals, sc.max_speed, 0.9, 4)
+    np.testing.assert_array_equal(got, want)
+    has = ~np.isnan(got[:, 0])
+    # a via point lies to the right of the straight path (a crossing crowd turns one way)
+    u = sc.goals[has] - sc.starts[has]
+    w = got[has] - sc.starts[has]
+    assert np.all(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0] <= 1e-9)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(4, 150))
+def test_via_points_equal_the_kdtree_crowd_count_on_random_crossings(seed, n):
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(-10, 10, (n, 2))
+    g = rng.uniform(-10, 10, (n, 2))
+    still = rng.random(n) < 0.1  # robots already at their goal are no part of a crowd
+    g[still] = s[still]
+    np.testing.assert_array_equal(via_points(s, g, 1.0, 0.9, 3), _via_reference(s, g, 1.0, 0.9, 3))
