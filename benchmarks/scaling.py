@@ -1,26 +1,28 @@
-"""Per-step time at scale: bvcnav vs ORCA (RVO2's C++ core through pyrvo).
+"""Per-step time at scale: the whole bvcnav simulator step vs ORCA (RVO2's C++ core through pyrvo).
 
-For each N and scene (circle: the spec's circle scaled to keep its spacing;
-random: 2 m^2 per robot in a box) it times, in the same process and run:
+For each N and scene (circle: Guo & Zuo's circle scaled to keep its spacing;
+random: 2 m^2 per robot in a box) it times, in the same process and
+interleaved step by step (so a change of machine load hits every column):
 
-* ``bvcnav``: one step = exact buffered Voronoi cells + geometric controller
-  (``compute_cells`` + ``geometric_step``), timed over consecutive steps of a
-  real run from the start configuration (robots move every step): with the
-  kinetic Delaunay neighbours (what ``simulate`` uses from 1,000 robots) on
-  all cores and on one thread, and with a fresh triangulation every step;
-* ``simulate``: the whole simulator's time per step (navigation, separation and
-  workspace checks, recording), from 2 runs of different lengths;
-* ``orca do_step``: ``RVOSimulator.do_step()`` alone (agents already added,
-  preferred velocities set; pyrvo's build of RVO2 is single-threaded);
-* ``orca + python``: what a Python user pays per step: set every agent's
-  preferred velocity, ``do_step``, read every position back.
+* ``whole step``: :meth:`bvcnav.Simulator.step` (navigation targets with the
+  predictive right offset and via points, deadlock detection / resolution,
+  cells with the kinetic Delaunay neighbours, the geometric controller,
+  separation and workspace checks, recording), median over consecutive steps
+  of a moving run after 3 warm steps, on 2 threads and on 1 thread
+  (:func:`bvcnav.set_threads`), two simulators of the same scene;
+* ``cells + geometric``: the kernels alone (kinetic neighbours, 2 threads);
+* ``ORCA do_step``: ``RVOSimulator.do_step()`` alone (preferred velocities
+  set beforehand, untimed; pyrvo's RVO2 is single-threaded) for several
+  parameter sets a user would pick for these robots (:data:`ORCA_SETS`),
+  and the ratio of bvcnav's whole step to the *fastest* of them.
 
-and the whole 100-robot circle (``simulate(circle())``, start to success,
-numba compilation excluded and reported separately).
+``--million`` also times one step of 1,000,000 robots on a jittered grid
+(fresh triangulation, cells, geometric step, separation and workspace checks)
+and the peak RSS.
 
 Usage::
 
-    python benchmarks/scaling.py [--sizes 100 1000 10000 100000] [--steps 10] [--plot docs/scaling.png]
+    python benchmarks/scaling.py [--sizes 100 10000 100000] [--steps 15] [--million] [--plot docs/scaling.png]
 
 Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
 """
@@ -28,7 +30,9 @@ Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import resource
 import subprocess
 import sys
 import time
@@ -36,11 +40,24 @@ import time
 import numba
 import numpy as np
 
-from bvcnav import compute_cells, scenarios, simulate
+from bvcnav import Simulator, compute_cells, scenarios
 from bvcnav.cells import open_plane_bounds
 from bvcnav.controllers.geometric import geometric_step
+from bvcnav.geometry.kinetic import KineticDelaunay
 from bvcnav.geometry.neighbours import default_backend
+from bvcnav.metrics import separation, workspace_violations
 from bvcnav.threads import set_threads
+
+#: ORCA parameter sets (neighbour distance in r_s, max neighbours, time horizons in r_s / v):
+#: a tight and a wide set, RVO2's Circle example (radius 1.5, speed 2: neighbour distance
+#: 15 = 10 radii, time horizon 10 s = 13.3 radius / speed) scaled to these robots, and
+#: the set earlier versions of this benchmark used (8 r_s, 10, 2 s at r_s = 0.2, v = 1).
+ORCA_SETS = {
+    "4r/10/5": (4.0, 10, 5.0),
+    "10r/15/10": (10.0, 15, 10.0),
+    "RVO2 Circle": (10.0, 10, 10.0 / 0.75),
+    "8r/10/10": (8.0, 10, 10.0),
+}
 
 
 def scene(kind, n):
@@ -49,87 +66,101 @@ def scene(kind, n):
     return scenarios.random(n, seed=0)
 
 
-def median(fn, repeats):
-    ts = []
-    for _ in range(repeats):
+class Orca:
+    """One RVO2 simulator of a scene; :meth:`step` times ``do_step`` alone."""
+
+    def __init__(self, sc, params):
+        import pyrvo
+
+        rs, v = sc.safety_radius, sc.max_speed
+        dist, k, horizon = params
+        t = horizon * rs / v
+        self.sim = pyrvo.RVOSimulator(sc.dt, dist * rs, k, t, t, rs, v)
+        for x, y in sc.starts:
+            self.sim.add_agent((float(x), float(y)))
+        self.goals, self.v, self.dt, self.n = np.asarray(sc.goals), v, sc.dt, sc.n_robots
+
+    def step(self) -> float:
+        q = np.array([self.sim.get_agent_position(k).to_tuple() for k in range(self.n)], dtype=float)
+        d = self.goals - q
+        dist = np.linalg.norm(d, axis=1, keepdims=True)
+        pref = d / np.maximum(dist, 1e-12) * np.minimum(self.v, dist / self.dt)  # stop at the goal
+        for k in range(self.n):
+            self.sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
         t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+        self.sim.do_step()
+        return time.perf_counter() - t0
 
 
-def bvcnav_step_times(sc, steps, kinetic, threads):
-    """Median time of ``steps`` consecutive steps of a moving run.
+class Kernels:
+    """Cells (kinetic neighbours) + geometric step of a moving run, without the simulator around them."""
 
-    ``kinetic``: neighbours from :class:`KineticDelaunay` (repaired every step)
-    instead of a fresh triangulation; ``threads``: kernel threads (1 = serial).
-    """
-    from bvcnav.geometry.kinetic import KineticDelaunay
+    def __init__(self, sc):
+        self.sc, self.p, self.kd = sc, np.array(sc.starts), KineticDelaunay()
 
+    def step(self) -> float:
+        sc, p = self.sc, self.p
+        t0 = time.perf_counter()
+        region = sc.workspace if sc.workspace is not None else open_plane_bounds(p, sc.goals)
+        bounds = None if sc.workspace is not None else region
+        graph = self.kd.neighbours(p, region.min(axis=0), region.max(axis=0), sc.safety_radius)
+        cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbour_graph=graph)
+        self.p, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
+        return time.perf_counter() - t0
+
+
+def timed_step(sim, threads) -> float:
     set_threads(threads)
-    try:
-        p = np.array(sc.starts)
-        kd = KineticDelaunay() if kinetic else None
-        ts = []
-        for k in range(steps + 2):
-            t0 = time.perf_counter()
-            region = sc.workspace if sc.workspace is not None else open_plane_bounds(p, sc.goals)
-            bounds = None if sc.workspace is not None else region
-            graph = kd.neighbours(p, region.min(axis=0), region.max(axis=0), sc.safety_radius) if kd else None
-            cells = compute_cells(p, sc.safety_radius, sc.workspace, bounds=bounds, neighbour_graph=graph)
-            p, _ = geometric_step(cells, p, sc.goals, sc.max_speed * sc.dt)
-            if k >= 2:  # step 0 builds the triangulation, step 1 loads the repair kernels
-                ts.append(time.perf_counter() - t0)
-    finally:
-        set_threads(None)
-    return float(np.median(ts))
-
-
-def simulate_step_time(sc, steps):
-    """Wall time per step of a whole ``simulate`` run of ``steps`` steps (navigation,
-    checks and recording included; the setup, first steps and final metrics are
-    amortised by timing ``steps + 2`` against 2 steps)."""
-    simulate(sc, max_steps=2)  # kernels loaded
     t0 = time.perf_counter()
-    simulate(sc, max_steps=2)
-    t1 = time.perf_counter()
-    simulate(sc, max_steps=steps + 2)
-    t2 = time.perf_counter()
-    return ((t2 - t1) - (t1 - t0)) / steps
+    sim.step()
+    return time.perf_counter() - t0
 
 
-def orca_times(sc, steps):
-    """Median over consecutive steps of RVO2's do_step, alone and with the Python loop."""
-    import pyrvo
-
-    p = np.array(sc.starts)
-    n = len(p)
-    sim = pyrvo.RVOSimulator(sc.dt, 4 * sc.safety_radius * 2, 10, 2.0, 2.0, sc.safety_radius, sc.max_speed)
-    for x, y in p:
-        sim.add_agent((float(x), float(y)))
-
-    def set_pref():
-        q = np.array([sim.get_agent_position(k).to_tuple() for k in range(n)], dtype=float)
-        d = sc.goals - q
-        pref = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12) * sc.max_speed
-        for k in range(n):
-            sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
-
-    set_pref()
-    sim.do_step()
-    bare, loop = [], []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        set_pref()
-        t1 = time.perf_counter()
-        sim.do_step()
-        t2 = time.perf_counter()
-        bare.append(t2 - t1)
-        loop.append(t2 - t0)
-    return float(np.median(bare)), float(np.median(loop))
+def measure(sc, steps, have_orca):
+    """Medians (s) of interleaved steps: whole step on 2 / 1 threads, kernels, each ORCA set."""
+    sims = {2: Simulator(sc), 1: Simulator(sc)}
+    kern = Kernels(sc)
+    orcas = {name: Orca(sc, p) for name, p in ORCA_SETS.items()} if have_orca else {}
+    times: dict = {"2": [], "1": [], "kernels": [], **{name: [] for name in orcas}}
+    for k in range(steps + 3):
+        t2, t1 = timed_step(sims[2], None), timed_step(sims[1], 1)
+        set_threads(None)
+        tk = kern.step()
+        to = {name: o.step() for name, o in orcas.items()}
+        if k >= 3:  # the first steps build the triangulation and load the repair kernels
+            times["2"].append(t2)
+            times["1"].append(t1)
+            times["kernels"].append(tk)
+            for name, t in to.items():
+                times[name].append(t)
+    set_threads(None)
+    return {key: float(np.median(v)) for key, v in times.items()}
 
 
-def plot(rows, threads, path):
+def million(side=1000):
+    """One step of side^2 robots on a jittered unit grid: (seconds per part, peak RSS in GB)."""
+    rng = np.random.default_rng(0)
+    grid = np.stack(np.meshgrid(np.arange(float(side)), np.arange(float(side))), -1).reshape(-1, 2)
+    p = grid + rng.uniform(-0.1, 0.1, grid.shape)
+    goals = p[::-1].copy()
+    rs, step = 0.2, 0.2
+    parts = {}
+    t0 = time.perf_counter()
+    cells = compute_cells(p, rs, bounds=open_plane_bounds(p, goals))
+    parts["cells (fresh triangulation)"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    q, _ = geometric_step(cells, p, goals, step)
+    parts["geometric step"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    d, c = separation(p, 2 * rs - 1e-9, cells.neighbour_ptr, cells.neighbour_idx)
+    workspace_violations(q, None)
+    parts["checks"] = time.perf_counter() - t0
+    assert d >= 2 * rs and c == 0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB -> GB (Linux)
+    return parts, rss
+
+
+def plot(rows, path):
     """Step time against N, one panel per scene, log-log."""
     import matplotlib
 
@@ -137,24 +168,21 @@ def plot(rows, threads, path):
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    series = [
-        (2, f"bvcnav, {threads} threads", "C0", "-"),
-        (3, "bvcnav, 1 thread", "C0", "--"),
-        (4, "bvcnav, fresh triangulation", "C2", ":"),
-        (7, "bvcnav, whole simulate step", "C1", "-."),
-        (5, "ORCA do_step (C++)", "C3", "-"),
-        (6, "ORCA + Python loop", "C3", "--"),
-    ]
     for ax, kind in zip(axes, ("circle", "random")):
         sel = [r for r in rows if r[0] == kind]
         n = [r[1] for r in sel]
-        for col, label, colour, style in series:
-            ax.loglog(n, [r[col] * 1e3 for r in sel], style, color=colour, marker="o", ms=3, label=label)
+        ax.loglog(n, [r[2]["2"] * 1e3 for r in sel], "-", color="C0", marker="o", ms=3, label="bvcnav step, 2 threads")
+        ax.loglog(n, [r[2]["1"] * 1e3 for r in sel], "--", color="C0", marker="o", ms=3, label="bvcnav step, 1 thread")
+        ax.loglog(n, [r[2]["kernels"] * 1e3 for r in sel], ":", color="C2", marker="o", ms=3, label="cells + geometric")
+        for c, name in enumerate(ORCA_SETS):
+            if name in sel[0][2]:
+                t = [r[2][name] * 1e3 for r in sel]
+                ax.loglog(n, t, "-", color=f"C{3 + c}", marker="s", ms=3, label=f"ORCA {name}")
         ax.set_title(f"{kind}: time per step")
         ax.set_xlabel("robots N")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("ms per step (median)")
-    axes[1].legend(fontsize=8)
+    axes[1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
@@ -162,8 +190,9 @@ def plot(rows, threads, path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000, 100000])
-    ap.add_argument("--steps", type=int, default=10, help="consecutive steps timed per scene")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 10000, 100000])
+    ap.add_argument("--steps", type=int, default=15, help="consecutive steps timed per scene (a third at 100,000+)")
+    ap.add_argument("--million", action="store_true", help="also one step of 1,000,000 robots")
     ap.add_argument("--plot", metavar="PNG", help="also draw step time against N (e.g. docs/scaling.png)")
     args = ap.parse_args()
     try:
@@ -175,57 +204,47 @@ def main():
     cpu = subprocess.run(
         ["sh", "-c", "lscpu | grep 'Model name' | cut -d: -f2"], capture_output=True, text=True
     ).stdout.strip()
-    print(f"machine: {cpu or platform.machine()}, {platform.python_version()}, neighbour backend: {default_backend()}")
-    t0 = time.perf_counter()
-    simulate(scenarios.circle(), max_steps=1)  # first call: loads (or compiles) the kernels
-    warm = time.perf_counter() - t0
-    threads = numba.config.NUMBA_NUM_THREADS
+    print(
+        f"machine: {cpu or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numba {numba.__version__}, neighbour backend: {default_backend()}"
+    )
+    print(f"load before: {os.getloadavg()}")
     rows = []
     for kind in ("circle", "random"):
         for n in args.sizes:
             sc = scene(kind, n)
             steps = args.steps if n <= 10000 else max(3, args.steps // 3)
-            kin = bvcnav_step_times(sc, steps, kinetic=True, threads=threads)
-            kin1 = bvcnav_step_times(sc, steps, kinetic=True, threads=1)
-            fresh = bvcnav_step_times(sc, steps, kinetic=False, threads=threads)
-            sim = simulate_step_time(sc, steps)
-            bare = py = float("nan")
-            if have_orca:
-                bare, py = orca_times(sc, steps)
-            rows.append((kind, n, kin, kin1, fresh, bare, py, sim))
+            m = measure(sc, steps, have_orca)
+            rows.append((kind, n, m))
+            orca = " ".join(f"{name} {m[name] * 1e3:.3f}" for name in ORCA_SETS if name in m)
             print(
-                f"{kind} N={n}: kinetic {kin * 1e3:.2f} ms ({threads} threads), {kin1 * 1e3:.2f} ms (1 thread), "
-                f"fresh {fresh * 1e3:.2f} ms, whole simulate {sim * 1e3:.2f} ms; orca do_step {bare * 1e3:.2f} ms, "
-                f"orca+python {py * 1e3:.2f} ms",
+                f"{kind} N={n}: whole step {m['2'] * 1e3:.3f} ms (2 threads), {m['1'] * 1e3:.3f} ms (1 thread), "
+                f"cells+geometric {m['kernels'] * 1e3:.3f} ms; ORCA do_step ms: {orca}; load {os.getloadavg()[0]:.2f}",
                 flush=True,
             )
+    names = [name for name in ORCA_SETS if have_orca]
     print()
     print(
-        f"| scene | N | bvcnav, {threads} threads (ms) | bvcnav, 1 thread (ms) "
-        "| fresh triangulation (ms) | whole `simulate` step (ms) | ORCA do_step (ms) | ORCA + Python loop (ms) "
-        "| bvcnav / do_step | 1 thread / do_step | bvcnav / (ORCA + loop) |"
+        "| scene | N | whole step, 2 threads (ms) | whole step, 1 thread (ms) | cells + geometric (ms) | "
+        + " | ".join(f"ORCA {name} (ms)" for name in names)
+        + " | 2 threads / fastest ORCA | 1 thread / fastest ORCA |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for kind, n, kin, kin1, fresh, bare, py, sim in rows:
+    print("|---|---:|" + "---:|" * (3 + len(names) + 2))
+    for kind, n, m in rows:
+        fastest = min((m[name] for name in names), default=float("nan"))
         print(
-            f"| {kind} | {n:,} | {kin * 1e3:.2f} | {kin1 * 1e3:.2f} | {fresh * 1e3:.2f} | {sim * 1e3:.2f} "
-            f"| {bare * 1e3:.2f} | {py * 1e3:.2f} | {kin / bare:.2f} | {kin1 / bare:.2f} | {kin / py:.2f} |"
+            f"| {kind} | {n:,} | {m['2'] * 1e3:.3f} | {m['1'] * 1e3:.3f} | {m['kernels'] * 1e3:.3f} | "
+            + " | ".join(f"{m[name] * 1e3:.3f}" for name in names)
+            + f" | {m['2'] / fastest:.2f} | {m['1'] / fastest:.2f} |"
         )
-
+    print(f"load after: {os.getloadavg()}")
+    if args.million:
+        parts, rss = million()
+        total = sum(parts.values())
+        detail = ", ".join(f"{k} {v:.2f} s" for k, v in parts.items())
+        print(f"\n1,000,000 robots, jittered grid, one step: {total:.2f} s ({detail}); peak RSS {rss:.2f} GB")
     if args.plot:
-        plot(rows, threads, args.plot)
-
-    # whole 100-robot circle, compilation excluded (first call loads/compiles the kernels)
-    runs = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        res = simulate(scenarios.circle())
-        runs.append(time.perf_counter() - t0)
-    print()
-    print(
-        f"circle(n=100) start to success: median {np.median(runs):.3f} s over 3 runs "
-        f"(success={res.metrics['success']}, steps={res.metrics['steps']}); first call incl. kernel load {warm:.3f} s"
-    )
+        plot(rows, args.plot)
     return 0
 
 
