@@ -151,3 +151,44 @@ def test_via_points_equal_the_kdtree_crowd_count_on_random_crossings(seed, n):
     still = rng.random(n) < 0.1  # robots already at their goal are no part of a crowd
     g[still] = s[still]
     np.testing.assert_array_equal(via_points(s, g, 1.0, 0.9, 3), _via_reference(s, g, 1.0, 0.9, 3))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 300))
+def test_carrot_and_passed_via_kernels_equal_the_array_code(seed, n):
+    """The via-point carrot and the passed-via test, compiled, against the array code they replaced."""
+    from bvcnav.navigation.flow import carrot_targets, passed_via_points
+
+    rng = np.random.default_rng(seed)
+    p, nominal, via = (rng.uniform(-5, 5, (n, 2)) for _ in range(3))
+    home = rng.random(n) < 0.1  # targets at the robot itself: distance 0
+    nominal[home] = p[home]
+    rows = rng.random(n) < 0.6
+    reach = float(rng.uniform(0.01, 3.0))
+    rel = nominal[rows] - p[rows]
+    d = np.hypot(rel[:, 0], rel[:, 1])
+    want = nominal.copy()
+    want[rows] = p[rows] + rel * np.where(d > reach, reach / np.where(d > 0, d, 1.0), 1.0)[:, None]
+    got = carrot_targets(p, nominal, rows, reach)
+    np.testing.assert_array_equal(got, want)
+    # a carrot never lies farther than reach from its robot
+    assert np.all(np.hypot(*(got[rows] - p[rows]).T) <= reach * (1 + 1e-12))
+    act = np.flatnonzero(rows)
+    past = np.einsum("ij,ij->i", p[act] - via[act], nominal[act] - via[act]) >= 0
+    near = np.hypot(*(p[act] - via[act]).T) <= reach
+    want_done = np.zeros(n, dtype=bool)
+    want_done[act[near | past]] = True
+    np.testing.assert_array_equal(passed_via_points(p, via, nominal, rows, reach), want_done)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(0, 500))
+def test_workspace_violation_count_equals_points_in_polygon(seed, n):
+    from bvcnav.geometry.polygon import count_outside_halfplanes, points_in_polygon, polygon_halfplanes
+
+    rng = np.random.default_rng(seed)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, 7))
+    poly = np.column_stack([np.cos(ang), np.sin(ang)]) * 3.0
+    pts = rng.uniform(-4, 4, (n, 2))
+    want = int((~points_in_polygon(pts, poly, 1e-9)).sum())
+    assert count_outside_halfplanes(pts, *polygon_halfplanes(poly), 1e-9) == want

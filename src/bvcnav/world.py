@@ -30,7 +30,8 @@ from typing import Literal
 import numpy as np
 
 from .cells import Cells, compute_cells, open_plane_bounds
-from .metrics import workspace_violations
+from .geometry.polygon import count_outside_halfplanes, polygon_halfplanes
+from .metrics import COLLISION_TOL
 from .workspace import Workspace, workspace_of
 
 __all__ = ["World"]
@@ -68,6 +69,7 @@ class World:
         self.model: Workspace | None = workspace_of(scenario)
         self.polygon = None if self.model is not None else scenario.workspace
         self.kind: WorldKind = "regions" if self.model is not None else "open" if self.polygon is None else "convex"
+        self._halfplanes: tuple[np.ndarray, np.ndarray] | None = None  # A p <= b of the convex polygon
 
     def _set_fleet(self, scenario) -> None:
         self.radii = scenario.robot_radii if scenario.radii is not None else float(scenario.safety_radius)
@@ -182,4 +184,8 @@ class World:
         """Robots whose disc (eroded worlds) or centre lies outside the free space."""
         if self.model is not None:
             return self.model.count_violations(positions)
-        return workspace_violations(positions, self.polygon)
+        if self.polygon is None:
+            return 0
+        if self._halfplanes is None:
+            self._halfplanes = polygon_halfplanes(self.polygon)
+        return count_outside_halfplanes(positions, *self._halfplanes, COLLISION_TOL)

@@ -12,8 +12,10 @@ controllers; they never mutate their inputs.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = [
+    "count_outside_halfplanes",
     "as_convex_polygon",
     "vertex_tolerance",
     "polygon_halfplanes",
@@ -243,3 +245,37 @@ def points_in_polygon(points: np.ndarray, vertices: np.ndarray, tol: float = 0.0
     """
     A, b = polygon_halfplanes(vertices)
     return np.all(np.asarray(points, float) @ A.T <= b + tol, axis=-1)
+
+
+@njit(cache=True)
+def _count_outside(points, A, b):
+    count = 0
+    for i in range(points.shape[0]):
+        for k in range(A.shape[0]):
+            if points[i, 0] * A[k, 0] + points[i, 1] * A[k, 1] > b[k]:
+                count += 1
+                break
+    return count
+
+
+def count_outside_halfplanes(points: np.ndarray, A: np.ndarray, b: np.ndarray, tol: float = 0.0) -> int:
+    """Number of points outside ``{p : A p <= b + tol}`` (one pass, no (N, M) temporaries).
+
+    Equals ``(~points_in_polygon(points, vertices, tol)).sum()`` for ``A, b =
+    polygon_halfplanes(vertices)``, except for a point within rounding (1e-15
+    relative) of ``tol`` outside an edge, where the matrix product may round
+    the other way.
+
+    Parameters
+    ----------
+    points : (N, 2) array, m
+    A : (M, 2) array, outward unit normals
+    b : (M,) array, m
+    tol : float, m
+
+    Returns
+    -------
+    int
+    """
+    p = np.ascontiguousarray(points, dtype=float)
+    return int(_count_outside(p, np.ascontiguousarray(A, dtype=float), np.asarray(b, dtype=float) + tol))

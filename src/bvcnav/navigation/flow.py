@@ -428,3 +428,65 @@ def via_points(
     at = s + (speed * when)[:, None] * u
     out[has] = at[has] + b[has, None] * right[has]
     return out
+
+
+@njit(cache=True)
+def _carrot_kernel(p, nominal, rows, reach, out):
+    for i in range(p.shape[0]):
+        if rows[i]:
+            rx, ry = nominal[i, 0] - p[i, 0], nominal[i, 1] - p[i, 1]
+            d = np.hypot(rx, ry)
+            scale = reach / (d if d > 0 else 1.0) if d > reach else 1.0
+            out[i, 0] = p[i, 0] + rx * scale
+            out[i, 1] = p[i, 1] + ry * scale
+        else:
+            out[i, 0], out[i, 1] = nominal[i, 0], nominal[i, 1]
+
+
+def carrot_targets(positions: np.ndarray, nominal: np.ndarray, rows: np.ndarray, reach: float) -> np.ndarray:
+    """Targets of robots ``rows`` pulled to at most ``reach`` from them along ``nominal - p``; others ``nominal``.
+
+    Parameters
+    ----------
+    positions, nominal : (N, 2) arrays, m
+    rows : (N,) bool array
+    reach : float, m
+
+    Returns
+    -------
+    (N, 2) new array, m
+    """
+    p = np.ascontiguousarray(positions, dtype=float)
+    out = np.empty_like(p)
+    _carrot_kernel(p, np.ascontiguousarray(nominal, dtype=float), np.ascontiguousarray(rows), float(reach), out)
+    return out
+
+
+@njit(cache=True)
+def _passed_kernel(p, via, goal, active, reach):
+    done = np.zeros(p.shape[0], dtype=np.bool_)
+    for i in range(p.shape[0]):
+        if active[i]:
+            mx, my = via[i, 0], via[i, 1]
+            dx, dy = p[i, 0] - mx, p[i, 1] - my
+            past = dx * (goal[i, 0] - mx) + dy * (goal[i, 1] - my) >= 0  # beyond the line through m normal to m -> g
+            done[i] = past or np.sqrt(dx * dx + dy * dy) <= reach
+    return done
+
+
+def passed_via_points(positions: np.ndarray, via: np.ndarray, goals: np.ndarray, active: np.ndarray, reach: float):
+    """(N,) bool: ``active`` robots within ``reach`` of their via point or past it (towards their goal).
+
+    Parameters
+    ----------
+    positions, via, goals : (N, 2) arrays, m
+    active : (N,) bool array
+    reach : float, m
+    """
+    return _passed_kernel(
+        np.ascontiguousarray(positions, dtype=float),
+        np.ascontiguousarray(via, dtype=float),
+        np.ascontiguousarray(goals, dtype=float),
+        np.ascontiguousarray(active),
+        float(reach),
+    )

@@ -552,25 +552,19 @@ class Navigator:
         in another direction (a robot in a ring's wedge-shaped cell slides
         radially); a near target keeps the step in the intended direction.
         """
+        from .flow import carrot_targets
+
         sc = self.scenario
-        reach = self.options.via_carrot_steps * sc.max_speed * sc.dt
-        rel = nominal[rows] - p[rows]
-        d = np.hypot(rel[:, 0], rel[:, 1])
-        scale = np.where(d > reach, reach / np.where(d > 0, d, 1.0), 1.0)
-        out = nominal.copy()
-        out[rows] = p[rows] + rel * scale[:, None]
-        return out
+        return carrot_targets(p, nominal, rows, self.options.via_carrot_steps * sc.max_speed * sc.dt)
 
     def _drop_passed_via(self, p: np.ndarray) -> None:
         """Robots within one step (or the via clearance) of their via point, or past it, head for the goal."""
+        from .flow import passed_via_points
+
         sc = self.scenario
-        act = np.flatnonzero(self._via_active)
-        g = self._goal_targets()[act]
-        m = self.via[act]
         reach = max(sc.max_speed * sc.dt, self._offset_clearance)
-        past = np.einsum("ij,ij->i", p[act] - m, g - m) >= 0  # beyond the line through m normal to m -> g
-        done = act[(distances(p[act], m) <= reach) | past]
-        if len(done):
+        done = passed_via_points(p, self.via, self._goal_targets(), self._via_active, reach)
+        if done.any():
             self._via_active[done] = False
             self.best_distance[done] = np.inf
 
