@@ -16,6 +16,11 @@ interleaved step by step (so a change of machine load hits every column):
   parameter sets a user would pick for these robots (:data:`ORCA_SETS`),
   and the ratio of bvcnav's whole step to the *fastest* of them.
 
+The machine is shared: wall times of the 2-thread step suffer most from other
+processes (a thread that loses its core stalls the whole kernel), so the
+table also gives the ratio of CPU times of the serial step and ORCA (both
+single-threaded: what each costs on a core of its own), and the load average.
+
 ``--million`` also times one step of 1,000,000 robots on a jittered grid
 (fresh triangulation, cells, geometric step, separation and workspace checks)
 and the peak RSS.
@@ -87,9 +92,9 @@ class Orca:
         pref = d / np.maximum(dist, 1e-12) * np.minimum(self.v, dist / self.dt)  # stop at the goal
         for k in range(self.n):
             self.sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         self.sim.do_step()
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
 
 class Kernels:
@@ -109,30 +114,36 @@ class Kernels:
         return time.perf_counter() - t0
 
 
-def timed_step(sim, threads) -> float:
+def timed_step(sim, threads) -> tuple[float, float]:
+    """Wall and CPU time of one step (CPU time of a serial step is what it costs on an idle core)."""
     set_threads(threads)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sim.step()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def measure(sc, steps, have_orca):
-    """Medians (s) of interleaved steps: whole step on 2 / 1 threads, kernels, each ORCA set."""
+    """Medians (s) of interleaved steps: whole step on 2 / 1 threads, kernels, each ORCA set.
+
+    Keys ``"2"``, ``"1"``, ``"kernels"`` and the ORCA set names hold wall
+    times; ``"1 cpu"`` and ``"<set> cpu"`` the CPU times of the serial runs.
+    """
     sims = {2: Simulator(sc), 1: Simulator(sc)}
     kern = Kernels(sc)
     orcas = {name: Orca(sc, p) for name, p in ORCA_SETS.items()} if have_orca else {}
-    times: dict = {"2": [], "1": [], "kernels": [], **{name: [] for name in orcas}}
+    times: dict = {key: [] for key in ("2", "1", "1 cpu", "kernels")}
     for k in range(steps + 3):
-        t2, t1 = timed_step(sims[2], None), timed_step(sims[1], 1)
+        t2, _ = timed_step(sims[2], None)
+        t1, c1 = timed_step(sims[1], 1)
         set_threads(None)
         tk = kern.step()
         to = {name: o.step() for name, o in orcas.items()}
         if k >= 3:  # the first steps build the triangulation and load the repair kernels
-            times["2"].append(t2)
-            times["1"].append(t1)
-            times["kernels"].append(tk)
-            for name, t in to.items():
-                times[name].append(t)
+            for key, t in (("2", t2), ("1", t1), ("1 cpu", c1), ("kernels", tk)):
+                times[key].append(t)
+            for name, (t, c) in to.items():
+                times.setdefault(name, []).append(t)
+                times.setdefault(f"{name} cpu", []).append(c)
     set_threads(None)
     return {key: float(np.median(v)) for key, v in times.items()}
 
@@ -227,15 +238,16 @@ def main():
     print(
         "| scene | N | whole step, 2 threads (ms) | whole step, 1 thread (ms) | cells + geometric (ms) | "
         + " | ".join(f"ORCA {name} (ms)" for name in names)
-        + " | 2 threads / fastest ORCA | 1 thread / fastest ORCA |"
+        + " | 2 threads / fastest ORCA | 1 thread / fastest ORCA | 1 thread / fastest ORCA, CPU time |"
     )
-    print("|---|---:|" + "---:|" * (3 + len(names) + 2))
+    print("|---|---:|" + "---:|" * (3 + len(names) + 3))
     for kind, n, m in rows:
         fastest = min((m[name] for name in names), default=float("nan"))
+        fastest_cpu = min((m[f"{name} cpu"] for name in names), default=float("nan"))
         print(
             f"| {kind} | {n:,} | {m['2'] * 1e3:.3f} | {m['1'] * 1e3:.3f} | {m['kernels'] * 1e3:.3f} | "
             + " | ".join(f"{m[name] * 1e3:.3f}" for name in names)
-            + f" | {m['2'] / fastest:.2f} | {m['1'] / fastest:.2f} |"
+            + f" | {m['2'] / fastest:.2f} | {m['1'] / fastest:.2f} | {m['1 cpu'] / fastest_cpu:.2f} |"
         )
     print(f"load after: {os.getloadavg()}")
     if args.million:
