@@ -149,13 +149,14 @@ def measure(sc, steps, have_orca):
 
 
 def million(side=1000):
-    """One step of side^2 robots on a jittered unit grid: (seconds per part, peak RSS in GB)."""
+    """One step of side^2 robots on a jittered unit grid: (wall seconds per part, CPU seconds, peak RSS in GB)."""
     rng = np.random.default_rng(0)
     grid = np.stack(np.meshgrid(np.arange(float(side)), np.arange(float(side))), -1).reshape(-1, 2)
     p = grid + rng.uniform(-0.1, 0.1, grid.shape)
     goals = p[::-1].copy()
     rs, step = 0.2, 0.2
     parts = {}
+    c0 = time.process_time()
     t0 = time.perf_counter()
     cells = compute_cells(p, rs, bounds=open_plane_bounds(p, goals))
     parts["cells (fresh triangulation)"] = time.perf_counter() - t0
@@ -166,9 +167,10 @@ def million(side=1000):
     d, c = separation(p, 2 * rs - 1e-9, cells.neighbour_ptr, cells.neighbour_idx)
     workspace_violations(q, None)
     parts["checks"] = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     assert d >= 2 * rs and c == 0
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB -> GB (Linux)
-    return parts, rss
+    return parts, cpu, rss
 
 
 def plot(rows, path):
@@ -251,10 +253,14 @@ def main():
         )
     print(f"load after: {os.getloadavg()}")
     if args.million:
-        parts, rss = million()
+        million(side=64)  # kernels loaded
+        parts, cpu, rss = million()
         total = sum(parts.values())
         detail = ", ".join(f"{k} {v:.2f} s" for k, v in parts.items())
-        print(f"\n1,000,000 robots, jittered grid, one step: {total:.2f} s ({detail}); peak RSS {rss:.2f} GB")
+        print(
+            f"\n1,000,000 robots, jittered grid, one step: {total:.2f} s wall ({detail}), {cpu:.2f} s CPU "
+            f"(all threads); peak RSS {rss:.2f} GB; load {os.getloadavg()[0]:.2f}"
+        )
     if args.plot:
         plot(rows, args.plot)
     return 0
