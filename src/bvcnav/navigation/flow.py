@@ -31,6 +31,8 @@ untouched.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numba import njit, prange
 
@@ -258,6 +260,13 @@ def _offset_kernel_threaded(idx, p, steps, vel, k, cos_a, sin_a, clearance, hori
         _offset_range(lo, hi, idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizon, choice)
 
 
+@functools.lru_cache(maxsize=16)
+def _candidate_angles(max_angle: float, n_angles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(C,) candidate angles ``0 .. max_angle`` (rad), their cosines and sines (cached: never write to them)."""
+    angles = np.linspace(0.0, max_angle, n_angles + 1)
+    return angles, np.cos(angles), np.sin(angles)
+
+
 def right_offset_angles(
     positions: np.ndarray,
     steps: np.ndarray,
@@ -301,7 +310,7 @@ def right_offset_angles(
     if len(idx) == 0 or n < 2:
         return out
     k = min(k_neighbours, n - 1)
-    angles = np.linspace(0.0, max_angle, n_angles + 1)  # (C,)
+    angles, cos_a, sin_a = _candidate_angles(float(max_angle), int(n_angles))
     choice = np.empty(len(idx), dtype=np.int64)
     args = (
         idx,
@@ -309,8 +318,8 @@ def right_offset_angles(
         np.ascontiguousarray(steps, dtype=float),
         np.ascontiguousarray(velocities, dtype=float),
         k,
-        np.cos(angles),
-        np.sin(angles),
+        cos_a,
+        sin_a,
         float(clearance),
         float(horizon),
         1 << max(int(2 * n - 1).bit_length(), 4),  # >= 2n hash buckets
