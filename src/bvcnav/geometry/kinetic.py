@@ -187,6 +187,75 @@ def _inverted(pts, tri):
 
 
 @njit(cache=True)
+def _hold_inverted(old, new, sentinels, tri, inverted):
+    """Hold vertices at ``old`` until no triangle is inverted; returns ``(pts, held, ok)``.
+
+    Round ``r`` holds every robot vertex of the triangles inverted under the
+    holds so far, starting from ``inverted`` (the triangles inverted at
+    ``new``), until a round finds none (``ok``) or holds nothing new (not
+    ``ok``: a rebuild is needed). Only triangles around a vertex held in the
+    last round can change orientation (a triangle inverted in a round has
+    a vertex held in the next, and one with all vertices held is last step's
+    positive triangle), so each round re-tests just those: the rounds of a
+    whole-array pass, at the cost of the triangles they touch.
+    ``pts`` (robots then sentinels) has held robots at ``old``, the others at ``new``.
+    """
+    n = new.shape[0]
+    npts = n + sentinels.shape[0]
+    nt = tri.shape[0]
+    pts = np.empty((npts, 2))
+    pts[:n] = new
+    pts[n:] = sentinels
+    held = np.zeros(npts, dtype=np.bool_)
+    # triangles around each vertex (CSR)
+    ptr = np.zeros(npts + 1, dtype=np.int64)
+    for t in range(nt):
+        for k in range(3):
+            ptr[tri[t, k] + 1] += 1
+    for v in range(npts):
+        ptr[v + 1] += ptr[v]
+    fill = ptr[:-1].copy()
+    around = np.empty(3 * nt, dtype=np.int64)
+    for t in range(nt):
+        for k in range(3):
+            v = tri[t, k]
+            around[fill[v]] = t
+            fill[v] += 1
+    cur = np.flatnonzero(inverted)
+    newly = np.empty(npts, dtype=np.int64)
+    seen = np.full(nt, -1, dtype=np.int64)  # round in which a triangle was last re-tested
+    rnd = 0
+    while cur.shape[0] > 0:
+        m = 0
+        for q in range(cur.shape[0]):
+            for k in range(3):
+                v = tri[cur[q], k]
+                if v < n and not held[v]:  # sentinels do not move
+                    held[v] = True
+                    newly[m] = v
+                    m += 1
+        if m == 0:  # cannot happen if old matches tri: give up, rebuild
+            return pts, held, False
+        for q in range(m):
+            v = newly[q]
+            pts[v, 0], pts[v, 1] = old[v, 0], old[v, 1]
+        nxt = np.empty(ptr[npts], dtype=np.int64)
+        c = 0
+        for q in range(m):
+            v = newly[q]
+            for e in range(ptr[v], ptr[v + 1]):
+                t = around[e]
+                if seen[t] != rnd:
+                    seen[t] = rnd
+                    if _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) <= 0.0:
+                        nxt[c] = t
+                        c += 1
+        cur = nxt[:c]
+        rnd += 1
+    return pts, held, True
+
+
+@njit(cache=True)
 def _reflag_near(pts, tri, nbr, moved, flags):
     """Re-classify (:func:`_flag_triangles`) the triangles that touch a ``moved`` vertex
     and their neighbours (whose edge tests see the moved vertex); others keep ``flags``."""
@@ -489,17 +558,10 @@ class KineticDelaunay:
             return False
         # Hold every vertex of an inverted triangle, until holding creates no new
         # inverted triangle (holding all of them gives last step's valid state).
-        held = np.zeros(n + len(self._sentinels), dtype=np.bool_)
-        inverted = (flags & 1).astype(np.bool_)
-        while inverted.any():
-            before = int(held.sum())
-            held[tri[inverted].ravel()] = True
-            held[n:] = False  # sentinels do not move
-            if int(held.sum()) == before:  # cannot happen if old matches tri: give up, rebuild
-                return False
-            start = np.where(held[:n, None], old, new)
-            pts = np.vstack([start, self._sentinels])
-            inverted = _inverted(pts, tri)
+        pts, held, ok = _hold_inverted(old, new, self._sentinels, tri, (flags & 1).astype(np.bool_))
+        if not ok:
+            return False
+        start = pts[:n].copy()
         _reflag_near(pts, tri, nbr, held, flags)
         saved = tri.copy(), nbr.copy()  # the held moves may fail after this repair succeeded
         if _repair(pts, tri, nbr, flags, budget) != 0 or not self._bring_in(
