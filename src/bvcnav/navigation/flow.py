@@ -71,11 +71,17 @@ def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon
     return np.where(inside, np.where(dr < 0, 0.0, np.inf), t)
 
 
-#: Spatial hash of cells for the neighbour queries below: cell (cx, cy) goes to
-#: bucket ``(cx * H1 ^ cy * H2) & (M - 1)`` (Teschner et al. 2003's primes).
-_H1, _H2 = 73856093, 19349663
+#: Spatial hash of grid cells for the neighbour queries below: cell (cx, cy) goes
+#: to bucket ``(cx + _ROW cy) mod M`` (M a power of two >= 2 N), so the cells of a
+#: row of the 3 x 3 block around a robot are adjacent buckets.
+_ROW = 1021
 #: Grid cell side: this fraction of the reach, at most this multiple of the mean spacing.
 _CELL_OF_REACH, _CELL_OF_SPACING = 1.0, 2.0
+
+
+@njit(cache=True, inline="always")
+def _bucket(cx, cy, mask):
+    return (cx + cy * _ROW) & mask
 
 
 @njit(cache=True)
@@ -96,7 +102,7 @@ def _hash_grid(p, x0, y0, h, mask):
     for i in range(n):
         cx[i] = np.int64(np.floor((p[i, 0] - x0) / h))
         cy[i] = np.int64(np.floor((p[i, 1] - y0) / h))
-        bucket[i] = ((cx[i] * _H1) ^ (cy[i] * _H2)) & mask
+        bucket[i] = _bucket(cx[i], cy[i], mask)
         start[bucket[i] + 1] += 1
     for b in range(mask + 1):
         start[b + 1] += start[b]
@@ -138,7 +144,7 @@ def _nearest(i, p, grid, x0, y0, h, mask, reach, nb_d2, nb_j):
             edge = gx == hx - ring or gx == hx + ring
             gy = hy - ring
             while gy <= hy + ring:
-                b = ((gx * _H1) ^ (gy * _H2)) & mask
+                b = _bucket(gx, gy, mask)
                 for s in range(start[b], start[b + 1]):
                     if scx[s] != gx or scy[s] != gy:
                         continue
@@ -368,7 +374,7 @@ def _crowd_kernel(s, u, length, speed, times, clearance, n_buckets, best, when):
             count = 0
             for gx in range(cx[a] - 1, cx[a] + 2):
                 for gy in range(cy[a] - 1, cy[a] + 2):
-                    b = ((gx * _H1) ^ (gy * _H2)) & mask
+                    b = _bucket(gx, gy, mask)
                     for k in range(start[b], start[b + 1]):
                         if scx[k] == gx and scy[k] == gy:
                             dx, dy = sx[k] - xa, sy[k] - ya
