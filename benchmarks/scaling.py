@@ -42,6 +42,12 @@ import subprocess
 import sys
 import time
 
+# libgomp (numba's OpenMP threading layer) spins idle workers by default: on a shared
+# machine a spinning worker takes the core the main thread's serial work needs (10,000
+# robots: 95 ms a step on 2 threads instead of 15 ms at load 4). Passive waiting, unless
+# the caller chose otherwise; it must be set before the layer starts.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 import numba
 import numpy as np
 
@@ -92,9 +98,9 @@ class Orca:
         pref = d / np.maximum(dist, 1e-12) * np.minimum(self.v, dist / self.dt)  # stop at the goal
         for k in range(self.n):
             self.sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0 = time.perf_counter(), time.thread_time()
         self.sim.do_step()
-        return time.perf_counter() - t0, time.process_time() - c0
+        return time.perf_counter() - t0, time.thread_time() - c0
 
 
 class Kernels:
@@ -115,11 +121,11 @@ class Kernels:
 
 
 def timed_step(sim, threads) -> tuple[float, float]:
-    """Wall and CPU time of one step (CPU time of a serial step is what it costs on an idle core)."""
+    """Wall and CPU time of one step (the main thread's CPU time: for a serial step, what it costs on an idle core)."""
     set_threads(threads)
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), time.thread_time()
     sim.step()
-    return time.perf_counter() - t0, time.process_time() - c0
+    return time.perf_counter() - t0, time.thread_time() - c0
 
 
 def measure(sc, steps, have_orca):
@@ -156,7 +162,7 @@ def million(side=1000):
     goals = p[::-1].copy()
     rs, step = 0.2, 0.2
     parts = {}
-    c0 = time.process_time()
+    c1 = time.process_time()
     t0 = time.perf_counter()
     cells = compute_cells(p, rs, bounds=open_plane_bounds(p, goals))
     parts["cells (fresh triangulation)"] = time.perf_counter() - t0
@@ -167,7 +173,7 @@ def million(side=1000):
     d, c = separation(p, 2 * rs - 1e-9, cells.neighbour_ptr, cells.neighbour_idx)
     workspace_violations(q, None)
     parts["checks"] = time.perf_counter() - t0
-    cpu = time.process_time() - c0
+    cpu = time.process_time() - c1
     assert d >= 2 * rs and c == 0
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB -> GB (Linux)
     return parts, cpu, rss
@@ -221,6 +227,7 @@ def main():
         f"machine: {cpu or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"numba {numba.__version__}, neighbour backend: {default_backend()}"
     )
+    print(f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}, NUMBA_THREADING_LAYER={numba.config.THREADING_LAYER}")
     print(f"load before: {os.getloadavg()}")
     rows = []
     for kind in ("circle", "random"):
@@ -263,6 +270,10 @@ def main():
         )
     if args.plot:
         plot(rows, args.plot)
+    try:
+        print(f"threading layer used: {numba.threading_layer()}")
+    except ValueError:
+        pass
     return 0
 
 
