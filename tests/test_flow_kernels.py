@@ -192,3 +192,19 @@ def test_workspace_violation_count_equals_points_in_polygon(seed, n):
     pts = rng.uniform(-4, 4, (n, 2))
     want = int((~points_in_polygon(pts, poly, 1e-9)).sum())
     assert count_outside_halfplanes(pts, *polygon_halfplanes(poly), 1e-9) == want
+
+
+@pytest.mark.parametrize("spread", [0.0, 1e-12, 1e-6])
+def test_offset_angles_of_robots_on_a_line_equal_the_kdtree_rule(spread):
+    """A row of robots (a bounding box of no area) and a far-off pair: no search runs away."""
+    rng = np.random.default_rng(5)
+    n = 60
+    p = np.column_stack([np.arange(n) * 0.9, rng.uniform(-spread, spread, n)])
+    p[-2:] += [1e4, 0.0]  # beyond every robot's reach
+    steps = np.tile([0.2, 0.0], (n, 1))
+    steps[::2] *= -1
+    vel = steps.copy()
+    active = np.ones(n, dtype=bool)
+    got = right_offset_angles(p, steps, vel, active, **OFFSET)
+    np.testing.assert_array_equal(got, _offset_reference(p, steps, vel, active, **OFFSET))
+    assert (got > 0).any()  # the head-on pairs turn

@@ -77,6 +77,8 @@ def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon
 _ROW = 1021
 #: Grid cell side: this fraction of the reach, at most this multiple of the mean spacing.
 _CELL_OF_REACH, _CELL_OF_SPACING = 1.0, 2.0
+#: Most rings of cells a neighbour query searches before the block holds the reach.
+_MAX_RINGS = 8.0
 
 
 @njit(cache=True, inline="always")
@@ -120,13 +122,13 @@ def _hash_grid(p, x0, y0, h, mask):
 
 
 @njit(cache=True)
-def _nearest(i, p, grid, x0, y0, h, mask, reach, nb_d2, nb_j):
+def _nearest(i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j):
     """The <= k nearest other robots of robot ``i`` closer than ``reach``, into ``nb_j``; returns their count.
 
     ``k = len(nb_j)``; robots at equal distance are taken in index order.
     Rings of grid cells around robot ``i``'s cell are searched until the
     ``k``-th distance is inside the block searched (or the block holds the
-    whole disc of radius ``reach``).
+    whole disc of radius ``reach``, or every cell ``0..gx_max, 0..gy_max``).
     """
     cx, cy, start, sid, sx, sy, scx, scy = grid
     reach2 = reach * reach
@@ -168,6 +170,8 @@ def _nearest(i, p, grid, x0, y0, h, mask, reach, nb_d2, nb_j):
         covered = inner + ring * h  # every robot this close to robot i has been seen
         if covered >= reach:
             return found
+        if hx - ring <= 0 and hy - ring <= 0 and hx + ring >= gx_max and hy + ring >= gy_max:
+            return found  # the block holds every robot's cell
         if found == k and covered > 0 and nb_d2[k - 1] < covered * covered:
             return found
         ring += 1
@@ -214,9 +218,10 @@ def _offset_one(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon):
 def _offset_range(lo, hi, idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizon, choice):
     nb_d2 = np.empty(k)
     nb_j = np.empty(k, dtype=np.int64)
+    gx_max, gy_max = grid[0].max(), grid[1].max()  # the cells of the robots are 0..gx_max, 0..gy_max
     for m in range(lo, hi):
         i = idx[m]
-        count = _nearest(i, p, grid, x0, y0, h, mask, reach, nb_d2, nb_j)
+        count = _nearest(i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j)
         choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizon)
 
 
@@ -227,7 +232,7 @@ def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
     The reach ``clearance + horizon * (max |s_i| + max |w_j|)`` bounds where a
     neighbour can conflict within the horizon (relative speed at most the
     sum); the cell side is the reach, at most ``_CELL_OF_SPACING`` mean
-    spacings of the bounding box.
+    spacings of the bounding box, at least ``1 / _MAX_RINGS`` of the reach.
     """
     speed = 0.0
     for m in range(len(idx)):
@@ -241,8 +246,10 @@ def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
         y0, y1 = min(y0, p[i, 1]), max(y1, p[i, 1])
     reach = clearance + horizon * (speed + vmax)
     h = min(reach * _CELL_OF_REACH, _CELL_OF_SPACING * np.sqrt(max((x1 - x0) * (y1 - y0), 0.0) / p.shape[0]))
+    # at most _MAX_RINGS rings of cells to the reach (robots on a line have a bounding box of no area)
+    h = max(h, reach / _MAX_RINGS)
     if not h > 0:
-        h = reach
+        h = 1.0  # every robot at one point and nothing moving: any cell side
     mask = n_buckets - 1
     return reach, x0, y0, h, mask, _hash_grid(p, x0, y0, h, mask)
 
