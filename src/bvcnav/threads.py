@@ -12,11 +12,21 @@ a Dask or thread-pool worker is usually one of several threads), and never
 below ``PARALLEL_MIN_N`` robots, where starting the threads costs more than it
 saves. ``NUMBA_NUM_THREADS=1`` (or :func:`set_threads`) turns them off; the
 sweep runner does so in its worker processes, which are already one per core.
+
+Where numba runs on OpenMP (libgomp), idle worker threads spin by default; on a
+shared machine a spinning worker takes the core the main thread's serial work
+needs (measured: the 10,000-robot step 6x slower on 2 threads than on 1 at load
+4). Importing this module therefore sets ``OMP_WAIT_POLICY=PASSIVE`` unless the
+variable is already set (set it yourself, e.g. to ``ACTIVE``, to override).
 """
 
 from __future__ import annotations
 
+import os
 import threading
+
+# before numba starts its threading layer (the first threaded kernel call); see the module docstring
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba
 
