@@ -48,6 +48,14 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
 ``four_rooms``
     Four 5 m rooms in a 2 x 2 block joined by four doors 6 r_s wide; 3 robots
     per room go to the diagonally opposite room.
+``region_door``
+    The ``door`` scene given as three convex regions (two 6 m rooms and a
+    corridor 3 r_s wide and 1 m long reaching 0.5 m into each room), no
+    obstacles; k = 1..6 robots each way, seeds 0 and 1.
+``crossing``
+    A + shaped crossing of two corridors 8 r_s wide and 16 m long (two convex
+    regions); four groups of 4 (2 x 2, pitch 0.7 m) at the arm ends each go
+    straight across to the mirrored slots of the opposite arm.
 
 Columns: success rate; makespan / ORCA's (same scene, where ORCA succeeds);
 makespan / straight-line bound ``max_i |g_i - s_i| / v``; robots ever stuck;
@@ -336,6 +344,49 @@ def four_rooms(seed: int = 0, rs: float = 0.2) -> Scenario:
     )
 
 
+def region_door(k: int, seed: int = 0, rs: float = 0.2) -> Scenario:
+    """Two rooms and a one-lane corridor (3 r_s wide), all given as regions; k robots each way."""
+    room, d, w = 6.0, 0.5, 3 * rs
+    regions = (
+        _box(-d - room, -room / 2, -d, room / 2),
+        _box(-d - 0.5, -w / 2, d + 0.5, w / 2),
+        _box(d, -room / 2, d + room, room / 2),
+    )
+    ys = (np.arange(k) - (k - 1) / 2) * 0.8
+    west = np.column_stack([np.full(k, -3.5), ys])
+    east = np.column_stack([np.full(k, 3.5), ys])
+    starts = _perturb(np.concatenate([west, east]), seed, 0.01)
+    return Scenario(
+        name=f"region_door_{k}_s{seed}",
+        starts=starts,
+        goals=np.concatenate([east, west]),
+        safety_radius=rs,
+        max_steps=3000,
+        regions=regions,
+    )
+
+
+def crossing(seed: int = 0, rs: float = 0.2, width_rs: float = 8.0, arm: float = 8.0) -> Scenario:
+    """Four groups of 4 cross a + shaped corridor junction straight (see the module docstring)."""
+    regions = scenarios.corridors.cross_regions(width_rs * rs, arm)
+    slots = np.array([[arm - 0.8, -0.35], [arm - 0.8, 0.35], [arm - 1.5, -0.35], [arm - 1.5, 0.35]])
+    starts, goals = [], []
+    for a in range(4):
+        c, s_ = np.cos(a * np.pi / 2), np.sin(a * np.pi / 2)
+        rot = np.array([[c, -s_], [s_, c]])
+        p = slots @ rot.T
+        starts.append(p)
+        goals.append((slots * [-1.0, 1.0]) @ rot.T)  # the mirrored slot of the opposite arm
+    return Scenario(
+        name=f"crossing_s{seed}",
+        starts=_perturb(np.concatenate(starts), seed, 0.01),
+        goals=np.concatenate(goals),
+        safety_radius=rs,
+        max_steps=3000,
+        regions=regions,
+    )
+
+
 def families(full: bool = False) -> dict[str, list[Scenario]]:
     """The suite: family name -> its scenes (seeds or sizes)."""
     seeds = range(3) if full else range(2)
@@ -351,6 +402,8 @@ def families(full: bool = False) -> dict[str, list[Scenario]]:
         "grid_transpose": [grid_transpose(s) for s in seeds],
         "random_dense": [random_dense(s) for s in seeds],
         "four_rooms": [four_rooms(s) for s in seeds],
+        "region_door": [region_door(k, s) for s in range(2) for k in range(1, 7)],
+        "crossing": [crossing(s) for s in seeds],
     }
     if full:
         out["circle_1000"] = [circle_n(1000, 0)]

@@ -505,15 +505,15 @@ class Navigator:
         opt = self.options
         ws = self.world.model
         walls = None if scenario.regions is not None or scenario.workspace is None else scenario.workspace
-        if not opt.passage_rule or self.router is None or ws is None or len(ws.obstacles) < (2 if walls is None else 1):
+        if not opt.passage_rule or self.router is None or ws is None:
             return None
-        from .passages import PassageRule, find_passages
+        from .passages import PassageRule, find_all_passages
         from .routing import inflated_obstacles
 
         rs = scenario.safety_radius
         step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
         unit = rs if rs > 0 else step
-        found = find_passages(ws.obstacles, ws.margin, opt.passage_width_rs * unit, walls=walls)
+        found = find_all_passages(ws, opt.passage_width_rs * unit, walls=walls)
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
@@ -780,8 +780,9 @@ class Navigator:
                 self.goal_phase |= switched
                 self._nominal = None
             self.best_distance[switched] = np.inf
-        if self.router is not None:
-            self.best_distance[self.router.update(after)] = np.inf  # a new waypoint
+        if self.router is not None:  # robots waiting for a passage keep their leg (its region)
+            hold = None if self.passages is None else self.passages.holding
+            self.best_distance[self.router.update(after, hold=hold)] = np.inf  # a new waypoint
         if self.passages is not None:
             assert self.router is not None  # passages come with routes
             self.passages.update(after, self.router._wp, self.router.leg)

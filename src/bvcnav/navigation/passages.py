@@ -18,6 +18,23 @@ between the two closest points; ``u`` is the crossing direction (the gate's
 normal), ``c`` the gate's midpoint and ``half_length`` half the overlap of
 the two obstacles' extents along ``u`` (the door's depth).
 
+In a union of convex regions (region graph: regions joined where their
+eroded copies overlap, :func:`bvcnav.navigation.routing.region_graph`) a
+passage is
+
+* a *narrow region* with exactly two neighbours (a corridor or door given
+  as a region): ``u`` points from one portal to the other, ``w`` is the
+  region's extent across ``u``; the passage is the stretch of its axis
+  covered by no other region (the corridor proper, not its overlaps with
+  the rooms);
+* a *narrow overlap* of two regions that are not narrow themselves (rooms
+  meeting at a corner): ``u`` points from one eroded region's centroid to
+  the other's, ``w`` is the overlap's extent across ``u`` (the distance
+  between the union's two reflex corners for two rectangles), the gate runs
+  through the portal.
+
+Both use the width test above.
+
 Traffic rule (targets only)
 ---------------------------
 A robot *uses* passage ``p`` while its remaining route (from where it is
@@ -45,9 +62,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .routing import _point_segment_distance
+from ..geometry.convex import intersect_convex
+from .routing import _centroid, _point_segment_distance, region_graph
 
-__all__ = ["Passage", "find_passages", "PassageRule"]
+__all__ = ["Passage", "find_passages", "find_region_passages", "find_all_passages", "PassageRule"]
 
 
 class Passage:
@@ -139,6 +157,133 @@ def find_passages(obstacles, margin: float, width: float, walls=None) -> list[Pa
     return out
 
 
+def _extent(poly: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """Smallest and largest ``x . d`` over the vertices ``poly (V, 2)``."""
+    s = np.asarray(poly, dtype=float) @ d
+    return float(s.min()), float(s.max())
+
+
+def _min_width(poly: np.ndarray) -> float:
+    """Smallest width of a convex polygon (over its edge normals), m."""
+    e = np.roll(poly, -1, axis=0) - poly
+    ln = np.hypot(e[:, 0], e[:, 1])
+    keep = ln > 0
+    nrm = np.column_stack([-e[keep, 1], e[keep, 0]]) / ln[keep, None]
+    s = poly @ nrm.T  # (V, E)
+    return float((s.max(axis=0) - s.min(axis=0)).min()) if len(nrm) else 0.0
+
+
+def _inside_any(points: np.ndarray, polys) -> np.ndarray:
+    """(P,) bool: point inside some convex CCW polygon of ``polys`` (boundary included)."""
+    out = np.zeros(len(points), dtype=bool)
+    for poly in polys:
+        e = np.roll(poly, -1, axis=0) - poly
+        w = points[:, None, :] - poly[None]
+        cr = e[None, :, 0] * w[..., 1] - e[None, :, 1] * w[..., 0]
+        out |= (cr >= -1e-12 * (1 + np.hypot(e[:, 0], e[:, 1]))[None]).all(axis=1)
+    return out
+
+
+def _gate(center: np.ndarray, u: np.ndarray, width: float, half_length: float) -> Passage:
+    """The passage through ``center`` crossed along unit ``u``, ``width`` across it."""
+    n = np.array([-u[1], u[0]])  # Passage derives u as n turned by -90 degrees
+    return Passage(center - 0.5 * width * n, center + 0.5 * width * n, half_length)
+
+
+def find_region_passages(ws, width: float, samples: int = 256) -> list[Passage]:
+    """One-lane passages of a union of convex regions: narrow regions and narrow overlaps.
+
+    Parameters
+    ----------
+    ws : Workspace
+        Regions, their eroded copies and the margin (``r_s``).
+    width : float, m
+        A region or overlap whose free width ``w`` leaves ``w - 2 margin``
+        below this (and above 0: a centre fits) is one lane.
+    samples : int
+        Points along a narrow region's axis that locate the stretch covered
+        by no other region.
+
+    Returns
+    -------
+    list of Passage
+    """
+    m = float(ws.margin)
+    regs = [np.asarray(r, dtype=float) for r in ws.regions]
+    edges, portals = region_graph(ws)
+    nbrs: list[list[int]] = [[] for _ in regs]
+    for e, (a, b) in enumerate(edges):
+        nbrs[a].append(e)
+        nbrs[b].append(e)
+
+    def one_lane(w: float) -> bool:
+        return w > 2 * m and w - 2 * m < width
+
+    narrow = [one_lane(_min_width(r)) for r in regs]
+    out = []
+    for k, r in enumerate(regs):
+        if not narrow[k] or len(nbrs[k]) != 2:
+            continue  # wide, a dead end or a junction
+        p0, p1 = portals[nbrs[k][0]], portals[nbrs[k][1]]
+        d = p1 - p0
+        if np.hypot(*d) <= 0:
+            continue
+        u = d / np.hypot(*d)
+        n = np.array([-u[1], u[0]])
+        lo, hi = _extent(r, n)
+        if not one_lane(hi - lo):
+            continue
+        c0 = 0.5 * (p0 + p1)
+        c0 = c0 + (0.5 * (lo + hi) - c0 @ n) * n  # the middle across
+        t0, t1 = _extent(r - c0, u)
+        t = np.linspace(t0, t1, samples)
+        free = ~_inside_any(c0 + t[:, None] * u, [q for j, q in enumerate(regs) if j != k])
+        if not free.any():
+            continue
+        a, b = t[free].min(), t[free].max()
+        out.append(_gate(c0 + 0.5 * (a + b) * u, u, hi - lo, 0.5 * (b - a)))
+    for e, (a, b) in enumerate(edges):
+        if narrow[a] or narrow[b]:
+            continue  # a narrow region's own passage covers its mouths
+        d = _centroid(ws.free_regions[b]) - _centroid(ws.free_regions[a])
+        if np.hypot(*d) <= 0:
+            continue
+        u = d / np.hypot(*d)
+        n = np.array([-u[1], u[0]])
+        ov = intersect_convex(regs[a], regs[b])
+        if not len(ov):
+            continue
+        lo, hi = _extent(ov, n)
+        if not one_lane(hi - lo):
+            continue
+        s0, s1 = _extent(intersect_convex(ws.free_regions[a], ws.free_regions[b]) - portals[e], u)
+        out.append(_gate(portals[e], u, hi - lo, max(-s0, s1, 0.0)))
+    return out
+
+
+def find_all_passages(ws, width: float, walls=None) -> list[Passage]:
+    """Every one-lane passage of a workspace: between obstacles, obstacle and wall, and in the region graph.
+
+    Parameters
+    ----------
+    ws : Workspace
+    width : float, m
+        See :func:`find_passages`.
+    walls : (V, 2) array, m, optional
+        A convex workspace polygon (scenes given by ``workspace`` and obstacles).
+
+    Returns
+    -------
+    list of Passage
+    """
+    out = []
+    if len(ws.obstacles) >= (2 if walls is None else 1):
+        out += find_passages(ws.obstacles, ws.margin, width, walls=walls)
+    if walls is None and ws.n_regions > 1:
+        out += find_region_passages(ws, width)
+    return out
+
+
 def _crosses(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Whether segments ``p0 -> p1`` (..., 2) properly cross the segment ``a -> b``."""
 
@@ -147,7 +292,9 @@ def _crosses(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np
 
     o1, o2 = orient(a, b, p0), orient(a, b, p1)
     o3, o4 = orient(p0, p1, a), orient(p0, p1, b)
-    return (o1 * o2 < 0) & (o3 * o4 <= 0)
+    # half-open in the gate's line (a vertex on it belongs to the side it leaves towards): a route
+    # through a portal on the gate (region-overlap passages) crosses it exactly once
+    return ((o1 < 0) != (o2 < 0)) & (o3 * o4 <= 0)
 
 
 class PassageRule:

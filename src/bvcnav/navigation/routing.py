@@ -489,12 +489,16 @@ class Router:
         """(N, 2) current waypoint of each robot, m."""
         return self._wp[np.arange(len(self.leg)), self.leg]
 
-    def update(self, positions) -> np.ndarray:
+    def update(self, positions, hold=None) -> np.ndarray:
         """Advance the legs of robots that may move on; returns the (N,) bool mask of switches.
 
         Parameters
         ----------
         positions : (N, 2) array, m (after the step)
+        hold : (N,) bool array, optional
+            Robots that keep their leg (and base region) this step: robots
+            waiting for a one-lane passage must not be handed over to the
+            passage's region, from where their parking slot is out of reach.
         """
         p = np.asarray(positions, dtype=float)
         n = len(p)
@@ -502,8 +506,9 @@ class Router:
         switched = np.zeros(n, dtype=bool)
         inside = self.ws.in_regions(p)
         A, b = inflated_obstacles(self.ws, 0.0)
+        free = np.ones(n, dtype=bool) if hold is None else ~np.asarray(hold, dtype=bool)
         for _ in range(self._wp.shape[1]):
-            can = self.leg < self._last
+            can = (self.leg < self._last) & free
             if not can.any():
                 break
             nxt = np.minimum(self.leg + 1, self._last)
