@@ -246,4 +246,6 @@ def router_options(options, scenario) -> dict:
         same_direction=options.route_same_direction,
         passes=options.route_passes,
         lane=options.route_lane_rs * unit,
+        junction=options.junction_radius_rs * unit if options.junction_roundabout else 0.0,
+        junction_routes=options.junction_min_routes,
     )

@@ -227,6 +227,15 @@ class DeadlockOptions:
         Keep-right lanes (:mod:`bvcnav.navigation.lanes`): interior route
         waypoints move this far to the right of the direction of travel where
         the legs stay clear (0: off).
+    junction_roundabout : bool
+        Routes through a junction (a roadmap node passed by
+        ``junction_min_routes`` routes, legs of three or more directions)
+        go round it counter-clockwise on a disc of ``junction_radius_rs``
+        (:mod:`bvcnav.navigation.junctions`).
+    junction_radius_rs : float, units of r_s
+        Radius of the junction roundabout (> 0).
+    junction_min_routes : int
+        Routes through a node that make it a junction.
     """
 
     right_hand: bool = True
@@ -277,6 +286,10 @@ class DeadlockOptions:
     route_same_direction: float = 0.2
     route_passes: int = 2
     route_lane_rs: float = 0.0
+    # Roundabouts at route junctions (navigation.junctions).
+    junction_roundabout: bool = False
+    junction_radius_rs: float = 3.0
+    junction_min_routes: int = 2
 
     def __post_init__(self):
         for f in fields(self):
@@ -336,6 +349,11 @@ class DeadlockOptions:
                 "deadlock.route_cell_rs, route_same_direction, route_passes: expected a number > 0, a number "
                 f"in [0, 1] and an integer >= 1, got {self.route_cell_rs}, {self.route_same_direction}, "
                 f"{self.route_passes}"
+            )
+        if not self.junction_radius_rs > 0 or self.junction_min_routes < 1:
+            raise ValueError(
+                "deadlock.junction_radius_rs, junction_min_routes: expected a number > 0 and an integer >= 1, "
+                f"got {self.junction_radius_rs}, {self.junction_min_routes}"
             )
         if not self.via_gap_steps > 0:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")

@@ -275,6 +275,11 @@ class Router:
         Assignment passes (the first loads robots one by one, later ones re-plan each against the others).
     lane : float, m, optional
         Keep-right offset of interior waypoints (:func:`bvcnav.navigation.lanes.keep_right`); 0: none.
+    junction : float, m, optional
+        Radius of the roundabout drawn round route junctions
+        (:func:`bvcnav.navigation.junctions.roundabout_routes`); 0: none.
+    junction_routes : int, optional
+        Routes that must pass a roadmap node for it to be a junction.
 
     Attributes
     ----------
@@ -298,6 +303,8 @@ class Router:
         same_direction: float = 0.2,
         passes: int = 2,
         lane: float = 0.0,
+        junction: float = 0.0,
+        junction_routes: int = 2,
     ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
@@ -312,7 +319,18 @@ class Router:
         self.same_direction = float(same_direction)
         self.passes = int(passes)
         self.lane = float(lane)
-        key = (self.clearance, self.congestion, self.congestion_cell, self.same_direction, self.passes, self.lane)
+        self.junction = float(junction)
+        self.junction_routes = int(junction_routes)
+        key = (
+            self.clearance,
+            self.congestion,
+            self.congestion_cell,
+            self.same_direction,
+            self.passes,
+            self.lane,
+            self.junction,
+            self.junction_routes,
+        )
         cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
         if cached is not None and cached[0] == key:
             # planned already (validation builds a router for every accepted scenario)
@@ -420,6 +438,10 @@ class Router:
             from .lanes import keep_right
 
             routes = [keep_right(r, starts[i], self.lane, rm) for i, r in enumerate(routes)]
+        if self.junction > 0 and len(rm.nodes):
+            from .junctions import roundabout_routes
+
+            routes, regions = roundabout_routes(routes, regions, starts, rm, self.junction, self.junction_routes)
         return routes, regions
 
     def _congested(self, starts, goals, routes, regions, first, fixed) -> None:
