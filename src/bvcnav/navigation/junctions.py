@@ -51,7 +51,7 @@ def _through(routes, starts, nodes, reach: float):
     ``k + 1`` passes within ``reach`` of the node (the nearest node only,
     and not one the leg starts or ends at).
     """
-    out = []
+    out: list[tuple[int, int, int, int]] = []
     if not len(nodes):
         return out
     for i, r in enumerate(routes):
