@@ -125,7 +125,9 @@ def test_region_scenes_get_the_passage_rule():
 def test_two_each_way_cross_a_region_corridor_only_with_the_rule(with_rule):
     sim = bvcnav.Simulator(_region_door(2, max_steps=1500), deadlock=DeadlockOptions(passage_rule=with_rule))
     one_way = True
-    while not sim.done:
+    for _ in range(sim.step_limit):
+        if sim.done:
+            break
         sim.step()
         rule = sim._nav.passages
         if rule is not None:
@@ -144,7 +146,9 @@ def test_waiting_robots_are_never_handed_to_the_corridor_region():
     sc = sc.replace(starts=np.asarray(sc.starts) + rng.uniform(-0.01, 0.01, (12, 2)))
     sim = bvcnav.Simulator(sc)
     corridor = 1
-    while not sim.done:
+    for _ in range(sim.step_limit):
+        if sim.done:
+            break
         sim.step()
         rule = sim._nav.passages
         waiting = rule.holding
