@@ -247,6 +247,15 @@ class DeadlockOptions:
         The predictive right offset does not count robots parked at their
         goals (or making way) as conflicts: those in the way make way, the
         others are passed without turning.
+    junction_roundabout : bool
+        Routes through a junction (a roadmap node passed by
+        ``junction_min_routes`` routes, legs of three or more directions)
+        go round it counter-clockwise on a disc of ``junction_radius_rs``
+        (:mod:`bvcnav.navigation.junctions`).
+    junction_radius_rs : float, units of r_s
+        Radius of the junction roundabout (> 0).
+    junction_min_routes : int
+        Routes through a node that make it a junction.
     """
 
     right_hand: bool = True
@@ -302,6 +311,10 @@ class DeadlockOptions:
     make_way_clearance_steps: float = 1.0
     make_way_horizon_steps: float = 10.0
     offset_ignores_parked: bool = True
+    # Roundabouts at route junctions (navigation.junctions).
+    junction_roundabout: bool = False
+    junction_radius_rs: float = 3.0
+    junction_min_routes: int = 2
 
     def __post_init__(self):
         for f in fields(self):
@@ -361,6 +374,11 @@ class DeadlockOptions:
                 "deadlock.route_cell_rs, route_same_direction, route_passes: expected a number > 0, a number "
                 f"in [0, 1] and an integer >= 1, got {self.route_cell_rs}, {self.route_same_direction}, "
                 f"{self.route_passes}"
+            )
+        if not self.junction_radius_rs > 0 or self.junction_min_routes < 1:
+            raise ValueError(
+                "deadlock.junction_radius_rs, junction_min_routes: expected a number > 0 and an integer >= 1, "
+                f"got {self.junction_radius_rs}, {self.junction_min_routes}"
             )
         if not self.via_gap_steps > 0:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
@@ -539,15 +557,15 @@ class Navigator:
         opt = self.options
         ws = self.world.model
         walls = None if scenario.regions is not None or scenario.workspace is None else scenario.workspace
-        if not opt.passage_rule or self.router is None or ws is None or len(ws.obstacles) < (2 if walls is None else 1):
+        if not opt.passage_rule or self.router is None or ws is None:
             return None
-        from .passages import PassageRule, find_passages
+        from .passages import PassageRule, find_all_passages
         from .routing import inflated_obstacles
 
         rs = scenario.safety_radius
         step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
         unit = rs if rs > 0 else step
-        found = find_passages(ws.obstacles, ws.margin, opt.passage_width_rs * unit, walls=walls)
+        found = find_all_passages(ws, opt.passage_width_rs * unit, walls=walls)
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
@@ -812,8 +830,9 @@ class Navigator:
                 self.goal_phase |= switched
                 self._nominal = None
             self.best_distance[switched] = np.inf
-        if self.router is not None:
-            self.best_distance[self.router.update(after)] = np.inf  # a new waypoint
+        if self.router is not None:  # robots waiting for a passage keep their leg (its region)
+            hold = None if self.passages is None else self.passages.holding
+            self.best_distance[self.router.update(after, hold=hold)] = np.inf  # a new waypoint
         if self.passages is not None:
             assert self.router is not None  # passages come with routes
             self.passages.update(after, self.router._wp, self.router.leg)
