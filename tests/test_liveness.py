@@ -15,6 +15,8 @@ from bvcnav import DeadlockOptions, Scenario, scenarios, simulate
 from bvcnav.navigation import Navigator
 from bvcnav.navigation.flow import first_conflict_times, right_offset_angles, via_points
 
+from .stepchecks import assert_steps_stay_in_cells
+
 RS = 0.2
 #: Controllers whose step must stay in the cell (bare baselines carry no guarantee).
 BVC_CONTROLLERS = [c for c in bvcnav.available_controllers() if c in ("geometric", "mpc", "ilqr") or "+shield" in c]
@@ -23,14 +25,6 @@ RULES = [
     DeadlockOptions(right_offset=True, via_offset=False),
     DeadlockOptions(right_offset=False, via_offset=True, via_min_crowd=2),
 ]
-
-
-def _inside(poly: np.ndarray, q: np.ndarray, tol: float = 1e-9) -> bool:
-    if len(poly) < 3:
-        return False
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
 
 
 coords = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
@@ -48,15 +42,7 @@ def test_new_rules_keep_every_robot_in_its_cell(controller, starts, seed, rules,
     gd = np.linalg.norm(goals[:, None] - goals[None], axis=2)[np.triu_indices(len(p), 1)]
     assume(gd.min() >= 2 * RS + 1e-6)
     sim = bvcnav.Simulator(Scenario(name="prop", starts=p, goals=goals, safety_radius=RS), controller, deadlock=rules)
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(len(p)):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
-        dd = np.linalg.norm(nxt[:, None] - nxt[None], axis=2)[np.triu_indices(len(p), 1)]
-        assert dd.min() >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
 @settings(max_examples=50, deadline=None)

@@ -16,25 +16,17 @@ from bvcnav import DeadlockOptions, Scenario, compute_cells, simulate
 from bvcnav.navigation import Navigator
 from bvcnav.navigation.packing import CONTRACT, Packings, packing_components
 
+from .stepchecks import assert_steps_stay_in_cells
+from .stepchecks import inside as _inside
+from .stepchecks import min_pair as _min_pair
+
 RS = 0.2
 BVC_CONTROLLERS = [c for c in bvcnav.available_controllers() if c in ("geometric", "mpc", "ilqr") or "+shield" in c]
-
-
-def _inside(poly: np.ndarray, q: np.ndarray, tol: float = 1e-9) -> bool:
-    if len(poly) < 3:
-        return False
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
 
 
 def _grid(side: int, pitch: float) -> np.ndarray:
     g = (np.arange(side) - (side - 1) / 2) * pitch
     return np.array([(x, y) for x in g for y in g])
-
-
-def _min_pair(p: np.ndarray) -> float:
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 @pytest.mark.parametrize("controller", BVC_CONTROLLERS)
@@ -56,14 +48,7 @@ def test_packing_rule_keeps_every_robot_in_its_cell(controller, pitch, side, see
     assume(_min_pair(starts) >= 2 * RS + 1e-6)
     sim = bvcnav.Simulator(Scenario(name="pack", starts=starts, goals=goals, safety_radius=RS), controller)
     assert sim._nav.packings is not None
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(len(goals)):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
-        assert _min_pair(nxt) >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
 @settings(max_examples=40, deadline=None)

@@ -14,6 +14,9 @@ import bvcnav
 from bvcnav import DeadlockOptions, Scenario, simulate
 from bvcnav.navigation.passages import find_passages
 
+from .stepchecks import assert_steps_stay_in_cells
+from .stepchecks import min_pair as _min_pair
+
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc") if c in bvcnav.available_controllers()]
 
@@ -42,16 +45,6 @@ def _door(k, width=3 * RS, starts=None, **kw):
         obstacles=walls,
         **kw,
     )
-
-
-def _inside(poly, q, tol=1e-9):
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
-
-
-def _min_pair(p):
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 def test_door_one_robot_wide_is_one_passage_through_its_middle():
@@ -113,14 +106,7 @@ def test_passage_rule_keeps_every_robot_in_its_cell(controller, k, seed, warmup,
     assert sim._nav.passages is not None
     for _ in range(warmup):
         sim.step()
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(2 * k):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i], tol=1e-7), (controller, i)
-        assert _min_pair(nxt) >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, tol=1e-7, label=controller)
 
 
 @pytest.mark.parametrize("bad", [{"passage_width_rs": -1.0}, {"passage_park_rs": -0.5}, {"passage_rule": 1}])

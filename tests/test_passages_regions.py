@@ -21,6 +21,9 @@ from bvcnav.navigation.routing import Router
 from bvcnav.scenarios.corridors import cross_regions
 from bvcnav.workspace import Workspace
 
+from .stepchecks import assert_steps_stay_in_cells
+from .stepchecks import min_pair as _min_pair
+
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc", "orca+shield") if c in bvcnav.available_controllers()]
 
@@ -66,16 +69,6 @@ def _crossing(**kw):
         regions=cross_regions(8 * RS, arm),
         **kw,
     )
-
-
-def _inside(poly, q, tol=1e-7):
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
-
-
-def _min_pair(p):
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 # ------------------------------------------------------------------ detection
@@ -225,11 +218,4 @@ def test_region_rules_keep_every_robot_in_its_cell(controller, k, seed, warmup, 
     sim = bvcnav.Simulator(sc, controller, deadlock=opts)
     for _ in range(warmup):
         sim.step()
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(sc.n_robots):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
-        assert _min_pair(nxt) >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)

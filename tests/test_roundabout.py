@@ -15,15 +15,11 @@ from bvcnav import DeadlockOptions, Scenario, scenarios, simulate
 from bvcnav.navigation import Navigator
 from bvcnav.navigation.flow import right_offset_angles, right_offset_angles_until, roundabout_paths, via_points
 
+from .stepchecks import assert_steps_stay_in_cells
+
 RS = 0.2
 #: Low crowd thresholds so that two to five robots already get roundabout paths.
 SMALL_CROWDS = DeadlockOptions(via_min_crowd=2, roundabout_min_crowd=2)
-
-
-def _inside(poly: np.ndarray, q: np.ndarray, tol: float = 1e-9) -> bool:
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
 
 
 coords = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
@@ -43,15 +39,7 @@ def test_roundabout_targets_keep_every_robot_in_its_cell(controller, starts, see
     ws = [[-4.0, -4.0], [4.0, -4.0], [4.0, 4.0], [-4.0, 4.0]] if bounded else None
     sc = Scenario(name="prop", starts=p, goals=goals, safety_radius=RS, workspace=ws)
     sim = bvcnav.Simulator(sc, controller, deadlock=SMALL_CROWDS)
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(len(p)):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
-        dd = np.linalg.norm(nxt[:, None] - nxt[None], axis=2)[np.triu_indices(len(p), 1)]
-        assert dd.min() >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
 def test_ring_paths_go_round_the_crowd_counter_clockwise_outside_its_disc():

@@ -20,22 +20,15 @@ from bvcnav.navigation.lanes import keep_right
 from bvcnav.navigation.passages import find_passages
 from bvcnav.navigation.routing import Router
 
+from .stepchecks import assert_steps_stay_in_cells
+from .stepchecks import min_pair as _min_pair
+
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc", "orca+shield") if c in bvcnav.available_controllers()]
 
 
 def _box(x0, y0, x1, y1):
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
-
-
-def _inside(poly, q, tol=1e-7):
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
-
-
-def _min_pair(p):
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 def _turn(a: np.ndarray, b: np.ndarray) -> float:
@@ -202,14 +195,7 @@ def test_congestion_routes_keep_every_robot_in_its_cell(controller, seed, warmup
     sim = bvcnav.Simulator(sc, controller, deadlock=opts)
     for _ in range(warmup):
         sim.step()
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(n):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
-        assert _min_pair(nxt) >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
 @pytest.mark.parametrize(

@@ -15,18 +15,11 @@ import bvcnav
 from bvcnav import DeadlockOptions, Scenario, simulate
 from bvcnav.navigation.yielding import make_way_targets
 
+from .stepchecks import assert_steps_stay_in_cells
+from .stepchecks import min_pair as _min_gap
+
 RS = 0.2
 CONTROLLERS = ["geometric", "mpc", "orca+shield"]
-
-
-def _inside(poly: np.ndarray, q: np.ndarray, tol: float = 1e-9) -> bool:
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
-
-
-def _min_gap(p: np.ndarray) -> float:
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 coords = st.floats(-1.5, 1.5, allow_nan=False, allow_infinity=False)
@@ -48,14 +41,7 @@ def test_make_way_keeps_every_robot_in_its_cell(controller, parked, movers, step
     assume(_min_gap(starts) >= 2 * RS + 1e-6 and _min_gap(goals) >= 2 * RS + 1e-6)
     sc = Scenario(name="prop", starts=starts, goals=goals, safety_radius=RS)
     sim = bvcnav.Simulator(sc, controller, deadlock=DeadlockOptions(make_way_horizon_steps=40))
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(len(starts)):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
-        assert _min_gap(nxt) >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
 def test_make_way_points_sit_on_the_strip_edge_of_the_first_mover():
