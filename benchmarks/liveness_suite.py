@@ -82,6 +82,7 @@ NO_RESOLUTION = dict(
     right_offset=False,
     via_offset=False,
     packing=False,
+    corridor_lanes=False,
 )
 
 

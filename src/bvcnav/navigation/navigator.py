@@ -256,6 +256,35 @@ class DeadlockOptions:
         Radius of the junction roundabout (> 0).
     junction_min_routes : int
         Routes through a node that make it a junction.
+    corridor_lanes : bool
+        Robots travelling along a corridor region (a convex region at least
+        ``lane_min_width_rs`` wide and ``lane_min_aspect`` times as long) aim at
+        a carrot in the middle of its right half (:mod:`bvcnav.navigation.corridor_lanes`).
+    lane_min_width_rs : float, units of r_s
+        Narrowest corridor with two lanes (> 0).
+    lane_max_width_rs : float, units of r_s
+        Widest corridor (wider regions are rooms; > 0).
+    lane_min_aspect : float
+        Length / width of a corridor region (> 0).
+    lane_look_steps : float, units of max_speed * dt
+        How far ahead along the corridor's axis the lane carrot is (> 0).
+    lane_exit_rs : float, units of r_s
+        A robot leaves its lane this far (along the axis) before its target (>= 0).
+    lane_follow : bool
+        Car following in a lane: a robot's lane carrot stays ``2 r_s + 2
+        lane_gap_steps`` steps behind the next robot ahead in its lane (robots
+        side by side zip into one file).
+    lane_gap_steps : float, units of max_speed * dt
+        Half the gap kept beyond ``2 r_s`` between robots of one lane (>= 0).
+    lane_junction_rs : float, units of r_s
+        Lane followers this close to the overlap of two crossing corridors claim
+        it; one corridor (both directions, in their lanes) crosses at a time,
+        the others stop at the line (0: no junction token).
+    lane_junction_hold : int
+        Steps a corridor keeps a junction while another waits before its robots
+        outside stop too (0: while it has claimants).
+    lane_junction_clear_rs : float, units of r_s
+        A robot frees the junction this far before it is ``r_s`` past the far edge (>= 0).
     """
 
     right_hand: bool = True
@@ -315,6 +344,18 @@ class DeadlockOptions:
     junction_roundabout: bool = False
     junction_radius_rs: float = 3.0
     junction_min_routes: int = 2
+    # Keep-right lanes in corridor regions (navigation.corridor_lanes).
+    corridor_lanes: bool = True
+    lane_min_width_rs: float = 5.0
+    lane_max_width_rs: float = 12.0
+    lane_min_aspect: float = 2.0
+    lane_look_steps: float = 5.0
+    lane_exit_rs: float = 4.0
+    lane_follow: bool = True
+    lane_gap_steps: float = 0.5
+    lane_junction_rs: float = 10.0
+    lane_junction_hold: int = 0
+    lane_junction_clear_rs: float = 3.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -384,10 +425,28 @@ class DeadlockOptions:
             raise ValueError(f"deadlock.via_gap_steps: expected a number > 0, got {self.via_gap_steps}")
         if not 0 <= self.offset_max_deg <= 90:
             raise ValueError(f"deadlock.offset_max_deg: expected a number in [0, 90], got {self.offset_max_deg}")
-        for name in ("make_way_clearance_steps", "make_way_horizon_steps"):
+        for name in (
+            "make_way_clearance_steps",
+            "make_way_horizon_steps",
+            "lane_exit_rs",
+            "lane_gap_steps",
+            "lane_junction_rs",
+            "lane_junction_clear_rs",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ValueError(f"deadlock.{name}: expected a finite number >= 0, got {v!r}")
+
+        if (
+            isinstance(self.lane_junction_hold, bool)
+            or not isinstance(self.lane_junction_hold, (int, np.integer))
+            or self.lane_junction_hold < 0
+        ):
+            raise ValueError(f"deadlock.lane_junction_hold: expected an integer >= 0, got {self.lane_junction_hold!r}")
+        for name in ("lane_min_width_rs", "lane_max_width_rs", "lane_min_aspect", "lane_look_steps"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"deadlock.{name}: expected a finite number > 0, got {v!r}")
 
     @property
     def resolution(self) -> bool:
@@ -450,6 +509,9 @@ class Navigator:
         self.step = 0
         self.packings = self._plan_packings(scenario)
         self.passages = self._plan_passages(scenario)
+        from .corridor_lanes import plan_lanes
+
+        self.lanes = plan_lanes(options, scenario, self.router, self.world.model)
         self.via = np.full((n, 2), np.nan)  # right-offset via points (NaN: none or passed)
         if options.via_offset and router is None and scenario.center is None:
             from .flow import via_points
@@ -646,6 +708,10 @@ class Navigator:
         nominal target.
         """
         out = self._targets(positions)
+        if self.lanes is not None:  # keep-right lanes for robots heading for their route target
+            assert self.router is not None  # lanes come with routes
+            free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
+            out = self.lanes.targets(positions, out, self.router.region, free)
         return out if self.passages is None else self.passages.targets(out)
 
     def _targets(self, positions: np.ndarray) -> np.ndarray:
@@ -842,6 +908,9 @@ class Navigator:
             self.packings.update(after)
             self._holding = self.packings.holding(after)
             self.best_distance[self._holding] = np.inf  # the contraction moves their targets
+        lane_wait = self.lanes.waiting if self.lanes is not None and len(self.lanes.waiting) else None
+        if lane_wait is not None:  # stopped before a corridor junction on purpose
+            self.best_distance[lane_wait] = np.inf
         if self._via_active.any():
             self._drop_passed_via(after)
         if self._path_active.any():
@@ -852,6 +921,8 @@ class Navigator:
         improved = left < self.best_distance - self._progress_tol
         self.best_distance = np.where(improved, left, self.best_distance)
         progressed = improved | self._reached | self._holding | self._aside
+        if lane_wait is not None:
+            progressed |= lane_wait
         self.last_progress = np.where(progressed, self.step, self.last_progress)
         # Progress since the last attempt means the last detour worked.
         self.attempts[progressed & (self.detour_left == 0)] = 0
@@ -862,6 +933,8 @@ class Navigator:
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
         stalled = (moved < opt.stall_speed_fraction * self._step_lengths) & ~self._reached & (self.yield_left == 0)
         stalled &= ~(self._holding | self._aside)
+        if lane_wait is not None:
+            stalled &= ~lane_wait
         self.stall_count = np.where(stalled, self.stall_count + 1, 0)
         self.detour_left = np.maximum(self.detour_left - 1, 0)
         self.yield_left = np.maximum(self.yield_left - 1, 0)
