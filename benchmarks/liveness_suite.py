@@ -10,7 +10,7 @@ Usage::
 Every scene runs with the geometric BVC controller (default
 :class:`bvcnav.DeadlockOptions`) and, in the same process, with ORCA (RVO2's
 C++ core through ``pyrvo``, ``controller="orca"``, deadlock resolution off so
-it is plain ORCA following the same waypoints). For RVO2's own examples
+it is plain ORCA following the same waypoints, without the corridor lanes). For RVO2's own examples
 (``blocks``, ``rvo2_circle``) ORCA also runs the example's own loop
 (:func:`rvo2_example_makespan`: its agent defaults, preferred velocities and
 arrival test) as a second reference.
