@@ -83,6 +83,7 @@ NO_RESOLUTION = dict(
     via_offset=False,
     packing=False,
     corridor_lanes=False,
+    make_way=False,
 )
 
 

@@ -115,3 +115,16 @@ def test_missing_pyrvo_message(monkeypatch):
     monkeypatch.setitem(sys.modules, "pyrvo", None)
     with pytest.raises(ImportError, match=r"pip install bvcnav\[orca\]"):
         simulate(head_on(), "orca", max_steps=1)
+
+
+@pytest.mark.parametrize("name", ["orca", "cbf"])
+def test_bare_baselines_run_without_the_bvc_navigation_rules_and_stay_recorded(name):
+    """Bare baselines are compared as published: none of the flow, make-way or lane rules steer
+    them (the result records the options they ran with), and they still reach their goals."""
+    result = simulate(scenarios.intersection(), controller=name)
+    used = result.options["deadlock"]
+    assert not (used.right_offset or used.via_offset or used.packing or used.passage_rule)
+    assert not (used.make_way or used.corridor_lanes)
+    assert result.metrics["success"]
+    bvc = simulate(scenarios.intersection()).options["deadlock"]
+    assert bvc.make_way and bvc.corridor_lanes and bvc.right_offset

@@ -351,7 +351,13 @@ class Simulator:
             # baselines without cells (orca, cbf, apf, straight) run as published: bvcnav's
             # predictive flow rules steer BVC robots only (deadlock resolution stays on)
             self._deadlock = dataclasses.replace(
-                self._deadlock, right_offset=False, via_offset=False, packing=False, passage_rule=False
+                self._deadlock,
+                right_offset=False,
+                via_offset=False,
+                packing=False,
+                passage_rule=False,
+                make_way=False,
+                corridor_lanes=False,
             )
         _kinetic_delaunay(neighbours, 0)  # validate the choice before any work
         self._neighbours = neighbours
