@@ -30,7 +30,7 @@ from typing import Literal
 import numpy as np
 
 from .cells import Cells, compute_cells, open_plane_bounds
-from .geometry.polygon import count_outside_halfplanes, polygon_halfplanes
+from .geometry.polygon import as_convex_polygon, count_outside_halfplanes, polygon_halfplanes
 from .metrics import COLLISION_TOL
 from .workspace import Workspace, workspace_of
 
@@ -70,6 +70,7 @@ class World:
         self.polygon = None if self.model is not None else scenario.workspace
         self.kind: WorldKind = "regions" if self.model is not None else "open" if self.polygon is None else "convex"
         self._halfplanes: tuple[np.ndarray, np.ndarray] | None = None  # A p <= b of the convex polygon
+        self._ccw: np.ndarray | None = None  # the convex polygon, validated, CCW
 
     def _set_fleet(self, scenario) -> None:
         self.radii = scenario.robot_radii if scenario.radii is not None else float(scenario.safety_radius)
@@ -145,6 +146,13 @@ class World:
         """
         base = self.base(positions, targets, region)
         nb = None if graph is None else graph(positions, *self.extent(base))
+        if self.kind == "convex":
+            # validated (CCW, collinear vertices dropped) once per world: compute_cells clips from this
+            # very polygon given as ``bounds`` (a cheap convexity check) instead of re-validating the
+            # workspace every step
+            if self._ccw is None:
+                self._ccw = np.ascontiguousarray(as_convex_polygon(self.polygon, "workspace"), dtype=float)
+            base = {"bounds": self._ccw}
         return compute_cells(
             positions,
             self.radii,

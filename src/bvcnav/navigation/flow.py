@@ -543,45 +543,88 @@ class RoundaboutPaths:
 
     def point(self, sigma: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """(K, 2) points at arc length ``sigma`` (K,) of the paths ``rows`` (K,) int, m."""
-        sg = np.clip(sigma, 0.0, self.length[rows])
-        l1, arc = self.l1[rows], self.arc[rows]
-        s, t1, t2, g = self.start[rows], self.t1[rows], self.t2[rows], self.goal[rows]
-        f1 = np.where(l1 > 0, sg / np.where(l1 > 0, l1, 1.0), 1.0)[:, None]
-        on1 = s + np.minimum(f1, 1.0) * (t1 - s)
-        rho = self.radius[rows]
-        ang = self.phi[rows] + np.where(rho > 0, (sg - l1) / np.where(rho > 0, rho, 1.0), 0.0)
-        on_arc = self.centre[rows] + rho[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
-        l2 = self.l2[rows]
-        f2 = np.where(l2 > 0, (sg - l1 - arc) / np.where(l2 > 0, l2, 1.0), 1.0)[:, None]
-        on2 = t2 + np.clip(f2, 0.0, 1.0) * (g - t2)
-        out = np.where((sg <= l1)[:, None], on1, np.where((sg <= l1 + arc)[:, None], on_arc, on2))
-        return out
+        sg = np.ascontiguousarray(sigma, dtype=float).reshape(-1)
+        idx = np.ascontiguousarray(rows, dtype=np.int64).reshape(-1)
+        return _path_points(
+            sg, idx, self.start, self.t1, self.t2, self.goal, self.centre, self.radius, self.phi,
+            self.l1, self.arc, self.l2,
+        )  # fmt: skip
 
     def project(self, p: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """(K,) arc length of the point of each path ``rows`` closest to ``p`` (K, 2), m."""
+        q = np.ascontiguousarray(p, dtype=float).reshape(-1, 2)
+        idx = np.ascontiguousarray(rows, dtype=np.int64).reshape(-1)
+        # numpy's arctan2 (SIMD on some CPUs) can differ from the scalar libm one by an ulp:
+        # the angles come from numpy, the rest from the kernel
+        rel = q - self.centre[idx]
+        angle = np.arctan2(rel[:, 1], rel[:, 0])
+        return _path_project(
+            q, idx, angle, self.start, self.t1, self.t2, self.goal, self.centre, self.radius, self.phi,
+            self.sweep, self.l1, self.arc,
+        )  # fmt: skip
 
-        def on_segment(a, b, offset):
-            e = b - a
-            ee = np.einsum("ij,ij->i", e, e)
-            f = np.clip(np.einsum("ij,ij->i", p - a, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
-            q = a + f[:, None] * e
-            return offset + f * np.sqrt(ee), np.hypot(*(p - q).T)
 
-        s1, d1 = on_segment(self.start[rows], self.t1[rows], 0.0)
-        l1, arc = self.l1[rows], self.arc[rows]
-        s3, d3 = on_segment(self.t2[rows], self.goal[rows], l1 + arc)
-        rel = p - self.centre[rows]
-        da = np.mod(np.arctan2(rel[:, 1], rel[:, 0]) - self.phi[rows], 2 * np.pi)
-        sweep = self.sweep[rows]
-        # angles beyond the sweep: the nearer end of the arc
-        da = np.where(da <= sweep, da, np.where(da - sweep < 2 * np.pi - da, sweep, 0.0))
-        rho = self.radius[rows]
-        q = self.centre[rows] + rho[:, None] * np.column_stack(
-            [np.cos(self.phi[rows] + da), np.sin(self.phi[rows] + da)]
-        )
-        s2, d2 = l1 + rho * da, np.hypot(*(p - q).T)
-        best = np.argmin(np.column_stack([d1, d2, d3]), axis=1)
-        return np.choose(best, [s1, s2, s3])
+@njit(cache=True)
+def _path_points(sigma, rows, s, t1, t2, g, centre, radius, phi, l1, arc, l2):
+    """:meth:`RoundaboutPaths.point`, row by row with the array code's arithmetic."""
+    out = np.empty((len(rows), 2))
+    for k in range(len(rows)):
+        i = rows[k]
+        a1, a2, a3 = l1[i], arc[i], l2[i]
+        sg = min(max(sigma[k], 0.0), a1 + a2 + a3)
+        if sg <= a1:
+            f1 = min(sg / a1 if a1 > 0 else 1.0, 1.0)
+            out[k, 0] = s[i, 0] + f1 * (t1[i, 0] - s[i, 0])
+            out[k, 1] = s[i, 1] + f1 * (t1[i, 1] - s[i, 1])
+        elif sg <= a1 + a2:
+            rho = radius[i]
+            ang = phi[i] + ((sg - a1) / rho if rho > 0 else 0.0)
+            out[k, 0] = centre[i, 0] + rho * np.cos(ang)
+            out[k, 1] = centre[i, 1] + rho * np.sin(ang)
+        else:
+            f2 = min(max((sg - a1 - a2) / a3 if a3 > 0 else 1.0, 0.0), 1.0)
+            out[k, 0] = t2[i, 0] + f2 * (g[i, 0] - t2[i, 0])
+            out[k, 1] = t2[i, 1] + f2 * (g[i, 1] - t2[i, 1])
+    return out
+
+
+@njit(cache=True, inline="always")
+def _segment_projection(px, py, ax, ay, bx, by, offset):
+    """(arc length, distance) of the point of segment a -> b closest to p."""
+    ex, ey = bx - ax, by - ay
+    ee = ex * ex + ey * ey
+    f = min(max(((px - ax) * ex + (py - ay) * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
+    return offset + f * np.sqrt(ee), np.hypot(px - (ax + f * ex), py - (ay + f * ey))
+
+
+@njit(cache=True)
+def _path_project(p, rows, angle, s, t1, t2, g, centre, radius, phi, sweep, l1, arc):
+    """:meth:`RoundaboutPaths.project`, row by row with the array code's arithmetic (ties: the first piece).
+
+    ``angle`` (K,): the polar angle of each point about its path's centre, rad.
+    """
+    out = np.empty(len(rows))
+    two_pi = 2 * np.pi
+    for k in range(len(rows)):
+        i = rows[k]
+        px, py = p[k, 0], p[k, 1]
+        s1, d1 = _segment_projection(px, py, s[i, 0], s[i, 1], t1[i, 0], t1[i, 1], 0.0)
+        s3, d3 = _segment_projection(px, py, t2[i, 0], t2[i, 1], g[i, 0], g[i, 1], l1[i] + arc[i])
+        da = np.mod(angle[k] - phi[i], two_pi)
+        sw = sweep[i]
+        if not da <= sw:  # beyond the sweep: the nearer end of the arc
+            da = sw if da - sw < two_pi - da else 0.0
+        rho = radius[i]
+        qx = centre[i, 0] + rho * np.cos(phi[i] + da)
+        qy = centre[i, 1] + rho * np.sin(phi[i] + da)
+        s2, d2 = l1[i] + rho * da, np.hypot(px - qx, py - qy)
+        if d1 <= d2 and d1 <= d3:
+            out[k] = s1
+        elif d2 <= d3:
+            out[k] = s2
+        else:
+            out[k] = s3
+    return out
 
 
 def roundabout_paths(

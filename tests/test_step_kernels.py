@@ -1,0 +1,169 @@
+"""The compiled navigation kernels of the simulator step give the results of the array code they replaced.
+
+The references below are the previous implementations, kept verbatim: the
+make-way rule (a SciPy cKDTree ball query per mover, then array code over the
+candidate pairs) and the roundabout paths' point / projection (array code over
+the path rows). Results must be identical (same comparisons with the same
+arithmetic); a point at exactly the search radius of a mover is the only place
+the ball query and the grid may differ, and random inputs do not have one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+
+from bvcnav.navigation.flow import roundabout_paths, via_points
+from bvcnav.navigation.yielding import make_way_targets
+
+
+def _make_way_reference(positions, directions, lengths, movers, parked, anchors, clearance):
+    """make_way_targets before the compiled grid: (rows, targets, movers)."""
+    p = np.asarray(positions, dtype=float)
+    u = np.asarray(directions, dtype=float)
+    length = np.asarray(lengths, dtype=float)
+    g = np.asarray(anchors, dtype=float)
+    mv = np.flatnonzero(np.asarray(movers, dtype=bool) & (length > 0) & (np.abs(u).sum(axis=1) > 0))
+    pk = np.flatnonzero(np.asarray(parked, dtype=bool))
+    empty = (np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0, np.int64))
+    if len(mv) == 0 or len(pk) == 0:
+        return empty
+    tree = cKDTree(g[pk], balanced_tree=False, compact_nodes=False)
+    near = tree.query_ball_point(p[mv], length[mv] + clearance)
+    counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(mv))
+    if counts.sum() == 0:
+        return empty
+    i = np.repeat(mv, counts)
+    j = pk[np.concatenate([np.asarray(x, dtype=np.int64) for x in near if len(x)])]
+    keep = i != j
+    i, j = i[keep], j[keep]
+    rel = g[j] - p[i]
+    along = np.einsum("kj,kj->k", rel, u[i])
+    lateral = u[i, 0] * rel[:, 1] - u[i, 1] * rel[:, 0]
+    hit = (along > -clearance) & (along <= length[i]) & (np.abs(lateral) < clearance)
+    i, j, along, lateral = i[hit], j[hit], along[hit], lateral[hit]
+    if len(j) == 0:
+        return empty
+    order = np.lexsort((along, j))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = j[order][1:] != j[order][:-1]
+    pick = order[first]
+    i, j, lateral = i[pick], j[pick], lateral[pick]
+    side = np.where(lateral >= 0, 1.0, -1.0)
+    normal = np.column_stack([-u[i, 1], u[i, 0]])
+    targets = g[j] + ((side * clearance - lateral) * 1.0)[:, None] * normal
+    return j, targets, i
+
+
+def _path_point_reference(paths, sigma, rows):
+    sg = np.clip(sigma, 0.0, paths.length[rows])
+    l1, arc = paths.l1[rows], paths.arc[rows]
+    s, t1, t2, g = paths.start[rows], paths.t1[rows], paths.t2[rows], paths.goal[rows]
+    f1 = np.where(l1 > 0, sg / np.where(l1 > 0, l1, 1.0), 1.0)[:, None]
+    on1 = s + np.minimum(f1, 1.0) * (t1 - s)
+    rho = paths.radius[rows]
+    ang = paths.phi[rows] + np.where(rho > 0, (sg - l1) / np.where(rho > 0, rho, 1.0), 0.0)
+    on_arc = paths.centre[rows] + rho[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    l2 = paths.l2[rows]
+    f2 = np.where(l2 > 0, (sg - l1 - arc) / np.where(l2 > 0, l2, 1.0), 1.0)[:, None]
+    on2 = t2 + np.clip(f2, 0.0, 1.0) * (g - t2)
+    return np.where((sg <= l1)[:, None], on1, np.where((sg <= l1 + arc)[:, None], on_arc, on2))
+
+
+def _path_project_reference(paths, p, rows):
+    def on_segment(a, b, offset):
+        e = b - a
+        ee = np.einsum("ij,ij->i", e, e)
+        f = np.clip(np.einsum("ij,ij->i", p - a, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+        q = a + f[:, None] * e
+        return offset + f * np.sqrt(ee), np.hypot(*(p - q).T)
+
+    s1, d1 = on_segment(paths.start[rows], paths.t1[rows], 0.0)
+    l1, arc = paths.l1[rows], paths.arc[rows]
+    s3, d3 = on_segment(paths.t2[rows], paths.goal[rows], l1 + arc)
+    rel = p - paths.centre[rows]
+    da = np.mod(np.arctan2(rel[:, 1], rel[:, 0]) - paths.phi[rows], 2 * np.pi)
+    sweep = paths.sweep[rows]
+    da = np.where(da <= sweep, da, np.where(da - sweep < 2 * np.pi - da, sweep, 0.0))
+    rho = paths.radius[rows]
+    q = paths.centre[rows] + rho[:, None] * np.column_stack(
+        [np.cos(paths.phi[rows] + da), np.sin(paths.phi[rows] + da)]
+    )
+    s2, d2 = l1 + rho * da, np.hypot(*(p - q).T)
+    best = np.argmin(np.column_stack([d1, d2, d3]), axis=1)
+    return np.choose(best, [s1, s2, s3])
+
+
+def _assert_same(got, want):
+    assert len(got.rows) == len(want[0])
+    np.testing.assert_array_equal(got.rows, want[0])
+    np.testing.assert_array_equal(got.targets, want[1])
+    np.testing.assert_array_equal(got.movers, want[2])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 100_000),
+    n=st.integers(0, 400),
+    spacing=st.sampled_from([0.3, 1.0, 4.0]),
+    reach=st.sampled_from([0.05, 0.5, 3.0]),
+    share=st.floats(0.0, 1.0),
+)
+def test_make_way_kernel_equals_the_kdtree_rule(seed, n, spacing, reach, share):
+    rng = np.random.default_rng(seed)
+    side = spacing * np.sqrt(max(n, 1))
+    p = rng.uniform(0, side, (n, 2))
+    goals = p + rng.normal(0, spacing, (n, 2))
+    parked = rng.random(n) < share
+    movers = ~parked & (rng.random(n) < 0.9)
+    anchors = np.where(parked[:, None], p + rng.normal(0, 0.05 * spacing, (n, 2)), goals)
+    rel = goals - p
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    u = rel / np.where(dist > 0, dist, 1.0)[:, None]
+    u[rng.random(n) < 0.05] = 0.0  # no direction: no strip
+    length = np.minimum(dist, reach * rng.uniform(0.0, 2.0, n))
+    length[rng.random(n) < 0.05] = 0.0
+    c = 0.4 + 0.2 * spacing
+    args = (p, u, length, movers, parked, anchors, c)
+    _assert_same(make_way_targets(*args), _make_way_reference(*args))
+    # read-only, strided float32 input is accepted and left untouched
+    p32 = np.asfortranarray(p.astype(np.float32))
+    p32.setflags(write=False)
+    args32 = (p32, u, length, movers.tolist(), parked, anchors, c)
+    _assert_same(make_way_targets(*args32), _make_way_reference(*args32))
+
+
+def test_make_way_kernel_equals_the_kdtree_rule_on_ties_and_one_lane():
+    # movers on one line, parked robots on it at equal distances from two movers
+    x = np.arange(20, dtype=float)
+    p = np.column_stack([x, np.zeros(20)])
+    parked = np.zeros(20, dtype=bool)
+    parked[5::3] = True
+    u = np.where(np.arange(20)[:, None] % 2 == 0, [1.0, 0.0], [-1.0, 0.0])
+    length = np.full(20, 3.0)
+    args = (p, u, length, ~parked, parked, p, 0.6)
+    _assert_same(make_way_targets(*args), _make_way_reference(*args))
+    assert len(make_way_targets(*args).rows) == parked.sum()  # every parked robot is in a strip
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 200), scale=st.sampled_from([1.0, 2.5]))
+def test_roundabout_point_and_projection_kernels_equal_the_array_code(seed, n, scale):
+    rng = np.random.default_rng(seed)
+    angle = np.sort(rng.uniform(0, 2 * np.pi, n))
+    radius = 5.0 + rng.uniform(0, 0.5, n)
+    s = np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+    g = -s + rng.normal(0, 0.3, (n, 2))
+    via = via_points(s, g, 0.2, 0.9, 2)
+    paths = roundabout_paths(s, g, via, radius_scale=scale)
+    rows = np.flatnonzero(paths.active)
+    if len(rows) == 0:
+        rows = np.arange(n)  # inactive rows: degenerate paths, same arithmetic
+    sigma = rng.uniform(-1.0, 1.1, len(rows)) * paths.length[rows]
+    np.testing.assert_array_equal(paths.point(sigma, rows), _path_point_reference(paths, sigma, rows))
+    q = paths.point(rng.uniform(0, 1, len(rows)) * paths.length[rows], rows) + rng.normal(0, 0.5, (len(rows), 2))
+    np.testing.assert_array_equal(paths.project(q, rows), _path_project_reference(paths, q, rows))
+    far = rng.normal(0, 20.0, (len(rows), 2))  # points anywhere: every piece and both arc ends
+    np.testing.assert_array_equal(paths.project(far, rows), _path_project_reference(paths, far, rows))
