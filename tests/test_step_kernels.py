@@ -167,3 +167,102 @@ def test_roundabout_point_and_projection_kernels_equal_the_array_code(seed, n, s
     np.testing.assert_array_equal(paths.project(q, rows), _path_project_reference(paths, q, rows))
     far = rng.normal(0, 20.0, (len(rows), 2))  # points anywhere: every piece and both arc ends
     np.testing.assert_array_equal(paths.project(far, rows), _path_project_reference(paths, far, rows))
+
+
+def _flags(rng, n, share):
+    return rng.random(n) < share
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 300), center=st.booleans(), packing=st.booleans())
+def test_offset_input_and_rotation_kernels_equal_the_array_code(seed, n, center, packing):
+    from bvcnav.navigation.bookkeeping import offset_inputs, offset_rotate
+
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-10, 10, (n, 2))
+    t = p + rng.normal(0, 1.0, (n, 2)) * rng.choice([0.0, 0.01, 1.0, 5.0], (n, 1))
+    free, reached = _flags(rng, n, 0.8), _flags(rng, n, 0.2)
+    contracting = _flags(rng, n, 0.1) if packing else np.zeros(0, bool)
+    phase = _flags(rng, n, 0.5) if center else np.zeros(0, bool)
+    clearance, step, horizon, radius = 0.6, 0.2, 20.0, 3.0
+    rel, steps, active, horizons, n_active = offset_inputs(
+        p, t, free, reached, contracting, clearance, step, horizon, phase, radius
+    )
+    # the array code of Navigator._offset_targets
+    rel0 = t - p
+    dist = np.hypot(rel0[:, 0], rel0[:, 1])
+    active0 = free & (dist > clearance) & ~reached
+    if packing:
+        active0 &= ~contracting
+    with np.errstate(invalid="ignore", divide="ignore"):
+        steps0 = rel0 * (np.minimum(dist, step) / np.where(dist > 0, dist, 1.0))[:, None]
+    left = dist if not center else np.where(phase, dist, dist - radius)
+    horizons0 = np.minimum(horizon, np.maximum(left, 0.0) / step)
+    np.testing.assert_array_equal(rel, rel0)
+    np.testing.assert_array_equal(active, active0)
+    assert n_active == active0.sum()
+    np.testing.assert_array_equal(steps, steps0)
+    np.testing.assert_array_equal(horizons, horizons0)
+    a = np.where(rng.random(n) < 0.5, rng.choice([0.0, np.pi / 12, np.pi / 3], n), 0.0)
+    got = offset_rotate(p, t, rel, a)
+    turned = a > 0
+    if not turned.any():
+        assert got is None
+        return
+    c, s = np.cos(a[turned]), np.sin(a[turned])
+    r = rel0[turned]
+    want = t.copy()
+    want[turned] = p[turned] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
+    np.testing.assert_array_equal(got, want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 300))
+def test_progress_and_stall_kernels_equal_the_array_code(seed, n):
+    from bvcnav.navigation.bookkeeping import progress_pass, stall_pass
+
+    rng = np.random.default_rng(seed)
+    before = rng.uniform(-10, 10, (n, 2))
+    after = before + rng.normal(0, 0.1, (n, 2)) * rng.choice([0.0, 1e-4, 1.0], (n, 1))
+    left = rng.uniform(0, 5, n)
+    best = np.where(rng.random(n) < 0.1, np.inf, left + rng.normal(0, 0.05, n))
+    reached, holding, aside = _flags(rng, n, 0.2), _flags(rng, n, 0.1), _flags(rng, n, 0.1)
+    step, tol = int(rng.integers(1, 100)), 0.02
+    last = rng.integers(0, step + 1, n)
+    detour, yielding = rng.integers(0, 3, n), rng.integers(0, 3, n)
+    attempts = rng.integers(0, 4, n)
+    stall = rng.integers(0, 12, n)
+    waypoint = rng.normal(0, 1, (n, 2))
+    was, ever = _flags(rng, n, 0.3), _flags(rng, n, 0.3)
+    lengths = np.full(n, 0.2)
+    att = attempts.copy()
+    new_best, new_last, moved, velocity = progress_pass(
+        after, before, left, best, tol, reached, holding, aside, step, last, detour, att
+    )
+    wp, ev = waypoint.copy(), ever.copy()
+    new_stall, new_detour, new_yield, flagged, events = stall_pass(
+        moved, lengths, 0.1, reached, holding, aside, stall, detour, yielding, wp, 8, step, new_last, 30, was, ev
+    )
+    # the array code of Navigator.update
+    improved = left < best - tol
+    best0 = np.where(improved, left, best)
+    progressed = improved | reached | holding | aside
+    last0 = np.where(progressed, step, last)
+    attempts[progressed & (detour == 0)] = 0
+    d = after - before
+    moved0 = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+    stalled = (moved0 < 0.1 * lengths) & ~reached & (yielding == 0)
+    stalled &= ~(holding | aside)
+    stall0 = np.where(stalled, stall + 1, 0)
+    detour0 = np.maximum(detour - 1, 0)
+    yield0 = np.maximum(yielding - 1, 0)
+    waypoint[(detour0 == 0) & (yield0 == 0)] = np.nan
+    flagged0 = (stall0 >= 8) | ((step - last0 >= 30) & ~(reached | holding | aside))
+    ever |= flagged0
+    for got, want in (
+        (new_best, best0), (new_last, last0), (att, attempts), (moved, moved0), (velocity, d),
+        (new_stall, stall0), (new_detour, detour0), (new_yield, yield0), (wp, waypoint), (flagged, flagged0),
+        (ev, ever),
+    ):  # fmt: skip
+        np.testing.assert_array_equal(got, want)
+    assert events == (flagged0 & ~was).sum()

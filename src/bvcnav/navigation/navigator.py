@@ -662,20 +662,23 @@ class Navigator:
         self.offset_angle[:] = 0.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
+        from .bookkeeping import offset_inputs, offset_rotate
+
         sc = self.scenario
-        rel = nominal - p
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        active = free & (dist > self._offset_clearance) & ~self._reached
-        if self.packings is not None:
-            active &= ~self.packings.contracting()  # contraction targets are exact
-        if not active.any():
+        no_flags = np.zeros(0, dtype=bool)
+        # One compiled pass (bookkeeping.offset_inputs): rel = t - p; active: free robots farther
+        # than the clearance from their targets, not home, not contracting (contraction targets
+        # are exact); their steps; the look-ahead of each robot (with offset_until_target: until
+        # it reaches its target, the center region's rim in phase 1).
+        p = np.asarray(p, dtype=float)
+        rel, steps, active, horizons, n_active = offset_inputs(
+            p, np.asarray(nominal, dtype=float), free, self._reached,
+            no_flags if self.packings is None else self.packings.contracting(),
+            float(self._offset_clearance), float(sc.max_speed * sc.dt), float(opt.offset_horizon_steps),
+            no_flags if sc.center is None else self.goal_phase, 0.0 if sc.center is None else float(sc.center.radius),
+        )  # fmt: skip
+        if n_active == 0:
             return None
-        with np.errstate(invalid="ignore", divide="ignore"):
-            steps = rel * (np.minimum(dist, sc.max_speed * sc.dt) / np.where(dist > 0, dist, 1.0))[:, None]
-        # Look-ahead of each robot (with offset_until_target: until it reaches its target, the
-        # center region's rim in phase 1).
-        left = dist if sc.center is None else np.where(self.goal_phase, dist, dist - sc.center.radius)
-        horizons = np.minimum(opt.offset_horizon_steps, np.maximum(left, 0.0) / (sc.max_speed * sc.dt))
         # Parked robots in the way make way (yielding.py); the others are passed: no conflict.
         seen = ~(self._reached | self._aside) if opt.offset_ignores_parked and opt.make_way else None
         if seen is not None and seen.all():
@@ -684,14 +687,7 @@ class Navigator:
         a = np.zeros(len(p))
         a[rows] = self._offset_angles(p[rows], steps[rows], self.velocity[rows], active[rows], horizons[rows])
         self.offset_angle[:] = a
-        turned = a > 0
-        if not turned.any():
-            return None
-        c, s = np.cos(a[turned]), np.sin(a[turned])
-        r = rel[turned]
-        out = nominal.copy()
-        out[turned] = p[turned] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
-        return out
+        return offset_rotate(p, np.asarray(nominal, dtype=float), rel, a)  # None if no target turned
 
     def _offset_angles(
         self, p: np.ndarray, steps: np.ndarray, velocity: np.ndarray, active: np.ndarray, horizons: np.ndarray
@@ -830,26 +826,24 @@ class Navigator:
         nominal = self.nominal_targets()
         dist = distances(after, nominal)
         left = self._path_remaining(after, dist)  # a path target moves on: progress is along the path
-        improved = left < self.best_distance - self._progress_tol
-        self.best_distance = np.where(improved, left, self.best_distance)
-        progressed = improved | self._reached | self._holding | self._aside
-        self.last_progress = np.where(progressed, self.step, self.last_progress)
-        # Progress since the last attempt means the last detour worked.
-        self.attempts[progressed & (self.detour_left == 0)] = 0
-        moved = distances(after, before)
-        self.velocity = np.asarray(after, dtype=float) - before
+        from .bookkeeping import progress_pass, stall_pass
+
+        # Progress (a new best distance, reached, waiting on purpose); progress since the last
+        # attempt means the last detour worked (attempts restart). One compiled pass (bookkeeping.py).
+        self.best_distance, self.last_progress, moved, self.velocity = progress_pass(
+            np.asarray(after, dtype=float), np.asarray(before, dtype=float), left, self.best_distance,
+            float(self._progress_tol), self._reached, self._holding, self._aside, self.step,
+            self.last_progress, self.detour_left, self.attempts,
+        )  # fmt: skip
         if opt.make_way:
             self._update_make_way(after, nominal, dist)
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
-        stalled = (moved < opt.stall_speed_fraction * self._step_lengths) & ~self._reached & (self.yield_left == 0)
-        stalled &= ~(self._holding | self._aside)
-        self.stall_count = np.where(stalled, self.stall_count + 1, 0)
-        self.detour_left = np.maximum(self.detour_left - 1, 0)
-        self.yield_left = np.maximum(self.yield_left - 1, 0)
-        self.waypoint[(self.detour_left == 0) & (self.yield_left == 0)] = np.nan
-        flagged = self.flagged
-        self.deadlock_events += int((flagged & ~was_flagged).sum())
-        self.ever_stuck |= flagged
+        self.stall_count, self.detour_left, self.yield_left, flagged, events = stall_pass(
+            moved, self._step_lengths, float(opt.stall_speed_fraction), self._reached, self._holding,
+            self._aside, self.stall_count, self.detour_left, self.yield_left, self.waypoint,
+            opt.stall_steps, self.step, self.last_progress, opt.progress_window, was_flagged, self.ever_stuck,
+        )  # fmt: skip
+        self.deadlock_events += int(events)
         if not opt.resolution:
             return
         trigger = flagged if opt.resolve_livelock else self.stuck

@@ -1,0 +1,191 @@
+"""Compiled per-robot passes of :class:`bvcnav.navigation.navigator.Navigator`'s step.
+
+Each kernel replaces a run of whole-array numpy expressions (one temporary
+per operation, a few microseconds of call overhead each at small ``N``) by one
+loop with the same arithmetic per element: the results are bit-identical
+(``tests/test_step_kernels.py`` keeps the array code as reference). NaN
+propagates as in ``np.maximum`` / ``np.minimum``.
+
+Notation: ``p`` positions, ``t`` nominal targets (m); ``v dt`` one step at
+full speed (m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["offset_inputs", "offset_rotate", "progress_pass", "stall_pass"]
+
+
+@njit(cache=True, inline="always")
+def _np_max(a, b):
+    """``np.maximum(a, b)`` of two floats (NaN wins)."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+@njit(cache=True, inline="always")
+def _np_min(a, b):
+    """``np.minimum(a, b)`` of two floats (NaN wins)."""
+    if a != a or b != b:
+        return a + b
+    return a if a <= b else b
+
+
+@njit(cache=True)
+def offset_inputs(p, t, free, reached, contracting, clearance, step, horizon, goal_phase, center_radius):
+    """Inputs of the right-offset rule for every robot (``Navigator._offset_targets``).
+
+    Parameters
+    ----------
+    p, t : (N, 2) float arrays, m
+    free, reached : (N,) bool arrays
+    contracting : (N,) or (0,) bool array
+        Members of contracting packings (empty: none).
+    clearance, step : float, m
+        Offset clearance and one step ``v dt``.
+    horizon : float
+        Look-ahead in steps.
+    goal_phase : (N,) or (0,) bool array
+        Phase of each robot when the scenario has a center region (empty: none).
+    center_radius : float, m
+
+    Returns
+    -------
+    rel : (N, 2) ``t - p``; steps : (N, 2) ``rel`` scaled to ``min(|rel|, v dt)``;
+    active : (N,) bool; horizons : (N,) look-ahead in steps; n_active : int
+    """
+    n = p.shape[0]
+    rel = np.empty((n, 2))
+    steps = np.empty((n, 2))
+    active = np.empty(n, dtype=np.bool_)
+    horizons = np.empty(n)
+    n_active = 0
+    for i in range(n):
+        rx = t[i, 0] - p[i, 0]
+        ry = t[i, 1] - p[i, 1]
+        rel[i, 0], rel[i, 1] = rx, ry
+        d = np.hypot(rx, ry)
+        a = free[i] and d > clearance and not reached[i]
+        if len(contracting) and contracting[i]:
+            a = False
+        active[i] = a
+        n_active += a
+        f = _np_min(d, step) / (d if d > 0 else 1.0)
+        steps[i, 0], steps[i, 1] = rx * f, ry * f
+        left = d if len(goal_phase) == 0 or goal_phase[i] else d - center_radius
+        horizons[i] = _np_min(horizon, _np_max(left, 0.0) / step)
+    return rel, steps, active, horizons, n_active
+
+
+@njit(cache=True)
+def offset_rotate(p, t, rel, angle):
+    """``t`` with robot ``i``'s target turned clockwise by ``angle[i]`` about ``p_i`` where ``angle > 0``.
+
+    Returns (None if no angle is positive) a new (N, 2) array, m.
+    """
+    n = p.shape[0]
+    turned = False
+    for i in range(n):
+        if angle[i] > 0:
+            turned = True
+            break
+    if not turned:
+        return None
+    out = t.copy()
+    for i in range(n):
+        if angle[i] > 0:
+            c, s = np.cos(angle[i]), np.sin(angle[i])
+            r0, r1 = rel[i, 0], rel[i, 1]
+            out[i, 0] = p[i, 0] + (c * r0 + s * r1)
+            out[i, 1] = p[i, 1] + (-s * r0 + c * r1)
+    return out
+
+
+@njit(cache=True)
+def progress_pass(after, before, left, best, tol, reached, holding, aside, step, last_progress, detour_left, attempts):
+    """Progress bookkeeping of ``Navigator.update``.
+
+    ``improved = left < best - tol``; the best distance and the step of the
+    last progress move on where a robot improved, reached its goal or waits on
+    purpose; ``attempts`` (modified in place) restarts where it progressed
+    without a detour running.
+
+    Returns
+    -------
+    best : (N,) new best distances, m; last_progress : (N,) int; moved : (N,) step lengths, m;
+    velocity : (N, 2) ``after - before``, m per step
+    """
+    n = after.shape[0]
+    new_best = np.empty(n)
+    new_last = np.empty(n, dtype=np.int64)
+    moved = np.empty(n)
+    velocity = np.empty((n, 2))
+    for i in range(n):
+        improved = left[i] < best[i] - tol
+        new_best[i] = left[i] if improved else best[i]
+        progressed = improved or reached[i] or holding[i] or aside[i]
+        new_last[i] = step if progressed else last_progress[i]
+        if progressed and detour_left[i] == 0:
+            attempts[i] = 0
+        dx = after[i, 0] - before[i, 0]
+        dy = after[i, 1] - before[i, 1]
+        moved[i] = np.sqrt(dx * dx + dy * dy)
+        velocity[i, 0], velocity[i, 1] = dx, dy
+    return new_best, new_last, moved, velocity
+
+
+@njit(cache=True)
+def stall_pass(
+    moved,
+    step_lengths,
+    fraction,
+    reached,
+    holding,
+    aside,
+    stall_count,
+    detour_left,
+    yield_left,
+    waypoint,
+    stall_steps,
+    step,
+    last_progress,
+    window,
+    was_flagged,
+    ever_stuck,
+):
+    """Stall counters, detour / yield countdowns and flags of ``Navigator.update``.
+
+    A robot stalls when it moved less than ``fraction`` of its step and is
+    neither home, yielding, holding nor aside. ``waypoint`` (NaN where no
+    detour or yield runs any more) and ``ever_stuck`` are modified in place.
+
+    Returns
+    -------
+    stall_count, detour_left, yield_left : (N,) int, new arrays;
+    flagged : (N,) bool (stuck or without progress); new_events : int (flagged now, not before)
+    """
+    n = moved.shape[0]
+    new_stall = np.empty(n, dtype=np.int64)
+    new_detour = np.empty(n, dtype=np.int64)
+    new_yield = np.empty(n, dtype=np.int64)
+    flagged = np.empty(n, dtype=np.bool_)
+    events = 0
+    for i in range(n):
+        idle = holding[i] or aside[i]
+        stalled = moved[i] < fraction * step_lengths[i] and not reached[i] and yield_left[i] == 0 and not idle
+        new_stall[i] = stall_count[i] + 1 if stalled else 0
+        new_detour[i] = max(detour_left[i] - 1, 0)
+        new_yield[i] = max(yield_left[i] - 1, 0)
+        if new_detour[i] == 0 and new_yield[i] == 0:
+            waypoint[i, 0] = np.nan
+            waypoint[i, 1] = np.nan
+        f = new_stall[i] >= stall_steps or (step - last_progress[i] >= window and not (reached[i] or idle))
+        flagged[i] = f
+        if f and not was_flagged[i]:
+            events += 1
+        if f:
+            ever_stuck[i] = True
+    return new_stall, new_detour, new_yield, flagged, events
