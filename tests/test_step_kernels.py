@@ -266,3 +266,70 @@ def test_progress_and_stall_kernels_equal_the_array_code(seed, n):
     ):  # fmt: skip
         np.testing.assert_array_equal(got, want)
     assert events == (flagged0 & ~was).sum()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 200), reach=st.sampled_from([0.0, 0.6, 5.0]))
+def test_roundabout_advance_and_remaining_equal_the_array_code(seed, n, reach):
+    rng = np.random.default_rng(seed)
+    angle = np.sort(rng.uniform(0, 2 * np.pi, n))
+    s = np.column_stack([5.0 * np.cos(angle), 5.0 * np.sin(angle)])
+    g = -s + rng.normal(0, 0.3, (n, 2))
+    paths = roundabout_paths(s, g, via_points(s, g, 0.2, 0.9, 2))
+    active = paths.active & (rng.random(n) < 0.9)
+    sigma = np.where(active, rng.uniform(0, 1, n) * paths.length, 0.0)
+    sigma[rng.random(n) < 0.05] = np.nan
+    targets = np.full((n, 2), np.nan)
+    p = paths.point(rng.uniform(0, 1, n) * paths.length, np.arange(n)) + rng.normal(0, 0.4, (n, 2))
+    # the array code of Navigator._advance_paths
+    rows = np.flatnonzero(active)
+    sig0, tgt0, act0 = sigma.copy(), targets.copy(), active.copy()
+    new = np.maximum(sig0[rows], _path_project_reference(paths, p[rows], rows))
+    sig0[rows] = new
+    done = new + reach >= paths.length[rows]
+    tgt0[rows] = _path_point_reference(paths, new + reach, rows)
+    act0[rows[done]] = False
+    tgt0[rows[done]] = np.nan
+    got = paths.advance(p, active, sigma, targets, reach)
+    np.testing.assert_array_equal(got, rows[done])
+    np.testing.assert_array_equal(sigma, sig0)
+    np.testing.assert_array_equal(targets, tgt0)
+    np.testing.assert_array_equal(active, act0)
+    # Navigator._path_remaining
+    dist = rng.uniform(0, 10, n)
+    want = dist.copy()
+    d = p[active] - targets[active]
+    want[active] = paths.length[active] - sigma[active] + np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    np.testing.assert_array_equal(paths.remaining(p, active, sigma, targets, dist), want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 300), packing=st.booleans())
+def test_make_way_inputs_equal_the_array_code(seed, n, packing):
+    from bvcnav.navigation.yielding import make_way_inputs
+
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-10, 10, (n, 2))
+    t = p + rng.normal(0, 1, (n, 2)) * rng.choice([0.0, 1.0], (n, 1))
+    goals = p + rng.normal(0, 2, (n, 2))
+    rel = t - p
+    dist = np.sqrt(rel[:, 0] * rel[:, 0] + rel[:, 1] * rel[:, 1])
+    reached, aside, holding = _flags(rng, n, 0.3), _flags(rng, n, 0.2), _flags(rng, n, 0.1)
+    yielding, detour = rng.integers(0, 2, n), rng.integers(0, 2, n)
+    contracting = _flags(rng, n, 0.1) if packing else np.zeros(0, bool)
+    side = aside.copy()
+    u, length, movers, parked = make_way_inputs(
+        p, t, dist, goals, reached, side, holding, yielding, detour, contracting, 1.5
+    )
+    # the array code of Navigator._update_make_way
+    aside &= ~reached
+    busy = holding | (yielding > 0) | (detour > 0)
+    if packing:
+        busy = busy | contracting
+    parked0 = (reached | aside) & ~busy
+    movers0 = ~(reached | aside | holding) & (yielding == 0)
+    u0 = (t - p) / np.where(dist > 0, dist, 1.0)[:, None]
+    d = p - goals
+    length0 = np.minimum(np.maximum(dist, np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])), 1.5)
+    for got, want in ((side, aside), (u, u0), (length, length0), (movers, movers0), (parked, parked0)):
+        np.testing.assert_array_equal(got, want)

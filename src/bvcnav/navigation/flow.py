@@ -545,46 +545,85 @@ class RoundaboutPaths:
         """(K, 2) points at arc length ``sigma`` (K,) of the paths ``rows`` (K,) int, m."""
         sg = np.ascontiguousarray(sigma, dtype=float).reshape(-1)
         idx = np.ascontiguousarray(rows, dtype=np.int64).reshape(-1)
-        return _path_points(
-            sg, idx, self.start, self.t1, self.t2, self.goal, self.centre, self.radius, self.phi,
-            self.l1, self.arc, self.l2,
-        )  # fmt: skip
+        return _path_points(sg, idx, *self._pieces())
 
     def project(self, p: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """(K,) arc length of the point of each path ``rows`` closest to ``p`` (K, 2), m."""
         q = np.ascontiguousarray(p, dtype=float).reshape(-1, 2)
         idx = np.ascontiguousarray(rows, dtype=np.int64).reshape(-1)
-        # numpy's arctan2 (SIMD on some CPUs) can differ from the scalar libm one by an ulp:
-        # the angles come from numpy, the rest from the kernel
+        return _path_project(q, idx, self._angles(q, idx), *self._pieces())
+
+    def advance(
+        self, p: np.ndarray, active: np.ndarray, sigma: np.ndarray, targets: np.ndarray, reach: float
+    ) -> np.ndarray:
+        """Move followers on along their paths (in place); return the rows that reached their path's end.
+
+        For every row ``i`` with ``active[i]``: ``sigma[i]`` becomes
+        ``max(sigma[i], project(p[i]))`` (progress never goes back) and
+        ``targets[i]`` the path point ``reach`` further on; a row whose
+        ``sigma + reach`` reaches the path's length leaves the path
+        (``active[i] = False``, ``targets[i] = NaN``).
+
+        Parameters
+        ----------
+        p : (N, 2) array, m
+        active : (N,) bool array, modified
+        sigma : (N,) float array, m, modified
+        targets : (N, 2) float array, m, modified
+        reach : float, m
+
+        Returns
+        -------
+        (D,) int array, the rows that left their paths
+        """
+        rows = np.flatnonzero(active)
+        q = np.ascontiguousarray(p[rows], dtype=float)
+        return _path_advance(q, rows, self._angles(q, rows), float(reach), active, sigma, targets, *self._pieces())
+
+    def remaining(
+        self, p: np.ndarray, active: np.ndarray, sigma: np.ndarray, targets: np.ndarray, dist: np.ndarray
+    ) -> np.ndarray:
+        """``dist`` (N,) with each active row's replaced by ``length - sigma + |p - target|``, m (a new array)."""
+        q = np.ascontiguousarray(p, dtype=float)
+        return _path_remaining(q, active, sigma, targets, np.asarray(dist, dtype=float), self.l1, self.arc, self.l2)
+
+    def _pieces(self) -> tuple:
+        """The path arrays in the kernels' argument order."""
+        return (self.start, self.t1, self.t2, self.goal, self.centre, self.radius, self.phi, self.sweep, self.l1,
+                self.arc, self.l2)  # fmt: skip
+
+    def _angles(self, q: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """(K,) polar angles of points ``q`` (K, 2) about the centres of paths ``idx``, rad.
+
+        numpy's arctan2 (SIMD on some CPUs) can differ from the scalar libm one
+        by an ulp: the angles come from numpy, the rest from the kernels.
+        """
         rel = q - self.centre[idx]
-        angle = np.arctan2(rel[:, 1], rel[:, 0])
-        return _path_project(
-            q, idx, angle, self.start, self.t1, self.t2, self.goal, self.centre, self.radius, self.phi,
-            self.sweep, self.l1, self.arc,
-        )  # fmt: skip
+        return np.arctan2(rel[:, 1], rel[:, 0])
+
+
+@njit(cache=True, inline="always")
+def _point_one(i, sg_in, s, t1, t2, g, centre, radius, phi, l1, arc, l2):
+    """The point at arc length ``sg_in`` of path ``i`` (the array code's arithmetic), m."""
+    a1, a2, a3 = l1[i], arc[i], l2[i]
+    sg = min(max(sg_in, 0.0), a1 + a2 + a3)
+    if sg <= a1:
+        f1 = min(sg / a1 if a1 > 0 else 1.0, 1.0)
+        return s[i, 0] + f1 * (t1[i, 0] - s[i, 0]), s[i, 1] + f1 * (t1[i, 1] - s[i, 1])
+    if sg <= a1 + a2:
+        rho = radius[i]
+        ang = phi[i] + ((sg - a1) / rho if rho > 0 else 0.0)
+        return centre[i, 0] + rho * np.cos(ang), centre[i, 1] + rho * np.sin(ang)
+    f2 = min(max((sg - a1 - a2) / a3 if a3 > 0 else 1.0, 0.0), 1.0)
+    return t2[i, 0] + f2 * (g[i, 0] - t2[i, 0]), t2[i, 1] + f2 * (g[i, 1] - t2[i, 1])
 
 
 @njit(cache=True)
-def _path_points(sigma, rows, s, t1, t2, g, centre, radius, phi, l1, arc, l2):
+def _path_points(sigma, rows, s, t1, t2, g, centre, radius, phi, sweep, l1, arc, l2):
     """:meth:`RoundaboutPaths.point`, row by row with the array code's arithmetic."""
     out = np.empty((len(rows), 2))
     for k in range(len(rows)):
-        i = rows[k]
-        a1, a2, a3 = l1[i], arc[i], l2[i]
-        sg = min(max(sigma[k], 0.0), a1 + a2 + a3)
-        if sg <= a1:
-            f1 = min(sg / a1 if a1 > 0 else 1.0, 1.0)
-            out[k, 0] = s[i, 0] + f1 * (t1[i, 0] - s[i, 0])
-            out[k, 1] = s[i, 1] + f1 * (t1[i, 1] - s[i, 1])
-        elif sg <= a1 + a2:
-            rho = radius[i]
-            ang = phi[i] + ((sg - a1) / rho if rho > 0 else 0.0)
-            out[k, 0] = centre[i, 0] + rho * np.cos(ang)
-            out[k, 1] = centre[i, 1] + rho * np.sin(ang)
-        else:
-            f2 = min(max((sg - a1 - a2) / a3 if a3 > 0 else 1.0, 0.0), 1.0)
-            out[k, 0] = t2[i, 0] + f2 * (g[i, 0] - t2[i, 0])
-            out[k, 1] = t2[i, 1] + f2 * (g[i, 1] - t2[i, 1])
+        out[k, 0], out[k, 1] = _point_one(rows[k], sigma[k], s, t1, t2, g, centre, radius, phi, l1, arc, l2)
     return out
 
 
@@ -597,33 +636,72 @@ def _segment_projection(px, py, ax, ay, bx, by, offset):
     return offset + f * np.sqrt(ee), np.hypot(px - (ax + f * ex), py - (ay + f * ey))
 
 
+@njit(cache=True, inline="always")
+def _project_one(i, px, py, angle, s, t1, t2, g, centre, radius, phi, sweep, l1, arc):
+    """Arc length of the point of path ``i`` closest to ``(px, py)`` (polar angle ``angle`` about its centre), m."""
+    two_pi = 2 * np.pi
+    s1, d1 = _segment_projection(px, py, s[i, 0], s[i, 1], t1[i, 0], t1[i, 1], 0.0)
+    s3, d3 = _segment_projection(px, py, t2[i, 0], t2[i, 1], g[i, 0], g[i, 1], l1[i] + arc[i])
+    da = np.mod(angle - phi[i], two_pi)
+    sw = sweep[i]
+    if not da <= sw:  # beyond the sweep: the nearer end of the arc
+        da = sw if da - sw < two_pi - da else 0.0
+    rho = radius[i]
+    qx = centre[i, 0] + rho * np.cos(phi[i] + da)
+    qy = centre[i, 1] + rho * np.sin(phi[i] + da)
+    s2, d2 = l1[i] + rho * da, np.hypot(px - qx, py - qy)
+    if d1 <= d2 and d1 <= d3:  # np.argmin: the first of equal distances
+        return s1
+    if d2 <= d3:
+        return s2
+    return s3
+
+
 @njit(cache=True)
-def _path_project(p, rows, angle, s, t1, t2, g, centre, radius, phi, sweep, l1, arc):
-    """:meth:`RoundaboutPaths.project`, row by row with the array code's arithmetic (ties: the first piece).
+def _path_project(p, rows, angle, s, t1, t2, g, centre, radius, phi, sweep, l1, arc, l2):
+    """:meth:`RoundaboutPaths.project`, row by row with the array code's arithmetic.
 
     ``angle`` (K,): the polar angle of each point about its path's centre, rad.
     """
     out = np.empty(len(rows))
-    two_pi = 2 * np.pi
+    for k in range(len(rows)):
+        out[k] = _project_one(rows[k], p[k, 0], p[k, 1], angle[k], s, t1, t2, g, centre, radius, phi, sweep, l1, arc)
+    return out
+
+
+@njit(cache=True)
+def _path_advance(p, rows, angle, reach, active, sigma, targets, s, t1, t2, g, centre, radius, phi, sweep, l1, arc, l2):
+    """:meth:`RoundaboutPaths.advance` for rows ``rows`` at points ``p`` (K, 2)."""
+    done = np.empty(len(rows), dtype=np.int64)
+    n_done = 0
     for k in range(len(rows)):
         i = rows[k]
-        px, py = p[k, 0], p[k, 1]
-        s1, d1 = _segment_projection(px, py, s[i, 0], s[i, 1], t1[i, 0], t1[i, 1], 0.0)
-        s3, d3 = _segment_projection(px, py, t2[i, 0], t2[i, 1], g[i, 0], g[i, 1], l1[i] + arc[i])
-        da = np.mod(angle[k] - phi[i], two_pi)
-        sw = sweep[i]
-        if not da <= sw:  # beyond the sweep: the nearer end of the arc
-            da = sw if da - sw < two_pi - da else 0.0
-        rho = radius[i]
-        qx = centre[i, 0] + rho * np.cos(phi[i] + da)
-        qy = centre[i, 1] + rho * np.sin(phi[i] + da)
-        s2, d2 = l1[i] + rho * da, np.hypot(px - qx, py - qy)
-        if d1 <= d2 and d1 <= d3:
-            out[k] = s1
-        elif d2 <= d3:
-            out[k] = s2
+        proj = _project_one(i, p[k, 0], p[k, 1], angle[k], s, t1, t2, g, centre, radius, phi, sweep, l1, arc)
+        sg = sigma[i]
+        if sg != sg or proj != proj:  # np.maximum: NaN wins
+            sg = sg + proj
+        elif proj > sg:
+            sg = proj
+        sigma[i] = sg
+        if sg + reach >= l1[i] + arc[i] + l2[i]:
+            active[i] = False
+            targets[i, 0] = np.nan
+            targets[i, 1] = np.nan
+            done[n_done] = i
+            n_done += 1
         else:
-            out[k] = s3
+            targets[i, 0], targets[i, 1] = _point_one(i, sg + reach, s, t1, t2, g, centre, radius, phi, l1, arc, l2)
+    return done[:n_done].copy()
+
+
+@njit(cache=True)
+def _path_remaining(p, active, sigma, targets, dist, l1, arc, l2):
+    out = dist.copy()
+    for i in range(len(out)):
+        if active[i]:
+            dx = p[i, 0] - targets[i, 0]
+            dy = p[i, 1] - targets[i, 1]
+            out[i] = (l1[i] + arc[i] + l2[i] - sigma[i]) + np.sqrt(dx * dx + dy * dy)
     return out
 
 

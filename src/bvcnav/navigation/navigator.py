@@ -727,26 +727,15 @@ class Navigator:
         """
         assert self.paths is not None
         sc = self.scenario
-        rows = np.flatnonzero(self._path_active)
         reach = self.options.via_carrot_steps * sc.max_speed * sc.dt
-        sigma = np.maximum(self._path_sigma[rows], self.paths.project(p[rows], rows))
-        self._path_sigma[rows] = sigma
-        done = sigma + reach >= self.paths.length[rows]
-        self._path_target[rows] = self.paths.point(sigma + reach, rows)
-        self._path_active[rows[done]] = False
-        self._path_target[rows[done]] = np.nan
-        return rows[done]
+        return self.paths.advance(p, self._path_active, self._path_sigma, self._path_target, reach)
 
     def _path_remaining(self, p: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """``dist`` with path followers' distance replaced by what is left of their path, m."""
         if not self._path_active.any():
             return dist
         assert self.paths is not None
-        rows = self._path_active
-        out = dist.copy()
-        left = self.paths.length[rows] - self._path_sigma[rows]
-        out[rows] = left + distances(p[rows], self._path_target[rows])
-        return out
+        return self.paths.remaining(p, self._path_active, self._path_sigma, self._path_target, dist)
 
     def _drop_passed_via(self, p: np.ndarray) -> None:
         """Robots within one step (or the via clearance) of their via point, or past it, head for the goal."""
@@ -860,19 +849,18 @@ class Navigator:
 
     def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
-        from .yielding import make_way_targets
+        from .yielding import make_way_inputs, make_way_targets
 
         goals = np.asarray(self.scenario.goals, dtype=float)
-        self._aside &= ~self._reached  # back at the goal: parked again
-        busy = self._holding | (self.yield_left > 0) | (self.detour_left > 0)
-        if self.packings is not None:
-            busy = busy | self.packings.contracting()  # the contraction moves them
-        parked = (self._reached | self._aside) & ~busy
-        movers = ~(self._reached | self._aside | self._holding) & (self.yield_left == 0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = (nominal - p) / np.where(dist > 0, dist, 1.0)[:, None]
-        remaining = distances(p, goals)
-        length = np.minimum(np.maximum(dist, remaining), self._way_reach)
+        # back at the goal: parked again; parked robots that are busy (holding, yielding, detouring,
+        # moved by a contraction) do not make way; movers predict min(max(dist, |p - g|), reach)
+        p = np.asarray(p, dtype=float)
+        u, length, movers, parked = make_way_inputs(
+            p, np.asarray(nominal, dtype=float), np.asarray(dist, dtype=float), goals, self._reached,
+            self._aside, self._holding, self.yield_left, self.detour_left,
+            np.zeros(0, dtype=bool) if self.packings is None else self.packings.contracting(),
+            float(self._way_reach),
+        )  # fmt: skip
         mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance)
         self._way_target[:] = np.nan
         self._way_target[mw.rows] = mw.targets

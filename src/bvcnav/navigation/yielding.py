@@ -211,3 +211,49 @@ def _make_way_kernel(p, u, length, movers, parked, g, c):
         served[k] = i
         k += 1
     return rows, targets, served
+
+
+@njit(cache=True)
+def make_way_inputs(p, t, dist, goals, reached, aside, holding, yield_left, detour_left, contracting, reach):
+    """Arguments of :func:`make_way_targets` from the navigator's state, one compiled pass.
+
+    A robot back at its goal is parked again (``aside`` is cleared there, in
+    place). Parked: home or aside, and neither holding, yielding, detouring nor
+    contracting (``contracting`` may be empty: no packing). Movers: neither
+    home, aside nor holding, and not yielding. Each mover predicts its motion
+    along ``u = (t - p) / |t - p|`` for ``min(max(dist, |p - g|), reach)``.
+
+    Parameters
+    ----------
+    p, t, goals : (N, 2) float arrays, m
+    dist : (N,) float array, ``|t - p|``, m
+    reached, aside, holding : (N,) bool arrays (``aside`` modified)
+    yield_left, detour_left : (N,) int arrays
+    contracting : (N,) or (0,) bool array
+    reach : float, m
+
+    Returns
+    -------
+    u : (N, 2); length : (N,), m; movers, parked : (N,) bool
+    """
+    n = p.shape[0]
+    u = np.empty((n, 2))
+    length = np.empty(n)
+    movers = np.empty(n, dtype=np.bool_)
+    parked = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        if reached[i]:
+            aside[i] = False
+        busy = holding[i] or yield_left[i] > 0 or detour_left[i] > 0 or (len(contracting) > 0 and contracting[i])
+        parked[i] = (reached[i] or aside[i]) and not busy
+        movers[i] = not (reached[i] or aside[i] or holding[i]) and yield_left[i] == 0
+        d = dist[i] if dist[i] > 0 else 1.0
+        u[i, 0] = (t[i, 0] - p[i, 0]) / d
+        u[i, 1] = (t[i, 1] - p[i, 1]) / d
+        dx = p[i, 0] - goals[i, 0]
+        dy = p[i, 1] - goals[i, 1]
+        remaining = np.sqrt(dx * dx + dy * dy)
+        a, b = dist[i], remaining
+        m = a + b if (a != a or b != b) else (a if a >= b else b)  # np.maximum
+        length[i] = m + reach if (m != m or reach != reach) else (m if m <= reach else reach)  # np.minimum
+    return u, length, movers, parked
