@@ -11,6 +11,7 @@ the ball query and the grid may differ, and random inputs do not have one.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
@@ -333,3 +334,33 @@ def test_make_way_inputs_equal_the_array_code(seed, n, packing):
     length0 = np.minimum(np.maximum(dist, np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])), 1.5)
     for got, want in ((side, aside), (u, u0), (length, length0), (movers, movers0), (parked, parked0)):
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_roundabout_advance_on_threads_equals_the_array_code(threads):
+    from bvcnav.threads import set_threads
+
+    rng = np.random.default_rng(7)
+    n = 5000
+    angle = np.sort(rng.uniform(0, 2 * np.pi, n))
+    s = np.column_stack([60.0 * np.cos(angle), 60.0 * np.sin(angle)])
+    g = -s + rng.normal(0, 0.3, (n, 2))
+    paths = roundabout_paths(s, g, via_points(s, g, 0.2, 0.9, 2))
+    active = paths.active.copy()
+    sigma = np.where(active, rng.uniform(0, 1, n) * paths.length, 0.0)
+    targets = np.full((n, 2), np.nan)
+    p = paths.point(rng.uniform(0, 1, n) * paths.length, np.arange(n)) + rng.normal(0, 0.4, (n, 2))
+    rows = np.flatnonzero(active)
+    assert len(rows) > 2048  # the threaded kernel
+    new = np.maximum(sigma[rows], _path_project_reference(paths, p[rows], rows))
+    done = new + 0.6 >= paths.length[rows]
+    want = _path_point_reference(paths, new + 0.6, rows)
+    want[done] = np.nan
+    set_threads(threads)
+    try:
+        got = paths.advance(p, active, sigma, targets, 0.6)
+    finally:
+        set_threads(None)
+    np.testing.assert_array_equal(got, rows[done])
+    np.testing.assert_array_equal(sigma[rows], new)
+    np.testing.assert_array_equal(targets[rows], want)

@@ -578,7 +578,10 @@ class RoundaboutPaths:
         """
         rows = np.flatnonzero(active)
         q = np.ascontiguousarray(p[rows], dtype=float)
-        return _path_advance(q, rows, self._angles(q, rows), float(reach), active, sigma, targets, *self._pieces())
+        args = (q, rows, self._angles(q, rows), float(reach), active, sigma, targets, self._pieces())
+        chunks = n_chunks(len(rows))
+        left = _path_advance(*args) if chunks == 1 else _path_advance_threaded(*args, chunks)
+        return rows[left]
 
     def remaining(
         self, p: np.ndarray, active: np.ndarray, sigma: np.ndarray, targets: np.ndarray, dist: np.ndarray
@@ -669,12 +672,11 @@ def _path_project(p, rows, angle, s, t1, t2, g, centre, radius, phi, sweep, l1, 
     return out
 
 
-@njit(cache=True)
-def _path_advance(p, rows, angle, reach, active, sigma, targets, s, t1, t2, g, centre, radius, phi, sweep, l1, arc, l2):
-    """:meth:`RoundaboutPaths.advance` for rows ``rows`` at points ``p`` (K, 2)."""
-    done = np.empty(len(rows), dtype=np.int64)
-    n_done = 0
-    for k in range(len(rows)):
+@njit(cache=True, inline="always")
+def _advance_range(lo, hi, p, rows, angle, reach, active, sigma, targets, left, pieces):
+    """:meth:`RoundaboutPaths.advance` for rows ``rows[lo:hi]``; ``left[k]``: row ``rows[k]`` left its path."""
+    s, t1, t2, g, centre, radius, phi, sweep, l1, arc, l2 = pieces
+    for k in range(lo, hi):
         i = rows[k]
         proj = _project_one(i, p[k, 0], p[k, 1], angle[k], s, t1, t2, g, centre, radius, phi, sweep, l1, arc)
         sg = sigma[i]
@@ -683,15 +685,32 @@ def _path_advance(p, rows, angle, reach, active, sigma, targets, s, t1, t2, g, c
         elif proj > sg:
             sg = proj
         sigma[i] = sg
-        if sg + reach >= l1[i] + arc[i] + l2[i]:
+        left[k] = sg + reach >= l1[i] + arc[i] + l2[i]
+        if left[k]:
             active[i] = False
             targets[i, 0] = np.nan
             targets[i, 1] = np.nan
-            done[n_done] = i
-            n_done += 1
         else:
             targets[i, 0], targets[i, 1] = _point_one(i, sg + reach, s, t1, t2, g, centre, radius, phi, l1, arc, l2)
-    return done[:n_done].copy()
+
+
+@njit(cache=True)
+def _path_advance(p, rows, angle, reach, active, sigma, targets, pieces):
+    """:meth:`RoundaboutPaths.advance` for rows ``rows`` at points ``p`` (K, 2); (K,) bool: left the path."""
+    left = np.empty(len(rows), dtype=np.bool_)
+    _advance_range(0, len(rows), p, rows, angle, reach, active, sigma, targets, left, pieces)
+    return left
+
+
+@njit(cache=True, parallel=True)
+def _path_advance_threaded(p, rows, angle, reach, active, sigma, targets, pieces, chunks):
+    """:func:`_path_advance` over ``chunks`` contiguous blocks of rows, one per thread."""
+    left = np.empty(len(rows), dtype=np.bool_)
+    n = len(rows)
+    for c in prange(chunks):
+        lo, hi = c * n // chunks, (c + 1) * n // chunks
+        _advance_range(lo, hi, p, rows, angle, reach, active, sigma, targets, left, pieces)
+    return left
 
 
 @njit(cache=True)
