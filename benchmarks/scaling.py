@@ -21,13 +21,16 @@ processes (a thread that loses its core stalls the whole kernel), so the
 table also gives the ratio of CPU times of the serial step and ORCA (both
 single-threaded: what each costs on a core of its own), and the load average.
 
+``--parts`` also prints where the serial step's time goes (main-thread CPU
+time of each part of :meth:`bvcnav.Simulator.step`, one thread).
+
 ``--million`` also times one step of 1,000,000 robots on a jittered grid
 (fresh triangulation, cells, geometric step, separation and workspace checks)
 and the peak RSS.
 
 Usage::
 
-    python benchmarks/scaling.py [--sizes 100 10000 100000] [--steps 15] [--million] [--plot docs/scaling.png]
+    python benchmarks/scaling.py [--sizes 100 10000 100000] [--steps 15] [--parts] [--million] [--plot docs/scaling.png]
 
 Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
 """
@@ -154,6 +157,62 @@ def measure(sc, steps, have_orca):
     return {key: float(np.median(v)) for key, v in times.items()}
 
 
+#: Parts of Simulator.step timed by ``--parts``: (object attribute path, label).
+PARTS = (
+    ("nav.targets", "navigation targets"),
+    ("sim._compute_cells", "cells"),
+    ("sim._graph", "cells: kinetic neighbours"),
+    ("sim.controller.step", "controller"),
+    ("sim._separation", "separation check"),
+    ("sim.world.violations", "workspace check"),
+    ("nav.update", "navigation update"),
+    ("nav._update_make_way", "update: make way"),
+    ("nav._advance_paths", "update: roundabout paths"),
+    ("nav._start_resolution", "update: deadlock resolution"),
+)
+
+
+def step_parts(sc, steps):
+    """Mean main-thread CPU time (s) per step of each part of :data:`PARTS`, one thread, after 3 warm steps.
+
+    Each part is wrapped on its instance (the wrappers add about a microsecond
+    a call); ``"step"`` is the median whole step.
+    """
+    set_threads(1)
+    sim = Simulator(sc)
+    owners = {"sim": sim, "nav": sim._nav}
+    acc: dict = {}
+
+    def timed(f, label):
+        def g(*a, **k):
+            c0 = time.thread_time()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[label] = acc.get(label, 0.0) + time.thread_time() - c0
+
+        return g
+
+    for path, label in PARTS:
+        head, *mid, name = path.split(".")
+        obj = owners[head]
+        for m in mid:
+            obj = getattr(obj, m)
+        setattr(obj, name, timed(getattr(obj, name), label))
+    for _ in range(3):
+        sim.step()
+    acc.clear()
+    total = []
+    for _ in range(steps):
+        c0 = time.thread_time()
+        sim.step()
+        total.append(time.thread_time() - c0)
+    set_threads(None)
+    out = {label: acc.get(label, 0.0) / steps for _, label in PARTS}
+    out["step"] = float(np.median(total))
+    return out
+
+
 def million(side=1000):
     """One step of side^2 robots on a jittered unit grid: (wall seconds per part, CPU seconds, peak RSS in GB)."""
     rng = np.random.default_rng(0)
@@ -212,6 +271,7 @@ def main():
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 10000, 100000])
     ap.add_argument("--steps", type=int, default=15, help="consecutive steps timed per scene (a third at 100,000+)")
     ap.add_argument("--million", action="store_true", help="also one step of 1,000,000 robots")
+    ap.add_argument("--parts", action="store_true", help="also the CPU time of each part of the serial step")
     ap.add_argument("--plot", metavar="PNG", help="also draw step time against N (e.g. docs/scaling.png)")
     args = ap.parse_args()
     try:
@@ -259,6 +319,17 @@ def main():
             + f" | {m['2'] / fastest:.2f} | {m['1'] / fastest:.2f} | {m['1 cpu'] / fastest_cpu:.2f} |"
         )
     print(f"load after: {os.getloadavg()}")
+    if args.parts:
+        labels = [label for _, label in PARTS] + ["step"]
+        print("\nCPU time per step (ms), one thread, mean of each part, median whole step:\n")
+        print("| scene | N | " + " | ".join(labels) + " |")
+        print("|---|---:|" + "---:|" * len(labels))
+        for kind in ("circle", "random"):
+            for n in args.sizes:
+                steps = args.steps if n <= 10000 else max(3, args.steps // 3)
+                m = step_parts(scene(kind, n), steps)
+                print(f"| {kind} | {n:,} | " + " | ".join(f"{m[k] * 1e3:.3f}" for k in labels) + " |", flush=True)
+        print(f"load: {os.getloadavg()}")
     if args.million:
         million(side=64)  # kernels loaded
         parts, cpu, rss = million()

@@ -645,7 +645,9 @@ def _project_one(i, px, py, angle, s, t1, t2, g, centre, radius, phi, sweep, l1,
     two_pi = 2 * np.pi
     s1, d1 = _segment_projection(px, py, s[i, 0], s[i, 1], t1[i, 0], t1[i, 1], 0.0)
     s3, d3 = _segment_projection(px, py, t2[i, 0], t2[i, 1], g[i, 0], g[i, 1], l1[i] + arc[i])
-    da = np.mod(angle - phi[i], two_pi)
+    x = angle - phi[i]
+    # np.mod(x, 2 pi): fmod is exact, so inside (-2 pi, 2 pi) it is x (+ 2 pi below 0)
+    da = x if 0.0 < x < two_pi else x + two_pi if -two_pi < x < 0.0 else np.mod(x, two_pi)
     sw = sweep[i]
     if not da <= sw:  # beyond the sweep: the nearer end of the arc
         da = sw if da - sw < two_pi - da else 0.0
