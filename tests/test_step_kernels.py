@@ -364,3 +364,18 @@ def test_roundabout_advance_on_threads_equals_the_array_code(threads):
     np.testing.assert_array_equal(got, rows[done])
     np.testing.assert_array_equal(sigma[rows], new)
     np.testing.assert_array_equal(targets[rows], want)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(0, 200))
+def test_row_selection_kernels_equal_numpy_indexing(seed, n):
+    from bvcnav.navigation.bookkeeping import compact_rows, select_targets
+
+    rng = np.random.default_rng(seed)
+    keep, first, second = _flags(rng, n, 0.6), _flags(rng, n, 0.3), _flags(rng, n, 0.3)
+    p, steps, vel, base, a, b = (rng.normal(0, 1, (n, 2)) for _ in range(6))
+    active, horizons = _flags(rng, n, 0.5), rng.uniform(0, 20, n)
+    for got, want in zip(compact_rows(keep, p, steps, vel, active, horizons), (p, steps, vel, active, horizons)):
+        np.testing.assert_array_equal(got, want[keep])
+    want = np.where(second[:, None], b, np.where(first[:, None], a, base))
+    np.testing.assert_array_equal(select_targets(base, first, a, second, b), want)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["offset_inputs", "offset_rotate", "progress_pass", "stall_pass"]
+__all__ = ["compact_rows", "offset_inputs", "offset_rotate", "progress_pass", "select_targets", "stall_pass"]
 
 
 @njit(cache=True, inline="always")
@@ -189,3 +189,32 @@ def stall_pass(
         if f:
             ever_stuck[i] = True
     return new_stall, new_detour, new_yield, flagged, events
+
+
+@njit(cache=True)
+def compact_rows(keep, p, steps, velocity, active, horizons):
+    """``(p, steps, velocity, active, horizons)[keep]`` for ``keep`` (N,) bool, in one pass."""
+    m = 0
+    for i in range(len(keep)):
+        m += keep[i]
+    p2, s2, v2 = np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2))
+    a2, h2 = np.empty(m, dtype=np.bool_), np.empty(m)
+    k = 0
+    for i in range(len(keep)):
+        if keep[i]:
+            p2[k, 0], p2[k, 1] = p[i, 0], p[i, 1]
+            s2[k, 0], s2[k, 1] = steps[i, 0], steps[i, 1]
+            v2[k, 0], v2[k, 1] = velocity[i, 0], velocity[i, 1]
+            a2[k], h2[k] = active[i], horizons[i]
+            k += 1
+    return p2, s2, v2, a2, h2
+
+
+@njit(cache=True)
+def select_targets(base, first_rows, first, second_rows, second):
+    """``np.where(second_rows, second, np.where(first_rows, first, base))`` row-wise for (N, 2) arrays (a new array)."""
+    out = np.empty((base.shape[0], 2))
+    for i in range(base.shape[0]):
+        src = second if second_rows[i] else first if first_rows[i] else base
+        out[i, 0], out[i, 1] = src[i, 0], src[i, 1]
+    return out

@@ -607,9 +607,16 @@ class Navigator:
             return self.router.targets()
         if sc.center is None:
             out = self._goal_targets()
-            if self._via_active.any():
+            via, path = self._via_active.any(), self._path_active.any()
+            if via and path:
+                from .bookkeeping import select_targets
+
+                return select_targets(
+                    np.asarray(out, dtype=float), self._via_active, self.via, self._path_active, self._path_target
+                )
+            if via:
                 out = np.where(self._via_active[:, None], self.via, out)
-            if self._path_active.any():
+            if path:
                 out = np.where(self._path_active[:, None], self._path_target, out)
             return out
         if self._nominal is None:
@@ -662,7 +669,7 @@ class Navigator:
         self.offset_angle[:] = 0.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
-        from .bookkeeping import offset_inputs, offset_rotate
+        from .bookkeeping import compact_rows, offset_inputs, offset_rotate
 
         sc = self.scenario
         no_flags = np.zeros(0, dtype=bool)
@@ -683,9 +690,11 @@ class Navigator:
         seen = ~(self._reached | self._aside) if opt.offset_ignores_parked and opt.make_way else None
         if seen is not None and seen.all():
             seen = None
-        rows = slice(None) if seen is None else seen
         a = np.zeros(len(p))
-        a[rows] = self._offset_angles(p[rows], steps[rows], self.velocity[rows], active[rows], horizons[rows])
+        if seen is None:
+            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons)
+        else:
+            a[seen] = self._offset_angles(*compact_rows(seen, p, steps, self.velocity, active, horizons))
         self.offset_angle[:] = a
         return offset_rotate(p, np.asarray(nominal, dtype=float), rel, a)  # None if no target turned
 
