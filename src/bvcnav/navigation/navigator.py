@@ -687,9 +687,16 @@ class Navigator:
             return self.router.targets()
         if sc.center is None:
             out = self._goal_targets()
-            if self._via_active.any():
+            via, path = self._via_active.any(), self._path_active.any()
+            if via and path:
+                from .bookkeeping import select_targets
+
+                return select_targets(
+                    np.asarray(out, dtype=float), self._via_active, self.via, self._path_active, self._path_target
+                )
+            if via:
                 out = np.where(self._via_active[:, None], self.via, out)
-            if self._path_active.any():
+            if path:
                 out = np.where(self._path_active[:, None], self._path_target, out)
             return out
         if self._nominal is None:
@@ -746,36 +753,34 @@ class Navigator:
         self.offset_angle[:] = 0.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
+        from .bookkeeping import compact_rows, offset_inputs, offset_rotate
+
         sc = self.scenario
-        rel = nominal - p
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        active = free & (dist > self._offset_clearance) & ~self._reached
-        if self.packings is not None:
-            active &= ~self.packings.contracting()  # contraction targets are exact
-        if not active.any():
+        no_flags = np.zeros(0, dtype=bool)
+        # One compiled pass (bookkeeping.offset_inputs): rel = t - p; active: free robots farther
+        # than the clearance from their targets, not home, not contracting (contraction targets
+        # are exact); their steps; the look-ahead of each robot (with offset_until_target: until
+        # it reaches its target, the center region's rim in phase 1).
+        p = np.asarray(p, dtype=float)
+        rel, steps, active, horizons, n_active = offset_inputs(
+            p, np.asarray(nominal, dtype=float), free, self._reached,
+            no_flags if self.packings is None else self.packings.contracting(),
+            float(self._offset_clearance), float(sc.max_speed * sc.dt), float(opt.offset_horizon_steps),
+            no_flags if sc.center is None else self.goal_phase, 0.0 if sc.center is None else float(sc.center.radius),
+        )  # fmt: skip
+        if n_active == 0:
             return None
-        with np.errstate(invalid="ignore", divide="ignore"):
-            steps = rel * (np.minimum(dist, sc.max_speed * sc.dt) / np.where(dist > 0, dist, 1.0))[:, None]
-        # Look-ahead of each robot (with offset_until_target: until it reaches its target, the
-        # center region's rim in phase 1).
-        left = dist if sc.center is None else np.where(self.goal_phase, dist, dist - sc.center.radius)
-        horizons = np.minimum(opt.offset_horizon_steps, np.maximum(left, 0.0) / (sc.max_speed * sc.dt))
         # Parked robots in the way make way (yielding.py); the others are passed: no conflict.
         seen = ~(self._reached | self._aside) if opt.offset_ignores_parked and opt.make_way else None
         if seen is not None and seen.all():
             seen = None
-        rows = slice(None) if seen is None else seen
         a = np.zeros(len(p))
-        a[rows] = self._offset_angles(p[rows], steps[rows], self.velocity[rows], active[rows], horizons[rows])
+        if seen is None:
+            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons)
+        else:
+            a[seen] = self._offset_angles(*compact_rows(seen, p, steps, self.velocity, active, horizons))
         self.offset_angle[:] = a
-        turned = a > 0
-        if not turned.any():
-            return None
-        c, s = np.cos(a[turned]), np.sin(a[turned])
-        r = rel[turned]
-        out = nominal.copy()
-        out[turned] = p[turned] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
-        return out
+        return offset_rotate(p, np.asarray(nominal, dtype=float), rel, a)  # None if no target turned
 
     def _offset_angles(
         self, p: np.ndarray, steps: np.ndarray, velocity: np.ndarray, active: np.ndarray, horizons: np.ndarray
@@ -815,26 +820,15 @@ class Navigator:
         """
         assert self.paths is not None
         sc = self.scenario
-        rows = np.flatnonzero(self._path_active)
         reach = self.options.via_carrot_steps * sc.max_speed * sc.dt
-        sigma = np.maximum(self._path_sigma[rows], self.paths.project(p[rows], rows))
-        self._path_sigma[rows] = sigma
-        done = sigma + reach >= self.paths.length[rows]
-        self._path_target[rows] = self.paths.point(sigma + reach, rows)
-        self._path_active[rows[done]] = False
-        self._path_target[rows[done]] = np.nan
-        return rows[done]
+        return self.paths.advance(p, self._path_active, self._path_sigma, self._path_target, reach)
 
     def _path_remaining(self, p: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """``dist`` with path followers' distance replaced by what is left of their path, m."""
         if not self._path_active.any():
             return dist
         assert self.paths is not None
-        rows = self._path_active
-        out = dist.copy()
-        left = self.paths.length[rows] - self._path_sigma[rows]
-        out[rows] = left + distances(p[rows], self._path_target[rows])
-        return out
+        return self.paths.remaining(p, self._path_active, self._path_sigma, self._path_target, dist)
 
     def _drop_passed_via(self, p: np.ndarray) -> None:
         """Robots within one step (or the via clearance) of their via point, or past it, head for the goal."""
@@ -918,30 +912,27 @@ class Navigator:
         nominal = self.nominal_targets()
         dist = distances(after, nominal)
         left = self._path_remaining(after, dist)  # a path target moves on: progress is along the path
-        improved = left < self.best_distance - self._progress_tol
-        self.best_distance = np.where(improved, left, self.best_distance)
-        progressed = improved | self._reached | self._holding | self._aside
-        if lane_wait is not None:
-            progressed |= lane_wait
-        self.last_progress = np.where(progressed, self.step, self.last_progress)
-        # Progress since the last attempt means the last detour worked.
-        self.attempts[progressed & (self.detour_left == 0)] = 0
-        moved = distances(after, before)
-        self.velocity = np.asarray(after, dtype=float) - before
+        from .bookkeeping import progress_pass, stall_pass
+
+        # robots stopped before a corridor junction on purpose count as holding (progress, not stalled)
+        hold = self._holding if lane_wait is None else (self._holding | lane_wait)
+
+        # Progress (a new best distance, reached, waiting on purpose); progress since the last
+        # attempt means the last detour worked (attempts restart). One compiled pass (bookkeeping.py).
+        self.best_distance, self.last_progress, moved, self.velocity = progress_pass(
+            np.asarray(after, dtype=float), np.asarray(before, dtype=float), left, self.best_distance,
+            float(self._progress_tol), self._reached, hold, self._aside, self.step,
+            self.last_progress, self.detour_left, self.attempts,
+        )  # fmt: skip
         if opt.make_way:
             self._update_make_way(after, nominal, dist)
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
-        stalled = (moved < opt.stall_speed_fraction * self._step_lengths) & ~self._reached & (self.yield_left == 0)
-        stalled &= ~(self._holding | self._aside)
-        if lane_wait is not None:
-            stalled &= ~lane_wait
-        self.stall_count = np.where(stalled, self.stall_count + 1, 0)
-        self.detour_left = np.maximum(self.detour_left - 1, 0)
-        self.yield_left = np.maximum(self.yield_left - 1, 0)
-        self.waypoint[(self.detour_left == 0) & (self.yield_left == 0)] = np.nan
-        flagged = self.flagged
-        self.deadlock_events += int((flagged & ~was_flagged).sum())
-        self.ever_stuck |= flagged
+        self.stall_count, self.detour_left, self.yield_left, flagged, events = stall_pass(
+            moved, self._step_lengths, float(opt.stall_speed_fraction), self._reached, hold,
+            self._aside, self.stall_count, self.detour_left, self.yield_left, self.waypoint,
+            opt.stall_steps, self.step, self.last_progress, opt.progress_window, was_flagged, self.ever_stuck,
+        )  # fmt: skip
+        self.deadlock_events += int(events)
         if not opt.resolution:
             return
         trigger = flagged if opt.resolve_livelock else self.stuck
@@ -958,19 +949,18 @@ class Navigator:
 
     def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
-        from .yielding import make_way_targets
+        from .yielding import make_way_inputs, make_way_targets
 
         goals = np.asarray(self.scenario.goals, dtype=float)
-        self._aside &= ~self._reached  # back at the goal: parked again
-        busy = self._holding | (self.yield_left > 0) | (self.detour_left > 0)
-        if self.packings is not None:
-            busy = busy | self.packings.contracting()  # the contraction moves them
-        parked = (self._reached | self._aside) & ~busy
-        movers = ~(self._reached | self._aside | self._holding) & (self.yield_left == 0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = (nominal - p) / np.where(dist > 0, dist, 1.0)[:, None]
-        remaining = distances(p, goals)
-        length = np.minimum(np.maximum(dist, remaining), self._way_reach)
+        # back at the goal: parked again; parked robots that are busy (holding, yielding, detouring,
+        # moved by a contraction) do not make way; movers predict min(max(dist, |p - g|), reach)
+        p = np.asarray(p, dtype=float)
+        u, length, movers, parked = make_way_inputs(
+            p, np.asarray(nominal, dtype=float), np.asarray(dist, dtype=float), goals, self._reached,
+            self._aside, self._holding, self.yield_left, self.detour_left,
+            np.zeros(0, dtype=bool) if self.packings is None else self.packings.contracting(),
+            float(self._way_reach),
+        )  # fmt: skip
         mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance)
         self._way_target[:] = np.nan
         self._way_target[mw.rows] = mw.targets
