@@ -285,6 +285,20 @@ class DeadlockOptions:
         outside stop too (0: while it has claimants).
     lane_junction_clear_rs : float, units of r_s
         A robot frees the junction this far before it is ``r_s`` past the far edge (>= 0).
+    passage_queue : bool
+        A single-file queue at each one-lane passage mouth (:mod:`.passages`): waiting robots park in
+        a line along the approach, beside the exit strip; the head of the queue is admitted first and
+        aims at a staging point on the passage axis before its route, one robot leaving the file at
+        a time.
+    passage_stage_rs : float, units of r_s
+        How far before the mouth, on the axis, the staging point is (>= 0).
+    passage_queue_gap_steps : float, units of max_speed * dt
+        Gap beyond ``2 r_s`` between neighbouring queue slots (>= 0).
+    passage_queue_side_rs : float, units of r_s
+        Distance of the queue's file from the edge of the exit strip (``w / 2`` from the axis) (>= 0).
+    passage_queue_batch : int
+        Most robots admitted in one turn while the other side waits (0: every robot that queued
+        before the other side's first waiter; first come, first served).
     """
 
     right_hand: bool = True
@@ -356,6 +370,12 @@ class DeadlockOptions:
     lane_junction_rs: float = 10.0
     lane_junction_hold: int = 0
     lane_junction_clear_rs: float = 3.0
+    # Single-file queues at one-lane passage mouths (navigation.passages, queue mode).
+    passage_queue: bool = True
+    passage_stage_rs: float = 1.5
+    passage_queue_gap_steps: float = 1.0
+    passage_queue_side_rs: float = 2.0
+    passage_queue_batch: int = 0
 
     def __post_init__(self):
         for f in fields(self):
@@ -432,6 +452,9 @@ class DeadlockOptions:
             "lane_gap_steps",
             "lane_junction_rs",
             "lane_junction_clear_rs",
+            "passage_stage_rs",
+            "passage_queue_gap_steps",
+            "passage_queue_side_rs",
         ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v >= 0):
@@ -443,6 +466,9 @@ class DeadlockOptions:
             or self.lane_junction_hold < 0
         ):
             raise ValueError(f"deadlock.lane_junction_hold: expected an integer >= 0, got {self.lane_junction_hold!r}")
+        b = self.passage_queue_batch
+        if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 0:
+            raise ValueError(f"deadlock.passage_queue_batch: expected an integer >= 0, got {b!r}")
         for name in ("lane_min_width_rs", "lane_max_width_rs", "lane_min_aspect", "lane_look_steps"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v > 0):
@@ -645,6 +671,11 @@ class Navigator:
             park=opt.passage_park_rs,
             exit=opt.passage_exit_rs,
             free=free,
+            queue=opt.passage_queue,
+            stage=opt.passage_stage_rs,
+            gap=opt.passage_queue_gap_steps,
+            side=opt.passage_queue_side_rs,
+            batch=opt.passage_queue_batch,
         )
 
     def _plan_packings(self, scenario: Scenario):

@@ -315,39 +315,80 @@ class PassageRule:
         ``free(points (K, 2)) -> (K,) bool``: where a centre may park.
     """
 
-    def __init__(self, passages, n_robots: int, unit: float, step: float, approach=8.0, park=3.0, exit=2.0, free=None):
+    def __init__(
+        self,
+        passages,
+        n_robots: int,
+        unit: float,
+        step: float,
+        approach=8.0,
+        park=3.0,
+        exit=2.0,
+        free=None,
+        queue: bool = False,
+        stage=1.5,
+        gap=1.0,
+        side=2.0,
+        batch: int = 0,
+    ):
         self.passages = list(passages)
         P = len(self.passages)
         self.unit = float(unit)
+        self.step = float(step)
         self._approach = approach * unit + 2 * step
         self._exit = exit * unit + step
+        self.queue = bool(queue)
         self.token = np.zeros(P, dtype=np.int64)  # +1 / -1 direction, 0 free
         self.last_served = np.zeros(P, dtype=np.int64)
         self.admitted = np.full(n_robots, -1, dtype=np.int64)  # passage index, -1 none
         self.direction = np.zeros(n_robots, dtype=np.int64)
         self.waiting = np.full(n_robots, -1, dtype=np.int64)
         self.slot = np.full((n_robots, 2), np.nan)
-        self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
+        # queue mode: the step each robot joined its queue (FIFO order) and whether an admitted robot
+        # has reached the staging point on the axis (until then it aims there, not at its route)
+        self.joined = np.full(n_robots, np.iinfo(np.int64).max, dtype=np.int64)
+        self.staged = np.zeros(n_robots, dtype=bool)
+        self.turn = np.zeros(P, dtype=np.int64)  # robots admitted in the current turn
+        self._batch_size = int(batch)
+        self._clock = 0
+        if self.queue:
+            self._slots = [self._make_queue(p, park * unit, gap * step, side * unit, free) for p in self.passages]
+            self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages])
+        else:
+            self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
         self.admissions = 0
 
-    def _make_slots(self, p: Passage, back: float, free) -> dict:
-        """Parking slots per direction, best first: to the right of the mouth, back ``back``."""
+    def _make_stages(self, p: Passage, back: float, free) -> np.ndarray:
+        """(2, 2) staging points for directions +1, -1: on the axis ``back`` before the mouth (the mouth
+        if that is not free), m."""
+        out = []
+        for d in (1, -1):
+            mouth = p.center - d * p.half_length * p.u
+            pt = mouth - d * back * p.u
+            out.append(pt if free is None or free(pt[None])[0] else mouth)
+        return np.array(out)
+
+    def _make_queue(self, p: Passage, back: float, gap: float, side: float, free) -> dict:
+        """Queue slots per direction, head first: a single file along the approach.
+
+        Slot ``i`` is ``back + i (2 r_s + gap)`` behind the mouth and ``w / 2 + side`` to the right of
+        the axis (for the approaching robot), clear of the exit strip; a file that leaves the free
+        space continues in a second file ``2 r_s + gap`` further out, then on the left.
+        """
         u = self.unit
+        pitch = 2 * u + gap
         out = {}
         for d in (1, -1):
             mouth = p.center - d * (p.half_length + back) * p.u
             right = -d * p.n
-            cand = []
-            for side in (1, -1):  # right of the approaching robot first, then left
-                for row in range(4):
-                    for col in range(4):
-                        lat = p.width / 2 + 2 * u + 2.5 * u * col
-                        point = mouth - d * 2.5 * u * row * p.u + side * lat * right
-                        cand.append((side < 0, row + col, row, tuple(point)))
-            pts = np.array([c[3] for c in sorted(cand)])
-            if free is not None:
-                pts = pts[free(pts)]
-            out[d] = pts if len(pts) else mouth[None]
+            pts = []
+            for sgn in (1, -1):
+                for col in range(3):
+                    lat = p.width / 2 + side + pitch * col
+                    rows = mouth[None] - d * pitch * np.arange(16)[:, None] * p.u + sgn * lat * right
+                    pts.append(rows[free(rows)] if free is not None else rows)
+            cat = np.concatenate(pts)
+            out[d] = cat if len(cat) else mouth[None]
         return out
 
     def update(self, positions: np.ndarray, wp: np.ndarray, leg: np.ndarray) -> None:
@@ -377,6 +418,8 @@ class PassageRule:
             done = mine & ((self.direction * s > p.half_length + self._exit) | (~uses & out))
             self.admitted[done] = -1
             mine &= ~done
+            if self.queue:
+                self._mark_staged(q, p, x, s, mine)
             # requests
             near = uses & (np.abs(s) <= p.half_length + self._approach) & (self.admitted < 0)
             d = np.where(s < 0, 1, -1)
@@ -385,26 +428,50 @@ class PassageRule:
             self.waiting[(self.waiting == q) & ~uses] = -1
             waiting_dirs = set(np.unique(d[req]).tolist())
             occupied = mine.any()
-            if not occupied and waiting_dirs:
+            t = self.token[q]
+            # queue mode, first come first served across the sides: the token's side keeps the turn for
+            # the robots that queued no later than the other side's first waiter (at most ``batch`` a turn)
+            early = np.zeros_like(req)
+            if self.queue and t:
+                other = req & (d == -t) & (self.waiting == q)
+                first = self.joined[other].min() if other.any() else np.iinfo(np.int64).max
+                early = req & (d == t) & (self.waiting == q) & (self.joined <= first)
+                if self._batch_size and self.turn[q] >= self._batch_size:
+                    early[:] = False
+            if not occupied and waiting_dirs and not early.any():
                 if len(waiting_dirs) == 2:
                     self.token[q] = -self.last_served[q] if self.last_served[q] else 1
                 else:
                     self.token[q] = waiting_dirs.pop()
-            elif not occupied:
+            elif not occupied and not early.any():
                 self.token[q] = 0
+            if self.token[q] != t:
+                self.turn[q] = 0
             t = self.token[q]
             other_waits = bool((req & (d == -t)).any())
-            grant = req & (d == t) & (not occupied or not other_waits)
+            grant = req & (d == t) & (not occupied or not other_waits or early)
+            if self.queue and grant.any():
+                grant = self._head(q, p, x, s, grant, mine)
             if grant.any():
                 self.admitted[grant] = q
+                self.staged[grant] = False
+                self.turn[q] += int(grant.sum())
                 self.last_served[q] = t
                 self.admissions += int(grant.sum())
             wait = req & ~grant
             self.waiting[grant] = -1
             new = wait & (self.waiting != q)
             self.waiting[wait] = q
+            if self.queue:
+                self.joined[new] = self._clock
+                for side in (1, -1):
+                    w = np.flatnonzero(wait & (d == side))
+                    if len(w):  # FIFO; robots that joined in one step: nearest the mouth first
+                        order = w[np.lexsort((np.abs(s[w]), self.joined[w]))]
+                        slots = self._slots[q][side]
+                        self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
             # parking slots: the waiters of each side, nearest the mouth first
-            if new.any() or (wait.any() and grant.any()):
+            elif new.any() or (wait.any() and grant.any()):
                 for side in (1, -1):
                     w = np.flatnonzero(wait & (d == side))
                     if len(w):
@@ -413,23 +480,53 @@ class PassageRule:
                         self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
         self.waiting[self.admitted >= 0] = -1
         self.slot[self.waiting < 0] = np.nan
+        self.joined[self.waiting < 0] = np.iinfo(np.int64).max
+        self._clock += 1
+
+    def _head(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, grant: np.ndarray, mine: np.ndarray):
+        """Queue mode: of the robots ``grant`` may admit, only the head of the queue, once every robot
+        admitted before it has reached the staging point (one robot at a time leaves the file)."""
+        out = np.zeros_like(grant)
+        if (mine & ~self.staged).any():
+            return out
+        g = np.flatnonzero(grant)
+        key = np.where(self.waiting[g] == q, self.joined[g], np.iinfo(np.int64).max)
+        out[g[np.lexsort((np.abs(s[g]), key))[0]]] = True
+        return out
+
+    def _mark_staged(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, mine: np.ndarray) -> None:
+        """Admitted robots of ``q`` in line with the passage (within ``w / 2 - r_s / 2`` of its axis) at or
+        beyond the staging point (less one step) are staged: from now on they follow their route."""
+        lane = max(p.width / 2 - self.unit, 0.0) + 0.5 * self.unit
+        back = np.abs((self._stage[q] - p.center) @ p.u)  # (2,) per direction: +1, -1
+        reach = np.where(self.direction > 0, back[0], back[1]) + self.step
+        self.staged |= mine & (np.abs((x - p.center) @ p.n) <= lane) & (self.direction * s >= -reach)
 
     def release(self, rows) -> None:
         """Robots ``rows`` got new goals: they hold no token and wait nowhere."""
         self.admitted[rows] = -1
         self.waiting[rows] = -1
         self.slot[rows] = np.nan
+        self.joined[rows] = np.iinfo(np.int64).max
+
+    @property
+    def staging(self) -> np.ndarray:
+        """(N,) bool, admitted robots (queue mode) still on their way to the staging point."""
+        return (self.admitted >= 0) & ~self.staged if self.queue else np.zeros(len(self.admitted), dtype=bool)
 
     @property
     def holding(self) -> np.ndarray:
-        """(N,) bool, robots waiting for a passage (parked on purpose)."""
-        return self.waiting >= 0
+        """(N,) bool, robots waiting for a passage (parked on purpose) or on their way to its staging point."""
+        return (self.waiting >= 0) | self.staging
 
     def targets(self, targets: np.ndarray) -> np.ndarray:
-        """(N, 2) ``targets`` with waiting robots sent to their parking slots, m."""
-        h = self.holding
-        if not h.any():
+        """(N, 2) ``targets`` with waiting robots sent to their parking slots and admitted robots not yet
+        staged (queue mode) to the staging point on the passage axis, m."""
+        w = self.waiting >= 0
+        g = self.staging
+        if not (w.any() or g.any()):
             return targets
         out = np.array(targets, dtype=float, copy=True)
-        out[h] = self.slot[h]
+        out[w] = self.slot[w]
+        out[g] = self._stage[self.admitted[g], (1 - self.direction[g]) // 2]
         return out
