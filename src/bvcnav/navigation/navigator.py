@@ -374,7 +374,7 @@ class DeadlockOptions:
     passage_queue: bool = True
     passage_stage_rs: float = 1.5
     passage_queue_gap_steps: float = 1.0
-    passage_queue_side_rs: float = 2.0
+    passage_queue_side_rs: float = 1.0
     passage_queue_batch: int = 0
 
     def __post_init__(self):

@@ -356,7 +356,28 @@ class PassageRule:
             self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages])
         else:
             self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
+            self._stage = np.zeros((P, 2, 2))
         self.admissions = 0
+
+    def _make_slots(self, p: Passage, back: float, free) -> dict:
+        """Parking slots per direction, best first: to the right of the mouth, back ``back``."""
+        u = self.unit
+        out = {}
+        for d in (1, -1):
+            mouth = p.center - d * (p.half_length + back) * p.u
+            right = -d * p.n
+            cand = []
+            for side in (1, -1):  # right of the approaching robot first, then left
+                for row in range(4):
+                    for col in range(4):
+                        lat = p.width / 2 + 2 * u + 2.5 * u * col
+                        point = mouth - d * 2.5 * u * row * p.u + side * lat * right
+                        cand.append((side < 0, row + col, row, tuple(point)))
+            pts = np.array([c[3] for c in sorted(cand)])
+            if free is not None:
+                pts = pts[free(pts)]
+            out[d] = pts if len(pts) else mouth[None]
+        return out
 
     def _make_stages(self, p: Passage, back: float, free) -> np.ndarray:
         """(2, 2) staging points for directions +1, -1: on the axis ``back`` before the mouth (the mouth
@@ -528,5 +549,6 @@ class PassageRule:
             return targets
         out = np.array(targets, dtype=float, copy=True)
         out[w] = self.slot[w]
-        out[g] = self._stage[self.admitted[g], (1 - self.direction[g]) // 2]
+        if g.any():
+            out[g] = self._stage[self.admitted[g], (1 - self.direction[g]) // 2]
         return out
