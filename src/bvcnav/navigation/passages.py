@@ -54,6 +54,14 @@ the passage:
   was not served last (alternation). While the other side waits, no new
   robot of the current direction is admitted, so the passage empties.
 
+Queue mode (``queue=True``): waiters park in a single file along the
+approach (slot ``i`` is ``park + i (2 r_s + gap)`` back, ``w/2 + side`` to the
+right of the axis), first come first served; only the head is admitted, once
+every robot admitted before it has reached the *staging point* on the axis
+``stage`` before the mouth, where it aims before following its route; the
+token side keeps its turn for robots that queued no later than the other
+side's first waiter (at most ``batch`` per turn, 0: no cap).
+
 Everything here moves targets only, so safety (Zhou et al. 2017, Lemma 1)
 is untouched.
 """
@@ -313,6 +321,14 @@ class PassageRule:
         robots park, and how far beyond the far mouth an admitted robot is released.
     free : callable, optional
         ``free(points (K, 2)) -> (K,) bool``: where a centre may park.
+    queue : bool
+        Single-file queues, staging points and first-come turns (module docstring).
+    stage, side : float, units of r_s
+        Staging point before the mouth; queue file beyond the exit strip's edge.
+    gap : float, units of ``step``
+        Gap beyond ``2 r_s`` between queue slots.
+    batch : int
+        Most robots per turn while the other side waits (0: no cap).
     """
 
     def __init__(
