@@ -289,7 +289,10 @@ class DeadlockOptions:
         A single-file queue at each one-lane passage mouth (:mod:`.passages`): waiting robots park in
         a line along the approach, beside the exit strip; the head of the queue is admitted first and
         aims at a staging point on the passage axis before its route, one robot leaving the file at
-        a time.
+        a time. Used in scenes without workspace walls (regions, or obstacles in the open plane);
+        with walls the parking slots beside the mouth are kept (a queue beside a gap between an
+        obstacle and a wall squeezed the admitted robot against the obstacle corner). An admitted
+        robot whose staging point is hidden from it follows its route until the point is in sight.
     passage_stage_rs : float, units of r_s
         How far before the mouth, on the axis, the staging point is (>= 0).
     passage_queue_gap_steps : float, units of max_speed * dt
@@ -671,7 +674,8 @@ class Navigator:
             park=opt.passage_park_rs,
             exit=opt.passage_exit_rs,
             free=free,
-            queue=opt.passage_queue,
+            # queues need room beside both mouths: not at a gap between an obstacle and the wall
+            queue=opt.passage_queue and walls is None,
             stage=opt.passage_stage_rs,
             gap=opt.passage_queue_gap_steps,
             side=opt.passage_queue_side_rs,

@@ -367,6 +367,8 @@ class PassageRule:
         self.turn = np.zeros(P, dtype=np.int64)  # robots admitted in the current turn
         self._batch_size = int(batch)
         self._clock = 0
+        self._free = free  # free-space test of points (None: everywhere free)
+        self._positions: np.ndarray | None = None  # where the last update left the robots
         if self.queue:
             self._slots = [self._make_queue(p, park * unit, gap * step, side * unit, free) for p in self.passages]
             self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages])
@@ -440,6 +442,7 @@ class PassageRule:
             Index of each robot's current waypoint.
         """
         x = np.asarray(positions, dtype=float)
+        self._positions = x
         m = wp.shape[1]
         k = np.arange(m)[None, :]
         # remaining route: x -> wp[leg], wp[j] -> wp[j + 1] for j >= leg
@@ -566,5 +569,21 @@ class PassageRule:
         out = np.array(targets, dtype=float, copy=True)
         out[w] = self.slot[w]
         if g.any():
-            out[g] = self._stage[self.admitted[g], (1 - self.direction[g]) // 2]
+            rows = np.flatnonzero(g)
+            stage = self._stage[self.admitted[rows], (1 - self.direction[rows]) // 2]
+            # a staging point hidden behind an obstacle corner would hold the robot at the corner
+            # (a target it can never reach, while counted as waiting on purpose): until the point is
+            # in sight the robot follows its route, which leads round the corner
+            seen = self._in_sight(rows, stage)
+            out[rows[seen]] = stage[seen]
         return out
+
+    def _in_sight(self, rows: np.ndarray, points: np.ndarray, samples: int = 16) -> np.ndarray:
+        """(len(rows),) bool: the segments from robots ``rows`` to ``points`` lie in free space."""
+        if self._free is None or self._positions is None:
+            return np.ones(len(rows), dtype=bool)
+        t = np.linspace(0.0, 1.0, samples)[None, :, None]
+        a = self._positions[rows][:, None]
+        pts = a + t * (points[:, None] - a)  # (R, samples, 2)
+        free = np.asarray(self._free(pts.reshape(-1, 2)), dtype=bool).reshape(len(rows), samples)
+        return np.asarray(free.all(axis=1))
