@@ -459,28 +459,31 @@ class DeadlockOptions:
             "passage_queue_gap_steps",
             "passage_queue_side_rs",
         ):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v >= 0):
-                raise ValueError(f"deadlock.{name}: expected a finite number >= 0, got {v!r}")
-
-        if (
-            isinstance(self.lane_junction_hold, bool)
-            or not isinstance(self.lane_junction_hold, (int, np.integer))
-            or self.lane_junction_hold < 0
-        ):
-            raise ValueError(f"deadlock.lane_junction_hold: expected an integer >= 0, got {self.lane_junction_hold!r}")
-        b = self.passage_queue_batch
-        if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 0:
-            raise ValueError(f"deadlock.passage_queue_batch: expected an integer >= 0, got {b!r}")
+            _require(self, name, _finite_number, lambda v: v >= 0, "a finite number >= 0")
         for name in ("lane_min_width_rs", "lane_max_width_rs", "lane_min_aspect", "lane_look_steps"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"deadlock.{name}: expected a finite number > 0, got {v!r}")
+            _require(self, name, _finite_number, lambda v: v > 0, "a finite number > 0")
+        for name in ("lane_junction_hold", "passage_queue_batch"):
+            _require(self, name, _integer, lambda v: v >= 0, "an integer >= 0")
 
     @property
     def resolution(self) -> bool:
         """Whether any resolution part is on."""
         return self.right_hand or self.vertex_rule or self.yield_parked or self.priority
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and bool(np.isfinite(v))
+
+
+def _integer(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _require(options, name: str, kind, ok, expected: str) -> None:
+    """Raise ``ValueError`` naming ``deadlock.<name>`` unless its value is of ``kind`` and ``ok``."""
+    v = getattr(options, name)
+    if not (kind(v) and ok(v)):
+        raise ValueError(f"deadlock.{name}: expected {expected}, got {v!r}")
 
 
 def _rotation(angle_rad: float) -> np.ndarray:
