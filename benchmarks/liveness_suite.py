@@ -52,6 +52,10 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
     The ``door`` scene given as three convex regions (two 6 m rooms and a
     corridor 3 r_s wide and 1 m long reaching 0.5 m into each room), no
     obstacles; k = 1..6 robots each way, seeds 0 and 1.
+``mixed``
+    ``bvcnav.scenarios.mixed(60, seed)``: a mixed fleet (radii 0.15 / 0.3 /
+    0.6 m, top speeds 1.5 / 1.0 / 0.5 m/s) between random starts and goals;
+    the straight-line bound uses each robot's own speed.
 ``crossing``
     A + shaped crossing of two corridors 8 r_s wide and 16 m long (two convex
     regions); four groups of 4 (2 x 2, pitch 0.7 m) at the arm ends each go
@@ -406,6 +410,7 @@ def families(full: bool = False) -> dict[str, list[Scenario]]:
         "four_rooms": [four_rooms(s) for s in seeds],
         "region_door": [region_door(k, s) for s in range(2) for k in range(1, 7)],
         "crossing": [crossing(s) for s in seeds],
+        "mixed": [scenarios.mixed(60, seed=s).replace(name=f"mixed_s{s}") for s in seeds],
     }
     if full:
         out["circle_1000"] = [circle_n(1000, 0)]
@@ -435,8 +440,8 @@ def orca_options(family: str, sc: Scenario) -> dict:
 
 
 def straight_bound(sc: Scenario) -> float:
-    """``max_i |g_i - s_i| / v`` (s): no robot can arrive sooner."""
-    return float(np.linalg.norm(np.asarray(sc.goals) - np.asarray(sc.starts), axis=1).max() / sc.max_speed)
+    """``max_i |g_i - s_i| / v_i`` (s): no robot can arrive sooner."""
+    return float((np.linalg.norm(np.asarray(sc.goals) - np.asarray(sc.starts), axis=1) / sc.robot_speeds).max())
 
 
 def run_one(job) -> dict:

@@ -15,7 +15,7 @@ import bvcnav
 from bvcnav import DeadlockOptions, Scenario, simulate
 from bvcnav.navigation.yielding import make_way_targets
 
-from .stepchecks import assert_steps_stay_in_cells
+from .stepchecks import assert_steps_stay_in_cells, inside
 from .stepchecks import min_pair as _min_gap
 
 RS = 0.2
@@ -122,3 +122,66 @@ def test_make_way_options_are_validated(bad):
     name = next(iter(bad))
     with pytest.raises(ValueError, match=f"deadlock.{name}"):
         DeadlockOptions(**bad)
+
+
+def test_make_way_strips_of_a_mixed_fleet_are_as_wide_as_each_pair_needs():
+    # Mover 0 (radius r_s + 0.4) heads +x; parked robots 1 (r_s) and 2 (r_s + 0.2) sit 0.9 m
+    # off its line: outside the uniform strip c = 0.6, inside c + e_i + e_j (1.0 and 1.2).
+    c = 0.6
+    p = np.array([[0.0, 0.0], [1.0, 0.9], [2.0, -0.9], [3.0, 1.5]])
+    u = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    length = np.array([4.0, 0.0, 0.0, 0.0])
+    movers = np.array([True, False, False, False])
+    extra = np.array([0.4, 0.0, 0.2, 0.0])
+    assert len(make_way_targets(p, u, length, movers, ~movers, p, c).rows) == 0
+    mw = make_way_targets(p, u, length, movers, ~movers, p, c, extra)
+    got = dict(zip(mw.rows.tolist(), mw.targets))
+    assert sorted(got) == [1, 2]  # robot 3 is 1.5 m off: outside c + 0.4 + 0 = 1.0
+    np.testing.assert_allclose(got[1], [1.0, c + 0.4])  # moved to its pair's strip edge
+    np.testing.assert_allclose(got[2], [2.0, -(c + 0.6)])
+    # zero extra radii are the uniform rule exactly
+    same = make_way_targets(p, u, length, movers, ~movers, p, c, np.zeros(4))
+    assert len(same.rows) == 0
+
+
+@pytest.mark.parametrize(("n", "seed", "limit"), [(30, 5, 600), (20, 1, 400), (40, 1, 600)])
+def test_mixed_fleets_get_past_small_parked_robots(n, seed, limit):
+    # Large slow robots arrive last among small parked ones; with strips of the uniform width
+    # (2 r_s of the smallest robots) the small robots never made way far enough: mixed(30, 5)
+    # stalled with 28/30 home at step 1,500, mixed(20, 1) took 594 steps, mixed(40, 1) 805.
+    sc = bvcnav.scenarios.mixed(n, seed=seed)
+    m = simulate(sc, max_steps=limit).metrics
+    assert m["success"], m["reached"]
+    assert m["collisions"] == 0 and m["min_normalised_distance"] >= 1.0 - 1e-9
+
+
+@pytest.mark.parametrize("controller", ["geometric", "mpc"])
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(
+    parked=st.lists(st.tuples(coords, coords, st.sampled_from([0.1, 0.2, 0.4])), min_size=2, max_size=6),
+    movers=st.lists(st.tuples(coords, st.floats(-0.6, 0.6), st.sampled_from([0.1, 0.4])), min_size=1, max_size=3),
+)
+def test_make_way_of_a_mixed_fleet_keeps_every_robot_in_its_cell(controller, parked, movers):
+    # Pairwise strip widths move only targets: every robot still ends each step in its own
+    # cell and every pair stays >= r_i + r_j apart.
+    m = np.array(movers, dtype=float)
+    pk = np.array(parked, dtype=float)
+    starts = np.vstack([m[:, :2] + [-3.0, 0.0], pk[:, :2]])
+    goals = np.vstack([(m[:, :2] + [-3.0, 0.0]) * [-1.0, 1.0], pk[:, :2]])
+    radii = np.concatenate([m[:, 2], pk[:, 2]])
+    need = radii[:, None] + radii[None]
+    off = ~np.eye(len(radii), dtype=bool)
+    for pts in (starts, goals):
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+        assume(bool((d[off] >= need[off] + 1e-6).all()))
+    sc = Scenario(name="prop", starts=starts, goals=goals, safety_radius=0.1, radii=radii)
+    sim = bvcnav.Simulator(sc, controller, deadlock=DeadlockOptions(make_way_horizon_steps=40))
+    for _ in range(3):
+        before = sim.cells
+        nxt = np.array(sim.step())
+        for i in range(len(nxt)):
+            poly = before.cell(i)
+            if len(poly) >= 3:
+                assert inside(poly, nxt[i]), (controller, i)
+        d = np.linalg.norm(nxt[:, None] - nxt[None], axis=2)
+        assert (d[off] >= need[off] - 1e-9).all(), controller

@@ -598,6 +598,8 @@ class Navigator:
         self._offset_clearance = options.offset_clearance_rs * unit
         # make way (yielding.make_way_targets): parked robots off the movers' predicted strips
         self._way_clearance = 2 * scenario.safety_radius + options.make_way_clearance_steps * step
+        # a mixed fleet's strips are as wide as each pair needs (r_i + r_j + the same steps)
+        self._way_extra = None if scenario.radii is None else scenario.robot_radii - scenario.safety_radius
         self._way_reach = options.make_way_horizon_steps * step
         self._aside = np.zeros(n, dtype=bool)  # parked robots off their goals to make way (or returning)
         self._way_target = np.full((n, 2), np.nan)  # their make-way points this step (NaN: none), m
@@ -999,7 +1001,7 @@ class Navigator:
             np.zeros(0, dtype=bool) if self.packings is None else self.packings.contracting(),
             float(self._way_reach),
         )  # fmt: skip
-        mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance)
+        mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance, self._way_extra)
         self._way_target[:] = np.nan
         self._way_target[mw.rows] = mw.targets
         self._aside[mw.rows] = True

@@ -19,7 +19,9 @@ nominal target). A parked robot ``j`` is *in the way* of ``i`` when its goal
     ``-c < (g_j - p_i) . u_i <= L_i``   and   ``|(g_j - p_i) x u_i| < c``,
     ``c = 2 r_s + v dt``
 
-(the mover passes it with one step to spare). Among the movers it is in the
+(the mover passes it with one step to spare). In a mixed fleet the strip is
+as wide as the pair needs: ``c_ij = r_i + r_j + v dt`` (a large robot's
+strip is wider for every robot, and a small robot makes way farther for it). Among the movers it is in the
 way of, ``j`` serves the one that reaches it first (smallest
 ``(g_j - p_i) . u_i``) and aims at its goal moved across that mover's line to
 the strip's edge, on the side it is already on (exactly on the line: the
@@ -45,6 +47,9 @@ import numpy as np
 from numba import njit
 
 __all__ = ["MakeWay", "make_way_targets"]
+
+#: Floor of a strip's half width, m (a pair of point robots with no extra clearance).
+_MIN_WIDTH = 1e-12
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,7 @@ def make_way_targets(
     parked: np.ndarray,
     anchors: np.ndarray,
     clearance: float,
+    extra_radii: np.ndarray | None = None,
 ) -> MakeWay:
     """Make-way points of parked robots in the predicted strips of movers (module docstring).
 
@@ -95,7 +101,11 @@ def make_way_targets(
         the make-way point use it, so a robot that stepped aside is tested
         where it will return to.
     clearance : float, m
-        Half width ``c`` of the strips (``> 0``).
+        Half width ``c`` of the strips (``> 0``) between robots of radius ``r_s``.
+    extra_radii : (N,) array_like, m, optional
+        ``r_i - r_s`` of each robot of a mixed fleet: the strip of mover ``i``
+        for parked robot ``j`` is ``c_ij = c + e_i + e_j`` wide (floored at a
+        tiny positive width). None: every pair ``c``.
 
     Returns
     -------
@@ -107,12 +117,13 @@ def make_way_targets(
     g = np.ascontiguousarray(anchors, dtype=float)
     mv = np.ascontiguousarray(movers, dtype=bool)
     pk = np.ascontiguousarray(parked, dtype=bool)
-    rows, targets, served = _make_way_kernel(p, u, length, mv, pk, g, float(clearance))
+    e = np.zeros(len(p)) if extra_radii is None else np.ascontiguousarray(extra_radii, dtype=float)
+    rows, targets, served = _make_way_kernel(p, u, length, mv, pk, g, float(clearance), e)
     return MakeWay(rows, targets, served)
 
 
 @njit(cache=True)
-def _make_way_kernel(p, u, length, movers, parked, g, c):
+def _make_way_kernel(p, u, length, movers, parked, g, c0, e):
     """(rows, targets, movers) of :func:`make_way_targets`, one compiled pass.
 
     The parked anchors are hashed into square grid cells of side at least the
@@ -122,12 +133,16 @@ def _make_way_kernel(p, u, length, movers, parked, g, c):
     the smallest ``along`` (ties: the smallest mover index, the first met).
     """
     n = p.shape[0]
+    e_max = 0.0  # the widest strip any parked robot can need: c0 + e_i + e_max
+    for j in range(n):
+        if parked[j]:
+            e_max = max(e_max, e[j])
     n_mv = 0
     r_max = 0.0
     for i in range(n):
         if movers[i] and length[i] > 0 and (abs(u[i, 0]) + abs(u[i, 1])) > 0:
             n_mv += 1
-            r_max = max(r_max, length[i] + c)
+            r_max = max(r_max, length[i] + max(c0 + e[i] + e_max, _MIN_WIDTH))
     n_pk = 0
     x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
     for j in range(n):
@@ -159,11 +174,12 @@ def _make_way_kernel(p, u, length, movers, parked, g, c):
             fill[cell[j]] += 1
     best_along = np.full(n, np.inf)
     best_lat = np.zeros(n)
+    best_c = np.zeros(n)
     best_i = np.full(n, -1, np.int64)
     for i in range(n):
         if not (movers[i] and length[i] > 0 and (abs(u[i, 0]) + abs(u[i, 1])) > 0):
             continue
-        r = length[i] + c
+        r = length[i] + max(c0 + e[i] + e_max, _MIN_WIDTH)
         r2 = r * r
         lo_x = int(np.floor((p[i, 0] - r - x0) / h)) - 1
         hi_x = int(np.floor((p[i, 0] + r - x0) / h)) + 1
@@ -185,11 +201,13 @@ def _make_way_kernel(p, u, length, movers, parked, g, c):
                     dy = g[j, 1] - p[i, 1]
                     if dx * dx + dy * dy > r2:  # the disc holding the strip
                         continue
+                    c = max(c0 + e[i] + e[j], _MIN_WIDTH)
                     along = dx * ux + dy * uy
                     lateral = ux * dy - uy * dx  # > 0: j left of i's line
                     if along > -c and along <= length[i] and abs(lateral) < c and along < best_along[j]:
                         best_along[j] = along
                         best_lat[j] = lateral
+                        best_c[j] = c
                         best_i[j] = i
     k_out = 0
     for j in range(n):
@@ -204,7 +222,7 @@ def _make_way_kernel(p, u, length, movers, parked, g, c):
         if i < 0:
             continue
         side = 1.0 if best_lat[j] >= 0 else -1.0
-        shift = (side * c - best_lat[j]) * 1.0
+        shift = (side * best_c[j] - best_lat[j]) * 1.0
         targets[k, 0] = g[j, 0] + shift * -u[i, 1]  # left of the mover's heading
         targets[k, 1] = g[j, 1] + shift * u[i, 0]
         rows[k] = j
