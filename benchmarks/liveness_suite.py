@@ -56,6 +56,10 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
     ``bvcnav.scenarios.mixed(60, seed)``: a mixed fleet (radii 0.15 / 0.3 /
     0.6 m, top speeds 1.5 / 1.0 / 0.5 m/s) between random starts and goals;
     the straight-line bound uses each robot's own speed.
+``obstacle_crowd``
+    ``bvcnav.scenarios.obstacles(40, 12, seed)``: 40 robots from the left and
+    right sides of a 20 m box to the other side through 12 random convex
+    obstacles (gaps >= 1.2 m).
 ``crossing``
     A + shaped crossing of two corridors 8 r_s wide and 16 m long (two convex
     regions); four groups of 4 (2 x 2, pitch 0.7 m) at the arm ends each go
@@ -410,6 +414,7 @@ def families(full: bool = False) -> dict[str, list[Scenario]]:
         "four_rooms": [four_rooms(s) for s in seeds],
         "region_door": [region_door(k, s) for s in range(2) for k in range(1, 7)],
         "crossing": [crossing(s) for s in seeds],
+        "obstacle_crowd": [scenarios.obstacles(40, 12, seed=s).replace(name=f"obstacle_crowd_s{s}") for s in seeds],
         "mixed": [scenarios.mixed(60, seed=s).replace(name=f"mixed_s{s}") for s in seeds],
     }
     if full:
