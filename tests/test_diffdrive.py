@@ -37,7 +37,9 @@ def _euler(p, th, v, w, dt, k=20000):
 def test_integrate_is_the_exact_arc(theta, v, w, dt):
     p1, th1 = integrate([[1.0, -2.0]], [theta], [v], [w], dt)
     fine = _euler([[1.0, -2.0]], [theta], np.array([v]), np.array([w]), dt)
-    assert np.linalg.norm(p1 - fine) <= 1e-3 * abs(v) * dt + 1e-12  # Euler converges to the arc, O(h)
+    # Euler converges to the arc, O(h); the floor is the rounding of Euler's 20,000 additions to
+    # coordinates of size ~2 (~1e-11 m), which a tiny speed cannot beat
+    assert np.linalg.norm(p1 - fine) <= 1e-3 * abs(v) * dt + 1e-10
     assert abs(wrap_angle(th1[0] - theta - w * dt)) < 1e-9
     # the end point is on the circle of radius v / w around the centre of rotation
     if abs(w) > 1e-3:
