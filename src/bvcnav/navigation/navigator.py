@@ -302,6 +302,11 @@ class DeadlockOptions:
     passage_queue_batch : int
         Most robots admitted in one turn while the other side waits (0: every robot that queued
         before the other side's first waiter; first come, first served).
+    route_recover : bool
+        A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
+        cell edge behind a door corner) aims at the previous waypoint again while it sees that one
+        (:meth:`bvcnav.navigation.routing.Router.update`); not in scenes with one-lane passages, whose
+        rule parks robots out of sight of their routes on purpose.
     """
 
     right_hand: bool = True
@@ -379,6 +384,8 @@ class DeadlockOptions:
     passage_queue_gap_steps: float = 1.0
     passage_queue_side_rs: float = 1.0
     passage_queue_batch: int = 0
+    # Routed robots pushed out of sight of their waypoint go back a leg (navigation.routing).
+    route_recover: bool = True
 
     def __post_init__(self):
         for f in fields(self):
@@ -930,7 +937,10 @@ class Navigator:
             self.best_distance[switched] = np.inf
         if self.router is not None:  # robots waiting for a passage keep their leg (its region)
             hold = None if self.passages is None else self.passages.holding
-            self.best_distance[self.router.update(after, hold=hold)] = np.inf  # a new waypoint
+            # the passage rule's parking slots and staging points lie out of sight of the routes on
+            # purpose: where it guides robots, none goes back a leg on losing sight (routing.Router)
+            steady = None if self.passages is None and self.options.route_recover else True
+            self.best_distance[self.router.update(after, hold=hold, steady=steady)] = np.inf  # a new waypoint
         if self.passages is not None:
             assert self.router is not None  # passages come with routes
             self.passages.update(after, self.router._wp, self.router.leg)

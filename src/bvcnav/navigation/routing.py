@@ -280,6 +280,9 @@ class Router:
         (:func:`bvcnav.navigation.junctions.roundabout_routes`); 0: none.
     junction_routes : int, optional
         Routes that must pass a roadmap node for it to be a junction.
+    recover : bool, optional
+        A robot pushed out of sight of its waypoint before it turned the
+        corner of the previous one goes back a leg (:meth:`update`).
 
     Attributes
     ----------
@@ -305,6 +308,7 @@ class Router:
         lane: float = 0.0,
         junction: float = 0.0,
         junction_routes: int = 2,
+        recover: bool = True,
     ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
@@ -321,6 +325,7 @@ class Router:
         self.lane = float(lane)
         self.junction = float(junction)
         self.junction_routes = int(junction_routes)
+        self.recover = bool(recover)
         key = (
             self.clearance,
             self.congestion,
@@ -511,7 +516,7 @@ class Router:
         """(N, 2) current waypoint of each robot, m."""
         return self._wp[np.arange(len(self.leg)), self.leg]
 
-    def update(self, positions, hold=None) -> np.ndarray:
+    def update(self, positions, hold=None, steady=None) -> np.ndarray:
         """Advance the legs of robots that may move on; returns the (N,) bool mask of switches.
 
         Parameters
@@ -521,6 +526,10 @@ class Router:
             Robots that keep their leg (and base region) this step: robots
             waiting for a one-lane passage must not be handed over to the
             passage's region, from where their parking slot is out of reach.
+        steady : (N,) bool array, optional
+            Robots that may move on but never go back a leg (robots a
+            one-lane passage rule guides: its parking slots and staging
+            points are beside the mouth, out of sight of the route on purpose).
         """
         p = np.asarray(positions, dtype=float)
         n = len(p)
@@ -545,5 +554,46 @@ class Router:
                 break
             self.leg[move] += 1
             switched |= move
+        if self.recover:
+            back = free if steady is None else free & ~np.broadcast_to(np.asarray(steady, dtype=bool), free.shape)
+            switched |= self._recover(p, inside, A, b, back)
         self.region = self._reg[rows, self.leg]
         return switched
+
+    def _recover(self, p: np.ndarray, inside: np.ndarray, A: np.ndarray, b: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """Robots that lost sight of their waypoint before turning its corner go back a leg (in place).
+
+        A buffered Voronoi cell moves a robot to its closest point to the
+        target; a robot that switched to ``w_k`` on sight before reaching
+        ``w_{k-1}`` (a door post) and was then pushed aside by its neighbours
+        (a follower slides along the edge of the cell it shares with the robot
+        ahead) can lose that sight behind the corner, and then presses against
+        the obstacle: a local minimum. Such a robot, still before ``w_{k-1}``
+        along the leg ``w_{k-1} -> w_k`` and inside the region of the leg
+        before, aims at ``w_{k-1}`` again when it sees it (it moves on again
+        by the usual switch). A robot already past ``w_{k-1}`` keeps its leg:
+        it does not turn back. Sight is the margin test of the forward switch,
+        with ``2 INSIDE_TOL`` of slack for robots on the margin.
+
+        Returns
+        -------
+        (N,) bool
+            The robots that went back.
+        """
+        back = np.zeros(len(p), dtype=bool)
+        cand = np.flatnonzero((self.leg > 0) & free)
+        if not len(cand) or not len(self.ws.obstacles):
+            return back
+        k = self.leg[cand]
+        w0, w1 = self._wp[cand, k - 1], self._wp[cand, k]
+        before = np.einsum("ij,ij->i", p[cand] - w0, w1 - w0) < 0
+        cand, k, w0, w1 = cand[before], k[before], w0[before], w1[before]
+        ok = inside[cand, self._reg[cand, k - 1]]
+        cand, k, w0, w1 = cand[ok], k[ok], w0[ok], w1[ok]
+        if not len(cand):
+            return back
+        eps = 2 * INSIDE_TOL
+        ok = ~segments_clear(p[cand], w1, A, b, eps=eps) & segments_clear(p[cand], w0, A, b, eps=eps)
+        self.leg[cand[ok]] -= 1
+        back[cand[ok]] = True
+        return back
