@@ -69,9 +69,15 @@ def test_closed_gaps_are_no_passage():
     assert find_passages(walls, RS, 4 * RS) == []
 
 
-@pytest.mark.parametrize("with_rule", [True, False])
-def test_two_each_way_cross_a_one_lane_door_only_with_the_rule(with_rule):
-    sim = bvcnav.Simulator(_door(2), deadlock=DeadlockOptions(passage_rule=with_rule))
+@pytest.mark.parametrize(
+    "with_rule, recover, crosses",
+    # without the rule robots jam in the door; going back a leg when pushed out of sight of the
+    # waypoint (routing.Router.update) untangles them too, slower than the token (141 vs 101 steps)
+    [(True, True, True), (False, False, False), (False, True, True)],
+)
+def test_two_each_way_cross_a_one_lane_door_only_with_the_rule(with_rule, recover, crosses):
+    opts = DeadlockOptions(passage_rule=with_rule, route_recover=recover)
+    sim = bvcnav.Simulator(_door(2), deadlock=opts)
     directions_ok = True
     for _ in range(sim.step_limit):
         if sim.done:
@@ -84,7 +90,7 @@ def test_two_each_way_cross_a_one_lane_door_only_with_the_rule(with_rule):
     m = sim.result().metrics
     assert m["collisions"] == 0 and m["min_normalised_distance"] >= 1 - 1e-9
     assert directions_ok
-    assert m["success"] is with_rule
+    assert m["success"] is crosses
 
 
 def test_three_each_way_with_the_token_never_admit_both_directions():

@@ -1,9 +1,12 @@
-"""Routed robots pushed out of sight of their waypoint go back a leg (``Router.update``).
+"""Route following: going back a leg on lost sight (``Router.update``), carrots (``Router.carrot_targets``).
 
 Progress: in four rooms joined by two-lane doors (6 r_s), every robot arrives
-within a few steps of its route's free-flow time and none is ever stuck (a
-follower that switched to the leg beyond a door on sight, then was pushed
-behind the door post, pressed against the wall for ``stall_steps`` before).
+within a few steps of its route's free-flow time and none is ever stuck.
+Before, a follower that switched to the leg beyond a door on sight, then was
+pushed behind the door post, pressed against the wall for ``stall_steps``
+(24 steps late); and robots aiming at waypoints metres away slid diagonally
+off their routes along the cell edges shared with neighbours (up to 7 steps
+late; the makespan was 1.15x ORCA's, now 1.0x).
 Safety of the base polygon: going back keeps each robot inside the region of
 its leg (hypothesis over positions in a two-region scene with an obstacle),
 so the cell guarantee (:mod:`bvcnav.workspace`) holds across the switch.
@@ -101,8 +104,23 @@ def test_robots_cross_two_lane_doors_between_rooms_near_free_flow():
     assert m["robots_ever_stuck"] == 0
     d = np.linalg.norm(res.positions - np.asarray(sc.goals)[None], axis=2)
     arrival = np.argmax(d <= sc.goal_tolerance, axis=0)
-    # without going back a leg one robot stood 10 steps at a door post: 24 steps late
-    assert (arrival - free_flow / step).max() <= 10
+    # far targets: up to 7 steps late; without going back a leg one robot stood at a door post: 24
+    assert (arrival - free_flow / step).max() <= 4
+
+
+def test_a_carrot_stays_on_the_segment_to_a_visible_waypoint_and_hidden_ones_stay_far():
+    sc = _door_wall()
+    r = Router(sc)
+    p = np.array([[-3.0, 2.0], [-0.6, 1.5], [-3.0, 2.0]])
+    t = np.array([[-0.6, 0.2], [0.6, -0.2], [-0.6, 0.2]])  # seen; hidden behind the wall; not a route target
+    reach = 2 * sc.max_speed * sc.dt
+    out = r.carrot_targets(p, t, np.array([True, True, False]), reach)
+    assert np.isclose(np.linalg.norm(out[0] - p[0]), reach)
+    d = (t[0] - p[0]) / np.linalg.norm(t[0] - p[0])
+    assert np.allclose(out[0], p[0] + reach * d)
+    assert np.array_equal(out[1:], t[1:])
+    near = r.carrot_targets(p[:1], p[:1] + [[0.1, 0.0]], [True], reach)  # closer than reach: unchanged
+    assert np.allclose(near, p[:1] + [[0.1, 0.0]])
 
 
 def _two_regions_with_obstacle() -> Scenario:

@@ -307,6 +307,11 @@ class DeadlockOptions:
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
         (:meth:`bvcnav.navigation.routing.Router.update`); not in scenes with one-lane passages, whose
         rule parks robots out of sight of their routes on purpose.
+    route_carrot_steps : float, units of max_speed * dt
+        A routed robot that sees its waypoint aims at most this far ahead on the
+        segment to it (:meth:`bvcnav.navigation.routing.Router.carrot_targets`): the closest point
+        of its cell to a far waypoint can lie far along the edge shared with a neighbour, off the
+        route. Not in scenes with one-lane passages (their queues were slower with it). 0: off.
     """
 
     right_hand: bool = True
@@ -384,8 +389,9 @@ class DeadlockOptions:
     passage_queue_gap_steps: float = 1.0
     passage_queue_side_rs: float = 1.0
     passage_queue_batch: int = 0
-    # Routed robots pushed out of sight of their waypoint go back a leg (navigation.routing).
+    # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
+    route_carrot_steps: float = 2.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -471,6 +477,7 @@ class DeadlockOptions:
             _require(self, name, _finite_number, lambda v: v > 0, "a finite number > 0")
         for name in ("lane_junction_hold", "passage_queue_batch"):
             _require(self, name, _integer, lambda v: v >= 0, "an integer >= 0")
+        _require(self, "route_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
 
     @property
     def resolution(self) -> bool:
@@ -764,7 +771,13 @@ class Navigator:
             assert self.router is not None  # lanes come with routes
             free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
             out = self.lanes.targets(positions, out, self.router.region, free)
-        return out if self.passages is None else self.passages.targets(out)
+        out = out if self.passages is None else self.passages.targets(out)
+        if self.router is not None and self.passages is None and self.options.route_carrot_steps > 0:
+            # robots heading for their waypoint aim at a carrot on the way (routing.Router.carrot_targets)
+            reach = self.options.route_carrot_steps * self.scenario.max_speed * self.scenario.dt
+            free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
+            out = self.router.carrot_targets(positions, out, free, reach)
+        return out
 
     def _targets(self, positions: np.ndarray) -> np.ndarray:
         nominal = self.nominal_targets()

@@ -516,6 +516,41 @@ class Router:
         """(N, 2) current waypoint of each robot, m."""
         return self._wp[np.arange(len(self.leg)), self.leg]
 
+    def carrot_targets(self, positions, targets, rows, reach: float) -> np.ndarray:
+        """``targets`` with robots ``rows`` that see their waypoint aiming at most ``reach`` towards it.
+
+        The geometric BVC step goes to the point of the robot's cell closest
+        to its target (Zhou et al. 2017, Algorithm 1). For a waypoint metres
+        away that point can lie far along the edge the cell shares with a
+        neighbour (the bisector's foot from the waypoint), so the robot
+        slides off its route, diagonally, wherever a neighbour is beside the
+        line. A carrot ``reach`` ahead on the segment to the waypoint keeps
+        the step on the route while the cell holds the carrot. Robots whose
+        waypoint is hidden by an obstacle grown by the margin keep the far
+        target: sliding along the obstacle's edge takes them round it.
+
+        Parameters
+        ----------
+        positions, targets : (N, 2) arrays, m
+        rows : (N,) bool array
+            Robots heading for their route waypoint (``targets`` is it).
+        reach : float, m
+
+        Returns
+        -------
+        (N, 2) new array, m
+        """
+        from .flow import carrot_targets
+
+        p = np.asarray(positions, dtype=float)
+        t = np.asarray(targets, dtype=float)
+        rows = np.asarray(rows, dtype=bool).copy()
+        idx = np.flatnonzero(rows)
+        if len(idx) and len(self.ws.obstacles):
+            A, b = inflated_obstacles(self.ws, 0.0)
+            rows[idx] = segments_clear(p[idx], t[idx], A, b, eps=2 * INSIDE_TOL)
+        return carrot_targets(p, t, rows, reach)
+
     def update(self, positions, hold=None, steady=None) -> np.ndarray:
         """Advance the legs of robots that may move on; returns the (N,) bool mask of switches.
 
