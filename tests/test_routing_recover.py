@@ -6,7 +6,7 @@ Before, a follower that switched to the leg beyond a door on sight, then was
 pushed behind the door post, pressed against the wall for ``stall_steps``
 (24 steps late); and robots aiming at waypoints metres away slid diagonally
 off their routes along the cell edges shared with neighbours (up to 7 steps
-late; the makespan was 1.15x ORCA's, now 1.0x).
+late; the makespan was 1.15x ORCA's, now 1.02x).
 Safety of the base polygon: going back keeps each robot inside the region of
 its leg (hypothesis over positions in a two-region scene with an obstacle),
 so the cell guarantee (:mod:`bvcnav.workspace`) holds across the switch.
@@ -105,7 +105,7 @@ def test_robots_cross_two_lane_doors_between_rooms_near_free_flow():
     d = np.linalg.norm(res.positions - np.asarray(sc.goals)[None], axis=2)
     arrival = np.argmax(d <= sc.goal_tolerance, axis=0)
     # far targets: up to 7 steps late; without going back a leg one robot stood at a door post: 24
-    assert (arrival - free_flow / step).max() <= 4
+    assert (arrival - free_flow / step).max() <= 5
 
 
 def test_a_carrot_stays_on_the_segment_to_a_visible_waypoint_and_hidden_ones_stay_far():

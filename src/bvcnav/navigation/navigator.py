@@ -311,7 +311,8 @@ class DeadlockOptions:
         A routed robot that sees its waypoint aims at most this far ahead on the
         segment to it (:meth:`bvcnav.navigation.routing.Router.carrot_targets`): the closest point
         of its cell to a far waypoint can lie far along the edge shared with a neighbour, off the
-        route. Not in scenes with one-lane passages (their queues were slower with it). 0: off.
+        route. Not in scenes with one-lane passages (their queues were slower with it). 0: off. Horizon
+        controllers (mpc, ilqr) brake for a carrot closer than about 3 steps.
     """
 
     right_hand: bool = True
@@ -391,7 +392,7 @@ class DeadlockOptions:
     passage_queue_batch: int = 0
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
-    route_carrot_steps: float = 2.0
+    route_carrot_steps: float = 3.0
 
     def __post_init__(self):
         for f in fields(self):
