@@ -92,6 +92,10 @@ NO_RESOLUTION = dict(
     packing=False,
     corridor_lanes=False,
     make_way=False,
+    # the route rules of BVC robots (a carrot on the leg, going back a leg) are off for ORCA:
+    # with them its Blocks makespan grows from 1,392 to 1,780 steps
+    route_recover=False,
+    route_carrot_steps=0.0,
 )
 
 
