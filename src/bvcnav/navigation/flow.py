@@ -27,6 +27,33 @@ to right side and a ring swap turns into a roundabout before anyone stops
 targets are all this changes: the controller still moves each robot inside
 its buffered Voronoi cell, so safety (Zhou et al. 2017, Theorem 1) is
 untouched.
+
+Crowds
+------
+In a dense crowd every candidate angle conflicts, and "the latest conflict"
+turns a robot by ``a_max`` for a conflict only marginally later, one step
+after another: robots zig-zag at full speed and make little progress. With a
+penalty ``w > 0`` (m) robot ``i`` takes instead the angle of least RVO
+penalty (van den Berg, Lin & Manocha 2008, section 5)
+
+    ``w / t(a) + |s_i - R(-a) s_i|``,   ``|s_i - R(-a) s_i| = 2 |s_i| sin(a / 2)``,
+
+``t(a)`` its first conflict time (no term if beyond the horizon, ``inf`` if
+now): a far conflict is worth a small turn, only an imminent one a large one.
+
+Who turns: with ``rank`` (each robot's remaining distance to its goal) and a
+margin ``m``, neighbour ``j`` is no conflict of robot ``i`` when
+``rank_j < rank_i - m``. The responsibility ORCA shares half and half goes to
+the robot with less far to go (``j`` still sees ``i``); robots with the
+farthest to go, which set the makespan, keep their lines. Robots with ranks
+within ``m`` of each other (a symmetric ring) still both turn right.
+
+Reciprocity: a conflict between two robots of (nearly) the same rank is
+resolved by both, as in reciprocal velocity obstacles (van den Berg et al.
+2008): such a moving neighbour is predicted to turn its own nominal step
+``s_j`` by the same candidate angle, so the small turn both will make is seen to
+suffice (a head-on pair or a ring of three turns early instead of when the
+conflict is imminent).
 """
 
 from __future__ import annotations
@@ -223,15 +250,112 @@ def _offset_one(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon):
 
 
 @njit(cache=True)
-def _offset_range(lo, hi, idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizons, choice):
-    """Angle index of active robots ``lo..hi-1`` (``horizons[m]``: active robot ``m``'s look-ahead, steps)."""
+def _offset_one_penalised(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, w, nb_turns):
+    """Index of robot ``i``'s angle of least RVO penalty ``w / t(a) + |s_i - R(-a) s_i|``.
+
+    ``t(a)`` is the first conflict time of angle ``a`` (as in :func:`_offset_one`;
+    none within the horizon: no conflict term); ties go to the smallest angle.
+    Neighbours ``nb[kk]`` with ``nb_turns[kk]`` move at ``R(-a) s_j`` (they apply
+    the same rule), the others at their last step ``w_j``.
+    """
+    sx, sy = steps[i, 0], steps[i, 1]
+    s_len = np.sqrt(sx * sx + sy * sy)
+    best, best_cost = 0, np.inf
+    for a in range(len(cos_a)):
+        # |s - R(-a) s| = 2 |s| sin(a / 2) = |s| sqrt(2 (1 - cos a))
+        turn = s_len * np.sqrt(max(2.0 * (1.0 - cos_a[a]), 0.0))
+        if turn >= best_cost:
+            break  # the turn alone costs more: larger angles cannot win
+        cx = cos_a[a] * sx + sin_a[a] * sy  # R(-a) s_i
+        cy = -sin_a[a] * sx + cos_a[a] * sy
+        # a conflict before t_cut costs at least best_cost: this angle cannot win
+        t_cut = w / (best_cost - turn) if best_cost < np.inf else 0.0
+        t_min = np.inf
+        for kk in range(count):
+            j = nb[kk]
+            dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+            if nb_turns[kk]:  # j applies the same rule: it turns its nominal step by a too
+                rx = cos_a[a] * steps[j, 0] + sin_a[a] * steps[j, 1] - cx
+                ry = -sin_a[a] * steps[j, 0] + cos_a[a] * steps[j, 1] - cy
+            else:
+                rx, ry = vel[j, 0] - cx, vel[j, 1] - cy
+            dd, dr, rr = dx * dx + dy * dy, dx * rx + dy * ry, rx * rx + ry * ry
+            if dd < c2:
+                t = 0.0 if dr < 0 else np.inf  # already too close: a conflict now if still closing
+            else:
+                t = np.inf
+                disc = dr * dr - rr * (dd - c2)
+                if disc > 0 and rr > 0:
+                    t1 = (-dr - np.sqrt(disc)) / rr
+                    if 0 <= t1 <= horizon:
+                        t = t1
+            t_min = min(t_min, t)
+            if t_min <= t_cut:
+                break
+        if t_min > horizon:
+            cost = turn
+        elif t_min > 0:
+            cost = turn + w / t_min
+        else:
+            cost = np.inf
+        if cost < best_cost:
+            best, best_cost = a, cost
+    return best
+
+
+@njit(cache=True)
+def _offset_range(
+    lo,
+    hi,
+    idx,
+    p,
+    steps,
+    vel,
+    grid,
+    x0,
+    y0,
+    h,
+    mask,
+    reach,
+    k,
+    cos_a,
+    sin_a,
+    c2,
+    horizons,
+    choice,
+    w,
+    rank,
+    margin,
+    turns,
+    recip_margin,
+):
+    """Angle index of active robots ``lo..hi-1`` (``horizons[m]``: active robot ``m``'s look-ahead, steps).
+
+    Neighbours ``j`` with ``rank[j] < rank[i] - margin`` give way to ``i`` and are not its conflicts;
+    with a penalty ``w > 0``, those with ``turns[j]`` and ``|rank[j] - rank[i]| <= recip_margin`` turn with it.
+    """
     nb_d2 = np.empty(k)
     nb_j = np.empty(k, dtype=np.int64)
+    nb_turns = np.zeros(k, dtype=np.bool_)
     gx_max, gy_max = grid[0].max(), grid[1].max()  # the cells of the robots are 0..gx_max, 0..gy_max
     for m in range(lo, hi):
         i = idx[m]
         count = _nearest(i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j)
-        choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m])
+        if margin < np.inf:  # keep the neighbours that do not give way, in order
+            kept = 0
+            for kk in range(count):
+                j = nb_j[kk]
+                if rank[j] >= rank[i] - margin:
+                    nb_j[kept] = j
+                    kept += 1
+            count = kept
+        for kk in range(count):  # reciprocal: active neighbours of i's rank (within the margin) turn with it
+            j = nb_j[kk]
+            nb_turns[kk] = turns[j] and abs(rank[j] - rank[i]) <= recip_margin
+        if w > 0:
+            choice[m] = _offset_one_penalised(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m], w, nb_turns)
+        else:
+            choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m])
 
 
 @njit(cache=True)
@@ -264,22 +388,90 @@ def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
 
 
 @njit(cache=True)
-def _offset_kernel(idx, p, steps, vel, k, cos_a, sin_a, clearance, horizons, n_buckets, choice):
+def _offset_kernel(
+    idx, p, steps, vel, k, cos_a, sin_a, clearance, horizons, n_buckets, choice, w, rank, margin, turns, recip_margin
+):
     """Angle index of every active robot ``idx``: its k nearest neighbours, then :func:`_offset_one`."""
     reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets)
     c2 = clearance * clearance
-    _offset_range(0, len(idx), idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizons, choice)
+    _offset_range(
+        0,
+        len(idx),
+        idx,
+        p,
+        steps,
+        vel,
+        grid,
+        x0,
+        y0,
+        h,
+        mask,
+        reach,
+        k,
+        cos_a,
+        sin_a,
+        c2,
+        horizons,
+        choice,
+        w,
+        rank,
+        margin,
+        turns,
+        recip_margin,
+    )
 
 
 @njit(cache=True, parallel=True)
-def _offset_kernel_threaded(idx, p, steps, vel, k, cos_a, sin_a, clearance, horizons, n_buckets, choice, chunks):
+def _offset_kernel_threaded(
+    idx,
+    p,
+    steps,
+    vel,
+    k,
+    cos_a,
+    sin_a,
+    clearance,
+    horizons,
+    n_buckets,
+    choice,
+    w,
+    rank,
+    margin,
+    turns,
+    recip_margin,
+    chunks,
+):
     """:func:`_offset_kernel` over ``chunks`` contiguous blocks of active robots, one per thread."""
     reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets)
     c2 = clearance * clearance
     n = len(idx)
     for c in prange(chunks):
         lo, hi = c * n // chunks, (c + 1) * n // chunks
-        _offset_range(lo, hi, idx, p, steps, vel, grid, x0, y0, h, mask, reach, k, cos_a, sin_a, c2, horizons, choice)
+        _offset_range(
+            lo,
+            hi,
+            idx,
+            p,
+            steps,
+            vel,
+            grid,
+            x0,
+            y0,
+            h,
+            mask,
+            reach,
+            k,
+            cos_a,
+            sin_a,
+            c2,
+            horizons,
+            choice,
+            w,
+            rank,
+            margin,
+            turns,
+            recip_margin,
+        )
 
 
 @functools.lru_cache(maxsize=16)
@@ -300,6 +492,10 @@ def right_offset_angles(
     max_angle: float,
     n_angles: int,
     k_neighbours: int,
+    penalty: float = 0.0,
+    rank: np.ndarray | None = None,
+    rank_margin: float = np.inf,
+    reciprocal: float = 0.0,
 ) -> np.ndarray:
     """Clockwise offset angle of each robot's target (module docstring), rad.
 
@@ -320,6 +516,20 @@ def right_offset_angles(
         Candidate angles ``0, max_angle / n_angles, ..., max_angle`` (``n_angles + 1`` of them).
     k_neighbours : int
         Nearest neighbours each robot checks.
+    penalty : float, m
+        ``w`` of the RVO penalty (module docstring, "Crowds"); 0: the smallest
+        conflict-free angle, else the latest conflict.
+    rank : (N,) array, m, optional
+        Priority of each robot (e.g. its remaining distance); with ``rank_margin``
+        a neighbour ``j`` with ``rank[j] < rank[i] - rank_margin`` gives way to
+        ``i`` and is no conflict of ``i``'s (module docstring, "Crowds").
+    rank_margin : float, m
+        ``inf``: every neighbour is a conflict.
+    reciprocal : float, m
+        With ``penalty > 0``: an active neighbour ``j`` with ``|rank_j - rank_i| <=
+        reciprocal`` (every active neighbour without ``rank``) is predicted to turn
+        its own step ``s_j`` by the same candidate angle (module docstring,
+        "Crowds"); 0: neighbours keep their last step ``w_j``.
 
     Returns
     -------
@@ -327,11 +537,26 @@ def right_offset_angles(
     """
     n = len(np.asarray(positions))
     return _run_offset(
-        positions, steps, velocities, active, np.full(n, float(horizon)), clearance, max_angle, n_angles, k_neighbours
-    )
+        positions, steps, velocities, active, np.full(n, float(horizon)), clearance, max_angle, n_angles, k_neighbours,
+        penalty, rank, rank_margin, reciprocal,
+    )  # fmt: skip
 
 
-def _run_offset(positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours):
+def _run_offset(
+    positions,
+    steps,
+    velocities,
+    active,
+    horizons,
+    clearance,
+    max_angle,
+    n_angles,
+    k_neighbours,
+    penalty,
+    rank,
+    margin,
+    reciprocal=0.0,
+):
     """The offset kernels for robots ``active`` with look-ahead ``horizons[i]`` (steps); (N,) angles, rad."""
     p = np.asarray(positions, dtype=float)
     n = len(p)
@@ -354,6 +579,11 @@ def _run_offset(positions, steps, velocities, active, horizons, clearance, max_a
         np.ascontiguousarray(np.asarray(horizons, dtype=float)[idx]),
         1 << max(int(2 * n - 1).bit_length(), 4),  # >= 2n hash buckets
         choice,
+        float(penalty),
+        np.zeros(n) if rank is None else np.ascontiguousarray(rank, dtype=float),
+        np.inf if rank is None else float(margin),
+        np.ascontiguousarray(active, dtype=bool) if reciprocal > 0 else np.zeros(n, dtype=bool),
+        float(reciprocal),
     )
     chunks = n_chunks(len(idx))
     if chunks == 1:
@@ -375,6 +605,10 @@ def right_offset_angles_until(
     max_angle: float,
     n_angles: int,
     k_neighbours: int,
+    penalty: float = 0.0,
+    rank: np.ndarray | None = None,
+    rank_margin: float = np.inf,
+    reciprocal: float = 0.0,
 ) -> np.ndarray:
     """:func:`right_offset_angles` with a look-ahead per robot.
 
@@ -389,14 +623,17 @@ def right_offset_angles_until(
     positions, steps, velocities, active
         As for :func:`right_offset_angles`.
     horizons : (N,) array, steps
-    clearance, max_angle, n_angles, k_neighbours
+    clearance, max_angle, n_angles, k_neighbours, penalty, rank, rank_margin, reciprocal
         As for :func:`right_offset_angles`.
 
     Returns
     -------
     (N,) array, rad (>= 0, clockwise)
     """
-    return _run_offset(positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours)
+    return _run_offset(
+        positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours, penalty, rank,
+        rank_margin, reciprocal,
+    )  # fmt: skip
 
 
 @njit(cache=True)

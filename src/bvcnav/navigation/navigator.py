@@ -302,6 +302,24 @@ class DeadlockOptions:
     passage_queue_batch : int
         Most robots admitted in one turn while the other side waits (0: every robot that queued
         before the other side's first waiter; first come, first served).
+    offset_penalty_steps : float, units of max_speed * dt
+        ``w`` of the right offset's RVO penalty (van den Berg et al. 2008):
+        each robot takes the candidate angle of least ``w / t + |s - R(-a) s|``
+        (``t`` its first predicted conflict, steps; no term if none within the
+        look-ahead; ``s`` its nominal step), so a far conflict no longer buys a
+        large turn (0: the smallest conflict-free angle, else the latest
+        conflict) (:mod:`bvcnav.navigation.flow`, "Crowds").
+    offset_priority_steps : float, units of max_speed * dt
+        A neighbour whose goal is more than this much closer than a robot's own
+        gives way to it (it is no conflict of the robot's offset; the neighbour
+        still sees the robot): robots with the farthest to go, which decide the
+        makespan, keep their lines (``inf``: every neighbour is a conflict).
+    offset_reciprocal_steps : float, units of max_speed * dt
+        With ``offset_penalty_steps > 0``: a moving neighbour whose goal is
+        within this much of the robot's own distance is predicted to turn its
+        nominal step by the same candidate angle (it applies the same rule), as
+        reciprocal velocity obstacles do; a small shared turn then resolves a
+        symmetric head-on conflict early (0: neighbours keep their last step).
     """
 
     right_hand: bool = True
@@ -379,6 +397,10 @@ class DeadlockOptions:
     passage_queue_gap_steps: float = 1.0
     passage_queue_side_rs: float = 1.0
     passage_queue_batch: int = 0
+    # Dense crowds: the right offset weighs a conflict against the turn (flow, RVO penalty).
+    offset_penalty_steps: float = 2.0
+    offset_priority_steps: float = 10.0
+    offset_reciprocal_steps: float = 0.5
 
     def __post_init__(self):
         for f in fields(self):
@@ -458,8 +480,11 @@ class DeadlockOptions:
             "passage_stage_rs",
             "passage_queue_gap_steps",
             "passage_queue_side_rs",
+            "offset_penalty_steps",
+            "offset_reciprocal_steps",
         ):
             _require(self, name, _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "offset_priority_steps", _number, lambda v: v >= 0, "a number >= 0 (inf: off)")
         for name in ("lane_min_width_rs", "lane_max_width_rs", "lane_min_aspect", "lane_look_steps"):
             _require(self, name, _finite_number, lambda v: v > 0, "a finite number > 0")
         for name in ("lane_junction_hold", "passage_queue_batch"):
@@ -473,6 +498,10 @@ class DeadlockOptions:
 
 def _finite_number(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and bool(np.isfinite(v))
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and not np.isnan(v)
 
 
 def _integer(v) -> bool:
@@ -813,15 +842,23 @@ class Navigator:
         if seen is not None and seen.all():
             seen = None
         a = np.zeros(len(p))
+        rank = distances(p, self._goal_targets()) if opt.offset_priority_steps < np.inf else None
         if seen is None:
-            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons)
+            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank)
         else:
-            a[seen] = self._offset_angles(*compact_rows(seen, p, steps, self.velocity, active, horizons))
+            q, sq, vq, aq, hq = compact_rows(seen, p, steps, self.velocity, active, horizons)
+            a[seen] = self._offset_angles(q, sq, vq, aq, hq, rank=None if rank is None else rank[seen])
         self.offset_angle[:] = a
         return offset_rotate(p, np.asarray(nominal, dtype=float), rel, a)  # None if no target turned
 
     def _offset_angles(
-        self, p: np.ndarray, steps: np.ndarray, velocity: np.ndarray, active: np.ndarray, horizons: np.ndarray
+        self,
+        p: np.ndarray,
+        steps: np.ndarray,
+        velocity: np.ndarray,
+        active: np.ndarray,
+        horizons: np.ndarray,
+        rank: np.ndarray | None = None,
     ) -> np.ndarray:
         """(M,) clockwise offset angles of robots ``p`` (the robots seen as conflicts), rad."""
         from .flow import right_offset_angles, right_offset_angles_until
@@ -832,6 +869,10 @@ class Navigator:
             max_angle=np.deg2rad(opt.offset_max_deg),
             n_angles=opt.offset_angles,
             k_neighbours=opt.offset_neighbours,
+            penalty=opt.offset_penalty_steps * self.scenario.max_speed * self.scenario.dt,
+            rank=rank,
+            rank_margin=opt.offset_priority_steps * self.scenario.max_speed * self.scenario.dt,
+            reciprocal=opt.offset_reciprocal_steps * self.scenario.max_speed * self.scenario.dt,
         )
         if opt.offset_until_target:
             return right_offset_angles_until(p, steps, velocity, active, horizons, **kw)
