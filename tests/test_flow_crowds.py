@@ -64,6 +64,12 @@ def test_penalised_angles_match_the_brute_force_argmin(seed, n, w):
     got = right_offset_angles(p, steps, vel, active, reciprocal=0.4, **kw)
     want = _penalised_reference(p, steps, vel, active, w, rank, 0.5, reciprocal=0.4)
     np.testing.assert_allclose(got, want, atol=1e-12)
+    # a penalty per robot: rows without one keep the smallest conflict-free angle
+    per = np.where(rng.random(n) < 0.5, w, 0.0)
+    got = right_offset_angles(p, steps, vel, active, k_neighbours=n - 1, penalty=per, **KW)
+    plain = right_offset_angles(p, steps, vel, active, k_neighbours=n - 1, **KW)
+    want = np.where(per > 0, _penalised_reference(p, steps, vel, active, w), plain)
+    np.testing.assert_allclose(got, want, atol=1e-12)
 
 
 def test_a_far_conflict_buys_a_small_turn_an_imminent_one_a_large_one():

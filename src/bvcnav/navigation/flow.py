@@ -352,8 +352,10 @@ def _offset_range(
         for kk in range(count):  # reciprocal: active neighbours of i's rank (within the margin) turn with it
             j = nb_j[kk]
             nb_turns[kk] = turns[j] and abs(rank[j] - rank[i]) <= recip_margin
-        if w > 0:
-            choice[m] = _offset_one_penalised(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m], w, nb_turns)
+        if w[i] > 0:
+            choice[m] = _offset_one_penalised(
+                i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m], w[i], nb_turns
+            )
         else:
             choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m])
 
@@ -492,7 +494,7 @@ def right_offset_angles(
     max_angle: float,
     n_angles: int,
     k_neighbours: int,
-    penalty: float = 0.0,
+    penalty: float | np.ndarray = 0.0,
     rank: np.ndarray | None = None,
     rank_margin: float = np.inf,
     reciprocal: float = 0.0,
@@ -516,9 +518,9 @@ def right_offset_angles(
         Candidate angles ``0, max_angle / n_angles, ..., max_angle`` (``n_angles + 1`` of them).
     k_neighbours : int
         Nearest neighbours each robot checks.
-    penalty : float, m
-        ``w`` of the RVO penalty (module docstring, "Crowds"); 0: the smallest
-        conflict-free angle, else the latest conflict.
+    penalty : float or (N,) array, m
+        ``w`` of the RVO penalty (module docstring, "Crowds"), per robot or for all;
+        0: the smallest conflict-free angle, else the latest conflict.
     rank : (N,) array, m, optional
         Priority of each robot (e.g. its remaining distance); with ``rank_margin``
         a neighbour ``j`` with ``rank[j] < rank[i] - rank_margin`` gives way to
@@ -579,7 +581,7 @@ def _run_offset(
         np.ascontiguousarray(np.asarray(horizons, dtype=float)[idx]),
         1 << max(int(2 * n - 1).bit_length(), 4),  # >= 2n hash buckets
         choice,
-        float(penalty),
+        np.ascontiguousarray(np.broadcast_to(np.asarray(penalty, dtype=float), (n,))),
         np.zeros(n) if rank is None else np.ascontiguousarray(rank, dtype=float),
         np.inf if rank is None else float(margin),
         np.ascontiguousarray(active, dtype=bool) if reciprocal > 0 else np.zeros(n, dtype=bool),
@@ -605,7 +607,7 @@ def right_offset_angles_until(
     max_angle: float,
     n_angles: int,
     k_neighbours: int,
-    penalty: float = 0.0,
+    penalty: float | np.ndarray = 0.0,
     rank: np.ndarray | None = None,
     rank_margin: float = np.inf,
     reciprocal: float = 0.0,

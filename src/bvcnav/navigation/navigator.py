@@ -843,11 +843,16 @@ class Navigator:
             seen = None
         a = np.zeros(len(p))
         rank = distances(p, self._goal_targets()) if opt.offset_priority_steps < np.inf else None
+        # RVO penalty (flow, "Crowds") for robots heading for their goals; robots converging on the
+        # center region's centre (phase 1, a certain conflict) keep the decisive smallest free angle
+        w = opt.offset_penalty_steps * sc.max_speed * sc.dt
+        penalty = w if sc.center is None else np.where(self.goal_phase, w, 0.0)
         if seen is None:
-            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank)
+            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty)
         else:
             q, sq, vq, aq, hq = compact_rows(seen, p, steps, self.velocity, active, horizons)
-            a[seen] = self._offset_angles(q, sq, vq, aq, hq, rank=None if rank is None else rank[seen])
+            rq = None if rank is None else rank[seen]
+            a[seen] = self._offset_angles(q, sq, vq, aq, hq, rank=rq, penalty=np.broadcast_to(penalty, len(p))[seen])
         self.offset_angle[:] = a
         return offset_rotate(p, np.asarray(nominal, dtype=float), rel, a)  # None if no target turned
 
@@ -859,6 +864,7 @@ class Navigator:
         active: np.ndarray,
         horizons: np.ndarray,
         rank: np.ndarray | None = None,
+        penalty: float | np.ndarray = 0.0,
     ) -> np.ndarray:
         """(M,) clockwise offset angles of robots ``p`` (the robots seen as conflicts), rad."""
         from .flow import right_offset_angles, right_offset_angles_until
@@ -869,7 +875,7 @@ class Navigator:
             max_angle=np.deg2rad(opt.offset_max_deg),
             n_angles=opt.offset_angles,
             k_neighbours=opt.offset_neighbours,
-            penalty=opt.offset_penalty_steps * self.scenario.max_speed * self.scenario.dt,
+            penalty=penalty,
             rank=rank,
             rank_margin=opt.offset_priority_steps * self.scenario.max_speed * self.scenario.dt,
             reciprocal=opt.offset_reciprocal_steps * self.scenario.max_speed * self.scenario.dt,
