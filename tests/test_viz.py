@@ -86,7 +86,8 @@ def test_open_plane_cells_are_recorded_cells_clipped_to_the_view(ring):
             got = Polygon(drawn.cell(i))
             want = Polygon(ring.cells[step].cell(i)).intersection(view_poly)
             assert got.hausdorff_distance(want) < 1e-9 * (1.0 + np.abs(view).max())  # robust to GEOS overlay
-            assert got.contains(Point(ring.positions[step][i]))
+            # in its cell, boundary included (a robot that reached a cell vertex sits on it)
+            assert got.distance(Point(ring.positions[step][i])) < 1e-9
 
 
 def test_snapshots_figure_has_start_middle_end_panels(crossing):
