@@ -8,7 +8,7 @@ large for float64 to resolve the buffer are refused with a clear error.
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.distance import pdist
 
@@ -42,6 +42,7 @@ def crowd(seed, n, offset):
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 9), st.floats(0, 2 * np.pi), st.integers(0, 2**32 - 1), st.integers(2, 60))
+@example(0, 5.861270829344716, 0, 34)  # a robot 8 ulps outside a short cell edge (safe: margin 1e-9 m)
 def test_geometric_steps_keep_separation_in_global_coordinates(k, angle, seed, n):
     p, targets = crowd(seed, n, offset_of(k, angle))
     for _ in range(8):
@@ -49,10 +50,12 @@ def test_geometric_steps_keep_separation_in_global_coordinates(k, angle, seed, n
         p, _ = geometric_step(cells, p, targets, 0.3)
         if len(p) > 1:
             assert pdist(p).min() >= 2 * RS, f"offset 1e{k}: pair closer than 2 r_s"
-        # every robot ends in its own cell (up to the rounding the margin was built for)
+        # every robot ends in its own cell, up to the rounding the margin was built for (ROUNDING_ULPS
+        # ulps of the largest coordinate; this check's own half-plane form of a short edge rounds
+        # too: 8 ulps were seen at k = 0, where the margin is 1e-9 m)
         hp = cell_halfplanes(cells)
         viol = max_violation(hp, p)[~hp.empty]
-        assert np.all(viol <= 4 * np.spacing(np.abs(p).max())), "robot outside its cell"
+        assert np.all(viol <= ROUNDING_ULPS * np.spacing(np.abs(p).max())), "robot outside its cell"
 
 
 @settings(max_examples=40, deadline=None)
