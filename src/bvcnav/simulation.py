@@ -145,7 +145,7 @@ def _warm_up() -> None:
 #: From this many robots on, ``neighbours="auto"`` repairs last step's
 #: triangulation (kinetic) instead of triangulating afresh, when the ``fast``
 #: extra (Triangle) is installed.
-KINETIC_MIN_N = 1000
+KINETIC_MIN_N = SMALL_N + 1
 
 
 def _kinetic_delaunay(neighbours: str, n: int):
