@@ -197,7 +197,8 @@ def test_compiled_iterates_equal_numpy_reference(steps):
         assert got.iterations == ref.iterations
         np.testing.assert_allclose(got.x, ref.x, atol=1e-9)
         np.testing.assert_allclose(got.u, ref.u, atol=1e-9)
-        np.testing.assert_allclose(got.cost, ref.cost, rtol=1e-12, atol=1e-9)
+        # the log barrier amplifies the last bits of slacks near a cell edge (1.5e-11 relative seen)
+        np.testing.assert_allclose(got.cost, ref.cost, rtol=1e-9, atol=1e-9)
         # every iterate stays strictly inside the cells (the barrier's guarantee)
         s = hp.b[:, None, :] - np.einsum("nkd,ntd->ntk", hp.A, got.x[:, 1:])
         assert (np.where(hp.mask[:, None, :], s, 1.0) > 0).all()
