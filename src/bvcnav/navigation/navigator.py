@@ -313,6 +313,19 @@ class DeadlockOptions:
         of its cell to a far waypoint can lie far along the edge shared with a neighbour, off the
         route. Not in scenes with one-lane passages (their queues were slower with it). 0: off. Horizon
         controllers (mpc, ilqr) brake for a carrot closer than about 3 steps.
+    give_way : bool
+        Routed robots in contact whose targets point at each other (:mod:`bvcnav.navigation.give_way`):
+        side by side, the one with the shorter remaining route aims straight at the other (its cell
+        holds it) while the other moves ahead; head on, both aim along their right normal unless
+        that runs into an obstacle. Not in scenes with one-lane passages.
+    give_way_gap_steps : float, units of max_speed * dt
+        Contact: centre distance below ``2 r_s + give_way_gap_steps * max_speed * dt`` (>= 0).
+    route_sight_rs : float, units of r_s
+        A routed robot skips ahead to a waypoint on sight only when the segment misses the obstacles
+        grown by ``margin + min(route_sight_rs r_s, clearance / 2)`` (0: the margin only).
+    route_detour_bound : bool
+        Congestion-aware routes longer (in free-flow time) than the longest shortest route are
+        replaced by the shortest (:class:`bvcnav.navigation.routing.Router`); off by default.
     """
 
     right_hand: bool = True
@@ -393,6 +406,11 @@ class DeadlockOptions:
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
+    # Routed robots in contact whose targets cross: one gives way side by side, both keep right head on.
+    give_way: bool = True
+    give_way_gap_steps: float = 0.5
+    route_sight_rs: float = 0.5
+    route_detour_bound: bool = False
 
     def __post_init__(self):
         for f in fields(self):
@@ -479,6 +497,8 @@ class DeadlockOptions:
         for name in ("lane_junction_hold", "passage_queue_batch"):
             _require(self, name, _integer, lambda v: v >= 0, "an integer >= 0")
         _require(self, "route_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "give_way_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "route_sight_rs", _finite_number, lambda v: v >= 0, "a finite number >= 0")
 
     @property
     def resolution(self) -> bool:
@@ -533,7 +553,8 @@ class Navigator:
             from .congestion import router_options
             from .routing import Router
 
-            router = Router(scenario, workspace=self.world.model, **router_options(options, scenario))
+            kw = dict(router_options(options, scenario), detour_bound=options.route_detour_bound)
+            router = Router(scenario, workspace=self.world.model, **kw)
         self.router = router
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
@@ -775,11 +796,16 @@ class Navigator:
             free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
             out = self.lanes.targets(positions, out, self.router.region, free)
         out = out if self.passages is None else self.passages.targets(out)
-        if self.router is not None and self.passages is None and self.options.route_carrot_steps > 0:
-            # robots heading for their waypoint aim at a carrot on the way (routing.Router.carrot_targets)
-            reach = self.options.route_carrot_steps * self.scenario.max_speed * self.scenario.dt
-            free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
-            out = self.router.carrot_targets(positions, out, free, reach)
+        if self.router is not None and self.passages is None:
+            sc, opt = self.scenario, self.options
+            step = sc.max_speed * sc.dt
+            free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached  # heading for their waypoint
+            if opt.route_carrot_steps > 0:  # aim at a carrot on the way (routing.Router.carrot_targets)
+                out = self.router.carrot_targets(positions, out, free, opt.route_carrot_steps * step)
+            if opt.give_way:  # in contact with crossing targets: give way / keep right (navigation.give_way)
+                contact = 2 * sc.safety_radius + opt.give_way_gap_steps * step
+                reach = max(opt.route_carrot_steps, 1.0) * step
+                out = self.router.give_way_targets(positions, out, free, contact, reach, self.velocity, 0.5 * step)
         return out
 
     def _targets(self, positions: np.ndarray) -> np.ndarray:
@@ -956,7 +982,9 @@ class Navigator:
             # the passage rule's parking slots and staging points lie out of sight of the routes on
             # purpose: where it guides robots, none goes back a leg on losing sight (routing.Router)
             steady = None if self.passages is None and self.options.route_recover else True
-            self.best_distance[self.router.update(after, hold=hold, steady=steady)] = np.inf  # a new waypoint
+            sight = self.options.route_sight_rs * self.scenario.safety_radius
+            switched = self.router.update(after, hold=hold, steady=steady, sight=sight)
+            self.best_distance[switched] = np.inf  # a new waypoint
         if self.passages is not None:
             assert self.router is not None  # passages come with routes
             self.passages.update(after, self.router._wp, self.router.leg)

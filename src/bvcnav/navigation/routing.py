@@ -280,6 +280,11 @@ class Router:
         (:func:`bvcnav.navigation.junctions.roundabout_routes`); 0: none.
     junction_routes : int, optional
         Routes that must pass a roadmap node for it to be a junction.
+    detour_bound : bool, optional
+        A congestion-aware route whose free-flow time (length / speed) exceeds the longest
+        free-flow time of the shortest routes of all robots (the makespan's lower bound along
+        the roadmap) is replaced by the robot's shortest route: such a detour would set the
+        makespan by itself.
     recover : bool, optional
         A robot pushed out of sight of its waypoint before it turned the
         corner of the previous one goes back a leg (:meth:`update`).
@@ -309,6 +314,7 @@ class Router:
         junction: float = 0.0,
         junction_routes: int = 2,
         recover: bool = True,
+        detour_bound: bool = False,
     ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
@@ -326,6 +332,7 @@ class Router:
         self.junction = float(junction)
         self.junction_routes = int(junction_routes)
         self.recover = bool(recover)
+        self.detour_bound = bool(detour_bound)
         key = (
             self.clearance,
             self.congestion,
@@ -335,6 +342,7 @@ class Router:
             self.lane,
             self.junction,
             self.junction_routes,
+            self.detour_bound,
         )
         cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
         if cached is not None and cached[0] == key:
@@ -477,8 +485,16 @@ class Router:
             passes=self.passes,
             fixed=others,
         )
+        speeds = np.broadcast_to(np.asarray(self.scenario.robot_speeds, dtype=float), (len(starts),))
+
+        def length(i, r) -> float:  # of the route r of robot i from its start, m
+            return float(np.linalg.norm(np.diff(np.vstack([starts[i][None], r]), axis=0), axis=1).sum())
+
+        bound = max((length(i, routes[i]) / speeds[i] for i in range(len(starts))), default=np.inf)
         for k, i in enumerate(ok):
-            routes[i], regions[i] = self._route_from_path(k, goals[i], sub, paths[int(i)])
+            new = self._route_from_path(k, goals[i], sub, paths[int(i)])
+            if not self.detour_bound or length(i, new[0]) / speeds[i] <= bound:
+                routes[i], regions[i] = new
 
     def _route(self, k: int, goal: np.ndarray, legs, dist, pred):
         """Shortest route of the k-th robot of ``legs`` (waypoints, leg regions), or None."""
@@ -551,7 +567,56 @@ class Router:
             rows[idx] = segments_clear(p[idx], t[idx], A, b, eps=2 * INSIDE_TOL)
         return carrot_targets(p, t, rows, reach)
 
-    def update(self, positions, hold=None, steady=None) -> np.ndarray:
+    def remaining(self, positions) -> np.ndarray:
+        """(N,) length of each robot's route from ``positions (N, 2)`` through its waypoints left, m."""
+        p = np.asarray(positions, dtype=float)
+        rows = np.arange(len(self.leg))
+        seg = np.linalg.norm(np.diff(self._wp, axis=1), axis=2)  # (N, m - 1)
+        after = np.concatenate([np.cumsum(seg[:, ::-1], axis=1)[:, ::-1], np.zeros((len(rows), 1))], axis=1)
+        return np.linalg.norm(p - self._wp[rows, self.leg], axis=1) + after[rows, self.leg]
+
+    def give_way_targets(
+        self, positions, targets, rows, contact: float, reach: float, moves=None, moving: float = 0.0
+    ) -> np.ndarray:
+        """``targets`` with robots ``rows`` in locked contact giving way (:mod:`.give_way`).
+
+        Side by side, the robot with the shorter remaining route (:meth:`remaining`) gives way;
+        head on, both turn right unless the turn runs into an obstacle grown by the margin.
+
+        Parameters
+        ----------
+        positions, targets : (N, 2) arrays, m
+        rows : (N,) bool array
+            Robots heading for their route waypoint.
+        contact : float, m
+            Centre distance of two robots in contact.
+        reach : float, m
+            Distance of the new targets.
+        moves : (N, 2) array, m, optional
+            Last step of each robot; side by side, robots give way only to one that moved at least
+            ``moving`` ahead.
+        moving : float, m
+
+        Returns
+        -------
+        (N, 2) new array, m
+        """
+        from .give_way import give_way_targets
+
+        obstacles = inflated_obstacles(self.ws, 0.0) if len(self.ws.obstacles) else None
+        return give_way_targets(
+            positions,
+            targets,
+            rows,
+            self.remaining(positions),
+            contact=contact,
+            reach=reach,
+            moves=moves,
+            moving=moving,
+            obstacles=obstacles,
+        )
+
+    def update(self, positions, hold=None, steady=None, sight: float = 0.0) -> np.ndarray:
         """Advance the legs of robots that may move on; returns the (N,) bool mask of switches.
 
         Parameters
@@ -565,6 +630,12 @@ class Router:
             Robots that may move on but never go back a leg (robots a
             one-lane passage rule guides: its parking slots and staging
             points are beside the mouth, out of sight of the route on purpose).
+        sight : float, m
+            A robot moves on to a waypoint it has not reached when the segment to the next one misses
+            the obstacles grown by ``margin + min(sight, clearance_used / 2)`` (0: by the margin, the
+            least a robot's own disc needs). With more, a shortcut keeps some of the roadmap's
+            clearance (``clearance / 2``): a robot pushed aside on a shortcut that grazes an
+            obstacle's corner loses sight of its waypoint and presses against the corner.
         """
         p = np.asarray(positions, dtype=float)
         n = len(p)
@@ -572,6 +643,7 @@ class Router:
         switched = np.zeros(n, dtype=bool)
         inside = self.ws.in_regions(p)
         A, b = inflated_obstacles(self.ws, 0.0)
+        As, bs = (A, b) if sight <= 0 else inflated_obstacles(self.ws, min(float(sight), 0.5 * self.clearance_used))
         free = np.ones(n, dtype=bool) if hold is None else ~np.asarray(hold, dtype=bool)
         for _ in range(self._wp.shape[1]):
             can = (self.leg < self._last) & free
@@ -583,7 +655,7 @@ class Router:
             idx = np.flatnonzero(can & in_next & ~near)
             sees = np.zeros(n, dtype=bool)
             if len(idx):
-                sees[idx] = segments_clear(p[idx], self._wp[idx, nxt[idx]], A, b)
+                sees[idx] = segments_clear(p[idx], self._wp[idx, nxt[idx]], As, bs)
             move = can & in_next & (near | sees)
             if not move.any():
                 break
