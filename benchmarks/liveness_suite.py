@@ -92,10 +92,13 @@ NO_RESOLUTION = dict(
     packing=False,
     corridor_lanes=False,
     make_way=False,
-    # the route rules of BVC robots (a carrot on the leg, going back a leg) are off for ORCA:
+    # the route rules of BVC robots (a carrot on the leg, going back a leg, giving way, sight
+    # clearance) are off for ORCA:
     # with them its Blocks makespan grows from 1,392 to 1,780 steps
     route_recover=False,
     route_carrot_steps=0.0,
+    give_way=False,
+    route_sight_rs=0.0,
 )
 
 
