@@ -244,13 +244,16 @@ def test_regions_and_obstacles_together():
 
 
 def test_spec_convex_model_cuts_corners_and_regions_do_not():
+    # Guo & Zuo's convex model of the cross: cells reach into the corners outside the true
+    # cross (whether a robot then goes there depends on the navigation); regions: no robot
+    # ever leaves the true cross.
     true_cross = Workspace.build(cross_regions(), (), 0.0)
-    convex = simulate(cross_convex())
-    regions = simulate(cross())
-    cut_convex = true_cross.violations(convex.positions.reshape(-1, 2)).sum()
-    cut_regions = true_cross.violations(regions.positions.reshape(-1, 2)).sum()
+    convex = simulate(cross_convex(), record_cells=True)
+    regions = simulate(cross(), record_cells=True)
     assert convex.metrics["success"] and regions.metrics["success"]
-    assert cut_convex > 0 and cut_regions == 0
+    assert true_cross.violations(convex.cells[0].vertices).sum() > 0
+    assert true_cross.violations(regions.positions.reshape(-1, 2)).sum() == 0
+    assert all(true_cross.violations(c.vertices).sum() == 0 for c in regions.cells)
 
 
 @pytest.mark.parametrize("name", ["cross", "bottleneck", "obstacles"])
