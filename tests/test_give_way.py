@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 from bvcnav import Scenario, Simulator, simulate
 from bvcnav.navigation.give_way import give_way_targets
 from bvcnav.navigation.routing import Router, inflated_obstacles
-from stepchecks import assert_steps_stay_in_cells
+
+from .stepchecks import assert_steps_stay_in_cells
 
 RS = 0.2
 
