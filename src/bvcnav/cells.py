@@ -164,13 +164,14 @@ def open_plane_bounds(points: np.ndarray, targets: np.ndarray | None = None) -> 
 
 
 @njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
-def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf):
+def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf, planes):
     """Clip robot i's base polygon by every neighbour's buffered half-plane.
 
     Robot i starts from ``base[base_start[i]:base_start[i] + base_count[i]]``
     (CCW, convex; robots may share one polygon), in coordinates relative to
     ``p_i``. Writes the cell to ``out[o:]`` and returns its vertex
-    count (0 = empty). ``buf`` is a scratch parity buffer (2, 3, >= 2 (degree + base) + 2).
+    count (0 = empty). ``buf`` is a scratch parity buffer (2, 3, >= 2 (degree + base) + 2),
+    ``planes`` a scratch (4, >= degree) for the neighbours' half-planes ``(n_x, n_y, c, d)``.
 
     Neighbour j's half-plane is ``n_ij . x <= d/2 - ((r_i + r_j)/2 + margin)
     + t_ij (d - r_i - r_j)`` (module docstring); ``tilt`` holds the per-robot
@@ -189,18 +190,19 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, m
     for k in range(m):
         buf[0, 0, k] = base[b0 + k, 0] - px
         buf[0, 1, k] = base[b0 + k, 1] - py
-    room = m + nb_ptr[i + 1] - nb_ptr[i]
-    for e in range(nb_ptr[i], nb_ptr[i + 1]):
-        j = nb_idx[e]
+    e0 = nb_ptr[i]
+    deg = nb_ptr[i + 1] - e0
+    room = m + deg
+    # Every neighbour's half-plane first, in a loop without unpredictable branches: the square
+    # roots and divisions of successive neighbours then overlap instead of waiting behind the
+    # clipping's mispredicted branches (the same arithmetic, so the same cells bit for bit).
+    ri = radii[i]
+    for e in range(deg):
+        j = nb_idx[e0 + e]
         dx = points[j, 0] - px
         dy = points[j, 1] - py
         dist = np.sqrt(dx * dx + dy * dy)
-        if dist == 0.0:  # coincident robots: no separating half-plane
-            m = 0
-            break
-        nx = dx / dist
-        ny = dy / dist
-        ri = radii[i]
+        div = dist if dist != 0.0 else 1.0  # coincident robots are refused below
         rj = radii[j]
         # equal radii: 0.5 * (r + r) == r exactly, so this is bit for bit the classic 0.5 d - (r_s + m)
         c = 0.5 * dist - (0.5 * (ri + rj) + margin)
@@ -208,7 +210,15 @@ def _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, m
             wi = tilt[i]
             wj = tilt[j]
             c += (wi - wj) / (2.0 * (wi + wj)) * (dist - (ri + rj))
-        q = clip_buffer(buf, src, m, nx, ny, c)
+        planes[0, e] = dx / div
+        planes[1, e] = dy / div
+        planes[2, e] = c
+        planes[3, e] = dist
+    for e in range(deg):
+        if planes[3, e] == 0.0:  # coincident robots: no separating half-plane
+            m = 0
+            break
+        q = clip_buffer(buf, src, m, planes[0, e], planes[1, e], planes[2, e])
         if q < 0:  # neighbour j does not bound the polygon
             continue
         m = q
@@ -262,11 +272,15 @@ def _scratch_size(nb_ptr, base_count):
 def _cells_kernel(points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, out):
     """All cells, one thread, written densely into ``out``; returns the (N + 1,) offsets."""
     n = points.shape[0]
-    buf = np.empty((2, 3, _scratch_size(nb_ptr, base_count)))
+    size = _scratch_size(nb_ptr, base_count)
+    buf = np.empty((2, 3, size))
+    planes = np.empty((4, size))
     offsets = np.zeros(n + 1, dtype=np.int64)
     o = 0
     for i in range(n):
-        o += _clip_cell(i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf)
+        o += _clip_cell(
+            i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf, planes
+        )
         offsets[i + 1] = o
     return offsets
 
@@ -285,10 +299,11 @@ def _cells_kernel_threaded(
     counts = np.zeros(n, dtype=np.int64)
     for c in prange(chunks):
         buf = np.empty((2, 3, size))
+        planes = np.empty((4, size))
         o = cap_ptr[c * n // chunks]
         for i in range(c * n // chunks, (c + 1) * n // chunks):
             counts[i] = _clip_cell(
-                i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf
+                i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, o, out, buf, planes
             )
             o += counts[i]
     offsets = np.zeros(n + 1, dtype=np.int64)
