@@ -151,6 +151,8 @@ def assign_routes(
     same_direction: float,
     passes: int = 2,
     fixed=(),
+    speeds: np.ndarray | None = None,
+    others_time: float = 0.0,
 ) -> dict[int, list[int]]:
     """Node sequences of congestion-aware routes for robots ``rows`` (sequential, then re-planned).
 
@@ -177,6 +179,13 @@ def assign_routes(
         and adds it back.
     fixed : iterable of (S, 2), (S, 2) arrays
         Segments of routes that are not planned here (other robots), loaded first.
+    speeds : (K,) array, m/s, optional
+        With speeds, the robot whose route would be the slowest of all (free-flow time
+        ``length / speed`` above every other robot's and above ``others_time``) and is a
+        detour is re-planned with ``beta`` halved until it is not (``beta = 0``: its
+        shortest route): a robot on a congestion detour must not set the makespan alone.
+    others_time : float, s
+        Longest free-flow time of the robots not planned here.
 
     Returns
     -------
@@ -200,41 +209,71 @@ def assign_routes(
         p = np.concatenate([starts[k][None], nodes[path].reshape(-1, 2), goals[k][None]])
         return p[:-1], p[1:]
 
+    def plan(k: int, factor: float) -> list[int]:
+        fw, bw = edges.costs(grid, factor, same_direction)
+        W = np.zeros((M + 2, M + 2))
+        W[ia, ib] = weights[ia, ib] + fw
+        W[ib, ia] = weights[ia, ib] + bw
+        js, jg = s_leg[k], g_leg[k]
+        own = _Sampled(
+            np.concatenate([np.repeat(starts[k][None], len(js), 0), nodes[jg], starts[k][None]]),
+            np.concatenate([nodes[js], np.repeat(goals[k][None], len(jg), 0), goals[k][None]]),
+            grid,
+        )
+        extra, _ = own.costs(grid, factor, same_direction)
+        W[M, js] = w_sn[k, js] + extra[: len(js)]
+        W[jg, M + 1] = w_ng[jg, k] + extra[len(js) : len(js) + len(jg)]
+        if np.isfinite(direct[k]):
+            W[M, M + 1] = direct[k] + extra[-1]
+        # zero-length legs must stay edges: csr_matrix drops explicit zeros
+        E = np.zeros_like(W, dtype=bool)
+        E[ia, ib] = E[ib, ia] = True
+        E[M, js] = E[jg, M + 1] = True
+        E[M, M + 1] = np.isfinite(direct[k])
+        W[E & (W <= 0)] = 1e-12
+        _, pred = dijkstra(csr_matrix(W), directed=True, indices=M, return_predecessors=True)
+        path: list[int] = []
+        j = int(pred[M + 1])
+        while j != M and j >= 0:
+            path.append(j)
+            j = int(pred[j])
+        return path[::-1]
+
     for sweep in range(max(1, passes)):
         for k in range(K):
             if sweep > 0:
                 grid.add(*segments(k, routes[int(rows[k])]), sign=-1.0)
-            fw, bw = edges.costs(grid, factor, same_direction)
-            W = np.zeros((M + 2, M + 2))
-            W[ia, ib] = weights[ia, ib] + fw
-            W[ib, ia] = weights[ia, ib] + bw
-            js, jg = s_leg[k], g_leg[k]
-            own = _Sampled(
-                np.concatenate([np.repeat(starts[k][None], len(js), 0), nodes[jg], starts[k][None]]),
-                np.concatenate([nodes[js], np.repeat(goals[k][None], len(jg), 0), goals[k][None]]),
-                grid,
-            )
-            extra, _ = own.costs(grid, factor, same_direction)
-            W[M, js] = w_sn[k, js] + extra[: len(js)]
-            W[jg, M + 1] = w_ng[jg, k] + extra[len(js) : len(js) + len(jg)]
-            if np.isfinite(direct[k]):
-                W[M, M + 1] = direct[k] + extra[-1]
-            # zero-length legs must stay edges: csr_matrix drops explicit zeros
-            E = np.zeros_like(W, dtype=bool)
-            E[ia, ib] = E[ib, ia] = True
-            E[M, js] = E[jg, M + 1] = True
-            E[M, M + 1] = np.isfinite(direct[k])
-            W[E & (W <= 0)] = 1e-12
-            _, pred = dijkstra(csr_matrix(W), directed=True, indices=M, return_predecessors=True)
-            path: list[int] = []
-            j = int(pred[M + 1])
-            while j != M and j >= 0:
-                path.append(j)
-                j = int(pred[j])
-            path = path[::-1]
-            routes[int(rows[k])] = path
-            grid.add(*segments(k, path))
+            routes[int(rows[k])] = plan(k, factor)
+            grid.add(*segments(k, routes[int(rows[k])]))
+    if speeds is not None and K:
+        _bound_slowest(routes, rows, segments, plan, grid, factor, np.asarray(speeds, dtype=float), others_time)
     return routes
+
+
+def _bound_slowest(routes, rows, segments, plan, grid, factor, speeds, others_time) -> None:
+    """Re-plan the unique slowest robot with ``beta`` halved until it is not the slowest (in place)."""
+
+    def time(k: int, path) -> float:
+        a, b = segments(k, path)
+        return float(np.hypot(*(b - a).T).sum()) / speeds[k]
+
+    times = np.array([time(k, routes[int(r)]) for k, r in enumerate(rows)])
+    k = int(np.argmax(times))
+    rest = max(float(np.delete(times, k).max(initial=0.0)), float(others_time))
+    if times[k] <= rest * (1 + 1e-9):
+        return
+    grid.add(*segments(k, routes[int(rows[k])]), sign=-1.0)
+    best = routes[int(rows[k])]
+    f = factor
+    for _ in range(8):
+        f = 0.5 * f if _ < 7 else 0.0
+        path = plan(k, f)
+        if time(k, path) < time(k, best):
+            best = path
+        if time(k, best) <= rest * (1 + 1e-9):
+            break
+    routes[int(rows[k])] = best
+    grid.add(*segments(k, best))
 
 
 def router_options(options, scenario) -> dict:

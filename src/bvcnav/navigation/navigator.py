@@ -344,6 +344,10 @@ class DeadlockOptions:
     route_detour_bound : bool
         Congestion-aware routes longer (in free-flow time) than the longest shortest route are
         replaced by the shortest (:class:`bvcnav.navigation.routing.Router`); off by default.
+    route_slowest_bound : bool
+        A congestion-aware route that would be the slowest of all (its free-flow time above every
+        other robot's) is re-planned with the congestion weight halved until it is not, down to the
+        shortest route (:func:`bvcnav.navigation.congestion.assign_routes`).
     """
 
     right_hand: bool = True
@@ -433,6 +437,7 @@ class DeadlockOptions:
     give_way_gap_steps: float = 0.5
     route_sight_rs: float = 0.5
     route_detour_bound: bool = False
+    route_slowest_bound: bool = True
 
     def __post_init__(self):
         for f in fields(self):
@@ -582,7 +587,11 @@ class Navigator:
             from .congestion import router_options
             from .routing import Router
 
-            kw = dict(router_options(options, scenario), detour_bound=options.route_detour_bound)
+            kw = dict(
+                router_options(options, scenario),
+                detour_bound=options.route_detour_bound,
+                slowest_bound=options.route_slowest_bound,
+            )
             router = Router(scenario, workspace=self.world.model, **kw)
         self.router = router
         n = scenario.n_robots
@@ -886,6 +895,13 @@ class Navigator:
         )  # fmt: skip
         if n_active == 0:
             return None
+        if sc.speeds is not None:  # a mixed fleet: each robot predicted at its own speed (navigation.fleet)
+            from .fleet import own_offset_steps
+
+            left = np.hypot(rel[:, 0], rel[:, 1])
+            if sc.center is not None:
+                left = np.where(self.goal_phase, left, left - sc.center.radius)
+            steps, horizons = own_offset_steps(rel, steps, horizons, self._step_lengths, opt.offset_horizon_steps, left)
         # Parked robots in the way make way (yielding.py); the others are passed: no conflict.
         seen = ~(self._reached | self._aside) if opt.offset_ignores_parked and opt.make_way else None
         if seen is not None and seen.all():

@@ -315,6 +315,7 @@ class Router:
         junction_routes: int = 2,
         recover: bool = True,
         detour_bound: bool = False,
+        slowest_bound: bool = False,
     ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
@@ -333,6 +334,7 @@ class Router:
         self.junction_routes = int(junction_routes)
         self.recover = bool(recover)
         self.detour_bound = bool(detour_bound)
+        self.slowest_bound = bool(slowest_bound)
         key = (
             self.clearance,
             self.congestion,
@@ -343,6 +345,7 @@ class Router:
             self.junction,
             self.junction_routes,
             self.detour_bound,
+            self.slowest_bound,
         )
         cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
         if cached is not None and cached[0] == key:
@@ -471,6 +474,12 @@ class Router:
             p = np.vstack([starts[i][None], routes[i]])
             others.append((p[:-1], p[1:]))
         rs = max(self.scenario.safety_radius, 1e-9)
+        v = np.asarray(self.scenario.robot_speeds, dtype=float)  # replan() plans a subset: one speed then
+        speed_of = v if len(v) == len(starts) else np.full(len(starts), float(self.scenario.max_speed))
+
+        def length_of(s, r) -> float:
+            return float(np.linalg.norm(np.diff(np.vstack([s[None], r]), axis=0), axis=1).sum())
+
         paths = assign_routes(
             rm.nodes,
             rm.weights,
@@ -484,8 +493,13 @@ class Router:
             same_direction=self.same_direction,
             passes=self.passes,
             fixed=others,
+            speeds=speed_of[ok] if self.slowest_bound else None,
+            others_time=max(
+                (length_of(starts[i], routes[i]) / speed_of[i] for i in np.setdiff1d(np.arange(len(starts)), ok)),
+                default=0.0,
+            ),
         )
-        speeds = np.broadcast_to(np.asarray(self.scenario.robot_speeds, dtype=float), (len(starts),))
+        speeds = speed_of
 
         def length(i, r) -> float:  # of the route r of robot i from its start, m
             return float(np.linalg.norm(np.diff(np.vstack([starts[i][None], r]), axis=0), axis=1).sum())
