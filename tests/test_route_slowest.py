@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from bvcnav import Scenario, Simulator, scenarios, simulate
 from bvcnav.navigation.fleet import own_offset_steps
 from bvcnav.navigation.routing import Router
-from stepchecks import assert_steps_stay_in_cells, inside
+
+from .stepchecks import assert_steps_stay_in_cells, inside
 
 
 def _length(start, route):
