@@ -215,3 +215,13 @@ def test_one_step_from_any_safe_mixed_configuration_stays_safe_for_every_control
         need = radii[:, None] + radii[None]
         iu = np.triu_indices(n, 1)
         assert np.all(d[iu] >= need[iu] - 1e-9)
+
+
+def test_mixed_speed_circle_is_not_slowed_by_distance_priority():
+    # The right offset's priority by distance to go misranks a fleet of mixed speeds (a slow
+    # robot with as far to go has longer to go): with it the mixed circle took 784 steps,
+    # without it 600 (ORCA 710). Safety: pairs stay >= r_i + r_j apart.
+    sc = scenarios.mixed_circle()
+    m = simulate(sc, max_steps=700).metrics
+    assert m["success"], m["reached"]
+    assert m["collisions"] == 0 and m["min_normalised_distance"] >= 1.0 - 1e-9

@@ -324,7 +324,8 @@ class DeadlockOptions:
         A neighbour whose goal is more than this much closer than a robot's own
         gives way to it (it is no conflict of the robot's offset; the neighbour
         still sees the robot): robots with the farthest to go, which decide the
-        makespan, keep their lines (``inf``: every neighbour is a conflict).
+        makespan, keep their lines (``inf``: every neighbour is a conflict). Not
+        in fleets of mixed speeds (distance to go is not time to go there).
     offset_reciprocal_steps : float, units of max_speed * dt
         With ``offset_penalty_steps > 0``: a moving neighbour whose goal is
         within this much of the robot's own distance is predicted to turn its
@@ -907,7 +908,11 @@ class Navigator:
         if seen is not None and seen.all():
             seen = None
         a = np.zeros(len(p))
-        rank = distances(p, self._goal_targets()) if opt.offset_priority_steps < np.inf else None
+        # priority by distance to go; not in a fleet of mixed speeds, where distance is not time to
+        # go (measured: mixed_circle 784 -> 600 steps without it; ranking by time instead made
+        # mixed(60, 2) gridlock)
+        one_speed = self._step_lengths.min() == self._step_lengths.max()
+        rank = distances(p, self._goal_targets()) if opt.offset_priority_steps < np.inf and one_speed else None
         # RVO penalty (flow, "Crowds") for robots heading for their goals; robots converging on the
         # center region's centre (phase 1, a certain conflict) keep the decisive smallest free angle
         w = opt.offset_penalty_steps * sc.max_speed * sc.dt
