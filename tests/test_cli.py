@@ -143,6 +143,11 @@ def test_bad_toml_is_one_line_naming_the_field_and_writes_nothing(tmp_path):
         (["run", "random", "--frobnicate"], "unrecognized arguments: --frobnicate"),
         (["run", "random", "--threads", "0"], "argument --threads: expected an integer in [1, 4,096], got 0"),
         (["run", "missing.toml"], "missing.toml: cannot read scenario file"),
+        (["run", "intersection", "--deadlock", "bogus=1"], "--deadlock bogus: unknown navigation option"),
+        (["run", "intersection", "--deadlock", "give_way"], "--deadlock 'give_way': expected KEY=VALUE"),
+        (["run", "intersection", "--deadlock", "give_way=3"], "deadlock.give_way: expected true or false, got 3"),
+        (["run", "intersection", "--deadlock", "stall_steps=nan"], "--deadlock stall_steps: expected a finite"),
+        (["run", "sphere", "--deadlock", "give_way=false"], "--deadlock: applies to 2D scenarios"),
         (["render", "nowhere"], "no such file"),
         ([], "required: COMMAND"),
     ],
@@ -279,3 +284,17 @@ def test_threads_option_runs_serially_and_gives_the_same_run(tmp_path):
     assert metrics["collisions"] == 0
     if numba.config.NUMBA_NUM_THREADS > 1:
         assert threads.use_threads(threads.PARALLEL_MIN_N)  # restored after the serial run
+
+
+def test_deadlock_option_reaches_the_navigation_layer(tmp_path):
+    # --deadlock sets bvcnav.DeadlockOptions of the run: without the right offset the
+    # 20-robot random crowd still succeeds safely, in a different number of steps (39 vs 44).
+    runs = {}
+    for label, extra in (("default", []), ("no_offset", ["--deadlock", "right_offset=false"])):
+        out = tmp_path / label
+        args = ["run", "random", "--n", "20", "--no-gif", "--quiet", "--out", str(out), *extra]
+        assert main(args) == 0
+        runs[label] = json.loads((out / "metrics.json").read_text())
+    for m in runs.values():
+        assert m["success"] and m["collisions"] == 0 and m["min_distance"] >= 0.4 - 1e-9
+    assert runs["no_offset"]["steps"] != runs["default"]["steps"]

@@ -266,6 +266,30 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
+def _deadlock_options(pairs: list[str]):
+    """DeadlockOptions from ``--deadlock KEY=VALUE`` pairs (None when none are given)."""
+    if not pairs:
+        return None
+    from .navigation import DeadlockOptions
+
+    names = {f.name for f in dataclasses.fields(DeadlockOptions)}
+    options: dict = {}
+    for text in pairs:
+        try:
+            key, value = parse_option(text)
+        except UsageError as exc:  # the same parsing as --option, named after this flag
+            raise UsageError(str(exc).replace("--option", "--deadlock", 1)) from None
+        if key not in names:
+            raise UsageError(f"--deadlock {key}: unknown navigation option (see docs/deadlock.md)")
+        if key in options:
+            raise UsageError(f"--deadlock {key}: given twice")
+        options[key] = value
+    try:
+        return DeadlockOptions(**options)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"--deadlock: {exc}") from None
+
+
 def _checked_controller(name: str, options: dict, scenario):
     """The controller, built and reset for ``scenario`` so that a bad name or option fails before the run.
 
@@ -455,6 +479,7 @@ class _RunPlan:
     options: dict
     out: Path
     record_every: int = 1
+    deadlock: Any = None
 
 
 def _plan(args) -> _RunPlan:
@@ -464,12 +489,14 @@ def _plan(args) -> _RunPlan:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         options = _controller_options(args.option)
+        deadlock = _deadlock_options(args.deadlock)
         scenario = _scenario(args)
         out = _output_dir(args.out, scenario)
         controller = _checked_controller(args.controller, options, scenario)
     for w in caught:
         warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-    return _RunPlan(scenario, controller.name or args.controller, controller, options, out, args.record_every)
+    name = controller.name or args.controller
+    return _RunPlan(scenario, name, controller, options, out, args.record_every, deadlock)
 
 
 # --------------------------------------------------------------------- progress and output
@@ -609,7 +636,10 @@ def _simulate(plan: _RunPlan, threads: int | None, show_progress: bool, quiet: b
             set_threads(threads)
         with _stdout_silenced(quiet):
             sim = Simulator(
-                scenario, cast(Any, _OptionErrors(plan.controller, plan.options)), record_every=plan.record_every
+                scenario,
+                cast(Any, _OptionErrors(plan.controller, plan.options)),
+                record_every=plan.record_every,
+                deadlock=plan.deadlock,
             )
             limit = sim.step_limit
             while sim.step_count < limit and not sim.done:
@@ -708,6 +738,8 @@ def _cmd_run(args) -> int:
     if wants_3d(args.scenario):
         if args.record_every != 1:
             raise UsageError("--record-every: 3D scenarios record every step (not supported for them yet)")
+        if args.deadlock:
+            raise UsageError("--deadlock: applies to 2D scenarios (3D swarms have no navigation layer options)")
         return run_3d(args)
     t_start = time.perf_counter()
     plan = _plan(args)  # everything validated before anything is written
@@ -836,6 +868,14 @@ def _add_run_parser(sub) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="controller option, VALUE a TOML/JSON literal (10, 0.5, true, [1, 2], '\"text\"'); repeatable",
+    )
+    p.add_argument(
+        "--deadlock",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="navigation option (bvcnav.DeadlockOptions, docs/deadlock.md: right_offset=false, "
+        "route_carrot_steps=2, ...), VALUE a TOML/JSON literal; repeatable",
     )
     p.add_argument("--out", metavar="DIR", help="output directory (default out/<scenario name>/)")
     p.add_argument(
