@@ -280,7 +280,7 @@ def _deadlock_options(pairs: list[str]):
         except UsageError as exc:  # the same parsing as --option, named after this flag
             raise UsageError(str(exc).replace("--option", "--deadlock", 1)) from None
         if key not in names:
-            raise UsageError(f"--deadlock {key}: unknown navigation option (see docs/deadlock.md)")
+            raise UsageError(f"--deadlock {key}: unknown navigation option (not a field of bvcnav.DeadlockOptions)")
         if key in options:
             raise UsageError(f"--deadlock {key}: given twice")
         options[key] = value
@@ -874,7 +874,7 @@ def _add_run_parser(sub) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="navigation option (bvcnav.DeadlockOptions, docs/deadlock.md: right_offset=false, "
+        help="navigation option (a field of bvcnav.DeadlockOptions: right_offset=false, "
         "route_carrot_steps=2, ...), VALUE a TOML/JSON literal; repeatable",
     )
     p.add_argument("--out", metavar="DIR", help="output directory (default out/<scenario name>/)")
