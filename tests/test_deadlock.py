@@ -1,5 +1,6 @@
 """Deadlock detection and resolution (navigation layer)."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -136,3 +137,20 @@ def test_options_are_validated():
         DeadlockOptions(max_escalation=0)
     with pytest.raises(ValueError, match="unknown option"):
         simulate(load_scenario(SUITE / "head_on.toml"), deadlock={"vertexrule": True})
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("stall_steps", 1.5, "deadlock.stall_steps: expected an integer, got 1.5"),
+        ("offset_angles", True, "deadlock.offset_angles: expected an integer, got True"),
+        ("progress_window", float("nan"), "deadlock.progress_window: expected an integer, got nan"),
+        ("offset_penalty_steps", float("nan"), "deadlock.offset_penalty_steps: expected a number, got nan"),
+        ("route_carrot_steps", "3", "deadlock.route_carrot_steps: expected a number, got '3'"),
+    ],
+)
+def test_every_integer_and_number_option_is_type_checked(key, value, message):
+    # NaN compares false with every bound, so a range check alone let it through
+    with pytest.raises(ValueError, match=re.escape(message)):
+        DeadlockOptions(**{key: value})
+    assert DeadlockOptions(offset_priority_steps=float("inf")).offset_priority_steps == float("inf")

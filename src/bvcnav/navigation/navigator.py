@@ -445,6 +445,10 @@ class DeadlockOptions:
             v = getattr(self, f.name)
             if f.type == "bool" and not isinstance(v, (bool, np.bool_)):
                 raise ValueError(f"deadlock.{f.name}: expected true or false, got {v!r}")
+            if f.type == "int" and not _integer(v):
+                raise ValueError(f"deadlock.{f.name}: expected an integer, got {v!r}")
+            if f.type == "float" and not _number(v):  # NaN never; inf where a field allows it (below)
+                raise ValueError(f"deadlock.{f.name}: expected a number, got {v!r}")
         if self.stall_steps < 1 or self.detour_steps < 0:
             raise ValueError("deadlock: stall_steps must be >= 1 and detour_steps >= 0")
         if not 0 < self.stall_speed_fraction < 1:
