@@ -371,15 +371,20 @@ class PassageRule:
         self._positions: np.ndarray | None = None  # where the last update left the robots
         if self.queue:
             self._slots = [self._make_queue(p, park * unit, gap * step, side * unit, free) for p in self.passages]
-            self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages])
         else:
             self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
-            self._stage = np.zeros((P, 2, 2))
+        self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
         self.admissions = 0
 
     def _make_slots(self, p: Passage, back: float, free) -> dict:
-        """Parking slots per direction, best first: to the right of the mouth, back ``back``."""
+        """Parking slots per direction, best first: to the right of the mouth, at least ``back`` back.
+
+        The first row keeps a lane along the wall around the mouth: a robot leaving a slot further out
+        for the mouth passes between the wall (``r_s`` margin) and a parked robot (``2 r_s``) with a
+        step to spare, so the row is at least ``3 r_s + step`` from the mouth.
+        """
         u = self.unit
+        back = max(back, 3 * u + self.step)
         out = {}
         for d in (1, -1):
             mouth = p.center - d * (p.half_length + back) * p.u
@@ -458,8 +463,7 @@ class PassageRule:
             done = mine & ((self.direction * s > p.half_length + self._exit) | (~uses & out))
             self.admitted[done] = -1
             mine &= ~done
-            if self.queue:
-                self._mark_staged(q, p, x, s, mine)
+            self._mark_staged(q, p, x, s, mine)
             # requests
             near = uses & (np.abs(s) <= p.half_length + self._approach) & (self.admitted < 0)
             d = np.where(s < 0, 1, -1)
@@ -472,7 +476,7 @@ class PassageRule:
             # queue mode, first come first served across the sides: the token's side keeps the turn for
             # the robots that queued no later than the other side's first waiter (at most ``batch`` a turn)
             early = np.zeros_like(req)
-            if self.queue and t:
+            if t:
                 other = req & (d == -t) & (self.waiting == q)
                 first = self.joined[other].min() if other.any() else np.iinfo(np.int64).max
                 early = req & (d == t) & (self.waiting == q) & (self.joined <= first)
@@ -490,7 +494,7 @@ class PassageRule:
             t = self.token[q]
             other_waits = bool((req & (d == -t)).any())
             grant = req & (d == t) & (not occupied or not other_waits or early)
-            if self.queue and grant.any():
+            if grant.any():
                 grant = self._head(q, p, x, s, grant, mine)
             if grant.any():
                 self.admitted[grant] = q
@@ -502,8 +506,8 @@ class PassageRule:
             self.waiting[grant] = -1
             new = wait & (self.waiting != q)
             self.waiting[wait] = q
+            self.joined[new] = self._clock
             if self.queue:
-                self.joined[new] = self._clock
                 for side in (1, -1):
                     w = np.flatnonzero(wait & (d == side))
                     if len(w):  # FIFO; robots that joined in one step: nearest the mouth first
