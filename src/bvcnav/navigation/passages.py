@@ -374,6 +374,11 @@ class PassageRule:
         else:
             self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
         self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
+        # first-come turns count robots that queued within a switch of the other side's first waiter as
+        # no later: a switch costs the time the last passer needs to clear the far mouth and the other
+        # side's head to reach the near one, (2 half_length + exit + park) / step steps (queue files: 0)
+        clear = np.array([2 * p.half_length for p in self.passages]) + self._exit + max(park * unit, 3 * unit + step)
+        self._window = np.zeros(P, dtype=np.int64) if self.queue else np.ceil(clear / self.step).astype(np.int64)
         self.admissions = 0
 
     def _make_slots(self, p: Passage, back: float, free) -> dict:
@@ -478,7 +483,7 @@ class PassageRule:
             early = np.zeros_like(req)
             if t:
                 other = req & (d == -t) & (self.waiting == q)
-                first = self.joined[other].min() if other.any() else np.iinfo(np.int64).max
+                first = self.joined[other].min() + self._window[q] if other.any() else np.iinfo(np.int64).max
                 early = req & (d == t) & (self.waiting == q) & (self.joined <= first)
                 if self._batch_size and self.turn[q] >= self._batch_size:
                     early[:] = False
