@@ -1,0 +1,110 @@
+"""One-lane doors between wall obstacles in a box workspace (no queue files): throughput rules.
+
+Geometry: the first row of parking slots is ``3 r_s + max_speed dt`` back from the mouth, so a robot
+leaving a slot further out passes between the wall and a parked robot. Rule: of the admitted robots of
+a door at most one is still on its way into line with the mouth (one robot at a time enters), and one
+direction at a time. Progress: doors of a width, depth and robot count the suite does not use, on
+seeds not tuned on, finish within a measured bound. Safety: targets only, so every step of geometric,
+mpc and ilqr lands inside the cell it started in and pairs stay >= 2 r_s (hypothesis).
+"""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import bvcnav
+from bvcnav import Scenario
+
+from .stepchecks import assert_steps_stay_in_cells
+from .stepchecks import min_pair as _min_pair
+
+RS = 0.2
+CONTROLLERS = [c for c in ("geometric", "mpc", "ilqr") if c in bvcnav.available_controllers()]
+
+
+def _box(x0, y0, x1, y1):
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+
+
+def _door(k, width_rs=3.0, length=1.0, seed=None, starts=None, max_steps=1500):
+    """Two 6 m rooms in a box joined by a door ``width_rs`` r_s wide and ``length`` deep (two wall
+    obstacles); ``k`` robots each way, 3 m from the door."""
+    h, d, w = 3.0, length / 2, width_rs * RS
+    ys = (np.arange(k) - (k - 1) / 2) * 0.8
+    west = np.column_stack([np.full(k, -d - 3.0), ys])
+    east = np.column_stack([np.full(k, d + 3.0), ys])
+    if starts is None:
+        starts = np.concatenate([west, east])
+        if seed is not None:
+            starts = starts + np.random.default_rng(seed).uniform(-0.01, 0.01, starts.shape)
+    return Scenario(
+        name=f"door_{k}",
+        starts=starts,
+        goals=np.concatenate([east, west]),
+        safety_radius=RS,
+        max_steps=max_steps,
+        workspace=_box(-d - 6.0, -h, d + 6.0, h),
+        obstacles=(_box(-d, -h, d, -w / 2), _box(-d, w / 2, d, h)),
+    )
+
+
+def test_parking_row_leaves_a_lane_along_the_wall():
+    sim = bvcnav.Simulator(_door(1))
+    rule = sim._nav.passages
+    assert rule is not None and not rule.queue
+    p = rule.passages[0]
+    step = sim.scenario.max_speed * sim.scenario.dt
+    for d in (1, -1):
+        slots = rule._slots[0][d]
+        back = -d * ((slots - p.center) @ p.u) - p.half_length  # distance back from the mouth
+        assert back.min() >= 3 * RS + step - 1e-9
+        assert (np.abs((slots - p.center) @ p.n) >= p.width / 2 + RS - 1e-9).all()  # clear of the exit strip
+
+
+def test_one_robot_at_a_time_enters_and_one_direction_at_a_time():
+    sim = bvcnav.Simulator(_door(4, seed=5, max_steps=400))
+    rule = sim._nav.passages
+    batch_seen = 0
+    while not sim.done and sim.step_count < 400:
+        sim.step()
+        mine = rule.admitted == 0
+        assert len(np.unique(rule.direction[mine])) <= 1
+        assert (mine & ~rule.staged).sum() <= 1  # at most one admitted robot not yet in line
+        batch_seen = max(batch_seen, int(mine.sum()))
+    assert sim.result().metrics["success"]
+    assert batch_seen >= 2  # followers enter behind the leader (a turn is a batch)
+
+
+# (k each way, width r_s, depth m, seed) -> steps: measured 114, 60, 100 (before the throughput rules:
+# 106, 57, 165); the bound leaves 25 %
+@pytest.mark.parametrize(
+    ("k", "width_rs", "length", "seed", "bound"),
+    [(3, 2.5, 1.0, 11, 143), (2, 3.5, 0.6, 12, 75), (4, 3.0, 2.0, 13, 125)],
+)
+def test_doors_the_suite_does_not_use_finish_within_the_measured_bound(k, width_rs, length, seed, bound):
+    res = bvcnav.simulate(_door(k, width_rs, length, seed=seed, max_steps=bound))
+    m = res.metrics
+    assert m["success"], m
+    assert m["collisions"] == 0 and m["min_normalised_distance"] >= 1 - 1e-9
+    assert m["workspace_violations"] == 0
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(
+    k=st.integers(1, 3),
+    seed=st.integers(0, 2**16),
+    warmup=st.integers(0, 30),
+    steps=st.integers(1, 3),
+)
+def test_door_rule_keeps_every_robot_in_its_cell(controller, k, seed, warmup, steps):
+    """Robots near both mouths: parking, entering one at a time, batches; every step stays in its cell."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(1.0, 2.8, 2 * k) * np.repeat([-1.0, 1.0], k)
+    starts = np.column_stack([x, rng.uniform(-2.5, 2.5, 2 * k)])
+    assume(_min_pair(starts) >= 2 * RS + 1e-3)
+    sim = bvcnav.Simulator(_door(k, starts=starts), controller)
+    for _ in range(warmup):
+        sim.step()
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
