@@ -62,6 +62,13 @@ every robot admitted before it has reached the *staging point* on the axis
 token side keeps its turn for robots that queued no later than the other
 side's first waiter (at most ``batch`` per turn, 0: no cap).
 
+Without queue files (doors between wall obstacles) the same first-come turns and one-robot-at-a-
+time admission apply: the head is admitted once every robot admitted before it is in line with the
+mouth (it follows its route, the staging point only decides when it is in line); waiters that queued
+within a switch time, ``(2 half_length + exit + park) / step`` steps, of the other side's first waiter
+count as no later (a batch per side instead of alternation on a one-step difference); and the first
+row of parking slots is at least ``3 r_s + step`` back, a lane along the wall for the next passer.
+
 Everything here moves targets only, so safety (Zhou et al. 2017, Lemma 1)
 is untouched.
 """
