@@ -339,6 +339,13 @@ class DeadlockOptions:
         that runs into an obstacle. Not in scenes with one-lane passages.
     give_way_gap_steps : float, units of max_speed * dt
         Contact: centre distance below ``2 r_s + give_way_gap_steps * max_speed * dt`` (>= 0).
+    fleet_carrot_steps : float, units of each robot's own step ``v_i dt``
+        In a mixed fleet (radii, weights or speeds differ) in the open plane or a convex workspace, a
+        robot heading for its nominal target aims at most this many of its own steps ahead on the
+        segment to it (:func:`bvcnav.navigation.fleet.own_carrot_targets`): the closest point of a
+        large slow robot's wide cell to a goal tens of metres away lies on a far vertex of the edge
+        shared with a robot metres ahead, and it slid along that edge at full speed, 1.2x its
+        straight line. 0: off. Uniform fleets are unchanged (measured: mixed results there).
     route_sight_rs : float, units of r_s
         A routed robot skips ahead to a waypoint on sight only when the segment misses the obstacles
         grown by ``margin + min(route_sight_rs r_s, clearance / 2)`` (0: the margin only).
@@ -436,6 +443,8 @@ class DeadlockOptions:
     # Routed robots in contact whose targets cross: one gives way side by side, both keep right head on.
     give_way: bool = True
     give_way_gap_steps: float = 0.5
+    # Mixed fleets in the open plane: a carrot a few of each robot's own steps ahead (navigation.fleet).
+    fleet_carrot_steps: float = 10.0
     route_sight_rs: float = 0.5
     route_detour_bound: bool = False
     route_slowest_bound: bool = True
@@ -533,6 +542,7 @@ class DeadlockOptions:
             _require(self, name, _integer, lambda v: v >= 0, "an integer >= 0")
         _require(self, "route_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "give_way_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "fleet_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "route_sight_rs", _finite_number, lambda v: v >= 0, "a finite number >= 0")
 
     @property
@@ -588,6 +598,9 @@ class Navigator:
         self.world = World(scenario) if world is None else world
         #: (N,) one step ``max_speed * dt`` of each robot, m (per robot in a mixed fleet)
         self._step_lengths = np.asarray(scenario.robot_speeds, dtype=float) * scenario.dt
+        #: whether robots differ in radius, weight or speed (navigation.fleet)
+        s = self._step_lengths
+        self._fleet_mixed = scenario.mixed or (len(s) > 0 and bool(s.min() < s.max()))
         if router is None and (scenario.regions or scenario.obstacles):
             from .congestion import router_options
             from .routing import Router
@@ -849,6 +862,11 @@ class Navigator:
                 contact = 2 * sc.safety_radius + opt.give_way_gap_steps * step
                 reach = max(opt.route_carrot_steps, 1.0) * step
                 out = self.router.give_way_targets(positions, out, free, contact, reach, self.velocity, 0.5 * step)
+        elif self.router is None and self.options.fleet_carrot_steps > 0 and self._fleet_mixed:
+            from .fleet import own_carrot_targets  # mixed fleets: a carrot in each robot's own steps
+
+            free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
+            out = own_carrot_targets(positions, out, free, self.options.fleet_carrot_steps * self._step_lengths)
         return out
 
     def _targets(self, positions: np.ndarray) -> np.ndarray:
