@@ -340,7 +340,8 @@ class DeadlockOptions:
     give_way_gap_steps : float, units of max_speed * dt
         Contact: centre distance below ``2 r_s + give_way_gap_steps * max_speed * dt`` (>= 0).
     fleet_carrot_steps : float, units of each robot's own step ``v_i dt``
-        In a mixed fleet (radii, weights or speeds differ) in the open plane or a convex workspace, a
+        In a mixed fleet (radii, weights or speeds differ) in the open plane or a convex workspace
+        without a center region (``mixed_circle(40)``: 537 -> 576 steps with it), a
         robot heading for its nominal target aims at most this many of its own steps ahead on the
         segment to it (:func:`bvcnav.navigation.fleet.own_carrot_targets`): the closest point of a
         large slow robot's wide cell to a goal tens of metres away lies on a far vertex of the edge
@@ -599,8 +600,8 @@ class Navigator:
         #: (N,) one step ``max_speed * dt`` of each robot, m (per robot in a mixed fleet)
         self._step_lengths = np.asarray(scenario.robot_speeds, dtype=float) * scenario.dt
         #: whether robots differ in radius, weight or speed (navigation.fleet)
-        s = self._step_lengths
-        self._fleet_mixed = scenario.mixed or (len(s) > 0 and bool(s.min() < s.max()))
+        s = self._step_lengths  # (robots converging on a center region slide on purpose: not there)
+        self._fleet_mixed = scenario.center is None and (scenario.mixed or (len(s) > 0 and bool(s.min() < s.max())))
         if router is None and (scenario.regions or scenario.obstacles):
             from .congestion import router_options
             from .routing import Router
