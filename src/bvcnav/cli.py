@@ -60,6 +60,10 @@ BUILTIN_NAMES = (
     "warehouse",
     "mixed",
     "mixed_circle",
+    "menge_4square",
+    "menge_circle",
+    "crowdnav_circle",
+    "crowdnav_square",
 )
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)

@@ -2,7 +2,9 @@
 
 Each step robot i moves from ``p_i`` toward ``g*_i``, the point of its
 buffered Voronoi cell closest to its current target, by at most
-``max_speed * dt``. The cell is convex and contains ``p_i``, so the whole
+``max_speed * dt`` (``step="zhou"``, the default). ``step="reachable"``
+moves instead to the point of the cell within ``max_speed * dt`` that is
+closest to the target (:mod:`bvcnav.controllers.reachable`). The cell is convex and contains ``p_i``, so the whole
 segment lies in the cell: the step is safe (Theorem 1 of Zhou). If rounding
 left ``p_i`` a hair outside its cell, the capped step is projected back into
 the cell. A robot with an empty cell stays where it is.
@@ -18,8 +20,12 @@ from ..geometry.clipping import closest_point
 from ..threads import n_chunks
 from ..validation import as_points, check_nonnegative
 from .base import Controller, StepInput, StepOutput
+from .reachable import reachable_kernel, reachable_kernel_threaded
 
-__all__ = ["GeometricController", "geometric_step", "max_steps"]
+__all__ = ["GeometricController", "geometric_step", "max_steps", "STEP_RULES"]
+
+#: The geometric controller's step rules (``step=`` option).
+STEP_RULES = ("zhou", "reachable")
 
 
 @njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
@@ -73,7 +79,7 @@ def _geometric_kernel_threaded(vertices, offsets, positions, targets, max_step, 
     return projected
 
 
-def geometric_step(cells, positions, targets, max_step: float | np.ndarray):
+def geometric_step(cells, positions, targets, max_step: float | np.ndarray, rule: str = "zhou"):
     """One geometric-controller step for all robots.
 
     Parameters
@@ -85,6 +91,10 @@ def geometric_step(cells, positions, targets, max_step: float | np.ndarray):
     max_step : float or (N,) array_like, m
         ``max_speed * dt``, >= 0 (``inf``: no speed limit); one per robot
         for a fleet with per-robot speeds.
+    rule : {"zhou", "reachable"}
+        ``"zhou"``: toward the cell's closest point to the target, capped
+        (Zhou et al. 2017, Algorithm 1); ``"reachable"``: to the closest
+        point to the target of the cell within ``max_step``.
 
     Returns
     -------
@@ -101,10 +111,16 @@ def geometric_step(cells, positions, targets, max_step: float | np.ndarray):
     vertices, offsets = checked_cells(cells, "cells", len(p))
     t = as_points(targets, "targets", len(p))
     step = max_steps(max_step, len(p))
+    if rule == "zhou":
+        serial, threaded = _geometric_kernel, _geometric_kernel_threaded
+    elif rule == "reachable":
+        serial, threaded = reachable_kernel, reachable_kernel_threaded
+    else:
+        raise ValueError(f"step: expected one of {', '.join(map(repr, STEP_RULES))}, got {rule!r}")
     out = np.empty_like(p)
     args = (vertices, offsets, p, t, step, out)
     chunks = n_chunks(len(out))
-    projected = _geometric_kernel(*args) if chunks == 1 else _geometric_kernel_threaded(*args, chunks)
+    projected = serial(*args) if chunks == 1 else threaded(*args, chunks)
     return out, int(projected)
 
 
@@ -124,12 +140,27 @@ def max_steps(max_step, n: int) -> np.ndarray:
 
 
 class GeometricController(Controller):
-    """Move to the closest point of the cell to the target, speed-capped. No options."""
+    """Move toward the closest point of the cell to the target, speed-capped.
+
+    Parameters
+    ----------
+    step : {"zhou", "reachable"}
+        ``"zhou"`` (default): toward the cell's closest point to the target
+        by at most ``max_speed * dt`` (Zhou et al. 2017, Algorithm 1).
+        ``"reachable"``: to the point of the cell within ``max_speed * dt``
+        closest to the target (no sliding along a far edge when a straighter
+        step is also in the cell; see :mod:`bvcnav.controllers.reachable`).
+    """
 
     name = "geometric"
     uses_cells = True
 
+    def __init__(self, *, step: str = "zhou"):
+        if not isinstance(step, str) or step not in STEP_RULES:
+            raise ValueError(f"step: expected one of {', '.join(map(repr, STEP_RULES))}, got {step!r}")
+        self.step_rule = step
+
     def step(self, inp: StepInput) -> StepOutput:
         sc = self.scenario
-        nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, sc.robot_speeds * sc.dt)
+        nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, sc.robot_speeds * sc.dt, self.step_rule)
         return StepOutput(nxt, projections=proj)

@@ -6,6 +6,7 @@ from .fleets import blocks_groups, formation, warehouse
 from .loader import load_scenario, scenario_from_dict
 from .mixed import MIXED_BUILTINS, mixed, mixed_circle
 from .model import CenterRegion, Scenario, ScenarioError
+from .ports import PORT_BUILTINS, crowdnav_circle, crowdnav_square, menge_4square, menge_circle
 
 __all__ = [
     "Scenario",
@@ -27,4 +28,9 @@ __all__ = [
     "mixed",
     "mixed_circle",
     "MIXED_BUILTINS",
+    "menge_4square",
+    "menge_circle",
+    "crowdnav_circle",
+    "crowdnav_square",
+    "PORT_BUILTINS",
 ]

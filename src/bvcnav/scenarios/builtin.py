@@ -194,3 +194,7 @@ BUILTINS.update({"formation": formation, "blocks_groups": blocks_groups, "wareho
 from .mixed import MIXED_BUILTINS  # noqa: E402
 
 BUILTINS.update(MIXED_BUILTINS)
+
+from .ports import PORT_BUILTINS  # noqa: E402
+
+BUILTINS.update(PORT_BUILTINS)
