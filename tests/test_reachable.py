@@ -29,6 +29,22 @@ def test_reachable_step_keeps_pairs_apart_inside_cells_and_within_the_step(case)
         assert Polygon(c).buffer(1e-9).contains(Point(q))
 
 
+def _closest_reachable_reference(poly, p, t, max_step):
+    """SLSQP's point of ``poly ∩ disc(p, max_step)`` closest to ``t``."""
+    A, b = polygon_halfplanes(poly)
+    return minimize(
+        lambda x: np.sum((x - t) ** 2),
+        p.copy(),
+        jac=lambda x: 2 * (x - t),
+        constraints=[
+            {"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A},
+            {"type": "ineq", "fun": lambda x: max_step**2 - np.sum((x - p) ** 2), "jac": lambda x: -2 * (x - p)},
+        ],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(2, 30), st.floats(0.02, 1.0))
 def test_reachable_step_is_the_closest_reachable_point(seed, n, max_step):
@@ -41,19 +57,8 @@ def test_reachable_step_is_the_closest_reachable_point(seed, n, max_step):
     nxt, _ = geometric_step(cells, pts, targets, max_step, "reachable")
     zhou, _ = geometric_step(cells, pts, targets, max_step)
     for i, poly in enumerate(cells.as_list()):
-        A, b = polygon_halfplanes(poly)
         p, t = pts[i], targets[i]
-        ref = minimize(
-            lambda x: np.sum((x - t) ** 2),
-            p.copy(),
-            jac=lambda x: 2 * (x - t),
-            constraints=[
-                {"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A},
-                {"type": "ineq", "fun": lambda x: max_step**2 - np.sum((x - p) ** 2), "jac": lambda x: -2 * (x - p)},
-            ],
-            method="SLSQP",
-            options={"ftol": 1e-14, "maxiter": 500},
-        )
+        ref = _closest_reachable_reference(poly, p, t, max_step)
         got = np.linalg.norm(nxt[i] - t)
         assert got <= np.linalg.norm(ref.x - t) + 1e-6
         # never farther from the target than Zhou's step (which is in the same set)

@@ -20,6 +20,8 @@ original's exact layouts).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .model import Scenario, ScenarioError, builtin_count, check_run_size
@@ -53,7 +55,7 @@ def menge_4square(n: int = 100, seed=0, *, max_steps: int = 8000) -> Scenario:
         The start displacements.
     """
     n = builtin_count(n, "n", minimum=4)
-    k = int(round(np.sqrt(n / 4)))
+    k = math.isqrt(n // 4)
     if 4 * k * k != n:
         raise ScenarioError(f"n: menge_4square needs four square groups, n = 4 k^2 (4, 16, 36, 64, 100, ...), got {n}")
     check_run_size(n, max_steps)
