@@ -10,7 +10,8 @@ Usage::
 Every scene runs with the geometric BVC controller (default
 :class:`bvcnav.DeadlockOptions`) and, in the same process, with ORCA (RVO2's
 C++ core through ``pyrvo``, ``controller="orca"``, deadlock resolution off so
-it is plain ORCA following the same waypoints, without the corridor lanes). For RVO2's own examples
+it is plain ORCA following the same waypoints, without the corridor lanes or the
+one-lane door rule). For RVO2's own examples
 (``blocks``, ``rvo2_circle``) ORCA also runs the example's own loop
 (:func:`rvo2_example_makespan`: its agent defaults, preferred velocities and
 arrival test) as a second reference.
@@ -60,6 +61,18 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
     ``bvcnav.scenarios.obstacles(40, 12, seed)``: 40 robots from the left and
     right sides of a 20 m box to the other side through 12 random convex
     obstacles (gaps >= 1.2 m).
+``menge_4square``
+    Menge's ``4square`` example (:func:`bvcnav.scenarios.menge_4square`): four
+    5 x 5 groups swap diagonally, one group bigger (0.35 m) and slower (0.75
+    m/s) than the others (0.2 m, 1.34 m/s); dt 0.1 s.
+``menge_circle``
+    Menge's ``circle`` example (:func:`bvcnav.scenarios.menge_circle`): 100
+    robots of radius 0.15-0.25 m on a 8.56 m circle (0.54 m apart) to the
+    antipodes; dt 0.1 s.
+``crowdnav_circle``, ``crowdnav_square``
+    CrowdNav's ``circle_crossing`` and ``square_crossing`` humans
+    (:func:`bvcnav.scenarios.crowdnav_circle`, ``crowdnav_square``): radius
+    0.3 m, 1 m/s, dt 0.25 s, 10 and 20 humans.
 ``crossing``
     A + shaped crossing of two corridors 8 r_s wide and 16 m long (two convex
     regions); four groups of 4 (2 x 2, pitch 0.7 m) at the arm ends each go
@@ -99,6 +112,8 @@ NO_RESOLUTION = dict(
     route_carrot_steps=0.0,
     give_way=False,
     route_sight_rs=0.0,
+    # nor does it get the one-lane door rule (tokens, queues, parking): plain ORCA through doors
+    passage_rule=False,
 )
 
 
@@ -423,6 +438,14 @@ def families(full: bool = False) -> dict[str, list[Scenario]]:
         "crossing": [crossing(s) for s in seeds],
         "obstacle_crowd": [scenarios.obstacles(40, 12, seed=s).replace(name=f"obstacle_crowd_s{s}") for s in seeds],
         "mixed": [scenarios.mixed(60, seed=s).replace(name=f"mixed_s{s}") for s in seeds],
+        "menge_4square": [scenarios.menge_4square(seed=s).replace(name=f"menge_4square_s{s}") for s in seeds],
+        "menge_circle": [scenarios.menge_circle(seed=s).replace(name=f"menge_circle_s{s}") for s in range(1)],
+        "crowdnav_circle": [
+            scenarios.crowdnav_circle(n, seed=s).replace(name=f"crowdnav_circle_{n}_s{s}") for n in (10, 20) for s in seeds
+        ],
+        "crowdnav_square": [
+            scenarios.crowdnav_square(n, seed=s).replace(name=f"crowdnav_square_{n}_s{s}") for n in (10, 20) for s in seeds
+        ],
     }
     if full:
         out["circle_1000"] = [circle_n(1000, 0)]
