@@ -441,10 +441,14 @@ def families(full: bool = False) -> dict[str, list[Scenario]]:
         "menge_4square": [scenarios.menge_4square(seed=s).replace(name=f"menge_4square_s{s}") for s in seeds],
         "menge_circle": [scenarios.menge_circle(seed=s).replace(name=f"menge_circle_s{s}") for s in range(1)],
         "crowdnav_circle": [
-            scenarios.crowdnav_circle(n, seed=s).replace(name=f"crowdnav_circle_{n}_s{s}") for n in (10, 20) for s in seeds
+            scenarios.crowdnav_circle(n, seed=s).replace(name=f"crowdnav_circle_{n}_s{s}")
+            for n in (10, 20)
+            for s in seeds
         ],
         "crowdnav_square": [
-            scenarios.crowdnav_square(n, seed=s).replace(name=f"crowdnav_square_{n}_s{s}") for n in (10, 20) for s in seeds
+            scenarios.crowdnav_square(n, seed=s).replace(name=f"crowdnav_square_{n}_s{s}")
+            for n in (10, 20)
+            for s in seeds
         ],
     }
     if full:
