@@ -566,7 +566,7 @@ class Simulator:
         self._violations += self._last_violations
         self._failures += out.solver_failures
         self._projections += out.projections
-        self._flagged_log.append(int(self._nav.flagged.sum()))
+        self._flagged_log.append(self._nav.n_flagged)
         self._rec.log_step(targets, self._ids, cells)
         h = None
         if self._rec.headings is not None:

@@ -57,8 +57,27 @@ def _float64(a: np.ndarray) -> np.ndarray:
     return np.array(a, dtype=np.float64, order="C")  # always a fresh, writable copy
 
 
+@njit(cache=True)
+def _max_abs(flat):
+    """Largest ``|x|`` of a non-empty float64 array, NaN if it holds a NaN (exact: comparisons only)."""
+    lo = flat[0]
+    hi = flat[0]
+    for v in flat:
+        if v != v:
+            return np.nan
+        lo = min(lo, v)
+        hi = max(hi, v)
+    return max(-lo, hi)
+
+
 def max_abs(a: np.ndarray) -> float:
-    """Largest ``|a|`` of a non-empty float array; NaN if ``a`` holds a NaN (two reductions, no temporaries)."""
+    """Largest ``|a|`` of a non-empty float array; NaN if ``a`` holds a NaN.
+
+    One compiled pass over float64 arrays (two numpy reductions cost ~3.5 us
+    at 100 robots, the pass ~0.5 us); other dtypes take the reductions.
+    """
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+        return float(_max_abs(a.reshape(-1)))
     lo = float(a.min())
     hi = float(a.max())
     return max(-lo, hi) if lo == lo and hi == hi else float("nan")
@@ -102,7 +121,10 @@ def as_points(x, name: str, n: int | None = None, *, min_rows: int = 0) -> np.nd
     ValueError
         Complex or non-numeric data, a wrong shape, NaN or inf.
     """
-    a = _as_real_array(x, name)
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous and x.flags.writeable:
+        a = x  # already what the kernels take (the common case inside a step): shape and finiteness only
+    else:
+        a = _as_real_array(x, name)
     if a.ndim != 2 or a.shape[1] != 2:
         want = "(N, 2)" if n is None else f"({n}, 2)"
         raise ValueError(f"{name}: expected an array of shape {want}, got shape {a.shape}")
@@ -181,6 +203,12 @@ def check_number(x, name: str, *, low: float = -np.inf, strict: bool = False, fi
     Refuses complex numbers, booleans, strings, arrays with more than one
     element, NaN, and (when ``finite``) infinities.
     """
+    if type(x) is float:  # the common case: skips the slow abstract-class checks below
+        if x != x or (finite and (x == np.inf or x == -np.inf)):
+            raise ValueError(f"{name}: expected a finite number, got {x}")
+        if x < low or (strict and x == low):
+            raise ValueError(f"{name}: expected a number {'>' if strict else '>='} {low:g}, got {x}")
+        return x
     if isinstance(x, bool | np.bool_) or not isinstance(x, numbers.Real | np.ndarray):
         raise ValueError(f"{name}: expected a real number, got {x!r}")
     if isinstance(x, np.ndarray):

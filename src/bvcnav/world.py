@@ -145,7 +145,13 @@ class World:
         Cells
         """
         base = self.base(positions, targets, region)
-        nb = None if graph is None else graph(positions, *self.extent(base))
+        if graph is None:
+            nb = None
+        elif self.kind == "open":  # the box of open_plane_bounds: corners 0 and 2 are its lo and hi
+            box = base["bounds"]
+            nb = graph(positions, box[0].copy(), box[2].copy())
+        else:
+            nb = graph(positions, *self.extent(base))
         if self.kind == "convex":
             # validated (CCW, collinear vertices dropped) once per world: compute_cells clips from this
             # very polygon given as ``bounds`` (a cheap convexity check) instead of re-validating the

@@ -15,7 +15,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["compact_rows", "offset_inputs", "offset_rotate", "progress_pass", "select_targets", "stall_pass"]
+__all__ = [
+    "compact_rows",
+    "flag_pass",
+    "offset_inputs",
+    "offset_rotate",
+    "progress_pass",
+    "select_targets",
+    "stall_pass",
+    "target_flags",
+]
 
 
 @njit(cache=True, inline="always")
@@ -218,3 +227,53 @@ def select_targets(base, first_rows, first, second_rows, second):
         src = second if second_rows[i] else first if first_rows[i] else base
         out[i, 0], out[i, 1] = src[i, 0], src[i, 1]
     return out
+
+
+@njit(cache=True)
+def flag_pass(stall_count, stall_steps, step, last_progress, window, reached, holding, aside):
+    """``stuck | no_progress`` of ``Navigator.flagged`` in one pass.
+
+    ``stuck = stall_count >= stall_steps``; ``no_progress = (step -
+    last_progress >= window) & ~(reached | holding | aside)``.
+
+    Returns
+    -------
+    flagged : (N,) bool; count : int (robots flagged)
+    """
+    n = stall_count.shape[0]
+    flagged = np.empty(n, dtype=np.bool_)
+    count = 0
+    for i in range(n):
+        idle = reached[i] or holding[i] or aside[i]
+        f = stall_count[i] >= stall_steps or (step - last_progress[i] >= window and not idle)
+        flagged[i] = f
+        count += f
+    return flagged, count
+
+
+@njit(cache=True)
+def target_flags(detour_left, rotating, yield_left, step, last_progress, window, reached, holding, aside):
+    """Which rule steers each robot this step (``Navigator._targets``), one pass.
+
+    Returns
+    -------
+    detour : (N,) bool, detouring and rotating its target; yielding : (N,) bool;
+    free : (N,) bool, none of detouring, yielding, without progress
+    (``Navigator.no_progress``) or aside: the right offset may turn its target;
+    special : int, robots detouring or yielding
+    """
+    n = detour_left.shape[0]
+    detour = np.empty(n, dtype=np.bool_)
+    yielding = np.empty(n, dtype=np.bool_)
+    free = np.empty(n, dtype=np.bool_)
+    special = 0
+    for i in range(n):
+        d = detour_left[i] > 0 and rotating[i]
+        y = yield_left[i] > 0
+        idle = reached[i] or holding[i] or aside[i]
+        stale = step - last_progress[i] >= window and not idle
+        detour[i] = d
+        yielding[i] = y
+        free[i] = not (d or y or detour_left[i] > 0 or stale or aside[i])
+        special += d or y
+    return detour, yielding, free, special

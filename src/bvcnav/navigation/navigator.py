@@ -96,6 +96,17 @@ from scipy.spatial import cKDTree
 
 from ..geometry.vectors import distances
 from ..scenarios.model import Scenario
+from .bookkeeping import (
+    compact_rows,
+    flag_pass,
+    offset_inputs,
+    offset_rotate,
+    progress_pass,
+    stall_pass,
+    target_flags,
+)
+from .flow import right_offset_angles, right_offset_angles_until
+from .yielding import make_way_inputs, make_way_targets
 
 __all__ = ["DeadlockOptions", "Navigator"]
 
@@ -686,6 +697,18 @@ class Navigator:
         self.offset_angle = np.zeros(n)  # clockwise right-offset of this step's target, rad
         self._rot_right = _rotation(-a)
         self._rot_left = _rotation(a)
+        # per-run constants of the step (the options and speeds do not change during a run)
+        self._no_flags = np.zeros(0, dtype=bool)
+        self._one_speed = bool(self._step_lengths.min() == self._step_lengths.max())
+        self._offset_kw = dict(
+            clearance=self._offset_clearance,
+            max_angle=np.deg2rad(options.offset_max_deg),
+            n_angles=options.offset_angles,
+            k_neighbours=options.offset_neighbours,
+            rank_margin=options.offset_priority_steps * scenario.max_speed * scenario.dt,
+            reciprocal=options.offset_reciprocal_steps * scenario.max_speed * scenario.dt,
+        )
+        self._way_rows = 0  # robots with a make-way point this step
 
     def retarget(self, rows: np.ndarray, scenario: Scenario, positions: np.ndarray) -> None:
         """Robots ``rows`` got new goals (in ``scenario``): fresh navigation state for them only.
@@ -855,24 +878,28 @@ class Navigator:
         nominal = self.nominal_targets()
         if self._via_active.any():
             nominal = self._carrot(positions, nominal, self._via_active)
-        detour = (self.detour_left > 0) & self.rotating
-        yielding = self.yield_left > 0
         # a robot without progress for progress_window steps drops the offset (it can livelock
         # against parked robots); if it then stalls, the deadlock resolution takes over
-        free = ~(detour | yielding | (self.detour_left > 0) | self.no_progress | self._aside)
+        detour, yielding, free, special = target_flags(
+            self.detour_left, self.rotating, self.yield_left, self.step, self.last_progress,
+            self.options.progress_window, self._reached, self._holding, self._aside,
+        )  # fmt: skip
         offset = self._offset_targets(positions, nominal, free)
-        way = ~np.isnan(self._way_target[:, 0]) & ~yielding
-        if way.any():
-            offset = nominal.copy() if offset is None else offset
-            offset[way] = self._way_target[way]
-        if not (detour.any() or yielding.any()):
+        if self._way_rows:
+            way = ~np.isnan(self._way_target[:, 0]) & ~yielding
+            if way.any():
+                offset = nominal.copy() if offset is None else offset
+                offset[way] = self._way_target[way]
+        if not special:
             return nominal if offset is None else offset
         out = nominal.copy() if offset is None else offset
         rel = nominal - positions
         right = detour & (self.detour_side > 0)
         left = detour & (self.detour_side < 0)
-        out[right] = positions[right] + rel[right] @ self._rot_right.T
-        out[left] = positions[left] + rel[left] @ self._rot_left.T
+        if right.any():
+            out[right] = positions[right] + rel[right] @ self._rot_right.T
+        if left.any():
+            out[left] = positions[left] + rel[left] @ self._rot_left.T
         held = ((self.detour_left > 0) | yielding) & ~np.isnan(self.waypoint[:, 0])
         out[held] = self.waypoint[held]
         return out
@@ -883,10 +910,8 @@ class Navigator:
         self.offset_angle[:] = 0.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
-        from .bookkeeping import compact_rows, offset_inputs, offset_rotate
-
         sc = self.scenario
-        no_flags = np.zeros(0, dtype=bool)
+        no_flags = self._no_flags
         # One compiled pass (bookkeeping.offset_inputs): rel = t - p; active: free robots farther
         # than the clearance from their targets, not home, not contracting (contraction targets
         # are exact); their steps; the look-ahead of each robot (with offset_until_target: until
@@ -908,15 +933,14 @@ class Navigator:
                 left = np.where(self.goal_phase, left, left - sc.center.radius)
             steps, horizons = own_offset_steps(rel, steps, horizons, self._step_lengths, opt.offset_horizon_steps, left)
         # Parked robots in the way make way (yielding.py); the others are passed: no conflict.
-        seen = ~(self._reached | self._aside) if opt.offset_ignores_parked and opt.make_way else None
-        if seen is not None and seen.all():
-            seen = None
+        seen = None
+        if opt.offset_ignores_parked and opt.make_way and (self._reached.any() or self._aside.any()):
+            seen = ~(self._reached | self._aside)
         a = np.zeros(len(p))
         # priority by distance to go; not in a fleet of mixed speeds, where distance is not time to
         # go (measured: mixed_circle 784 -> 600 steps without it; ranking by time instead made
         # mixed(60, 2) gridlock)
-        one_speed = self._step_lengths.min() == self._step_lengths.max()
-        rank = distances(p, self._goal_targets()) if opt.offset_priority_steps < np.inf and one_speed else None
+        rank = distances(p, self._goal_targets()) if opt.offset_priority_steps < np.inf and self._one_speed else None
         # RVO penalty (flow, "Crowds") for robots heading for their goals; robots converging on the
         # center region's centre (phase 1, a certain conflict) keep the decisive smallest free angle
         w = opt.offset_penalty_steps * sc.max_speed * sc.dt
@@ -941,19 +965,8 @@ class Navigator:
         penalty: float | np.ndarray = 0.0,
     ) -> np.ndarray:
         """(M,) clockwise offset angles of robots ``p`` (the robots seen as conflicts), rad."""
-        from .flow import right_offset_angles, right_offset_angles_until
-
         opt = self.options
-        kw = dict(
-            clearance=self._offset_clearance,
-            max_angle=np.deg2rad(opt.offset_max_deg),
-            n_angles=opt.offset_angles,
-            k_neighbours=opt.offset_neighbours,
-            penalty=penalty,
-            rank=rank,
-            rank_margin=opt.offset_priority_steps * self.scenario.max_speed * self.scenario.dt,
-            reciprocal=opt.offset_reciprocal_steps * self.scenario.max_speed * self.scenario.dt,
-        )
+        kw = dict(self._offset_kw, penalty=penalty, rank=rank)
         if opt.offset_until_target:
             return right_offset_angles_until(p, steps, velocity, active, horizons, **kw)
         return right_offset_angles(p, steps, velocity, active, horizon=opt.offset_horizon_steps, **kw)
@@ -1019,7 +1032,19 @@ class Navigator:
     @property
     def flagged(self) -> np.ndarray:
         """(N,) bool, robots currently stuck or without progress."""
-        return self.stuck | self.no_progress
+        return self._flag_pass()[0]
+
+    @property
+    def n_flagged(self) -> int:
+        """Robots currently stuck or without progress."""
+        return int(self._flag_pass()[1])
+
+    def _flag_pass(self):
+        opt = self.options
+        return flag_pass(
+            self.stall_count, opt.stall_steps, self.step, self.last_progress, opt.progress_window,
+            self._reached, self._holding, self._aside,
+        )  # fmt: skip
 
     def final_status(self, positions: np.ndarray) -> np.ndarray:
         """(N,) str status at the end of a run: reached, deadlock or timeout."""
@@ -1048,7 +1073,8 @@ class Navigator:
             if switched.any():
                 self.goal_phase |= switched
                 self._nominal = None
-            self.best_distance[switched] = np.inf
+            if switched.any():
+                self.best_distance[switched] = np.inf
         if self.router is not None:  # robots waiting for a passage keep their leg (its region)
             hold = None if self.passages is None else self.passages.holding
             # the passage rule's parking slots and staging points lie out of sight of the routes on
@@ -1076,8 +1102,6 @@ class Navigator:
         nominal = self.nominal_targets()
         dist = distances(after, nominal)
         left = self._path_remaining(after, dist)  # a path target moves on: progress is along the path
-        from .bookkeeping import progress_pass, stall_pass
-
         # robots stopped before a corridor junction on purpose count as holding (progress, not stalled)
         hold = self._holding if lane_wait is None else (self._holding | lane_wait)
 
@@ -1100,6 +1124,8 @@ class Navigator:
         if not opt.resolution:
             return
         trigger = flagged if opt.resolve_livelock else self.stuck
+        if not trigger.any():
+            return
         start = trigger & (self.detour_left == 0) & (self.yield_left == 0)
         abandon = start & self._path_active  # a roundabout path that got a robot stuck: head for the goal
         if abandon.any():
@@ -1113,8 +1139,6 @@ class Navigator:
 
     def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
-        from .yielding import make_way_inputs, make_way_targets
-
         goals = np.asarray(self.scenario.goals, dtype=float)
         # back at the goal: parked again; parked robots that are busy (holding, yielding, detouring,
         # moved by a contraction) do not make way; movers predict min(max(dist, |p - g|), reach)
@@ -1125,10 +1149,15 @@ class Navigator:
             np.zeros(0, dtype=bool) if self.packings is None else self.packings.contracting(),
             float(self._way_reach),
         )  # fmt: skip
+        if self._way_rows:
+            self._way_target[:] = np.nan
+            self._way_rows = 0
+        if not parked.any():  # nobody to make way (make_way_targets would return no rows)
+            return
         mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance, self._way_extra)
-        self._way_target[:] = np.nan
         self._way_target[mw.rows] = mw.targets
         self._aside[mw.rows] = True
+        self._way_rows = len(mw.rows)
 
     # ------------------------------------------------------------ resolution
 

@@ -1,0 +1,124 @@
+"""Fixed per-step costs at small N: the whole bvcnav simulator step vs ORCA's ``do_step``.
+
+For N = 50, 100, 300 (default) on the circle and the random crowd of
+``benchmarks/scaling.py`` it steps, in the same process and interleaved step
+by step, a :class:`bvcnav.Simulator` (geometric controller, every navigation
+rule a run uses, recording; one thread) and RVO2's C++ ``do_step`` through
+pyrvo for the parameter sets of ``scaling.py`` (preferred velocities set
+beforehand, untimed), and prints the median main-thread CPU time and wall
+time per step over ``--steps`` consecutive steps after ``--warm`` steps, and
+the ratio to the fastest ORCA set. At these sizes a step is mostly fixed
+per-call costs (Python, numba dispatch, small numpy calls), so many steps are
+timed and CPU time is the measure (the machine is shared).
+
+``--mpc`` also times the MPC controller (batch solver) on the 100-robot
+circle: per robot, whole step and the solver's own share
+(``controller.diagnostics``).
+
+Usage::
+
+    python benchmarks/small_step.py [--sizes 50 100 300] [--steps 200] [--warm 20] [--mpc]
+
+Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from bvcnav import Simulator
+from bvcnav.threads import set_threads
+from scaling import ORCA_SETS, Orca, scene
+
+
+def measure(sc, steps: int, warm: int, have_orca: bool) -> dict:
+    """Median CPU / wall seconds of the whole serial step and of each ORCA set's ``do_step``."""
+    set_threads(1)
+    sim = Simulator(sc)
+    orcas = {name: Orca(sc, p) for name, p in ORCA_SETS.items()} if have_orca else {}
+    times: dict = {}
+    for k in range(steps + warm):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        sim.step()
+        t, c = time.perf_counter() - t0, time.thread_time() - c0
+        to = {name: o.step() for name, o in orcas.items()}
+        if k >= warm:
+            times.setdefault("step", []).append(t)
+            times.setdefault("step cpu", []).append(c)
+            for name, (t, c) in to.items():
+                times.setdefault(name, []).append(t)
+                times.setdefault(f"{name} cpu", []).append(c)
+    set_threads(None)
+    return {key: float(np.median(v)) for key, v in times.items()}
+
+
+def mpc(steps: int, warm: int) -> dict:
+    """MPC (batch solver) on the 100-robot circle: median whole step and solver time, s."""
+    set_threads(1)
+    sc = scene("circle", 100)
+    sim = Simulator(sc, "mpc")
+    whole, solver = [], []
+    for k in range(steps + warm):
+        c0 = time.perf_counter()
+        sim.step()
+        t = time.perf_counter() - c0
+        if k >= warm:
+            whole.append(t)
+            solver.append(sim.controller.diagnostics.solve_times[-1])
+    set_threads(None)
+    return {"step": float(np.median(whole)), "solver": float(np.median(solver))}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 300])
+    ap.add_argument("--steps", type=int, default=200, help="consecutive steps timed per scene")
+    ap.add_argument("--warm", type=int, default=20, help="steps run first, untimed")
+    ap.add_argument("--mpc", action="store_true", help="also the MPC controller on the 100-robot circle")
+    args = ap.parse_args()
+    try:
+        import pyrvo  # noqa: F401
+
+        have_orca = True
+    except ImportError:
+        have_orca = False
+    print(f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; load {os.getloadavg()}")
+    names = [name for name in ORCA_SETS if have_orca]
+    rows = []
+    for kind in ("circle", "random"):
+        for n in args.sizes:
+            rows.append((kind, n, measure(scene(kind, n), args.steps, args.warm, have_orca)))
+    print(
+        "\n| scene | N | whole step, CPU (ms) | wall (ms) | fastest ORCA, CPU (ms) | set | ratio (CPU) | ratio (wall) |"
+    )
+    print("|---|---:|---:|---:|---:|---|---:|---:|")
+    for kind, n, m in rows:
+        if names:
+            best = min(names, key=lambda s: m[f"{s} cpu"])
+            oc, ow = m[f"{best} cpu"], m[best]
+        else:
+            best, oc, ow = "-", float("nan"), float("nan")
+        print(
+            f"| {kind} | {n} | {m['step cpu'] * 1e3:.3f} | {m['step'] * 1e3:.3f} | {oc * 1e3:.3f} | {best} | "
+            f"{m['step cpu'] / oc:.1f} | {m['step'] / ow:.1f} |"
+        )
+    print(f"load after: {os.getloadavg()}")
+    if args.mpc:
+        m = mpc(max(20, args.steps // 5), args.warm)
+        print(
+            f"\nmpc (batch), circle 100: whole step {m['step'] * 1e3:.2f} ms ({m['step'] * 1e4:.1f} us per robot), "
+            f"solver {m['solver'] * 1e3:.2f} ms"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
