@@ -632,9 +632,11 @@ class MPCController(Controller):
         # the channels at the optimum: inputs, positions p_1..p_T - p_0, velocities
         ok = (sol.flags == SOLVED) & np.isfinite(sol.channels).all(axis=(1, 2, 3))
         u = sol.channels[:, CH_INPUT].reshape(n, 2 * T)
-        rel = np.where(ok[:, None, None], sol.channels[:, CH_POSITION], 0.0)
+        all_ok = bool(ok.all())
+        # p_1..p_T - p_0 (zero for failed robots); a view when every solve succeeded (nothing writes it)
+        rel = sol.channels[:, CH_POSITION] if all_ok else np.where(ok[:, None, None], sol.channels[:, CH_POSITION], 0.0)
         vel = sol.channels[:, CH_VELOCITY] if double else rel
-        p1 = p + np.where(ok[:, None], rel[:, 0], 0.0)
+        p1 = p + (rel[:, 0] if all_ok else np.where(ok[:, None], rel[:, 0], 0.0))
         failed = ~ok & ~hp.empty
         if double:
             v1 = np.where(ok[:, None], vel[:, 0], 0.0)

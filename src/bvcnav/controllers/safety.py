@@ -84,18 +84,21 @@ def finish_step(
     p1 = np.array(planned, dtype=float)
     hp = cell_halfplanes(cells) if halfplanes is None else halfplanes
     broken = ~np.isfinite(p1).all(axis=1)  # a NaN plan would pass every inside test
-    p1[broken] = p[broken]
+    if broken.any():
+        p1[broken] = p[broken]
     failed = broken if failed is None else (np.asarray(failed, dtype=bool) | broken)
     failed &= ~hp.empty
     n_failed = int(failed.sum())
     if n_failed and targets is not None:
         fallback, _ = geometric_step(cells, p, targets, max_step)
         p1[failed] = fallback[failed]
-    p1[hp.empty] = p[hp.empty]
+    if hp.empty.any():
+        p1[hp.empty] = p[hp.empty]
     d = p1 - p
     dist = np.linalg.norm(d, axis=1)
     over = dist > max_step
-    p1[over] = p[over] + d[over] * (np.broadcast_to(max_step, dist.shape)[over] / dist[over])[:, None]
+    if over.any():  # solver tolerance: rare (boolean indexing of nothing still costs ~10 us at N = 100)
+        p1[over] = p[over] + d[over] * (np.broadcast_to(max_step, dist.shape)[over] / dist[over])[:, None]
     outside = (max_violation(hp, p1) > INSIDE_TOL) & ~hp.empty
     if outside.any():
         cp, _ = closest_points(cells, p1)

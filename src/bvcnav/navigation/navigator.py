@@ -1206,8 +1206,15 @@ class Navigator:
 
     def _make_blockers_yield(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         opt = self.options
-        remaining = distances(p, self.scenario.goals)
         contracting = np.zeros(len(p), dtype=bool) if self.packings is None else self.packings.contracting()
+        # who could yield at all (the loop below skips everyone else): not yielding, detouring or
+        # contracting; parked (home or holding) with yield_parked, moving with priority
+        parked = self._reached | self._holding
+        can = (self.yield_left == 0) & (self.detour_left == 0) & ~contracting
+        can &= (parked & opt.yield_parked) | (~parked & opt.priority)
+        if not can.any():
+            return
+        remaining = distances(p, self.scenario.goals)
         tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
         for i, near in zip(idx, tree.query_ball_point(p[idx], self._yield_radius, return_sorted=True)):
             if dist[i] <= 0:
