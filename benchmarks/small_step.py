@@ -11,6 +11,10 @@ the ratio to the fastest ORCA set. At these sizes a step is mostly fixed
 per-call costs (Python, numba dispatch, small numpy calls), so many steps are
 timed and CPU time is the measure (the machine is shared).
 
+``--warm 3 --steps 15`` times the window ``benchmarks/scaling.py`` times
+(the first steps of a run, robots spread out); the default window covers the
+crowded middle of the circle too.
+
 ``--mpc`` also times the MPC controller (batch solver) on the 100-robot
 circle: per robot, whole step and the solver's own share
 (``controller.diagnostics``).

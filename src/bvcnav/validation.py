@@ -91,6 +91,14 @@ def _all_finite(flat):
     return True
 
 
+@njit(cache=True)
+def _all_finite_points(a):
+    for i in range(a.shape[0]):
+        if a[i, 0] - a[i, 0] != 0.0 or a[i, 1] - a[i, 1] != 0.0:  # NaN and +-inf
+            return False
+    return True
+
+
 def _check_finite(a: np.ndarray, name: str) -> None:
     # a compiled scan: ~0.3 us for 100 robots against ~2 us for two numpy reductions
     if a.size and not _all_finite(a.reshape(-1)):
@@ -121,10 +129,20 @@ def as_points(x, name: str, n: int | None = None, *, min_rows: int = 0) -> np.nd
     ValueError
         Complex or non-numeric data, a wrong shape, NaN or inf.
     """
-    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous and x.flags.writeable:
-        a = x  # already what the kernels take (the common case inside a step): shape and finiteness only
-    else:
-        a = _as_real_array(x, name)
+    if (
+        type(x) is np.ndarray
+        and x.dtype == np.float64
+        and x.ndim == 2
+        and x.shape[1] == 2
+        and (n is None or x.shape[0] == n)
+        and x.shape[0] >= min_rows
+        and x.flags.c_contiguous
+        and x.flags.writeable
+    ):  # already what the kernels take (the common case inside a step): finiteness only, one compiled scan
+        if not _all_finite_points(x):
+            raise ValueError(f"{name}: expected finite numbers, got NaN or inf")
+        return x
+    a = _as_real_array(x, name)
     if a.ndim != 2 or a.shape[1] != 2:
         want = "(N, 2)" if n is None else f"({n}, 2)"
         raise ValueError(f"{name}: expected an array of shape {want}, got shape {a.shape}")
