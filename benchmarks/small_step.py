@@ -65,20 +65,22 @@ def measure(sc, steps: int, warm: int, have_orca: bool) -> dict:
 
 
 def mpc(steps: int, warm: int) -> dict:
-    """MPC (batch solver) on the 100-robot circle: median whole step and solver time, s."""
+    """MPC (batch solver) on the 100-robot circle: median whole step, solver and the rest, wall s."""
     set_threads(1)
     sc = scene("circle", 100)
     sim = Simulator(sc, "mpc")
-    whole, solver = [], []
+    whole, solver, outside = [], [], []
     for k in range(steps + warm):
         c0 = time.perf_counter()
         sim.step()
         t = time.perf_counter() - c0
         if k >= warm:
+            s = sim.controller.diagnostics.solve_times[-1]  # wall time of the solver call
             whole.append(t)
-            solver.append(sim.controller.diagnostics.solve_times[-1])
+            solver.append(s)
+            outside.append(t - s)
     set_threads(None)
-    return {"step": float(np.median(whole)), "solver": float(np.median(solver))}
+    return {key: float(np.median(v)) for key, v in (("step", whole), ("solver", solver), ("outside", outside))}
 
 
 def main() -> int:
@@ -119,7 +121,7 @@ def main() -> int:
         m = mpc(max(20, args.steps // 5), args.warm)
         print(
             f"\nmpc (batch), circle 100: whole step {m['step'] * 1e3:.2f} ms ({m['step'] * 1e4:.1f} us per robot), "
-            f"solver {m['solver'] * 1e3:.2f} ms"
+            f"solver {m['solver'] * 1e3:.2f} ms, outside the solver {m['outside'] * 1e3:.2f} ms (medians, wall time)"
         )
     return 0
 
