@@ -4,7 +4,9 @@ Each step robot i moves from ``p_i`` toward ``g*_i``, the point of its
 buffered Voronoi cell closest to its current target, by at most
 ``max_speed * dt`` (``step="zhou"``, the default). ``step="reachable"``
 moves instead to the point of the cell within ``max_speed * dt`` that is
-closest to the target (:mod:`bvcnav.controllers.reachable`). The cell is convex and contains ``p_i``, so the whole
+closest to the target (:mod:`bvcnav.controllers.reachable`); ``step="direct"``
+takes the full step straight at the target where it is in the cell and
+Zhou's step everywhere else. The cell is convex and contains ``p_i``, so the whole
 segment lies in the cell: the step is safe (Theorem 1 of Zhou). If rounding
 left ``p_i`` a hair outside its cell, the capped step is projected back into
 the cell. A robot with an empty cell stays where it is.
@@ -25,7 +27,7 @@ from .reachable import reachable_kernel, reachable_kernel_threaded
 __all__ = ["GeometricController", "geometric_step", "max_steps", "STEP_RULES"]
 
 #: The geometric controller's step rules (``step=`` option).
-STEP_RULES = ("zhou", "reachable")
+STEP_RULES = ("zhou", "reachable", "direct")
 
 
 @njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
@@ -91,10 +93,11 @@ def geometric_step(cells, positions, targets, max_step: float | np.ndarray, rule
     max_step : float or (N,) array_like, m
         ``max_speed * dt``, >= 0 (``inf``: no speed limit); one per robot
         for a fleet with per-robot speeds.
-    rule : {"zhou", "reachable"}
+    rule : {"zhou", "reachable", "direct"}
         ``"zhou"``: toward the cell's closest point to the target, capped
         (Zhou et al. 2017, Algorithm 1); ``"reachable"``: to the closest
-        point to the target of the cell within ``max_step``.
+        point to the target of the cell within ``max_step``; ``"direct"``:
+        the full step straight at the target if it is in the cell, else Zhou's.
 
     Returns
     -------
@@ -111,16 +114,16 @@ def geometric_step(cells, positions, targets, max_step: float | np.ndarray, rule
     vertices, offsets = checked_cells(cells, "cells", len(p))
     t = as_points(targets, "targets", len(p))
     step = max_steps(max_step, len(p))
-    if rule == "zhou":
-        serial, threaded = _geometric_kernel, _geometric_kernel_threaded
-    elif rule == "reachable":
-        serial, threaded = reachable_kernel, reachable_kernel_threaded
-    else:
+    if rule not in STEP_RULES:
         raise ValueError(f"step: expected one of {', '.join(map(repr, STEP_RULES))}, got {rule!r}")
     out = np.empty_like(p)
     args = (vertices, offsets, p, t, step, out)
     chunks = n_chunks(len(out))
-    projected = serial(*args) if chunks == 1 else threaded(*args, chunks)
+    if rule == "zhou":
+        projected = _geometric_kernel(*args) if chunks == 1 else _geometric_kernel_threaded(*args, chunks)
+    else:  # the closest reachable point; "direct": Zhou's step where the straight one leaves the cell
+        slide = rule == "direct"
+        projected = reachable_kernel(*args, slide) if chunks == 1 else reachable_kernel_threaded(*args, slide, chunks)
     return out, int(projected)
 
 
@@ -144,12 +147,15 @@ class GeometricController(Controller):
 
     Parameters
     ----------
-    step : {"zhou", "reachable"}
+    step : {"zhou", "reachable", "direct"}
         ``"zhou"`` (default): toward the cell's closest point to the target
         by at most ``max_speed * dt`` (Zhou et al. 2017, Algorithm 1).
         ``"reachable"``: to the point of the cell within ``max_speed * dt``
         closest to the target (no sliding along a far edge when a straighter
         step is also in the cell; see :mod:`bvcnav.controllers.reachable`).
+        ``"direct"``: the full step straight at the target where it is in
+        the cell, Zhou's step where it is not (measured against both in
+        docs/controllers.md, "Closest reachable point vs Zhou's step").
     """
 
     name = "geometric"

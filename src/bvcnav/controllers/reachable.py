@@ -21,6 +21,10 @@ is convex (cell and disc), so the minimiser is unique; it is found exactly:
    is clipped to the disc (a quadratic in the edge parameter) and the target
    projected onto the clipped segment; the nearest of these.
 
+With ``slide`` true (``step="direct"``) case 3 takes Zhou's capped step
+toward ``g*_i`` instead: the robot goes straight where it can and keeps
+Zhou's slide along the blocking edge where it cannot.
+
 The result is in the cell (a convex combination of the cell's boundary
 points, or a point tested inside) and within ``v_i dt`` of ``p_i`` (the
 clipped parameters; a last rescale guards the square root's rounding).
@@ -37,8 +41,8 @@ __all__ = ["reachable_kernel", "reachable_kernel_threaded"]
 
 
 @njit(cache=True, inline="always")
-def _reachable_one(i, vertices, offsets, positions, targets, max_step, out):
-    """Robot i's closest reachable point to its target; returns 1 if it was projected."""
+def _reachable_one(i, vertices, offsets, positions, targets, max_step, out, slide):
+    """Robot i's closest reachable point to its target (``slide``: Zhou's step in case 3); returns 1 if projected."""
     a = offsets[i]
     k = offsets[i + 1] - a
     px = positions[i, 0]
@@ -76,6 +80,11 @@ def _reachable_one(i, vertices, offsets, positions, targets, max_step, out):
     if a_inside:  # case 2
         out[i, 0] = ax
         out[i, 1] = ay
+        return 0
+    if slide:  # case 3 with Zhou's step: toward g*, capped (the segment p g* is in the convex cell)
+        dist = np.sqrt(dx * dx + dy * dy)
+        out[i, 0] = px + dx * (big_r / dist)
+        out[i, 1] = py + dy * (big_r / dist)
         return 0
     best = np.inf  # case 3: the cell's boundary inside the disc
     bx = px
@@ -120,20 +129,23 @@ def _reachable_one(i, vertices, offsets, positions, targets, max_step, out):
 
 
 @njit(cache=True)
-def reachable_kernel(vertices, offsets, positions, targets, max_step, out):
-    """Closest reachable points of all robots into ``out`` ``(N, 2)``; returns the projections."""
+def reachable_kernel(vertices, offsets, positions, targets, max_step, out, slide):
+    """Closest reachable points (``slide``: Zhou's step in case 3) of all robots into ``out`` ``(N, 2)``.
+
+    Returns the number of robots projected back into their cell.
+    """
     projected = 0
     for i in range(positions.shape[0]):
-        projected += _reachable_one(i, vertices, offsets, positions, targets, max_step, out)
+        projected += _reachable_one(i, vertices, offsets, positions, targets, max_step, out, slide)
     return projected
 
 
 @njit(cache=True, parallel=True)
-def reachable_kernel_threaded(vertices, offsets, positions, targets, max_step, out, chunks):
+def reachable_kernel_threaded(vertices, offsets, positions, targets, max_step, out, slide, chunks):
     """:func:`reachable_kernel` over ``chunks`` contiguous blocks of robots in parallel."""
     n = positions.shape[0]
     projected = 0
     for c in prange(chunks):
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            projected += _reachable_one(i, vertices, offsets, positions, targets, max_step, out)
+            projected += _reachable_one(i, vertices, offsets, positions, targets, max_step, out, slide)
     return projected
