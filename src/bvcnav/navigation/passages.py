@@ -381,6 +381,9 @@ class PassageRule:
         else:
             self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
         self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
+        # no-file mode: the head waiter of each side waits on deck, right at the mouth beside the exit strip
+        self._deck = None if self.queue else [self._make_deck(p, free) for p in self.passages]
+        self._deck_clear = np.zeros((P, 2), dtype=bool)  # per direction +1, -1
         # first-come turns count robots that queued within a switch of the other side's first waiter as
         # no later: a switch costs the time the last passer needs to clear the far mouth and the other
         # side's head to reach the near one, (2 half_length + exit + park) / step steps (queue files: 0)
@@ -412,6 +415,23 @@ class PassageRule:
             if free is not None:
                 pts = pts[free(pts)]
             out[d] = pts if len(pts) else mouth[None]
+        return out
+
+    def _make_deck(self, p: Passage, free) -> dict:
+        """The on-deck point per direction (None where not free): ``r_s + step / 2`` back from the mouth and
+        ``w / 2 + r_s + step / 2`` to the right of the axis, in the wall's corner beside the exit strip.
+
+        From there the head reaches the mouth in about ``(w / 2 + 2 r_s) / step`` steps; robots leaving the
+        passage along its axis (within ``w / 2 - r_s / 2``) pass it ``2 r_s`` apart.
+        """
+        u, h = self.unit, 0.5 * self.step
+        out = {}
+        for d in (1, -1):
+            pt = p.center - d * (p.half_length + u + h) * p.u - d * (p.width / 2 + u + h) * p.n
+            # ``free`` keeps 2 r_s from walls; the deck is r_s + step / 2 from the door's own wall faces,
+            # so test the point r_s further back and out (room there: no other wall within r_s)
+            probe = pt - d * u * (p.u + p.n)
+            out[d] = pt if free is None or free(probe[None])[0] else None
         return out
 
     def _make_stages(self, p: Passage, back: float, free) -> np.ndarray:
@@ -527,17 +547,40 @@ class PassageRule:
                         slots = self._slots[q][side]
                         self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
             # parking slots: the waiters of each side, nearest the mouth first
-            elif new.any() or (wait.any() and grant.any()):
+            # a deck is clear once no admitted robot still on its way into line is within 2 r_s + step of it
+            # (the previous head has left it: the next one moving up does not block its way to the mouth)
+            clear = self._decks_clear(q, x)
+            if not self.queue and (new.any() or (wait.any() and grant.any()) or (clear != self._deck_clear[q]).any()):
+                self._deck_clear[q] = clear
                 for side in (1, -1):
                     w = np.flatnonzero(wait & (d == side))
                     if len(w):
                         slots = self._slots[q][side]
+                        deck = None if self._deck is None else self._deck[q][side]
+                        if deck is not None and clear[(1 - side) // 2]:  # the head (first come, then nearest) on deck
+                            key = np.where(self.waiting[w] == q, self.joined[w], np.iinfo(np.int64).max)
+                            head = w[np.lexsort((np.abs(s[w]), key))[0]]
+                            self.slot[head] = deck
+                            w = w[w != head]
                         order = w[np.argsort(np.abs(s[w]))]
                         self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
         self.waiting[self.admitted >= 0] = -1
         self.slot[self.waiting < 0] = np.nan
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
+
+    def _decks_clear(self, q: int, x: np.ndarray) -> np.ndarray:
+        """(2,) bool for directions +1, -1: no admitted robot of ``q`` not yet in line within ``2 r_s + step``
+        of the deck."""
+        out = np.ones(2, dtype=bool)
+        if self._deck is None:
+            return out
+        moving = np.flatnonzero((self.admitted == q) & ~self.staged)
+        for k, d in enumerate((1, -1)):
+            deck = self._deck[q][d]
+            if deck is not None and len(moving):
+                out[k] = bool((np.hypot(*(x[moving] - deck).T) >= 2 * self.unit + self.step).all())
+        return out
 
     def _head(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, grant: np.ndarray, mine: np.ndarray):
         """Queue mode: of the robots ``grant`` may admit, only the head of the queue, once every robot
