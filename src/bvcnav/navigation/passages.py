@@ -418,16 +418,20 @@ class PassageRule:
         return out
 
     def _make_deck(self, p: Passage, free) -> dict:
-        """The on-deck point per direction (None where not free): ``r_s + step / 2`` back from the mouth and
-        ``w / 2 + r_s + step / 2`` to the right of the axis, in the wall's corner beside the exit strip.
-
-        From there the head reaches the mouth in about ``(w / 2 + 2 r_s) / step`` steps; robots leaving the
-        passage along its axis (within ``w / 2 - r_s / 2``) pass it ``2 r_s`` apart.
+        """The on-deck point per direction (None where not free): ``l = w / 2 + r_s + step / 2`` to the right
+        of the axis, beside the exit strip (robots leaving along the axis, within ``w / 2 - r_s / 2``, pass
+        it ``2 r_s`` apart), and ``b`` back from the mouth, the least that keeps the straight way from the
+        deck to the mouth's centre ``r_s`` off the door's corner, ``b = r_s l / sqrt((w / 2)^2 - r_s^2)``
+        (at least ``r_s + step / 2``, at most the first parking row, ``3 r_s + step``).
         """
         u, h = self.unit, 0.5 * self.step
         out = {}
         for d in (1, -1):
-            pt = p.center - d * (p.half_length + u + h) * p.u - d * (p.width / 2 + u + h) * p.n
+            lat = p.width / 2 + u + h
+            half = p.width / 2
+            b = u * lat / np.sqrt(half**2 - u**2) if half > u else np.inf
+            b = float(np.clip(b, u + h, 3 * u + self.step))
+            pt = p.center - d * (p.half_length + b) * p.u - d * lat * p.n
             # ``free`` keeps 2 r_s from walls; the deck is r_s + step / 2 from the door's own wall faces,
             # so test the point r_s further back and out (room there: no other wall within r_s)
             probe = pt - d * u * (p.u + p.n)
