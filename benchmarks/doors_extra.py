@@ -21,17 +21,14 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import sys
 import time
 from itertools import product
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from liveness_suite import _box, _parse_set, run_jobs  # noqa: E402
-
-from bvcnav import Scenario  # noqa: E402
+from bvcnav import Scenario
+from liveness_suite import _box, _parse_set, run_jobs  # the script's directory is on sys.path
 
 RS = 0.2
 WIDTHS_RS = (2.5, 3.0, 3.5)
@@ -103,7 +100,8 @@ def main(argv=None) -> int:
             f"| {'-' if r_o is None else f'{r_o:.2f}'} | {'-' if r_b is None else f'{r_b:.2f}'} |"
         )
     n_orca = sum(bool(by.get((sc.name, "orca"), {}).get("success")) for sc in scenes)
-    print(f"\nBVC success {len(scenes) - fails}/{len(scenes)}, unsafe runs {unsafe}; ORCA success {n_orca}/{len(scenes)}")
+    n = len(scenes)
+    print(f"\nBVC success {n - fails}/{n}, unsafe runs {unsafe}; ORCA success {n_orca}/{n}")
     for label, v in (("BVC / ORCA", vs_orca), ("BVC / before", vs_before)):
         if v:
             print(f"{label}: worst {max(v):.2f}, median {np.median(v):.2f}, best {min(v):.2f} over {len(v)} runs")

@@ -108,3 +108,75 @@ def test_door_rule_keeps_every_robot_in_its_cell(controller, k, seed, warmup, st
     for _ in range(warmup):
         sim.step()
     assert_steps_stay_in_cells(sim, steps, RS, label=controller)
+
+
+def _with_deck(sim):
+    """Turn the on-deck head on for the door rule of ``sim`` (``PassageRule(deck=True)``)."""
+    rule = sim._nav.passages
+    rule._deck = [rule._make_deck(p, rule._free) for p in rule.passages]
+    return rule
+
+
+@pytest.mark.parametrize("width_rs", [2.5, 3.0, 3.5])
+def test_deck_is_beside_the_exit_strip_and_its_way_clears_the_corner(width_rs):
+    """Deck: 2 r_s from robots leaving along the axis (within w/2 - r_s/2); the straight way from the deck
+    to the mouth's centre stays r_s off the door's corner."""
+    sim = bvcnav.Simulator(_door(1, width_rs))
+    rule = _with_deck(sim)
+    p = rule.passages[0]
+    for d in (1, -1):
+        deck = rule._deck[0][d]
+        assert deck is not None
+        lat = abs((deck - p.center) @ p.n)
+        assert lat - (p.width / 2 - RS / 2) >= 2 * RS - 1e-9
+        mouth = p.center - d * p.half_length * p.u
+        corner = mouth + np.sign((deck - p.center) @ p.n) * p.width / 2 * p.n
+        e = mouth - deck
+        t = np.clip((corner - deck) @ e / (e @ e), 0.0, 1.0)
+        assert np.hypot(*(deck + t * e - corner)) >= RS - 1e-9
+
+
+def test_deck_head_is_first_come_and_robots_finish():
+    sim = bvcnav.Simulator(_door(4, seed=5, max_steps=400))
+    rule = _with_deck(sim)
+    while not sim.done and sim.step_count < 400:
+        sim.step()
+        mine = rule.admitted == 0
+        assert len(np.unique(rule.direction[mine])) <= 1
+        assert (mine & ~rule.staged).sum() <= 1
+    assert sim.result().metrics["success"]
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(
+    k=st.integers(1, 3),
+    seed=st.integers(0, 2**16),
+    warmup=st.integers(0, 40),
+    steps=st.integers(1, 3),
+)
+def test_door_rule_with_deck_keeps_every_robot_in_its_cell(controller, k, seed, warmup, steps):
+    """Heads on deck and moving up to it: every step stays in its cell."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(1.0, 2.8, 2 * k) * np.repeat([-1.0, 1.0], k)
+    starts = np.column_stack([x, rng.uniform(-2.5, 2.5, 2 * k)])
+    assume(_min_pair(starts) >= 2 * RS + 1e-3)
+    sim = bvcnav.Simulator(_door(k, starts=starts), controller)
+    _with_deck(sim)
+    for _ in range(warmup):
+        sim.step()
+    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
+
+
+# benchmarks/doors_extra.py scenes (k each way, width r_s, depth m, seed) -> steps at the defaults: measured
+# 122, 119, 114; with the deck 69, 122, 134 (and door_w3.5_d0.6_6_s3 does not finish, hence off by
+# default); the bound leaves 20 %
+@pytest.mark.parametrize(
+    ("k", "width_rs", "length", "seed", "bound"),
+    [(3, 2.5, 1.0, 3, 147), (5, 3.5, 1.0, 3, 143), (6, 3.0, 0.6, 4, 137)],
+)
+def test_untuned_doors_of_the_extra_benchmark_finish_within_the_measured_bound(k, width_rs, length, seed, bound):
+    res = bvcnav.simulate(_door(k, width_rs, length, seed=seed, max_steps=bound))
+    m = res.metrics
+    assert m["success"], m
+    assert m["collisions"] == 0 and m["min_normalised_distance"] >= 1 - 1e-9

@@ -336,6 +336,9 @@ class PassageRule:
         Gap beyond ``2 r_s`` between queue slots.
     batch : int
         Most robots per turn while the other side waits (0: no cap).
+    deck : bool
+        No-file mode: the head waiter of each side waits on deck, beside the exit strip at the mouth
+        (:meth:`_make_deck`), instead of in the first parking slot.
     """
 
     def __init__(
@@ -353,6 +356,7 @@ class PassageRule:
         gap=1.0,
         side=2.0,
         batch: int = 0,
+        deck: bool = False,
     ):
         self.passages = list(passages)
         P = len(self.passages)
@@ -382,8 +386,8 @@ class PassageRule:
             self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
         self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
         # no-file mode: the head waiter of each side waits on deck, right at the mouth beside the exit strip
-        self._deck = None if self.queue else [self._make_deck(p, free) for p in self.passages]
-        self._deck_clear = np.zeros((P, 2), dtype=bool)  # per direction +1, -1
+        self._deck = [self._make_deck(p, free) for p in self.passages] if deck and not self.queue else None
+        self._deck_clear = np.ones((P, 2), dtype=bool)  # per direction +1, -1
         # first-come turns count robots that queued within a switch of the other side's first waiter as
         # no later: a switch costs the time the last passer needs to clear the far mouth and the other
         # side's head to reach the near one, (2 half_length + exit + park) / step steps (queue files: 0)
