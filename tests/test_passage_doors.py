@@ -180,3 +180,13 @@ def test_untuned_doors_of_the_extra_benchmark_finish_within_the_measured_bound(k
     m = res.metrics
     assert m["success"], m
     assert m["collisions"] == 0 and m["min_normalised_distance"] >= 1 - 1e-9
+
+
+def test_deadlock_option_passage_door_deck_switches_the_deck_on_and_the_run_finishes():
+    """``DeadlockOptions.passage_door_deck`` reaches the door rule; door_4 (seed 0) arrives with it."""
+    sc = _door(4, seed=0)
+    sim = bvcnav.Simulator(sc, deadlock={"passage_door_deck": True})
+    assert sim._nav.passages._deck is not None
+    assert bvcnav.Simulator(sc)._nav.passages._deck is None
+    res = sim.run()
+    assert res.metrics["success"] and res.metrics["collisions"] == 0

@@ -805,6 +805,7 @@ class Navigator:
             gap=opt.passage_queue_gap_steps,
             side=opt.passage_queue_side_rs,
             batch=opt.passage_queue_batch,
+            deck=opt.passage_door_deck,
         )
 
     def _plan_packings(self, scenario: Scenario):
