@@ -78,7 +78,8 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
     regions); four groups of 4 (2 x 2, pitch 0.7 m) at the arm ends each go
     straight across to the mirrored slots of the opposite arm.
 
-Columns: success rate; makespan / ORCA's (same scene, where ORCA succeeds);
+Columns: success rate; makespan / ORCA's (same scene, where ORCA succeeds; RVO2 gets
+the walls of every workspace, regions included);
 makespan / straight-line bound ``max_i |g_i - s_i| / v``; robots ever stuck;
 min distance / 2 r_s; collisions; worst seed (a failure, else the longest).
 """
@@ -518,6 +519,16 @@ def run_jobs(jobs: list, workers: int) -> list[dict]:
         return pool.map(run_one, jobs, chunksize=1)
 
 
+def _orca_ok(row: dict | None) -> bool:
+    """ORCA succeeded: every agent arrived.
+
+    RVO2 sees the scene's walls (obstacles, the workspace polygon, and the boundary of a
+    workspace made of convex regions), so it cannot cut through them; its small
+    penetrations of walls and agents are reported in its min distance, like its overlaps.
+    """
+    return bool(row and row["success"])
+
+
 def family_rows(fams: dict[str, list[Scenario]], rows: list[dict]) -> list[dict]:
     """One summary per family (see the module docstring for the columns)."""
     by = {(r["name"], r["label"]): r for r in rows}
@@ -526,7 +537,7 @@ def family_rows(fams: dict[str, list[Scenario]], rows: list[dict]) -> list[dict]
         bvc = [by[(sc.name, "bvc")] for sc in scs]
         orca = [by.get((sc.name, "orca")) for sc in scs]
         ok = [r for r in bvc if r["success"] and r["collisions"] == 0 and r["violations"] == 0]
-        vs_orca = [b["makespan"] / o["makespan"] for b, o in zip(bvc, orca) if o and o["success"] and b["success"]]
+        vs_orca = [b["makespan"] / o["makespan"] for b, o in zip(bvc, orca) if _orca_ok(o) and b["success"]]
         vs_bound = [b["makespan"] / b["bound"] for b in bvc if b["success"]]
         fails = [r for r in bvc if not r["success"]]
         worst = (
@@ -546,7 +557,7 @@ def family_rows(fams: dict[str, list[Scenario]], rows: list[dict]) -> list[dict]
                 "n": max(r["n"] for r in bvc),
                 "min_dist": min(r["min_distance"] / r["two_rs"] for r in bvc),
                 "collisions": sum(r["collisions"] for r in bvc),
-                "orca_success": sum(bool(o and o["success"]) for o in orca) / len(scs),
+                "orca_success": sum(_orca_ok(o) for o in orca) / len(scs),
                 "orca_min_dist": min((o["min_distance"] / o["two_rs"] for o in orca if o), default=None),
                 "worst": worst["name"]
                 + (f" ({worst['reached']}/{worst['n']})" if not worst["success"] else f" ({worst['makespan']:.0f} s)"),

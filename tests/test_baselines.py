@@ -128,3 +128,32 @@ def test_bare_baselines_run_without_the_bvc_navigation_rules_and_stay_recorded(n
     assert result.metrics["success"]
     bvc = simulate(scenarios.intersection()).options["deadlock"]
     assert bvc.make_way and bvc.corridor_lanes and bvc.right_offset
+
+
+def test_orca_sees_the_walls_of_a_workspace_made_of_regions():
+    """Two corridors meeting at a right angle: ORCA agents turn the corner inside the free space.
+
+    Without the union's boundary as RVO2 obstacles they cut the corner, centres outside the
+    regions (the crossing of the liveness suite: 45 positions outside, discs 1.7 r_s into walls).
+    """
+    pytest.importorskip("pyrvo")
+    shapely = pytest.importorskip("shapely")
+    from shapely.geometry import Polygon
+    from shapely.ops import unary_union
+
+    rs = 0.2
+    regions = (
+        np.array([[-4.0, -0.5], [0.5, -0.5], [0.5, 0.5], [-4.0, 0.5]]),  # west arm
+        np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 4.0], [-0.5, 4.0]]),  # north arm
+    )
+    starts = np.array([[-3.5, 0.2], [-3.5, -0.2], [-2.7, 0.0]])
+    goals = np.array([[0.2, 3.5], [-0.2, 3.5], [0.0, 2.7]])
+    sc = Scenario(name="corner", starts=starts, goals=goals, regions=regions, safety_radius=rs, max_steps=800)
+    res = simulate(sc, "orca")
+    assert res.metrics["success"]
+    free = unary_union([Polygon(r) for r in regions])
+    p = res.positions.reshape(-1, 2)
+    assert shapely.contains_xy(free, p[:, 0], p[:, 1]).all()
+    # discs stay out of the walls (RVO2's obstacle constraint; a hair of rounding allowed)
+    clearance = shapely.distance(free.boundary, shapely.points(p))
+    assert clearance.min() >= rs * (1 - 1e-3)

@@ -309,6 +309,9 @@ class ORCAController(Controller):
             # RVO2: vertices in clockwise order make a bounding ("negative") obstacle.
             sim.add_obstacle([(float(x), float(y)) for x, y in sc.workspace[::-1]])
             walls = True
+        if sc.regions is not None:
+            _add_region_walls(sim, sc.regions)
+            walls = True
         for poly in getattr(sc, "obstacles", None) or ():
             # Static obstacles are stored CCW, RVO2's order for a solid obstacle.
             sim.add_obstacle([(float(x), float(y)) for x, y in poly])
@@ -335,6 +338,27 @@ class ORCAController(Controller):
         new_v = np.array([sim.get_agent_velocity(k).to_tuple() for k in range(len(p))], dtype=float)
         self._last = p.copy()
         return StepOutput(p + new_v * sc.dt)
+
+
+def _add_region_walls(sim, regions) -> None:
+    """Give RVO2 the walls of a workspace made of convex regions (their union's boundary).
+
+    The union's outer rings become bounding obstacles (clockwise vertices) and its
+    holes solid ones (counter-clockwise), so ORCA agents stay in the free space as
+    BVC robots must (without walls they cut through the corners of a crossing).
+    """
+    from shapely.geometry import Polygon
+    from shapely.geometry.polygon import orient
+    from shapely.ops import unary_union
+
+    free = unary_union([Polygon(np.asarray(r, dtype=float)) for r in regions])
+    for part in getattr(free, "geoms", [free]):
+        part = orient(part, 1.0)  # exterior counter-clockwise, holes clockwise
+        outer = np.asarray(part.exterior.coords)[:-1]
+        sim.add_obstacle([(float(x), float(y)) for x, y in outer[::-1]])
+        for hole in part.interiors:
+            ring = np.asarray(hole.coords)[:-1]
+            sim.add_obstacle([(float(x), float(y)) for x, y in ring[::-1]])
 
 
 #: Baseline controllers by name (registered by :mod:`bvcnav.controllers`).
