@@ -72,9 +72,9 @@ def _save(journal, top, tri, nbr, t):
 
 
 @njit(cache=True)
-def _rollback(tri, nbr, journal, top):
-    """Undo every journaled change, newest first: back to the state before the repair."""
-    for r in range(top - 1, -1, -1):
+def _rollback(tri, nbr, journal, start, top):
+    """Undo the changes journaled in rows ``start..top-1``, newest first: back to the state at row ``start``."""
+    for r in range(top - 1, start - 1, -1):
         t = journal[r, 0]
         for q in range(3):
             tri[t, q] = journal[r, 1 + q]
@@ -256,20 +256,92 @@ def _hold_inverted(old, new, sentinels, tri, inverted):
 
 
 @njit(cache=True)
-def _reflag_near(pts, tri, nbr, moved, flags):
-    """Re-classify (:func:`_flag_triangles`) the triangles that touch a ``moved`` vertex
-    and their neighbours (whose edge tests see the moved vertex); others keep ``flags``."""
-    nt = tri.shape[0]
-    touch = np.zeros(nt, dtype=np.bool_)
-    for t in range(nt):
-        touch[t] = moved[tri[t, 0]] or moved[tri[t, 1]] or moved[tri[t, 2]]
-    for t in range(nt):
-        near = touch[t]
+def _vertex_triangles(tri, npts):
+    """(npts,) one triangle incident to each vertex (-1: none), for the fan walks of :func:`_reflag_near`."""
+    vt = np.full(npts, -1, dtype=np.int64)
+    for t in range(tri.shape[0]):
         for k in range(3):
-            if nbr[t, k] >= 0 and touch[nbr[t, k]]:
-                near = True
-        if near:
-            _flag_triangles(pts, tri, nbr, flags, t, t + 1)
+            vt[tri[t, k]] = t
+    return vt
+
+
+@njit(cache=True)
+def _retarget(tri, vt, journal, lo, hi):
+    """Keep ``vt`` valid after the flips (or their undoing) journaled in rows ``lo..hi-1``.
+
+    Only journaled triangles changed, and they tile the same region before and
+    after, so every vertex whose incident triangle changed is a corner of one of
+    them now: pointing each current corner at its triangle fixes every stale entry.
+    """
+    for r in range(lo, hi):
+        t = journal[r, 0]
+        for k in range(3):
+            vt[tri[t, k]] = t
+
+
+@njit(cache=True)
+def _reflag_near(pts, tri, nbr, vt, moved, flags, mark):
+    """Re-classify (:func:`_flag_triangles`) the triangles that touch a vertex of ``moved`` and
+    their neighbours (whose edge tests see the moved vertex); others keep ``flags``.
+
+    ``moved`` lists robot vertices (interior: the sentinels surround them, so each
+    fan of triangles is closed); ``vt`` holds one triangle of each vertex; ``mark``
+    is (T,) scratch, all False, and is left so. Walks each vertex's fan instead
+    of passing over every triangle. Returns the re-classified triangles, ascending
+    (the order a pass over all triangles would visit them in).
+    """
+    touch = np.empty(16 * moved.shape[0] + 16, dtype=np.int64)
+    c = 0
+    for q in range(moved.shape[0]):
+        v = moved[q]
+        t0 = vt[v]
+        t = t0
+        while True:  # around v: cross the edge (v, next corner after v)
+            k = 0
+            while tri[t, k] != v:
+                k += 1
+            if not mark[t]:
+                mark[t] = True
+                if c == touch.shape[0]:
+                    touch = np.concatenate((touch, np.empty(c, dtype=np.int64)))
+                touch[c] = t
+                c += 1
+            t = nbr[t, (k + 2) % 3]
+            if t == t0:
+                break
+            if t < 0:  # an open fan (a hull vertex; robots are interior): the other way round from t0
+                t = t0
+                while True:
+                    k = 0
+                    while tri[t, k] != v:
+                        k += 1
+                    t = nbr[t, (k + 1) % 3]
+                    if t < 0:
+                        break
+                    if not mark[t]:
+                        mark[t] = True
+                        if c == touch.shape[0]:
+                            touch = np.concatenate((touch, np.empty(c, dtype=np.int64)))
+                        touch[c] = t
+                        c += 1
+                break
+    near = np.empty(4 * c, dtype=np.int64)
+    m = 0
+    for q in range(c):
+        near[m] = touch[q]
+        m += 1
+    for q in range(c):
+        for k in range(3):
+            t2 = nbr[touch[q], k]
+            if t2 >= 0 and not mark[t2]:
+                mark[t2] = True
+                near[m] = t2
+                m += 1
+    near = np.sort(near[:m])
+    for q in range(m):
+        mark[near[q]] = False
+        _flag_triangles(pts, tri, nbr, flags, near[q], near[q] + 1)
+    return near
 
 
 @njit(cache=True)
@@ -283,7 +355,7 @@ def _push_triangle(stack, top, t):
 
 @njit(cache=True)
 def _repair(pts, tri, nbr, flags, max_flips):
-    """Untangle, then Lawson flips, in place, starting from :func:`_triangle_flags`.
+    """Untangle, then Lawson flips, in place, starting from :func:`_flag_triangles`.
 
     Returns 0 on success, > 0 if a rebuild or a smaller move is needed (1 a
     triangle stays inverted, 3 flip budget, 5 inconsistent links); on failure
@@ -292,13 +364,25 @@ def _repair(pts, tri, nbr, flags, max_flips):
     is positively oriented and every edge locally Delaunay: the triangulation is
     Delaunay.
     """
-    nt = tri.shape[0]
-    bad = np.flatnonzero(flags & 1)
-    stack = np.empty((3 * nt + 6 * max_flips + 6, 2), dtype=np.int64)
+    listed = np.flatnonzero(flags)
+    journal = np.empty((4 * max_flips + 8, 7), dtype=np.int64)
+    code, _ = _repair_listed(pts, tri, nbr, listed, flags[listed], max_flips, journal, 0)
+    return code
+
+
+@njit(cache=True)
+def _repair_listed(pts, tri, nbr, listed, lflags, max_flips, journal, jtop):
+    """:func:`_repair` from the flags ``lflags`` of triangles ``listed`` (ascending; every other
+    triangle unflagged), journaling its flips from row ``jtop`` of ``journal`` (room for
+    ``4 max_flips + 8`` more rows). Returns ``(code, new journal top)``; on failure the flips
+    are undone and the top is ``jtop`` again. The same flips in the same order as :func:`_repair`
+    with the flags of every triangle, at the cost of the listed ones.
+    """
+    start = jtop
+    bad = listed[(lflags & 1) != 0]
+    stack = np.empty((3 * listed.shape[0] + 6 * max_flips + 6, 2), dtype=np.int64)
     top = 0
     flips = 0
-    journal = np.empty((4 * max_flips + 8, 7), dtype=np.int64)
-    jtop = 0
     # 1. untangle: flip an edge of an inverted triangle when both new triangles are positive
     remaining = bad.shape[0]
     while remaining > 0:
@@ -328,8 +412,8 @@ def _repair(pts, tri, nbr, flags, max_flips):
                     jtop = _flip(tri, nbr, t, k, t2, k2, journal, jtop)
                     flips += 1
                     if flips > max_flips:
-                        _rollback(tri, nbr, journal, jtop)
-                        return 3
+                        _rollback(tri, nbr, journal, start, jtop)
+                        return 3, start
                     top = _push_triangle(stack, top, t)
                     top = _push_triangle(stack, top, t2)
                     progress = True
@@ -342,11 +426,12 @@ def _repair(pts, tri, nbr, flags, max_flips):
             else:
                 remaining += 1
         if not progress and remaining > 0:
-            _rollback(tri, nbr, journal, jtop)
-            return 1  # a triangle stays inverted
+            _rollback(tri, nbr, journal, start, jtop)
+            return 1, start  # a triangle stays inverted
     # 2. Lawson flips from every edge that is not locally Delaunay
-    for t in range(nt):
-        f = flags[t]
+    for q in range(listed.shape[0]):
+        t = listed[q]
+        f = lflags[q]
         if f & 14:
             for k in range(3):
                 if f & (2 << k):
@@ -360,15 +445,15 @@ def _repair(pts, tri, nbr, flags, max_flips):
         t2, k2 = _opposite(nbr, t, k)
         if t2 < 0:
             if nbr[t, k] >= 0:  # inconsistent links (cannot happen): rebuild
-                _rollback(tri, nbr, journal, jtop)
-                return 5
+                _rollback(tri, nbr, journal, start, jtop)
+                return 5, start
             continue
         if _incircle(pts, tri[t, k], tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], tri[t2, k2]) <= 0.0:
             continue
         flips += 1
         if flips > max_flips:
-            _rollback(tri, nbr, journal, jtop)
-            return 3
+            _rollback(tri, nbr, journal, start, jtop)
+            return 3, start
         # t and t2 are positive and d is inside the circle of t: the quad is
         # strictly convex, so both new triangles are positive
         jtop = _flip(tri, nbr, t, k, t2, k2, journal, jtop)
@@ -382,7 +467,7 @@ def _repair(pts, tri, nbr, flags, max_flips):
         stack[top + 3, 0] = t2
         stack[top + 3, 1] = 1
         top += 4
-    return 0
+    return 0, jtop
 
 
 @njit(cache=True)
@@ -401,12 +486,13 @@ def _bounding_box(points):
 
 
 @njit(cache=True)
-def _robot_csr(n, tri):
-    """Symmetric CSR of robot-robot edges (vertices >= n are sentinels).
+def _robot_csr(n, tri, order):
+    """Symmetric CSR of robot-robot edges (vertices >= n are sentinels), in the caller's labels.
 
-    The sentinels surround every robot, so each robot-robot edge is interior and
-    appears once in each direction (a -> b in one triangle, b -> a in the other):
-    every directed half-edge adds its head to its tail's list.
+    Vertex ``v < n`` of ``tri`` is the caller's robot ``order[v]``. The sentinels
+    surround every robot, so each robot-robot edge is interior and appears once
+    in each direction (a -> b in one triangle, b -> a in the other): every
+    directed half-edge adds its head to its tail's list, in triangle order.
     """
     deg = np.zeros(n, dtype=np.int64)
     nt = tri.shape[0]
@@ -414,7 +500,7 @@ def _robot_csr(n, tri):
         for k in range(3):
             a = tri[t, k]
             if a < n and tri[t, (k + 1) % 3] < n:
-                deg[a] += 1
+                deg[order[a]] += 1
     ptr = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
         ptr[i + 1] = ptr[i] + deg[i]
@@ -425,9 +511,42 @@ def _robot_csr(n, tri):
             a = tri[t, k]
             b = tri[t, (k + 1) % 3]
             if a < n and b < n:
-                idx[fill[a]] = b
+                a = order[a]
+                idx[fill[a]] = order[b]
                 fill[a] += 1
     return ptr, idx
+
+
+@njit(cache=True)
+def _morton_codes(points):
+    """(N,) Z-order (Morton) codes of the points on a 2^16 x 2^16 grid over their bounding box."""
+    n = points.shape[0]
+    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        x0, x1 = min(x0, points[i, 0]), max(x1, points[i, 0])
+        y0, y1 = min(y0, points[i, 1]), max(y1, points[i, 1])
+    sx = 65535.0 / (x1 - x0) if x1 > x0 else 0.0
+    sy = 65535.0 / (y1 - y0) if y1 > y0 else 0.0
+    codes = np.empty(n, dtype=np.uint64)
+    for i in range(n):
+        code = np.uint64(0)
+        qx = np.uint64(min(max((points[i, 0] - x0) * sx, 0.0), 65535.0))
+        qy = np.uint64(min(max((points[i, 1] - y0) * sy, 0.0), 65535.0))
+        for b in range(16):
+            bit = np.uint64(1) << np.uint64(b)
+            code |= ((qx & bit) << np.uint64(b)) | ((qy & bit) << np.uint64(b + 1))
+        codes[i] = code
+    return codes
+
+
+@njit(cache=True)
+def _relabel(tri, rank):
+    """``rank[tri]`` (every vertex label mapped), as a new array."""
+    out = np.empty_like(tri)
+    for t in range(tri.shape[0]):
+        for k in range(3):
+            out[t, k] = rank[tri[t, k]]
+    return out
 
 
 class KineticDelaunay:
@@ -448,10 +567,13 @@ class KineticDelaunay:
         left to the caller's static path while repairs were backed off.
     """
 
+    #: Repaired steps between two re-sorts of the internal vertex order (robots drift apart).
+    RESORT_EVERY = 256
+
     def __init__(self, max_flip_fraction: float = 0.5, max_halvings: int = 4):
         self.max_flip_fraction = max_flip_fraction
         self.max_halvings = max_halvings
-        self._tri = None
+        self._itri = None
         self._skip = 0
         self._backoff = 0
         self.rebuilds = 0
@@ -479,14 +601,40 @@ class KineticDelaunay:
         used = np.zeros(len(pts), dtype=bool)
         used[tri.ravel()] = True
         if not used.all():  # a duplicate robot Triangle ignored: not for this class
-            self._tri = None
+            self._itri = None
             return None
-        self._tri = tri
         self._nbr = np.ascontiguousarray(out["neighbors"], dtype=np.int64)
         self._sentinels = sentinels
-        self._points = points.copy()  # the caller may move its array in place
+        self._order = np.arange(len(points) + 4)
+        self._itri = tri
+        self._sort(points)
         self.rebuilds += 1
-        return _robot_csr(len(points), self._tri)
+        return _robot_csr(len(points), self._itri, self._order)
+
+    def _sort(self, points):
+        """Relabel the vertices internally in Z-order of ``points`` (the caller's order).
+
+        Spatially near robots get near labels, so the passes over the triangles
+        read nearby memory (about 2x faster classification at 100,000 random
+        robots). Labels do not change any sign, flip or output: every predicate
+        sees the same coordinates in the same argument order, and the neighbour
+        lists are returned in the caller's labels, in the same triangle order.
+        ``self._order[v]`` is the caller's label of internal vertex ``v``
+        (sentinels keep theirs); ``self._points`` the positions in internal order.
+        """
+        n = len(points)
+        order = np.concatenate((np.argsort(_morton_codes(points), kind="stable"), np.arange(n, n + 4)))
+        rank = np.empty(n + 4, dtype=np.int64)
+        rank[order] = np.arange(n + 4)
+        self._itri = _relabel(self._itri, rank[self._order])  # old internal -> caller -> new internal
+        self._order = order
+        self._points = points[order[:n]]  # a copy: the caller may move its array in place
+        self._since_sort = 0
+
+    @property
+    def _tri(self):
+        """The triangles in the caller's vertex labels (a copy; None before the first build)."""
+        return None if self._itri is None else self._order[self._itri]
 
     def neighbours(self, points, region_lo, region_hi, margin):
         """CSR Delaunay neighbours of ``points`` (robot-robot edges only).
@@ -510,7 +658,7 @@ class KineticDelaunay:
         region_lo = as_vector(region_lo, "region_lo")
         region_hi = as_vector(region_hi, "region_hi")
         margin = check_nonnegative(margin, "margin")
-        if self._tri is None or len(p) + 4 != self._npts:
+        if self._itri is None or len(p) + 4 != self._npts:
             self._npts = len(p) + 4
             plo, phi = _bounding_box(p)
             lo = np.minimum(plo, region_lo) - margin
@@ -526,15 +674,19 @@ class KineticDelaunay:
             self.static_steps += 1
             return None
         budget = max(16, int(self.max_flip_fraction * len(p)))
-        if not self._advance(self._points, p, self._tri, self._nbr, budget, self.max_halvings):
+        q = p[self._order[: len(p)]]  # internal order (a copy)
+        if not self._advance(self._points, q, self._itri, self._nbr, budget, self.max_halvings):
             # back off: skip 1, 2, 4, ... 32 steps of repair attempts after failures
             self._backoff = min(2 * self._backoff + 1, 32)
             self._skip = self._backoff
             return self._rebuild(p, lo, hi)
         self._backoff = 0
-        self._points = p.copy()  # the caller may move its array in place
+        self._points = q
         self.repairs += 1
-        return _robot_csr(len(p), self._tri)
+        self._since_sort += 1
+        if self._since_sort >= self.RESORT_EVERY:
+            self._sort(p)
+        return _robot_csr(len(p), self._itri, self._order)
 
     def _advance(self, old, new, tri, nbr, budget, halvings):
         """Repair ``tri, nbr`` in place for positions ``new``; False if that failed
@@ -544,8 +696,10 @@ class KineticDelaunay:
         single flips. Then the vertices of the inverted triangles are *held*
         at their old positions while everything else is repaired, and brought
         to their new positions in halved moves (at most ``halvings`` levels),
-        re-testing only the triangles around them, so that crossings come one
-        at a time and no further pass over all triangles is needed.
+        re-testing only the triangles around them (walking their fans), so that
+        crossings come one at a time and no further pass over all triangles is
+        needed. Every flip after the hold is journaled, so a failure is undone
+        without copies of the triangulation.
         """
         n = len(new)
         pts = np.vstack([new, self._sentinels])
@@ -562,32 +716,56 @@ class KineticDelaunay:
         if not ok:
             return False
         start = pts[:n].copy()
-        _reflag_near(pts, tri, nbr, held, flags)
-        saved = tri.copy(), nbr.copy()  # the held moves may fail after this repair succeeded
-        if _repair(pts, tri, nbr, flags, budget) != 0 or not self._bring_in(
-            start, new, held, tri, nbr, budget, halvings
-        ):
-            tri[:], nbr[:] = saved
+        held_list = np.flatnonzero(held)
+        vt = _vertex_triangles(tri, len(pts))
+        mark = np.zeros(len(tri), dtype=np.bool_)
+        _reflag_near(pts, tri, nbr, vt, held_list, flags, mark)
+        self._journal_room(0, budget)
+        code, top = _repair_listed(pts, tri, nbr, np.flatnonzero(flags), flags[flags != 0], budget, self._journal, 0)
+        if code != 0:
+            return False
+        _retarget(tri, vt, self._journal, 0, top)
+        ok, top = self._bring_in(start, new, held, held_list, tri, nbr, vt, mark, budget, halvings, top)
+        if not ok:  # the held moves failed after this repair succeeded: undo it too
+            _rollback(tri, nbr, self._journal, 0, top)
             return False
         return True
 
-    def _bring_in(self, cur, target, held, tri, nbr, budget, halvings):
+    def _journal_room(self, top, budget):
+        """Make room in the undo journal for one more :func:`_repair_listed` from row ``top``."""
+        need = top + 4 * budget + 8
+        journal = getattr(self, "_journal", None)
+        if journal is None or len(journal) < need:
+            grown = np.empty((max(need, 2 * (0 if journal is None else len(journal))), 7), dtype=np.int64)
+            if journal is not None:
+                grown[:top] = journal[:top]
+            self._journal = grown
+
+    def _bring_in(self, cur, target, held, held_list, tri, nbr, vt, mark, budget, halvings, top):
         """Move the ``held`` vertices from ``cur`` to ``target`` (the others are
-        there already), repairing ``tri, nbr`` in place; False if that failed."""
+        there already), repairing ``tri, nbr`` in place; ``(ok, journal top)``.
+
+        Flips are journaled from row ``top``; on failure they are undone (the
+        top is ``top`` again). ``vt`` (a triangle of each vertex) is kept valid.
+        """
         pts = np.vstack([target, self._sentinels])
         flags = np.zeros(len(tri), dtype=np.uint8)
-        _reflag_near(pts, tri, nbr, held, flags)
-        code = _repair(pts, tri, nbr, flags, budget)
+        listed = _reflag_near(pts, tri, nbr, vt, held_list, flags, mark)
+        self._journal_room(top, budget)
+        code, after = _repair_listed(pts, tri, nbr, listed, flags[listed], budget, self._journal, top)
         if code == 0:
-            return True
+            _retarget(tri, vt, self._journal, top, after)
+            return True, after
+        # (a failed repair undid its flips and never touched vt)
         if halvings == 0 or code != 1:
-            return False
+            return False, top
         mid = np.where(held[: len(target), None], 0.5 * (cur + target), target)
         # the second half starts from the first half's result: undo both if it fails
-        saved = tri.copy(), nbr.copy()
-        if self._bring_in(cur, mid, held, tri, nbr, budget, halvings - 1) and self._bring_in(
-            mid, target, held, tri, nbr, budget, halvings - 1
-        ):
-            return True
-        tri[:], nbr[:] = saved
-        return False
+        ok, mid_top = self._bring_in(cur, mid, held, held_list, tri, nbr, vt, mark, budget, halvings - 1, top)
+        if ok:
+            ok, end = self._bring_in(mid, target, held, held_list, tri, nbr, vt, mark, budget, halvings - 1, mid_top)
+            if ok:
+                return True, end
+        _rollback(tri, nbr, self._journal, top, mid_top)
+        _retarget(tri, vt, self._journal, top, mid_top)
+        return False, top

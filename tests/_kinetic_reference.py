@@ -1,0 +1,598 @@
+"""Reference for tests/test_kinetic_local.py: bvcnav.geometry.kinetic before the local repairs (verbatim).
+
+Passes over every triangle to re-test the held vertices' surroundings, copies of
+the triangulation to undo the halved moves, caller's vertex labels. Original docstring:
+
+Kinetic Delaunay neighbours: repair last step's triangulation instead of rebuilding it.
+
+Robots move a fraction of their spacing per step, so the Delaunay
+triangulation changes little between steps (about 16 of 29,000 edges per step
+on the 10,000-robot circle, 1,700 on a dense random crowd). :class:`KineticDelaunay`
+keeps the triangulation (triangles and their neighbours) of the robots plus
+four far *sentinel* points, and each step
+
+1. moves the vertices to the new positions and classifies every triangle in
+   one pass (multi-threaded for large N): inverted, and which of its edges are
+   not locally Delaunay;
+2. untangles inverted triangles (a vertex crossed an edge) by flipping an edge
+   when both new triangles are positively oriented;
+3. restores the Delaunay property with Lawson edge flips from the flagged
+   edges until every edge is locally Delaunay;
+4. returns the robot-robot edges as a CSR adjacency.
+
+Every sign is exact (:mod:`bvcnav.geometry.predicates`: Shewchuk's filters
+with an exact expansion fallback), so near-co-circular robots (a perfect
+circle) and tests against the far sentinels are decided, not guessed, and a
+repaired triangulation is a Delaunay triangulation of the new positions.
+
+If a triangle stays inverted after splitting the motion into halves (several
+edge crossings at once), robots left the region the sentinels cover, or a flip
+budget ran out, the step falls back to a full rebuild with Shewchuk's Triangle;
+after a failure repairs are skipped for 1, 3, 7, ... 32 steps (the caller then
+uses the ordinary static triangulation), so a scene that keeps failing costs
+about what a fresh triangulation every step costs. So the result is always a
+Delaunay graph, exactly as :func:`bvcnav.geometry.voronoi_neighbours`.
+
+Why the sentinels do not change the cells: they sit at ``4.2 rho`` from the
+centre ``c`` of a disc ``X = D(c, rho)`` that holds every robot and the
+clipping region grown by ``r_s``. Every point of ``X`` is then closer to some
+robot than to any sentinel, so inside ``X`` the Voronoi diagram of robots plus
+sentinels equals that of the robots alone. ``X`` is convex, so a robot's cell
+restricted to ``X`` is bounded by robot-robot Delaunay edges only, and the
+buffered cells, which lie in ``X``, are unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from bvcnav.geometry.predicates import incircle, orient2d
+from bvcnav.threads import n_chunks
+from bvcnav.validation import as_points, as_vector, check_nonnegative
+
+__all__ = ["KineticDelaunay"]
+
+
+@njit(cache=True, inline="always")
+def _orient(pts, a, b, c):
+    """Exact sign of orient2d(a, b, c): > 0 when a, b, c turn left."""
+    return orient2d(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1])
+
+
+@njit(cache=True, inline="always")
+def _incircle(pts, a, b, c, d):
+    """Exact sign of incircle: > 0 when d lies strictly inside the circle through CCW a, b, c."""
+    return incircle(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[c, 0], pts[c, 1], pts[d, 0], pts[d, 1])
+
+
+@njit(cache=True, inline="always")
+def _save(journal, top, tri, nbr, t):
+    """Append triangle t's vertices and links to the undo journal."""
+    journal[top, 0] = t
+    for q in range(3):
+        journal[top, 1 + q] = tri[t, q]
+        journal[top, 4 + q] = nbr[t, q]
+    return top + 1
+
+
+@njit(cache=True)
+def _rollback(tri, nbr, journal, top):
+    """Undo every journaled change, newest first: back to the state before the repair."""
+    for r in range(top - 1, -1, -1):
+        t = journal[r, 0]
+        for q in range(3):
+            tri[t, q] = journal[r, 1 + q]
+            nbr[t, q] = journal[r, 4 + q]
+
+
+@njit(cache=True)
+def _flip(tri, nbr, t, k, t2, k2, journal, top):
+    """Flip the edge opposite vertex k of t (shared with t2, opposite its vertex k2).
+
+    With t = (a, b, c) and d the far vertex of t2, edge bc becomes ad:
+    t = (a, b, d), t2 = (a, d, c); neighbour links are kept consistent. The
+    four triangles it writes are journaled first; returns the new journal top.
+    """
+    a = tri[t, k]
+    b = tri[t, (k + 1) % 3]
+    c = tri[t, (k + 2) % 3]
+    d = tri[t2, k2]
+    n_ab = nbr[t, (k + 2) % 3]
+    n_ca = nbr[t, (k + 1) % 3]
+    n_bd = nbr[t2, (k2 + 1) % 3]
+    n_dc = nbr[t2, (k2 + 2) % 3]
+    top = _save(journal, top, tri, nbr, t)
+    top = _save(journal, top, tri, nbr, t2)
+    if n_bd >= 0:
+        top = _save(journal, top, tri, nbr, n_bd)
+    if n_ca >= 0:
+        top = _save(journal, top, tri, nbr, n_ca)
+    tri[t, 0] = a
+    tri[t, 1] = b
+    tri[t, 2] = d
+    nbr[t, 0] = n_bd
+    nbr[t, 1] = t2
+    nbr[t, 2] = n_ab
+    tri[t2, 0] = a
+    tri[t2, 1] = d
+    tri[t2, 2] = c
+    nbr[t2, 0] = n_dc
+    nbr[t2, 1] = n_ca
+    nbr[t2, 2] = t
+    if n_bd >= 0:
+        for q in range(3):
+            if nbr[n_bd, q] == t2:
+                nbr[n_bd, q] = t
+    if n_ca >= 0:
+        for q in range(3):
+            if nbr[n_ca, q] == t:
+                nbr[n_ca, q] = t2
+    return top
+
+
+@njit(cache=True, inline="always")
+def _opposite(nbr, t, k):
+    """(t2, k2): the triangle across edge k of t and the index of t in it (-1 if none)."""
+    t2 = nbr[t, k]
+    if t2 < 0:
+        return -1, -1
+    for k2 in range(3):
+        if nbr[t2, k2] == t:
+            return t2, k2
+    return -1, -1
+
+
+@njit(cache=True)
+def _flag_triangles(pts, tri, nbr, flags, lo, hi):
+    """Classify triangles ``lo..hi-1`` into ``flags``.
+
+    Bit 0: the triangle is not positively oriented (its edges are not tested);
+    bit 1 + k: its edge k, shared with a higher-numbered triangle, is not
+    locally Delaunay.
+    """
+    for t in range(lo, hi):
+        if _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) <= 0.0:
+            flags[t] = 1
+            continue
+        f = 0
+        for k in range(3):
+            if nbr[t, k] > t:
+                t2, k2 = _opposite(nbr, t, k)
+                if _incircle(pts, tri[t, k], tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], tri[t2, k2]) > 0.0:
+                    f |= 2 << k
+        flags[t] = f
+
+
+@njit(cache=True)
+def _flags_kernel(pts, tri, nbr):
+    """:func:`_flag_triangles` of every triangle, one thread."""
+    flags = np.zeros(tri.shape[0], dtype=np.uint8)
+    _flag_triangles(pts, tri, nbr, flags, 0, tri.shape[0])
+    return flags
+
+
+@njit(cache=True, parallel=True)
+def _flags_kernel_threaded(pts, tri, nbr, chunks):
+    """:func:`_flags_kernel` over ``chunks`` blocks of triangles, one per thread."""
+    nt = tri.shape[0]
+    flags = np.zeros(nt, dtype=np.uint8)
+    for c in prange(chunks):
+        _flag_triangles(pts, tri, nbr, flags, c * nt // chunks, (c + 1) * nt // chunks)
+    return flags
+
+
+@njit(cache=True)
+def _inverted(pts, tri):
+    """(T,) bool: triangles that are not positively oriented."""
+    out = np.zeros(tri.shape[0], dtype=np.bool_)
+    for t in range(tri.shape[0]):
+        out[t] = _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) <= 0.0
+    return out
+
+
+@njit(cache=True)
+def _hold_inverted(old, new, sentinels, tri, inverted):
+    """Hold vertices at ``old`` until no triangle is inverted; returns ``(pts, held, ok)``.
+
+    Round ``r`` holds every robot vertex of the triangles inverted under the
+    holds so far, starting from ``inverted`` (the triangles inverted at
+    ``new``), until a round finds none (``ok``) or holds nothing new (not
+    ``ok``: a rebuild is needed). Only triangles around a vertex held in the
+    last round can change orientation (a triangle inverted in a round has
+    a vertex held in the next, and one with all vertices held is last step's
+    positive triangle), so each round re-tests just those: the rounds of a
+    whole-array pass, at the cost of the triangles they touch.
+    ``pts`` (robots then sentinels) has held robots at ``old``, the others at ``new``.
+    """
+    n = new.shape[0]
+    npts = n + sentinels.shape[0]
+    nt = tri.shape[0]
+    pts = np.empty((npts, 2))
+    pts[:n] = new
+    pts[n:] = sentinels
+    held = np.zeros(npts, dtype=np.bool_)
+    # triangles around each vertex (CSR)
+    ptr = np.zeros(npts + 1, dtype=np.int64)
+    for t in range(nt):
+        for k in range(3):
+            ptr[tri[t, k] + 1] += 1
+    for v in range(npts):
+        ptr[v + 1] += ptr[v]
+    fill = ptr[:-1].copy()
+    around = np.empty(3 * nt, dtype=np.int64)
+    for t in range(nt):
+        for k in range(3):
+            v = tri[t, k]
+            around[fill[v]] = t
+            fill[v] += 1
+    cur = np.flatnonzero(inverted)
+    newly = np.empty(npts, dtype=np.int64)
+    seen = np.full(nt, -1, dtype=np.int64)  # round in which a triangle was last re-tested
+    rnd = 0
+    while cur.shape[0] > 0:
+        m = 0
+        for q in range(cur.shape[0]):
+            for k in range(3):
+                v = tri[cur[q], k]
+                if v < n and not held[v]:  # sentinels do not move
+                    held[v] = True
+                    newly[m] = v
+                    m += 1
+        if m == 0:  # cannot happen if old matches tri: give up, rebuild
+            return pts, held, False
+        for q in range(m):
+            v = newly[q]
+            pts[v, 0], pts[v, 1] = old[v, 0], old[v, 1]
+        nxt = np.empty(ptr[npts], dtype=np.int64)
+        c = 0
+        for q in range(m):
+            v = newly[q]
+            for e in range(ptr[v], ptr[v + 1]):
+                t = around[e]
+                if seen[t] != rnd:
+                    seen[t] = rnd
+                    if _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) <= 0.0:
+                        nxt[c] = t
+                        c += 1
+        cur = nxt[:c]
+        rnd += 1
+    return pts, held, True
+
+
+@njit(cache=True)
+def _reflag_near(pts, tri, nbr, moved, flags):
+    """Re-classify (:func:`_flag_triangles`) the triangles that touch a ``moved`` vertex
+    and their neighbours (whose edge tests see the moved vertex); others keep ``flags``."""
+    nt = tri.shape[0]
+    touch = np.zeros(nt, dtype=np.bool_)
+    for t in range(nt):
+        touch[t] = moved[tri[t, 0]] or moved[tri[t, 1]] or moved[tri[t, 2]]
+    for t in range(nt):
+        near = touch[t]
+        for k in range(3):
+            if nbr[t, k] >= 0 and touch[nbr[t, k]]:
+                near = True
+        if near:
+            _flag_triangles(pts, tri, nbr, flags, t, t + 1)
+
+
+@njit(cache=True)
+def _push_triangle(stack, top, t):
+    for k in range(3):
+        stack[top, 0] = t
+        stack[top, 1] = k
+        top += 1
+    return top
+
+
+@njit(cache=True)
+def _repair(pts, tri, nbr, flags, max_flips):
+    """Untangle, then Lawson flips, in place, starting from :func:`_triangle_flags`.
+
+    Returns 0 on success, > 0 if a rebuild or a smaller move is needed (1 a
+    triangle stays inverted, 3 flip budget, 5 inconsistent links); on failure
+    every flip is undone (journal), so ``tri, nbr`` are as before the call. All signs are
+    exact (:mod:`bvcnav.geometry.predicates`), so success means every triangle
+    is positively oriented and every edge locally Delaunay: the triangulation is
+    Delaunay.
+    """
+    nt = tri.shape[0]
+    bad = np.flatnonzero(flags & 1)
+    stack = np.empty((3 * nt + 6 * max_flips + 6, 2), dtype=np.int64)
+    top = 0
+    flips = 0
+    journal = np.empty((4 * max_flips + 8, 7), dtype=np.int64)
+    jtop = 0
+    # 1. untangle: flip an edge of an inverted triangle when both new triangles are positive
+    remaining = bad.shape[0]
+    while remaining > 0:
+        progress = False
+        remaining = 0
+        for q in range(bad.shape[0]):
+            t = bad[q]
+            if t < 0:
+                continue
+            if _orient(pts, tri[t, 0], tri[t, 1], tri[t, 2]) > 0.0:
+                bad[q] = -1  # fixed by a neighbour's flip
+                continue
+            fixed = False
+            for k in range(3):
+                t2, k2 = _opposite(nbr, t, k)
+                if t2 < 0:
+                    continue
+                a = tri[t, k]
+                b = tri[t, (k + 1) % 3]
+                c = tri[t, (k + 2) % 3]
+                d = tri[t2, k2]
+                # a flip would leave b or c in only two triangles (degree 3 now):
+                # twin triangles, inconsistent links; try another edge
+                if nbr[t, (k + 2) % 3] == nbr[t2, (k2 + 1) % 3] or nbr[t, (k + 1) % 3] == nbr[t2, (k2 + 2) % 3]:
+                    continue
+                if _orient(pts, a, b, d) > 0.0 and _orient(pts, a, d, c) > 0.0:
+                    jtop = _flip(tri, nbr, t, k, t2, k2, journal, jtop)
+                    flips += 1
+                    if flips > max_flips:
+                        _rollback(tri, nbr, journal, jtop)
+                        return 3
+                    top = _push_triangle(stack, top, t)
+                    top = _push_triangle(stack, top, t2)
+                    progress = True
+                    fixed = True
+                    break
+            if fixed:
+                # t is now positive; t2 too, but t2 may have been in the bad list:
+                # the orientation re-check at the top of the loop handles that
+                bad[q] = -1
+            else:
+                remaining += 1
+        if not progress and remaining > 0:
+            _rollback(tri, nbr, journal, jtop)
+            return 1  # a triangle stays inverted
+    # 2. Lawson flips from every edge that is not locally Delaunay
+    for t in range(nt):
+        f = flags[t]
+        if f & 14:
+            for k in range(3):
+                if f & (2 << k):
+                    stack[top, 0] = t
+                    stack[top, 1] = k
+                    top += 1
+    while top > 0:
+        top -= 1
+        t = stack[top, 0]
+        k = stack[top, 1]
+        t2, k2 = _opposite(nbr, t, k)
+        if t2 < 0:
+            if nbr[t, k] >= 0:  # inconsistent links (cannot happen): rebuild
+                _rollback(tri, nbr, journal, jtop)
+                return 5
+            continue
+        if _incircle(pts, tri[t, k], tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], tri[t2, k2]) <= 0.0:
+            continue
+        flips += 1
+        if flips > max_flips:
+            _rollback(tri, nbr, journal, jtop)
+            return 3
+        # t and t2 are positive and d is inside the circle of t: the quad is
+        # strictly convex, so both new triangles are positive
+        jtop = _flip(tri, nbr, t, k, t2, k2, journal, jtop)
+        # The four outer edges of the quad may now be non-Delaunay.
+        stack[top, 0] = t
+        stack[top, 1] = 0
+        stack[top + 1, 0] = t
+        stack[top + 1, 1] = 2
+        stack[top + 2, 0] = t2
+        stack[top + 2, 1] = 0
+        stack[top + 3, 0] = t2
+        stack[top + 3, 1] = 1
+        top += 4
+    return 0
+
+
+@njit(cache=True)
+def _bounding_box(points):
+    """(lo, hi) corners of the points' bounding box (numpy's axis-0 min/max is slow)."""
+    lo = points[0].copy()
+    hi = points[0].copy()
+    for i in range(1, points.shape[0]):
+        for a in range(2):
+            v = points[i, a]
+            if v < lo[a]:
+                lo[a] = v
+            elif v > hi[a]:
+                hi[a] = v
+    return lo, hi
+
+
+@njit(cache=True)
+def _robot_csr(n, tri):
+    """Symmetric CSR of robot-robot edges (vertices >= n are sentinels).
+
+    The sentinels surround every robot, so each robot-robot edge is interior and
+    appears once in each direction (a -> b in one triangle, b -> a in the other):
+    every directed half-edge adds its head to its tail's list.
+    """
+    deg = np.zeros(n, dtype=np.int64)
+    nt = tri.shape[0]
+    for t in range(nt):
+        for k in range(3):
+            a = tri[t, k]
+            if a < n and tri[t, (k + 1) % 3] < n:
+                deg[a] += 1
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        ptr[i + 1] = ptr[i] + deg[i]
+    idx = np.empty(ptr[n], dtype=np.int64)
+    fill = ptr[:-1].copy()
+    for t in range(nt):
+        for k in range(3):
+            a = tri[t, k]
+            b = tri[t, (k + 1) % 3]
+            if a < n and b < n:
+                idx[fill[a]] = b
+                fill[a] += 1
+    return ptr, idx
+
+
+class KineticDelaunay:
+    """Delaunay neighbours of moving robots, repaired step to step.
+
+    Parameters
+    ----------
+    max_flip_fraction : float
+        Rebuild instead of flipping when more than this fraction of N edges
+        would flip in one step.
+    max_halvings : int
+        Levels of motion splitting tried before a rebuild.
+
+    Attributes
+    ----------
+    rebuilds, repairs, static_steps : int
+        Steps that rebuilt the triangulation / were repaired by flips / were
+        left to the caller's static path while repairs were backed off.
+    """
+
+    def __init__(self, max_flip_fraction: float = 0.5, max_halvings: int = 4):
+        self.max_flip_fraction = max_flip_fraction
+        self.max_halvings = max_halvings
+        self._tri = None
+        self._skip = 0
+        self._backoff = 0
+        self.rebuilds = 0
+        self.repairs = 0
+        self.static_steps = 0
+
+    def _covered(self, points, region_lo, region_hi, margin):
+        plo, phi = _bounding_box(points)
+        lo = np.minimum(plo, region_lo) - margin
+        hi = np.maximum(phi, region_hi) + margin
+        corners = np.array([[lo[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]], [hi[0], lo[1]]])
+        return bool(np.all(np.linalg.norm(corners - self._centre, axis=1) <= self._rho)), lo, hi
+
+    def _rebuild(self, points, lo, hi):
+        import triangle  # the fast extra; KineticDelaunay is only used when it is installed
+
+        self._centre = 0.5 * (lo + hi)
+        # 2x slack so that a few steps of motion do not force a rebuild
+        self._rho = float(np.linalg.norm(hi - lo)) + 1.0
+        far = 3.0 * self._rho  # sentinels at 4.2 rho > 3 rho from the centre (see module docstring)
+        sentinels = self._centre + far * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+        pts = np.vstack([points, sentinels])
+        out = triangle.triangulate({"vertices": pts}, "Qn")
+        tri = np.ascontiguousarray(out["triangles"], dtype=np.int64)
+        used = np.zeros(len(pts), dtype=bool)
+        used[tri.ravel()] = True
+        if not used.all():  # a duplicate robot Triangle ignored: not for this class
+            self._tri = None
+            return None
+        self._tri = tri
+        self._nbr = np.ascontiguousarray(out["neighbors"], dtype=np.int64)
+        self._sentinels = sentinels
+        self._points = points.copy()  # the caller may move its array in place
+        self.rebuilds += 1
+        return _robot_csr(len(points), self._tri)
+
+    def neighbours(self, points, region_lo, region_hi, margin):
+        """CSR Delaunay neighbours of ``points`` (robot-robot edges only).
+
+        Parameters
+        ----------
+        points : (N, 2) array_like, m
+            N >= 1; any real dtype and memory layout; never modified.
+        region_lo, region_hi : (2,) array_like, m
+            Corners of the box the cells will be clipped to.
+        margin : float, m
+            Safety radius, >= 0 (the box is grown by it for the coverage test).
+
+        Returns
+        -------
+        (ptr, idx), or None: the caller then uses the static path
+        (:func:`bvcnav.geometry.voronoi_neighbours`), while repairs are backed
+        off after failures or for inputs a rebuild cannot handle (duplicates).
+        """
+        p = as_points(points, "points", min_rows=1)
+        region_lo = as_vector(region_lo, "region_lo")
+        region_hi = as_vector(region_hi, "region_hi")
+        margin = check_nonnegative(margin, "margin")
+        if self._tri is None or len(p) + 4 != self._npts:
+            self._npts = len(p) + 4
+            plo, phi = _bounding_box(p)
+            lo = np.minimum(plo, region_lo) - margin
+            hi = np.maximum(phi, region_hi) + margin
+            return self._rebuild(p, lo, hi)
+        covered, lo, hi = self._covered(p, region_lo, region_hi, margin)
+        if not covered:
+            return self._rebuild(p, lo, hi)
+        if self._skip > 0:  # repairs failed recently: let the caller triangulate afresh
+            self._skip -= 1
+            if self._skip == 0:
+                return self._rebuild(p, lo, hi)  # a base for repairs from the next step on
+            self.static_steps += 1
+            return None
+        budget = max(16, int(self.max_flip_fraction * len(p)))
+        if not self._advance(self._points, p, self._tri, self._nbr, budget, self.max_halvings):
+            # back off: skip 1, 2, 4, ... 32 steps of repair attempts after failures
+            self._backoff = min(2 * self._backoff + 1, 32)
+            self._skip = self._backoff
+            return self._rebuild(p, lo, hi)
+        self._backoff = 0
+        self._points = p.copy()  # the caller may move its array in place
+        self.repairs += 1
+        return _robot_csr(len(p), self._tri)
+
+    def _advance(self, old, new, tri, nbr, budget, halvings):
+        """Repair ``tri, nbr`` in place for positions ``new``; False if that failed
+        (they are then unchanged: :func:`_repair` undoes its flips).
+
+        A vertex that crosses several edges in one step cannot be untangled by
+        single flips. Then the vertices of the inverted triangles are *held*
+        at their old positions while everything else is repaired, and brought
+        to their new positions in halved moves (at most ``halvings`` levels),
+        re-testing only the triangles around them, so that crossings come one
+        at a time and no further pass over all triangles is needed.
+        """
+        n = len(new)
+        pts = np.vstack([new, self._sentinels])
+        chunks = n_chunks(n)
+        flags = _flags_kernel(pts, tri, nbr) if chunks == 1 else _flags_kernel_threaded(pts, tri, nbr, chunks)
+        code = _repair(pts, tri, nbr, flags, budget)
+        if code == 0:
+            return True
+        if halvings == 0 or code != 1:  # only tangles get better with smaller moves
+            return False
+        # Hold every vertex of an inverted triangle, until holding creates no new
+        # inverted triangle (holding all of them gives last step's valid state).
+        pts, held, ok = _hold_inverted(old, new, self._sentinels, tri, (flags & 1).astype(np.bool_))
+        if not ok:
+            return False
+        start = pts[:n].copy()
+        _reflag_near(pts, tri, nbr, held, flags)
+        saved = tri.copy(), nbr.copy()  # the held moves may fail after this repair succeeded
+        if _repair(pts, tri, nbr, flags, budget) != 0 or not self._bring_in(
+            start, new, held, tri, nbr, budget, halvings
+        ):
+            tri[:], nbr[:] = saved
+            return False
+        return True
+
+    def _bring_in(self, cur, target, held, tri, nbr, budget, halvings):
+        """Move the ``held`` vertices from ``cur`` to ``target`` (the others are
+        there already), repairing ``tri, nbr`` in place; False if that failed."""
+        pts = np.vstack([target, self._sentinels])
+        flags = np.zeros(len(tri), dtype=np.uint8)
+        _reflag_near(pts, tri, nbr, held, flags)
+        code = _repair(pts, tri, nbr, flags, budget)
+        if code == 0:
+            return True
+        if halvings == 0 or code != 1:
+            return False
+        mid = np.where(held[: len(target), None], 0.5 * (cur + target), target)
+        # the second half starts from the first half's result: undo both if it fails
+        saved = tri.copy(), nbr.copy()
+        if self._bring_in(cur, mid, held, tri, nbr, budget, halvings - 1) and self._bring_in(
+            mid, target, held, tri, nbr, budget, halvings - 1
+        ):
+            return True
+        tri[:], nbr[:] = saved
+        return False
