@@ -87,6 +87,7 @@ def test_local_repair_equals_the_reference_on_a_circle():
     frames = [p + 0.2 * t * u for t in range(6)]  # full speed towards the antipodes
     kd, graph = _run_both(frames, margin=0.2)
     assert kd.repairs == 5
+    assert kd._identity  # robots given in ring order keep their labels
     _assert_delaunay(frames[-1], kd, graph)
 
 
@@ -97,5 +98,6 @@ def test_resorting_the_internal_order_changes_nothing():
     goals = rng.uniform(0, 20, (n, 2))
     frames = [p + (goals - p) * t for t in np.linspace(0, 0.08, 9)]  # robots drift across the box
     kd, graph = _run_both(frames, resort=2)
+    assert not kd._identity  # robots in random order are relabelled in Z-order
     assert kd.repairs >= 4  # (a few steps cross too many edges and rebuild, in both)
     _assert_delaunay(frames[-1], kd, graph)

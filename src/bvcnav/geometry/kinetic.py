@@ -48,6 +48,10 @@ from .predicates import incircle, orient2d
 
 __all__ = ["KineticDelaunay"]
 
+#: Vertices are relabelled in Z-order when that makes the mean label gap of Delaunay
+#: neighbours this many times smaller than the caller's labels do.
+SORT_GAIN = 4.0
+
 
 @njit(cache=True, inline="always")
 def _orient(pts, a, b, c):
@@ -337,7 +341,15 @@ def _reflag_near(pts, tri, nbr, vt, moved, flags, mark):
                 mark[t2] = True
                 near[m] = t2
                 m += 1
-    near = np.sort(near[:m])
+    if 16 * m > tri.shape[0]:  # many (a robot of high degree held): collect in order by a pass
+        c = 0
+        for t in range(tri.shape[0]):
+            if mark[t]:
+                near[c] = t
+                c += 1
+        near = near[:m]
+    else:
+        near = np.sort(near[:m])
     for q in range(m):
         mark[near[q]] = False
         _flag_triangles(pts, tri, nbr, flags, near[q], near[q] + 1)
@@ -486,10 +498,10 @@ def _bounding_box(points):
 
 
 @njit(cache=True)
-def _robot_csr(n, tri, order):
+def _robot_csr(n, tri, order, identity):
     """Symmetric CSR of robot-robot edges (vertices >= n are sentinels), in the caller's labels.
 
-    Vertex ``v < n`` of ``tri`` is the caller's robot ``order[v]``. The sentinels
+    Vertex ``v < n`` of ``tri`` is the caller's robot ``order[v]`` (``v`` if ``identity``). The sentinels
     surround every robot, so each robot-robot edge is interior and appears once
     in each direction (a -> b in one triangle, b -> a in the other): every
     directed half-edge adds its head to its tail's list, in triangle order.
@@ -500,7 +512,7 @@ def _robot_csr(n, tri, order):
         for k in range(3):
             a = tri[t, k]
             if a < n and tri[t, (k + 1) % 3] < n:
-                deg[order[a]] += 1
+                deg[a if identity else order[a]] += 1
     ptr = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
         ptr[i + 1] = ptr[i] + deg[i]
@@ -511,8 +523,10 @@ def _robot_csr(n, tri, order):
             a = tri[t, k]
             b = tri[t, (k + 1) % 3]
             if a < n and b < n:
-                a = order[a]
-                idx[fill[a]] = order[b]
+                if not identity:
+                    a = order[a]
+                    b = order[b]
+                idx[fill[a]] = b
                 fill[a] += 1
     return ptr, idx
 
@@ -537,6 +551,21 @@ def _morton_codes(points):
             code |= ((qx & bit) << np.uint64(b)) | ((qy & bit) << np.uint64(b + 1))
         codes[i] = code
     return codes
+
+
+@njit(cache=True)
+def _label_gap(tri, rank, n):
+    """Mean ``|rank[a] - rank[b]|`` over the robot-robot edges of ``tri``: how far apart in memory neighbours are."""
+    total = 0.0
+    count = 0
+    for t in range(tri.shape[0]):
+        for k in range(3):
+            a = tri[t, k]
+            b = tri[t, (k + 1) % 3]
+            if a < n and b < n:
+                total += abs(rank[a] - rank[b])
+                count += 1
+    return total / max(count, 1)
 
 
 @njit(cache=True)
@@ -609,26 +638,36 @@ class KineticDelaunay:
         self._itri = tri
         self._sort(points)
         self.rebuilds += 1
-        return _robot_csr(len(points), self._itri, self._order)
+        return _robot_csr(len(points), self._itri, self._order, self._identity)
 
     def _sort(self, points):
-        """Relabel the vertices internally in Z-order of ``points`` (the caller's order).
+        """Relabel the vertices internally in Z-order of ``points`` (the caller's order) when
+        that puts Delaunay neighbours much nearer in memory than the caller's labels do.
 
-        Spatially near robots get near labels, so the passes over the triangles
-        read nearby memory (about 2x faster classification at 100,000 random
-        robots). Labels do not change any sign, flip or output: every predicate
-        sees the same coordinates in the same argument order, and the neighbour
-        lists are returned in the caller's labels, in the same triangle order.
+        Spatially near robots then get near labels, so the passes over the
+        triangles read nearby memory (about 2x faster classification at 100,000
+        robots in random order; robots given in ring or grid order keep theirs).
+        Labels do not change any sign, flip or output: every predicate sees the
+        same coordinates in the same argument order, and the neighbour lists are
+        returned in the caller's labels, in the same triangle order.
         ``self._order[v]`` is the caller's label of internal vertex ``v``
         (sentinels keep theirs); ``self._points`` the positions in internal order.
         """
         n = len(points)
+        ext = self._order[self._itri]  # the triangles in the caller's labels
         order = np.concatenate((np.argsort(_morton_codes(points), kind="stable"), np.arange(n, n + 4)))
         rank = np.empty(n + 4, dtype=np.int64)
         rank[order] = np.arange(n + 4)
-        self._itri = _relabel(self._itri, rank[self._order])  # old internal -> caller -> new internal
-        self._order = order
-        self._points = points[order[:n]]  # a copy: the caller may move its array in place
+        if _label_gap(ext, rank, n) * SORT_GAIN < _label_gap(ext, np.arange(n + 4), n):
+            self._itri = _relabel(ext, rank)
+            self._order = order
+            self._identity = False
+            self._points = points[order[:n]]  # a copy: the caller may move its array in place
+        else:
+            self._itri = ext
+            self._order = np.arange(n + 4)
+            self._identity = True
+            self._points = points.copy()
         self._since_sort = 0
 
     @property
@@ -674,7 +713,7 @@ class KineticDelaunay:
             self.static_steps += 1
             return None
         budget = max(16, int(self.max_flip_fraction * len(p)))
-        q = p[self._order[: len(p)]]  # internal order (a copy)
+        q = p.copy() if self._identity else p[self._order[: len(p)]]  # internal order (a copy)
         if not self._advance(self._points, q, self._itri, self._nbr, budget, self.max_halvings):
             # back off: skip 1, 2, 4, ... 32 steps of repair attempts after failures
             self._backoff = min(2 * self._backoff + 1, 32)
@@ -686,7 +725,7 @@ class KineticDelaunay:
         self._since_sort += 1
         if self._since_sort >= self.RESORT_EVERY:
             self._sort(p)
-        return _robot_csr(len(p), self._itri, self._order)
+        return _robot_csr(len(p), self._itri, self._order, self._identity)
 
     def _advance(self, old, new, tri, nbr, budget, halvings):
         """Repair ``tri, nbr`` in place for positions ``new``; False if that failed
