@@ -51,6 +51,9 @@ __all__ = ["KineticDelaunay"]
 #: Vertices are relabelled in Z-order when that makes the mean label gap of Delaunay
 #: neighbours this many times smaller than the caller's labels do.
 SORT_GAIN = 4.0
+#: :func:`_reflag_near` walks the fans of the moved vertices while there are fewer
+#: than one per this many triangles, else it passes over every triangle.
+_WALK_FRACTION = 64
 
 
 @njit(cache=True, inline="always")
@@ -290,10 +293,34 @@ def _reflag_near(pts, tri, nbr, vt, moved, flags, mark):
 
     ``moved`` lists robot vertices (interior: the sentinels surround them, so each
     fan of triangles is closed); ``vt`` holds one triangle of each vertex; ``mark``
-    is (T,) scratch, all False, and is left so. Walks each vertex's fan instead
-    of passing over every triangle. Returns the re-classified triangles, ascending
-    (the order a pass over all triangles would visit them in).
+    is (T,) scratch, all False, and is left so. Few moved vertices: walks their
+    fans; many (a walk's random reads then cost more than a pass): one pass over
+    every triangle. Returns the re-classified triangles, ascending (the order a
+    pass over all triangles visits them in).
     """
+    nt = tri.shape[0]
+    if moved.shape[0] * _WALK_FRACTION >= nt:
+        is_moved = np.zeros(pts.shape[0], dtype=np.bool_)
+        for q in range(moved.shape[0]):
+            is_moved[moved[q]] = True
+        for t in range(nt):
+            mark[t] = is_moved[tri[t, 0]] or is_moved[tri[t, 1]] or is_moved[tri[t, 2]]
+        near = np.empty(nt, dtype=np.int64)
+        m = 0
+        for t in range(nt):
+            hit = mark[t]
+            for k in range(3):
+                if nbr[t, k] >= 0 and mark[nbr[t, k]]:
+                    hit = True
+            if hit:
+                near[m] = t
+                m += 1
+        for t in range(nt):
+            mark[t] = False
+        near = near[:m]
+        for q in range(m):
+            _flag_triangles(pts, tri, nbr, flags, near[q], near[q] + 1)
+        return near
     touch = np.empty(16 * moved.shape[0] + 16, dtype=np.int64)
     c = 0
     for q in range(moved.shape[0]):
