@@ -490,7 +490,8 @@ def compute_cells(
     _check_scale(mb, r_min, base_name)
     m = effective_margin(max(mp, mb), margin)
     src = base if len(base) else p
-    centre = np.round(0.5 * (src.min(axis=0) + src.max(axis=0)))
+    lo, hi = _extent_kernel(src, src)
+    centre = np.round(0.5 * (lo + hi))
     shifted = bool(centre.any())
     if shifted:
         p = p - centre

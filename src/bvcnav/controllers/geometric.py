@@ -166,7 +166,14 @@ class GeometricController(Controller):
             raise ValueError(f"step: expected one of {', '.join(map(repr, STEP_RULES))}, got {step!r}")
         self.step_rule = step
 
+    def reset(self, scenario) -> None:
+        super().reset(scenario)
+        self._max_step = np.asarray(scenario.robot_speeds, dtype=float) * scenario.dt  # (N,) m, per fleet
+
     def step(self, inp: StepInput) -> StepOutput:
-        sc = self.scenario
-        nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, sc.robot_speeds * sc.dt, self.step_rule)
+        step = self._max_step
+        if len(step) != len(inp.positions):  # the fleet changed since the reset (robots added or removed)
+            sc = self.scenario
+            step = sc.robot_speeds * sc.dt
+        nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, step, self.step_rule)
         return StepOutput(nxt, projections=proj)

@@ -525,6 +525,29 @@ def _bounding_box(points):
 
 
 @njit(cache=True)
+def _covered_kernel(points, region_lo, region_hi, margin, centre, rho):
+    """(lo, hi, covered): the box of the points and the region grown by ``margin``.
+
+    ``covered``: all four corners of the box lie within ``rho`` of ``centre``.
+
+    Same arithmetic as ``np.minimum`` / ``np.maximum`` (NaN-free inputs) and ``np.linalg.norm`` of 2-vectors.
+    """
+    plo, phi = _bounding_box(points)
+    lo = np.empty(2)
+    hi = np.empty(2)
+    for a in range(2):
+        lo[a] = min(plo[a], region_lo[a]) - margin
+        hi[a] = max(phi[a], region_hi[a]) + margin
+    ok = True
+    for cx, cy in ((lo[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1]), (hi[0], lo[1])):
+        dx = cx - centre[0]
+        dy = cy - centre[1]
+        if not np.sqrt(dx * dx + dy * dy) <= rho:
+            ok = False
+    return lo, hi, ok
+
+
+@njit(cache=True)
 def _robot_csr(n, tri, order, identity):
     """Symmetric CSR of robot-robot edges (vertices >= n are sentinels), in the caller's labels.
 
@@ -637,11 +660,8 @@ class KineticDelaunay:
         self.static_steps = 0
 
     def _covered(self, points, region_lo, region_hi, margin):
-        plo, phi = _bounding_box(points)
-        lo = np.minimum(plo, region_lo) - margin
-        hi = np.maximum(phi, region_hi) + margin
-        corners = np.array([[lo[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]], [hi[0], lo[1]]])
-        return bool(np.all(np.linalg.norm(corners - self._centre, axis=1) <= self._rho)), lo, hi
+        lo, hi, ok = _covered_kernel(points, region_lo, region_hi, margin, self._centre, self._rho)
+        return bool(ok), lo, hi
 
     def _rebuild(self, points, lo, hi):
         import triangle  # the fast extra; KineticDelaunay is only used when it is installed

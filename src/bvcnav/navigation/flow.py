@@ -544,6 +544,13 @@ def right_offset_angles(
     )  # fmt: skip
 
 
+def _per_robot(value, n: int) -> np.ndarray:
+    """A scalar or ``(n,)`` array_like as a contiguous ``(n,)`` float64 array."""
+    if np.ndim(value) == 0:
+        return np.full(n, float(value))
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float), (n,)))
+
+
 def _run_offset(
     positions,
     steps,
@@ -581,7 +588,7 @@ def _run_offset(
         np.ascontiguousarray(np.asarray(horizons, dtype=float)[idx]),
         1 << max(int(2 * n - 1).bit_length(), 4),  # >= 2n hash buckets
         choice,
-        np.ascontiguousarray(np.broadcast_to(np.asarray(penalty, dtype=float), (n,))),
+        _per_robot(penalty, n),
         np.zeros(n) if rank is None else np.ascontiguousarray(rank, dtype=float),
         np.inf if rank is None else float(margin),
         np.ascontiguousarray(active, dtype=bool) if reciprocal > 0 else np.zeros(n, dtype=bool),
