@@ -371,6 +371,16 @@ class DeadlockOptions:
         A congestion-aware route that would be the slowest of all (its free-flow time above every
         other robot's) is re-planned with the congestion weight halved until it is not, down to the
         shortest route (:func:`bvcnav.navigation.congestion.assign_routes`).
+    head_on_stall_steps : int
+        Two robots in contact, each pressing on the other with opposing headings, both stalled for
+        this many steps, are flagged stuck at once and both start the right-hand detour
+        (:mod:`bvcnav.navigation.head_on`; 0: off, they wait for ``stall_steps``).
+    head_on_gap_steps : float, units of max_speed * dt
+        Contact for the head-on rule and the detour release: centre distance below
+        ``2 r_s + head_on_gap_steps * max_speed * dt`` (>= 0).
+    detour_release : bool
+        A right-hand detour ends as soon as the robot presses on no robot in contact (its line
+        ahead is open) instead of after its ``detour_steps`` (:mod:`bvcnav.navigation.head_on`).
     """
 
     right_hand: bool = True
@@ -464,6 +474,10 @@ class DeadlockOptions:
     route_sight_rs: float = 0.5
     route_detour_bound: bool = False
     route_slowest_bound: bool = True
+    # Head-on stalls: flagged after head_on_stall_steps; detours end once the way ahead is open (head_on.py).
+    head_on_stall_steps: int = 0
+    head_on_gap_steps: float = 0.5
+    detour_release: bool = False
 
     def __post_init__(self):
         for f in fields(self):
@@ -560,6 +574,8 @@ class DeadlockOptions:
         _require(self, "give_way_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "fleet_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "route_sight_rs", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "head_on_stall_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
+        _require(self, "head_on_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
 
     @property
     def resolution(self) -> bool:
@@ -1147,6 +1163,10 @@ class Navigator:
         self.deadlock_events += int(events)
         if not opt.resolution:
             return
+        # not with a center region: robots converge on it on purpose and jam there (measured on
+        # circle(): 364 -> 495 steps with these rules, 563 with them in phase 2 only)
+        if (opt.head_on_stall_steps > 0 or opt.detour_release) and sc.center is None:
+            self._head_on_pass(after, nominal, flagged)
         trigger = flagged if opt.resolve_livelock else self.stuck
         if not trigger.any():
             return
@@ -1184,6 +1204,29 @@ class Navigator:
         self._way_rows = len(mw.rows)
 
     # ------------------------------------------------------------ resolution
+
+    def _head_on_pass(self, p: np.ndarray, nominal: np.ndarray, flagged: np.ndarray) -> None:
+        """Flag head-on stalls early and end right-hand detours whose way ahead is open (:mod:`.head_on`)."""
+        from .head_on import head_on_state
+
+        sc, opt = self.scenario, self.options
+        step = sc.max_speed * sc.dt
+        idle = self._reached | self._holding | self._aside
+        radii = None if sc.radii is None else sc.robot_radii
+        rs = sc.safety_radius if radii is None else float(np.min(radii))
+        early, free = head_on_state(
+            p, nominal, self.stall_count, self.detour_left, idle,
+            contact=2 * rs + opt.head_on_gap_steps * step, min_stall=opt.head_on_stall_steps, radii=radii,
+        )  # fmt: skip
+        if opt.head_on_stall_steps > 0 and early.any():
+            new = early & ~flagged
+            self.deadlock_events += int(new.sum())
+            self.ever_stuck |= early
+            self.stall_count[early] = np.maximum(self.stall_count[early], opt.stall_steps)
+        if opt.detour_release:
+            done = free & ~idle & self.rotating & (self.detour_left > 0) & np.isnan(self.waypoint[:, 0])
+            if done.any():
+                self.detour_left[done] = 0
 
     def _start_resolution(self, idx: np.ndarray, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
         """Start detours for flagged robots ``idx`` and make blockers yield."""
