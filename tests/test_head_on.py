@@ -7,7 +7,8 @@ from hypothesis import strategies as st
 
 from bvcnav import DeadlockOptions, Scenario, Simulator, scenarios, simulate
 from bvcnav.navigation.head_on import head_on_state
-from stepchecks import assert_steps_stay_in_cells
+
+from .stepchecks import assert_steps_stay_in_cells
 
 HEAD_ON = DeadlockOptions(head_on_stall_steps=2, detour_release=True)
 
