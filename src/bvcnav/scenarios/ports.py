@@ -31,8 +31,9 @@ __all__ = ["menge_4square", "menge_circle", "crowdnav_circle", "crowdnav_square"
 #: Menge 4square: per-group radius (m) and preferred speed (m/s); group 4 is ``r 0.35, 0.75 m/s``.
 _SQUARE_RADII = (0.2, 0.2, 0.2, 0.35)
 _SQUARE_SPEEDS = (1.34, 1.34, 1.34, 0.75)
-#: CrowdNav's rejection distance beyond 2 r (``discomfort_dist``), m.
-_CROWDNAV_DISCOMFORT = 0.2
+#: CrowdNav's humans: radius (m) and the rejection distance ``2 r + discomfort_dist`` (m).
+_CROWDNAV_RADIUS = 0.3
+_CROWDNAV_MIN_DIST = 2 * _CROWDNAV_RADIUS + 0.2
 _MAX_DRAWS = 10_000
 
 
@@ -136,6 +137,20 @@ def _rejection(draw, n: int, min_dist: float, name: str) -> tuple[np.ndarray, np
     return np.asarray(starts), np.asarray(goals)
 
 
+def _crowdnav_scenario(name: str, starts: np.ndarray, goals: np.ndarray, max_steps: int) -> Scenario:
+    """CrowdNav's humans: radius 0.3 m, 1 m/s, dt 0.25 s; goal tolerance 0.05 m."""
+    return Scenario(
+        name=name,
+        starts=starts,
+        goals=goals,
+        dt=0.25,
+        safety_radius=_CROWDNAV_RADIUS,
+        max_speed=1.0,
+        goal_tolerance=0.05,
+        max_steps=max_steps,
+    )
+
+
 def crowdnav_circle(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
     """CrowdNav's ``circle_crossing``: humans near a 4 m circle go to the mirrored point.
 
@@ -154,24 +169,15 @@ def crowdnav_circle(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
     n = builtin_count(n, "n")
     check_run_size(n, max_steps)
     rng = np.random.default_rng(seed)
-    r, v, radius = 0.3, 1.0, 4.0
+    v, radius = 1.0, 4.0
 
     def draw():
         a = rng.uniform(0.0, 2 * np.pi)
         s = radius * np.array([np.cos(a), np.sin(a)]) + (rng.random(2) - 0.5) * v
         return s, -s, True
 
-    starts, goals = _rejection(draw, n, 2 * r + _CROWDNAV_DISCOMFORT, "crowdnav_circle")
-    return Scenario(
-        name="crowdnav_circle",
-        starts=starts,
-        goals=goals,
-        dt=0.25,
-        safety_radius=r,
-        max_speed=v,
-        goal_tolerance=0.05,
-        max_steps=max_steps,
-    )
+    starts, goals = _rejection(draw, n, _CROWDNAV_MIN_DIST, "crowdnav_circle")
+    return _crowdnav_scenario("crowdnav_circle", starts, goals, max_steps)
 
 
 def crowdnav_square(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
@@ -192,7 +198,7 @@ def crowdnav_square(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
     n = builtin_count(n, "n")
     check_run_size(n, max_steps)
     rng = np.random.default_rng(seed)
-    r, v, width = 0.3, 1.0, 10.0
+    width = 10.0
 
     def draw():
         sign = -1.0 if rng.random() > 0.5 else 1.0
@@ -200,17 +206,8 @@ def crowdnav_square(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
         g = np.array([rng.random() * width * 0.5 * -sign, (rng.random() - 0.5) * width])
         return s, g, False
 
-    starts, goals = _rejection(draw, n, 2 * r + _CROWDNAV_DISCOMFORT, "crowdnav_square")
-    return Scenario(
-        name="crowdnav_square",
-        starts=starts,
-        goals=goals,
-        dt=0.25,
-        safety_radius=r,
-        max_speed=v,
-        goal_tolerance=0.05,
-        max_steps=max_steps,
-    )
+    starts, goals = _rejection(draw, n, _CROWDNAV_MIN_DIST, "crowdnav_square")
+    return _crowdnav_scenario("crowdnav_square", starts, goals, max_steps)
 
 
 PORT_BUILTINS = {
