@@ -249,14 +249,57 @@ def _offset_one(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon):
     return best
 
 
+@njit(cache=True, inline="always")
+def _angle_conflict(i, a, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, t_cut):
+    """First conflict time of robot ``i`` stepping ``R(-a) s_i`` (``inf`` if none; stops at ``<= t_cut``)."""
+    sx, sy = steps[i, 0], steps[i, 1]
+    cx = cos_a[a] * sx + sin_a[a] * sy  # R(-a) s_i
+    cy = -sin_a[a] * sx + cos_a[a] * sy
+    t_min = np.inf
+    for kk in range(count):
+        j = nb[kk]
+        dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+        if nb_turns[kk]:  # j applies the same rule: it turns its nominal step by a too
+            rx = cos_a[a] * steps[j, 0] + sin_a[a] * steps[j, 1] - cx
+            ry = -sin_a[a] * steps[j, 0] + cos_a[a] * steps[j, 1] - cy
+        else:
+            rx, ry = vel[j, 0] - cx, vel[j, 1] - cy
+        dd, dr, rr = dx * dx + dy * dy, dx * rx + dy * ry, rx * rx + ry * ry
+        if dd < c2:
+            t = 0.0 if dr < 0 else np.inf  # already too close: a conflict now if still closing
+        else:
+            t = np.inf
+            disc = dr * dr - rr * (dd - c2)
+            if disc > 0 and rr > 0:
+                t1 = (-dr - np.sqrt(disc)) / rr
+                if 0 <= t1 <= horizon:
+                    t = t1
+        t_min = min(t_min, t)
+        if t_min <= t_cut:
+            break
+    return t_min
+
+
+@njit(cache=True, inline="always")
+def _penalty(t_min, turn, horizon, w):
+    """RVO penalty ``w / t + turn`` of a first conflict time ``t_min`` (no term beyond ``horizon``; ``inf`` now)."""
+    if t_min > horizon:
+        return turn
+    if t_min > 0:
+        return turn + w / t_min
+    return np.inf
+
+
 @njit(cache=True)
-def _offset_one_penalised(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, w, nb_turns):
+def _offset_one_penalised(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, w, nb_turns, keep=-1, hysteresis=0.0):
     """Index of robot ``i``'s angle of least RVO penalty ``w / t(a) + |s_i - R(-a) s_i|``.
 
     ``t(a)`` is the first conflict time of angle ``a`` (as in :func:`_offset_one`;
     none within the horizon: no conflict term); ties go to the smallest angle.
     Neighbours ``nb[kk]`` with ``nb_turns[kk]`` move at ``R(-a) s_j`` (they apply
-    the same rule), the others at their last step ``w_j``.
+    the same rule), the others at their last step ``w_j``. Hysteresis: with
+    ``keep >= 0`` (the previous step's index) that angle stays unless the best
+    penalty is lower than its own by more than ``hysteresis`` (m).
     """
     sx, sy = steps[i, 0], steps[i, 1]
     s_len = np.sqrt(sx * sx + sy * sy)
@@ -266,41 +309,67 @@ def _offset_one_penalised(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon
         turn = s_len * np.sqrt(max(2.0 * (1.0 - cos_a[a]), 0.0))
         if turn >= best_cost:
             break  # the turn alone costs more: larger angles cannot win
-        cx = cos_a[a] * sx + sin_a[a] * sy  # R(-a) s_i
-        cy = -sin_a[a] * sx + cos_a[a] * sy
         # a conflict before t_cut costs at least best_cost: this angle cannot win
         t_cut = w / (best_cost - turn) if best_cost < np.inf else 0.0
-        t_min = np.inf
-        for kk in range(count):
-            j = nb[kk]
-            dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
-            if nb_turns[kk]:  # j applies the same rule: it turns its nominal step by a too
-                rx = cos_a[a] * steps[j, 0] + sin_a[a] * steps[j, 1] - cx
-                ry = -sin_a[a] * steps[j, 0] + cos_a[a] * steps[j, 1] - cy
-            else:
-                rx, ry = vel[j, 0] - cx, vel[j, 1] - cy
-            dd, dr, rr = dx * dx + dy * dy, dx * rx + dy * ry, rx * rx + ry * ry
-            if dd < c2:
-                t = 0.0 if dr < 0 else np.inf  # already too close: a conflict now if still closing
-            else:
-                t = np.inf
-                disc = dr * dr - rr * (dd - c2)
-                if disc > 0 and rr > 0:
-                    t1 = (-dr - np.sqrt(disc)) / rr
-                    if 0 <= t1 <= horizon:
-                        t = t1
-            t_min = min(t_min, t)
-            if t_min <= t_cut:
-                break
-        if t_min > horizon:
-            cost = turn
-        elif t_min > 0:
-            cost = turn + w / t_min
-        else:
-            cost = np.inf
+        t_min = _angle_conflict(i, a, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, t_cut)
+        cost = _penalty(t_min, turn, horizon, w)
         if cost < best_cost:
             best, best_cost = a, cost
+    if keep >= 0 and keep != best and best_cost < np.inf:
+        turn = s_len * np.sqrt(max(2.0 * (1.0 - cos_a[keep]), 0.0))
+        t_min = _angle_conflict(i, keep, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, 0.0)
+        if _penalty(t_min, turn, horizon, w) <= best_cost + hysteresis:
+            return keep
     return best
+
+
+@njit(cache=True)
+def _behind_side(i, p, steps, vel, nb, count, c2, horizon, cos_cross):
+    """Which way robot ``i`` turns to pass behind a crossing neighbour: ``(side, j)``.
+
+    ``j`` is the neighbour of ``i``'s earliest predicted conflict (straight on,
+    at the current velocities), if it crosses ``i``'s line (``|cos|`` of the
+    angle between ``s_i`` and ``w_j`` at most ``cos_cross``) and reaches the
+    crossing point of the two lines first. The side of its velocity obstacle
+    that passes behind it is the side ``j`` comes from: ``side = -1``
+    (counter-clockwise) if ``j`` moves to ``i``'s right, else ``+1`` (the
+    right offset's own side). ``(1, -1)``: no such neighbour.
+    """
+    sx, sy = steps[i, 0], steps[i, 1]
+    s2 = sx * sx + sy * sy
+    if not s2 > 0:
+        return 1, -1
+    first, t_first = -1, np.inf
+    for kk in range(count):
+        j = nb[kk]
+        dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+        rx, ry = vel[j, 0] - sx, vel[j, 1] - sy
+        dd, dr, rr = dx * dx + dy * dy, dx * rx + dy * ry, rx * rx + ry * ry
+        if dd < c2:
+            t = 0.0 if dr < 0 else np.inf
+        else:
+            t = np.inf
+            disc = dr * dr - rr * (dd - c2)
+            if disc > 0 and rr > 0:
+                t1 = (-dr - np.sqrt(disc)) / rr
+                if 0 <= t1 <= horizon:
+                    t = t1
+        if t < t_first:
+            first, t_first = j, t
+    if first < 0:
+        return 1, -1
+    wx, wy = vel[first, 0], vel[first, 1]
+    w2 = wx * wx + wy * wy
+    cross = sx * wy - sy * wx  # > 0: j moves to i's left
+    if not w2 > 0 or abs(sx * wx + sy * wy) > cos_cross * np.sqrt(s2 * w2):
+        return 1, -1  # standing, or not crossing (head on or alongside: the right offset's case)
+    # the lines p_i + t s_i and p_j + u w_j meet at t = cross(d, w) / cross(s, w), u = cross(d, s) / cross(s, w)
+    dx, dy = p[first, 0] - p[i, 0], p[first, 1] - p[i, 1]
+    t_i = (dx * wy - dy * wx) / cross
+    u_j = (dx * sy - dy * sx) / cross
+    if not u_j < t_i:
+        return 1, -1  # i reaches the crossing first: it passes in front
+    return (-1 if cross < 0 else 1), first
 
 
 @njit(cache=True)
@@ -328,34 +397,55 @@ def _offset_range(
     margin,
     turns,
     recip_margin,
+    rules,
 ):
-    """Angle index of active robots ``lo..hi-1`` (``horizons[m]``: active robot ``m``'s look-ahead, steps).
+    """Signed angle index of active robots ``lo..hi-1`` (``horizons[m]``: active robot ``m``'s look-ahead, steps).
 
     Neighbours ``j`` with ``rank[j] < rank[i] - margin`` give way to ``i`` and are not its conflicts;
     with a penalty ``w > 0``, those with ``turns[j]`` and ``|rank[j] - rank[i]| <= recip_margin`` turn with it.
+    ``rules = (prev, hysteresis, behind, cos_cross, group, centre, group_r2)`` (module docstring,
+    "Hysteresis and crossing neighbours"): ``prev`` (N,) each robot's previous signed index;
+    ``group`` (N,) robots on roundabouts of centre ``centre`` (N, 2): two of them with centres
+    closer than ``sqrt(group_r2)`` are one symmetric crowd, no conflict of each other's.
+    A negative index ``-a`` is the angle ``a`` counter-clockwise (passing behind a crossing neighbour).
     """
+    prev, hysteresis, behind, cos_cross, group, centre, group_r2 = rules
     nb_d2 = np.empty(k)
     nb_j = np.empty(k, dtype=np.int64)
     nb_turns = np.zeros(k, dtype=np.bool_)
+    sin_ccw = -sin_a  # R(+a): the counter-clockwise candidates
     gx_max, gy_max = grid[0].max(), grid[1].max()  # the cells of the robots are 0..gx_max, 0..gy_max
     for m in range(lo, hi):
         i = idx[m]
         count = _nearest(i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j)
-        if margin < np.inf:  # keep the neighbours that do not give way, in order
+        side, jb = 1, -1
+        if behind and w[i] > 0:  # before the priority filter: a crossing neighbour ahead is a conflict
+            side, jb = _behind_side(i, p, steps, vel, nb_j, count, c2, horizons[m], cos_cross)
+        if margin < np.inf or group[i]:  # keep the neighbours that do not give way, in order
             kept = 0
             for kk in range(count):
                 j = nb_j[kk]
-                if rank[j] >= rank[i] - margin:
-                    nb_j[kept] = j
-                    kept += 1
+                if j != jb and margin < np.inf and rank[j] < rank[i] - margin:
+                    continue
+                if group[i] and group[j]:
+                    gx, gy = centre[j, 0] - centre[i, 0], centre[j, 1] - centre[i, 1]
+                    if gx * gx + gy * gy < group_r2:
+                        continue  # the same roundabout: its paths already keep them apart
+                nb_j[kept] = j
+                kept += 1
             count = kept
         for kk in range(count):  # reciprocal: active neighbours of i's rank (within the margin) turn with it
             j = nb_j[kk]
             nb_turns[kk] = turns[j] and abs(rank[j] - rank[i]) <= recip_margin
         if w[i] > 0:
-            choice[m] = _offset_one_penalised(
-                i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m], w[i], nb_turns
+            keep = -1
+            if hysteresis > 0 and (prev[i] == 0 or (prev[i] > 0) == (side > 0)):
+                keep = abs(prev[i])
+            sn = sin_a if side > 0 else sin_ccw
+            a = _offset_one_penalised(
+                i, p, steps, vel, nb_j, count, cos_a, sn, c2, horizons[m], w[i], nb_turns, keep, hysteresis
             )
+            choice[m] = side * a
         else:
             choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m])
 
@@ -391,8 +481,9 @@ def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
 
 @njit(cache=True)
 def _offset_kernel(
-    idx, p, steps, vel, k, cos_a, sin_a, clearance, horizons, n_buckets, choice, w, rank, margin, turns, recip_margin
-):
+    idx, p, steps, vel, k, cos_a, sin_a, clearance, horizons, n_buckets, choice, w, rank, margin, turns, recip_margin,
+    rules,
+):  # fmt: skip
     """Angle index of every active robot ``idx``: its k nearest neighbours, then :func:`_offset_one`."""
     reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets)
     c2 = clearance * clearance
@@ -420,6 +511,7 @@ def _offset_kernel(
         margin,
         turns,
         recip_margin,
+        rules,
     )
 
 
@@ -441,6 +533,7 @@ def _offset_kernel_threaded(
     margin,
     turns,
     recip_margin,
+    rules,
     chunks,
 ):
     """:func:`_offset_kernel` over ``chunks`` contiguous blocks of active robots, one per thread."""
@@ -473,6 +566,7 @@ def _offset_kernel_threaded(
             margin,
             turns,
             recip_margin,
+            rules,
         )
 
 
@@ -498,6 +592,12 @@ def right_offset_angles(
     rank: np.ndarray | None = None,
     rank_margin: float = np.inf,
     reciprocal: float = 0.0,
+    previous: np.ndarray | None = None,
+    hysteresis: float = 0.0,
+    behind_deg: float = 0.0,
+    group: np.ndarray | None = None,
+    centres: np.ndarray | None = None,
+    group_radius: float = 0.0,
 ) -> np.ndarray:
     """Clockwise offset angle of each robot's target (module docstring), rad.
 
@@ -532,15 +632,33 @@ def right_offset_angles(
         reciprocal`` (every active neighbour without ``rank``) is predicted to turn
         its own step ``s_j`` by the same candidate angle (module docstring,
         "Crowds"); 0: neighbours keep their last step ``w_j``.
+    previous : (N,) array, rad, optional
+        Each robot's angle of the previous step (signed as returned), for ``hysteresis``.
+    hysteresis : float, m
+        With ``penalty > 0``: a robot keeps its previous angle unless another
+        candidate's penalty is lower by more than this (module docstring,
+        "Hysteresis and crossing neighbours"); 0: off.
+    behind_deg : float, degrees
+        With ``penalty > 0`` and ``> 0``: a robot whose earliest conflict is a
+        neighbour crossing its line at more than this angle (and less than
+        ``180 - behind_deg``), which reaches the crossing first, takes the
+        candidate angles on the side that passes behind it (counter-clockwise,
+        negative, when it moves to the robot's right); 0: off.
+    group : (N,) bool array, optional
+        Robots on roundabout paths; two of them whose ``centres`` (N, 2), m,
+        are closer than ``group_radius`` (m) follow one roundabout and are no
+        conflict of each other's.
+    centres : (N, 2) array, m, optional
+    group_radius : float, m
 
     Returns
     -------
-    (N,) array, rad (>= 0, clockwise)
+    (N,) array, rad (> 0 clockwise; < 0 counter-clockwise, only with ``behind_deg``)
     """
     n = len(np.asarray(positions))
     return _run_offset(
         positions, steps, velocities, active, np.full(n, float(horizon)), clearance, max_angle, n_angles, k_neighbours,
-        penalty, rank, rank_margin, reciprocal,
+        penalty, rank, rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius,
     )  # fmt: skip
 
 
@@ -565,6 +683,12 @@ def _run_offset(
     rank,
     margin,
     reciprocal=0.0,
+    previous=None,
+    hysteresis=0.0,
+    behind_deg=0.0,
+    group=None,
+    centres=None,
+    group_radius=0.0,
 ):
     """The offset kernels for robots ``active`` with look-ahead ``horizons[i]`` (steps); (N,) angles, rad."""
     p = np.asarray(positions, dtype=float)
@@ -593,14 +717,32 @@ def _run_offset(
         np.inf if rank is None else float(margin),
         np.ascontiguousarray(active, dtype=bool) if reciprocal > 0 else np.zeros(n, dtype=bool),
         float(reciprocal),
+        _rules(n, max_angle, n_angles, previous, hysteresis, behind_deg, group, centres, group_radius),
     )
     chunks = n_chunks(len(idx))
     if chunks == 1:
         _offset_kernel(*args)
     else:
         _offset_kernel_threaded(*args, chunks)
-    out[idx] = angles[choice]
+    out[idx] = angles[np.abs(choice)]
+    ccw = choice < 0
+    if ccw.any():
+        out[idx[ccw]] *= -1.0
     return out
+
+
+def _rules(n, max_angle, n_angles, previous, hysteresis, behind_deg, group, centres, group_radius) -> tuple:
+    """The ``rules`` tuple of :func:`_offset_range` (hysteresis, behind, roundabout groups)."""
+    if previous is None or not hysteresis > 0:
+        prev = np.zeros(n, dtype=np.int64)
+    else:  # the previous angles as signed candidate indices
+        da = max_angle / n_angles if n_angles > 0 and max_angle > 0 else 1.0
+        prev = np.rint(np.asarray(previous, dtype=float) / da).astype(np.int64)
+        prev = np.clip(prev, -n_angles, n_angles)
+    grouped = np.zeros(n, dtype=bool) if group is None else np.ascontiguousarray(group, dtype=bool)
+    c = np.zeros((n, 2)) if centres is None else np.ascontiguousarray(centres, dtype=float)
+    cos_cross = float(np.cos(np.deg2rad(behind_deg))) if behind_deg > 0 else 1.0
+    return (prev, float(hysteresis), bool(behind_deg > 0), cos_cross, grouped, c, float(group_radius) ** 2)
 
 
 def right_offset_angles_until(
@@ -618,6 +760,12 @@ def right_offset_angles_until(
     rank: np.ndarray | None = None,
     rank_margin: float = np.inf,
     reciprocal: float = 0.0,
+    previous: np.ndarray | None = None,
+    hysteresis: float = 0.0,
+    behind_deg: float = 0.0,
+    group: np.ndarray | None = None,
+    centres: np.ndarray | None = None,
+    group_radius: float = 0.0,
 ) -> np.ndarray:
     """:func:`right_offset_angles` with a look-ahead per robot.
 
@@ -634,6 +782,8 @@ def right_offset_angles_until(
     horizons : (N,) array, steps
     clearance, max_angle, n_angles, k_neighbours, penalty, rank, rank_margin, reciprocal
         As for :func:`right_offset_angles`.
+    previous, hysteresis, behind_deg, group, centres, group_radius
+        As for :func:`right_offset_angles`.
 
     Returns
     -------
@@ -641,7 +791,7 @@ def right_offset_angles_until(
     """
     return _run_offset(
         positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours, penalty, rank,
-        rank_margin, reciprocal,
+        rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius,
     )  # fmt: skip
 
 

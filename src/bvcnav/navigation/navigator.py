@@ -346,6 +346,23 @@ class DeadlockOptions:
         nominal step by the same candidate angle (it applies the same rule), as
         reciprocal velocity obstacles do; a small shared turn then resolves a
         symmetric head-on conflict early (0: neighbours keep their last step).
+    offset_hysteresis_steps : float, units of max_speed * dt
+        With ``offset_penalty_steps > 0``: a robot keeps its previous offset
+        angle unless another candidate's penalty is lower by more than this
+        (no 0 / 60 degree toggling from one step to the next); 0: off.
+    offset_behind_deg : float, degrees
+        With ``offset_penalty_steps > 0``: a robot whose earliest predicted
+        conflict is a neighbour crossing its line at more than this angle (and
+        less than ``180 -`` it), which reaches the crossing first, turns to the
+        side of that neighbour's velocity obstacle that passes behind it
+        (counter-clockwise if it moves to the robot's right); the neighbour is
+        a conflict whatever its priority. 0: off.
+    offset_on_paths : bool
+        Robots on roundabout paths take the right offset too, looking
+        ``offset_horizon_steps`` ahead along their carrot; robots on a
+        roundabout whose centre is within the via-point crowd clearance of
+        theirs (one symmetric crowd, already spaced by the paths) are no
+        conflict of each other's.
     give_way : bool
         Routed robots in contact whose targets point at each other (:mod:`bvcnav.navigation.give_way`):
         side by side, the one with the shorter remaining route aims straight at the other (its cell
@@ -466,6 +483,10 @@ class DeadlockOptions:
     offset_penalty_steps: float = 2.0
     offset_priority_steps: float = 10.0
     offset_reciprocal_steps: float = 0.5
+    # The right offset: hysteresis, crossing neighbours passed behind, roundabout followers (flow).
+    offset_hysteresis_steps: float = 0.0
+    offset_behind_deg: float = 0.0
+    offset_on_paths: bool = False
     # Routed robots in contact whose targets cross: one gives way side by side, both keep right head on.
     give_way: bool = True
     give_way_gap_steps: float = 0.5
@@ -563,8 +584,10 @@ class DeadlockOptions:
             "passage_queue_side_rs",
             "offset_penalty_steps",
             "offset_reciprocal_steps",
+            "offset_hysteresis_steps",
         ):
             _require(self, name, _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "offset_behind_deg", _finite_number, lambda v: 0 <= v < 90, "a number in [0, 90)")
         _require(self, "offset_priority_steps", _number, lambda v: v >= 0, "a number >= 0 (inf: off)")
         for name in ("lane_min_width_rs", "lane_max_width_rs", "lane_min_aspect", "lane_look_steps"):
             _require(self, name, _finite_number, lambda v: v > 0, "a finite number > 0")
@@ -741,6 +764,8 @@ class Navigator:
             k_neighbours=options.offset_neighbours,
             rank_margin=options.offset_priority_steps * scenario.max_speed * scenario.dt,
             reciprocal=options.offset_reciprocal_steps * scenario.max_speed * scenario.dt,
+            hysteresis=options.offset_hysteresis_steps * scenario.max_speed * scenario.dt,
+            behind_deg=float(options.offset_behind_deg),
         )
         self._way_rows = 0  # robots with a make-way point this step
 
@@ -947,6 +972,7 @@ class Navigator:
     def _offset_targets(self, p: np.ndarray, nominal: np.ndarray, free: np.ndarray) -> np.ndarray | None:
         """Targets with the predictive right offset (:mod:`.flow`) for robots ``free``, or None if off."""
         opt = self.options
+        prev = self.offset_angle.copy() if opt.offset_hysteresis_steps > 0 else None  # the previous step's angles
         self.offset_angle[:] = 0.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
@@ -963,6 +989,15 @@ class Navigator:
             float(self._offset_clearance), float(sc.max_speed * sc.dt), float(opt.offset_horizon_steps),
             no_flags if sc.center is None else self.goal_phase, 0.0 if sc.center is None else float(sc.center.radius),
         )  # fmt: skip
+        group = centres = None
+        if opt.offset_on_paths and self._path_active.any():  # roundabout followers (flow, "Hysteresis ...")
+            assert self.paths is not None
+            on = self._path_active & free & ~self._reached
+            left = (self.paths.length - self._path_sigma) / (sc.max_speed * sc.dt)
+            active = active | on
+            horizons = np.where(on, np.minimum(opt.offset_horizon_steps, np.maximum(left, 0.0)), horizons)
+            n_active = int(active.sum())
+            group, centres = self._path_active, self.paths.centre
         if n_active == 0:
             return None
         if sc.speeds is not None:  # a mixed fleet: each robot predicted at its own speed (navigation.fleet)
@@ -985,14 +1020,25 @@ class Navigator:
         # center region's centre (phase 1, a certain conflict) keep the decisive smallest free angle
         w = opt.offset_penalty_steps * sc.max_speed * sc.dt
         penalty = w if sc.center is None else np.where(self.goal_phase, w, 0.0)
+        rules = dict(previous=prev, group=group, centres=centres, group_radius=getattr(self, "_via_clearance", 0.0))
         if seen is None:
-            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty)
+            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty, **rules)
         else:
             q, sq, vq, aq, hq = compact_rows(seen, p, steps, self.velocity, active, horizons)
             rq = None if rank is None else rank[seen]
-            a[seen] = self._offset_angles(q, sq, vq, aq, hq, rank=rq, penalty=np.broadcast_to(penalty, len(p))[seen])
+            sub = {k: (v[seen] if isinstance(v, np.ndarray) else v) for k, v in rules.items()}
+            a[seen] = self._offset_angles(
+                q, sq, vq, aq, hq, rank=rq, penalty=np.broadcast_to(penalty, len(p))[seen], **sub
+            )
         self.offset_angle[:] = a
-        return offset_rotate(p, np.asarray(nominal, dtype=float), rel, a)  # None if no target turned
+        out = offset_rotate(p, np.asarray(nominal, dtype=float), rel, a)  # None if no target turned clockwise
+        ccw = a < 0  # passing behind a crossing neighbour (offset_behind_deg): counter-clockwise
+        if ccw.any():
+            out = np.array(nominal, dtype=float) if out is None else out
+            c, s = np.cos(a[ccw]), np.sin(a[ccw])
+            r = rel[ccw]
+            out[ccw] = p[ccw] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
+        return out
 
     def _offset_angles(
         self,
@@ -1003,10 +1049,11 @@ class Navigator:
         horizons: np.ndarray,
         rank: np.ndarray | None = None,
         penalty: float | np.ndarray = 0.0,
+        **rules,
     ) -> np.ndarray:
         """(M,) clockwise offset angles of robots ``p`` (the robots seen as conflicts), rad."""
         opt = self.options
-        kw = dict(self._offset_kw, penalty=penalty, rank=rank)
+        kw = dict(self._offset_kw, penalty=penalty, rank=rank, **rules)
         if opt.offset_until_target:
             return right_offset_angles_until(p, steps, velocity, active, horizons, **kw)
         return right_offset_angles(p, steps, velocity, active, horizon=opt.offset_horizon_steps, **kw)
