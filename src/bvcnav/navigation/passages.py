@@ -387,6 +387,12 @@ class PassageRule:
         self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
         # no-file mode: the head waiter of each side waits on deck, right at the mouth beside the exit strip
         self._deck = [self._make_deck(p, free) for p in self.passages] if deck and not self.queue else None
+        if self._deck is not None:  # parking slots keep 2 r_s + step from the deck (a robot on it is parked too)
+            for slots, dk in zip(self._slots, self._deck):
+                for d in (1, -1):
+                    if dk[d] is not None:
+                        keep = np.hypot(*(slots[d] - dk[d]).T) >= 2 * unit + step
+                        slots[d] = slots[d][keep] if keep.any() else slots[d]
         self._deck_clear = np.ones((P, 2), dtype=bool)  # per direction +1, -1
         # first-come turns count robots that queued within a switch of the other side's first waiter as
         # no later: a switch costs the time the last passer needs to clear the far mouth and the other
@@ -565,9 +571,8 @@ class PassageRule:
                     if len(w):
                         slots = self._slots[q][side]
                         deck = None if self._deck is None else self._deck[q][side]
-                        if deck is not None and clear[(1 - side) // 2]:  # the head (first come, then nearest) on deck
-                            key = np.where(self.waiting[w] == q, self.joined[w], np.iinfo(np.int64).max)
-                            head = w[np.lexsort((np.abs(s[w]), key))[0]]
+                        if deck is not None and clear[(1 - side) // 2]:  # the waiter nearest the deck moves up
+                            head = w[np.argmin(np.hypot(*(x[w] - deck).T))]
                             self.slot[head] = deck
                             w = w[w != head]
                         order = w[np.argsort(np.abs(s[w]))]
@@ -588,6 +593,11 @@ class PassageRule:
             deck = self._deck[q][d]
             if deck is not None and len(moving):
                 out[k] = bool((np.hypot(*(x[moving] - deck).T) >= 2 * self.unit + self.step).all())
+                # an admitted robot still behind the deck (further from the staging point) would find the
+                # next head moved up into its way
+                ahead = moving[self.direction[moving] == d]
+                stage = self._stage[q, k]
+                out[k] &= bool((np.hypot(*(x[ahead] - stage).T) < np.hypot(*(deck - stage))).all())
         return out
 
     def _head(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, grant: np.ndarray, mine: np.ndarray):
@@ -597,6 +607,12 @@ class PassageRule:
         if (mine & ~self.staged).any():
             return out
         g = np.flatnonzero(grant)
+        if self._deck is not None:
+            # on deck: the robot nearest the staging point goes (the one on deck, or whoever is ahead of it:
+            # admitting one behind another waiter would send it through the waiter)
+            stage = self._stage[q, (1 - self.direction[g]) // 2]
+            out[g[np.argmin(np.hypot(*(x[g] - stage).T))]] = True
+            return out
         key = np.where(self.waiting[g] == q, self.joined[g], np.iinfo(np.int64).max)
         out[g[np.lexsort((np.abs(s[g]), key))[0]]] = True
         return out
