@@ -510,6 +510,8 @@ class PassageRule:
             self.admitted[done] = -1
             mine &= ~done
             self._mark_staged(q, p, x, s, mine)
+            swapped = self._hand_over(q, x, mine, uses)
+            mine = self.admitted == q
             # requests
             near = uses & (np.abs(s) <= p.half_length + self._approach) & (self.admitted < 0)
             d = np.where(s < 0, 1, -1)
@@ -564,7 +566,8 @@ class PassageRule:
             # a deck is clear once no admitted robot still on its way into line is within 2 r_s + step of it
             # (the previous head has left it: the next one moving up does not block its way to the mouth)
             clear = self._decks_clear(q, x)
-            if not self.queue and (new.any() or (wait.any() and grant.any()) or (clear != self._deck_clear[q]).any()):
+            moved = swapped or new.any() or (wait.any() and grant.any()) or (clear != self._deck_clear[q]).any()
+            if not self.queue and moved:
                 self._deck_clear[q] = clear
                 for side in (1, -1):
                     w = np.flatnonzero(wait & (d == side))
@@ -581,6 +584,38 @@ class PassageRule:
         self.slot[self.waiting < 0] = np.nan
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
+
+    def _hand_over(self, q: int, x: np.ndarray, mine: np.ndarray, uses: np.ndarray) -> bool:
+        """On deck: an admitted robot not yet in line hands its admission to a waiter of its side that is
+        nearer the staging point (by more than a step) and within ``2 r_s + step`` of its way there; it
+        takes the waiter's place in the queue. Returns whether it did (the waiters' slots need updating).
+
+        Admission goes to the waiter nearest the staging point, but waiters still walking to their slots
+        can end up between it and the mouth; the one in the way goes first instead of blocking.
+        """
+        if self._deck is None:
+            return False
+        moving = np.flatnonzero(mine & ~self.staged)
+        if len(moving) != 1:
+            return False
+        a = int(moving[0])
+        stage = self._stage[q, (1 - self.direction[a]) // 2]
+        w = np.flatnonzero((self.waiting == q) & (self.direction == self.direction[a]) & uses & (self.admitted < 0))
+        if not len(w):
+            return False
+        ra = float(np.hypot(*(x[a] - stage)))
+        rw = np.hypot(*(x[w] - stage).T)
+        seg = stage - x[a]
+        t = np.clip((x[w] - x[a]) @ seg / max(float(seg @ seg), 1e-12), 0.0, 1.0)
+        off = np.hypot(*(x[w] - x[a] - t[:, None] * seg).T)
+        ahead = (rw + self.step < ra) & (off < 2 * self.unit + self.step)
+        if not ahead.any():
+            return False
+        b = int(w[ahead][np.argmin(rw[ahead])])
+        self.admitted[a], self.waiting[a], self.joined[a] = -1, q, self.joined[b]
+        self.admitted[b], self.waiting[b], self.staged[b] = q, -1, False
+        self.slot[b] = np.nan
+        return True
 
     def _decks_clear(self, q: int, x: np.ndarray) -> np.ndarray:
         """(2,) bool for directions +1, -1: no admitted robot of ``q`` not yet in line within ``2 r_s + step``
