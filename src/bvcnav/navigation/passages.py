@@ -510,7 +510,7 @@ class PassageRule:
             self.admitted[done] = -1
             mine &= ~done
             self._mark_staged(q, p, x, s, mine)
-            swapped = self._hand_over(q, x, mine, uses)
+            swapped = self._hand_over(q, x, mine, np.asarray(uses))
             mine = self.admitted == q
             # requests
             near = uses & (np.abs(s) <= p.half_length + self._approach) & (self.admitted < 0)
