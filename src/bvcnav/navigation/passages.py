@@ -387,12 +387,10 @@ class PassageRule:
         self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
         # no-file mode: the head waiter of each side waits on deck, right at the mouth beside the exit strip
         self._deck = [self._make_deck(p, free) for p in self.passages] if deck and not self.queue else None
-        if self._deck is not None:  # parking slots keep 2 r_s + step from the deck (a robot on it is parked too)
-            for slots, dk in zip(self._slots, self._deck):
-                for d in (1, -1):
-                    if dk[d] is not None:
-                        keep = np.hypot(*(slots[d] - dk[d]).T) >= 2 * unit + step
-                        slots[d] = slots[d][keep] if keep.any() else slots[d]
+        if self._deck is not None:
+            self._slots = [
+                self._slots_behind_deck(p, sl, dk, free) for p, sl, dk in zip(self.passages, self._slots, self._deck)
+            ]
         self._deck_clear = np.ones((P, 2), dtype=bool)  # per direction +1, -1
         # first-come turns count robots that queued within a switch of the other side's first waiter as
         # no later: a switch costs the time the last passer needs to clear the far mouth and the other
@@ -446,6 +444,31 @@ class PassageRule:
             # so test the point r_s further back and out (room there: no other wall within r_s)
             probe = pt - d * u * (p.u + p.n)
             out[d] = pt if free is None or free(probe[None])[0] else None
+        return out
+
+    def _slots_behind_deck(self, p: Passage, slots: dict, deck: dict, free) -> dict:
+        """Parking slots per direction for on-deck mode: the next waiter *in the hole*, ``2 r_s + step``
+        straight behind the deck (along the approach, at the deck's lateral offset), then the grid slots
+        ``2 r_s + step`` clear of both (a robot parked in a slot that overlaps the deck can never reach it
+        and ends up in the exit strip or in the way to the mouth).
+        """
+        gap = 2 * self.unit + self.step
+        out = {}
+        for d in (1, -1):
+            pts = slots[d]
+            if deck[d] is None:
+                out[d] = pts
+                continue
+            spots = [deck[d]]
+            hole = deck[d] - d * gap * p.u
+            if free is None or free(hole[None])[0]:
+                spots.append(hole)
+            keep = np.ones(len(pts), dtype=bool)
+            for q in spots:
+                keep &= np.hypot(*(pts - q).T) >= gap
+            out[d] = np.concatenate([np.array(spots[1:]).reshape(-1, 2), pts[keep]])
+            if not len(out[d]):
+                out[d] = pts
         return out
 
     def _make_stages(self, p: Passage, back: float, free) -> np.ndarray:
