@@ -76,8 +76,8 @@ def test_one_robot_at_a_time_enters_and_one_direction_at_a_time():
     assert batch_seen >= 2  # followers enter behind the leader (a turn is a batch)
 
 
-# (k each way, width r_s, depth m, seed) -> steps: measured 114, 60, 100 (before the throughput rules:
-# 106, 57, 165); the bound leaves 25 %
+# (k each way, width r_s, depth m, seed) -> steps: measured 104, 59, 95 with the deck (without it 114, 60,
+# 100; before the throughput rules 106, 57, 165); the bound leaves 25 % over the run without the deck
 @pytest.mark.parametrize(
     ("k", "width_rs", "length", "seed", "bound"),
     [(3, 2.5, 1.0, 11, 143), (2, 3.5, 0.6, 12, 75), (4, 3.0, 2.0, 13, 125)],
@@ -110,19 +110,16 @@ def test_door_rule_keeps_every_robot_in_its_cell(controller, k, seed, warmup, st
     assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
-def _with_deck(sim):
-    """Turn the on-deck head on for the door rule of ``sim`` (``PassageRule(deck=True)``)."""
-    rule = sim._nav.passages
-    rule._deck = [rule._make_deck(p, rule._free) for p in rule.passages]
-    return rule
+def _with_deck(sc, controller="geometric"):
+    """A simulator of ``sc`` with the on-deck head on (``DeadlockOptions.passage_door_deck``)."""
+    return bvcnav.Simulator(sc, controller, deadlock={"passage_door_deck": True})
 
 
 @pytest.mark.parametrize("width_rs", [2.5, 3.0, 3.5])
 def test_deck_is_beside_the_exit_strip_and_its_way_clears_the_corner(width_rs):
     """Deck: 2 r_s from robots leaving along the axis (within w/2 - r_s/2); the straight way from the deck
     to the mouth's centre stays r_s off the door's corner."""
-    sim = bvcnav.Simulator(_door(1, width_rs))
-    rule = _with_deck(sim)
+    rule = _with_deck(_door(1, width_rs))._nav.passages
     p = rule.passages[0]
     for d in (1, -1):
         deck = rule._deck[0][d]
@@ -136,15 +133,46 @@ def test_deck_is_beside_the_exit_strip_and_its_way_clears_the_corner(width_rs):
         assert np.hypot(*(deck + t * e - corner)) >= RS - 1e-9
 
 
-def test_deck_head_is_first_come_and_robots_finish():
-    sim = bvcnav.Simulator(_door(4, seed=5, max_steps=400))
-    rule = _with_deck(sim)
-    while not sim.done and sim.step_count < 400:
+@pytest.mark.parametrize("width_rs", [2.5, 3.0, 3.5])
+def test_parking_slots_keep_a_robot_apart_from_the_deck(width_rs):
+    """A robot parked in a slot and one on deck are 2 r_s + max_speed dt apart (neither blocks the other's
+    place)."""
+    sim = _with_deck(_door(1, width_rs))
+    rule = sim._nav.passages
+    step = rule.step
+    for d in (1, -1):
+        gap = np.hypot(*(rule._slots[0][d] - rule._deck[0][d]).T)
+        assert gap.min() >= 2 * RS + step - 1e-9
+
+
+def _check_deck_run(sim, limit):
+    """Step ``sim`` to the end; every step: one direction and at most one robot on its way into line; no
+    waiter of its side both nearer the staging point (by a step) and within 2 r_s + step of its way there."""
+    rule = sim._nav.passages
+    while not sim.done and sim.step_count < limit:
         sim.step()
         mine = rule.admitted == 0
         assert len(np.unique(rule.direction[mine])) <= 1
-        assert (mine & ~rule.staged).sum() <= 1
-    assert sim.result().metrics["success"]
+        moving = np.flatnonzero(mine & ~rule.staged)
+        assert len(moving) <= 1
+        if len(moving):
+            a = moving[0]
+            x = sim.positions
+            stage = rule._stage[0, (1 - rule.direction[a]) // 2]
+            w = np.flatnonzero((rule.waiting == 0) & (rule.direction == rule.direction[a]))
+            seg = stage - x[a]
+            t = np.clip((x[w] - x[a]) @ seg / max(seg @ seg, 1e-12), 0, 1)
+            off = np.hypot(*(x[w] - x[a] - t[:, None] * seg).T)
+            ahead = np.hypot(*(x[w] - stage).T) + rule.step < np.hypot(*(x[a] - stage))
+            assert not (ahead & (off < 2 * RS + rule.step - 1e-9)).any()
+    return sim.result().metrics
+
+
+# measured 83 and 107 steps; the limit leaves 25 %
+@pytest.mark.parametrize(("k", "width_rs", "length", "seed", "limit"), [(4, 3.0, 1.0, 5, 104), (6, 3.5, 0.6, 3, 134)])
+def test_deck_admits_one_robot_at_a_time_and_nobody_waits_in_its_way(k, width_rs, length, seed, limit):
+    m = _check_deck_run(_with_deck(_door(k, width_rs, length, seed=seed, max_steps=limit)), limit)
+    assert m["success"], m
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
@@ -161,19 +189,27 @@ def test_door_rule_with_deck_keeps_every_robot_in_its_cell(controller, k, seed, 
     x = rng.uniform(1.0, 2.8, 2 * k) * np.repeat([-1.0, 1.0], k)
     starts = np.column_stack([x, rng.uniform(-2.5, 2.5, 2 * k)])
     assume(_min_pair(starts) >= 2 * RS + 1e-3)
-    sim = bvcnav.Simulator(_door(k, starts=starts), controller)
-    _with_deck(sim)
+    sim = _with_deck(_door(k, starts=starts), controller)
     for _ in range(warmup):
         sim.step()
     assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
-# benchmarks/doors_extra.py scenes (k each way, width r_s, depth m, seed) -> steps at the defaults: measured
-# 122, 119, 114; with the deck 69, 122, 134 (and door_w3.5_d0.6_6_s3 does not finish, hence off by
-# default); the bound leaves 20 %
+# benchmarks/doors_extra.py scenes (k each way, width r_s, depth m, seed) -> steps, without the deck / with the
+# deck of round two / now (the default): 122 / 69 / 80, 119 / 122 / 120, 114 / 134 / 101; and the runs the
+# round-two deck lost: door_w3.5_d0.6_6_s3 121 / never / 107 (an admitted robot behind one parked in a slot
+# overlapping the deck), door_w3_d0.6_6_s3 113 / 187 / 102, door_w2.5_d0.6_5_s5 108 / 136 / 99. The bound
+# leaves 20 % over the larger of the runs with and without the deck
 @pytest.mark.parametrize(
     ("k", "width_rs", "length", "seed", "bound"),
-    [(3, 2.5, 1.0, 3, 147), (5, 3.5, 1.0, 3, 143), (6, 3.0, 0.6, 4, 137)],
+    [
+        (3, 2.5, 1.0, 3, 147),
+        (5, 3.5, 1.0, 3, 144),
+        (6, 3.0, 0.6, 4, 137),
+        (6, 3.5, 0.6, 3, 145),
+        (6, 3.0, 0.6, 3, 136),
+        (5, 2.5, 0.6, 5, 130),
+    ],
 )
 def test_untuned_doors_of_the_extra_benchmark_finish_within_the_measured_bound(k, width_rs, length, seed, bound):
     res = bvcnav.simulate(_door(k, width_rs, length, seed=seed, max_steps=bound))
@@ -183,10 +219,11 @@ def test_untuned_doors_of_the_extra_benchmark_finish_within_the_measured_bound(k
 
 
 def test_deadlock_option_passage_door_deck_switches_the_deck_on_and_the_run_finishes():
-    """``DeadlockOptions.passage_door_deck`` reaches the door rule; door_4 (seed 0) arrives with it."""
+    """``DeadlockOptions.passage_door_deck`` (on by default) reaches the door rule; door_4 (seed 0) arrives
+    with it."""
     sc = _door(4, seed=0)
-    sim = bvcnav.Simulator(sc, deadlock={"passage_door_deck": True})
+    sim = bvcnav.Simulator(sc)
     assert sim._nav.passages._deck is not None
-    assert bvcnav.Simulator(sc)._nav.passages._deck is None
+    assert bvcnav.Simulator(sc, deadlock={"passage_door_deck": False})._nav.passages._deck is None
     res = sim.run()
     assert res.metrics["success"] and res.metrics["collisions"] == 0

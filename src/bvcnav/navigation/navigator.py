@@ -314,8 +314,9 @@ class DeadlockOptions:
         Most robots admitted in one turn while the other side waits (0: every robot that queued
         before the other side's first waiter; first come, first served).
     passage_door_deck : bool
-        Doors without queue files: the head waiter of each side waits on deck, beside the exit strip
-        at the mouth (:meth:`.passages.PassageRule._make_deck`), instead of in the first parking slot.
+        Doors without queue files: the waiter nearest the mouth waits on deck, beside the exit strip
+        at the mouth (:meth:`.passages.PassageRule._make_deck`), the next one in the hole right behind it,
+        instead of in the first parking slots; admission goes to the waiter nearest the staging point.
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -448,7 +449,7 @@ class DeadlockOptions:
     passage_queue_gap_steps: float = 1.0
     passage_queue_side_rs: float = 1.0
     passage_queue_batch: int = 0
-    passage_door_deck: bool = False
+    passage_door_deck: bool = True
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0

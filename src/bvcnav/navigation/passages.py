@@ -68,6 +68,9 @@ mouth (it follows its route, the staging point only decides when it is in line);
 within a switch time, ``(2 half_length + exit + park) / step`` steps, of the other side's first waiter
 count as no later (a batch per side instead of alternation on a one-step difference); and the first
 row of parking slots is at least ``3 r_s + step`` back, a lane along the wall for the next passer.
+On deck (``deck=True``, the navigator's default for such doors) the waiter nearest the mouth waits
+beside the exit strip at the mouth and the next one ``2 r_s + step`` behind it; the robot nearest the
+staging point is admitted, and hands its admission to a waiter that is ahead of it and in its way.
 
 Everything here moves targets only, so safety (Zhou et al. 2017, Lemma 1)
 is untouched.
@@ -337,8 +340,10 @@ class PassageRule:
     batch : int
         Most robots per turn while the other side waits (0: no cap).
     deck : bool
-        No-file mode: the head waiter of each side waits on deck, beside the exit strip at the mouth
-        (:meth:`_make_deck`), instead of in the first parking slot.
+        No-file mode: the waiter of each side nearest the deck waits on it, beside the exit strip at the
+        mouth (:meth:`_make_deck`), the next one in the hole right behind it (:meth:`_slots_behind_deck`);
+        the waiter nearest the staging point is admitted, and an admitted robot with a waiter ahead of it
+        in its way hands its admission over (:meth:`_hand_over`).
     """
 
     def __init__(
