@@ -13,7 +13,8 @@ seeds 3-5 perturb the starts by up to 0.01 m. ``r_s`` = 0.2 m, ``v dt`` = 0.1 m.
 
 Every scene runs with the geometric BVC controller (default :class:`bvcnav.DeadlockOptions`) and with
 plain ORCA (``liveness_suite.NO_RESOLUTION``: no door rule) in the same process. Columns: steps of each,
-BVC / ORCA where both arrive, and with ``--against`` the BVC steps of a saved run.
+BVC / ORCA where both arrive, and with ``--against`` the BVC steps of a saved run (e.g. one saved with
+``--set passage_door_deck=false``, the door rule without the on-deck waiter).
 """
 
 from __future__ import annotations

@@ -531,6 +531,13 @@ class PassageRule:
         for q, p in enumerate(self.passages):
             s = (x - p.center) @ p.u
             uses = (_crosses(start, wp, p.a, p.b) & live).any(axis=1)
+            if self._deck is not None:
+                # a waiter parked beside the mouth can see its straight route to the goal pass just outside the
+                # gate (through the door's corner): it still uses the passage while that route crosses the
+                # gate's line within the parking area, ``approach`` either side (else it drops its place,
+                # walks for the door, finds it taken and queues again, step after step)
+                ga, gb = p.a - self._approach * p.n, p.b + self._approach * p.n
+                uses |= (self.waiting == q) & (_crosses(start, wp, ga, gb) & live).any(axis=1)
             # release admitted robots beyond the far mouth (or no longer using it and outside)
             mine = self.admitted == q
             out = np.abs(s) > p.half_length + self._exit
