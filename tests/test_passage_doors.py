@@ -175,6 +175,20 @@ def test_deck_admits_one_robot_at_a_time_and_nobody_waits_in_its_way(k, width_rs
     assert m["success"], m
 
 
+# door_w2.5_d0.6_1_s6 (held out): 42 steps without the deck, 69 with the first three deck rules (the waiter
+# beside the mouth dropped its place and queued again), 45 now; the bound leaves 20 % over 45
+def test_a_waiter_beside_the_mouth_keeps_its_place_until_admitted():
+    sim = _with_deck(_door(1, 2.5, 0.6, seed=6, max_steps=54))
+    rule = sim._nav.passages
+    was = np.zeros(2, dtype=bool)
+    while not sim.done and sim.step_count < 54:
+        sim.step()
+        now = rule.waiting >= 0
+        assert not (was & ~now & (rule.admitted < 0)).any()  # left the queue only by admission
+        was = now
+    assert sim.result().metrics["success"]
+
+
 @pytest.mark.parametrize("controller", CONTROLLERS)
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(
