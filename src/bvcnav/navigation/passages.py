@@ -68,6 +68,9 @@ mouth (it follows its route, the staging point only decides when it is in line);
 within a switch time, ``(2 half_length + exit + park) / step`` steps, of the other side's first waiter
 count as no later (a batch per side instead of alternation on a one-step difference); and the first
 row of parking slots is at least ``3 r_s + step`` back, a lane along the wall for the next passer.
+On deck (``deck=True``, the navigator's default for such doors) the waiter nearest the mouth waits
+beside the exit strip at the mouth and the next one ``2 r_s + step`` behind it; the robot nearest the
+staging point is admitted, and hands its admission to a waiter that is ahead of it and in its way.
 
 Everything here moves targets only, so safety (Zhou et al. 2017, Lemma 1)
 is untouched.
@@ -337,8 +340,10 @@ class PassageRule:
     batch : int
         Most robots per turn while the other side waits (0: no cap).
     deck : bool
-        No-file mode: the head waiter of each side waits on deck, beside the exit strip at the mouth
-        (:meth:`_make_deck`), instead of in the first parking slot.
+        No-file mode: the waiter of each side nearest the deck waits on it, beside the exit strip at the
+        mouth (:meth:`_make_deck`), the next one in the hole right behind it (:meth:`_slots_behind_deck`);
+        the waiter nearest the staging point is admitted, and an admitted robot with a waiter ahead of it
+        in its way hands its admission over (:meth:`_hand_over`).
     """
 
     def __init__(
@@ -387,6 +392,10 @@ class PassageRule:
         self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
         # no-file mode: the head waiter of each side waits on deck, right at the mouth beside the exit strip
         self._deck = [self._make_deck(p, free) for p in self.passages] if deck and not self.queue else None
+        if self._deck is not None:
+            self._slots = [
+                self._slots_behind_deck(p, sl, dk, free) for p, sl, dk in zip(self.passages, self._slots, self._deck)
+            ]
         self._deck_clear = np.ones((P, 2), dtype=bool)  # per direction +1, -1
         # first-come turns count robots that queued within a switch of the other side's first waiter as
         # no later: a switch costs the time the last passer needs to clear the far mouth and the other
@@ -440,6 +449,31 @@ class PassageRule:
             # so test the point r_s further back and out (room there: no other wall within r_s)
             probe = pt - d * u * (p.u + p.n)
             out[d] = pt if free is None or free(probe[None])[0] else None
+        return out
+
+    def _slots_behind_deck(self, p: Passage, slots: dict, deck: dict, free) -> dict:
+        """Parking slots per direction for on-deck mode: the next waiter *in the hole*, ``2 r_s + step``
+        straight behind the deck (along the approach, at the deck's lateral offset), then the grid slots
+        ``2 r_s + step`` clear of both (a robot parked in a slot that overlaps the deck can never reach it
+        and ends up in the exit strip or in the way to the mouth).
+        """
+        gap = 2 * self.unit + self.step
+        out = {}
+        for d in (1, -1):
+            pts = slots[d]
+            if deck[d] is None:
+                out[d] = pts
+                continue
+            spots = [deck[d]]
+            hole = deck[d] - d * gap * p.u
+            if free is None or free(hole[None])[0]:
+                spots.append(hole)
+            keep = np.ones(len(pts), dtype=bool)
+            for q in spots:
+                keep &= np.hypot(*(pts - q).T) >= gap
+            out[d] = np.concatenate([np.array(spots[1:]).reshape(-1, 2), pts[keep]])
+            if not len(out[d]):
+                out[d] = pts
         return out
 
     def _make_stages(self, p: Passage, back: float, free) -> np.ndarray:
@@ -497,6 +531,13 @@ class PassageRule:
         for q, p in enumerate(self.passages):
             s = (x - p.center) @ p.u
             uses = (_crosses(start, wp, p.a, p.b) & live).any(axis=1)
+            if self._deck is not None:
+                # a waiter parked beside the mouth can see its straight route to the goal pass just outside the
+                # gate (through the door's corner): it still uses the passage while that route crosses the
+                # gate's line within the parking area, ``approach`` either side (else it drops its place,
+                # walks for the door, finds it taken and queues again, step after step)
+                ga, gb = p.a - self._approach * p.n, p.b + self._approach * p.n
+                uses |= (self.waiting == q) & (_crosses(start, wp, ga, gb) & live).any(axis=1)
             # release admitted robots beyond the far mouth (or no longer using it and outside)
             mine = self.admitted == q
             out = np.abs(s) > p.half_length + self._exit
@@ -504,6 +545,8 @@ class PassageRule:
             self.admitted[done] = -1
             mine &= ~done
             self._mark_staged(q, p, x, s, mine)
+            swapped = self._hand_over(q, x, mine, np.asarray(uses))
+            mine = self.admitted == q
             # requests
             near = uses & (np.abs(s) <= p.half_length + self._approach) & (self.admitted < 0)
             d = np.where(s < 0, 1, -1)
@@ -558,16 +601,16 @@ class PassageRule:
             # a deck is clear once no admitted robot still on its way into line is within 2 r_s + step of it
             # (the previous head has left it: the next one moving up does not block its way to the mouth)
             clear = self._decks_clear(q, x)
-            if not self.queue and (new.any() or (wait.any() and grant.any()) or (clear != self._deck_clear[q]).any()):
+            moved = swapped or new.any() or (wait.any() and grant.any()) or (clear != self._deck_clear[q]).any()
+            if not self.queue and moved:
                 self._deck_clear[q] = clear
                 for side in (1, -1):
                     w = np.flatnonzero(wait & (d == side))
                     if len(w):
                         slots = self._slots[q][side]
                         deck = None if self._deck is None else self._deck[q][side]
-                        if deck is not None and clear[(1 - side) // 2]:  # the head (first come, then nearest) on deck
-                            key = np.where(self.waiting[w] == q, self.joined[w], np.iinfo(np.int64).max)
-                            head = w[np.lexsort((np.abs(s[w]), key))[0]]
+                        if deck is not None and clear[(1 - side) // 2]:  # the waiter nearest the deck moves up
+                            head = w[np.argmin(np.hypot(*(x[w] - deck).T))]
                             self.slot[head] = deck
                             w = w[w != head]
                         order = w[np.argsort(np.abs(s[w]))]
@@ -576,6 +619,38 @@ class PassageRule:
         self.slot[self.waiting < 0] = np.nan
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
+
+    def _hand_over(self, q: int, x: np.ndarray, mine: np.ndarray, uses: np.ndarray) -> bool:
+        """On deck: an admitted robot not yet in line hands its admission to a waiter of its side that is
+        nearer the staging point (by more than a step) and within ``2 r_s + step`` of its way there; it
+        takes the waiter's place in the queue. Returns whether it did (the waiters' slots need updating).
+
+        Admission goes to the waiter nearest the staging point, but waiters still walking to their slots
+        can end up between it and the mouth; the one in the way goes first instead of blocking.
+        """
+        if self._deck is None:
+            return False
+        moving = np.flatnonzero(mine & ~self.staged)
+        if len(moving) != 1:
+            return False
+        a = int(moving[0])
+        stage = self._stage[q, (1 - self.direction[a]) // 2]
+        w = np.flatnonzero((self.waiting == q) & (self.direction == self.direction[a]) & uses & (self.admitted < 0))
+        if not len(w):
+            return False
+        ra = float(np.hypot(*(x[a] - stage)))
+        rw = np.hypot(*(x[w] - stage).T)
+        seg = stage - x[a]
+        t = np.clip((x[w] - x[a]) @ seg / max(float(seg @ seg), 1e-12), 0.0, 1.0)
+        off = np.hypot(*(x[w] - x[a] - t[:, None] * seg).T)
+        ahead = (rw + self.step < ra) & (off < 2 * self.unit + self.step)
+        if not ahead.any():
+            return False
+        b = int(w[ahead][np.argmin(rw[ahead])])
+        self.admitted[a], self.waiting[a], self.joined[a] = -1, q, self.joined[b]
+        self.admitted[b], self.waiting[b], self.staged[b] = q, -1, False
+        self.slot[b] = np.nan
+        return True
 
     def _decks_clear(self, q: int, x: np.ndarray) -> np.ndarray:
         """(2,) bool for directions +1, -1: no admitted robot of ``q`` not yet in line within ``2 r_s + step``
@@ -588,6 +663,11 @@ class PassageRule:
             deck = self._deck[q][d]
             if deck is not None and len(moving):
                 out[k] = bool((np.hypot(*(x[moving] - deck).T) >= 2 * self.unit + self.step).all())
+                # an admitted robot still behind the deck (further from the staging point) would find the
+                # next head moved up into its way
+                ahead = moving[self.direction[moving] == d]
+                stage = self._stage[q, k]
+                out[k] &= bool((np.hypot(*(x[ahead] - stage).T) < np.hypot(*(deck - stage))).all())
         return out
 
     def _head(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, grant: np.ndarray, mine: np.ndarray):
@@ -597,6 +677,12 @@ class PassageRule:
         if (mine & ~self.staged).any():
             return out
         g = np.flatnonzero(grant)
+        if self._deck is not None:
+            # on deck: the robot nearest the staging point goes (the one on deck, or whoever is ahead of it:
+            # admitting one behind another waiter would send it through the waiter)
+            stage = self._stage[q, (1 - self.direction[g]) // 2]
+            out[g[np.argmin(np.hypot(*(x[g] - stage).T))]] = True
+            return out
         key = np.where(self.waiting[g] == q, self.joined[g], np.iinfo(np.int64).max)
         out[g[np.lexsort((np.abs(s[g]), key))[0]]] = True
         return out
