@@ -71,6 +71,7 @@ __all__ = [
     "first_conflict_times",
     "right_offset_angles",
     "right_offset_angles_until",
+    "right_offset_velocities",
     "roundabout_paths",
     "via_points",
 ]
@@ -105,6 +106,9 @@ def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon
     t = np.where(hit, t1, np.inf)
     return np.where(inside, np.where(dr < 0, 0.0, np.inf), t)
 
+
+#: The one speed candidate of the heading-only rule: the nominal step's length.
+_FULL_SPEED = np.ones(1)
 
 #: Spatial hash of grid cells for the neighbour queries below: cell (cx, cy) goes
 #: to bucket ``(cx + _ROW cy) mod M`` (M a power of two >= 2 N), so the cells of a
@@ -250,11 +254,14 @@ def _offset_one(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon):
 
 
 @njit(cache=True, inline="always")
-def _angle_conflict(i, a, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, t_cut):
-    """First conflict time of robot ``i`` stepping ``R(-a) s_i`` (``inf`` if none; stops at ``<= t_cut``)."""
+def _angle_conflict(i, a, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, t_cut, speed=1.0):
+    """First conflict time of robot ``i`` stepping ``speed R(-a) s_i`` (``inf`` if none; stops at ``<= t_cut``).
+
+    Neighbours that turn with ``i`` (``nb_turns``) turn their nominal steps by ``a`` at full length.
+    """
     sx, sy = steps[i, 0], steps[i, 1]
-    cx = cos_a[a] * sx + sin_a[a] * sy  # R(-a) s_i
-    cy = -sin_a[a] * sx + cos_a[a] * sy
+    cx = speed * (cos_a[a] * sx + sin_a[a] * sy)  # speed R(-a) s_i
+    cy = speed * (-sin_a[a] * sx + cos_a[a] * sy)
     t_min = np.inf
     for kk in range(count):
         j = nb[kk]
@@ -291,36 +298,48 @@ def _penalty(t_min, turn, horizon, w):
 
 
 @njit(cache=True)
-def _offset_one_penalised(i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, w, nb_turns, keep=-1, hysteresis=0.0):
-    """Index of robot ``i``'s angle of least RVO penalty ``w / t(a) + |s_i - R(-a) s_i|``.
+def _offset_one_penalised(
+    i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, w, nb_turns, keep=-1, hysteresis=0.0,
+    speeds=_FULL_SPEED, min_speed=0.0, gate=0.0,
+):  # fmt: skip
+    """Robot ``i``'s candidate ``(angle, speed)`` indices of least RVO penalty ``w / t + |s_i - v|``.
 
-    ``t(a)`` is the first conflict time of angle ``a`` (as in :func:`_offset_one`;
-    none within the horizon: no conflict term); ties go to the smallest angle.
-    Neighbours ``nb[kk]`` with ``nb_turns[kk]`` move at ``R(-a) s_j`` (they apply
-    the same rule), the others at their last step ``w_j``. Hysteresis: with
-    ``keep >= 0`` (the previous step's index) that angle stays unless the best
-    penalty is lower than its own by more than ``hysteresis`` (m).
+    Candidates are ``v = speeds[k] R(-a) s_i`` (``speeds[0] = 1`` first, then
+    the slower ones; those below ``min_speed`` are skipped) and ``t`` the first
+    conflict time of ``v`` (as in :func:`_offset_one`; none within the
+    horizon: no conflict term); ties go to the faster speed, then the smaller
+    angle. Neighbours ``nb[kk]`` with ``nb_turns[kk]`` move at ``R(-a) s_j``
+    (they apply the same rule), the others at their last step ``w_j``.
+    Hysteresis: with ``keep >= 0`` (the previous step's angle index, at full
+    speed) that angle stays unless the best penalty is lower than its own by
+    more than ``hysteresis`` (m).
     """
     sx, sy = steps[i, 0], steps[i, 1]
     s_len = np.sqrt(sx * sx + sy * sy)
-    best, best_cost = 0, np.inf
-    for a in range(len(cos_a)):
-        # |s - R(-a) s| = 2 |s| sin(a / 2) = |s| sqrt(2 (1 - cos a))
-        turn = s_len * np.sqrt(max(2.0 * (1.0 - cos_a[a]), 0.0))
-        if turn >= best_cost:
-            break  # the turn alone costs more: larger angles cannot win
-        # a conflict before t_cut costs at least best_cost: this angle cannot win
-        t_cut = w / (best_cost - turn) if best_cost < np.inf else 0.0
-        t_min = _angle_conflict(i, a, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, t_cut)
-        cost = _penalty(t_min, turn, horizon, w)
-        if cost < best_cost:
-            best, best_cost = a, cost
-    if keep >= 0 and keep != best and best_cost < np.inf:
+    best, best_k, best_cost = 0, 0, np.inf
+    for k in range(len(speeds)):
+        u = speeds[k]
+        if k > 0 and (u < min_speed or best_cost < gate):
+            continue  # bounded waiting; slower only where every full-speed heading costs at least the gate
+        # |s - u R(-a) s| = |s| sqrt(1 + u^2 - 2 u cos a): at least |s| (1 - u), increasing in a
+        if s_len * (1.0 - u) >= best_cost:
+            continue
+        for a in range(len(cos_a)):
+            turn = s_len * np.sqrt(max(1.0 + u * u - 2.0 * u * cos_a[a], 0.0))
+            if turn >= best_cost:
+                break  # the turn alone costs more: larger angles cannot win
+            # a conflict before t_cut costs at least best_cost: this candidate cannot win
+            t_cut = w / (best_cost - turn) if best_cost < np.inf else 0.0
+            t_min = _angle_conflict(i, a, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, t_cut, u)
+            cost = _penalty(t_min, turn, horizon, w)
+            if cost < best_cost:
+                best, best_k, best_cost = a, k, cost
+    if keep >= 0 and (keep != best or best_k != 0) and best_cost < np.inf:
         turn = s_len * np.sqrt(max(2.0 * (1.0 - cos_a[keep]), 0.0))
         t_min = _angle_conflict(i, keep, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, nb_turns, 0.0)
         if _penalty(t_min, turn, horizon, w) <= best_cost + hysteresis:
-            return keep
-    return best
+            return keep, 0
+    return best, best_k
 
 
 @njit(cache=True)
@@ -403,13 +422,16 @@ def _offset_range(
 
     Neighbours ``j`` with ``rank[j] < rank[i] - margin`` give way to ``i`` and are not its conflicts;
     with a penalty ``w > 0``, those with ``turns[j]`` and ``|rank[j] - rank[i]| <= recip_margin`` turn with it.
-    ``rules = (prev, hysteresis, behind, cos_cross, group, centre, group_r2)`` (module docstring,
-    "Hysteresis and crossing neighbours"): ``prev`` (N,) each robot's previous signed index;
-    ``group`` (N,) robots on roundabouts of centre ``centre`` (N, 2): two of them with centres
-    closer than ``sqrt(group_r2)`` are one symmetric crowd, no conflict of each other's.
+    ``rules = (prev, hysteresis, behind, cos_cross, group, centre, group_r2, speeds, min_speed,
+    speed_choice)`` (module docstring, "Hysteresis and crossing neighbours", "Speed candidates"):
+    ``prev`` (N,) each robot's previous signed index; ``group`` (N,) robots on roundabouts of
+    centre ``centre`` (N, 2): two of them with centres closer than ``sqrt(group_r2)`` are one
+    symmetric crowd, no conflict of each other's; ``speeds`` (S,) the speed candidates (fractions
+    of the nominal step, ``speeds[0] = 1``), those below ``min_speed[i]`` skipped for robot ``i``,
+    and active robot ``m``'s chosen speed index into ``speed_choice[m]``.
     A negative index ``-a`` is the angle ``a`` counter-clockwise (passing behind a crossing neighbour).
     """
-    prev, hysteresis, behind, cos_cross, group, centre, group_r2 = rules
+    prev, hysteresis, behind, cos_cross, group, centre, group_r2, speeds, min_speed, gate, speed_choice = rules
     nb_d2 = np.empty(k)
     nb_j = np.empty(k, dtype=np.int64)
     nb_turns = np.zeros(k, dtype=np.bool_)
@@ -442,12 +464,15 @@ def _offset_range(
             if hysteresis > 0 and (prev[i] == 0 or (prev[i] > 0) == (side > 0)):
                 keep = abs(prev[i])
             sn = sin_a if side > 0 else sin_ccw
-            a = _offset_one_penalised(
-                i, p, steps, vel, nb_j, count, cos_a, sn, c2, horizons[m], w[i], nb_turns, keep, hysteresis
-            )
+            a, ks = _offset_one_penalised(
+                i, p, steps, vel, nb_j, count, cos_a, sn, c2, horizons[m], w[i], nb_turns, keep, hysteresis,
+                speeds, min_speed[i], gate,
+            )  # fmt: skip
             choice[m] = side * a
+            speed_choice[m] = ks
         else:
             choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m])
+            speed_choice[m] = 0
 
 
 @njit(cache=True)
@@ -659,7 +684,7 @@ def right_offset_angles(
     return _run_offset(
         positions, steps, velocities, active, np.full(n, float(horizon)), clearance, max_angle, n_angles, k_neighbours,
         penalty, rank, rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius,
-    )  # fmt: skip
+    )[0]  # fmt: skip
 
 
 def _per_robot(value, n: int) -> np.ndarray:
@@ -689,17 +714,27 @@ def _run_offset(
     group=None,
     centres=None,
     group_radius=0.0,
+    speeds=None,
+    min_speed=None,
+    speed_gate=0.0,
 ):
-    """The offset kernels for robots ``active`` with look-ahead ``horizons[i]`` (steps); (N,) angles, rad."""
+    """The offset kernels for robots ``active`` with look-ahead ``horizons[i]`` (steps).
+
+    Returns (N,) angles, rad, and (N,) speed fractions (1 where not active).
+    """
     p = np.asarray(positions, dtype=float)
     n = len(p)
     out = np.zeros(n)
+    fraction = np.ones(n)
     idx = np.flatnonzero(active)
     if len(idx) == 0 or n < 2:
-        return out
+        return out, fraction
     k = min(k_neighbours, n - 1)
     angles, cos_a, sin_a = _candidate_angles(float(max_angle), int(n_angles))
     choice = np.empty(len(idx), dtype=np.int64)
+    speed_choice = np.zeros(len(idx), dtype=np.int64)
+    cand = _speed_candidates(speeds)
+    floor = np.zeros(n) if min_speed is None else _per_robot(min_speed, n)
     args = (
         idx,
         np.ascontiguousarray(p),
@@ -717,7 +752,8 @@ def _run_offset(
         np.inf if rank is None else float(margin),
         np.ascontiguousarray(active, dtype=bool) if reciprocal > 0 else np.zeros(n, dtype=bool),
         float(reciprocal),
-        _rules(n, max_angle, n_angles, previous, hysteresis, behind_deg, group, centres, group_radius),
+        _rules(n, max_angle, n_angles, previous, hysteresis, behind_deg, group, centres, group_radius)
+        + (cand, floor, float(speed_gate), speed_choice),
     )
     chunks = n_chunks(len(idx))
     if chunks == 1:
@@ -728,7 +764,18 @@ def _run_offset(
     ccw = choice < 0
     if ccw.any():
         out[idx[ccw]] *= -1.0
-    return out
+    fraction[idx] = cand[speed_choice]
+    return out, fraction
+
+
+def _speed_candidates(speeds) -> np.ndarray:
+    """(S,) speed candidates, the full speed 1 first, then the others in the order given (duplicates of 1 dropped)."""
+    if speeds is None:
+        return _FULL_SPEED
+    u = np.asarray(speeds, dtype=float).reshape(-1)
+    if not np.all((u >= 0) & (u <= 1)):
+        raise ValueError(f"speeds: expected fractions in [0, 1], got {u.tolist()}")
+    return np.concatenate([_FULL_SPEED, u[u < 1]])
 
 
 def _rules(n, max_angle, n_angles, previous, hysteresis, behind_deg, group, centres, group_radius) -> tuple:
@@ -792,6 +839,72 @@ def right_offset_angles_until(
     return _run_offset(
         positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours, penalty, rank,
         rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius,
+    )[0]  # fmt: skip
+
+
+def right_offset_velocities(
+    positions: np.ndarray,
+    steps: np.ndarray,
+    velocities: np.ndarray,
+    active: np.ndarray,
+    horizons: np.ndarray,
+    *,
+    clearance: float,
+    max_angle: float,
+    n_angles: int,
+    k_neighbours: int,
+    penalty: float | np.ndarray,
+    speeds: np.ndarray,
+    min_speed: float | np.ndarray = 0.0,
+    speed_gate: float = 0.0,
+    rank: np.ndarray | None = None,
+    rank_margin: float = np.inf,
+    reciprocal: float = 0.0,
+    previous: np.ndarray | None = None,
+    hysteresis: float = 0.0,
+    behind_deg: float = 0.0,
+    group: np.ndarray | None = None,
+    centres: np.ndarray | None = None,
+    group_radius: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`right_offset_angles_until` over RVO's sampled velocities: angles and speeds.
+
+    Each robot with ``penalty > 0`` takes the candidate velocity
+    ``v = u R(-a) s_i`` of least ``w / t(v) + |s_i - v|`` over the angles
+    ``a`` and the speed fractions ``u`` in ``1`` and ``speeds`` (van den Berg,
+    Lin & Manocha 2008, section 5; module docstring, "Speed candidates"). A
+    robot that predicts a conflict at every heading can thus let the
+    neighbour pass first. With ``speeds`` empty the angles are those of
+    :func:`right_offset_angles_until`.
+
+    Parameters
+    ----------
+    positions, steps, velocities, active, horizons
+        As for :func:`right_offset_angles_until`.
+    clearance, max_angle, n_angles, k_neighbours, penalty, rank, rank_margin, reciprocal
+        As for :func:`right_offset_angles`.
+    speeds : (S,) array_like, fractions of the nominal step in [0, 1]
+        The slower candidates (the full speed 1 is always one).
+    min_speed : float or (N,) array, fraction
+        Robot ``i`` skips the speed candidates below ``min_speed[i]`` (bounded waiting).
+    speed_gate : float, m
+        The slower speeds are sampled only when the least full-speed penalty is
+        at least this (0: always, RVO's sampling; ``inf``: only when every
+        full-speed heading conflicts now).
+    previous, hysteresis, behind_deg, group, centres, group_radius
+        As for :func:`right_offset_angles`; hysteresis keeps the previous angle at full speed.
+
+    Returns
+    -------
+    angles : (N,) array, rad (> 0 clockwise; < 0 counter-clockwise, only with ``behind_deg``)
+    fractions : (N,) array
+        Chosen speed, a fraction of each robot's nominal step (1 for inactive robots
+        and robots without a penalty).
+    """
+    return _run_offset(
+        positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours, penalty, rank,
+        rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius, speeds, min_speed,
+        speed_gate,
     )  # fmt: skip
 
 

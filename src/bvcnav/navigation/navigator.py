@@ -105,7 +105,7 @@ from .bookkeeping import (
     stall_pass,
     target_flags,
 )
-from .flow import right_offset_angles, right_offset_angles_until
+from .flow import right_offset_angles_until, right_offset_velocities
 from .yielding import make_way_inputs, make_way_targets
 
 __all__ = ["DeadlockOptions", "Navigator"]
@@ -363,6 +363,18 @@ class DeadlockOptions:
         roundabout whose centre is within the via-point crowd clearance of
         theirs (one symmetric crowd, already spaced by the paths) are no
         conflict of each other's.
+    offset_speeds : int
+        With ``offset_penalty_steps > 0``: the right offset's RVO penalty also
+        samples ``offset_speeds`` slower speeds, ``k / offset_speeds`` of the
+        nominal step for ``k = offset_speeds - 1 .. 0`` (van den Berg et al.
+        2008's sampled velocities; the target is then that fraction of one step
+        ahead), so a robot that predicts a conflict at every heading can let the
+        neighbour pass first (:mod:`bvcnav.navigation.flow`, "Speed candidates"). 0: off.
+    offset_wait_steps : int
+        With ``offset_speeds``: after this many consecutive slowed steps a robot
+        takes a full-speed candidate for one step (bounded waiting: no robot waits
+        for ever, and one below ``stall_speed_fraction`` is never flagged stalled
+        by waiting alone while this is below ``stall_steps``).
     give_way : bool
         Routed robots in contact whose targets point at each other (:mod:`bvcnav.navigation.give_way`):
         side by side, the one with the shorter remaining route aims straight at the other (its cell
@@ -487,6 +499,10 @@ class DeadlockOptions:
     offset_hysteresis_steps: float = 0.0
     offset_behind_deg: float = 0.0
     offset_on_paths: bool = False
+    # The right offset: speed candidates in the RVO penalty, waiting bounded (flow, "Speed candidates").
+    offset_speeds: int = 0
+    offset_wait_steps: int = 6
+    offset_speed_gate_steps: float = 0.0
     # Routed robots in contact whose targets cross: one gives way side by side, both keep right head on.
     give_way: bool = True
     give_way_gap_steps: float = 0.5
@@ -598,6 +614,8 @@ class DeadlockOptions:
         _require(self, "fleet_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "route_sight_rs", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "head_on_stall_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
+        _require(self, "offset_speeds", _integer, lambda v: 0 <= v <= 16, "an integer in [0, 16] (0: off)")
+        _require(self, "offset_wait_steps", _integer, lambda v: v >= 1, "an integer >= 1")
         _require(self, "head_on_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
 
     @property
@@ -752,6 +770,8 @@ class Navigator:
         self._way_target = np.full((n, 2), np.nan)  # their make-way points this step (NaN: none), m
         self.velocity = np.zeros((n, 2))  # last step of each robot, m per step
         self.offset_angle = np.zeros(n)  # clockwise right-offset of this step's target, rad
+        self.offset_speed = np.ones(n)  # chosen speed of this step's target, fraction of the nominal step
+        self._slowed_steps = np.zeros(n, dtype=np.int64)  # consecutive steps at a slower speed candidate
         self._rot_right = _rotation(-a)
         self._rot_left = _rotation(a)
         # per-run constants of the step (the options and speeds do not change during a run)
@@ -767,6 +787,8 @@ class Navigator:
             hysteresis=options.offset_hysteresis_steps * scenario.max_speed * scenario.dt,
             behind_deg=float(options.offset_behind_deg),
         )
+        k = options.offset_speeds  # the slower speed candidates (k - 1) / k .. 0 of the nominal step
+        self._offset_speeds = np.arange(k - 1, -1, -1) / max(k, 1)
         self._way_rows = 0  # robots with a make-way point this step
 
     def retarget(self, rows: np.ndarray, scenario: Scenario, positions: np.ndarray) -> None:
@@ -804,6 +826,8 @@ class Navigator:
         self._path_active[rows] = False
         self._path_target[rows] = np.nan
         self.offset_angle[rows] = 0.0
+        self.offset_speed[rows] = 1.0
+        self._slowed_steps[rows] = 0
         if self.passages is not None:
             self.passages.release(rows)
         self.best_distance[rows] = distances(np.asarray(positions)[rows], self.nominal_targets()[rows])
@@ -974,6 +998,7 @@ class Navigator:
         opt = self.options
         prev = self.offset_angle.copy() if opt.offset_hysteresis_steps > 0 else None  # the previous step's angles
         self.offset_angle[:] = 0.0
+        self.offset_speed[:] = 1.0
         if not opt.right_offset or self.router is not None:  # routed robots keep their legs clear of walls
             return None
         sc = self.scenario
@@ -1021,13 +1046,18 @@ class Navigator:
         w = opt.offset_penalty_steps * sc.max_speed * sc.dt
         penalty = w if sc.center is None else np.where(self.goal_phase, w, 0.0)
         rules = dict(previous=prev, group=group, centres=centres, group_radius=getattr(self, "_via_clearance", 0.0))
+        if opt.offset_speeds > 0:  # speed candidates (flow, "Speed candidates"); waiting bounded
+            rules["min_speed"] = np.where(self._slowed_steps >= opt.offset_wait_steps, 1.0, 0.0)
+        u = np.ones(len(p))
         if seen is None:
-            a[:] = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty, **rules)
+            a[:], u[:] = self._offset_angles(
+                p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty, **rules
+            )
         else:
             q, sq, vq, aq, hq = compact_rows(seen, p, steps, self.velocity, active, horizons)
             rq = None if rank is None else rank[seen]
             sub = {k: (v[seen] if isinstance(v, np.ndarray) else v) for k, v in rules.items()}
-            a[seen] = self._offset_angles(
+            a[seen], u[seen] = self._offset_angles(
                 q, sq, vq, aq, hq, rank=rq, penalty=np.broadcast_to(penalty, len(p))[seen], **sub
             )
         self.offset_angle[:] = a
@@ -1038,6 +1068,15 @@ class Navigator:
             c, s = np.cos(a[ccw]), np.sin(a[ccw])
             r = rel[ccw]
             out[ccw] = p[ccw] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
+        if opt.offset_speeds > 0:
+            slow = u < 1.0
+            self.offset_speed[:] = u
+            self._slowed_steps = np.where(slow, self._slowed_steps + 1, 0)
+            if slow.any():  # the target u R(-a) s_i, within one step: the controller realises speed u
+                out = np.array(nominal, dtype=float) if out is None else out
+                c, s = np.cos(a[slow]), np.sin(a[slow])
+                r = steps[slow] * u[slow, None]
+                out[slow] = p[slow] + np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1]])
         return out
 
     def _offset_angles(
@@ -1050,13 +1089,18 @@ class Navigator:
         rank: np.ndarray | None = None,
         penalty: float | np.ndarray = 0.0,
         **rules,
-    ) -> np.ndarray:
-        """(M,) clockwise offset angles of robots ``p`` (the robots seen as conflicts), rad."""
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(M,) clockwise offset angles of robots ``p`` (the robots seen as conflicts), rad; (M,) speed fractions."""
         opt = self.options
         kw = dict(self._offset_kw, penalty=penalty, rank=rank, **rules)
-        if opt.offset_until_target:
-            return right_offset_angles_until(p, steps, velocity, active, horizons, **kw)
-        return right_offset_angles(p, steps, velocity, active, horizon=opt.offset_horizon_steps, **kw)
+        if not opt.offset_until_target:
+            horizons = np.full(len(p), float(opt.offset_horizon_steps))
+        if opt.offset_speeds > 0:
+            gate = opt.offset_speed_gate_steps * self.scenario.max_speed * self.scenario.dt
+            return right_offset_velocities(
+                p, steps, velocity, active, horizons, speeds=self._offset_speeds, speed_gate=gate, **kw
+            )
+        return right_offset_angles_until(p, steps, velocity, active, horizons, **kw), np.ones(len(p))
 
     def _carrot(self, p: np.ndarray, nominal: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Targets of robots ``rows`` pulled to at most ``via_carrot_steps`` steps away along ``nominal - p``.
