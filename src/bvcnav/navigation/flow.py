@@ -54,6 +54,18 @@ resolved by both, as in reciprocal velocity obstacles (van den Berg et al.
 ``s_j`` by the same candidate angle, so the small turn both will make is seen to
 suffice (a head-on pair or a ring of three turns early instead of when the
 conflict is imminent).
+
+Speed candidates
+----------------
+A heading alone cannot resolve a neighbour that cuts across just ahead: every
+candidate angle on either side conflicts, and the robot is carried along the
+neighbour's cell edge. RVO samples velocities, not headings (van den Berg et
+al. 2008, section 5): with speed fractions ``u`` the candidates are
+``v = u R(-a) s_i``, the penalty ``w / t(v) + |s_i - v|`` (``|s_i - v| =
+|s_i| sqrt(1 + u^2 - 2 u cos a)``), full speed first on ties. The robot's
+target is then ``p_i + v``, within one step, so the controller (still inside
+the buffered Voronoi cell) realises the speed. Reciprocal neighbours are
+predicted to turn at full speed: only the robot itself decides to wait.
 """
 
 from __future__ import annotations
@@ -300,7 +312,7 @@ def _penalty(t_min, turn, horizon, w):
 @njit(cache=True)
 def _offset_one_penalised(
     i, p, steps, vel, nb, count, cos_a, sin_a, c2, horizon, w, nb_turns, keep=-1, hysteresis=0.0,
-    speeds=_FULL_SPEED, min_speed=0.0, gate=0.0,
+    speeds=_FULL_SPEED, min_speed=0.0,
 ):  # fmt: skip
     """Robot ``i``'s candidate ``(angle, speed)`` indices of least RVO penalty ``w / t + |s_i - v|``.
 
@@ -319,8 +331,8 @@ def _offset_one_penalised(
     best, best_k, best_cost = 0, 0, np.inf
     for k in range(len(speeds)):
         u = speeds[k]
-        if k > 0 and (u < min_speed or best_cost < gate):
-            continue  # bounded waiting; slower only where every full-speed heading costs at least the gate
+        if k > 0 and u < min_speed:
+            continue  # bounded waiting
         # |s - u R(-a) s| = |s| sqrt(1 + u^2 - 2 u cos a): at least |s| (1 - u), increasing in a
         if s_len * (1.0 - u) >= best_cost:
             continue
@@ -431,7 +443,7 @@ def _offset_range(
     and active robot ``m``'s chosen speed index into ``speed_choice[m]``.
     A negative index ``-a`` is the angle ``a`` counter-clockwise (passing behind a crossing neighbour).
     """
-    prev, hysteresis, behind, cos_cross, group, centre, group_r2, speeds, min_speed, gate, speed_choice = rules
+    prev, hysteresis, behind, cos_cross, group, centre, group_r2, speeds, min_speed, speed_choice = rules
     nb_d2 = np.empty(k)
     nb_j = np.empty(k, dtype=np.int64)
     nb_turns = np.zeros(k, dtype=np.bool_)
@@ -466,7 +478,7 @@ def _offset_range(
             sn = sin_a if side > 0 else sin_ccw
             a, ks = _offset_one_penalised(
                 i, p, steps, vel, nb_j, count, cos_a, sn, c2, horizons[m], w[i], nb_turns, keep, hysteresis,
-                speeds, min_speed[i], gate,
+                speeds, min_speed[i],
             )  # fmt: skip
             choice[m] = side * a
             speed_choice[m] = ks
@@ -716,7 +728,6 @@ def _run_offset(
     group_radius=0.0,
     speeds=None,
     min_speed=None,
-    speed_gate=0.0,
 ):
     """The offset kernels for robots ``active`` with look-ahead ``horizons[i]`` (steps).
 
@@ -753,7 +764,7 @@ def _run_offset(
         np.ascontiguousarray(active, dtype=bool) if reciprocal > 0 else np.zeros(n, dtype=bool),
         float(reciprocal),
         _rules(n, max_angle, n_angles, previous, hysteresis, behind_deg, group, centres, group_radius)
-        + (cand, floor, float(speed_gate), speed_choice),
+        + (cand, floor, speed_choice),
     )
     chunks = n_chunks(len(idx))
     if chunks == 1:
@@ -856,7 +867,6 @@ def right_offset_velocities(
     penalty: float | np.ndarray,
     speeds: np.ndarray,
     min_speed: float | np.ndarray = 0.0,
-    speed_gate: float = 0.0,
     rank: np.ndarray | None = None,
     rank_margin: float = np.inf,
     reciprocal: float = 0.0,
@@ -887,10 +897,6 @@ def right_offset_velocities(
         The slower candidates (the full speed 1 is always one).
     min_speed : float or (N,) array, fraction
         Robot ``i`` skips the speed candidates below ``min_speed[i]`` (bounded waiting).
-    speed_gate : float, m
-        The slower speeds are sampled only when the least full-speed penalty is
-        at least this (0: always, RVO's sampling; ``inf``: only when every
-        full-speed heading conflicts now).
     previous, hysteresis, behind_deg, group, centres, group_radius
         As for :func:`right_offset_angles`; hysteresis keeps the previous angle at full speed.
 
@@ -904,7 +910,6 @@ def right_offset_velocities(
     return _run_offset(
         positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours, penalty, rank,
         rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius, speeds, min_speed,
-        speed_gate,
     )  # fmt: skip
 
 

@@ -502,7 +502,6 @@ class DeadlockOptions:
     # The right offset: speed candidates in the RVO penalty, waiting bounded (flow, "Speed candidates").
     offset_speeds: int = 0
     offset_wait_steps: int = 6
-    offset_speed_gate_steps: float = 0.0
     # Routed robots in contact whose targets cross: one gives way side by side, both keep right head on.
     give_way: bool = True
     give_way_gap_steps: float = 0.5
@@ -1096,10 +1095,7 @@ class Navigator:
         if not opt.offset_until_target:
             horizons = np.full(len(p), float(opt.offset_horizon_steps))
         if opt.offset_speeds > 0:
-            gate = opt.offset_speed_gate_steps * self.scenario.max_speed * self.scenario.dt
-            return right_offset_velocities(
-                p, steps, velocity, active, horizons, speeds=self._offset_speeds, speed_gate=gate, **kw
-            )
+            return right_offset_velocities(p, steps, velocity, active, horizons, speeds=self._offset_speeds, **kw)
         return right_offset_angles_until(p, steps, velocity, active, horizons, **kw), np.ones(len(p))
 
     def _carrot(self, p: np.ndarray, nominal: np.ndarray, rows: np.ndarray) -> np.ndarray:
