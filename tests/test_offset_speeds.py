@@ -127,6 +127,17 @@ def test_slowed_targets_keep_every_robot_in_its_cell(n, seed, controller):
     assert_steps_stay_in_cells(sim, 6, sc.safety_radius, label=controller)
 
 
+def test_steps_of_slowed_robots_stay_in_their_cells():
+    """The case the rule is for (robot 19 gives way to robot 14): robots do slow, and stay in their cells."""
+    sc = scenarios.crowdnav_square(20, seed=0)
+    sim = bvcnav.Simulator(sc, deadlock=DeadlockOptions(offset_speeds=4))
+    slowed = 0
+    for _ in range(12):
+        assert_steps_stay_in_cells(sim, 1, sc.safety_radius)
+        slowed += int((sim._nav.offset_speed < 1.0).sum())
+    assert slowed > 0
+
+
 @pytest.mark.parametrize("n, seed", [(20, 4), (30, 6)])
 def test_square_crossings_on_unseen_seeds_arrive_with_speed_candidates(n, seed):
     sc = scenarios.crowdnav_square(n, seed=seed)

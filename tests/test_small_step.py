@@ -129,3 +129,10 @@ def test_runs_with_the_lazy_rules_stay_safe_and_finish(make):
     assert result.metrics["success"]
     # the flagged counts logged each step equal the navigator's flags
     assert result.flagged_counts[-1] == int(sim._nav.flagged.sum())
+
+
+def test_max_abs_of_an_empty_array_raises_like_the_reductions():
+    """The compiled pass must not read past an empty array (numba does not bounds-check)."""
+    for a in (np.zeros((0, 2)), np.zeros((0, 2), dtype=np.float32)):
+        with pytest.raises(ValueError):
+            max_abs(a)

@@ -313,7 +313,10 @@ def _checked_controller(name: str, options: dict, scenario):
             raise UsageError(message) from None
         culprit = _failing_option(name, options, scenario) if len(options) > 1 else next(iter(options), None)
         where = f"--option {culprit}" if culprit is not None else f"--controller {name}"
-        raise UsageError(f"{where}: {type(exc).__name__}: {message}") from None
+        # our own option checks raise ValueError with a message naming the field; other
+        # exceptions (a solver's TypeError, ...) keep their class name as a hint
+        detail = message if isinstance(exc, ValueError) else f"{type(exc).__name__}: {message}"
+        raise UsageError(f"{where}: {detail}") from None
     return controller
 
 

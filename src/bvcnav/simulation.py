@@ -216,6 +216,8 @@ _NAV_ROBOT_STATE = (
     "yield_left",
     "ever_stuck",
     "last_progress",
+    "offset_angle",
+    "_slowed_steps",
 )
 #: Run-wide navigation counters carried over likewise.
 _NAV_COUNTERS = ("step", "deadlock_events", "yield_events", "vertex_detours")

@@ -76,7 +76,7 @@ def max_abs(a: np.ndarray) -> float:
     One compiled pass over float64 arrays (two numpy reductions cost ~3.5 us
     at 100 robots, the pass ~0.5 us); other dtypes take the reductions.
     """
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous and a.size:
         return float(_max_abs(a.reshape(-1)))
     lo = float(a.min())
     hi = float(a.max())

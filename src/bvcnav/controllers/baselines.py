@@ -345,11 +345,18 @@ def _add_region_walls(sim, regions) -> None:
 
     The union's outer rings become bounding obstacles (clockwise vertices) and its
     holes solid ones (counter-clockwise), so ORCA agents stay in the free space as
-    BVC robots must (without walls they cut through the corners of a crossing).
+    BVC robots must (without walls they cut through the corners of a crossing). Each
+    part of a disconnected union gets its own bounding ring (agents cannot cross between
+    parts anyway).
     """
-    from shapely.geometry import Polygon
-    from shapely.geometry.polygon import orient
-    from shapely.ops import unary_union
+    try:
+        from shapely.geometry import Polygon
+        from shapely.geometry.polygon import orient
+        from shapely.ops import unary_union
+    except ImportError:
+        raise ImportError(
+            "controller 'orca' in a workspace of regions needs shapely: pip install bvcnav[orca]"
+        ) from None
 
     free = unary_union([Polygon(np.asarray(r, dtype=float)) for r in regions])
     for part in getattr(free, "geoms", [free]):

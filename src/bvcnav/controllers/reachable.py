@@ -47,7 +47,7 @@ def _reachable_one(i, vertices, offsets, positions, targets, max_step, out, slid
     k = offsets[i + 1] - a
     px = positions[i, 0]
     py = positions[i, 1]
-    if k == 0:  # empty cell: the only safe move is none
+    if k < 2:  # empty (or a single point): the only safe move is none
         out[i, 0] = px
         out[i, 1] = py
         return 0

@@ -1256,6 +1256,8 @@ class Navigator:
         if (opt.head_on_stall_steps > 0 or opt.detour_release) and sc.center is None:
             self._head_on_pass(after, nominal, flagged)
         trigger = flagged if opt.resolve_livelock else self.stuck
+        if opt.head_on_stall_steps > 0 and opt.resolve_livelock:
+            trigger = trigger | self.stuck  # head-on pairs flagged early this step start now
         if not trigger.any():
             return
         start = trigger & (self.detour_left == 0) & (self.yield_left == 0)

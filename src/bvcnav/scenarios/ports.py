@@ -6,7 +6,8 @@ distributions are drawn from numpy's generator (so seeds do not reproduce the
 original's exact layouts).
 
 * Menge (Curtis, Best and Manocha 2016), ``examples/core``: ``4square``
-  (four 5 x 5 groups swap diagonally; the fourth group is bigger and slower)
+  (four 5 x 5 groups swap diagonally through the corridors between four
+  square blocks; the fourth group is bigger and slower)
   and ``circle`` (100 agents of random radius on a 8.56 m circle to the
   antipodes). Menge's agents walk at ``pref_speed``; here that is each
   robot's top speed.
@@ -14,8 +15,8 @@ original's exact layouts).
   ``circle_crossing`` (humans on a 4 m circle with +-0.5 m noise to the
   mirrored point) and ``square_crossing`` (random starts on one half of a
   10 m square, goals on the other half), human radius 0.3 m, preferred
-  speed 1 m/s, dt 0.25 s, rejection sampling at 2 r + 0.2 m as the
-  original.
+  speed 1 m/s, dt 0.25 s, rejection sampling at 2 r + 0.2 m and arrival
+  within one radius, as the original.
 """
 
 from __future__ import annotations
@@ -38,15 +39,18 @@ _MAX_DRAWS = 10_000
 
 
 def menge_4square(n: int = 100, seed=0, *, max_steps: int = 8000) -> Scenario:
-    """Menge's ``4square``: four square groups in the corners swap diagonally.
+    """Menge's ``4square``: four square groups in the corners swap diagonally between four blocks.
 
-    Each group is a ``k x k`` grid (``n = 4 k^2``, default ``k = 5``) of pitch
-    1.333 m whose inner corner is at ``(+-7.3, +-7.3)`` m; every start is
-    displaced by a uniform distance in [0, 0.25] m in a random direction
-    (Menge's ``displace_dist``). Goals mirror the starts through the origin
-    (Menge's ``mirror`` goal selector). Groups 1-3: radius 0.2 m, 1.34 m/s;
-    group 4 (north-east): radius 0.35 m, 0.75 m/s. dt 0.1 s, goal reached
-    within 0.05 m, as in Menge.
+    Four 4 m square obstacles (corners at +-1.333 and +-5.333 m) leave a
+    cross of 2.67 m wide corridors through the centre. Each group is a
+    ``k x k`` grid (``n = 4 k^2``, default ``k = 5``) of pitch 1.333 m
+    whose inner corner is at ``(+-7.3, +-7.3)`` m; every start is displaced
+    by a uniform distance in [0, 0.25] m in a random direction (Menge's
+    ``displace_dist``). Goals mirror the starts through the origin (Menge's
+    ``mirror`` goal selector). Groups 1-3: radius 0.2 m, 1.34 m/s; group 4
+    (north-east): radius 0.35 m, 0.75 m/s. dt 0.1 s, goal reached within
+    0.05 m, as in Menge. The free space is eroded by the largest radius
+    (``safety_radius`` 0.35 m), so every disc stays clear of the blocks.
 
     Parameters
     ----------
@@ -67,15 +71,19 @@ def menge_4square(n: int = 100, seed=0, *, max_steps: int = 8000) -> Scenario:
     angle = rng.uniform(0.0, 2 * np.pi, n)
     starts += rng.uniform(0.0, 0.25, n)[:, None] * np.c_[np.cos(angle), np.sin(angle)]
     group = np.repeat(np.arange(4), k * k)
+    block = np.array([[1.333, 1.333], [5.333, 1.333], [5.333, 5.333], [1.333, 5.333]])  # CCW
+    obstacles = tuple(block * c if c[0] * c[1] > 0 else (block * c)[::-1] for c in corners)  # mirrors stay CCW
     return Scenario(
         name="menge_4square",
         starts=starts,
         goals=-starts,
         dt=0.1,
-        safety_radius=min(_SQUARE_RADII),
+        # the free space is eroded by the largest radius, so every disc stays clear of the blocks
+        safety_radius=max(_SQUARE_RADII),
         max_speed=max(_SQUARE_SPEEDS),
         goal_tolerance=0.05,
         max_steps=max_steps,
+        obstacles=obstacles,
         radii=np.asarray(_SQUARE_RADII)[group],
         speeds=np.asarray(_SQUARE_SPEEDS)[group],
     )
@@ -85,10 +93,11 @@ def menge_circle(n: int = 100, seed=0, *, max_steps: int = 8000) -> Scenario:
     """Menge's ``circle``: agents of random radius on a circle go to the antipodes.
 
     Menge's example: 100 agents evenly spaced on a circle of radius
-    8.555987 m (for other ``n`` the radius scales with ``n`` to keep the 0.54
-    m spacing), radii uniform in [0.15, 0.25] m, preferred speed 1.3 m/s,
-    dt 0.1 s, goal reached within 0.1 m. The ring is dense: neighbours start
-    0.04-0.24 m apart edge to edge.
+    8.555987 m (for ``n`` above 100 the radius grows with ``n`` to keep the
+    0.54 m spacing; below 100 it stays, so the ring is sparser), radii
+    uniform in [0.15, 0.25] m, preferred speed 1.3 m/s, dt 0.1 s, goal
+    reached within 0.1 m. The ring is dense: neighbours start 0.04-0.24 m
+    apart edge to edge.
 
     Parameters
     ----------
@@ -115,38 +124,26 @@ def menge_circle(n: int = 100, seed=0, *, max_steps: int = 8000) -> Scenario:
     )
 
 
-def _rejection(draw, n: int, min_dist: float, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Draw ``(start, goal)`` pairs until ``n`` are accepted (CrowdNav's rejection test)."""
-    starts: list[np.ndarray] = []
-    goals: list[np.ndarray] = []
+def _place(draw, taken: list[np.ndarray], min_dist: float, name: str, n: int) -> np.ndarray:
+    """CrowdNav's rejection loop: draw points until one is ``min_dist`` from every point in ``taken``."""
     for _ in range(_MAX_DRAWS):
-        if len(starts) == n:
-            break
-        s, g, check_goal_vs_starts = draw()
-        others = np.asarray(starts).reshape(-1, 2)
-        other_goals = np.asarray(goals).reshape(-1, 2)
-        near = np.hypot(*(others - s).T) < min_dist
-        near |= np.hypot(*(other_goals - g).T) < min_dist
-        if check_goal_vs_starts:
-            near |= np.hypot(*(others - g).T) < min_dist
-        if not near.any():
-            starts.append(s)
-            goals.append(g)
-    if len(starts) < n:
-        raise ScenarioError(f"n: {name} placed only {len(starts)} of {n} robots in {_MAX_DRAWS} draws (too crowded)")
-    return np.asarray(starts), np.asarray(goals)
+        point = draw()
+        others = np.asarray(taken).reshape(-1, 2)
+        if not (np.hypot(*(others - point).T) < min_dist).any():
+            return point
+    raise ScenarioError(f"n: {name} could not place {n} humans ({_MAX_DRAWS} draws for one; too crowded)")
 
 
-def _crowdnav_scenario(name: str, starts: np.ndarray, goals: np.ndarray, max_steps: int) -> Scenario:
-    """CrowdNav's humans: radius 0.3 m, 1 m/s, dt 0.25 s; goal tolerance 0.05 m."""
+def _crowdnav_scenario(name: str, starts: list, goals: list, max_steps: int) -> Scenario:
+    """CrowdNav's humans: radius 0.3 m, 1 m/s, dt 0.25 s; arrived within one radius (CrowdNav's test)."""
     return Scenario(
         name=name,
-        starts=starts,
-        goals=goals,
+        starts=np.asarray(starts),
+        goals=np.asarray(goals),
         dt=0.25,
         safety_radius=_CROWDNAV_RADIUS,
         max_speed=1.0,
-        goal_tolerance=0.05,
+        goal_tolerance=_CROWDNAV_RADIUS,
         max_steps=max_steps,
     )
 
@@ -156,9 +153,10 @@ def crowdnav_circle(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
 
     A start is a random point of the circle plus uniform noise in
     [-0.5, 0.5] m on each coordinate (``(random - 0.5) * v_pref``), its goal
-    the start mirrored through the centre; a draw is rejected when its start
-    or goal is within ``2 r + 0.2`` m of another's start or goal. Radius
-    0.3 m, 1 m/s, dt 0.25 s (CrowdNav's defaults); goal tolerance 0.05 m.
+    the start mirrored through the centre; a draw is rejected when it is
+    within ``2 r + 0.2`` m of another human's start or goal (CrowdNav's
+    ``generate_circle_crossing_human``). Radius 0.3 m, 1 m/s, dt 0.25 s;
+    a human has arrived within one radius of its goal (CrowdNav's test).
 
     Parameters
     ----------
@@ -173,21 +171,24 @@ def crowdnav_circle(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
 
     def draw():
         a = rng.uniform(0.0, 2 * np.pi)
-        s = radius * np.array([np.cos(a), np.sin(a)]) + (rng.random(2) - 0.5) * v
-        return s, -s, True
+        return radius * np.array([np.cos(a), np.sin(a)]) + (rng.random(2) - 0.5) * v
 
-    starts, goals = _rejection(draw, n, _CROWDNAV_MIN_DIST, "crowdnav_circle")
-    return _crowdnav_scenario("crowdnav_circle", starts, goals, max_steps)
+    starts: list[np.ndarray] = []
+    for _ in range(n):
+        s = _place(draw, starts + [-q for q in starts], _CROWDNAV_MIN_DIST, "crowdnav_circle", n)
+        starts.append(s)
+    return _crowdnav_scenario("crowdnav_circle", starts, [-s for s in starts], max_steps)
 
 
 def crowdnav_square(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
     """CrowdNav's ``square_crossing``: random starts on one half of a 10 m square, goals on the other.
 
-    Each human draws a side; its start is uniform on that half
-    (``x in [0, 5] * sign``, ``y in [-5, 5]`` m) and its goal uniform on the
-    other half; a draw is rejected when the start is within ``2 r + 0.2`` m
-    of another start or the goal of another goal. Radius 0.3 m, 1 m/s, dt
-    0.25 s; goal tolerance 0.05 m.
+    Each human draws its side once (``sign``); its start is drawn uniform on
+    that half (``x in [0, 5] * sign``, ``y in [-5, 5]`` m) until it is ``2 r +
+    0.2`` m from every other start, then its goal uniform on the other half
+    until it is as far from every other goal (CrowdNav's
+    ``generate_square_crossing_human``: two rejection loops). Radius 0.3 m,
+    1 m/s, dt 0.25 s; a human has arrived within one radius of its goal.
 
     Parameters
     ----------
@@ -198,15 +199,20 @@ def crowdnav_square(n: int = 5, seed=0, *, max_steps: int = 2000) -> Scenario:
     n = builtin_count(n, "n")
     check_run_size(n, max_steps)
     rng = np.random.default_rng(seed)
-    width = 10.0
-
-    def draw():
+    half = 10.0 * 0.5
+    starts: list[np.ndarray] = []
+    goals: list[np.ndarray] = []
+    for _ in range(n):
         sign = -1.0 if rng.random() > 0.5 else 1.0
-        s = np.array([rng.random() * width * 0.5 * sign, (rng.random() - 0.5) * width])
-        g = np.array([rng.random() * width * 0.5 * -sign, (rng.random() - 0.5) * width])
-        return s, g, False
 
-    starts, goals = _rejection(draw, n, _CROWDNAV_MIN_DIST, "crowdnav_square")
+        def start(sign=sign):
+            return np.array([rng.random() * half * sign, (rng.random() - 0.5) * 2 * half])
+
+        def goal(sign=sign):
+            return np.array([rng.random() * half * -sign, (rng.random() - 0.5) * 2 * half])
+
+        starts.append(_place(start, starts, _CROWDNAV_MIN_DIST, "crowdnav_square", n))
+        goals.append(_place(goal, goals, _CROWDNAV_MIN_DIST, "crowdnav_square", n))
     return _crowdnav_scenario("crowdnav_square", starts, goals, max_steps)
 
 
