@@ -63,8 +63,9 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
     obstacles (gaps >= 1.2 m).
 ``menge_4square``
     Menge's ``4square`` example (:func:`bvcnav.scenarios.menge_4square`): four
-    5 x 5 groups swap diagonally, one group bigger (0.35 m) and slower (0.75
-    m/s) than the others (0.2 m, 1.34 m/s); dt 0.1 s.
+    5 x 5 groups swap diagonally through the 2.67 m corridors between four 4 m
+    blocks, one group bigger (0.35 m) and slower (0.75 m/s) than the others
+    (0.2 m, 1.34 m/s); dt 0.1 s.
 ``menge_circle``
     Menge's ``circle`` example (:func:`bvcnav.scenarios.menge_circle`): 100
     robots of radius 0.15-0.25 m on a 8.56 m circle (0.54 m apart) to the
@@ -72,7 +73,7 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
 ``crowdnav_circle``, ``crowdnav_square``
     CrowdNav's ``circle_crossing`` and ``square_crossing`` humans
     (:func:`bvcnav.scenarios.crowdnav_circle`, ``crowdnav_square``): radius
-    0.3 m, 1 m/s, dt 0.25 s, 10 and 20 humans.
+    0.3 m, 1 m/s, dt 0.25 s, arrived within one radius, 10 and 20 humans.
 ``crossing``
     A + shaped crossing of two corridors 8 r_s wide and 16 m long (two convex
     regions); four groups of 4 (2 x 2, pitch 0.7 m) at the arm ends each go
@@ -81,7 +82,7 @@ Families (each over seeds or sizes; ``r_s`` safety radius, ``v`` max speed)
 Columns: success rate; makespan / ORCA's (same scene, where ORCA succeeds; RVO2 gets
 the walls of every workspace, regions included);
 makespan / straight-line bound ``max_i |g_i - s_i| / v``; robots ever stuck;
-min distance / 2 r_s; collisions; worst seed (a failure, else the longest).
+min distance / 2 r_s (``min d_ij / (r_i + r_j)`` in mixed fleets); collisions; worst seed (a failure, else the longest).
 """
 
 from __future__ import annotations
@@ -504,6 +505,7 @@ def run_one(job) -> dict:
         "bound": straight_bound(sc),
         "min_distance": float(m["min_distance"]),
         "two_rs": 2 * sc.safety_radius,
+        "min_normalised": float(m["min_normalised_distance"]),  # min d_ij / (r_i + r_j)
         "collisions": int(m["collisions"]),
         "violations": int(m["workspace_violations"]),
         "ever_stuck": int(m["robots_ever_stuck"]),
@@ -555,10 +557,10 @@ def family_rows(fams: dict[str, list[Scenario]], rows: list[dict]) -> list[dict]
                 "vs_bound": max(vs_bound) if vs_bound else None,
                 "ever_stuck": max(r["ever_stuck"] for r in bvc),
                 "n": max(r["n"] for r in bvc),
-                "min_dist": min(r["min_distance"] / r["two_rs"] for r in bvc),
+                "min_dist": min(r["min_normalised"] for r in bvc),
                 "collisions": sum(r["collisions"] for r in bvc),
                 "orca_success": sum(_orca_ok(o) for o in orca) / len(scs),
-                "orca_min_dist": min((o["min_distance"] / o["two_rs"] for o in orca if o), default=None),
+                "orca_min_dist": min((o["min_normalised"] for o in orca if o), default=None),
                 "worst": worst["name"]
                 + (f" ({worst['reached']}/{worst['n']})" if not worst["success"] else f" ({worst['makespan']:.0f} s)"),
             }
