@@ -536,8 +536,10 @@ class PassageRule:
                 # gate (through the door's corner): it still uses the passage while that route crosses the
                 # gate's line within the parking area, ``approach`` either side (else it drops its place,
                 # walks for the door, finds it taken and queues again, step after step)
-                ga, gb = p.a - self._approach * p.n, p.b + self._approach * p.n
-                uses |= (self.waiting == q) & (_crosses(start, wp, ga, gb) & live).any(axis=1)
+                rows = np.flatnonzero(self.waiting == q)  # only waiters use the wider gate
+                if len(rows):
+                    ga, gb = p.a - self._approach * p.n, p.b + self._approach * p.n
+                    uses[rows] |= (_crosses(start[rows], wp[rows], ga, gb) & live[rows]).any(axis=1)
             # release admitted robots beyond the far mouth (or no longer using it and outside)
             mine = self.admitted == q
             out = np.abs(s) > p.half_length + self._exit
