@@ -530,7 +530,7 @@ class PassageRule:
         live = k >= leg[:, None]
         for q, p in enumerate(self.passages):
             s = (x - p.center) @ p.u
-            uses = (_crosses(start, wp, p.a, p.b) & live).any(axis=1)
+            uses: np.ndarray = np.asarray((_crosses(start, wp, p.a, p.b) & live).any(axis=1))
             if self._deck is not None:
                 # a waiter parked beside the mouth can see its straight route to the goal pass just outside the
                 # gate (through the door's corner): it still uses the passage while that route crosses the
