@@ -90,24 +90,26 @@ def test_doors_the_suite_does_not_use_finish_within_the_measured_bound(k, width_
     assert m["workspace_violations"] == 0
 
 
+@pytest.mark.parametrize("deck", [False, True])
 @pytest.mark.parametrize("controller", CONTROLLERS)
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(
     k=st.integers(1, 3),
     seed=st.integers(0, 2**16),
-    warmup=st.integers(0, 30),
+    warmup=st.integers(0, 40),
     steps=st.integers(1, 3),
 )
-def test_door_rule_keeps_every_robot_in_its_cell(controller, k, seed, warmup, steps):
-    """Robots near both mouths: parking, entering one at a time, batches; every step stays in its cell."""
+def test_door_rule_keeps_every_robot_in_its_cell(deck, controller, k, seed, warmup, steps):
+    """Robots near both mouths: parking (or heads on deck and moving up to it), entering one at a
+    time, batches; every step stays in its cell."""
     rng = np.random.default_rng(seed)
     x = rng.uniform(1.0, 2.8, 2 * k) * np.repeat([-1.0, 1.0], k)
     starts = np.column_stack([x, rng.uniform(-2.5, 2.5, 2 * k)])
     assume(_min_pair(starts) >= 2 * RS + 1e-3)
-    sim = bvcnav.Simulator(_door(k, starts=starts), controller)
+    sim = bvcnav.Simulator(_door(k, starts=starts), controller, deadlock={"passage_door_deck": deck})
     for _ in range(warmup):
         sim.step()
-    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
+    assert_steps_stay_in_cells(sim, steps, RS, label=(controller, deck))
 
 
 def _with_deck(sc, controller="geometric"):
@@ -187,26 +189,6 @@ def test_a_waiter_beside_the_mouth_keeps_its_place_until_admitted():
         assert not (was & ~now & (rule.admitted < 0)).any()  # left the queue only by admission
         was = now
     assert sim.result().metrics["success"]
-
-
-@pytest.mark.parametrize("controller", CONTROLLERS)
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
-@given(
-    k=st.integers(1, 3),
-    seed=st.integers(0, 2**16),
-    warmup=st.integers(0, 40),
-    steps=st.integers(1, 3),
-)
-def test_door_rule_with_deck_keeps_every_robot_in_its_cell(controller, k, seed, warmup, steps):
-    """Heads on deck and moving up to it: every step stays in its cell."""
-    rng = np.random.default_rng(seed)
-    x = rng.uniform(1.0, 2.8, 2 * k) * np.repeat([-1.0, 1.0], k)
-    starts = np.column_stack([x, rng.uniform(-2.5, 2.5, 2 * k)])
-    assume(_min_pair(starts) >= 2 * RS + 1e-3)
-    sim = _with_deck(_door(k, starts=starts), controller)
-    for _ in range(warmup):
-        sim.step()
-    assert_steps_stay_in_cells(sim, steps, RS, label=controller)
 
 
 # benchmarks/doors_extra.py scenes (k each way, width r_s, depth m, seed) -> steps, without the deck / with the
