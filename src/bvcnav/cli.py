@@ -64,6 +64,15 @@ BUILTIN_NAMES = (
     "menge_circle",
     "crowdnav_circle",
     "crowdnav_square",
+    "steerbench_4way_confusion",
+    "steerbench_curves",
+    "steerbench_doorway_twoway",
+    "steerbench_double_squeeze",
+    "steerbench_frogger",
+    "steerbench_oncoming_obstacle",
+    "steerbench_simple",
+    "steerbench_surprise",
+    "steerbench_wall_squeeze",
 )
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)

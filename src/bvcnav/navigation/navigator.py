@@ -846,7 +846,9 @@ class Navigator:
         rs = scenario.safety_radius
         step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
         unit = rs if rs > 0 else step
-        found = find_all_passages(ws, opt.passage_width_rs * unit, walls=walls)
+        from .passage_gates import open_passages
+
+        found = open_passages(find_all_passages(ws, opt.passage_width_rs * unit, walls=walls), ws)
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
@@ -1204,7 +1206,11 @@ class Navigator:
             if switched.any():
                 self.best_distance[switched] = np.inf
         if self.router is not None:  # robots waiting for a passage keep their leg (its region)
-            hold = None if self.passages is None else self.passages.holding
+            hold = None
+            if self.passages is not None:  # staging robots out of sight of their point follow their route
+                from .passage_gates import route_hold
+
+                hold = route_hold(self.passages)
             # the passage rule's parking slots and staging points lie out of sight of the routes on
             # purpose: where it guides robots, none goes back a leg on losing sight (routing.Router)
             steady = None if self.passages is None and self.options.route_recover else True

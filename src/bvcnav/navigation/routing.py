@@ -288,6 +288,14 @@ class Router:
     recover : bool, optional
         A robot pushed out of sight of its waypoint before it turned the
         corner of the previous one goes back a leg (:meth:`update`).
+    detour_slack_rs : float, optional
+        In units of ``r_s`` (of 0.1 m when ``r_s < 0.1``). The roadmap's
+        clearance is the largest of ``clearance / 4^k`` (k = 0..4) on which
+        every robot's shortest route is at most this much longer than on the
+        narrowest roadmap (``clearance / 256``): a door a robot fits through
+        but the full clearance closes is taken instead of a long way round it
+        (Menge's SteerBench doors and squeezes in finite walls). ``inf``: the
+        largest clearance that routes every robot, as before.
 
     Attributes
     ----------
@@ -316,6 +324,7 @@ class Router:
         recover: bool = True,
         detour_bound: bool = False,
         slowest_bound: bool = False,
+        detour_slack_rs: float = 8.0,
     ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
@@ -335,6 +344,7 @@ class Router:
         self.recover = bool(recover)
         self.detour_bound = bool(detour_bound)
         self.slowest_bound = bool(slowest_bound)
+        self.detour_slack_rs = float(detour_slack_rs)
         key = (
             self.clearance,
             self.congestion,
@@ -346,6 +356,7 @@ class Router:
             self.junction_routes,
             self.detour_bound,
             self.slowest_bound,
+            self.detour_slack_rs,
         )
         cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
         if cached is not None and cached[0] == key:
@@ -353,21 +364,45 @@ class Router:
             _, self.clearance_used, self.roadmap, self.routes, self.leg_regions = cached
         else:
             starts, goals = np.asarray(scenario.starts), np.asarray(scenario.goals)
+            finest = None  # shortest route lengths on the narrowest roadmap, m
+            slack = self.detour_slack_rs * max(rs, 0.1)
             for k in range(5):
                 self.clearance_used = self.clearance / 4**k
                 self.roadmap = build_roadmap(ws, self.clearance_used)
                 try:
-                    self.routes, self.leg_regions = self._plan(starts, goals)
-                    break
+                    lengths = self._shortest_lengths(starts, goals)
                 except NoRouteError:
                     if k == 4:
                         raise
+                    continue
+                if k < 4 and self.detour_slack_rs < np.inf:
+                    if finest is None:
+                        finest = self._narrowest_lengths(ws, starts, goals)
+                    if (lengths > finest + slack).any():
+                        continue  # a gap too narrow for this clearance saves more than the slack
+                self.routes, self.leg_regions = self._plan(starts, goals)
+                break
             if ws is workspace_of(scenario):
                 _PLANS[scenario] = (key, self.clearance_used, self.roadmap, self.routes, self.leg_regions)
         n = scenario.n_robots
         self.leg = np.zeros(n, dtype=np.int64)
         self._tables()
         self.region = self._reg[np.arange(n), 0].copy()
+
+    def _shortest_lengths(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """(N,) length of each robot's shortest route on the current roadmap, m (NoRouteError: none)."""
+        routes, _ = self._plan(starts, goals, shortest=True)
+        legs = [np.diff(np.vstack([s[None], r]), axis=0) for s, r in zip(starts, routes)]
+        return np.array([float(np.linalg.norm(d, axis=1).sum()) for d in legs])
+
+    def _narrowest_lengths(self, ws: Workspace, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Shortest route lengths on the roadmap of the smallest clearance tried, ``clearance / 256``, m."""
+        keep = self.roadmap
+        self.roadmap = build_roadmap(ws, self.clearance / 4**4)
+        try:
+            return self._shortest_lengths(starts, goals)
+        finally:
+            self.roadmap = keep
 
     def _tables(self) -> None:
         """Padded (N, m) tables of waypoints and regions for vectorised following."""
@@ -417,7 +452,7 @@ class Router:
             rm.connect(starts, goals, exact=exact, pairwise=True),
         )
 
-    def _plan(self, starts: np.ndarray, goals: np.ndarray, fixed=()):
+    def _plan(self, starts: np.ndarray, goals: np.ndarray, fixed=(), shortest: bool = False):
         rm = self.roadmap
         n = len(starts)
         dist = pred = None
@@ -448,6 +483,8 @@ class Router:
                 break
         if len(todo):
             raise NoRouteError(int(todo[0]))
+        if shortest:
+            return routes, regions
         if self.congestion > 0 and first is not None and len(rm.nodes):
             self._congested(starts, goals, routes, regions, first, fixed)
         if self.lane > 0:

@@ -7,6 +7,18 @@ from .loader import load_scenario, scenario_from_dict
 from .mixed import MIXED_BUILTINS, mixed, mixed_circle
 from .model import CenterRegion, Scenario, ScenarioError
 from .ports import PORT_BUILTINS, crowdnav_circle, crowdnav_square, menge_4square, menge_circle
+from .steerbench import (
+    STEERBENCH_BUILTINS,
+    steerbench_4way_confusion,
+    steerbench_curves,
+    steerbench_doorway_twoway,
+    steerbench_double_squeeze,
+    steerbench_frogger,
+    steerbench_oncoming_obstacle,
+    steerbench_simple,
+    steerbench_surprise,
+    steerbench_wall_squeeze,
+)
 
 __all__ = [
     "Scenario",
@@ -33,4 +45,14 @@ __all__ = [
     "crowdnav_circle",
     "crowdnav_square",
     "PORT_BUILTINS",
+    "STEERBENCH_BUILTINS",
+    "steerbench_4way_confusion",
+    "steerbench_curves",
+    "steerbench_doorway_twoway",
+    "steerbench_double_squeeze",
+    "steerbench_frogger",
+    "steerbench_oncoming_obstacle",
+    "steerbench_simple",
+    "steerbench_surprise",
+    "steerbench_wall_squeeze",
 ]

@@ -1,0 +1,148 @@
+"""SteerBench ports (Menge's examples/core/steerbench): the originals' layouts, and BVC runs that arrive safely."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import bvcnav
+from bvcnav import ScenarioError, scenarios, simulate
+from bvcnav.cli import BUILTIN_NAMES
+from bvcnav.navigation.passage_gates import route_hold
+from bvcnav.navigation.routing import Router
+from bvcnav.scenarios import STEERBENCH_BUILTINS
+
+from .stepchecks import assert_steps_stay_in_cells, min_pair
+
+#: name -> (agents, goal tolerance m, obstacles) as in Menge's *S.xml / *B.xml
+ORIGINAL = {
+    "steerbench_4way_confusion": (4, 0.1, 0),
+    "steerbench_curves": (1, 0.25, 6),
+    "steerbench_doorway_twoway": (2, 0.25, 4),
+    "steerbench_double_squeeze": (4, 0.25, 2),
+    "steerbench_frogger": (4, 0.1, 0),
+    "steerbench_oncoming_obstacle": (2, 0.25, 1),
+    "steerbench_simple": (1, 0.25, 0),
+    "steerbench_surprise": (2, 0.1, 4),
+    "steerbench_wall_squeeze": (3, 0.25, 3),
+}
+
+
+def test_every_menge_steerbench_scene_is_a_builtin_the_cli_knows():
+    assert set(STEERBENCH_BUILTINS) == set(ORIGINAL)
+    for name, factory in STEERBENCH_BUILTINS.items():
+        assert scenarios.BUILTINS[name] is factory and name in BUILTIN_NAMES
+
+
+@pytest.mark.parametrize("name", sorted(ORIGINAL))
+def test_generators_keep_mengess_counts_radius_speed_step_and_arrival_test(name):
+    n, tol, n_obstacles = ORIGINAL[name]
+    sc = STEERBENCH_BUILTINS[name](seed=3)
+    assert sc.name == name and sc.n_robots == n
+    assert sc.safety_radius == 0.5 and np.all(sc.robot_radii == 0.5)  # Menge's r
+    assert sc.max_speed == 1.04 and np.all(sc.robot_speeds == 1.04)  # Menge's pref_speed
+    assert sc.dt == 0.1 and sc.goal_tolerance == tol
+    assert len(sc.obstacles or ()) == n_obstacles
+    assert min_pair(sc.starts) >= 1.0 - 1e-9 and min_pair(sc.goals) >= 1.0 - 1e-9  # r_i + r_j apart
+    with pytest.raises(ScenarioError, match=f"n: {name} has a fixed {n} agents"):
+        STEERBENCH_BUILTINS[name](n=n + 1)
+
+
+def test_spot_checks_of_coordinates_and_obstacles():
+    sc = scenarios.steerbench_doorway_twoway()
+    np.testing.assert_array_equal(sc.starts, [[10, 1], [-10, 1]])
+    np.testing.assert_array_equal(sc.goals, [[-30, 1.05], [30, 1.05]])  # the final state's goals
+    door = [o for o in sc.obstacles if np.ptp(o[:, 0]) < 1]  # the two posts at x = -0.2 .. 0
+    assert sorted(float(o[:, 1].min()) for o in door) == [-3.0, 1.1] and sorted(float(o[:, 1].max()) for o in door) == [
+        -0.1,
+        5.0,
+    ]
+    sc = scenarios.steerbench_4way_confusion()
+    np.testing.assert_array_equal(sc.goals, [[-1, 10.1], [-1, -10.1], [10, -1], [-10, -1]])
+    sc = scenarios.steerbench_curves()
+    assert np.allclose(sc.obstacles[1].min(axis=0), [-100, 0.01]) and np.allclose(sc.obstacles[1].max(axis=0), [4.1, 2])
+    # agents sent to one Menge point keep their start formation around it
+    sc = scenarios.steerbench_double_squeeze()
+    np.testing.assert_array_equal(sc.goals, [[15, -0.5], [-15, -0.5], [15, 0.5], [-15, 0.5]])
+    sc = scenarios.steerbench_wall_squeeze()
+    np.testing.assert_array_equal(sc.goals, [[-10, 0], [10, 0.5], [10, -0.5]])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7])
+def test_displaced_starts_stay_within_mengess_bounds_and_mirror_goals_follow_them(seed):
+    sc = scenarios.steerbench_frogger(seed=seed)
+    assert np.linalg.norm(sc.starts[0] - [-0.5, -8.5]) <= 1.0
+    np.testing.assert_allclose(sc.goals[0], sc.starts[0] * [1, -1])  # mirror in y of the displaced start
+    np.testing.assert_array_equal(sc.goals[1:], [[9.5, 0.5], [-13.5, 4.5], [16.5, 6.5]])
+    sc = scenarios.steerbench_surprise(seed=seed)
+    assert np.linalg.norm(sc.starts[0] - [0, 10]) <= 0.5
+    sc = scenarios.steerbench_simple(seed=seed)
+    np.testing.assert_array_equal(sc.goals, [[-1, 10]])
+    np.testing.assert_array_equal(sc.waypoints[0], [[-1, 0]])  # Walk2: back to the farthest goal
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["steerbench_curves", "steerbench_simple", "steerbench_surprise", "steerbench_oncoming_obstacle"],
+)
+def test_fast_scenes_arrive_without_collisions(name):
+    m = simulate(STEERBENCH_BUILTINS[name]()).metrics
+    assert m["success"], m["reached"]
+    assert m["collisions"] == 0 and m["workspace_violations"] == 0
+    assert m["min_normalised_distance"] >= 1.0 - 1e-9
+
+
+def test_curves_agent_walks_round_every_bend_within_the_route_length():
+    """The agent is admitted to the one-lane channel while still below the first wall (the approach
+    test is along the channel's axis only); it must walk on round the corner, not hold at a waypoint."""
+    sc = scenarios.steerbench_curves()
+    res = simulate(sc)
+    route = np.vstack([sc.starts[:1], Router(sc).routes[0]])
+    length = float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum())
+    assert res.metrics["success"]
+    assert res.metrics["makespan_s"] <= 1.2 * length / sc.max_speed
+
+
+def test_route_hold_releases_only_staging_robots_that_do_not_see_their_staging_point():
+    sim = bvcnav.Simulator(scenarios.steerbench_curves())
+    rule = sim._nav.passages
+    sim.step()
+    assert rule.staging[0]  # admitted at once: within the approach along the channel's axis
+    assert not route_hold(rule)[0] and rule.holding[0]  # its staging point is behind the wall
+    hold = route_hold(rule)
+    hold[:] = True  # a new array: the rule's own state is untouched
+    assert not route_hold(rule)[0]
+
+
+def _curves_crowd(starts):
+    sc = scenarios.steerbench_curves()
+    goals = np.array([[0.0, 13.0]]) + np.c_[np.arange(len(starts)) * 1.2 - 0.6 * (len(starts) - 1), 0 * starts[:, 0]]
+    return bvcnav.Scenario(
+        name="curves_crowd",
+        starts=starts,
+        goals=goals,
+        dt=sc.dt,
+        safety_radius=sc.safety_radius,
+        max_speed=sc.max_speed,
+        goal_tolerance=sc.goal_tolerance,
+        obstacles=sc.obstacles,
+    )
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(
+    k=st.integers(1, 3),
+    seed=st.integers(0, 2**16),
+    warmup=st.integers(0, 60),
+    controller=st.sampled_from(["geometric", "mpc"]),
+)
+def test_robots_released_from_the_hold_stay_in_their_cells(k, seed, warmup, controller):
+    """Robots admitted to the curves channel from below its first wall walk on round it (route_hold
+    moves their target only): every step stays in the cell it started in, pairs >= 2 r_s."""
+    rng = np.random.default_rng(seed)
+    starts = np.column_stack([rng.uniform(-1.0, 3.5, k), rng.uniform(-5.0, -3.0, k)])
+    assume(min_pair(starts) >= 1.0 + 1e-3)
+    sim = bvcnav.Simulator(_curves_crowd(starts), controller)
+    for _ in range(warmup):
+        sim.step()
+    assert_steps_stay_in_cells(sim, 3, 0.5, label=controller)
