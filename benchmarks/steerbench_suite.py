@@ -52,10 +52,86 @@ def orca_options(name: str) -> dict:
     return opts
 
 
+def menge_orca_run(sc, opts: dict) -> dict:
+    """ORCA as Menge runs the scene: RVO2 agents walk the shortest route at ``pref_speed`` and stop on arrival.
+
+    Menge's behaviours send agents straight at their goal (``VelComponent type="goal"``) or along
+    a roadmap (curves, oncomingObstacle); here every agent follows its shortest route on the
+    router's roadmap without congestion weights (the straight line when it is clear), moving
+    on within one radius of a corner, and stops (preferred velocity 0, Menge's final state)
+    within ``goal_tolerance`` of its goal, then its waypoints.
+
+    Returns
+    -------
+    dict with ``success``, ``reached``, ``makespan`` (s or None), ``min_normalised`` (min d_ij / 2 r)
+    """
+    import pyrvo
+
+    from bvcnav.navigation.routing import Router
+
+    r, v, dt = sc.safety_radius, sc.max_speed, sc.dt
+    routes = Router(sc, congestion=0.0).routes if sc.obstacles else [g[None] for g in sc.goals]
+    if sc.waypoints is not None:
+        routes = [np.vstack([rt, w]) for rt, w in zip(routes, sc.waypoints)]
+    ends = np.array([len(rt) - 1 for rt in routes])
+    sim = pyrvo.RVOSimulator(
+        dt, opts["neighbor_dist"], opts["max_neighbors"], opts["time_horizon"], opts["time_horizon_obst"], r, v
+    )
+    for x, y in sc.starts:
+        sim.add_agent((float(x), float(y)))
+    for poly in sc.obstacles or ():
+        sim.add_obstacle([(float(x), float(y)) for x, y in poly])  # CCW: a solid RVO2 obstacle
+    if sc.obstacles:
+        sim.process_obstacles()
+    n = sc.n_robots
+    leg = np.zeros(n, dtype=np.int64)
+    done = np.zeros(n, dtype=bool)
+    min_d = np.inf
+    makespan = None
+    for t in range(1, sc.max_steps + 1):
+        p = np.array([sim.get_agent_position(k).to_tuple() for k in range(n)])
+        target = np.array([routes[k][leg[k]] for k in range(n)])
+        gap = np.linalg.norm(target - p, axis=1)
+        is_last = leg == ends
+        corner = ~is_last & (gap <= r)
+        leg[corner] += 1
+        arrived = is_last & (gap <= sc.goal_tolerance) & (leg == ends)
+        # a waypoint reached within the tolerance: on to the next one (Menge's Walk -> Walk2)
+        done |= arrived
+        target = np.array([routes[k][leg[k]] for k in range(n)])
+        d = target - p
+        norm = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        pref = d * (np.minimum(norm, v * dt) / (dt * norm))[:, None]
+        pref[done] = 0.0
+        if done.all():
+            makespan = (t - 1) * dt
+            break
+        for k in range(n):
+            sim.set_agent_pref_velocity(k, (float(pref[k, 0]), float(pref[k, 1])))
+        sim.do_step()
+        if n > 1:
+            q = np.array([sim.get_agent_position(k).to_tuple() for k in range(n)])
+            dd = np.linalg.norm(q[:, None] - q[None], axis=2)[np.triu_indices(n, 1)]
+            min_d = min(min_d, float(dd.min()) / (2 * r))
+    return {"success": bool(done.all()), "reached": int(done.sum()), "makespan": makespan, "min_normalised": min_d}
+
+
 def run_one(job) -> dict:
     name, seed, controller = job
     sc = STEERBENCH_BUILTINS[name](seed=seed)
     t0 = time.perf_counter()
+    if controller == "orca_menge":
+        out = menge_orca_run(sc, orca_options(name))
+        return {
+            "name": name,
+            "seed": seed,
+            "controller": controller,
+            "n": sc.n_robots,
+            **out,
+            "collisions": -1,
+            "violations": -1,
+            "wall_s": time.perf_counter() - t0,
+        }
     if controller == "orca":
         res = simulate(sc, controller="orca", deadlock=NO_RESOLUTION, **orca_options(name))
     else:
@@ -80,24 +156,30 @@ def _f(x, fmt="{:.2f}") -> str:
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else fmt.format(x)
 
 
+def _ratio(r: dict, o: dict | None):
+    if r["controller"].startswith("orca") or not (o and o["success"] and r["success"]):
+        return None
+    return r["makespan"] / o["makespan"]
+
+
 def markdown(rows: list[dict]) -> str:
     orca = {(r["name"], r["seed"]): r for r in rows if r["controller"] == "orca"}
+    menge = {(r["name"], r["seed"]): r for r in rows if r["controller"] == "orca_menge"}
     head = (
-        "| scene | seed | N | controller | success | makespan s | makespan / ORCA | min d / (r_i + r_j) "
-        "| collisions | workspace violations | wall s |"
+        "| scene | seed | N | controller | success | makespan s | makespan / ORCA (Menge) | makespan / ORCA (routes) "
+        "| min d / (r_i + r_j) | collisions | workspace violations | wall s |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
-    order = {c: k for k, c in enumerate((*CONTROLLERS, "orca"))}
+    order = {c: k for k, c in enumerate((*CONTROLLERS, "orca", "orca_menge"))}
     for r in sorted(rows, key=lambda r: (r["name"], r["seed"], order.get(r["controller"], 9))):
-        o = orca.get((r["name"], r["seed"]))
-        ratio = None
-        if r["controller"] != "orca" and o and o["success"] and r["success"]:
-            ratio = r["makespan"] / o["makespan"]
+        key = (r["name"], r["seed"])
         ok = "yes" if r["success"] else f"NO {r['reached']}/{r['n']}"
+        unmeasured = r["collisions"] < 0
         lines.append(
             f"| {r['name'].removeprefix('steerbench_')} | {r['seed']} | {r['n']} | {r['controller']} | {ok} "
-            f"| {_f(r['makespan'], '{:.1f}')} | {_f(ratio)} | {_f(r['min_normalised'], '{:.3f}')} "
-            f"| {r['collisions']} | {r['violations']} | {r['wall_s']:.1f} |"
+            f"| {_f(r['makespan'], '{:.1f}')} | {_f(_ratio(r, menge.get(key)))} | {_f(_ratio(r, orca.get(key)))} "
+            f"| {_f(r['min_normalised'], '{:.3f}')} | {'-' if unmeasured else r['collisions']} "
+            f"| {'-' if unmeasured else r['violations']} | {r['wall_s']:.1f} |"
         )
     return "\n".join(lines)
 
@@ -111,7 +193,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1, help="worker processes (at most 2)")
     args = ap.parse_args(argv)
     names = args.only or list(STEERBENCH_BUILTINS)
-    labels = list(args.controllers) + ([] if args.no_orca else ["orca"])
+    labels = list(args.controllers) + ([] if args.no_orca else ["orca", "orca_menge"])
     jobs = [(name, seed, c) for name in names for seed in args.seeds for c in labels]
     t0 = time.perf_counter()
     if args.workers <= 1:
@@ -124,7 +206,7 @@ def main(argv=None) -> int:
         f"\nwall {time.perf_counter() - t0:.0f} s, {platform.processor() or platform.machine()}, "
         f"{mp.cpu_count()} cores, Python {sys.version.split()[0]}"
     )
-    bvc = [r for r in rows if r["controller"] != "orca"]
+    bvc = [r for r in rows if not r["controller"].startswith("orca")]
     return 0 if all(r["success"] and r["collisions"] == 0 and r["violations"] == 0 for r in bvc) else 1
 
 

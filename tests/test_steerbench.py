@@ -146,3 +146,64 @@ def test_robots_released_from_the_hold_stay_in_their_cells(k, seed, warmup, cont
     for _ in range(warmup):
         sim.step()
     assert_steps_stay_in_cells(sim, 3, 0.5, label=controller)
+
+
+def test_router_takes_the_door_a_narrower_clearance_opens_instead_of_the_way_round_the_walls():
+    sc = scenarios.steerbench_doorway_twoway()
+    through = Router(sc)
+    old = Router(sc, detour_slack_rs=np.inf)  # the largest clearance that routes everybody
+    for router in (through, old):
+        assert all(np.all(np.isfinite(r)) for r in router.routes)
+
+    def length(s, r) -> float:
+        return float(np.linalg.norm(np.diff(np.vstack([s[None], r]), axis=0), axis=1).sum())
+
+    lengths = [[length(s, r) for s, r in zip(sc.starts, x.routes)] for x in (through, old)]
+    assert max(lengths[0]) < 41.0 < 60.0 < min(lengths[1])  # 40 m through the door, 67 m round the walls
+    assert through.clearance_used < old.clearance_used
+    for r in through.routes:  # every waypoint is in the corridor, none beyond the walls' ends
+        assert np.all(np.abs(r[:-1, 0]) < 20.0) and np.all((r[:-1, 1] > -1) & (r[:-1, 1] < 3.1))
+
+
+def test_open_passages_drops_the_false_gate_through_the_door_post():
+    from bvcnav.navigation.passage_gates import open_passages
+    from bvcnav.navigation.passages import find_all_passages
+    from bvcnav.workspace import workspace_of
+
+    ws = workspace_of(scenarios.steerbench_doorway_twoway())
+    found = find_all_passages(ws, 4 * 0.5)
+    kept = open_passages(found, ws)
+    assert len(found) == 2 and len(kept) == 1  # the wall below and the post above made a second "door"
+    np.testing.assert_allclose([kept[0].a, kept[0].b], [[0.0, -0.1], [0.0, 1.1]])  # the real door
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(
+    k=st.integers(1, 2),
+    seed=st.integers(0, 2**16),
+    warmup=st.integers(0, 120),
+    controller=st.sampled_from(["geometric", "ilqr"]),
+)
+def test_door_routes_through_the_narrow_roadmap_keep_every_robot_in_its_cell(k, seed, warmup, controller):
+    """Robots on both sides of the doorway take the door (routes on a narrower roadmap, one gate):
+    every step stays in the cell it started in, pairs >= 2 r_s."""
+    base = scenarios.steerbench_doorway_twoway()
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(2.0, 8.0, 2 * k) * np.repeat([1.0, -1.0], k)
+    starts = np.column_stack([x, rng.uniform(-0.4, 2.5, 2 * k)])
+    assume(min_pair(starts) >= 1.0 + 1e-3)
+    goals = np.column_stack([-np.sign(x) * (25.0 + 1.2 * np.arange(2 * k)), np.full(2 * k, 1.0)])
+    sc = bvcnav.Scenario(
+        name="door_crowd",
+        starts=starts,
+        goals=goals,
+        dt=base.dt,
+        safety_radius=base.safety_radius,
+        max_speed=base.max_speed,
+        goal_tolerance=base.goal_tolerance,
+        obstacles=base.obstacles,
+    )
+    sim = bvcnav.Simulator(sc, controller)
+    for _ in range(warmup):
+        sim.step()
+    assert_steps_stay_in_cells(sim, 3, 0.5, label=controller)
