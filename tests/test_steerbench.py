@@ -207,3 +207,15 @@ def test_door_routes_through_the_narrow_roadmap_keep_every_robot_in_its_cell(k, 
     for _ in range(warmup):
         sim.step()
     assert_steps_stay_in_cells(sim, 3, 0.5, label=controller)
+
+
+def test_mirror_image_congestion_detours_round_the_walls_are_bounded_and_the_pairs_pass_in_the_corridor():
+    """doubleSqueeze: the congestion-aware assignment sends the two right-hand agents round the
+    ends of the 40 m walls (52 m for 25 m); they tie as the slowest, so only the router's
+    ``detour_ratio`` bound brings them back into the corridor, where the pairs squeeze past."""
+    sc = scenarios.steerbench_double_squeeze()
+    assert all(np.all(np.abs(r[:, 1]) < 1.25) for r in Router(sc, congestion=8.0).routes)
+    assert any(np.any(np.abs(r[:, 1]) > 3) for r in Router(sc, congestion=8.0, detour_ratio=np.inf).routes)
+    m = simulate(sc).metrics
+    assert m["success"] and m["collisions"] == 0 and m["workspace_violations"] == 0
+    assert m["makespan_s"] <= 1.2 * 25.0 / sc.max_speed  # the pairs pass each other in the corridor

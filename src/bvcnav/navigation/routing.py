@@ -288,6 +288,12 @@ class Router:
     recover : bool, optional
         A robot pushed out of sight of its waypoint before it turned the
         corner of the previous one goes back a leg (:meth:`update`).
+    detour_ratio : float, optional
+        Without ``detour_bound``, a congestion-aware route whose free-flow time exceeds
+        ``detour_ratio`` times that bound (the longest shortest-route time) is replaced by
+        the robot's shortest route (``inf``: no bound). Mirror-image detours tie as the
+        slowest, which the congestion assignment's slowest-robot bound does not catch
+        (Menge's doubleSqueeze: two pairs sent round the ends of 40 m walls, 52 m for 25 m).
     detour_slack_rs : float, optional
         In units of ``r_s`` (of 0.1 m when ``r_s < 0.1``). The roadmap's
         clearance is the largest of ``clearance / 4^k`` (k = 0..4) on which
@@ -325,6 +331,7 @@ class Router:
         detour_bound: bool = False,
         slowest_bound: bool = False,
         detour_slack_rs: float = 8.0,
+        detour_ratio: float = 1.5,
     ):
         ws = workspace_of(scenario) if workspace is None else workspace
         if ws is None:
@@ -345,6 +352,7 @@ class Router:
         self.detour_bound = bool(detour_bound)
         self.slowest_bound = bool(slowest_bound)
         self.detour_slack_rs = float(detour_slack_rs)
+        self.detour_ratio = float(detour_ratio)
         key = (
             self.clearance,
             self.congestion,
@@ -357,6 +365,7 @@ class Router:
             self.detour_bound,
             self.slowest_bound,
             self.detour_slack_rs,
+            self.detour_ratio,
         )
         cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
         if cached is not None and cached[0] == key:
@@ -542,9 +551,13 @@ class Router:
             return float(np.linalg.norm(np.diff(np.vstack([starts[i][None], r]), axis=0), axis=1).sum())
 
         bound = max((length(i, routes[i]) / speeds[i] for i in range(len(starts))), default=np.inf)
+        # without detour_bound a congestion detour may still not stretch the makespan's lower bound
+        # along the roadmap by more than the factor detour_ratio (mirror-image detours round the ends
+        # of a corridor's walls tie as the slowest, so congestion.py's unique-slowest bound keeps them)
+        limit = bound if self.detour_bound else self.detour_ratio * bound
         for k, i in enumerate(ok):
             new = self._route_from_path(k, goals[i], sub, paths[int(i)])
-            if not self.detour_bound or length(i, new[0]) / speeds[i] <= bound:
+            if length(i, new[0]) / speeds[i] <= limit:
                 routes[i], regions[i] = new
 
     def _route(self, k: int, goal: np.ndarray, legs, dist, pred):
