@@ -303,10 +303,16 @@ def _solve_one(
     lim_i = lim[i]
     off_i = off[i]
     f_i = f[i]
-    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, GV, inW = work
+    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, GV, inW, y0 = work
     maxw = D.shape[0] - 1
     v = v_out[i]
     _channels(Y, lags, first, f_i, off_i, False, yf)  # Y f, for M_W f
+    n_ch = 2 * C * T
+    y_flat = y.reshape(n_ch)
+    yf_flat = yf.reshape(n_ch)
+    off_flat = off_i.reshape(n_ch)
+    for a in range(n_ch):
+        y0[a] = off_flat[a] - yf_flat[a]  # channels of v = -f
     for j in range(nF + T * K):
         inW[j] = False
     nw = 0
@@ -403,14 +409,14 @@ def _solve_one(
             continue
         for q in range(nw):
             lam[q] = lstar[q]
-        # primal point v = -f - M_W' lambda, its channels, and the most violated row
-        for a in range(n):
-            v[a] = -f_i[a]
+        # channels of the primal point v = -f - M_W' lambda: y = off - Y f - sum_q lambda_q Y m_q',
+        # with Y m_q' = GV[q] (the row's Gram vector), so v itself is formed only at the optimum
+        for a in range(n_ch):
+            y_flat[a] = y0[a]
         for q in range(nw):
-            c, t, d0, d1, lq = wc[q], wt[q], wd[q, 0], wd[q, 1], lam[q]
-            for a in range(n):
-                v[a] -= lq * (d0 * Y[c, t, 0, a] + d1 * Y[c, t, 1, a])
-        _channels(Y, lags, first, v, off_i, True, y)
+            lq = lam[q]
+            for a in range(n_ch):
+                y_flat[a] -= lq * GV[q, a]
         worst = 0.0
         jw = -1
         for j in range(nF):
@@ -434,6 +440,12 @@ def _solve_one(
                             jw = j
         if jw < 0:
             flag = SOLVED
+            for a in range(n):
+                v[a] = -f_i[a]
+            for q in range(nw):
+                c, t, d0, d1, lq = wc[q], wt[q], wd[q, 0], wd[q, 1], lam[q]
+                for a in range(n):
+                    v[a] -= lq * (d0 * Y[c, t, 0, a] + d1 * Y[c, t, 1, a])
             for c in range(C):
                 for t in range(T):
                     y_out[i, c, t, 0] = y[c, t, 0]
@@ -564,6 +576,7 @@ def _solve_range(
         np.empty((C, T, 2)),
         np.empty((maxw + 1, 2 * C * T)),
         np.empty(ch.shape[0] + T * K, dtype=np.bool_),
+        np.empty(2 * C * T),
     )
     for i in range(lo, hi):
         if skip[i]:
