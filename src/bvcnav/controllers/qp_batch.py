@@ -219,15 +219,20 @@ def _ldl_solve(L, D, nw, rhs, out):
         out[i] = s
     for i in range(nw):
         out[i] /= D[i]
-    for i in range(nw - 1, -1, -1):
-        s = out[i]
-        for m in range(i + 1, nw):
-            s -= L[m, i] * out[m]
-        out[i] = s
+    _back_solve(L, nw, out)
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, GV, w):
+def _back_solve(L, nw, x):
+    """``x <- L'^-1 x`` (unit lower ``L``), by rows of ``L`` (contiguous axpys, not strided columns)."""
+    for i in range(nw - 1, 0, -1):
+        xi = x[i]
+        for m in range(i):
+            x[m] -= L[i, m] * xi
+
+
+@njit(cache=True, fastmath=_FASTMATH)
+def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, GV, w, pb):
     """Remove working-set entry ``q`` (delete its row and column of ``LDL'``, rank-1 update the rest)."""
     alpha = D[q]
     for r in range(q + 1, nw):
@@ -248,16 +253,18 @@ def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, GV, w):
         for m in range(q + 1, r):
             L[r - 1, m - 1] = L[r, m]
     nw -= 1
-    # trailing block: L22 D2 L22' + D_q l l' (Gill, Golub, Murray & Saunders 1974, method C1)
-    for j in range(q, nw):
-        p = w[j]
-        dj = D[j] + alpha * p * p
-        beta = p * alpha / dj
-        alpha = D[j] * alpha / dj
-        D[j] = dj
-        for r in range(j + 1, nw):
-            w[r] -= p * L[r, j]
-            L[r, j] += beta * w[r]
+    # trailing block: L22 D2 L22' + D_q l l' (Gill, Golub, Murray & Saunders 1974, method C1),
+    # row by row (contiguous rows of L; column j's p_j = w_j and beta_j are known once row j is done)
+    for r in range(q, nw):
+        wr = w[r]
+        for j in range(q, r):
+            wr -= pb[0, j] * L[r, j]
+            L[r, j] += pb[1, j] * wr
+        dr_ = D[r] + alpha * wr * wr
+        pb[0, r] = wr
+        pb[1, r] = wr * alpha / dr_
+        alpha = D[r] * alpha / dr_
+        D[r] = dr_
     return nw
 
 
@@ -303,7 +310,7 @@ def _solve_one(
     lim_i = lim[i]
     off_i = off[i]
     f_i = f[i]
-    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, GV, inW, y0 = work
+    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, GV, inW, y0, pb = work
     maxw = D.shape[0] - 1
     v = v_out[i]
     _channels(Y, lags, first, f_i, off_i, False, yf)  # Y f, for M_W f
@@ -405,7 +412,7 @@ def _solve_one(
             for q in range(nw):
                 lam[q] += alpha * (lstar[q] - lam[q])
             inW[widx[block]] = False
-            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, GV, z)
+            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, GV, z, pb)
             continue
         for q in range(nw):
             lam[q] = lstar[q]
@@ -467,11 +474,7 @@ def _solve_one(
             # m_j = M_W' x: move lambda along (-x, 1) until an inequality multiplier of W reaches 0
             for q in range(nw):
                 lstar[q] = z[q] / D[q]
-            for q in range(nw - 1, -1, -1):
-                s = lstar[q]
-                for m in range(q + 1, nw):
-                    s -= L[m, q] * lstar[m]
-                lstar[q] = s  # x = G^-1 g
+            _back_solve(L, nw, lstar)  # x = G^-1 g
             block = -1
             alpha = 0.0
             for q in range(n_eq, nw):
@@ -486,7 +489,7 @@ def _solve_one(
             for q in range(nw):
                 lam[q] -= alpha * lstar[q]
             inW[widx[block]] = False
-            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, GV, rhs)
+            nw = _drop(block, nw, widx, wc, wt, wd, lam, dW, L, D, GV, rhs, pb)
             lam_new = alpha
             dnew, gjj = _append(G2, GV, L, D, nw, jb, d0, d1, z)
             if dnew <= _SINGULAR * gjj:
@@ -577,6 +580,7 @@ def _solve_range(
         np.empty((maxw + 1, 2 * C * T)),
         np.empty(ch.shape[0] + T * K, dtype=np.bool_),
         np.empty(2 * C * T),
+        np.empty((2, maxw + 1)),
     )
     for i in range(lo, hi):
         if skip[i]:
