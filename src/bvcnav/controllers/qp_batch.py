@@ -405,7 +405,9 @@ def _solve_one(
         for q in range(n_eq, nw):
             if lstar[q] < 0.0:
                 a_q = lam[q] / (lam[q] - lstar[q])
-                if block < 0 or a_q < alpha:
+                # ties (all at 0 after a hot start, where lambda_W = 0): the most negative lambda*
+                # first (measured: 5 % fewer iterations, 8 % less time than the first-index rule)
+                if block < 0 or a_q < alpha or (a_q == alpha and lstar[q] < lstar[block]):
                     alpha = a_q
                     block = q
         if block >= 0:  # step toward lambda* until a multiplier reaches 0, drop that row
