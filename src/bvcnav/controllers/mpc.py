@@ -647,9 +647,12 @@ class MPCController(Controller):
         )
         self.velocities = v1 if double else np.zeros((n, 2))
         diag = self.diagnostics
-        diag.last_plan = np.where(ok[:, None, None], p[:, None, :] + rel, np.nan)
-        diag.last_plan_velocities = np.where(ok[:, None, None], vel, np.nan) if double else np.zeros_like(rel)
-        diag.last_inputs = np.where(ok[:, None], u, np.nan)
+        # (arrays of the solution are fresh each step: views are safe; np.zeros is lazily zeroed memory)
+        diag.last_plan = p[:, None, :] + rel
+        if not all_ok:
+            diag.last_plan[~ok] = np.nan
+        diag.last_plan_velocities = np.where(ok[:, None, None], vel, np.nan) if double else np.zeros(rel.shape)
+        diag.last_inputs = u if all_ok else np.where(ok[:, None], u, np.nan)
         n_failed = int(failed.sum()) if double else safe.failed
         return StepOutput(safe.positions, solver_failures=n_failed, projections=safe.projected)
 

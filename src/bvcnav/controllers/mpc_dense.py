@@ -115,7 +115,13 @@ class CondensedQP:
 
     def linear_cost(self, rel_target: np.ndarray, v0: np.ndarray) -> np.ndarray:
         """``f_v (N, n)`` for targets relative to the robots ``(N, 2)`` and velocities ``(N, 2)``."""
-        return rel_target @ self.Fg.T + v0 @ self.Fv0.T
+        # broadcast products, not ``rel_target @ Fg.T``: a BLAS call with inner dimension 2 cost
+        # 13 ms at N = 10,000 (10x these four passes)
+        g, v = np.asarray(rel_target, dtype=float), np.asarray(v0, dtype=float)
+        f = g[:, 0:1] * self.Fg[:, 0] + g[:, 1:2] * self.Fg[:, 1]
+        if self.dynamics == "double_integrator":
+            f += v[:, 0:1] * self.Fv0[:, 0] + v[:, 1:2] * self.Fv0[:, 1]
+        return f
 
     def limits(self, max_speed: np.ndarray, max_accel: float) -> np.ndarray:
         """Channel limits ``(N, C)``: octagon apothems of the input (and speed) bounds."""

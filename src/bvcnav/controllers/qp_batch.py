@@ -742,8 +742,9 @@ class BatchedQP:
         N = len(f)
         if len(self._ws_n) != N or not self.hot_start:
             self.reset_warm_start(N)
-        v = np.full((N, P.n), np.nan)
-        y = np.full((N, P.n_channels, P.horizon, 2), np.nan)
+        # written by the kernel for solved robots; the rest are set to NaN below
+        v = np.empty((N, P.n))
+        y = np.empty((N, P.n_channels, P.horizon, 2))
         flags = np.zeros(N, dtype=np.int64)
         iters = np.zeros(N, dtype=np.int64)
         args = (
