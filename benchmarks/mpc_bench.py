@@ -26,6 +26,7 @@ time per step / N, median).
 Run::
 
     python benchmarks/mpc_bench.py --batch-only  # part 0 only (about a minute)
+    python benchmarks/mpc_bench.py --batch-only --large  # part 0 with 10,000 robots (a minute more)
     python benchmarks/mpc_bench.py               # all parts (several minutes)
     python benchmarks/mpc_bench.py --quick       # fewer steps, for a smoke run
     python benchmarks/mpc_bench.py --skip-table --timing-steps 0   # timing over a whole circle run
@@ -154,8 +155,12 @@ def solver_timing(max_steps: int | None, batched: bool = False, window: int = 60
     return lines
 
 
-def batch_timing(steps: int = 26, skip: int = 5) -> list[str]:
-    """Part 0: the batched backend vs DAQP (and OSQP for the double integrator) on the same snapshots."""
+def batch_timing(steps: int = 26, skip: int = 5, large: bool = False) -> list[str]:
+    """Part 0: the batched backend vs DAQP (and OSQP for the double integrator) on the same snapshots.
+
+    ``large``: also ``circle(n=10000, radius=2000)``, steps ``skip``-15, batch alone (a DAQP
+    step there takes seconds).
+    """
     from bvcnav.threads import set_threads
 
     lines = [
@@ -165,12 +170,15 @@ def batch_timing(steps: int = 26, skip: int = 5) -> list[str]:
         "| per robot (us) | baseline / batch |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    cases = [
+    cases: list[tuple[str, scenarios.Scenario, str, str | None]] = [
         ("circle(n=100)", scenarios.circle(n=100), "single_integrator", "daqp"),
         ("circle(n=1000, radius=200)", scenarios.circle(n=1000, radius=200.0), "single_integrator", "daqp"),
         ("circle(n=100) double integrator", scenarios.circle(n=100), "double_integrator", "osqp"),
         ("circle(n=100) ilqr", scenarios.circle(n=100), "ilqr", "numpy"),
     ]
+    if large:
+        big = scenarios.circle(n=10000, radius=2000.0)
+        cases.append(("circle(n=10000, radius=2000)", big, "single_integrator", None))
     for n_threads in (1, None):
         set_threads(n_threads)
         for label, sc, dyn, base in cases:
@@ -178,17 +186,21 @@ def batch_timing(steps: int = 26, skip: int = 5) -> list[str]:
                 batch, other = make_controller("ilqr"), make_controller("ilqr", compiled=False)
             else:
                 batch = make_controller("mpc", dynamics=dyn)
-                other = make_controller("mpc", dynamics=dyn, solver=base)
-            timed = _Timed(batch, [other])
-            simulate(sc, timed, max_steps=steps)
+                other = make_controller("mpc", dynamics=dyn, solver=base) if base else None
+            timed = _Timed(batch, [other] if other is not None else [])
+            simulate(sc, timed, max_steps=steps if base else min(steps, 16))
             b = np.median(timed.step_times[skip:]) * 1e3
-            o = np.median(timed.shadow_times[0][skip:]) * 1e3
             cpu = np.median(timed.cpu_times[skip:]) * 1e3
             n = sc.n_robots
-            lines.append(
-                f"| {label} | {n_threads or 'all'} | {b:.2f} | {b / n * 1e3:.1f} | {cpu:.2f} | {base} | {o:.2f} | "
-                f"{o / n * 1e3:.1f} | {o / b:.1f}x |"
-            )
+            if other is None:
+                row = f"| {label} | {n_threads or 'all'} | {b:.2f} | {b / n * 1e3:.1f} | {cpu:.2f} |"
+                lines.append(row + " - | - | - | - |")
+            else:
+                o = np.median(timed.shadow_times[0][skip:]) * 1e3
+                lines.append(
+                    f"| {label} | {n_threads or 'all'} | {b:.2f} | {b / n * 1e3:.1f} | {cpu:.2f} | {base} | {o:.2f} | "
+                    f"{o / n * 1e3:.1f} | {o / b:.1f}x |"
+                )
             print(lines[-1], flush=True)
     set_threads(None)
     return lines
@@ -248,6 +260,7 @@ def main(argv=None):
     ap.add_argument("--skip-table", action="store_true")
     ap.add_argument("--batch-only", action="store_true", help="only part 0 (batched backend vs DAQP / OSQP)")
     ap.add_argument("--skip-timing", action="store_true")
+    ap.add_argument("--large", action="store_true", help="part 0: also the 10,000-robot circle (batch alone)")
     ap.add_argument(
         "--circle-steps", type=int, default=1500, help="step cap for circle(n=100) runs (the scenario allows 5000)"
     )
@@ -255,7 +268,7 @@ def main(argv=None):
     ap.add_argument("--markdown", help="also write the output to this file")
     args = ap.parse_args(argv)
     steps = 10 if args.quick else args.timing_steps
-    out = batch_timing(12 if args.quick else 26)
+    out = batch_timing(12 if args.quick else 26, large=args.large)
     if args.batch_only:
         if args.markdown:
             with open(args.markdown, "w") as fh:
