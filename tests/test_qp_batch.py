@@ -240,3 +240,64 @@ def test_one_batch_step_is_safe_and_plans_stay_in_cell(conf, dynamics):
     solved = np.isfinite(ctrl.diagnostics.last_plan).all(axis=(1, 2))
     viol = max_violation(hp, np.nan_to_num(ctrl.diagnostics.last_plan))  # (N, T)
     assert (viol[solved] <= -1e-3 + 1e-8).all()  # every planned point in the cell shrunk by the margin
+
+
+def test_hot_started_rotating_targets_match_daqp():
+    """Targets turning by 20 degrees a step switch the speed-octagon vertex of many stages, so the
+    hot-started solves drop and re-add many rows (the LDL' drop update, the back substitution and the
+    ratio-test ties all run); every step's optimum equals DAQP's and a cold start's."""
+    p, _, cells = _crowded(7, n=10)
+    n = len(p)
+    cq = condensed_qp("single_integrator", 20, DT, 1.0, 0.1, 10.0)
+    hp = cell_halfplanes(cells)
+    b_rel = np.where(hp.mask, hp.b - np.einsum("nkd,nd->nk", hp.A, p) - 1e-3, np.inf)
+    hot, z = BatchedQP(cq.pattern), np.zeros((n, 2))
+    lim, off = cq.limits(np.ones(n), 2.0), cq.offsets(z)
+    D = CondensedSingleIntegrator(20, DT, 1.0, 0.1, 10.0, hp.n_rows, n, APO)
+    phase = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    iterations = []
+    for k in range(12):
+        ang = phase + np.deg2rad(20.0) * k
+        t = p + 6.0 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        f = cq.linear_cost(t - p, z)
+        sol = hot.solve(f, hp.A, b_rel, lim, off, hp.empty)
+        cold = BatchedQP(cq.pattern, hot_start=False).solve(f, hp.A, b_rel, lim, off, hp.empty)
+        u_daqp, ok = D.solve(hp, p, t, 1e-3)
+        assert (sol.flags == SOLVED).all() and ok.all()
+        np.testing.assert_allclose(sol.channels[:, 0].reshape(n, -1), u_daqp, atol=1e-7)
+        np.testing.assert_allclose(sol.channels, cold.channels, atol=1e-9)
+        # the plans stay in the cells
+        assert max_violation(hp, p[:, None] + sol.channels[:, 1]).max() <= -1e-3 + 1e-9
+        if k:
+            iterations.append(sol.iterations)
+    assert np.concatenate(iterations).max() >= 10  # the hot starts did have rows to exchange
+
+
+@pytest.mark.parametrize("dynamics", ["single_integrator", "double_integrator"])
+def test_linear_cost_equals_the_matrix_form(dynamics):
+    cq = condensed_qp(dynamics, 20, DT, 1.0, 0.1, 10.0)
+    rng = np.random.default_rng(0)
+    g = rng.normal(size=(7, 4))[:, ::2]  # strided
+    v0 = rng.normal(size=(7, 2)).astype(np.float32)
+    g.flags.writeable = False
+    expect = g @ cq.Fg.T + v0.astype(float) @ cq.Fv0.T
+    np.testing.assert_allclose(cq.linear_cost(g, v0), expect, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(cq.linear_cost(g.tolist(), v0.tolist()), expect, rtol=1e-12, atol=1e-12)
+
+
+def test_failed_solves_have_no_plan_and_take_the_safe_step():
+    p, t, cells = _crowded(2, n=10)
+    t[:5] = p[:5]  # at their targets: solved in one iteration; the rest need more than the limit
+    sc = scenarios.Scenario(
+        name="t", starts=p, goals=p + [100.0, 0.0], dt=DT, safety_radius=RS, max_speed=1.0, goal_tolerance=0.05
+    )
+    ctrl = make_controller("mpc", iter_limit=2)
+    ctrl.reset(sc)
+    out = ctrl.step(StepInput(p, t, cells, 0))
+    flags = ctrl._batch.flags
+    assert (flags != SOLVED).any() and (flags == SOLVED).any()
+    plan = ctrl.diagnostics.last_plan
+    np.testing.assert_array_equal(np.isfinite(plan).all(axis=(1, 2)), flags == SOLVED)
+    assert np.isnan(ctrl.diagnostics.last_inputs[flags != SOLVED]).all()
+    assert out.solver_failures == int((flags != SOLVED).sum())
+    assert inside_cells(cell_halfplanes(cells), out.positions, tol=1e-9).all()
