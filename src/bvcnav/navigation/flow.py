@@ -76,6 +76,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from ..geometry.hashgrid import NeighbourLists, list_holds, refresh_list, scan_list
+from ..geometry.hashgrid import bucket as _bucket
+from ..geometry.hashgrid import hash_grid as _hash_grid
+from ..geometry.hashgrid import nearest as _nearest
 from ..threads import n_chunks
 
 __all__ = [
@@ -122,110 +126,14 @@ def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon
 #: The one speed candidate of the heading-only rule: the nominal step's length.
 _FULL_SPEED = np.ones(1)
 
-#: Spatial hash of grid cells for the neighbour queries below: cell (cx, cy) goes
-#: to bucket ``(cx + _ROW cy) mod M`` (M a power of two >= 2 N), so the cells of a
-#: row of the 3 x 3 block around a robot are adjacent buckets.
-_ROW = 1021
+#: The ``lists`` argument of the offset kernels without neighbour lists (every query searches the grid).
+_NO_LISTS = (
+    np.zeros((0, 1), dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0.0, 1.0,
+)  # fmt: skip
 #: Grid cell side: this fraction of the reach, at most this multiple of the mean spacing.
 _CELL_OF_REACH, _CELL_OF_SPACING = 1.0, 2.0
 #: Most rings of cells a neighbour query searches before the block holds the reach.
 _MAX_RINGS = 8.0
-
-
-@njit(cache=True, inline="always")
-def _bucket(cx, cy, mask):
-    return (cx + cy * _ROW) & mask
-
-
-@njit(cache=True)
-def _hash_grid(p, x0, y0, h, mask):
-    """Robots sorted into hashed grid cells of side ``h``.
-
-    Returns ``(cx, cy, start, sid, sx, sy, scx, scy)``: each robot's cell, and
-    the robots of bucket ``b`` at ``start[b]:start[b + 1]`` of the sorted
-    arrays (index ``sid``, position ``sx, sy``, cell ``scx, scy``; in index
-    order within a bucket). Robots of other cells may share a bucket; queries
-    compare cells.
-    """
-    n = p.shape[0]
-    cx = np.empty(n, dtype=np.int64)
-    cy = np.empty(n, dtype=np.int64)
-    bucket = np.empty(n, dtype=np.int64)
-    start = np.zeros(mask + 2, dtype=np.int64)
-    for i in range(n):
-        cx[i] = np.int64(np.floor((p[i, 0] - x0) / h))
-        cy[i] = np.int64(np.floor((p[i, 1] - y0) / h))
-        bucket[i] = _bucket(cx[i], cy[i], mask)
-        start[bucket[i] + 1] += 1
-    for b in range(mask + 1):
-        start[b + 1] += start[b]
-    fill = start[:-1].copy()
-    sid = np.empty(n, dtype=np.int64)
-    sx = np.empty(n)
-    sy = np.empty(n)
-    scx = np.empty(n, dtype=np.int64)
-    scy = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        s = fill[bucket[i]]
-        fill[bucket[i]] += 1
-        sid[s], sx[s], sy[s], scx[s], scy[s] = i, p[i, 0], p[i, 1], cx[i], cy[i]
-    return cx, cy, start, sid, sx, sy, scx, scy
-
-
-@njit(cache=True)
-def _nearest(i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j):
-    """The <= k nearest other robots of robot ``i`` closer than ``reach``, into ``nb_j``; returns their count.
-
-    ``k = len(nb_j)``; robots at equal distance are taken in index order.
-    Rings of grid cells around robot ``i``'s cell are searched until the
-    ``k``-th distance is inside the block searched (or the block holds the
-    whole disc of radius ``reach``, or every cell ``0..gx_max, 0..gy_max``).
-    """
-    cx, cy, start, sid, sx, sy, scx, scy = grid
-    reach2 = reach * reach
-    k = nb_j.shape[0]
-    found = 0
-    xi, yi = p[i, 0], p[i, 1]
-    hx, hy = cx[i], cy[i]
-    # distance from robot i to the sides of its own cell (rounding margin: the cell index is a floor)
-    fx = xi - (x0 + hx * h)
-    fy = yi - (y0 + hy * h)
-    inner = min(fx, h - fx, fy, h - fy) - 1e-9 * h
-    ring = 0
-    while True:
-        for gx in range(hx - ring, hx + ring + 1):
-            edge = gx == hx - ring or gx == hx + ring
-            gy = hy - ring
-            while gy <= hy + ring:
-                b = _bucket(gx, gy, mask)
-                for s in range(start[b], start[b + 1]):
-                    if scx[s] != gx or scy[s] != gy:
-                        continue
-                    j = sid[s]
-                    dx, dy = sx[s] - xi, sy[s] - yi
-                    d2 = dx * dx + dy * dy
-                    if j == i or not d2 < reach2:
-                        continue
-                    if found == k and (d2 > nb_d2[k - 1] or (d2 == nb_d2[k - 1] and j > nb_j[k - 1])):
-                        continue
-                    m = found if found < k else k - 1  # insert (d2, j) into the sorted list
-                    while m > 0 and (nb_d2[m - 1] > d2 or (nb_d2[m - 1] == d2 and nb_j[m - 1] > j)):
-                        nb_d2[m] = nb_d2[m - 1]
-                        nb_j[m] = nb_j[m - 1]
-                        m -= 1
-                    nb_d2[m] = d2
-                    nb_j[m] = j
-                    if found < k:
-                        found += 1
-                gy += 1 if (edge or ring == 0) else 2 * ring
-        covered = inner + ring * h  # every robot this close to robot i has been seen
-        if covered >= reach:
-            return found
-        if hx - ring <= 0 and hy - ring <= 0 and hx + ring >= gx_max and hy + ring >= gy_max:
-            return found  # the block holds every robot's cell
-        if found == k and covered > 0 and nb_d2[k - 1] < covered * covered:
-            return found
-        ring += 1
 
 
 @njit(cache=True)
@@ -429,6 +337,7 @@ def _offset_range(
     turns,
     recip_margin,
     rules,
+    lists,
 ):
     """Signed angle index of active robots ``lo..hi-1`` (``horizons[m]``: active robot ``m``'s look-ahead, steps).
 
@@ -442,16 +351,32 @@ def _offset_range(
     of the nominal step, ``speeds[0] = 1``), those below ``min_speed[i]`` skipped for robot ``i``,
     and active robot ``m``'s chosen speed index into ``speed_choice[m]``.
     A negative index ``-a`` is the angle ``a`` counter-clockwise (passing behind a crossing neighbour).
+    ``lists``: the neighbour lists of :func:`bvcnav.geometry.hashgrid.refresh_list` (an empty
+    candidate array: every query searches the grid); the neighbours are the same either way.
     """
     prev, hysteresis, behind, cos_cross, group, centre, group_r2, speeds, min_speed, speed_choice = rules
     nb_d2 = np.empty(k)
     nb_j = np.empty(k, dtype=np.int64)
     nb_turns = np.zeros(k, dtype=np.bool_)
+    cand, n_cand, built, r_k, r_cover, drift, reach_factor = lists  # once: not per robot
+    listed = cand.shape[0] == p.shape[0]
+    big_d2 = np.empty(cand.shape[1])
+    big_j = np.empty(cand.shape[1], dtype=np.int64)
+    refreshed = 0  # lists made anew by a grid search
     sin_ccw = -sin_a  # R(+a): the counter-clockwise candidates
     gx_max, gy_max = grid[0].max(), grid[1].max()  # the cells of the robots are 0..gx_max, 0..gy_max
     for m in range(lo, hi):
         i = idx[m]
-        count = _nearest(i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j)
+        if listed and list_holds(i, reach, built, r_k, r_cover, drift):
+            count = scan_list(i, p, cand, n_cand, reach, big_d2, big_j, nb_d2, nb_j)
+        elif listed:
+            refreshed += 1
+            count = refresh_list(
+                i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j,
+                cand, n_cand, built, r_k, r_cover, drift, reach_factor, big_d2, big_j,
+            )  # fmt: skip
+        else:
+            count = _nearest(i, p, grid, x0, y0, h, mask, reach, gx_max, gy_max, nb_d2, nb_j)
         side, jb = 1, -1
         if behind and w[i] > 0:  # before the priority filter: a crossing neighbour ahead is a conflict
             side, jb = _behind_side(i, p, steps, vel, nb_j, count, c2, horizons[m], cos_cross)
@@ -485,6 +410,7 @@ def _offset_range(
         else:
             choice[m] = _offset_one(i, p, steps, vel, nb_j, count, cos_a, sin_a, c2, horizons[m])
             speed_choice[m] = 0
+    return refreshed
 
 
 @njit(cache=True)
@@ -519,12 +445,15 @@ def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
 @njit(cache=True)
 def _offset_kernel(
     idx, p, steps, vel, k, cos_a, sin_a, clearance, horizons, n_buckets, choice, w, rank, margin, turns, recip_margin,
-    rules,
+    rules, lists,
 ):  # fmt: skip
-    """Angle index of every active robot ``idx``: its k nearest neighbours, then :func:`_offset_one`."""
+    """Angle index of every active robot ``idx``: its k nearest neighbours, then :func:`_offset_one`.
+
+    Returns the number of neighbour lists made anew.
+    """
     reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets)
     c2 = clearance * clearance
-    _offset_range(
+    return _offset_range(
         0,
         len(idx),
         idx,
@@ -549,6 +478,7 @@ def _offset_kernel(
         turns,
         recip_margin,
         rules,
+        lists,
     )
 
 
@@ -571,15 +501,17 @@ def _offset_kernel_threaded(
     turns,
     recip_margin,
     rules,
+    lists,
     chunks,
 ):
     """:func:`_offset_kernel` over ``chunks`` contiguous blocks of active robots, one per thread."""
     reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets)
     c2 = clearance * clearance
     n = len(idx)
+    refreshed = np.zeros(chunks, dtype=np.int64)
     for c in prange(chunks):
         lo, hi = c * n // chunks, (c + 1) * n // chunks
-        _offset_range(
+        refreshed[c] = _offset_range(
             lo,
             hi,
             idx,
@@ -604,7 +536,9 @@ def _offset_kernel_threaded(
             turns,
             recip_margin,
             rules,
+            lists,
         )
+    return refreshed.sum()
 
 
 @functools.lru_cache(maxsize=16)
@@ -728,6 +662,7 @@ def _run_offset(
     group_radius=0.0,
     speeds=None,
     min_speed=None,
+    neighbour_lists=None,
 ):
     """The offset kernels for robots ``active`` with look-ahead ``horizons[i]`` (steps).
 
@@ -766,11 +701,14 @@ def _run_offset(
         _rules(n, max_angle, n_angles, previous, hysteresis, behind_deg, group, centres, group_radius)
         + (cand, floor, speed_choice),
     )
+    lists = _NO_LISTS if neighbour_lists is None else neighbour_lists.arrays(args[1], k, _NO_LISTS)
     chunks = n_chunks(len(idx))
     if chunks == 1:
-        _offset_kernel(*args)
+        refreshed = _offset_kernel(*args, lists)
     else:
-        _offset_kernel_threaded(*args, chunks)
+        refreshed = _offset_kernel_threaded(*args, lists, chunks)
+    if neighbour_lists is not None:
+        neighbour_lists.record(len(idx), int(refreshed))
     out[idx] = angles[np.abs(choice)]
     ccw = choice < 0
     if ccw.any():
@@ -824,6 +762,7 @@ def right_offset_angles_until(
     group: np.ndarray | None = None,
     centres: np.ndarray | None = None,
     group_radius: float = 0.0,
+    neighbour_lists: NeighbourLists | None = None,
 ) -> np.ndarray:
     """:func:`right_offset_angles` with a look-ahead per robot.
 
@@ -842,6 +781,11 @@ def right_offset_angles_until(
         As for :func:`right_offset_angles`.
     previous, hysteresis, behind_deg, group, centres, group_radius
         As for :func:`right_offset_angles`.
+    neighbour_lists : NeighbourLists, optional
+        Kept by the caller from one call to the next (e.g. one per simulator
+        run): each robot's neighbours come from its list while that provably
+        holds them (:mod:`bvcnav.geometry.hashgrid`), so the angles are the same
+        bit for bit, found faster.
 
     Returns
     -------
@@ -850,6 +794,7 @@ def right_offset_angles_until(
     return _run_offset(
         positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours, penalty, rank,
         rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius,
+        neighbour_lists=neighbour_lists,
     )[0]  # fmt: skip
 
 
@@ -876,6 +821,7 @@ def right_offset_velocities(
     group: np.ndarray | None = None,
     centres: np.ndarray | None = None,
     group_radius: float = 0.0,
+    neighbour_lists: NeighbourLists | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`right_offset_angles_until` over RVO's sampled velocities: angles and speeds.
 
@@ -899,6 +845,11 @@ def right_offset_velocities(
         Robot ``i`` skips the speed candidates below ``min_speed[i]`` (bounded waiting).
     previous, hysteresis, behind_deg, group, centres, group_radius
         As for :func:`right_offset_angles`; hysteresis keeps the previous angle at full speed.
+    neighbour_lists : NeighbourLists, optional
+        Kept by the caller from one call to the next (e.g. one per simulator
+        run): each robot's neighbours come from its list while that provably
+        holds them (:mod:`bvcnav.geometry.hashgrid`), so the angles are the same
+        bit for bit, found faster.
 
     Returns
     -------
@@ -910,6 +861,7 @@ def right_offset_velocities(
     return _run_offset(
         positions, steps, velocities, active, horizons, clearance, max_angle, n_angles, k_neighbours, penalty, rank,
         rank_margin, reciprocal, previous, hysteresis, behind_deg, group, centres, group_radius, speeds, min_speed,
+        neighbour_lists,
     )  # fmt: skip
 
 

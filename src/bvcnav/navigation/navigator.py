@@ -94,6 +94,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..geometry.hashgrid import NeighbourLists
 from ..geometry.vectors import distances
 from ..scenarios.model import Scenario
 from .bookkeeping import (
@@ -786,6 +787,7 @@ class Navigator:
             reciprocal=options.offset_reciprocal_steps * scenario.max_speed * scenario.dt,
             hysteresis=options.offset_hysteresis_steps * scenario.max_speed * scenario.dt,
             behind_deg=float(options.offset_behind_deg),
+            neighbour_lists=NeighbourLists(),  # the offset's neighbours, kept across steps (same answers)
         )
         k = options.offset_speeds  # the slower speed candidates (k - 1) / k .. 0 of the nominal step
         self._offset_speeds = np.arange(k - 1, -1, -1) / max(k, 1)
