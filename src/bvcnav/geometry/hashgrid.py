@@ -19,7 +19,8 @@ is within ``min(R, r_k + 2 D)`` of ``p_i`` (the ``k`` old nearest moved at most
 ``2 D`` closer or farther relative to ``i``), hence was within
 ``min(R, r_k + 2 D) + 2 D`` of it at the search. The list is used while that is
 below ``R_C`` (with a relative rounding margin); otherwise robot ``i`` searches
-the grid again.
+the grid again. The running sum behind ``D`` is rounded up at every step, so the
+difference of two of its values bounds the true sum however long the run.
 """
 
 from __future__ import annotations
@@ -233,9 +234,10 @@ class NeighbourLists:
     (added, removed, reordered), the displacement bound grows past every list
     or the lists are reset, so answers stay exact. Where lists do not last
     (a dense crowd: a robot's W-th neighbour is barely farther than its k-th),
-    making them costs more than it saves: after two rounds in a row in which
-    most lists were made anew, the next rounds search the grid only (1, 2, 4,
-    ... up to :attr:`MAX_BACKOFF` rounds), then lists are tried again.
+    making them costs more than it saves: when more than :attr:`MAX_REFRESHED`
+    of the lists were made anew over :attr:`WINDOW` listed rounds, the next
+    rounds search the grid only (1, 2, 4, ... up to :attr:`MAX_BACKOFF` rounds),
+    then lists are tried again.
 
     Parameters
     ----------
@@ -246,7 +248,12 @@ class NeighbourLists:
     """
 
     #: Most query rounds without lists after rounds in which they did not last.
-    MAX_BACKOFF = 16
+    MAX_BACKOFF = 32
+    #: Listed rounds judged together (one of them may be every list's renewal, or the first round).
+    WINDOW = 3
+    #: Largest mean fraction of lists made anew over the window at which the lists still pay
+    #: (measured on the 10,000-robot circle: a renewal costs about 2.2 grid searches, a scan 0.25).
+    MAX_REFRESHED = 0.35
 
     def __init__(self, width: int = 20, reach_factor: float = 1.5):
         if int(width) < 1:
@@ -260,7 +267,7 @@ class NeighbourLists:
         self._k = -1
         self._skip = 0  # rounds left without lists
         self._backoff = 1
-        self._mostly = False  # the last listed round made most lists anew
+        self._recent: list[float] = []  # fraction of lists made anew in each listed round since a (re)start
         self.last_refreshed = (0, 0)
         self.rounds_listed = 0  # query rounds that used the lists (diagnostics)
 
@@ -283,7 +290,8 @@ class NeighbourLists:
             self._r_k = np.zeros(n)
             self._r_cover = np.zeros(n)
             self._drift = 0.0
-        self._drift += float(_advance_drift(p, self._prev))
+        # rounded up: the difference of two of these sums bounds the true displacement sum between them
+        self._drift = float(np.nextafter(self._drift + _advance_drift(p, self._prev), np.inf))
         if self._skip > 0:
             self._skip -= 1
             self._listed = False
@@ -297,11 +305,12 @@ class NeighbourLists:
         if not self._listed:
             return
         self.last_refreshed = (queries, refreshed)
-        mostly = 2 * refreshed > queries
-        # two such rounds in a row: the lists did not last (one is every list's renewal, or the first)
-        if mostly and self._mostly:
+        self._recent = self._recent[1 - self.WINDOW :] + [refreshed / max(queries, 1)]
+        if len(self._recent) < self.WINDOW:
+            return  # since the first round or a retry: judge the lists on a full window
+        if sum(self._recent) > self.MAX_REFRESHED * self.WINDOW:  # the lists did not last: grid only for a while
             self._skip = self._backoff
             self._backoff = min(2 * self._backoff, self.MAX_BACKOFF)
-        elif not mostly:
+            self._recent = []
+        else:
             self._backoff = 1
-        self._mostly = mostly
