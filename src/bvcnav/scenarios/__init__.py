@@ -4,6 +4,14 @@ from .builtin import BUILTINS, circle, intersection, random
 from .corridors import bottleneck, cross, cross_convex, obstacles
 from .fleets import blocks_groups, formation, warehouse
 from .loader import load_scenario, scenario_from_dict
+from .menge import (
+    MENGE_BUILTINS,
+    menge_bottleneck,
+    menge_concave,
+    menge_goal_distance,
+    menge_headon,
+    menge_swap,
+)
 from .mixed import MIXED_BUILTINS, mixed, mixed_circle
 from .model import CenterRegion, Scenario, ScenarioError
 from .ports import PORT_BUILTINS, crowdnav_circle, crowdnav_square, menge_4square, menge_circle
@@ -33,4 +41,10 @@ __all__ = [
     "crowdnav_circle",
     "crowdnav_square",
     "PORT_BUILTINS",
+    "menge_headon",
+    "menge_swap",
+    "menge_concave",
+    "menge_bottleneck",
+    "menge_goal_distance",
+    "MENGE_BUILTINS",
 ]

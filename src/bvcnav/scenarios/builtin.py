@@ -198,3 +198,7 @@ BUILTINS.update(MIXED_BUILTINS)
 from .ports import PORT_BUILTINS  # noqa: E402
 
 BUILTINS.update(PORT_BUILTINS)
+
+from .menge import MENGE_BUILTINS  # noqa: E402
+
+BUILTINS.update(MENGE_BUILTINS)

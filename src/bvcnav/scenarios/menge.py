@@ -1,0 +1,284 @@
+"""Ports of Menge's core examples whose agents have one fixed final goal.
+
+Menge (Curtis, Best and Manocha 2016), ``examples/core/<name>/<name>S.xml``
+(agents, radii ``r``, ``pref_speed``, ``time_step``, obstacles) and
+``<name>B.xml`` (goals, goal selectors, the ``goal_reached`` distance).
+The conventions follow :mod:`bvcnav.scenarios.ports`:
+
+* each robot's top speed is its Menge ``pref_speed``; radii are the
+  profiles' ``r`` (a mixed fleet); ``dt`` is Menge's ``time_step``;
+* with obstacles, the free space is eroded by the largest radius
+  (``safety_radius = max r``, as :func:`~bvcnav.scenarios.menge_4square`),
+  so every disc stays clear of them; without, ``safety_radius`` is the
+  smallest radius (as :func:`~bvcnav.scenarios.menge_circle`);
+* obstacles are Menge's closed obstacle polygons; a non-convex one is split
+  into convex pieces along its own diagonals (our obstacles are convex);
+* a robot has arrived within Menge's ``goal_reached`` distance of its goal.
+  A Menge ``AABB`` goal is reached within that distance of the *box*; here
+  a robot needs a point, so it gets the box centre, or, when several agents
+  share a box, one slot each of a hexagonal packing inside the box
+  (:func:`bvcnav.goals.hexagonal_slots`, pitch three radii: one radius of
+  gap between parked robots), assigned by CAPT (``assignment="unlabelled"``).
+  This test is stricter than Menge's (the point lies inside the box);
+* random draws (``displace_dist``, ``Property dist="u"``) come from numpy's
+  generator with the same distributions, so seeds do not reproduce Menge's
+  exact layouts.
+
+Ported: ``headon``, ``swap`` (its first leg: Menge's agents swap back and
+forth forever, growing), ``concave``, ``bottleneck`` and ``goalDistance``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..goals import hexagonal_slots
+from .model import Scenario, check_run_size
+
+__all__ = ["menge_headon", "menge_swap", "menge_concave", "menge_bottleneck", "menge_goal_distance", "MENGE_BUILTINS"]
+
+
+def _box(min_x: float, min_y: float, max_x: float, max_y: float) -> np.ndarray:
+    """A Menge ``AABB`` as a CCW rectangle, (4, 2) m."""
+    return np.array([[min_x, min_y], [max_x, min_y], [max_x, max_y], [min_x, max_y]], float)
+
+
+def _box_slots(box: np.ndarray, radii: np.ndarray, field: str) -> np.ndarray:
+    """Goal points for agents of ``radii`` (m) sharing a Menge ``AABB`` goal, (n, 2) m.
+
+    One agent: the box centre. Several: a hexagonal packing inside the box,
+    pitch: the two largest bodies touching plus one smallest radius of gap
+    (``3 r`` for equal radii).
+    """
+    if len(radii) == 1:
+        return box.mean(axis=0)[None]
+    r = np.sort(np.asarray(radii, float))
+    pitch = r[-1] + r[-2] + r[0]
+    return hexagonal_slots(len(radii), pitch, polygon=box, field=field)
+
+
+def _menge_scenario(name: str, *, starts, goals, radii, speeds, tolerance: float, max_steps: int, **kw) -> Scenario:
+    """Menge's common settings: dt 0.1 s (every core example), per-robot radii and top speeds."""
+    radii = np.asarray(radii, float)
+    speeds = np.asarray(speeds, float)
+    check_run_size(len(radii), max_steps)
+    obstacles = kw.get("obstacles")
+    return Scenario(
+        name=name,
+        starts=np.asarray(starts, float),
+        goals=np.asarray(goals, float),
+        dt=0.1,
+        # eroded free space: by the largest radius, so every disc stays clear of the walls
+        safety_radius=float(radii.max() if obstacles else radii.min()),
+        max_speed=float(speeds.max()),
+        goal_tolerance=tolerance,
+        max_steps=max_steps,
+        radii=radii,
+        speeds=speeds,
+        **kw,
+    )
+
+
+def menge_headon(*, max_steps: int = 2000, n: int | None = None, seed=None) -> Scenario:
+    """Menge's ``headon``: two agents of different size walk straight at each other.
+
+    Agent 1 (radius 0.2 m) from (2, 0) to (-3, 0), agent 2 (radius 0.39 m)
+    from (-2, 0.001) to (3, 0), both at 1.34 m/s; dt 0.1 s; arrived within
+    0.2 m. The 1 mm offset is Menge's symmetry breaker.
+
+    Parameters
+    ----------
+    max_steps : int
+    n, seed : None
+        Accepted for ``bvcnav run`` (the scene is fixed): ``n`` must be None or 2.
+    """
+    _fixed(n, 2, "menge_headon")
+    return _menge_scenario(
+        "menge_headon",
+        starts=[(2.0, 0.0), (-2.0, 0.001)],
+        goals=[(-3.0, 0.0), (3.0, 0.0)],
+        radii=[0.2, 0.39],
+        speeds=[1.34, 1.34],
+        tolerance=0.2,
+        max_steps=max_steps,
+    )
+
+
+def menge_swap(seed=0, *, max_steps: int = 2000, n: int | None = None) -> Scenario:
+    """Menge's ``swap``, first leg: two agents (radii 0.19 and 0.39 m) swap sides.
+
+    Agent 1 starts at (2, 0) displaced by a uniform distance in [0, 1] m in a
+    uniform direction (Menge's ``displace_dist="u"``) and goes to (-3, 0);
+    agent 2 from (-2, 0.001) to (3, 0); 1.04 m/s, dt 0.1 s, arrived within
+    0.2 m. Menge's agents then turn back and repeat forever, agent 1 growing
+    by 0.025 m and speeding up by 5 % each leg; a BVC robot has one final
+    goal, so the port is the first leg.
+
+    Parameters
+    ----------
+    seed : int, Generator or None
+        The displacement.
+    max_steps : int
+    n : None or 2
+    """
+    _fixed(n, 2, "menge_swap")
+    rng = np.random.default_rng(seed)
+    angle = rng.uniform(0.0, 2 * np.pi)
+    start = np.array([2.0, 0.0]) + rng.uniform(0.0, 1.0) * np.array([np.cos(angle), np.sin(angle)])
+    return _menge_scenario(
+        "menge_swap",
+        starts=[start, (-2.0, 0.001)],
+        goals=[(-3.0, 0.0), (3.0, 0.0)],
+        radii=[0.19, 0.39],
+        speeds=[1.04, 1.04],
+        tolerance=0.2,
+        max_steps=max_steps,
+    )
+
+
+#: Menge concave's cup (CCW): two arms on a base, opening upwards; split along its two inner diagonals.
+_CUP = np.array([(5.5, -4), (8.5, 1.0), (6.2, 2.4), (4, -2.6), (-4, -2.6), (-6.2, 2.4), (-8.5, 1.0), (-5.5, -4)], float)
+_CUP_PIECES = ((0, 1, 2, 3), (0, 3, 4, 7), (7, 4, 5, 6))
+
+
+def menge_concave(seed=0, *, max_steps: int = 2000, n: int | None = None) -> Scenario:
+    """Menge's ``concave``: one agent must leave a cup-shaped obstacle's mouth and walk around it.
+
+    The agent (radius 0.2 m, ``pref_speed`` uniform in [0.5, 1.8] m/s as
+    Menge's profile draws it) starts at (0, 6) above the cup's mouth and goes
+    to (0, -9) below it; dt 0.1 s, arrived within 0.25 m. The cup is
+    Menge's 8-vertex polygon (two arms 3 m apart at the top, a 1.4 m base
+    from y = -4 to -2.6), split into three convex pieces (right arm, base,
+    left arm) along its two inner diagonals. Menge guides the agent with a
+    hand-made roadmap (``concaveRM.txt``); here the obstacle roadmap of
+    :mod:`bvcnav.navigation.routing` does.
+
+    Parameters
+    ----------
+    seed : int, Generator or None
+        The preferred speed.
+    max_steps : int
+    n : None or 1
+    """
+    _fixed(n, 1, "menge_concave")
+    speed = np.random.default_rng(seed).uniform(0.5, 1.8)
+    return _menge_scenario(
+        "menge_concave",
+        starts=[(0.0, 6.0)],
+        goals=[(0.0, -9.0)],
+        radii=[0.2],
+        speeds=[speed],
+        tolerance=0.25,
+        max_steps=max_steps,
+        obstacles=tuple(_CUP[list(p)] for p in _CUP_PIECES),
+    )
+
+
+def menge_bottleneck(n: int = 5, *, max_steps: int = 3000, seed=None) -> Scenario:
+    """Menge's ``bottleneck``: a row of agents squeezes through a 2 m gap, 10 m long, to a box beyond.
+
+    Two walls ``[-30, -1] x [-5, 5]`` and ``[1, 30] x [-5, 5]`` leave a gap 2 m
+    wide; agents (radius 0.19 m, 1.04 m/s) start in Menge's ``rect_grid`` row
+    ``(-18 + k, -6)`` and go to the box ``[-20, -10] x [6, 8]``, each to its
+    own slot of a hexagonal packing inside the box (the module's AABB rule);
+    dt 0.1 s, arrived within 0.25 m. Menge's roadmap (``bottleneckMap.txt``)
+    is replaced by the obstacle roadmap. This is Menge's scene;
+    :func:`bvcnav.scenarios.bottleneck` is a different one (two groups
+    swapping rooms).
+
+    Parameters
+    ----------
+    n : int
+        Agents in the row (Menge: 5), one metre apart.
+    max_steps : int
+    seed : None
+        The scene is fixed.
+    """
+    from .corridors import _no_seed
+    from .model import builtin_count
+
+    _no_seed(seed, "menge_bottleneck")
+    n = builtin_count(n, "n")
+    r = 0.19
+    starts = np.c_[-18.0 + np.arange(n), np.full(n, -6.0)]
+    goals = _box_slots(_box(-20, 6, -10, 8), np.full(n, r), "n: menge_bottleneck's goal box")
+    return _menge_scenario(
+        "menge_bottleneck",
+        starts=starts,
+        goals=goals,
+        radii=np.full(n, r),
+        speeds=np.full(n, 1.04),
+        tolerance=0.25,
+        max_steps=max_steps,
+        obstacles=(_box(-30, -5, -1, 5), _box(1, -5, 30, 5)),
+        assignment="unlabelled",
+    )
+
+
+#: goalDistance's ring (``ring.nav``): two regular 20-gons about (10.611, 0), vertices at -9 + 18 k degrees.
+_RING_CENTRE = np.array([10.611, 0.0])
+_RING_INNER, _RING_OUTER = 8.5, 13.1
+#: The thin wall that closes the ring just below the agents (``ring.nav`` vertices 9, 40, 41, 29).
+_RING_WALL = np.array([(2.21565, -1.32969), (2.30503, -1.75869), (-2.23834, -2.47829), (-2.32772, -2.04929)])
+
+
+def _ring(radius: float) -> np.ndarray:
+    a = np.deg2rad(-9.0 + 18.0 * np.arange(20))
+    return _RING_CENTRE + radius * np.c_[np.cos(a), np.sin(a)]
+
+
+def menge_goal_distance(*, max_steps: int = 3000, n: int | None = None, seed=None) -> Scenario:
+    """Menge's ``goalDistance``: four agents in a walled-off ring pick goals by four distance rules.
+
+    The walkable ring (``ring.nav``) lies between two regular 20-gons about
+    (10.611, 0) m (radii 8.5 and 13.1 m), closed by a thin wall just below
+    the agents, who stand side by side across the ring at x = -1.54, -0.54,
+    0.46, 1.46 m with radii 0.19, 0.29, 0.39, 0.49 m (1.04 m/s). The goal
+    boxes: ``G0`` ``[-1, 1.9] x [-3.6, -2.6]`` (just past the wall),
+    ``G1`` ``[0.21, 3.2] x [5.6, 6.6]`` (up the ring), ``G2`` ``[19.8, 22.8]
+    x [-0.47, 0.53]`` (the far side). Menge's selectors give agent 1
+    ``nearest`` (Euclidean: G0), agent 2 ``farthest`` (G2), agent 3
+    ``nearest_nav_mesh`` (by path: G1) and agent 4 ``farthest_nav_mesh``
+    (by path, the long way round past the wall: G0); their choices are
+    fixed here. Agents 1 and 4 share G0 and get one slot each. The outer
+    20-gon is the workspace, the inner one and the wall are obstacles;
+    dt 0.1 s, arrived within 0.2 m.
+
+    Parameters
+    ----------
+    max_steps : int
+    n : None or 4
+    seed : None
+    """
+    _fixed(n, 4, "menge_goal_distance")
+    radii = np.array([0.19, 0.29, 0.39, 0.49])
+    g0 = _box_slots(_box(-1, -3.6, 1.9, -2.6), radii[[0, 3]], "G0")
+    goals = np.array([g0[0], _box(19.8, -0.47, 22.8, 0.534).mean(0), _box(0.21, 5.6, 3.2, 6.6).mean(0), g0[1]])
+    return _menge_scenario(
+        "menge_goal_distance",
+        starts=np.c_[[-1.54, -0.54, 0.46, 1.46], [0.0, 0.001, 0.0, 0.0]],
+        goals=goals,
+        radii=radii,
+        speeds=np.full(4, 1.04),
+        tolerance=0.2,
+        max_steps=max_steps,
+        workspace=_ring(_RING_OUTER),
+        obstacles=(_ring(_RING_INNER), _RING_WALL),
+    )
+
+
+def _fixed(n, count: int, name: str) -> None:
+    """``bvcnav run --n`` on a fixed Menge scene: only its own agent count."""
+    from .model import ScenarioError
+
+    if n is not None and n != count:
+        raise ScenarioError(f"n: {name} is Menge's fixed scene of {count} agents, got {n}")
+
+
+MENGE_BUILTINS = {
+    "menge_headon": menge_headon,
+    "menge_swap": menge_swap,
+    "menge_concave": menge_concave,
+    "menge_bottleneck": menge_bottleneck,
+    "menge_goal_distance": menge_goal_distance,
+}
