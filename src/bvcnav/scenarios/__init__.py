@@ -10,6 +10,7 @@ from .menge import (
     menge_concave,
     menge_goal_distance,
     menge_headon,
+    menge_stadium,
     menge_swap,
 )
 from .mixed import MIXED_BUILTINS, mixed, mixed_circle
@@ -46,5 +47,6 @@ __all__ = [
     "menge_concave",
     "menge_bottleneck",
     "menge_goal_distance",
+    "menge_stadium",
     "MENGE_BUILTINS",
 ]

@@ -25,7 +25,8 @@ The conventions follow :mod:`bvcnav.scenarios.ports`:
   exact layouts.
 
 Ported: ``headon``, ``swap`` (its first leg: Menge's agents swap back and
-forth forever, growing), ``concave``, ``bottleneck`` and ``goalDistance``.
+forth forever, growing), ``concave``, ``bottleneck``, ``goalDistance`` and
+``stadium``.
 """
 
 from __future__ import annotations
@@ -35,7 +36,15 @@ import numpy as np
 from ..goals import hexagonal_slots
 from .model import Scenario, check_run_size
 
-__all__ = ["menge_headon", "menge_swap", "menge_concave", "menge_bottleneck", "menge_goal_distance", "MENGE_BUILTINS"]
+__all__ = [
+    "menge_headon",
+    "menge_swap",
+    "menge_concave",
+    "menge_bottleneck",
+    "menge_goal_distance",
+    "menge_stadium",
+    "MENGE_BUILTINS",
+]
 
 
 def _box(min_x: float, min_y: float, max_x: float, max_y: float) -> np.ndarray:
@@ -267,6 +276,68 @@ def menge_goal_distance(*, max_steps: int = 3000, n: int | None = None, seed=Non
     )
 
 
+#: stadium.nav's boundary (x y pairs, m): the field (y < 0), the centre aisle x in [-1, 1] and the rows of stands.
+_STADIUM_WALKABLE = """
+1 0   10 0   10 -10   -10 -10   -10 0   -1 0   -1 0.35   -10 0.35   -10 0.85   -1 0.85   -1 1.05
+-10 1.05   -10 1.55   -1 1.55   -1 1.75   -10 1.75   -10 2.25   -1 2.25   -1 2.45   -10 2.45
+-10 2.95   -1 2.95   -1 3.15   -10 3.15   -10 3.65   -1 3.65   -1 3.85   -10 3.85   -10 4.35
+-1 4.35   -1 4.55   -10 4.55   -10 5.05   -1 5.05   -1 5.25   -10 5.25   -10 5.75   -1 5.75
+-1 5.95   -10 5.95   -10 6.45   -1 6.45   -1 6.65   -10 6.65   -10 7.15   -1 7.15   -1 7.5
+1 7.5   1 7.15   10 7.15   10 6.65   1 6.65   1 6.45   10 6.45   10 5.95   1 5.95   1 5.75
+10 5.75   10 5.25   1 5.25   1 5.05   10 5.05   10 4.55   1 4.55   1 4.35   10 4.35   10 3.85
+1 3.85   1 3.65   10 3.65   10 3.15   1 3.15   1 2.95   10 2.95   10 2.45   1 2.45   1 2.25
+10 2.25   10 1.75   1 1.75   1 1.55   10 1.55   10 1.05   1 1.05   1 0.85   10 0.85   10 0.35
+1 0.35
+"""
+
+
+def menge_stadium(n: int | None = None, *, max_steps: int = 4000, seed=None) -> Scenario:
+    """Menge's ``stadium``: 90 spectators leave their rows through the centre aisle onto the field.
+
+    The walkable area is ``stadium.nav``'s boundary: a 20 x 10 m field
+    (``y < 0``), a 2 m centre aisle up to y = 7.5 m and, on both sides of it,
+    rows 0.5 m deep between benches 0.2 m deep (a robot of radius 0.19 m
+    has 0.12 m of play across a row). Agents (radius 0.19 m, 1.04 m/s) are
+    Menge's two ``rect_grid`` blocks of 5 x 9, ``(-7 + i, 6.9 - 0.7 j)`` and
+    ``(3 + i, 6.9 - 0.7 j)``, one per row and metre, and go to the box
+    ``[-7.5, 7.5] x [-9.5, -2.5]`` on the field (one slot each, the module's
+    AABB rule); dt 0.1 s, arrived within 0.25 m. The scene is the boundary's
+    bounding box grown by 1 m, minus the walkable polygon, cut into convex
+    obstacles (:func:`bvcnav.geometry.decompose.convex_pieces`). Menge
+    walks the stands as an elevation mesh; here they are flat.
+
+    Parameters
+    ----------
+    n : None or 90
+    max_steps : int
+    seed : None
+    """
+    from ..geometry.decompose import convex_pieces
+    from .corridors import _no_seed
+
+    _no_seed(seed, "menge_stadium")
+    _fixed(n, 90, "menge_stadium")
+    walkable = np.array(_STADIUM_WALKABLE.split(), float).reshape(-1, 2)
+    lo, hi = walkable.min(axis=0) - 1.0, walkable.max(axis=0) + 1.0
+    box = _box(lo[0], lo[1], hi[0], hi[1])
+    i, j = np.meshgrid(np.arange(5), np.arange(9), indexing="xy")
+    grid = np.c_[i.ravel(), 6.9 - 0.7 * j.ravel()]
+    starts = np.concatenate([grid + (-7.0, 0.0), grid + (3.0, 0.0)])
+    r = 0.19
+    return _menge_scenario(
+        "menge_stadium",
+        starts=starts,
+        goals=_box_slots(_box(-7.5, -9.5, 7.5, -2.5), np.full(90, r), "menge_stadium's goal box"),
+        radii=np.full(90, r),
+        speeds=np.full(90, 1.04),
+        tolerance=0.25,
+        max_steps=max_steps,
+        workspace=box,
+        obstacles=tuple(convex_pieces([box, walkable])),
+        assignment="unlabelled",
+    )
+
+
 def _fixed(n, count: int, name: str) -> None:
     """``bvcnav run --n`` on a fixed Menge scene: only its own agent count."""
     from .model import ScenarioError
@@ -281,4 +352,5 @@ MENGE_BUILTINS = {
     "menge_concave": menge_concave,
     "menge_bottleneck": menge_bottleneck,
     "menge_goal_distance": menge_goal_distance,
+    "menge_stadium": menge_stadium,
 }
