@@ -31,6 +31,8 @@ forth forever, growing), ``concave``, ``bottleneck``, ``goalDistance`` and
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..goals import hexagonal_slots
@@ -346,7 +348,7 @@ def _fixed(n, count: int, name: str) -> None:
         raise ScenarioError(f"n: {name} is Menge's fixed scene of {count} agents, got {n}")
 
 
-MENGE_BUILTINS = {
+MENGE_BUILTINS: dict[str, Callable[..., Scenario]] = {
     "menge_headon": menge_headon,
     "menge_swap": menge_swap,
     "menge_concave": menge_concave,
