@@ -64,6 +64,12 @@ BUILTIN_NAMES = (
     "menge_circle",
     "crowdnav_circle",
     "crowdnav_square",
+    "menge_headon",
+    "menge_swap",
+    "menge_concave",
+    "menge_bottleneck",
+    "menge_goal_distance",
+    "menge_stadium",
 )
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)
