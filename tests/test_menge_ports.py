@@ -11,7 +11,7 @@ from bvcnav import simulate
 from bvcnav.geometry.decompose import convex_pieces
 from bvcnav.scenarios import MENGE_BUILTINS, ScenarioError, menge_bottleneck, menge_goal_distance, menge_stadium
 from bvcnav.scenarios.builtin import BUILTINS
-from bvcnav.scenarios.menge import menge_concave, menge_headon, menge_swap
+from bvcnav.scenarios.menge import maze_geometry, menge_concave, menge_headon, menge_swap
 
 
 def _area(p: np.ndarray) -> float:
@@ -37,7 +37,11 @@ def test_registered_as_builtins():
     assert {"menge_headon", "menge_swap", "menge_concave", "menge_bottleneck", "menge_goal_distance"} <= set(BUILTINS)
 
 
-@pytest.mark.parametrize("name", sorted(MENGE_BUILTINS))
+#: Building menge_maze takes about a minute (its roadmap among 213 obstacles); its geometry is tested alone.
+SLOW = {"menge_maze"}
+
+
+@pytest.mark.parametrize("name", sorted(set(MENGE_BUILTINS) - SLOW))
 def test_every_port_is_valid_and_starts_collision_free(name):
     sc = MENGE_BUILTINS[name]()
     assert sc.dt == 0.1  # Menge's time_step in every core example
@@ -96,6 +100,24 @@ def test_stadium_matches_menge():
     np.testing.assert_allclose(sc.starts[-1], (7.0, 6.9 - 0.7 * 8))
     # every piece is a convex obstacle and none covers a start (they stand in the rows)
     assert all(_is_convex_ccw(o) for o in sc.obstacles)
+
+
+def test_maze_geometry_matches_menge():
+    starts, walls, pieces = maze_geometry()
+    assert starts.shape == (30, 2) and len(walls) == 10 and sum(map(len, walls)) == 534
+    np.testing.assert_allclose(starts[0], (12.594, 16.422))
+    np.testing.assert_allclose(walls[0][0], (20.999998, -7.000001))
+    snapped = [np.round(w / 0.1) * 0.1 for w in walls]
+    assert max(np.abs(a - b).max() for a, b in zip(walls, snapped)) <= 0.0131  # no vertex moves more than 13 mm
+    assert all(_is_convex_ccw(p) for p in pieces)
+    assert sum(_area(p) for p in pieces) == pytest.approx(sum(abs(_area(w)) for w in snapped))
+    # every start clear of every wall piece by more than its radius (robots stand in the corridors)
+    q = starts[:, None, :]
+    inside = np.zeros(len(starts), bool)
+    for p in pieces:
+        e = np.roll(p, -1, axis=0) - p
+        inside |= np.all(e[:, 0] * (q[..., 1] - p[:, 1]) - e[:, 1] * (q[..., 0] - p[:, 0]) > 0, axis=1)
+    assert not inside.any()
 
 
 @pytest.mark.parametrize("make", [menge_headon, lambda: menge_swap(seed=0), menge_concave, menge_bottleneck])

@@ -70,6 +70,7 @@ BUILTIN_NAMES = (
     "menge_bottleneck",
     "menge_goal_distance",
     "menge_stadium",
+    "menge_maze",
 )
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)

@@ -10,6 +10,7 @@ from .menge import (
     menge_concave,
     menge_goal_distance,
     menge_headon,
+    menge_maze,
     menge_stadium,
     menge_swap,
 )
@@ -48,5 +49,6 @@ __all__ = [
     "menge_bottleneck",
     "menge_goal_distance",
     "menge_stadium",
+    "menge_maze",
     "MENGE_BUILTINS",
 ]
