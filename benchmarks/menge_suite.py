@@ -5,6 +5,7 @@ Usage::
     python benchmarks/menge_suite.py                     # every scene, geometric / mpc / ilqr / orca
     python benchmarks/menge_suite.py --only menge_concave --controllers geometric orca
     python benchmarks/menge_suite.py --seeds 0 1 2       # seeded scenes (swap, concave) over seeds
+    python benchmarks/menge_suite.py --only menge_maze --controllers geometric orca   # slow: not in the default set
 
 Each scene runs with the geometric, MPC and iLQR BVC controllers (default
 :class:`bvcnav.DeadlockOptions`) and with ORCA (RVO2's C++ core through
@@ -32,6 +33,8 @@ from liveness_suite import NO_RESOLUTION, orca_options  # the script's directory
 CONTROLLERS = ("geometric", "mpc", "ilqr", "orca")
 #: Scenes with a random draw (the others are fixed and take no seed).
 SEEDED = {"menge_swap", "menge_concave"}
+#: Scenes run only when named with --only (menge_maze: a minute to build, many minutes per controller).
+SLOW = {"menge_maze"}
 
 
 def scenes(names, seeds) -> list:
@@ -95,7 +98,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="seeds of the seeded scenes")
     ap.add_argument("--workers", type=int, default=1, help="worker processes (at most 2)")
     args = ap.parse_args(argv)
-    scs = scenes(args.only or list(scenarios.MENGE_BUILTINS), args.seeds)
+    scs = scenes(args.only or [k for k in scenarios.MENGE_BUILTINS if k not in SLOW], args.seeds)
     jobs = [(sc, c) for sc in scs for c in args.controllers]
     t0 = time.perf_counter()
     if args.workers <= 1:
