@@ -73,6 +73,13 @@ BUILTIN_NAMES = (
     "steerbench_simple",
     "steerbench_surprise",
     "steerbench_wall_squeeze",
+    "menge_headon",
+    "menge_swap",
+    "menge_concave",
+    "menge_bottleneck",
+    "menge_goal_distance",
+    "menge_stadium",
+    "menge_maze",
 )
 #: Built-ins that take ``--n`` and ``--seed`` (others reject one or both in their factory).
 _FIXED_BUILTINS = ("intersection",)

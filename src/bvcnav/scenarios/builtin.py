@@ -202,3 +202,7 @@ BUILTINS.update(PORT_BUILTINS)
 from .steerbench import STEERBENCH_BUILTINS  # noqa: E402
 
 BUILTINS.update(STEERBENCH_BUILTINS)
+
+from .menge import MENGE_BUILTINS  # noqa: E402
+
+BUILTINS.update(MENGE_BUILTINS)
