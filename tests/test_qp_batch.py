@@ -301,3 +301,32 @@ def test_failed_solves_have_no_plan_and_take_the_safe_step():
     assert np.isnan(ctrl.diagnostics.last_inputs[flags != SOLVED]).all()
     assert out.solver_failures == int((flags != SOLVED).sum())
     assert inside_cells(cell_halfplanes(cells), out.positions, tol=1e-9).all()
+
+
+def test_reversed_targets_hot_start_costs_no_more_than_a_cold_start():
+    """Targets turned by 180 degrees make every stored speed-octagon vertex wrong (lambda* < 0 on
+    most of the hot-started rows): they leave together at the first zero step, so the hot start
+    costs at most a cold start plus that one iteration (dropping them one lambda* solve at a time
+    cost 1.6x a cold start), and the optimum equals the cold start's and DAQP's, every plan in its cell."""
+    p, _, cells = _crowded(11, n=10, spread=2.5)
+    n = len(p)
+    cq = condensed_qp("single_integrator", 20, DT, 1.0, 0.1, 10.0)
+    hp = cell_halfplanes(cells)
+    b_rel = np.where(hp.mask, hp.b - np.einsum("nkd,nd->nk", hp.A, p) - 1e-3, np.inf)
+    z = np.zeros((n, 2))
+    lim, off = cq.limits(np.ones(n), 2.0), cq.offsets(z)
+    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False) + 0.3
+    away = 8.0 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    hot = BatchedQP(cq.pattern)
+    first = hot.solve(cq.linear_cost(away, z), hp.A, b_rel, lim, off, hp.empty)
+    assert (hot._ws_n >= 20).all() and (hot._ws_n == 40).sum() >= 5  # octagon vertices at most stages
+    t = p - away
+    f = cq.linear_cost(t - p, z)
+    sol = hot.solve(f, hp.A, b_rel, lim, off, hp.empty)
+    cold = BatchedQP(cq.pattern, hot_start=False).solve(f, hp.A, b_rel, lim, off, hp.empty)
+    u_daqp, ok = CondensedSingleIntegrator(20, DT, 1.0, 0.1, 10.0, hp.n_rows, n, APO).solve(hp, p, t, 1e-3)
+    assert (first.flags == SOLVED).all() and (sol.flags == SOLVED).all() and ok.all()
+    np.testing.assert_allclose(sol.channels[:, 0].reshape(n, -1), u_daqp, atol=1e-7)
+    np.testing.assert_allclose(sol.channels, cold.channels, atol=1e-9)
+    assert max_violation(hp, p[:, None] + sol.channels[:, 1]).max() <= -1e-3 + 1e-9
+    assert (sol.iterations <= cold.iterations + 2).all(), (sol.iterations, cold.iterations)

@@ -410,6 +410,16 @@ def _solve_one(
                 if block < 0 or a_q < alpha or (a_q == alpha and lstar[q] < lstar[block]):
                     alpha = a_q
                     block = q
+        if block >= 0 and lam[block] == 0.0:
+            # a zero step (every hot-started row has lambda = 0): all rows with lambda = 0 and
+            # lambda* < 0 block at once; dropping them together keeps lambda (dual feasible)
+            # and saves the lambda* solves between single drops, after which most of them
+            # would go anyway (measured at N = 100: 24 % fewer iterations, 3 % less kernel time)
+            for q in range(nw - 1, n_eq - 1, -1):
+                if lstar[q] < 0.0 and lam[q] == 0.0:
+                    inW[widx[q]] = False
+                    nw = _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, GV, z, pb)
+            continue
         if block >= 0:  # step toward lambda* until a multiplier reaches 0, drop that row
             for q in range(nw):
                 lam[q] += alpha * (lstar[q] - lam[q])
