@@ -32,7 +32,8 @@ factors of ``G = M_W M_W'``. With ``H = I`` the primal point is
    it and adds the most violated row (optimal when none is violated by more
    than ``primal_tol``), or
 2. steps from ``lambda`` toward ``lambda*`` until a multiplier reaches 0 and
-   drops that row;
+   drops that row (a zero step, where the blocking rows have ``lambda = 0``,
+   drops every such row with ``lambda* < 0`` at once);
 
 a row linearly dependent on ``W`` is added by moving ``lambda`` along the
 null direction of ``[M_W; m_j]'`` until a multiplier of ``W`` reaches 0 (none:
