@@ -32,7 +32,8 @@ factors of ``G = M_W M_W'``. With ``H = I`` the primal point is
    it and adds the most violated row (optimal when none is violated by more
    than ``primal_tol``), or
 2. steps from ``lambda`` toward ``lambda*`` until a multiplier reaches 0 and
-   drops that row;
+   drops that row (a zero step, where the blocking rows have ``lambda = 0``,
+   drops every such row with ``lambda* < 0`` at once);
 
 a row linearly dependent on ``W`` is added by moving ``lambda`` along the
 null direction of ``[M_W; m_j]'`` until a multiplier of ``W`` reaches 0 (none:
@@ -410,6 +411,16 @@ def _solve_one(
                 if block < 0 or a_q < alpha or (a_q == alpha and lstar[q] < lstar[block]):
                     alpha = a_q
                     block = q
+        if block >= 0 and lam[block] == 0.0:
+            # a zero step (every hot-started row has lambda = 0): all rows with lambda = 0 and
+            # lambda* < 0 block at once; dropping them together keeps lambda (dual feasible)
+            # and saves the lambda* solves between single drops, after which most of them
+            # would go anyway (measured at N = 100: 24 % fewer iterations, 3 % less kernel time)
+            for q in range(nw - 1, n_eq - 1, -1):
+                if lstar[q] < 0.0 and lam[q] == 0.0:
+                    inW[widx[q]] = False
+                    nw = _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, GV, z, pb)
+            continue
         if block >= 0:  # step toward lambda* until a multiplier reaches 0, drop that row
             for q in range(nw):
                 lam[q] += alpha * (lstar[q] - lam[q])
