@@ -109,6 +109,21 @@ def test_lists_reset_when_the_robots_or_k_change():
         _assert_same(p, lists.arrays(p, k, ()), h=1.0, reach=3.0, k=k)
 
 
+def test_a_jump_through_nan_does_not_escape_the_bound():
+    """A slot that goes A -> NaN -> B (far away): the NaN round searches the grid, the next starts anew."""
+    rng = np.random.default_rng(5)
+    p = rng.uniform(0, 10, (40, 2))
+    lists = NeighbourLists(width=8)
+    without = ("grid only",)
+    _assert_same(p, lists.arrays(p, 4, without), h=1.0, reach=3.0, k=4)
+    q = p.copy()
+    q[0] = np.nan
+    assert lists.arrays(q, 4, without) is without
+    r = p.copy()
+    r[0] = p[5] + 0.3  # back, next to robot 5
+    _assert_same(r, lists.arrays(r, 4, without), h=1.0, reach=3.0, k=4)
+
+
 def test_lists_refuse_bad_parameters():
     with pytest.raises(ValueError, match="width: expected a count >= 1, got 0"):
         NeighbourLists(width=0)

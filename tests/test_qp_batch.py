@@ -306,8 +306,8 @@ def test_failed_solves_have_no_plan_and_take_the_safe_step():
 def test_reversed_targets_hot_start_costs_no_more_than_a_cold_start():
     """Targets turned by 180 degrees make every stored speed-octagon vertex wrong (lambda* < 0 on
     most of the hot-started rows): they leave together at the first zero step, so the hot start
-    costs at most a cold start plus that one iteration (dropping them one lambda* solve at a time
-    cost 1.6x a cold start), and the optimum equals the cold start's and DAQP's, every plan in its cell."""
+    costs about a cold start (here at most two iterations more; dropping them one lambda* solve at
+    a time cost 1.6x a cold start), and the optimum equals the cold start's and DAQP's, every plan in its cell."""
     p, _, cells = _crowded(11, n=10, spread=2.5)
     n = len(p)
     cq = condensed_qp("single_integrator", 20, DT, 1.0, 0.1, 10.0)

@@ -277,9 +277,14 @@ class NeighbourLists:
         For positions ``p`` (N, 2), m, and queries of ``k``; ``without`` (the
         same tuple with an empty ``cand``) in rounds that search the grid only.
         Advances the displacement bound by the largest move since the last
-        call, every call.
+        call, every call; a round with a non-finite position searches the grid
+        and resets the lists (a row's jump through NaN would escape the bound).
         """
         n = p.shape[0]
+        if not np.isfinite(p).all():  # a jump through NaN escapes the displacement bound: start over
+            self._n = -1
+            self._listed = False
+            return without
         width = max(self.width, k)
         if n != self._n or k != self._k or width != self._cand.shape[1]:
             self._n, self._k = n, k
