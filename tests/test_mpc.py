@@ -14,7 +14,7 @@ from bvcnav import Cells, compute_cells, scenarios, simulate
 from bvcnav.cells import open_plane_bounds
 from bvcnav.controllers import StepInput, make_controller
 from bvcnav.controllers.geometric import geometric_step
-from bvcnav.controllers.mpc import OCTAGON_APOTHEM, OCTAGON_DIRS
+from bvcnav.controllers.mpc import OCTAGON_APOTHEM, OCTAGON_DIRS, speed_octagon_scale
 from bvcnav.geometry.halfplanes import cell_halfplanes, inside_cells
 from bvcnav.geometry.polygon import points_in_polygon, polygon_halfplanes
 
@@ -90,9 +90,15 @@ def test_mpc_matches_dense_reference(target, solver):
     ctrl, out = _one_step(
         "mpc", sc, cells, t, horizon=T, eps_abs=1e-8, eps_rel=1e-8, cell_margin=0.0, polish=True, solver=solver
     )
-    ref = _reference_plan(np.array(p[0]), np.array(target), cells.cell(0), T, sc.dt, sc.max_speed, 1.0, 0.1, 10.0)
+    # the controller's defaults: r = q dt^2, speed octagon circumscribed about the speed disc
+    assert ctrl.r_ == pytest.approx(sc.dt**2)
+    vmax = sc.max_speed * speed_octagon_scale(ctrl.octagon, ctrl.dynamics)
+    ref = _reference_plan(np.array(p[0]), np.array(target), cells.cell(0), T, sc.dt, vmax, 1.0, ctrl.r_, 10.0)
     np.testing.assert_allclose(ctrl.diagnostics.last_plan[0], ref, atol=1e-4)
-    np.testing.assert_allclose(out.positions[0], ref[0], atol=1e-4)
+    # the executed step is the plan's first, shortened to max_speed dt (the octagon reaches past the disc)
+    d = ref[0] - np.array(p[0])
+    d *= min(1.0, sc.max_speed * sc.dt / np.linalg.norm(d))
+    np.testing.assert_allclose(out.positions[0], np.array(p[0]) + d, atol=1e-4)
     assert out.solver_failures == 0
 
 

@@ -45,6 +45,7 @@ from numba import njit
 from .. import threads
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes
 from .base import Controller, StepInput, StepOutput
+from .mpc import input_weight
 from .qp_batch import run_chunked
 from .safety import finish_step
 
@@ -60,6 +61,15 @@ __all__ = [
 
 #: Fewest robots for which an iteration runs multi-threaded.
 PARALLEL_MIN_N = 1024
+#: The warm start is the previous plan, shifted one stage and scaled by this toward ``x_0``
+#: (the cell is convex and holds ``x_0``, so the scaled plan stays strictly feasible). The
+#: previous plan lies on the central path of the last (smallest) ``mu``, against the speed
+#: disc (``w_t ~ 0``); restarted at ``mu = 0.1`` from there, Newton's steps are damped by the
+#: barrier's curvature and 6 iterations per ``mu`` did not leave it: on ``menge_swap`` seed 1
+#: both robots kept sliding sideways at full speed for 1.7 m after their contact (1.43x the
+#: geometric makespan). At 0.8 the speed slack starts at ``w >= 0.36`` (4.9 s, as cold starts;
+#: 0.5-0.9 measured the same).
+WARM_SHRINK = 0.8
 #: Armijo constant of the line search.
 _ARMIJO = 1e-4
 
@@ -567,7 +577,10 @@ class ILQRController(Controller):
     horizon : int
         T (Guo & Zuo: 20).
     q, r, qf : float
-        Weights of Guo & Zuo eq. (9).
+        Weights of Guo & Zuo eq. (9). ``r = None`` (default): ``q dt^2``, so the
+        plan runs at full speed toward a target at least 1.6 steps away
+        (:func:`bvcnav.controllers.mpc.input_weight`; Guo & Zuo's 0.1 braked for
+        the navigator's carrots, docs/tracking.md).
     mu_schedule : tuple of float
         Barrier weights, decreasing.
     iters_per_mu : int
@@ -587,7 +600,7 @@ class ILQRController(Controller):
         *,
         horizon: int = 20,
         q: float = 1.0,
-        r: float = 0.1,
+        r: float | None = None,
         qf: float = 10.0,
         mu_schedule: tuple = (1e-1, 1e-2, 1e-3),
         iters_per_mu: int = 6,
@@ -617,6 +630,10 @@ class ILQRController(Controller):
         mus = tuple(float(m) for m in self.mu_schedule)
         if not mus or min(mus) <= 0:
             raise ValueError(f"mu_schedule: expected positive numbers, got {self.mu_schedule!r}")
+        if self.r is not None and not self.r >= 0:
+            raise ValueError(f"r: expected a number >= 0 or None, got {self.r!r}")
+        #: the input weight in use (``r``, or ``q dt^2``)
+        self.r_ = input_weight(self.r, self.q, scenario.dt)
         self._u: np.ndarray | None = None
 
     def step(self, inp: StepInput) -> StepOutput:
@@ -629,12 +646,13 @@ class ILQRController(Controller):
         T = int(self.horizon)
         vmax = sc.max_speed * self.speed_fraction
         hp = cell_halfplanes(cells)
-        pb = BarrierProblem(hp.A, hp.b, hp.mask, p, tg, dt, vmax, self.q, self.r, self.qf, self.mu_schedule[0])
+        pb = BarrierProblem(hp.A, hp.b, hp.mask, p, tg, dt, vmax, self.q, self.r_, self.qf, self.mu_schedule[0])
         t0 = time.perf_counter()
         u0 = interior_inputs(cells, hp, p, T, dt, vmax)
         if self._u is not None and self._u.shape == u0.shape:
-            # warm start: the previous plan advanced one stage, if still strictly feasible
-            uw = np.concatenate([self._u[:, 1:], np.zeros((n, 1, 2))], axis=1)
+            # warm start: the previous plan advanced one stage and pulled into the interior
+            # (WARM_SHRINK), if still strictly feasible
+            uw = WARM_SHRINK * np.concatenate([self._u[:, 1:], np.zeros((n, 1, 2))], axis=1)
             feas = _strictly_feasible(pb, uw)
             u0 = np.where(feas[:, None, None], uw, u0)
         usable = _strictly_feasible(pb, u0) & ~hp.empty
@@ -645,7 +663,7 @@ class ILQRController(Controller):
         mask = hp.mask & usable[:, None]
         mask[~usable, 0] = True
         b[~usable, 0] = p[~usable, 0] + 1.0
-        pb = BarrierProblem(A, b, mask, p, tg, dt, vmax, self.q, self.r, self.qf, self.mu_schedule[0])
+        pb = BarrierProblem(A, b, mask, p, tg, dt, vmax, self.q, self.r_, self.qf, self.mu_schedule[0])
         solve = ilqr_solve if self.compiled else ilqr_solve_numpy
         res = solve(pb, u0, mu_schedule=self.mu_schedule, iters_per_mu=int(self.iters_per_mu))
         self.diagnostics.solve_times.append(time.perf_counter() - t0)

@@ -13,14 +13,31 @@ Notation (per robot; ``p`` position, ``v`` velocity, ``u`` input, ``g`` target):
 ``p_{t+1} = p_t + dt v_t + dt^2/2 u_t``, ``v_{t+1} = v_t + dt u_t``.
 The ``t = 0`` state term of eq. (9) is a constant and is dropped.
 
-Speed limit: the regular octagon inscribed in the disc ``||u|| <= max_speed``
-(``|d_j . u| <= max_speed cos(pi/8)`` for the 4 directions ``d_j`` at 45
-degrees). It is a subset of the disc, loses at most 7.6 % of the speed
-(versus 29 % for the inscribed box ``|u_x|, |u_y| <= max_speed/sqrt(2)``), and
-costs 4 rows per stage. For the double integrator the executed step is
-``dt (v_0 + v_1)/2``, an average of two octagon points, hence also within
-``max_speed dt``. The executed step is finally capped at ``max_speed dt``
-(guarding against solver tolerance).
+Speed limit: a regular octagon, 4 two-sided rows per stage
+(``|d_j . u| <= a`` for the 4 directions ``d_j`` at 45 degrees). Single
+integrator (``octagon="circumscribed"``, the default): the octagon
+circumscribed about the disc ``||u|| <= max_speed`` (apothem ``a =
+max_speed``), so the plan may use full speed in every direction; the first
+step, the only one executed, is then shortened along its direction to
+``max_speed dt`` by the safety tail (the segment from ``p_0`` lies in the
+convex cell, so the shortened step is in the cell too). The inscribed octagon
+(``a = max_speed cos(pi/8)``, a subset of the disc) lost up to 7.6 % of the
+speed (3.4 % on average over a route round an obstacle; docs/tracking.md).
+Double integrator: always the inscribed octagon, since the planned velocity
+``v_1`` becomes the next state; the executed step ``dt (v_0 + v_1)/2`` is an
+average of two octagon points, hence within ``max_speed dt``. The executed
+step is finally capped at ``max_speed dt``.
+
+Input weight: ``r = None`` (the default) means ``r = q dt^2`` for the single
+integrator, i.e. a step ``dt u`` costs as much as a position error of the same
+length. The unconstrained tracking law is then ``u = -k (p - g)`` with
+``k dt = (sqrt 5 - 1)/2 = 0.62`` (the discrete Riccati equation
+``P^2 - q P - q^2 = 0``), so the robot moves at full speed toward any target at
+least ``1.6 max_speed dt`` away, as the geometric controller does. Guo & Zuo's
+``r = 0.1`` (``k = 2.7 /s`` at ``dt = 0.1 s``) made the plan brake for the
+navigator's carrots (2-3 steps ahead): 0.81 ``max_speed`` along a route,
+1.24x the geometric controller's time (docs/tracking.md). The double
+integrator keeps ``r = 0.1`` (its input is an acceleration).
 
 The QP is written in coordinates relative to the robot's current position,
 so OSQP's relative tolerances act on metres of motion, not on the workspace
@@ -70,14 +87,50 @@ from .safety import finish_step
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
-__all__ = ["MPCController", "QPLayout", "build_qp_layout", "qp_vectors", "DYNAMICS", "LAYOUTS", "SOLVERS"]
+__all__ = [
+    "MPCController",
+    "QPLayout",
+    "build_qp_layout",
+    "qp_vectors",
+    "input_weight",
+    "speed_octagon_scale",
+    "DYNAMICS",
+    "LAYOUTS",
+    "SOLVERS",
+    "OCTAGONS",
+]
 
 DYNAMICS = ("single_integrator", "double_integrator")
 LAYOUTS = ("batched", "per_robot")
 SOLVERS = ("batch", "daqp", "osqp")
+OCTAGONS = ("circumscribed", "inscribed")
 
 #: Apothem / circumradius of the regular octagon.
 OCTAGON_APOTHEM = math.cos(math.pi / 8)
+
+
+def input_weight(r: float | None, q: float, dt: float, dynamics: str = "single_integrator") -> float:
+    """The MPC's input weight: ``r``, or its default ``q dt^2`` (single integrator) / 0.1 (double).
+
+    ``r = q dt^2`` prices a step ``dt u`` like a position error of the same
+    length: the tracking gain is ``k dt = 0.62`` per step, so the plan runs at
+    full speed toward a target at least ``1.6 max_speed dt`` away (module docstring).
+    """
+    if r is not None:
+        return float(r)
+    return float(q) * float(dt) ** 2 if dynamics == "single_integrator" else 0.1
+
+
+def speed_octagon_scale(octagon: str | None, dynamics: str) -> float:
+    """Bound of the speed octagon fed to the QP, in units of ``max_speed`` (its apothem is this times cos(pi/8)).
+
+    ``1 / cos(pi/8)`` (circumscribed about the speed disc) for the single
+    integrator by default; 1 (inscribed) for ``octagon="inscribed"`` and the
+    double integrator.
+    """
+    if octagon == "inscribed" or dynamics != "single_integrator":
+        return 1.0
+    return 1.0 / OCTAGON_APOTHEM
 
 
 def _osqp():
@@ -326,8 +379,16 @@ class MPCController(Controller):
     horizon : int
         T, planning steps (Guo & Zuo: 20).
     q, r, qf : float
-        Weights ``Q = q I``, ``R = r I``, ``Q_f = qf I``.
+        Weights ``Q = q I``, ``R = r I``, ``Q_f = qf I``. ``r = None`` (default):
+        ``q dt^2`` for the single integrator (full speed toward a target at
+        least 1.6 steps away; module docstring), 0.1 for the double integrator.
     dynamics : {"single_integrator", "double_integrator"}
+    octagon : {"circumscribed", "inscribed"} or None
+        Speed octagon of the single integrator: circumscribed about the speed
+        disc (plan at full speed in every direction; the executed step is
+        capped at ``max_speed dt``) or inscribed in it (a subset of the disc,
+        up to 7.6 % slower). ``None`` (default): circumscribed for the single
+        integrator, inscribed for the double integrator (the only choice there).
     max_accel : float, m/s^2
         Acceleration bound (double integrator only).
     solver : {"batch", "daqp", "osqp"}, optional
@@ -362,9 +423,10 @@ class MPCController(Controller):
         *,
         horizon: int = 20,
         q: float = 1.0,
-        r: float = 0.1,
+        r: float | None = None,
         qf: float = 10.0,
         dynamics: str = "single_integrator",
+        octagon: str | None = None,
         max_accel: float = 2.0,
         layout: str = "per_robot",
         cell_margin: float = 1e-3,
@@ -390,6 +452,7 @@ class MPCController(Controller):
         self.r = r
         self.qf = qf
         self.dynamics = dynamics
+        self.octagon = octagon
         self.max_accel = max_accel
         self.layout = layout
         self.cell_margin = cell_margin
@@ -419,10 +482,14 @@ class MPCController(Controller):
             or not 1 <= self.horizon <= MAX_HORIZON
         ):
             raise ValueError(f"horizon: expected an integer in 1..{MAX_HORIZON}, got {self.horizon!r}")
-        for name in ("q", "qf", "r"):
+        for name in ("q", "qf") + (("r",) if self.r is not None else ()):
             if not (getattr(self, name) >= 0):
                 raise ValueError(f"{name}: expected a number >= 0, got {getattr(self, name)!r}")
-        if not self.r > 0 and not self.q > 0:
+        if self.octagon not in OCTAGONS + (None,):
+            raise ValueError(f"octagon: expected one of {', '.join(map(repr, OCTAGONS))} or None, got {self.octagon!r}")
+        if self.octagon == "circumscribed" and self.dynamics != "single_integrator":
+            raise ValueError("octagon: 'circumscribed' needs dynamics='single_integrator' (hint: octagon=None)")
+        if self.r is not None and not self.r > 0 and not self.q > 0:
             raise ValueError("q, r: at least one must be > 0 (hint: r=0.1)")
         if not self.max_accel > 0:
             raise ValueError(f"max_accel: expected a number > 0, got {self.max_accel!r}")
@@ -436,6 +503,10 @@ class MPCController(Controller):
         self._validate()
         #: the backend in use ("batch", "daqp" or "osqp")
         self.backend = self.solver or "batch"
+        #: the input weight in use (``r``, or its default for the dynamics and ``dt``)
+        self.r_ = input_weight(self.r, self.q, scenario.dt, self.dynamics)
+        #: speed octagon bound / max_speed fed to the QP (apothem = bound cos(pi/8))
+        self._speed_scale = speed_octagon_scale(self.octagon, self.dynamics)
         n = scenario.n_robots
         self.velocities = np.zeros((n, 2))
         self._K = 0
@@ -453,7 +524,7 @@ class MPCController(Controller):
     def _build(self, K: int, n: int):
         sc = self.scenario
         self._K = K
-        self._qp = build_qp_layout(self.horizon, K, sc.dt, self.dynamics, self.q, self.r, self.qf)
+        self._qp = build_qp_layout(self.horizon, K, sc.dt, self.dynamics, self.q, self.r_, self.qf)
         L = self._qp
         self._z = None
         if self.backend == "daqp":
@@ -461,11 +532,11 @@ class MPCController(Controller):
                 self.horizon,
                 sc.dt,
                 self.q,
-                self.r,
+                self.r_,
                 self.qf,
                 K,
                 n,
-                sc.max_speed * OCTAGON_APOTHEM,
+                sc.max_speed * self._speed_scale * OCTAGON_APOTHEM,
                 self.daqp_iter_limit,
                 self.hot_start,
             )
@@ -525,7 +596,8 @@ class MPCController(Controller):
         _, _SOLVED, _SOLVED_INACCURATE = _osqp()
         assert solvers is not None  # built above
         hp = cell_halfplanes(cells, self._K)
-        q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, sc.max_speed, self.max_accel, self.cell_margin)
+        vmax = sc.max_speed * self._speed_scale
+        q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, vmax, self.max_accel, self.cell_margin)
         # empty cells: the robot stays put; give its block a trivially feasible problem
         lo[hp.empty] = np.where(np.isfinite(lo[hp.empty]), 0.0, -np.inf)
         hi[hp.empty] = np.where(np.isfinite(hi[hp.empty]), 0.0, np.inf)
@@ -611,7 +683,7 @@ class MPCController(Controller):
         """One step with the batched condensed backend (both dynamics)."""
         double = self.dynamics == "double_integrator"
         if self._batch is None:
-            self._cqp = condensed_qp(self.dynamics, self.horizon, dt, self.q, self.r, self.qf)
+            self._cqp = condensed_qp(self.dynamics, self.horizon, dt, self.q, self.r_, self.qf)
             self._batch = BatchedQP(self._cqp.pattern, self.iter_limit, hot_start=self.hot_start)
         cq = self._cqp
         T = cq.horizon
@@ -623,7 +695,7 @@ class MPCController(Controller):
             cq.linear_cost(tg - p, v0),
             hp.A,
             b_rel,
-            cq.limits(self._max_speeds(n), self.max_accel),
+            cq.limits(self._max_speeds(n) * self._speed_scale, self.max_accel),
             cq.offsets(v0),
             hp.empty,
         )
