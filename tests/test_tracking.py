@@ -61,12 +61,18 @@ def test_default_input_weight_is_one_step():
     assert speed_octagon_scale(None, "double_integrator") == 1.0
 
 
-def test_octagon_option_is_checked():
+def test_new_options_are_checked():
     sc = _around_obstacles(1.0, 0.1)
-    for bad in ({"octagon": "round"}, {"octagon": "circumscribed", "dynamics": "double_integrator"}):
+    for bad, field in (
+        ({"octagon": "round"}, "octagon"),
+        ({"octagon": "circumscribed", "dynamics": "double_integrator"}, "octagon"),
+        ({"q": 0.0}, "q, r"),  # r = None resolves to q dt^2 = 0: the cost would not be strictly convex
+    ):
         ctrl = make_controller("mpc", **bad)
-        with pytest.raises(ValueError, match="octagon"):
+        with pytest.raises(ValueError, match=field):
             ctrl.reset(sc)
+    with pytest.raises(ValueError, match="r: expected"):
+        make_controller("ilqr", r=-1.0).reset(sc)
 
 
 @st.composite

@@ -489,8 +489,8 @@ class MPCController(Controller):
             raise ValueError(f"octagon: expected one of {', '.join(map(repr, OCTAGONS))} or None, got {self.octagon!r}")
         if self.octagon == "circumscribed" and self.dynamics != "single_integrator":
             raise ValueError("octagon: 'circumscribed' needs dynamics='single_integrator' (hint: octagon=None)")
-        if self.r is not None and not self.r > 0 and not self.q > 0:
-            raise ValueError("q, r: at least one must be > 0 (hint: r=0.1)")
+        if not input_weight(self.r, self.q, self.scenario.dt, self.dynamics) > 0 and not self.q > 0:
+            raise ValueError("q, r: at least one must be > 0 (hint: q=1.0, r=None)")
         if not self.max_accel > 0:
             raise ValueError(f"max_accel: expected a number > 0, got {self.max_accel!r}")
         if isinstance(self.iter_limit, bool) or int(self.iter_limit) != self.iter_limit or self.iter_limit < 1:
