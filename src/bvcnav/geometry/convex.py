@@ -166,6 +166,10 @@ def pad_vertices(polys) -> tuple[np.ndarray, np.ndarray]:
     return V, counts
 
 
+#: Segment x edge count above which :func:`segments_clear` runs the numba kernel (early exits).
+_KERNEL_SIZE = 200_000
+
+
 def segments_clear(a: np.ndarray, b: np.ndarray, A: np.ndarray, c: np.ndarray, eps: float = INSIDE_TOL) -> np.ndarray:
     """Whether each segment ``a -> b`` misses every convex polygon ``A x <= c`` (Cyrus-Beck).
 
@@ -185,6 +189,16 @@ def segments_clear(a: np.ndarray, b: np.ndarray, A: np.ndarray, c: np.ndarray, e
     b = np.asarray(b, dtype=float)
     if A.shape[0] == 0 or len(a) == 0:
         return np.ones(len(a), dtype=bool)
+    if len(a) * A.shape[0] * A.shape[1] > _KERNEL_SIZE:
+        from .segment_kernels import segments_clear_kernel  # numba: loaded only for large scenes
+
+        return segments_clear_kernel(
+            np.ascontiguousarray(a.reshape(-1, 2)),
+            np.ascontiguousarray(b.reshape(-1, 2)),
+            np.ascontiguousarray(A, dtype=float),
+            np.ascontiguousarray(c, dtype=float),
+            float(eps),
+        )
     d = b - a
     na = np.einsum("kej,sj->ske", A, a)  # (S, K, E)
     nd = np.einsum("kej,sj->ske", A, d)
