@@ -16,6 +16,8 @@ from .polygon import polygon_area, polygon_halfplanes, vertex_tolerance
 __all__ = [
     "erode_polygon",
     "offset_polygon",
+    "capped_offset_halfplanes",
+    "MITER_LIMIT",
     "intersect_convex",
     "halfplane_intersection",
     "segments_clear",
@@ -106,29 +108,88 @@ def erode_polygon(vertices, distance: float) -> np.ndarray:
     return halfplane_intersection(A, b - distance, v)
 
 
-def offset_polygon(vertices, distance: float) -> np.ndarray:
-    """Convex polygon with every edge moved outwards by ``distance`` (mitered corners).
+#: Default miter limit of :func:`offset_polygon` and :func:`capped_offset_halfplanes`, in units of the
+#: offset distance: a right-angle corner's miter (``sqrt 2``) is kept exactly, sharper corners are bevelled.
+MITER_LIMIT = float(np.sqrt(2.0))
 
-    The result contains the disc-grown polygon ``{x : dist(x, P) <= distance}``.
+
+def capped_offset_halfplanes(vertices, distance: float, miter_limit: float = MITER_LIMIT):
+    """Half-planes of a convex polygon offset by ``distance`` with a capped miter.
+
+    Every edge ``a_e . x <= b_e`` moves out by ``distance``; at every vertex
+    ``v`` whose miter reaches farther than ``miter_limit * distance`` (a turn
+    of the outward normal sharper than ``2 arccos(1 / miter_limit)``, 90
+    degrees for the default ``sqrt 2``), the bevel ``n_v . x <= n_v . v +
+    miter_limit * distance`` is added, ``n_v`` the unit bisector of the two
+    edge normals. ``n_v`` lies in the normal cone of ``v``, so ``n_v . v`` is
+    the support value of the polygon in direction ``n_v`` and every point
+    within ``distance`` of the polygon satisfies the bevel: the result still
+    contains the disc-grown polygon ``{x : dist(x, P) <= distance}``. Its
+    corners lie within ``sqrt(miter_limit^2 + 1) distance`` of the polygon
+    (``sqrt 3 distance`` by default), where the plain miter of a sliver's
+    sharp corner reaches ``distance / sin(half its angle)``.
+
+    Parameters
+    ----------
+    vertices : (M, 2) CCW convex polygon, m
+    distance : float, m
+        Non-positive: the edges only, no bevels.
+    miter_limit : float, >= 1
+
+    Returns
+    -------
+    A : (K, 2) outward unit normals, K in [M, 2 M]
+    b : (K,) offsets, m
+    """
+    v = np.asarray(vertices, dtype=float)
+    A, b = polygon_halfplanes(v)
+    b = b + distance
+    if distance <= 0 or not len(v):
+        return A, b
+    prev = np.roll(A, 1, axis=0)  # normal of the edge ending at vertex k
+    cos_turn = np.einsum("ij,ij->i", prev, A)  # cos of the turn between the two normals
+    # miter length distance / cos(turn / 2) > limit * distance  <=>  cos(turn) < 2 / limit^2 - 1
+    sharp = cos_turn < 2.0 / miter_limit**2 - 1.0 - 1e-12
+    if not sharp.any():
+        return A, b
+    bis = prev[sharp] + A[sharp]
+    bis /= np.linalg.norm(bis, axis=1, keepdims=True)
+    cap = np.einsum("ij,ij->i", bis, v[sharp]) + miter_limit * distance
+    return np.concatenate([A, bis]), np.concatenate([b, cap])
+
+
+def offset_polygon(vertices, distance: float, miter_limit: float = MITER_LIMIT) -> np.ndarray:
+    """Convex polygon with every edge moved outwards by ``distance``, the miter capped.
+
+    The result contains the disc-grown polygon ``{x : dist(x, P) <= distance}``
+    and no corner lies farther than ``sqrt(miter_limit^2 + 1) distance``
+    from ``P`` (:func:`capped_offset_halfplanes`; ``inf``: the plain miter).
 
     Parameters
     ----------
     vertices : (M, 2) CCW convex polygon, m
     distance : float, m, >= 0
+    miter_limit : float, >= 1
 
     Returns
     -------
-    (M, 2) CCW polygon, m
+    (K, 2) CCW polygon, m, K in [M, 2 M]
+
+    Examples
+    --------
+    >>> sliver = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 0.1]])
+    >>> bool(np.abs(offset_polygon(sliver, 0.5)).max() < 10.0 + 0.5 * np.sqrt(3) + 1e-9)
+    True
     """
     v = np.asarray(vertices, dtype=float)
-    A, b = polygon_halfplanes(v)
+    A, b = capped_offset_halfplanes(v, distance, miter_limit)
     lo, hi = v.min(axis=0), v.max(axis=0)
     # Miter vertices lie within distance / sin(half the sharpest turn); a generous box.
     pad = 1e3 * (distance + float((hi - lo).max()))
     box = np.array(
         [[lo[0] - pad, lo[1] - pad], [hi[0] + pad, lo[1] - pad], [hi[0] + pad, hi[1] + pad], [lo[0] - pad, hi[1] + pad]]
     )
-    return halfplane_intersection(A, b + distance, box)
+    return halfplane_intersection(A, b, box)
 
 
 def intersect_convex(p, q) -> np.ndarray:

@@ -13,7 +13,8 @@ Nodes: the robots' starts and goals; one *portal* per pair of overlapping
 regions, the centroid of the overlap of the two eroded regions
 ``R_a' ∩ R_b'`` (the region adjacency graph has an edge where this overlap
 has positive area); and the corners of every obstacle offset outwards by
-``margin + clearance`` (mitered) that lie in the free space. Two nodes are
+``margin + clearance`` (mitered, the miter capped at ``sqrt 2`` times the
+offset) that lie in the free space. Two nodes are
 joined when some eroded region holds both (so the segment stays in that
 convex region) and the segment misses every obstacle offset by
 ``margin + clearance / 2`` (a visibility graph). Edge weight: length. Each
@@ -38,8 +39,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ..geometry.convex import intersect_convex, offset_polygon, segments_clear
-from ..geometry.polygon import polygon_halfplanes
+from ..geometry.convex import capped_offset_halfplanes, intersect_convex, offset_polygon, segments_clear
 from ..tolerances import INSIDE_TOL
 from ..workspace import Workspace, workspace_of
 
@@ -157,17 +157,24 @@ def region_graph(ws: Workspace) -> tuple[list[tuple[int, int]], np.ndarray]:
 
 
 def inflated_obstacles(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndarray]:
-    """Padded half-planes of the obstacles offset by ``margin + extra``."""
+    """Padded half-planes ``A (K, E, 2)``, ``b (K, E)`` of the obstacles offset by ``margin + extra``.
+
+    Corners sharper than a right angle are bevelled
+    (:func:`bvcnav.geometry.convex.capped_offset_halfplanes`): each grown
+    obstacle still contains the obstacle grown by the disc of radius
+    ``margin + extra``, without the spike a sliver's plain miter would drive
+    through the free space. Padding rows are ``0 . x <= 1``.
+    """
     k = len(ws.obstacles)
     if k == 0:
         return np.zeros((0, 1, 2)), np.zeros((0, 1))
-    e = max(len(o) for o in ws.obstacles)
+    planes = [capped_offset_halfplanes(o, ws.margin + extra) for o in ws.obstacles]
+    e = max(len(c) for _, c in planes)
     A = np.zeros((k, e, 2))
     b = np.ones((k, e))
-    for j, o in enumerate(ws.obstacles):
-        a, c = polygon_halfplanes(o)
-        A[j, : len(o)] = a
-        b[j, : len(o)] = c + ws.margin + extra
+    for j, (a, c) in enumerate(planes):
+        A[j, : len(c)] = a
+        b[j, : len(c)] = c
     return A, b
 
 
