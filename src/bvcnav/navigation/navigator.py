@@ -875,6 +875,7 @@ class Navigator:
             side=opt.passage_queue_side_rs,
             batch=opt.passage_queue_batch,
             deck=opt.passage_door_deck,
+            patience=opt.progress_window,
         )
 
     def _plan_packings(self, scenario: Scenario):

@@ -344,6 +344,10 @@ class PassageRule:
         mouth (:meth:`_make_deck`), the next one in the hole right behind it (:meth:`_slots_behind_deck`);
         the waiter nearest the staging point is admitted, and an admitted robot with a waiter ahead of it
         in its way hands its admission over (:meth:`_hand_over`).
+    patience : int, optional
+        Updates a waiting or staging robot counts as holding without activity of its passage (an
+        admission, a release, an admitted robot moving) or, staging, of its own (:attr:`holding`).
+        None: no limit.
     """
 
     def __init__(
@@ -362,6 +366,7 @@ class PassageRule:
         side=2.0,
         batch: int = 0,
         deck: bool = False,
+        patience: int | None = None,
     ):
         self.passages = list(passages)
         P = len(self.passages)
@@ -403,6 +408,12 @@ class PassageRule:
         clear = np.array([2 * p.half_length for p in self.passages]) + self._exit + max(park * unit, 3 * unit + step)
         self._window = np.zeros(P, dtype=np.int64) if self.queue else np.ceil(clear / self.step).astype(np.int64)
         self.admissions = 0
+        # waiting and staging count as holding (parked on purpose, not stalled) only while the wait goes
+        # somewhere: the passage admitted, released or moved an admitted robot, or the staging robot itself
+        # moved, within ``patience`` steps (None: always). Past that the stuck detector sees the robot.
+        self.patience = None if patience is None else int(patience)
+        self._passage_active = np.zeros(P, dtype=np.int64)  # last update step with activity, per passage
+        self._robot_active = np.zeros(n_robots, dtype=np.int64)  # last update step an admitted robot moved
 
     def _make_slots(self, p: Passage, back: float, free) -> dict:
         """Parking slots per direction, best first: to the right of the mouth, at least ``back`` back.
@@ -521,6 +532,13 @@ class PassageRule:
             Index of each robot's current waypoint.
         """
         x = np.asarray(positions, dtype=float)
+        if self._positions is not None and self._positions.shape == x.shape:
+            moved = np.hypot(*(x - self._positions).T) > 0.1 * self.step
+        else:
+            moved = np.ones(len(x), dtype=bool)
+        mover = (self.admitted >= 0) & moved
+        self._robot_active[mover] = self._clock
+        self._passage_active[np.unique(self.admitted[mover])] = self._clock
         self._positions = x
         m = wp.shape[1]
         k = np.arange(m)[None, :]
@@ -531,6 +549,11 @@ class PassageRule:
         for q, p in enumerate(self.passages):
             s = (x - p.center) @ p.u
             uses: np.ndarray = np.asarray((_crosses(start, wp, p.a, p.b) & live).any(axis=1))
+            # distance to the passage's box (depth 2 half_length along u, width w across): the approach and
+            # exit tests are in the plane, not along u alone (else a robot 20 m off to the side of a passage
+            # it reaches later requests it now, and one leaving sideways is never released)
+            lateral = np.maximum(np.abs((x - p.center) @ p.n) - 0.5 * p.width, 0.0)
+            dist = np.hypot(np.maximum(np.abs(s) - p.half_length, 0.0), lateral)
             if self._deck is not None:
                 # a waiter parked beside the mouth can see its straight route to the goal pass just outside the
                 # gate (through the door's corner): it still uses the passage while that route crosses the
@@ -542,15 +565,17 @@ class PassageRule:
                     uses[rows] |= (_crosses(start[rows], wp[rows], ga, gb) & live[rows]).any(axis=1)
             # release admitted robots beyond the far mouth (or no longer using it and outside)
             mine = self.admitted == q
-            out = np.abs(s) > p.half_length + self._exit
+            out = dist > self._exit
             done = mine & ((self.direction * s > p.half_length + self._exit) | (~uses & out))
             self.admitted[done] = -1
+            if done.any():
+                self._passage_active[q] = self._clock
             mine &= ~done
             self._mark_staged(q, p, x, s, mine)
             swapped = self._hand_over(q, x, mine, np.asarray(uses))
             mine = self.admitted == q
             # requests
-            near = uses & (np.abs(s) <= p.half_length + self._approach) & (self.admitted < 0)
+            near = uses & (dist <= self._approach) & (self.admitted < 0)
             d = np.where(s < 0, 1, -1)
             self.direction[near] = d[near]
             req = near | ((self.waiting == q) & uses & (self.admitted < 0))
@@ -587,6 +612,8 @@ class PassageRule:
                 self.turn[q] += int(grant.sum())
                 self.last_served[q] = t
                 self.admissions += int(grant.sum())
+                self._passage_active[q] = self._clock
+                self._robot_active[grant] = self._clock
             wait = req & ~grant
             self.waiting[grant] = -1
             new = wait & (self.waiting != q)
@@ -711,8 +738,21 @@ class PassageRule:
 
     @property
     def holding(self) -> np.ndarray:
-        """(N,) bool, robots waiting for a passage (parked on purpose) or on their way to its staging point."""
-        return (self.waiting >= 0) | self.staging
+        """(N,) bool, robots waiting for a passage (parked on purpose) or on their way to its staging point.
+
+        With ``patience``, only while the wait goes somewhere: a waiter's passage admitted, released or
+        moved an admitted robot, and a staging robot moved, within the last ``patience`` updates. A robot
+        that waits for a passage that never admits it is then seen by the stuck detector.
+        """
+        waiting, staging = self.waiting >= 0, self.staging
+        if self.patience is None:
+            return waiting | staging
+        last = self._clock - 1  # the update that just ran
+        live = np.zeros(len(waiting), dtype=bool)
+        rows = np.flatnonzero(waiting)
+        live[rows] = last - self._passage_active[self.waiting[rows]] <= self.patience
+        staging &= last - self._robot_active <= self.patience
+        return (waiting & live) | staging
 
     def targets(self, targets: np.ndarray) -> np.ndarray:
         """(N, 2) ``targets`` with waiting robots sent to their parking slots and admitted robots not yet

@@ -386,7 +386,7 @@ class Router:
                 self.clearance_used = self.clearance / 4**k
                 self.roadmap = build_roadmap(ws, self.clearance_used)
                 try:
-                    lengths = self._shortest_lengths(starts, goals)
+                    lengths, turns = self._shortest_lengths(starts, goals)
                 except NoRouteError:
                     if k == 4:
                         raise
@@ -394,7 +394,11 @@ class Router:
                 if k < 4 and self.detour_slack_rs < np.inf:
                     if finest is None:
                         finest = self._narrowest_lengths(ws, starts, goals)
-                    if (lengths > finest + slack).any():
+                    # Rounding a corner of turn theta ``dc`` closer shortens a route by at most
+                    # ``2 dc tan(theta / 2)``: that much per corner is the same way, only tighter (a maze's
+                    # 260 m routes of 50 corners), more than that plus the slack is a gap this clearance closes.
+                    tighter = (self.clearance_used - self.clearance / 4**4) * turns
+                    if (lengths > finest + slack + tighter).any():
                         continue  # a gap too narrow for this clearance saves more than the slack
                 self.routes, self.leg_regions = self._plan(starts, goals)
                 break
@@ -405,18 +409,34 @@ class Router:
         self._tables()
         self.region = self._reg[np.arange(n), 0].copy()
 
-    def _shortest_lengths(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        """(N,) length of each robot's shortest route on the current roadmap, m (NoRouteError: none)."""
+    def _shortest_lengths(self, starts: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each robot's shortest route on the current roadmap (NoRouteError: none).
+
+        Returns
+        -------
+        lengths : (N,) array, m
+        turns : (N,) array
+            ``sum_k 2 tan(min(theta_k, 120 deg) / 2)`` over the route's corners of turn ``theta_k``: how much
+            shorter (per m of clearance) the same route gets with its corner nodes closer to the walls.
+        """
         routes, _ = self._plan(starts, goals, shortest=True)
         legs = [np.diff(np.vstack([s[None], r]), axis=0) for s, r in zip(starts, routes)]
-        return np.array([float(np.linalg.norm(d, axis=1).sum()) for d in legs])
+        lengths = np.array([float(np.linalg.norm(d, axis=1).sum()) for d in legs])
+        turns = np.zeros(len(legs))
+        for i, d in enumerate(legs):
+            d = d[np.linalg.norm(d, axis=1) > 0]
+            if len(d) > 1:
+                u = d / np.linalg.norm(d, axis=1, keepdims=True)
+                theta = np.arccos(np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0))
+                turns[i] = float(2 * np.tan(np.minimum(theta, 2 * np.pi / 3) / 2).sum())
+        return lengths, turns
 
     def _narrowest_lengths(self, ws: Workspace, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Shortest route lengths on the roadmap of the smallest clearance tried, ``clearance / 256``, m."""
         keep = self.roadmap
         self.roadmap = build_roadmap(ws, self.clearance / 4**4)
         try:
-            return self._shortest_lengths(starts, goals)
+            return self._shortest_lengths(starts, goals)[0]
         finally:
             self.roadmap = keep
 
