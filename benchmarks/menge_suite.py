@@ -6,6 +6,7 @@ Usage::
     python benchmarks/menge_suite.py --only menge_concave --controllers geometric orca
     python benchmarks/menge_suite.py --seeds 0 1 2       # seeded scenes (swap, concave) over seeds
     python benchmarks/menge_suite.py --only menge_maze --controllers geometric orca   # slow: not in the default set
+    python benchmarks/menge_suite.py --build-times --repeat 3   # scene + roadmap build, numba kernel vs array form
 
 Each scene runs with the geometric, MPC and iLQR BVC controllers (default
 :class:`bvcnav.DeadlockOptions`) and with ORCA (RVO2's C++ core through
@@ -91,13 +92,49 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def build_times(names, repeat: int) -> str:
+    """Median wall time of building each scene (validation builds its roadmap), s: the segment tests of
+    :func:`bvcnav.geometry.convex.segments_clear` in the numba kernel against the array form (one run)."""
+    from bvcnav.geometry import convex
+    from bvcnav.navigation import routing
+
+    lines = ["| scene | obstacles | kernel (s, median) | array form (s) | ratio |", "|---|---|---|---|---|"]
+    for name in names:
+        gen = scenarios.MENGE_BUILTINS[name]
+        times = []
+        for _ in range(repeat):
+            routing._PLANS.clear()
+            t0 = time.perf_counter()
+            sc = gen()
+            times.append(time.perf_counter() - t0)
+        kernel, size = sorted(times)[len(times) // 2], convex._KERNEL_SIZE
+        routing._PLANS.clear()
+        convex._KERNEL_SIZE = 10**18  # the array form everywhere
+        try:
+            t0 = time.perf_counter()
+            gen()
+            array = time.perf_counter() - t0
+        finally:
+            convex._KERNEL_SIZE = size
+        n_obs = len(sc.obstacles or ())
+        lines.append(f"| {name} | {n_obs} | {kernel:.2f} | {array:.1f} | {array / kernel:.0f}x |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", choices=sorted(scenarios.MENGE_BUILTINS), help="scenes to run")
     ap.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS))
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="seeds of the seeded scenes")
     ap.add_argument("--workers", type=int, default=1, help="worker processes (at most 2)")
+    ap.add_argument("--build-times", action="store_true", help="only time building the scenes (see build_times)")
+    ap.add_argument("--repeat", type=int, default=3, help="builds per scene for --build-times")
     args = ap.parse_args(argv)
+    if args.build_times:
+        print(build_times(args.only or ["menge_maze", "menge_stadium", "menge_bottleneck"], args.repeat))
+        machine = platform.processor() or platform.machine()
+        print(f"\n{machine}, {mp.cpu_count()} cores, Python {sys.version.split()[0]}")
+        return 0
     scs = scenes(args.only or [k for k in scenarios.MENGE_BUILTINS if k not in SLOW], args.seeds)
     jobs = [(sc, c) for sc in scs for c in args.controllers]
     t0 = time.perf_counter()
