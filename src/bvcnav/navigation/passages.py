@@ -549,9 +549,9 @@ class PassageRule:
         for q, p in enumerate(self.passages):
             s = (x - p.center) @ p.u
             uses: np.ndarray = np.asarray((_crosses(start, wp, p.a, p.b) & live).any(axis=1))
-            # distance to the passage's box (depth 2 half_length along u, width w across): the approach and
-            # exit tests are in the plane, not along u alone (else a robot 20 m off to the side of a passage
-            # it reaches later requests it now, and one leaving sideways is never released)
+            # the approach and exit tests look across the axis too, not along u alone (else a robot 20 m off to
+            # the side of a passage its route reaches later requests it now, and one leaving sideways is never
+            # released): ``dist`` to the passage's box (depth 2 half_length along u, width w across)
             lateral = np.maximum(np.abs((x - p.center) @ p.n) - 0.5 * p.width, 0.0)
             dist = np.hypot(np.maximum(np.abs(s) - p.half_length, 0.0), lateral)
             if self._deck is not None:
@@ -575,7 +575,10 @@ class PassageRule:
             swapped = self._hand_over(q, x, mine, np.asarray(uses))
             mine = self.admitted == q
             # requests
-            near = uses & (dist <= self._approach) & (self.admitted < 0)
+            # along the axis as far as ``approach``; across it twice that (robots spread over a room join the
+            # queue of its door in time), not from the next corridor over and beyond
+            near = uses & (np.abs(s) <= p.half_length + self._approach) & (lateral <= 2 * self._approach)
+            near &= self.admitted < 0
             d = np.where(s < 0, 1, -1)
             self.direction[near] = d[near]
             req = near | ((self.waiting == q) & uses & (self.admitted < 0))
