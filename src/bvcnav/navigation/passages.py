@@ -39,16 +39,18 @@ Traffic rule (targets only)
 ---------------------------
 A robot *uses* passage ``p`` while its remaining route (from where it is
 through its waypoints) crosses ``p``'s gate; its direction is the side it is
-on, ``d = -sign((x - c).u)``. Within ``approach`` of the mouth it requests
-the passage:
+on, ``d = -sign((x - c).u)``. Within ``approach`` of the mouth along ``u``
+and ``2 approach`` across it (beyond the free width) it requests the passage:
 
 * the token of ``p`` is a direction; robots of the token's direction are
   *admitted* and follow their route; an admitted robot is released once it
-  is ``exit`` beyond the far mouth;
+  is ``exit`` beyond the far mouth (or off its route and ``exit`` from the
+  passage's box in the plane);
 * others *wait*: their target becomes a parking slot ``park`` back from the
   mouth and to their right (outside the exit path, which is the strip of
   the passage's width in front of the mouth); waiting robots are "holding"
-  (never flagged stuck, so no detour pushes them into the door);
+  (not flagged stuck, so no detour pushes them into the door, while the
+  passage admits, releases or moves a robot within ``patience`` steps);
 * when the passage holds no admitted robot and some robot waits, the token
   goes to the waiting side; when both sides wait it goes to the side that
   was not served last (alternation). While the other side waits, no new
