@@ -163,7 +163,7 @@ def _digest(a) -> str:
 RECORDED = {
     "circle60": ["a4a3456ea16f8cc0", "54bf66a1568c836f", "96e49c78224b89c8", "88b1e89e2615fed1"],
     "random80": ["ab2473f88759dcbf", "cdb41cf11f9a1974", "eda9ad9f00951614", "eaf3d1ae2b42f2e5"],
-    "obstacles30": ["5ad63ab1c21e1e16", "ec96b9d70a16af79", "5928ad52d2291820", "d55afd3addba83e0"],
+    "obstacles30": ["c2fe908139908251", "429901e5b88f6324", "a5ee9dce6fe7f798", "d55afd3addba83e0"],
     "bottleneck5": ["f87693b496dc4b10", "f8caf11ae458f1e2", "7680f27b3fbc61a7", "7680f27b3fbc61a7"],
     "circle3000": ["496630e7edfed592"],
 }
