@@ -328,7 +328,8 @@ class DeadlockOptions:
         segment to it (:meth:`bvcnav.navigation.routing.Router.carrot_targets`): the closest point
         of its cell to a far waypoint can lie far along the edge shared with a neighbour, off the
         route. Not in scenes with one-lane passages (their queues were slower with it). 0: off. Horizon
-        controllers (mpc, ilqr) brake for a carrot closer than about 3 steps.
+        controllers (mpc, ilqr) track a carrot at full speed from 1.6 steps on (their default input
+        weight ``r = q dt^2``, docs/tracking.md).
     offset_penalty_steps : float, units of max_speed * dt
         ``w`` of the right offset's RVO penalty (van den Berg et al. 2008):
         each robot takes the candidate angle of least ``w / t + |s - R(-a) s|``
