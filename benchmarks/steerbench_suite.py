@@ -38,6 +38,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bvcnav import simulate
 from bvcnav.scenarios import STEERBENCH_BUILTINS
+from bvcnav.scenarios.steerbench import SEEDED
 from liveness_suite import NO_RESOLUTION
 
 CONTROLLERS = ("geometric", "mpc", "ilqr")
@@ -118,7 +119,7 @@ def menge_orca_run(sc, opts: dict) -> dict:
 
 def run_one(job) -> dict:
     name, seed, controller = job
-    sc = STEERBENCH_BUILTINS[name](seed=seed)
+    sc = STEERBENCH_BUILTINS[name](seed=seed) if seed is not None else STEERBENCH_BUILTINS[name]()
     t0 = time.perf_counter()
     if controller == "orca_menge":
         out = menge_orca_run(sc, orca_options(name))
@@ -175,8 +176,9 @@ def markdown(rows: list[dict]) -> str:
         key = (r["name"], r["seed"])
         ok = "yes" if r["success"] else f"NO {r['reached']}/{r['n']}"
         unmeasured = r["collisions"] < 0
+        seed = "-" if r["seed"] is None else r["seed"]
         lines.append(
-            f"| {r['name'].removeprefix('steerbench_')} | {r['seed']} | {r['n']} | {r['controller']} | {ok} "
+            f"| {r['name'].removeprefix('steerbench_')} | {seed} | {r['n']} | {r['controller']} | {ok} "
             f"| {_f(r['makespan'], '{:.1f}')} | {_f(_ratio(r, menge.get(key)))} | {_f(_ratio(r, orca.get(key)))} "
             f"| {_f(r['min_normalised'], '{:.3f}')} | {'-' if unmeasured else r['collisions']} "
             f"| {'-' if unmeasured else r['violations']} | {r['wall_s']:.1f} |"
@@ -194,7 +196,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     names = args.only or list(STEERBENCH_BUILTINS)
     labels = list(args.controllers) + ([] if args.no_orca else ["orca", "orca_menge"])
-    jobs = [(name, seed, c) for name in names for seed in args.seeds for c in labels]
+    seeds_of = {name: args.seeds if name in SEEDED else [None] for name in names}  # fixed scenes run once
+    jobs = [(name, seed, c) for name in names for seed in seeds_of[name] for c in labels]
     t0 = time.perf_counter()
     if args.workers <= 1:
         rows = [run_one(j) for j in jobs]

@@ -11,6 +11,7 @@ from bvcnav.cli import BUILTIN_NAMES
 from bvcnav.navigation.passage_gates import route_hold
 from bvcnav.navigation.routing import Router
 from bvcnav.scenarios import STEERBENCH_BUILTINS
+from bvcnav.scenarios.steerbench import SEEDED
 
 from .stepchecks import assert_steps_stay_in_cells, min_pair
 
@@ -37,7 +38,10 @@ def test_every_menge_steerbench_scene_is_a_builtin_the_cli_knows():
 @pytest.mark.parametrize("name", sorted(ORIGINAL))
 def test_generators_keep_mengess_counts_radius_speed_step_and_arrival_test(name):
     n, tol, n_obstacles = ORIGINAL[name]
-    sc = STEERBENCH_BUILTINS[name](seed=3)
+    sc = STEERBENCH_BUILTINS[name](seed=3) if name in SEEDED else STEERBENCH_BUILTINS[name]()
+    if name not in SEEDED:  # no randomness: a seed is an error, not silently ignored
+        with pytest.raises(ScenarioError, match=f"seed: the {name} scenario has no randomness"):
+            STEERBENCH_BUILTINS[name](seed=3)
     assert sc.name == name and sc.n_robots == n
     assert sc.safety_radius == 0.5 and np.all(sc.robot_radii == 0.5)  # Menge's r
     assert sc.max_speed == 1.04 and np.all(sc.robot_speeds == 1.04)  # Menge's pref_speed

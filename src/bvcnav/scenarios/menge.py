@@ -106,6 +106,9 @@ def menge_headon(*, max_steps: int = 2000, n: int | None = None, seed=None) -> S
         Accepted for ``bvcnav run`` (the scene is fixed): ``n`` must be None or 2.
     """
     _fixed(n, 2, "menge_headon")
+    from .corridors import _no_seed
+
+    _no_seed(seed, "menge_headon")
     return _menge_scenario(
         "menge_headon",
         starts=[(2.0, 0.0), (-2.0, 0.001)],
@@ -264,6 +267,9 @@ def menge_goal_distance(*, max_steps: int = 3000, n: int | None = None, seed=Non
     seed : None
     """
     _fixed(n, 4, "menge_goal_distance")
+    from .corridors import _no_seed
+
+    _no_seed(seed, "menge_goal_distance")
     radii = np.array([0.19, 0.29, 0.39, 0.49])
     g0 = _box_slots(_box(-1, -3.6, 1.9, -2.6), radii[[0, 3]], "G0")
     goals = np.array([g0[0], _box(19.8, -0.47, 22.8, 0.534).mean(0), _box(0.21, 5.6, 3.2, 6.6).mean(0), g0[1]])

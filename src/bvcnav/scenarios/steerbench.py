@@ -35,15 +35,17 @@ around it: goal_i = goal + (start_i - mean of the group's starts).
 Names: ``steerbench_`` + the Menge folder name in snake case
 (``doorwayTwoway`` -> ``steerbench_doorway_twoway``, ``4wayconfusion`` ->
 ``steerbench_4way_confusion``); :data:`STEERBENCH_BUILTINS` maps each to its
-generator. Every generator takes ``seed`` (used only by the scenes with
-displaced starts: frogger, oncoming_obstacle, simple, surprise) and
-``max_steps``; ``n`` may be given but must equal the scene's agent count.
+generator. The scenes with displaced starts (:data:`SEEDED`: frogger,
+oncoming_obstacle, simple, surprise) take ``seed``; the others reject one
+(they have no randomness). Every generator takes ``max_steps``; ``n`` may
+be given but must equal the scene's agent count.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .corridors import _no_seed
 from .model import Scenario, ScenarioError, builtin_count, check_run_size
 
 __all__ = [
@@ -100,6 +102,10 @@ def _spread_shared(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
     return out
 
 
+#: The scenes whose starts are displaced at random (Menge's ``displace_dist``): the only ones taking ``seed``.
+SEEDED = frozenset({"steerbench_frogger", "steerbench_oncoming_obstacle", "steerbench_simple", "steerbench_surprise"})
+
+
 def _count(n, expected: int, name: str) -> None:
     if n is not None and builtin_count(n, "n") != expected:
         raise ScenarioError(f"n: {name} has a fixed {expected} agents (Menge's scene), got {n}")
@@ -123,21 +129,22 @@ def _scene(name, starts, goals, tolerance, max_steps, obstacles=None, waypoints=
     )
 
 
-def steerbench_4way_confusion(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scenario:
+def steerbench_4way_confusion(n=None, seed=None, *, max_steps: int = _MAX_STEPS) -> Scenario:
     """``4wayconfusion``: two head-on pairs cross one point from four directions, open plane.
 
     Agents at ``(-1, -10.1)`` and ``(-1, 10.1)`` swap along ``x = -1`` (mirror
     in y); agents at ``(-10, -1)`` and ``(10, -1)`` swap along ``y = -1``
     (mirror in x). Both lines are exactly collinear head-on swaps. Arrived
-    within 0.1 m. No obstacles, no randomness (``seed`` is unused).
+    within 0.1 m. No obstacles, no randomness (a ``seed`` is an error).
     """
     _count(n, 4, "steerbench_4way_confusion")
+    _no_seed(seed, "steerbench_4way_confusion")
     starts = np.array([[-1.0, -10.1], [-1.0, 10.1], [-10.0, -1.0], [10.0, -1.0]])
     goals = starts * np.array([[1, -1], [1, -1], [-1, 1], [-1, 1]])
     return _scene("steerbench_4way_confusion", starts, goals, 0.1, max_steps)
 
 
-def steerbench_curves(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scenario:
+def steerbench_curves(n=None, seed=None, *, max_steps: int = _MAX_STEPS) -> Scenario:
     """``curves``: one agent follows an S-shaped channel between six walls to ``(0, 13)``.
 
     The agent starts at ``(-1, -3)`` below a wall block reaching to ``x = 2.1``
@@ -148,6 +155,7 @@ def steerbench_curves(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scenari
     roadmap; here the obstacle router plans the route. Arrived within 0.25 m.
     """
     _count(n, 1, "steerbench_curves")
+    _no_seed(seed, "steerbench_curves")
     walls = [
         _box(-100, -1.99, 2.1, 0),
         _box(-100, 0.01, 4.1, 2),
@@ -159,7 +167,7 @@ def steerbench_curves(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scenari
     return _scene("steerbench_curves", [[-1.0, -3.0]], [[0.0, 13.0]], 0.25, max_steps, walls)
 
 
-def steerbench_doorway_twoway(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scenario:
+def steerbench_doorway_twoway(n=None, seed=None, *, max_steps: int = _MAX_STEPS) -> Scenario:
     """``doorwayTwoway``: two agents pass each other through a 1.2 m door in a wall.
 
     A corridor ``-1 < y < 3.1`` between two 40 m walls is split at ``x = -0.2
@@ -170,6 +178,7 @@ def steerbench_doorway_twoway(n=None, seed=0, *, max_steps: int = _MAX_STEPS) ->
     state): those final goals are the goals here.
     """
     _count(n, 2, "steerbench_doorway_twoway")
+    _no_seed(seed, "steerbench_doorway_twoway")
     walls = [
         _box(-20, 3.1, 20, 5.0),
         _box(-20, -3, 20, -1),
@@ -181,7 +190,7 @@ def steerbench_doorway_twoway(n=None, seed=0, *, max_steps: int = _MAX_STEPS) ->
     return _scene("steerbench_doorway_twoway", starts, goals, 0.25, max_steps, walls)
 
 
-def steerbench_double_squeeze(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scenario:
+def steerbench_double_squeeze(n=None, seed=None, *, max_steps: int = _MAX_STEPS) -> Scenario:
     """``doubleSqueeze``: two pairs side by side meet head on in a 2.5 m corridor.
 
     Walls at ``|y| >= 1.25`` (x -20 .. 20); pairs at ``x = -10`` and ``x =
@@ -190,6 +199,7 @@ def steerbench_double_squeeze(n=None, seed=0, *, max_steps: int = _MAX_STEPS) ->
     it (goals ``(+-15, +-0.5)``, see the module docstring). Arrived within 0.25 m.
     """
     _count(n, 4, "steerbench_double_squeeze")
+    _no_seed(seed, "steerbench_double_squeeze")
     walls = [_box(-20, 1.25, 20, 3), _box(-20, -3, 20, -1.25)]
     starts = np.array([[-10.0, -0.5], [10.0, -0.5], [-10.0, 0.5], [10.0, 0.5]])
     goals = _spread_shared(starts, _farthest(starts, [[15.0, 0.0], [-15.0, 0.0]]))
@@ -267,7 +277,7 @@ def steerbench_surprise(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scena
     return _scene("steerbench_surprise", starts, goals, 0.1, max_steps, walls)
 
 
-def steerbench_wall_squeeze(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> Scenario:
+def steerbench_wall_squeeze(n=None, seed=None, *, max_steps: int = _MAX_STEPS) -> Scenario:
     """``wallSqueeze``: one agent meets a pair where a wall block narrows the corridor to one lane.
 
     Walls at ``|y| >= 1.25``; a block ``x -0.9 .. 0`` rises from the lower wall
@@ -276,6 +286,7 @@ def steerbench_wall_squeeze(n=None, seed=0, *, max_steps: int = _MAX_STEPS) -> S
     (goals ``(10, +-0.5)``, see the module docstring). Arrived within 0.25 m.
     """
     _count(n, 3, "steerbench_wall_squeeze")
+    _no_seed(seed, "steerbench_wall_squeeze")
     walls = [_box(-20, 1.25, 20, 3), _box(-20, -3, 20, -1.25), _box(-0.9, -3, 0, -0.1)]
     starts = np.array([[10.0, 0.0], [-10.0, 0.5], [-10.0, -0.5]])
     goals = _spread_shared(starts, _farthest(starts, [[10.0, 0.0], [-10.0, 0.0]]))
