@@ -223,3 +223,16 @@ def test_mirror_image_congestion_detours_round_the_walls_are_bounded_and_the_pai
     m = simulate(sc).metrics
     assert m["success"] and m["collisions"] == 0 and m["workspace_violations"] == 0
     assert m["makespan_s"] <= 1.2 * 25.0 / sc.max_speed  # the pairs pass each other in the corridor
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"detour_ratio": 0.5}, "detour_ratio: expected a number >= 1, got 0.5"),
+        ({"detour_ratio": float("nan")}, "detour_ratio: expected a finite number, got nan"),
+        ({"detour_slack_rs": -1.0}, "detour_slack_rs: expected a number >= 0, got -1.0"),
+    ],
+)
+def test_router_refuses_bad_detour_parameters(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Router(scenarios.steerbench_doorway_twoway(), **kwargs)

@@ -41,6 +41,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from ..geometry.convex import capped_offset_halfplanes, intersect_convex, offset_polygon, segments_clear
 from ..tolerances import INSIDE_TOL
+from ..validation import check_nonnegative, check_number
 from ..workspace import Workspace, workspace_of
 
 __all__ = ["Router", "Roadmap", "NoRouteError", "build_roadmap", "region_graph", "segments_clear_of_discs"]
@@ -358,8 +359,8 @@ class Router:
         self.recover = bool(recover)
         self.detour_bound = bool(detour_bound)
         self.slowest_bound = bool(slowest_bound)
-        self.detour_slack_rs = float(detour_slack_rs)
-        self.detour_ratio = float(detour_ratio)
+        self.detour_slack_rs = check_nonnegative(detour_slack_rs, "detour_slack_rs", finite=False)
+        self.detour_ratio = check_number(detour_ratio, "detour_ratio", low=1.0, finite=False)
         key = (
             self.clearance,
             self.congestion,
