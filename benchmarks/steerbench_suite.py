@@ -59,7 +59,8 @@ def menge_orca_run(sc, opts: dict) -> dict:
     Menge's behaviours send agents straight at their goal (``VelComponent type="goal"``) or along
     a roadmap (curves, oncomingObstacle); here every agent follows its shortest route on the
     router's roadmap without congestion weights (the straight line when it is clear), moving
-    on within one radius of a corner, and stops (preferred velocity 0, Menge's final state)
+    on within one radius of a roadmap corner and within ``goal_tolerance`` of the goal and of
+    each waypoint (Menge's ``goal_reached`` distance), and stops (preferred velocity 0, Menge's final state)
     within ``goal_tolerance`` of its goal, then its waypoints.
 
     Returns
@@ -72,7 +73,11 @@ def menge_orca_run(sc, opts: dict) -> dict:
 
     r, v, dt = sc.safety_radius, sc.max_speed, sc.dt
     routes = Router(sc, congestion=0.0).routes if sc.obstacles else [g[None] for g in sc.goals]
+    # moving on: within r at a roadmap corner, within the goal tolerance at the goal and each waypoint
+    # (Menge's goal_reached distance of the state)
+    switch = [np.r_[np.full(len(rt) - 1, r), sc.goal_tolerance] for rt in routes]
     if sc.waypoints is not None:
+        switch = [np.r_[sw, np.full(len(w), sc.goal_tolerance)] for sw, w in zip(switch, sc.waypoints)]
         routes = [np.vstack([rt, w]) for rt, w in zip(routes, sc.waypoints)]
     ends = np.array([len(rt) - 1 for rt in routes])
     sim = pyrvo.RVOSimulator(
@@ -94,7 +99,7 @@ def menge_orca_run(sc, opts: dict) -> dict:
         target = np.array([routes[k][leg[k]] for k in range(n)])
         gap = np.linalg.norm(target - p, axis=1)
         is_last = leg == ends
-        corner = ~is_last & (gap <= r)
+        corner = ~is_last & (gap <= np.array([switch[k][leg[k]] for k in range(n)]))
         leg[corner] += 1
         arrived = is_last & (gap <= sc.goal_tolerance) & (leg == ends)
         # a waypoint reached within the tolerance: on to the next one (Menge's Walk -> Walk2)
