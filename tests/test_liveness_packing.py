@@ -151,3 +151,23 @@ def test_set_goals_to_a_packing_mid_run_finishes():
 def test_packing_options_are_validated(bad):
     with pytest.raises(ValueError, match="deadlock."):
         DeadlockOptions(**bad)
+
+
+@pytest.mark.parametrize("kind", ["hex", "transpose"])
+def test_ilqr_lands_in_dense_packings(kind):
+    """iLQR's barrier stops plans ~0.01 m short of a target; the landing step lets packings contract and finish."""
+    rs = 0.2
+    if kind == "hex":
+        pts = [(q + 0.5 * r, r * np.sqrt(3) / 2) for q in range(-2, 3) for r in range(-2, 3) if abs(q + r) <= 2]
+        goals = 2.2 * rs * np.array(pts)
+        a = np.linspace(0.0, 2 * np.pi, len(goals), endpoint=False)
+        starts = 4.0 * np.column_stack([np.cos(a), np.sin(a)])
+        starts = starts[np.argsort(np.argsort(np.arctan2(goals[:, 1], goals[:, 0])))]
+    else:
+        starts = _grid(4, 2 * rs + 1e-6)
+        goals = starts[:, ::-1].copy()
+    sc = Scenario(name=f"ilqr_{kind}", starts=starts, goals=goals, safety_radius=rs, max_steps=1500)
+    r = simulate(sc, controller="ilqr")
+    m = r.metrics
+    assert m["success"], m
+    assert m["collisions"] == 0 and m["min_distance"] >= 2 * rs - 1e-9

@@ -45,6 +45,7 @@ from numba import njit
 from .. import threads
 from ..geometry.halfplanes import HalfPlanes, cell_halfplanes
 from .base import Controller, StepInput, StepOutput
+from .geometric import geometric_step
 from .mpc import input_weight
 from .qp_batch import run_chunked
 from .safety import finish_step
@@ -70,6 +71,12 @@ PARALLEL_MIN_N = 1024
 #: geometric makespan). At 0.8 the speed slack starts at ``w >= 0.36`` (4.9 s, as cold starts;
 #: 0.5-0.9 measured the same).
 WARM_SHRINK = 0.8
+#: Landing: a robot closer than this many steps (max_speed * dt) to its target takes the geometric
+#: step. The barrier stops a plan about mu T sum(1 / s_k) / (2 (q (T - 1) + qf)) short of a target
+#: (~0.011 m at mu = 1e-3 in a contracting packing, above the packing's 0.05-step tolerance: hex,
+#: grid packings and a touching-grid transpose froze with 0-1 robots arrived); 0.25-0.5 steps
+#: made them arrive, 0.5 measured within +-1 % elsewhere (crossing and CrowdNav square faster).
+LAND_STEPS = 0.5
 #: Armijo constant of the line search.
 _ARMIJO = 1e-4
 
@@ -670,6 +677,13 @@ class ILQRController(Controller):
         ok = usable & np.isfinite(res.cost) & np.isfinite(res.x).all(axis=(1, 2))
         p1 = np.where(ok[:, None], res.x[:, 1], p)
         speeds = sc.robot_speeds if len(p) == sc.n_robots else sc.max_speed
+        # landing: the barrier stops the plan short of a target near the cell boundary (~0.01 m
+        # at mu = 1e-3 in a contracting packing, above its tolerance); a robot this close to its
+        # target takes the geometric step instead (to the target if it is in the cell)
+        near = ok & (np.linalg.norm(tg - p, axis=1) <= LAND_STEPS * np.asarray(speeds) * dt)
+        if near.any():
+            g, _ = geometric_step(cells, p, tg, self.speed_fraction * np.asarray(speeds) * dt)
+            p1 = np.where(near[:, None], g, p1)
         safe = finish_step(cells, p, p1, max_step=np.asarray(speeds) * dt, failed=~ok, targets=tg, halfplanes=hp)
         self._u = np.where(ok[:, None, None], res.u, 0.0)
         return StepOutput(safe.positions, solver_failures=safe.failed, projections=safe.projected)
