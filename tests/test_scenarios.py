@@ -59,7 +59,12 @@ def test_good_file_loads_with_fields(tmp_path):
         ("goal = [-5.0, 0.0]", "goal = [5.0, 0.1]", r"robots\[0\]\.goal and robots\[1\]\.goal are 0\.1 m apart"),
         ("goal = [5.0, 0.0]", "goal = [50.0, 0.0]", r"robots\[0\]\.goal: .* outside the workspace"),
         ("start = [-5.0, 0.0]", "start = [-5.0, 0.0]\nspeed = 1", r"robots\[0\]\.speed: unknown key"),
-        ("[-10.0, 10.0]]", "[0.0, 0.0], [-10.0, 10.0]]", r"workspace\.polygon: polygon is not convex"),
+        ("[-10.0, 10.0]]", "[-10.0, 10.0], [10.0, 10.0]]", r"workspace\.polygon: polygon is not simple"),
+        (
+            "[-10.0, 10.0]]",
+            "[0.0, 0.0], [-10.0, 10.0]]",
+            r"center: not supported with workspace\.regions, obstacles or a non-convex workspace\.polygon",
+        ),
         ("radius = 1.0", "radius = 0", r"center\.radius: expected a number > 0"),
         ("position = [0.0, 0.0]", "position = [0.0, 30.0]", r"center\.position: .* outside the workspace"),
     ],

@@ -318,8 +318,8 @@ def _doc(**extra):
             r"obstacles\[0\].height: unknown key",
         ),
         (
-            lambda d: d.update(obstacles=[{"polygon": [[1, 1], [2, 1], [1.5, 1.2], [2, 2], [1, 2]]}]),
-            r"obstacles\[0\].polygon: polygon is not convex",
+            lambda d: d.update(obstacles=[{"polygon": [[1, 1], [2, 2], [2, 1], [1, 2]]}]),
+            r"obstacles\[0\].polygon: polygon is not simple",
         ),
         (lambda d: d.update(center={"position": [2.0, 2.0], "radius": 0.5}), "center: not supported"),
         (

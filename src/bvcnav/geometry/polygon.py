@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "NotConvexError",
     "count_outside_halfplanes",
     "as_convex_polygon",
     "vertex_tolerance",
@@ -22,6 +23,14 @@ __all__ = [
     "polygon_area",
     "points_in_polygon",
 ]
+
+
+class NotConvexError(ValueError):
+    """:func:`as_convex_polygon`'s error for a polygon that is simple but not convex.
+
+    Callers that accept non-convex polygons (:mod:`bvcnav.geometry.simple_polygon`)
+    catch it; every other invalid polygon raises a plain ``ValueError``.
+    """
 
 
 def polygon_area(vertices: np.ndarray) -> float:
@@ -193,7 +202,7 @@ def as_convex_polygon(vertices, name: str = "workspace") -> np.ndarray:
         if np.any(sign != sign[0]):
             minority = sign != (1 if (sign > 0).sum() >= (sign < 0).sum() else -1)
             k = int(index[np.flatnonzero(minority)[0]])
-            raise ValueError(f"{name}: polygon is not convex (it turns the other way at vertex {k})")
+            raise NotConvexError(f"{name}: polygon is not convex (it turns the other way at vertex {k})")
         e = np.roll(v, -1, axis=0) - v
         ep = np.roll(e, 1, axis=0)
         turn = np.arctan2(ep[:, 0] * e[:, 1] - ep[:, 1] * e[:, 0], np.einsum("ij,ij->i", ep, e))

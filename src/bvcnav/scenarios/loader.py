@@ -13,13 +13,14 @@ default to the values shown; any key not listed here is an error)::
     # max_turn_rate = 5.0     # rad/s, diff_drive only (default max_speed / safety_radius)
     # max_acceleration = 2.0  # m/s^2, diff_drive only (default unlimited)
     # max_turn_acceleration = 20.0  # rad/s^2, diff_drive only (default unlimited)
-    [workspace]               # optional; convex polygon, CCW or CW
+    [workspace]               # optional; simple polygon, CCW or CW; a non-convex one is
     polygon = [[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]]
+    #                         # its hull minus convex pockets (obstacles)
     # or, instead of polygon, a non-convex workspace as a union of convex regions:
     # regions = [[[x, y], ...], [[x, y], ...]]
     # erode = true            # whole robot disc inside (default: true with regions
-    #                         # or obstacles, false for a plain polygon: spec eq. 2)
-    [[obstacles]]             # optional, repeatable; a convex static obstacle
+    #                         # or obstacles, false for a plain polygon: Guo & Zuo eq. 2)
+    [[obstacles]]             # optional, repeatable; a simple static obstacle (cut into convex pieces)
     polygon = [[1.0, 1.0], [2.0, 1.0], [1.5, 2.0]]
     [center]                  # optional; two-phase navigation
     position = [0.0, 0.0]

@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..geometry.polygon import as_convex_polygon, points_in_polygon
+from ..geometry.polygon import as_convex_polygon, points_in_polygon, polygon_halfplanes
+from ..geometry.simple_polygon import as_simple_polygon, hull_and_pockets, obstacle_pieces
 from ..tolerances import INSIDE_TOL
 
 if TYPE_CHECKING:
@@ -285,8 +286,9 @@ def _check_separation(points: np.ndarray, safety_radius: float, kind: str, tol: 
         )
 
 
-def _polygons(value, field: str, item: str) -> tuple:
-    """A tuple of convex polygons; ``item`` formats with the polygon index."""
+def _polygons(value, field: str, item: str, check=None) -> tuple:
+    """A tuple of validated polygons (``check``: :func:`_convex` by default); ``item`` formats with the index."""
+    check = _convex if check is None else check
     if isinstance(value, np.ndarray):
         if value.ndim == 2:
             raise ScenarioError(
@@ -297,11 +299,20 @@ def _polygons(value, field: str, item: str) -> tuple:
         value = list(value)
     if not isinstance(value, (list, tuple)) or not value:
         raise ScenarioError(f"{field}: expected a non-empty list of polygons, got {type(value).__name__}")
-    return tuple(_convex(poly, item.format(k)) for k, poly in enumerate(value))
+    return tuple(check(poly, item.format(k)) for k, poly in enumerate(value))
 
 
 def _convex(value, field: str) -> np.ndarray:
     """One validated convex polygon (CCW); coordinates checked before any arithmetic."""
+    return _checked_polygon(value, field, as_convex_polygon)
+
+
+def _simple(value, field: str) -> np.ndarray:
+    """One validated simple polygon, convex or not (CCW); coordinates checked before any arithmetic."""
+    return _checked_polygon(value, field, as_simple_polygon)
+
+
+def _checked_polygon(value, field: str, make) -> np.ndarray:
     arr = _array2(value, field)
     bad = ~np.all(np.isfinite(arr), axis=1)
     if bad.any():
@@ -309,9 +320,47 @@ def _convex(value, field: str) -> np.ndarray:
         raise ScenarioError(f"{field}[{k}]: expected finite numbers, got {arr[k].tolist()}")
     _check_coordinates(arr, field + "[{}]")
     try:
-        return as_convex_polygon(arr, field)
+        return make(arr, field)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
+
+
+def _set_obstacles(sc: Scenario, set_, pockets: list[np.ndarray], fields: list) -> None:
+    """Obstacles as convex pieces: the user's (a non-convex one cut into pieces), then the workspace's pockets.
+
+    ``sc._obstacle_labels[j]`` names the field obstacle ``j`` came from, for messages.
+    A plain non-convex ``workspace.polygon`` keeps Guo & Zuo's centres-only default
+    (``erode = false``) like a convex one.
+    """
+    pieces: list[np.ndarray] = []
+    labels: list[str] = []
+    if sc.obstacles is not None:
+        user = _polygons(sc.obstacles, "obstacles", "obstacles[{}].polygon", check=_simple)
+        for k, poly in enumerate(user):
+            parts = obstacle_pieces(poly, f"obstacles[{k}].polygon")
+            pieces += parts
+            labels += [f"obstacles[{k}]"] * len(parts)
+        fields += [(f"obstacles[{k}].polygon", o) for k, o in enumerate(user)]
+    elif sc.erode is None:
+        set_("erode", False)
+    pieces += pockets
+    labels += ["the wall of workspace.polygon"] * len(pockets)
+    set_("obstacles", tuple(pieces))
+    set_("_obstacle_labels", tuple(labels))
+
+
+def _in_any_interior(points: np.ndarray, polygons: list[np.ndarray], tol: float) -> np.ndarray:
+    """(N,) bool: the point lies more than ``tol`` inside one of the convex ``polygons``."""
+    inside = np.zeros(len(points), dtype=bool)
+    for poly in polygons:  # a handful of pockets per workspace
+        A, b = polygon_halfplanes(poly)
+        inside |= np.max(points @ A.T - b, axis=1) < -tol
+    return inside
+
+
+def _obstacle_label(sc: Scenario, j: int) -> str:
+    labels = getattr(sc, "_obstacle_labels", None)
+    return labels[j] if labels is not None and j < len(labels) else f"obstacles[{j}]"
 
 
 def _eroded_by(margin: float) -> str:
@@ -339,7 +388,7 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
         return
     if sc.center is not None and (sc.regions is not None or sc.obstacles is not None):
         raise ScenarioError(
-            "center: not supported with workspace.regions or obstacles "
+            "center: not supported with workspace.regions, obstacles or a non-convex workspace.polygon "
             "(routing through the regions replaces the two-phase strategy)"
         )
     field = "workspace.regions" if sc.regions is not None else "workspace.polygon"
@@ -381,7 +430,7 @@ def _check_workspace_model(sc: Scenario, set_, tol: float) -> None:
             if bad.any():
                 i, j = (int(x) for x in np.argwhere(bad)[0])
                 how = "inside" if dist[i, j] < 0 else f"within safety_radius ({dist[i, j]:.3g} m) of"
-                raise ScenarioError(f"robots[{i}].{kind}: {how} obstacles[{j}]")
+                raise ScenarioError(f"robots[{i}].{kind}: {how} {_obstacle_label(sc, j)}")
     if sc.regions is not None or sc.obstacles is not None:
         # An accepted scenario is routable: the router simulate uses must find every route.
         from ..navigation.routing import NoRouteError, Router
@@ -651,15 +700,18 @@ class Scenario:
         _check_kinematics(self, set_, len(starts))
         check_run_size(len(starts), self.max_steps)  # trajectories are (max_steps + 1, N, 2) float64
         fields: list[tuple[str, np.ndarray]] = [("robots[].start", starts), ("robots[].goal", goals)]
+        pockets: list[np.ndarray] = []
         if self.workspace is not None:
-            set_("workspace", _convex(self.workspace, "workspace.polygon"))
+            # A non-convex polygon is its hull minus convex "pockets", which become obstacles.
+            polygon = _simple(self.workspace, "workspace.polygon")
+            hull, pockets = hull_and_pockets(polygon, "workspace.polygon")
+            set_("workspace", hull)
             fields.append(("workspace.polygon", self.workspace))
         if self.regions is not None:
             set_("regions", _polygons(self.regions, "workspace.regions", "workspace.regions[{}]"))
             fields += [(f"workspace.regions[{k}]", r) for k, r in enumerate(self.regions)]
-        if self.obstacles is not None:
-            set_("obstacles", _polygons(self.obstacles, "obstacles", "obstacles[{}].polygon"))
-            fields += [(f"obstacles[{k}].polygon", o) for k, o in enumerate(self.obstacles)]
+        if self.obstacles is not None or pockets:
+            _set_obstacles(self, set_, pockets, fields)
         if self.center is not None:
             if not isinstance(self.center, CenterRegion):
                 raise ScenarioError(f"center: expected a CenterRegion, got {type(self.center).__name__}")
@@ -671,7 +723,7 @@ class Scenario:
         ws = self.workspace
         if ws is not None:
             for kind, pts in (("start", starts), ("goal", goals)):
-                out = np.flatnonzero(~points_in_polygon(pts, ws, tol))
+                out = np.flatnonzero(~points_in_polygon(pts, ws, tol) | _in_any_interior(pts, pockets, tol))
                 if len(out):
                     i = int(out[0])
                     raise ScenarioError(f"robots[{i}].{kind}: {pts[i].tolist()} is outside the workspace polygon")

@@ -1,0 +1,143 @@
+"""Non-convex workspace polygons and obstacles: exact convex pieces, safe and complete runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Point, Polygon
+
+from bvcnav import Simulator, simulate
+from bvcnav.geometry.simple_polygon import as_simple_polygon, hull_and_pockets, obstacle_pieces
+from bvcnav.scenarios.loader import scenario_from_dict
+from bvcnav.scenarios.model import Scenario, ScenarioError
+
+L_HALL = [[0, 0], [10, 0], [10, 2], [2, 2], [2, 10], [0, 10]]
+U_SHELF = [[-2, -2], [2, -2], [2, 2], [1, 2], [1, -1], [-1, -1], [-1, 2], [-2, 2]]
+
+
+def star_polygon(radii: list[float]) -> np.ndarray:
+    """A star-shaped (so simple) polygon with one vertex per radius, evenly spaced angles."""
+    a = 2 * np.pi * np.arange(len(radii)) / len(radii)
+    return np.c_[np.cos(a), np.sin(a)] * np.asarray(radii)[:, None]
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        [[0, 0], [2, 2], [2, 0], [0, 2]],  # bow tie
+        [[0, 0], [4, 0], [4, 4], [2, 0], [0, 4]],  # a vertex touches an edge
+        [[0, 0], [4, 0], [4, 4], [0, 4], [0, 2], [6, 2], [6, 3], [0, 3]],  # edges cross
+    ],
+)
+def test_polygons_that_are_not_simple_are_refused(bad):
+    with pytest.raises(ValueError, match="not simple"):
+        as_simple_polygon(bad, "w")
+    with pytest.raises(ScenarioError, match=r"^workspace\.polygon: polygon is not simple"):
+        Scenario(name="x", starts=[[1, 1]], goals=[[1, 1.5]], workspace=bad)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.3, 3.0), min_size=4, max_size=14))
+def test_hull_minus_pockets_is_the_polygon(radii):
+    poly = star_polygon(radii)
+    hull, pockets = hull_and_pockets(poly)
+    oracle = Polygon(poly)
+    assert shapely.Polygon(hull).area == pytest.approx(oracle.area + sum(Polygon(p).area for p in pockets), rel=1e-9)
+    # Pockets are convex, inside the hull, and their interiors miss the polygon.
+    for p in pockets:
+        e = np.roll(p, -1, 0) - p
+        f = np.roll(e, -1, 0)
+        assert np.all(e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0] > 0)  # strictly convex, counter-clockwise
+        assert Polygon(p).intersection(oracle).area < 1e-9 * oracle.area
+    pieces = obstacle_pieces(poly)
+    assert sum(Polygon(p).area for p in pieces) == pytest.approx(oracle.area, rel=1e-9)
+
+
+def test_a_start_in_a_pocket_is_outside_the_workspace():
+    with pytest.raises(ScenarioError, match=r"^robots\[0\]\.start: \[5\.0, 5\.0\] is outside the workspace polygon$"):
+        Scenario(name="x", starts=[[5, 5]], goals=[[1, 9]], workspace=L_HALL)
+
+
+def test_a_goal_near_the_inner_wall_names_the_workspace_when_eroded():
+    wall = r"^robots\[0\]\.goal: within safety_radius .* of the wall of workspace\.polygon$"
+    with pytest.raises(ScenarioError, match=wall):
+        Scenario(name="x", starts=[[9, 1]], goals=[[1.9, 5]], workspace=L_HALL, erode=True, safety_radius=0.2)
+
+
+def test_the_l_hall_run_keeps_every_centre_in_the_hall():
+    sc = Scenario(
+        name="l",
+        starts=[[9, 1], [1, 9], [8, 1]],
+        goals=[[1, 9], [9, 1], [1, 8]],
+        workspace=L_HALL,
+        safety_radius=0.2,
+    )
+    assert sc.erode is False  # a plain polygon keeps Guo & Zuo's centres-only default
+    result = simulate(sc, "geometric")
+    assert result.metrics["success"]
+    assert result.metrics["collisions"] == 0 and result.metrics["workspace_violations"] == 0
+    hall = Polygon(L_HALL).buffer(1e-9)
+    pts = result.positions.reshape(-1, 2)
+    assert shapely.contains_xy(hall, pts[:, 0], pts[:, 1]).all()
+
+
+@pytest.mark.parametrize("controller", ["geometric", "mpc", "ilqr"])
+def test_a_u_shaped_obstacle_from_toml_is_avoided_with_the_whole_disc(controller):
+    sc = scenario_from_dict(
+        {
+            "name": "u",
+            "safety_radius": 0.2,
+            "obstacles": [{"polygon": U_SHELF}],
+            "robots": [
+                {"start": [0.0, 0.5], "goal": [0.0, 5.0]},  # inside the U: must leave by its mouth
+                {"start": [0.0, 4.0], "goal": [0.0, -4.0]},
+                {"start": [-4.0, 0.0], "goal": [4.0, 0.0]},
+            ],
+        }
+    )
+    assert len(sc.obstacles) >= 3  # the U cut into convex pieces
+    result = simulate(sc, controller)
+    assert result.metrics["success"] and result.metrics["collisions"] == 0
+    shelf = Polygon(U_SHELF)
+    pts = result.positions.reshape(-1, 2)
+    assert shapely.distance(shelf, shapely.points(pts)).min() >= 0.2 - 1e-9
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(st.floats(2.0, 6.0), min_size=5, max_size=10),
+    st.integers(0, 2**31 - 1),
+    st.sampled_from(["geometric", "mpc", "ilqr"]),
+)
+def test_random_star_workspaces_keep_robots_inside_their_cells(radii, seed, controller):
+    """Every step ends inside the robot's cell, and so inside the non-convex workspace."""
+    poly = star_polygon(radii)
+    rng = np.random.default_rng(seed)
+    inner = Polygon(poly).buffer(-0.25)
+    if inner.is_empty or inner.area < 1.0:
+        return
+    x0, y0, x1, y1 = inner.bounds
+    pts: list[np.ndarray] = []
+    while len(pts) < 6:
+        p = rng.uniform([x0, y0], [x1, y1])
+        if inner.contains(Point(p)) and all(np.hypot(*(p - q)) > 0.5 for q in pts):
+            pts.append(p)
+    starts = np.array(pts[:3])
+    goals = np.array(pts[3:])
+    sc = Scenario(name="star", starts=starts, goals=goals, workspace=poly, erode=True, safety_radius=0.2, max_steps=40)
+    sim = Simulator(sc, controller)
+    room = Polygon(poly).buffer(-0.2 + 1e-7)
+    for _ in range(25):
+        before = sim.positions.copy()
+        cells = sim.cells
+        sim.step()
+        after = sim.positions
+        for i in range(len(after)):
+            if np.array_equal(after[i], before[i]):
+                continue
+            cell = Polygon(cells.cell(i)).buffer(1e-7)
+            assert cell.contains(Point(after[i]))
+        assert shapely.contains_xy(room, after[:, 0], after[:, 1]).all()
