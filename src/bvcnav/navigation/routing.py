@@ -165,7 +165,14 @@ def inflated_obstacles(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndar
     obstacle still contains the obstacle grown by the disc of radius
     ``margin + extra``, without the spike a sliver's plain miter would drive
     through the free space. Padding rows are ``0 . x <= 1``.
+
+    The obstacles are static, so the result is computed once per workspace and
+    ``extra`` and then shared: callers must not modify the arrays.
     """
+    memo = ws.__dict__.setdefault("_inflated_memo", {})  # a per-workspace cache (the dataclass is frozen)
+    key = float(extra)
+    if key in memo:
+        return memo[key]
     k = len(ws.obstacles)
     if k == 0:
         return np.zeros((0, 1, 2)), np.zeros((0, 1))
@@ -176,6 +183,7 @@ def inflated_obstacles(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndar
     for j, (a, c) in enumerate(planes):
         A[j, : len(c)] = a
         b[j, : len(c)] = c
+    memo[key] = (A, b)
     return A, b
 
 
