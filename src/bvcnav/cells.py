@@ -469,6 +469,67 @@ def compute_cells(
         A malformed argument (the message names it), or coordinates beyond
         :func:`max_safe_coordinate` (``positions``).
     """
+    args = (workspace, bounds, numerical_margin, neighbours, base_polygons, neighbour_graph, weights)
+    prep = _prepared(positions, safety_radius, *args)
+    p, radii, tilt, m, nb_ptr, nb_idx = prep.points, prep.radii, prep.tilt, prep.margin, prep.nb_ptr, prep.nb_idx
+    n = len(p)
+    clip = (p, prep.base, prep.base_start, prep.base_count, radii, m, tilt)
+    out, offsets = _clip_all(nb_ptr, nb_idx, *clip)
+    if (radii.min() != radii.max() or len(tilt)) and len(nb_idx) < n * (n - 1):
+        # Pair-dependent shifts: a robot that is no Voronoi neighbour may still cut the cell
+        # (bvcnav.geometry.neighbours.binding_candidates); one pass completes the candidates.
+        ptr2, idx2 = binding_candidates(p, out, offsets, nb_ptr, nb_idx, radii, tilt, m)
+        if len(idx2) > len(nb_idx):
+            nb_ptr, nb_idx = ptr2, idx2
+            out, offsets = _clip_all(nb_ptr, nb_idx, *clip)
+    out.resize((int(offsets[-1]), 2), refcheck=False)  # shrink in place: no copy, no views exist
+    if prep.centre is not None:
+        out += prep.centre  # back to global coordinates: one rounding, <= ulp/2 per coordinate
+    return Cells(out, offsets, nb_ptr, nb_idx)
+
+
+@dataclass(frozen=True, eq=False)
+class CellInputs:
+    """Validated arguments of the cell kernels, in the local frame (module docstring).
+
+    Attributes
+    ----------
+    points : (N, 2) float64, m
+        Positions minus ``centre``.
+    base, base_start, base_count
+        Base polygons (local frame) and each robot's slice of them.
+    radii : (N,) float64, m
+    tilt : (N,) or (0,) float64
+        Weights of the weighted rule, empty for the unweighted one.
+    margin : float, m
+        The effective margin (:func:`effective_margin`).
+    nb_ptr, nb_idx : int64 arrays
+        Candidate neighbours (CSR).
+    centre : (2,) float64 or None
+        The reference point subtracted, None when it is the origin.
+    """
+
+    points: np.ndarray
+    base: np.ndarray
+    base_start: np.ndarray
+    base_count: np.ndarray
+    radii: np.ndarray
+    tilt: np.ndarray
+    margin: float
+    nb_ptr: np.ndarray
+    nb_idx: np.ndarray
+    centre: np.ndarray | None
+
+    @property
+    def pair_dependent(self) -> bool:
+        """Unequal radii or weights: candidates beyond the Voronoi neighbours may cut a cell."""
+        return bool(self.radii.min() != self.radii.max() or len(self.tilt))
+
+
+def _prepared(
+    positions, safety_radius, workspace, bounds, numerical_margin, neighbours, base_polygons, neighbour_graph, weights
+) -> CellInputs:
+    """Validate :func:`compute_cells`' arguments and move them into the local frame."""
     p = as_points(positions, "positions", min_rows=1)
     n = len(p)
     radii = as_radii(safety_radius, "safety_radius", n)
@@ -498,19 +559,7 @@ def compute_cells(
         base = base - centre
     if neighbour_graph is None:
         nb_ptr, nb_idx = _voronoi_neighbours(p, neighbours)
-    clip = (p, base, base_start, base_count, radii, m, tilt)
-    out, offsets = _clip_all(nb_ptr, nb_idx, *clip)
-    if (r_min != radii.max() or len(tilt)) and len(nb_idx) < n * (n - 1):
-        # Pair-dependent shifts: a robot that is no Voronoi neighbour may still cut the cell
-        # (bvcnav.geometry.neighbours.binding_candidates); one pass completes the candidates.
-        ptr2, idx2 = binding_candidates(p, out, offsets, nb_ptr, nb_idx, radii, tilt, m)
-        if len(idx2) > len(nb_idx):
-            nb_ptr, nb_idx = ptr2, idx2
-            out, offsets = _clip_all(nb_ptr, nb_idx, *clip)
-    out.resize((int(offsets[-1]), 2), refcheck=False)  # shrink in place: no copy, no views exist
-    if shifted:
-        out += centre  # back to global coordinates: one rounding, <= ulp/2 per coordinate
-    return Cells(out, offsets, nb_ptr, nb_idx)
+    return CellInputs(p, base, base_start, base_count, radii, tilt, m, nb_ptr, nb_idx, centre if shifted else None)
 
 
 def _clip_all(nb_ptr, nb_idx, p, base, base_start, base_count, radii, margin, tilt):

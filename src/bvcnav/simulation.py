@@ -28,7 +28,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .cells import Cells, compute_cells
-from .controllers import Controller, StepInput, controller_for_kinematics, make_controller
+from .controllers import Controller, StepInput, StepOutput, controller_for_kinematics, make_controller
+from .controllers.geometric import FusedStep, GeometricController
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
 from .metrics import COLLISION_TOL, fleet_separation, run_metrics, separation
@@ -497,7 +498,7 @@ class Simulator:
     def _graph(self, p: np.ndarray, lo: np.ndarray, hi: np.ndarray):
         return self._kinetic.neighbours(p, lo, hi, self._current.max_radius)
 
-    def _separation(self, p: np.ndarray, cells: Cells | None) -> None:
+    def _separation(self, p: np.ndarray, cells: Cells | FusedStep | None) -> None:
         """Fold the separation of configuration ``p`` into the run's minimum distances and collisions."""
         ptr, idx = (None, None) if cells is None else (cells.neighbour_ptr, cells.neighbour_idx)
         if self._current.radii is None:
@@ -517,6 +518,29 @@ class Simulator:
         return self.world.cells(
             p,
             targets,
+            region=None if router is None else router.region,
+            neighbours=self._neighbours,
+            graph=None if self._kinetic is None else self._graph,
+        )
+
+    def _fused_step(self, p: np.ndarray, targets: np.ndarray) -> FusedStep | None:
+        """The geometric controller's step with its cells clipped in the same pass, or None.
+
+        Only for the plain geometric controller (Zhou's rule) on true positions
+        with cells that are not recorded: its next positions are bit for bit
+        those of the two-pass path (cells, then the controller), and
+        :attr:`cells` still computes the cells on demand.
+        """
+        ctrl = self.controller
+        if not isinstance(ctrl, GeometricController) or not ctrl.fuses_cells:
+            return None
+        if self._sensing is not None or self._record_cells:
+            return None
+        router = self._nav.router
+        return self.world.geometric_step(
+            p,
+            targets,
+            ctrl.max_step_of(len(p)),
             region=None if router is None else router.region,
             neighbours=self._neighbours,
             graph=None if self._kinetic is None else self._graph,
@@ -551,15 +575,20 @@ class Simulator:
         t0 = time.perf_counter()
         targets = self._nav.targets(p)
         cells = None
-        if ctrl.uses_cells or self._record_cells:
+        fused = self._fused_step(p, targets) if self._cells is None else None
+        if fused is None and (ctrl.uses_cells or self._record_cells):
             cells = self._cells if self._cells is not None else self._compute_cells(p, targets)
-        self._separation(p, cells)
+        self._separation(p, cells if fused is None else fused)
         router = self._nav.router
         region = None if router is None else router.region
         # controllers without cells (baselines) decide from the sensed positions; their step is a displacement
         seen = p if self._sensing is None or ctrl.uses_cells else self._sensing.snapshot(p)
         aim = targets + (seen - p)  # navigation stays on the true positions
-        out = ctrl.step(StepInput(seen, aim, cells if ctrl.uses_cells else None, self.step_count, self.world, region))
+        if fused is not None:
+            out = StepOutput(fused.positions, projections=fused.projections)
+        else:
+            inp = StepInput(seen, aim, cells if ctrl.uses_cells else None, self.step_count, self.world, region)
+            out = ctrl.step(inp)
         p_next = np.array(out.positions, dtype=float) + (p - seen)
         self._nav.update(p, p_next)  # also advances the router's waypoints and regions
         self._times.append(time.perf_counter() - t0)

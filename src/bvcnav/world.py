@@ -144,6 +144,50 @@ class World:
         -------
         Cells
         """
+        return compute_cells(
+            positions,
+            self.radii,
+            weights=self.weights,
+            **self._cell_args(positions, targets, region, neighbours, graph),
+        )
+
+    def geometric_step(
+        self,
+        positions: np.ndarray,
+        targets: np.ndarray,
+        max_step,
+        *,
+        region=None,
+        neighbours: str = "auto",
+        graph=None,
+    ):
+        """Zhou's geometric step in the cells of :meth:`cells`, clipped and used in one pass.
+
+        Bit for bit ``geometric_step(self.cells(positions, targets, ...), positions,
+        targets, max_step)`` (:func:`bvcnav.controllers.geometric.geometric_cells_step`)
+        without materialising the cells' vertices.
+
+        Parameters
+        ----------
+        positions, targets : (N, 2) array, m
+        max_step : float or (N,) array, m
+        region, neighbours, graph
+            As :meth:`cells`.
+
+        Returns
+        -------
+        FusedStep, or None when the cells need the two passes (per-robot radii
+        or weights): the caller then uses :meth:`cells`.
+        """
+        from .controllers.geometric import geometric_cells_step
+
+        if self.weights is not None or np.ndim(self.radii) != 0:
+            return None
+        kw = self._cell_args(positions, targets, region, neighbours, graph)
+        return geometric_cells_step(positions, self.radii, targets, max_step, **kw)
+
+    def _cell_args(self, positions, targets, region, neighbours, graph) -> dict:
+        """Keyword arguments of :func:`bvcnav.compute_cells` for this world (base polygons, neighbours)."""
         base = self.base(positions, targets, region)
         if graph is None:
             nb = None
@@ -159,14 +203,7 @@ class World:
             if self._ccw is None:
                 self._ccw = np.ascontiguousarray(as_convex_polygon(self.polygon, "workspace"), dtype=float)
             base = {"bounds": self._ccw}
-        return compute_cells(
-            positions,
-            self.radii,
-            neighbours="auto" if neighbours == "kinetic" else neighbours,
-            neighbour_graph=nb,
-            weights=self.weights,
-            **base,
-        )
+        return {"neighbours": "auto" if neighbours == "kinetic" else neighbours, "neighbour_graph": nb, **base}
 
     def holds(self, positions: np.ndarray, built_for: np.ndarray, targets: np.ndarray) -> bool:
         """Whether cells built for targets ``built_for`` serve ``targets`` too.

@@ -14,20 +14,48 @@ the cell. A robot with an empty cell stays where it is.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit, prange
 
-from ..cells import checked_cells
+from ..cells import _clip_cell, _prepared, _scratch_size, checked_cells
 from ..geometry.clipping import closest_point
 from ..threads import n_chunks
+from ..tolerances import NUMERICAL_MARGIN
 from ..validation import as_points, check_nonnegative
 from .base import Controller, StepInput, StepOutput
 from .reachable import reachable_kernel, reachable_kernel_threaded
 
-__all__ = ["GeometricController", "geometric_step", "max_steps", "STEP_RULES"]
+__all__ = ["GeometricController", "geometric_step", "geometric_cells_step", "FusedStep", "max_steps", "STEP_RULES"]
 
 #: The geometric controller's step rules (``step=`` option).
 STEP_RULES = ("zhou", "reachable", "direct")
+
+
+@njit(cache=True, inline="always")
+def _geometric_point(vertices, a, k, px, py, tx, ty, max_step):
+    """Zhou's capped step from ``p`` toward the closest point to ``t`` of the CCW polygon
+    ``vertices[a:a + k]`` (k >= 1): ``(qx, qy, projected)``, projected = 1 if ``p`` was
+    outside the polygon and the step could not be pulled back in."""
+    cx, cy, _ = closest_point(vertices, a, k, tx, ty)
+    dx = cx - px
+    dy = cy - py
+    dist = np.sqrt(dx * dx + dy * dy)
+    if dist > max_step:
+        s = max_step / dist
+        dx *= s
+        dy *= s
+    qx = px + dx
+    qy = py + dy
+    projected = 0
+    # p_i outside its own cell (rounding): pull the step back in.
+    _, _, p_inside = closest_point(vertices, a, k, px, py)
+    if not p_inside:
+        qx, qy, q_inside = closest_point(vertices, a, k, qx, qy)
+        if not q_inside:
+            projected = 1
+    return qx, qy, projected
 
 
 @njit(cache=True, inline="always")  # inlined: a call would pay reference counting per robot
@@ -41,23 +69,7 @@ def _geometric_one(i, vertices, offsets, positions, targets, max_step, out):
         out[i, 0] = px
         out[i, 1] = py
         return 0
-    cx, cy, _ = closest_point(vertices, a, k, targets[i, 0], targets[i, 1])
-    dx = cx - px
-    dy = cy - py
-    dist = np.sqrt(dx * dx + dy * dy)
-    if dist > max_step[i]:
-        s = max_step[i] / dist
-        dx *= s
-        dy *= s
-    qx = px + dx
-    qy = py + dy
-    projected = 0
-    # p_i outside its own cell (rounding): pull the step back in.
-    _, _, p_inside = closest_point(vertices, a, k, px, py)
-    if not p_inside:
-        qx, qy, q_inside = closest_point(vertices, a, k, qx, qy)
-        if not q_inside:
-            projected = 1
+    qx, qy, projected = _geometric_point(vertices, a, k, px, py, targets[i, 0], targets[i, 1], max_step[i])
     out[i, 0] = qx
     out[i, 1] = qy
     return projected
@@ -79,6 +91,189 @@ def _geometric_kernel_threaded(vertices, offsets, positions, targets, max_step, 
         for i in range(c * n // chunks, (c + 1) * n // chunks):
             projected += _geometric_one(i, vertices, offsets, positions, targets, max_step, out)
     return projected
+
+
+@njit(cache=True)
+def _fused_range(
+    lo,
+    hi,
+    points,
+    nb_ptr,
+    nb_idx,
+    base,
+    base_start,
+    base_count,
+    radii,
+    margin,
+    tilt,
+    positions,
+    targets,
+    max_step,
+    centre,
+    counts,
+    out,
+):
+    """Robots ``lo..hi-1``: each cell clipped into a scratch polygon (global coordinates), then its
+    capped step (:func:`_geometric_point`); returns the robots projected.
+
+    The cell's vertices get ``centre`` added exactly as :func:`bvcnav.compute_cells` adds it,
+    so the closest point sees the same polygon bit for bit. (One loop body here, not an
+    inlined per-robot function: early returns from one cost about 20 % of the pass.)
+    """
+    size = _scratch_size(nb_ptr, base_count)
+    buf = np.empty((2, 3, size))
+    planes = np.empty((4, size))
+    cell = np.empty((size, 2))
+    shifted = centre.shape[0] != 0
+    projected = 0
+    for i in range(lo, hi):
+        q = _clip_cell(
+            i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, 0, cell, buf, planes
+        )
+        counts[i] = q
+        px = positions[i, 0]
+        py = positions[i, 1]
+        if q == 0:  # empty cell: the only safe move is none
+            out[i, 0] = px
+            out[i, 1] = py
+            continue
+        if shifted:
+            for k in range(q):
+                cell[k, 0] += centre[0]
+                cell[k, 1] += centre[1]
+        qx, qy, pr = _geometric_point(cell, 0, q, px, py, targets[i, 0], targets[i, 1], max_step[i])
+        projected += pr
+        out[i, 0] = qx
+        out[i, 1] = qy
+    return projected
+
+
+@njit(cache=True, parallel=True)
+def _fused_kernel_threaded(
+    points,
+    nb_ptr,
+    nb_idx,
+    base,
+    base_start,
+    base_count,
+    radii,
+    margin,
+    tilt,
+    positions,
+    targets,
+    max_step,
+    centre,
+    counts,
+    out,
+    chunks,
+):
+    """:func:`_fused_range` over ``chunks`` contiguous blocks of robots, one per thread (the same result)."""
+    n = positions.shape[0]
+    projected = 0
+    for c in prange(chunks):
+        projected += _fused_range(
+            c * n // chunks,
+            (c + 1) * n // chunks,
+            points,
+            nb_ptr,
+            nb_idx,
+            base,
+            base_start,
+            base_count,
+            radii,
+            margin,
+            tilt,
+            positions,
+            targets,
+            max_step,
+            centre,
+            counts,
+            out,
+        )
+    return projected
+
+
+@dataclass(frozen=True, eq=False)
+class FusedStep:
+    """One geometric step computed together with the cells (:func:`geometric_cells_step`).
+
+    Attributes
+    ----------
+    positions : (N, 2) float64 array, m
+        The next positions, bit for bit those of :func:`geometric_step` on
+        :func:`bvcnav.compute_cells` of the same arguments.
+    projections : int
+        Robots that started outside their cell and were projected into it.
+    counts : (N,) int64 array
+        Vertices of each robot's cell (0: empty; the robot stayed put).
+    neighbour_ptr, neighbour_idx : int64 arrays
+        The candidate-neighbour CSR the cells were clipped by (for the
+        separation check, :func:`bvcnav.metrics.separation`).
+    """
+
+    positions: np.ndarray
+    projections: int
+    counts: np.ndarray
+    neighbour_ptr: np.ndarray
+    neighbour_idx: np.ndarray
+
+
+def geometric_cells_step(
+    positions,
+    safety_radius,
+    targets,
+    max_step,
+    workspace=None,
+    *,
+    bounds=None,
+    numerical_margin: float = NUMERICAL_MARGIN,
+    neighbours: str = "auto",
+    base_polygons=None,
+    neighbour_graph=None,
+) -> FusedStep | None:
+    """Zhou's geometric step (``step="zhou"``) of all robots, each cell clipped and used in one pass.
+
+    The same result as ``geometric_step(compute_cells(positions, safety_radius,
+    workspace, ...), positions, targets, max_step)``, bit for bit, without
+    writing the cells' vertices: each robot's cell is clipped into a scratch
+    polygon and its closest point to the target taken while the polygon is in
+    cache (one pass over the robots instead of two).
+
+    Parameters
+    ----------
+    positions, targets : (N, 2) array_like, m
+    safety_radius : float or (N,) array_like, m
+        Equal radii only (see Returns).
+    max_step : float or (N,) array_like, m
+    workspace, bounds, numerical_margin, neighbours, base_polygons, neighbour_graph
+        As :func:`bvcnav.compute_cells`.
+
+    Returns
+    -------
+    FusedStep, or None for unequal radii (a mixed fleet): then a robot that is
+    no Voronoi neighbour may cut a cell, the candidates are completed from the
+    cells first (:func:`bvcnav.compute_cells`), and the caller takes the
+    two-pass path.
+    """
+    prep = _prepared(
+        positions, safety_radius, workspace, bounds, numerical_margin, neighbours, base_polygons, neighbour_graph, None
+    )
+    if prep.pair_dependent and len(prep.points) > 1:
+        return None
+    p = as_points(positions, "positions")
+    n = len(p)
+    t = as_points(targets, "targets", n)
+    step = max_steps(max_step, n)
+    args = (prep.points, prep.nb_ptr, prep.nb_idx, prep.base, prep.base_start, prep.base_count, prep.radii)
+    centre = np.zeros(0) if prep.centre is None else prep.centre
+    counts = np.empty(n, dtype=np.int64)
+    out = np.empty((n, 2))
+    chunks = n_chunks(n)
+    if chunks == 1:
+        projected = _fused_range(0, n, *args, prep.margin, prep.tilt, p, t, step, centre, counts, out)
+    else:
+        projected = _fused_kernel_threaded(*args, prep.margin, prep.tilt, p, t, step, centre, counts, out, chunks)
+    return FusedStep(out, int(projected), counts, prep.nb_ptr, prep.nb_idx)
 
 
 def geometric_step(cells, positions, targets, max_step: float | np.ndarray, rule: str = "zhou"):
@@ -170,10 +365,21 @@ class GeometricController(Controller):
         super().reset(scenario)
         self._max_step = np.asarray(scenario.robot_speeds, dtype=float) * scenario.dt  # (N,) m, per fleet
 
-    def step(self, inp: StepInput) -> StepOutput:
+    def max_step_of(self, n: int) -> np.ndarray:
+        """(n,) ``max_speed * dt`` of each robot, m."""
         step = self._max_step
-        if len(step) != len(inp.positions):  # the fleet changed since the reset (robots added or removed)
+        if len(step) != n:  # the fleet changed since the reset (robots added or removed)
             sc = self.scenario
             step = sc.robot_speeds * sc.dt
+        return step
+
+    @property
+    def fuses_cells(self) -> bool:
+        """Whether a simulator may clip the cells and take this step in one pass
+        (:meth:`bvcnav.World.geometric_step`): Zhou's rule, and :meth:`step` not overridden."""
+        return self.step_rule == "zhou" and type(self).step is GeometricController.step
+
+    def step(self, inp: StepInput) -> StepOutput:
+        step = self.max_step_of(len(inp.positions))
         nxt, proj = geometric_step(inp.cells, inp.positions, inp.targets, step, self.step_rule)
         return StepOutput(nxt, projections=proj)

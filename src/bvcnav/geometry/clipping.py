@@ -32,28 +32,37 @@ def clip_buffer(buf, src, m, nx, ny, c):
     for k in range(m):  # signed distances once; most neighbours decide here
         s = nx * buf[src, 0, k] + ny * buf[src, 1, k] - c
         buf[src, 2, k] = s
-        if s > 0.0:
-            outside = True
+        outside |= s > 0.0
     if not outside:
         return -1
+    # Branch-free: every edge writes its start vertex and its crossing point at the
+    # write position and advances it only by what is kept (vertex inside, edge
+    # crossing the line). Clipping branches on data-dependent signs, so this saves
+    # the mispredictions; the kept values are computed exactly as with branches.
+    # A write lands at most one slot past the kept vertices, so it needs no more
+    # room than a polygon that kept every vertex and crossing (2 m slots).
     dst = 1 - src
     q = 0
     s1 = buf[src, 2, 0]
+    x1 = buf[src, 0, 0]
+    y1 = buf[src, 1, 0]
     for k in range(m):
         k2 = k + 1 if k + 1 < m else 0
         s2 = buf[src, 2, k2]
-        x1 = buf[src, 0, k]
-        y1 = buf[src, 1, k]
-        if s1 <= 0.0:
-            buf[dst, 0, q] = x1
-            buf[dst, 1, q] = y1
-            q += 1
-        if (s1 <= 0.0) != (s2 <= 0.0):  # the edge crosses the line
-            t = s1 / (s1 - s2)
-            buf[dst, 0, q] = x1 + t * (buf[src, 0, k2] - x1)
-            buf[dst, 1, q] = y1 + t * (buf[src, 1, k2] - y1)
-            q += 1
+        x2 = buf[src, 0, k2]
+        y2 = buf[src, 1, k2]
+        in1 = s1 <= 0.0
+        buf[dst, 0, q] = x1
+        buf[dst, 1, q] = y1
+        q += in1
+        den = s1 - s2  # nonzero where the edge crosses (the signs differ)
+        t = s1 / (den if den != 0.0 else 1.0)
+        buf[dst, 0, q] = x1 + t * (x2 - x1)
+        buf[dst, 1, q] = y1 + t * (y2 - y1)
+        q += in1 != (s2 <= 0.0)  # the edge crosses the line
         s1 = s2
+        x1 = x2
+        y1 = y2
     return q
 
 
