@@ -160,6 +160,7 @@ def measure(sc, steps, have_orca):
 #: Parts of Simulator.step timed by ``--parts``: (object attribute path, label).
 PARTS = (
     ("nav.targets", "navigation targets"),
+    ("sim._fused_step", "cells + geometric, one pass"),
     ("sim._compute_cells", "cells"),
     ("sim._graph", "cells: kinetic neighbours"),
     ("sim.controller.step", "controller"),
@@ -198,7 +199,8 @@ def step_parts(sc, steps):
         obj = owners[head]
         for m in mid:
             obj = getattr(obj, m)
-        setattr(obj, name, timed(getattr(obj, name), label))
+        if hasattr(obj, name):  # (parts of other versions of the step are skipped)
+            setattr(obj, name, timed(getattr(obj, name), label))
     for _ in range(3):
         sim.step()
     acc.clear()
