@@ -191,3 +191,18 @@ def test_simulator_fused_path_gives_the_same_run(sc, monkeypatch):
     assert a.metrics["min_distance"] == b.metrics["min_distance"] >= 2 * sc.safety_radius - 1e-9
     assert a.metrics["collisions"] == b.metrics["collisions"] == 0
     assert a.steps > 0 and np.linalg.norm(a.positions[-1] - a.positions[0], axis=1).max() > 0  # they moved
+
+
+def test_simulator_fused_steps_stay_in_cells_and_cells_stay_available():
+    sc = scenarios.random(60, seed=4)
+    sim = Simulator(sc)
+    for _ in range(40):
+        p = sim.positions.copy()
+        cells = sim.world.cells(p, sim.targets)  # independent of the simulator's cache and triangulation
+        q = sim.step()
+        for i in range(len(p)):  # Zhou et al., Theorem 1: each move stays in the robot's own cell
+            assert points_in_polygon(q[i][None], cells.cell(i), 1e-9)[0]
+        assert pdist(q).min() >= 2 * sc.safety_radius - 1e-9
+    lazy = sim.cells  # cells of the current positions, on demand
+    assert lazy.n_robots == sim.n_robots
+    assert all(points_in_polygon(sim.positions[i][None], lazy.cell(i), 1e-9)[0] for i in range(sim.n_robots))

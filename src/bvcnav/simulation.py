@@ -537,9 +537,11 @@ class Simulator:
         if self._sensing is not None or self._record_cells:
             return None
         router = self._nav.router
+        # the two-pass path's aim, targets + (seen - p) with seen = p: + 0.0 (bit for bit, -0.0 included)
+        aim = targets + 0.0
         return self.world.geometric_step(
             p,
-            targets,
+            aim,
             ctrl.max_step_of(len(p)),
             region=None if router is None else router.region,
             neighbours=self._neighbours,
