@@ -20,6 +20,7 @@ from bvcnav.cells import open_plane_bounds
 from bvcnav.controllers.geometric import geometric_cells_step, geometric_step
 from bvcnav.geometry.clipping import clip_buffer
 from bvcnav.geometry.polygon import points_in_polygon
+from bvcnav.metrics import separation
 from bvcnav.threads import PARALLEL_MIN_N
 
 from .test_cells import collision_free
@@ -112,6 +113,7 @@ def test_fused_step_equals_two_pass_and_stays_in_each_cell(case):
     assert got.projections == proj
     np.testing.assert_array_equal(got.counts, cells.counts)
     np.testing.assert_array_equal(got.neighbour_idx, cells.neighbour_idx)
+    assert got.min_distance == separation(pts, 0.0, cells.neighbour_ptr, cells.neighbour_idx)[0] == pdist(pts).min()
     # safety: every robot inside its own cell, so every pair >= 2 r_s apart (Zhou et al., Theorem 1)
     for i, q in enumerate(got.positions):
         assert points_in_polygon(q[None], cells.cell(i), 1e-9)[0]
@@ -157,6 +159,8 @@ def test_fused_step_threaded_equals_serial():
     ref, _ = geometric_step(cells, pts, targets, 0.2)
     np.testing.assert_array_equal(threaded.positions, serial.positions)
     np.testing.assert_array_equal(serial.positions, ref)
+    shortest = separation(pts, 0.0, cells.neighbour_ptr, cells.neighbour_idx)[0]
+    assert threaded.min_distance == serial.min_distance == shortest
     assert pdist(serial.positions).min() >= 0.4 - 1e-9
 
 
@@ -206,3 +210,22 @@ def test_simulator_fused_steps_stay_in_cells_and_cells_stay_available():
     lazy = sim.cells  # cells of the current positions, on demand
     assert lazy.n_robots == sim.n_robots
     assert all(points_in_polygon(sim.positions[i][None], lazy.cell(i), 1e-9)[0] for i in range(sim.n_robots))
+
+
+def test_simulator_fused_path_counts_collisions_of_measured_positions(monkeypatch):
+    sc = scenarios.random(30, seed=5)
+    p = np.array(sc.starts, dtype=float)
+    p[1] = p[0] + [0.5 * sc.safety_radius, 0.0]  # a measured configuration with one pair too close
+    got = []
+    for fused in (True, False):
+        if not fused:
+            monkeypatch.setattr(Simulator, "_fused_step", lambda self, p, t: None)
+        sim = Simulator(sc)
+        sim.step(positions=p)
+        for _ in range(5):
+            sim.step()
+        got.append(sim.result())
+    a, b = got
+    assert a.metrics["collisions"] == b.metrics["collisions"] >= 1
+    assert a.metrics["min_distance"] == b.metrics["min_distance"] < 2 * sc.safety_radius
+    np.testing.assert_array_equal(a.positions, b.positions)

@@ -501,8 +501,12 @@ class Simulator:
     def _separation(self, p: np.ndarray, cells: Cells | FusedStep | None) -> None:
         """Fold the separation of configuration ``p`` into the run's minimum distances and collisions."""
         ptr, idx = (None, None) if cells is None else (cells.neighbour_ptr, cells.neighbour_idx)
+        shortest = cells.min_distance if isinstance(cells, FusedStep) else -np.inf
         if self._current.radii is None:
-            d, c = separation(p, self._threshold, ptr, idx)
+            if shortest >= self._threshold:  # measured in the fused pass: no pair is closer, none collides
+                d, c = shortest, 0
+            else:  # (pairs closer than the threshold are counted over all pairs)
+                d, c = separation(p, self._threshold, ptr, idx)
             rs = self.scenario.safety_radius
             lam = d / (2 * rs) if rs > 0 else np.inf
         else:

@@ -114,7 +114,9 @@ def _fused_range(
     out,
 ):
     """Robots ``lo..hi-1``: each cell clipped into a scratch polygon (global coordinates), then its
-    capped step (:func:`_geometric_point`); returns the robots projected.
+    capped step (:func:`_geometric_point`); returns ``(projected, shortest)``: the robots
+    projected and the smallest squared length of their neighbour edges (m^2, global
+    coordinates: the arithmetic of :func:`bvcnav.metrics.separation`'s edge pass).
 
     The cell's vertices get ``centre`` added exactly as :func:`bvcnav.compute_cells` adds it,
     so the closest point sees the same polygon bit for bit. (One loop body here, not an
@@ -126,13 +128,21 @@ def _fused_range(
     cell = np.empty((size, 2))
     shifted = centre.shape[0] != 0
     projected = 0
+    shortest = np.inf
     for i in range(lo, hi):
+        px = positions[i, 0]
+        py = positions[i, 1]
+        for e in range(nb_ptr[i], nb_ptr[i + 1]):  # the separation check, while the rows are in cache
+            j = nb_idx[e]
+            dx = positions[j, 0] - px
+            dy = positions[j, 1] - py
+            d = dx * dx + dy * dy
+            if d < shortest:
+                shortest = d
         q = _clip_cell(
             i, points, nb_ptr, nb_idx, base, base_start, base_count, radii, margin, tilt, 0, cell, buf, planes
         )
         counts[i] = q
-        px = positions[i, 0]
-        py = positions[i, 1]
         if q == 0:  # empty cell: the only safe move is none
             out[i, 0] = px
             out[i, 1] = py
@@ -145,7 +155,7 @@ def _fused_range(
         projected += pr
         out[i, 0] = qx
         out[i, 1] = qy
-    return projected
+    return projected, shortest
 
 
 @njit(cache=True, parallel=True)
@@ -169,9 +179,10 @@ def _fused_kernel_threaded(
 ):
     """:func:`_fused_range` over ``chunks`` contiguous blocks of robots, one per thread (the same result)."""
     n = positions.shape[0]
-    projected = 0
+    projected = np.zeros(chunks, dtype=np.int64)
+    shortest = np.empty(chunks)
     for c in prange(chunks):
-        projected += _fused_range(
+        projected[c], shortest[c] = _fused_range(
             c * n // chunks,
             (c + 1) * n // chunks,
             points,
@@ -190,7 +201,7 @@ def _fused_kernel_threaded(
             counts,
             out,
         )
-    return projected
+    return projected.sum(), shortest.min()
 
 
 @dataclass(frozen=True, eq=False)
@@ -207,8 +218,12 @@ class FusedStep:
     counts : (N,) int64 array
         Vertices of each robot's cell (0: empty; the robot stayed put).
     neighbour_ptr, neighbour_idx : int64 arrays
-        The candidate-neighbour CSR the cells were clipped by (for the
-        separation check, :func:`bvcnav.metrics.separation`).
+        The candidate-neighbour CSR the cells were clipped by (a superset of
+        the Delaunay graph).
+    min_distance : float, m
+        The shortest edge of that graph: the configuration's minimum pairwise
+        distance (the nearest robot is a Delaunay neighbour), bit for bit the
+        first value of :func:`bvcnav.metrics.separation`; inf for one robot.
     """
 
     positions: np.ndarray
@@ -216,6 +231,7 @@ class FusedStep:
     counts: np.ndarray
     neighbour_ptr: np.ndarray
     neighbour_idx: np.ndarray
+    min_distance: float
 
 
 def geometric_cells_step(
@@ -270,10 +286,11 @@ def geometric_cells_step(
     out = np.empty((n, 2))
     chunks = n_chunks(n)
     if chunks == 1:
-        projected = _fused_range(0, n, *args, prep.margin, prep.tilt, p, t, step, centre, counts, out)
+        projected, shortest = _fused_range(0, n, *args, prep.margin, prep.tilt, p, t, step, centre, counts, out)
     else:
-        projected = _fused_kernel_threaded(*args, prep.margin, prep.tilt, p, t, step, centre, counts, out, chunks)
-    return FusedStep(out, int(projected), counts, prep.nb_ptr, prep.nb_idx)
+        kernel = _fused_kernel_threaded
+        projected, shortest = kernel(*args, prep.margin, prep.tilt, p, t, step, centre, counts, out, chunks)
+    return FusedStep(out, int(projected), counts, prep.nb_ptr, prep.nb_idx, float(np.sqrt(shortest)))
 
 
 def geometric_step(cells, positions, targets, max_step: float | np.ndarray, rule: str = "zhou"):
