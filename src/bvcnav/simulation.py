@@ -6,6 +6,7 @@ decides from the same snapshot, then all move)::
     targets = navigator.targets(p)                    # center / route / goal / detour
     cells   = world.cells(p, targets, region)         # if the controller uses cells
     p_next  = controller.step(p, targets, cells)      # inside each robot's cell
+    # (the geometric controller: cells and step in one pass, World.geometric_step)
     check separation and workspace of p             # counted, never hidden
     navigator.update(p, p_next)                       # phases, stalls, detours
 
