@@ -6,6 +6,7 @@ decides from the same snapshot, then all move)::
     targets = navigator.targets(p)                    # center / route / goal / detour
     cells   = world.cells(p, targets, region)         # if the controller uses cells
     p_next  = controller.step(p, targets, cells)      # inside each robot's cell
+    # (the geometric controller: cells and step in one pass, World.geometric_step)
     check separation and workspace of p             # counted, never hidden
     navigator.update(p, p_next)                       # phases, stalls, detours
 
@@ -28,7 +29,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .cells import Cells, compute_cells
-from .controllers import Controller, StepInput, controller_for_kinematics, make_controller
+from .controllers import Controller, StepInput, StepOutput, controller_for_kinematics, make_controller
+from .controllers.geometric import FusedStep, GeometricController
 from .geometry.kinetic import KineticDelaunay
 from .geometry.neighbours import SMALL_N, default_backend
 from .metrics import COLLISION_TOL, fleet_separation, run_metrics, separation
@@ -497,11 +499,15 @@ class Simulator:
     def _graph(self, p: np.ndarray, lo: np.ndarray, hi: np.ndarray):
         return self._kinetic.neighbours(p, lo, hi, self._current.max_radius)
 
-    def _separation(self, p: np.ndarray, cells: Cells | None) -> None:
+    def _separation(self, p: np.ndarray, cells: Cells | FusedStep | None) -> None:
         """Fold the separation of configuration ``p`` into the run's minimum distances and collisions."""
         ptr, idx = (None, None) if cells is None else (cells.neighbour_ptr, cells.neighbour_idx)
+        shortest = cells.min_distance if isinstance(cells, FusedStep) else -np.inf
         if self._current.radii is None:
-            d, c = separation(p, self._threshold, ptr, idx)
+            if shortest >= self._threshold:  # measured in the fused pass: no pair is closer, none collides
+                d, c = shortest, 0
+            else:  # (pairs closer than the threshold are counted over all pairs)
+                d, c = separation(p, self._threshold, ptr, idx)
             rs = self.scenario.safety_radius
             lam = d / (2 * rs) if rs > 0 else np.inf
         else:
@@ -517,6 +523,31 @@ class Simulator:
         return self.world.cells(
             p,
             targets,
+            region=None if router is None else router.region,
+            neighbours=self._neighbours,
+            graph=None if self._kinetic is None else self._graph,
+        )
+
+    def _fused_step(self, p: np.ndarray, targets: np.ndarray) -> FusedStep | None:
+        """The geometric controller's step with its cells clipped in the same pass, or None.
+
+        Only for the plain geometric controller (Zhou's rule) on true positions
+        with cells that are not recorded: its next positions are bit for bit
+        those of the two-pass path (cells, then the controller), and
+        :attr:`cells` still computes the cells on demand.
+        """
+        ctrl = self.controller
+        if not isinstance(ctrl, GeometricController) or not ctrl.fuses_cells:
+            return None
+        if self._sensing is not None or self._record_cells:
+            return None
+        router = self._nav.router
+        # the two-pass path's aim, targets + (seen - p) with seen = p: + 0.0 (bit for bit, -0.0 included)
+        aim = targets + 0.0
+        return self.world.geometric_step(
+            p,
+            aim,
+            ctrl.max_step_of(len(p)),
             region=None if router is None else router.region,
             neighbours=self._neighbours,
             graph=None if self._kinetic is None else self._graph,
@@ -551,15 +582,20 @@ class Simulator:
         t0 = time.perf_counter()
         targets = self._nav.targets(p)
         cells = None
-        if ctrl.uses_cells or self._record_cells:
+        fused = self._fused_step(p, targets) if self._cells is None else None
+        if fused is None and (ctrl.uses_cells or self._record_cells):
             cells = self._cells if self._cells is not None else self._compute_cells(p, targets)
-        self._separation(p, cells)
+        self._separation(p, cells if fused is None else fused)
         router = self._nav.router
         region = None if router is None else router.region
         # controllers without cells (baselines) decide from the sensed positions; their step is a displacement
         seen = p if self._sensing is None or ctrl.uses_cells else self._sensing.snapshot(p)
         aim = targets + (seen - p)  # navigation stays on the true positions
-        out = ctrl.step(StepInput(seen, aim, cells if ctrl.uses_cells else None, self.step_count, self.world, region))
+        if fused is not None:
+            out = StepOutput(fused.positions, projections=fused.projections)
+        else:
+            inp = StepInput(seen, aim, cells if ctrl.uses_cells else None, self.step_count, self.world, region)
+            out = ctrl.step(inp)
         p_next = np.array(out.positions, dtype=float) + (p - seen)
         self._nav.update(p, p_next)  # also advances the router's waypoints and regions
         self._times.append(time.perf_counter() - t0)
