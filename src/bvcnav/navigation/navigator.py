@@ -413,6 +413,17 @@ class DeadlockOptions:
     detour_release : bool
         A right-hand detour ends as soon as the robot presses on no robot in contact (its line
         ahead is open) instead of after its ``detour_steps`` (:mod:`bvcnav.navigation.head_on`).
+    roundabout_max_slowdown : float, fraction of the path's full-speed time
+        A robot drops its roundabout path (and keeps its via point) when the disc, capped inside
+        the starts and goals, packs its crowd so closely that the ring, circulating at
+        ``(d - 2 r_bar) / (2 max_speed dt)`` of full speed at spacing ``d``, lengthens its trip by
+        more than this share (:mod:`bvcnav.navigation.ring_fit`; ``r_bar`` the fleet's mean
+        radius). Packing members keep their paths. ``inf``: off.
+    roundabout_mean_radius : bool
+        Space roundabout rings in the fleet's mean radius, ``2 r_bar + roundabout_gap_steps *
+        max_speed * dt``, instead of ``r_s``, the smallest radius (same in a uniform fleet).
+        Measured: ``menge_circle(60)`` 21.2 -> 17.3 s, but ``mixed(60)`` (mixed speeds too)
+        slower on 5 of 8 seeds (74.4 -> 78.0 s at most); off by default.
     """
 
     right_hand: bool = True
@@ -517,6 +528,9 @@ class DeadlockOptions:
     head_on_stall_steps: int = 0
     head_on_gap_steps: float = 0.5
     detour_release: bool = False
+    # Roundabout rings that fit (ring_fit.py).
+    roundabout_max_slowdown: float = 1.0
+    roundabout_mean_radius: bool = False
 
     def __post_init__(self):
         for f in fields(self):
@@ -619,6 +633,7 @@ class DeadlockOptions:
         _require(self, "offset_speeds", _integer, lambda v: 0 <= v <= 16, "an integer in [0, 16] (0: off)")
         _require(self, "offset_wait_steps", _integer, lambda v: v >= 1, "an integer >= 1")
         _require(self, "head_on_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "roundabout_max_slowdown", _number, lambda v: v >= 0, "a number >= 0 (inf: off)")
 
     @property
     def resolution(self) -> bool:
@@ -730,8 +745,11 @@ class Navigator:
         self._path_target = np.full((n, 2), np.nan)  # the path point followed this step, m
         if options.roundabout and self._via_active.any():
             from .flow import roundabout_paths
+            from .ring_fit import ring_spacing
 
-            ring = 2 * scenario.safety_radius + options.roundabout_gap_steps * scenario.max_speed * scenario.dt
+            step = scenario.max_speed * scenario.dt  # the ring, optionally in the fleet's mean radius (ring_fit)
+            radii = scenario.radii if options.roundabout_mean_radius else None
+            ring = ring_spacing(scenario.safety_radius, options.roundabout_gap_steps, step, radii=radii)
             self.paths = roundabout_paths(
                 scenario.starts,
                 self._goal_targets(),
@@ -743,6 +761,15 @@ class Navigator:
             # K_i = 2 pi b_i / c from the via point's right offset b_i (flow.via_points)
             crowd = 2 * np.pi * self.paths.radius / ring
             self._path_active &= crowd >= options.roundabout_min_crowd - 1e-9
+            if options.roundabout_max_slowdown < np.inf:  # a capped disc too small for its ring: via point
+                from .ring_fit import slow_rings
+
+                goals, limit = self._goal_targets(), options.roundabout_max_slowdown
+                slow = slow_rings(scenario, goals, self.via, self.paths, self._path_active, ring, self._via_clearance,
+                                  options.via_min_crowd, limit)  # fmt: skip
+                if self.packings is not None:  # packing members: the spread copy sets their crowds
+                    slow &= self.packings.member < 0
+                self._path_active &= ~slow
             if scenario.workspace is not None:  # the disc must fit the workspace (r_s clear of its walls)
                 from ..geometry.polygon import polygon_halfplanes
 
