@@ -1,0 +1,121 @@
+"""Roundabout rings that fit (navigation/ring_fit.py).
+
+Safety: the rule only chooses which robots follow a roundabout path (targets), so every
+step of geometric, mpc and ilqr keeps each robot in its buffered Voronoi cell and every
+pair ``>= r_i + r_j`` apart (Zhou et al. 2017, Theorem 1).
+Progress: a dense ring of mixed radii (Menge's circle, scaled down) swaps in under 3x its
+straight-line time; with every robot on its capped roundabout it took 4.4-5.3x.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import bvcnav
+from bvcnav import DeadlockOptions, Scenario, scenarios, simulate
+from bvcnav.navigation.navigator import Navigator
+from bvcnav.navigation.ring_fit import ring_slowdowns, ring_spacing, ring_speed_fractions, via_offsets
+
+from .stepchecks import inside
+
+
+def dense_ring(n: int, seed: int, spacing: float = 0.54, jitter: float = 0.0, max_steps: int = 1500) -> Scenario:
+    """Menge's circle at its own density (``spacing`` m between neighbours) for ``n`` robots of radius 0.15-0.25 m."""
+    rng = np.random.default_rng(seed)
+    radius = n * spacing / (2 * np.pi)
+    a = 2 * np.pi * np.arange(n) / n + jitter * rng.uniform(-1, 1, n) / n
+    starts = radius * np.c_[np.cos(a), np.sin(a)]
+    radii = rng.uniform(0.15, 0.25, n)
+    return Scenario(
+        name="dense_ring",
+        starts=starts,
+        goals=-starts,
+        dt=0.1,
+        safety_radius=float(radii.min()),
+        max_speed=1.3,
+        goal_tolerance=0.1,
+        max_steps=max_steps,
+        radii=radii,
+    )
+
+
+def straight_steps(sc: Scenario) -> float:
+    return float(np.linalg.norm(np.asarray(sc.goals) - sc.starts, axis=1).max() / (sc.max_speed * sc.dt))
+
+
+def test_ring_spacing_and_speed_fractions():
+    assert ring_spacing(0.2, 2.0, 0.1) == pytest.approx(0.6)
+    assert ring_spacing(0.1, 2.0, 0.1, radii=np.array([0.1, 0.3], dtype=np.float32)) == pytest.approx(0.6)
+    # a disc of the full radius: full speed; capped to 0.8 of it: (0.48 - 0.4) / 0.2 = 0.4
+    f = ring_speed_fractions([3.0, 2.4, 1.0], [3.0, 3.0, 0.0], 0.6, 0.4, 0.1)
+    assert f == pytest.approx([1.0, 0.4, 1.0])
+    assert ring_slowdowns([1.0, 1.0], [2.0, 2.0], [1.0, 1.0], [1.0, 0.0]).tolist() == [0.0, np.inf]
+
+
+def test_via_offsets_accept_any_array_like_without_changing_it():
+    s = np.array([[0.0, 0.0], [0.0, 1.0]])
+    g = np.array([[4.0, 0.0], [0.0, 5.0]])
+    v = np.array([[2.0, -1.5], [np.nan, np.nan]])
+    for arr in (s, g, v):
+        arr.setflags(write=False)
+    b = via_offsets(s, g, v)
+    assert b.tolist() == [1.5, 0.0]  # 1.5 m to the right of the first line; no via point
+    assert via_offsets(s.tolist(), g.astype(np.float32), v[:, ::1]).tolist() == [1.5, 0.0]
+
+
+def test_dense_mixed_ring_drops_its_capped_roundabouts_uniform_circle_keeps_them():
+    nav = Navigator(dense_ring(32, 0), DeadlockOptions())
+    assert nav.paths is not None and not nav._path_active.any() and nav._via_active.all()
+    off = Navigator(dense_ring(32, 0), DeadlockOptions(roundabout_max_slowdown=np.inf))
+    assert off._path_active.all()
+    # Guo & Zuo's circle: its disc is not capped, every robot keeps its roundabout
+    assert (
+        Navigator(scenarios.circle(100), DeadlockOptions())._path_active.sum()
+        == Navigator(scenarios.circle(100), DeadlockOptions(roundabout_max_slowdown=np.inf))._path_active.sum()
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_dense_mixed_ring_swaps_in_under_three_times_its_straight_line(seed):
+    sc = dense_ring(32, seed)
+    res = simulate(sc)
+    m = res.metrics
+    assert m["success"] and m["collisions"] == 0
+    assert m["min_normalised_distance"] >= 1 - 1e-9
+    # 185 / 222 steps on capped roundabouts (4.4x / 5.3x the bound); 109 / 108 now (2.6x)
+    assert m["steps"] <= 3.0 * straight_steps(sc)
+
+
+def test_slowdown_limit_is_validated():
+    with pytest.raises(ValueError, match="deadlock.roundabout_max_slowdown"):
+        DeadlockOptions(roundabout_max_slowdown=-0.5)
+    with pytest.raises(ValueError, match="deadlock.roundabout_max_slowdown"):
+        DeadlockOptions(roundabout_max_slowdown=float("nan"))
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    n=st.integers(8, 18),
+    seed=st.integers(0, 2**16),
+    spacing=st.floats(0.5, 0.6),
+    jitter=st.floats(0.0, 0.3),
+    controller=st.sampled_from(["geometric", "mpc", "ilqr"]),
+    steps=st.integers(1, 3),
+)
+def test_ring_rule_keeps_every_robot_in_its_cell(n, seed, spacing, jitter, controller, steps):
+    sc = dense_ring(n, seed, spacing=spacing, jitter=jitter)
+    sim = bvcnav.Simulator(sc, controller=controller)
+    r = np.asarray(sc.radii)
+    need = (r[:, None] + r[None])[np.triu_indices(n, 1)]
+    for _ in range(steps):
+        before = sim.cells
+        nxt = np.array(sim.step())
+        for i in range(n):
+            poly = before.cell(i)
+            if len(poly) >= 3:
+                assert inside(poly, nxt[i]), (controller, i)
+        d = np.linalg.norm(nxt[:, None] - nxt[None], axis=2)[np.triu_indices(n, 1)]
+        assert (d >= need - 1e-9).all(), controller
