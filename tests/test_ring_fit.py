@@ -3,8 +3,8 @@
 Safety: the rule only chooses which robots follow a roundabout path (targets), so every
 step of geometric, mpc and ilqr keeps each robot in its buffered Voronoi cell and every
 pair ``>= r_i + r_j`` apart (Zhou et al. 2017, Theorem 1).
-Progress: a dense ring of mixed radii (Menge's circle, scaled down) swaps in under 3x its
-straight-line time; with every robot on its capped roundabout it took 4.4-5.3x.
+Progress: a dense ring of mixed radii (Menge's circle, scaled down) swaps in under 2x its
+straight-line time in two roundabout lanes; on one capped roundabout it took 4.4-5.3x.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 import bvcnav
 from bvcnav import DeadlockOptions, Scenario, scenarios, simulate
 from bvcnav.navigation.navigator import Navigator
-from bvcnav.navigation.ring_fit import ring_slowdowns, ring_spacing, ring_speed_fractions, via_offsets
+from bvcnav.navigation.ring_fit import lane_counts, ring_slowdowns, ring_spacing, ring_speed_fractions, via_offsets
 
 from .stepchecks import inside
 
@@ -66,27 +66,46 @@ def test_via_offsets_accept_any_array_like_without_changing_it():
     assert via_offsets(s.tolist(), g.astype(np.float32), v[:, ::1]).tolist() == [1.5, 0.0]
 
 
-def test_dense_mixed_ring_drops_its_capped_roundabouts_uniform_circle_keeps_them():
-    nav = Navigator(dense_ring(32, 0), DeadlockOptions())
-    assert nav.paths is not None and not nav._path_active.any() and nav._via_active.all()
-    off = Navigator(dense_ring(32, 0), DeadlockOptions(roundabout_max_slowdown=np.inf))
-    assert off._path_active.all()
-    # Guo & Zuo's circle: its disc is not capped, every robot keeps its roundabout
-    assert (
-        Navigator(scenarios.circle(100), DeadlockOptions())._path_active.sum()
-        == Navigator(scenarios.circle(100), DeadlockOptions(roundabout_max_slowdown=np.inf))._path_active.sum()
-    )
+def test_dense_mixed_ring_alternates_two_lanes_uniform_circle_keeps_its_paths():
+    sc = dense_ring(32, 0)
+    nav = Navigator(sc, DeadlockOptions())
+    assert nav.paths is not None and nav._path_active.all()
+    rho = nav.paths.radius
+    # neighbours on the ring alternate between the outer lane and one full-speed spacing inside it
+    spacing = 2 * np.mean(sc.radii) + 2 * sc.max_speed * sc.dt
+    assert np.allclose(rho[0::2], rho[0]) and np.allclose(rho[1::2], rho[1])
+    assert abs(abs(rho[0] - rho[1]) - spacing) < 1e-9
+    # one lane: too slow, the robots keep their via points instead
+    one = Navigator(sc, DeadlockOptions(roundabout_lanes=1))
+    assert not one._path_active.any() and one._via_active.all()
+    off = Navigator(sc, DeadlockOptions(roundabout_max_slowdown=np.inf))
+    assert off._path_active.all() and np.allclose(off.paths.radius, off.paths.radius[0])
+    # Guo & Zuo's circle: its disc is not capped, every robot keeps its roundabout unchanged
+    circle = scenarios.circle(100, perturbation=0.1, seed=0, center_radius=None)
+    a = Navigator(circle, DeadlockOptions())
+    b = Navigator(circle, DeadlockOptions(roundabout_max_slowdown=np.inf))
+    assert a.paths is not None and b.paths is not None and a._path_active.all()
+    assert (a._path_active == b._path_active).all() and (a.paths.radius == b.paths.radius).all()
+
+
+def test_lane_counts_fill_inner_lanes_only_as_needed():
+    rho = np.array([7.7, 7.7, 7.7, 1.0], dtype=np.float32)
+    rho.setflags(write=False)
+    # one 7.7 m lane holds 73 robots at 0.66 m, two hold 140; a 1 m disc has no room inside
+    assert lane_counts(rho, [60, 100, 400, 100], 0.66, 3).tolist() == [1, 2, 3, 1]
+    assert rho.tolist() == np.float32([7.7, 7.7, 7.7, 1.0]).tolist()
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-def test_dense_mixed_ring_swaps_in_under_three_times_its_straight_line(seed):
+def test_dense_mixed_ring_swaps_in_under_twice_its_straight_line(seed):
     sc = dense_ring(32, seed)
     res = simulate(sc)
     m = res.metrics
     assert m["success"] and m["collisions"] == 0
     assert m["min_normalised_distance"] >= 1 - 1e-9
-    # 185 / 222 steps on capped roundabouts (4.4x / 5.3x the bound); 109 / 108 now (2.6x)
-    assert m["steps"] <= 3.0 * straight_steps(sc)
+    # 185 / 222 steps on one capped roundabout (4.4x / 5.3x the bound); 109 / 108 on via
+    # points (2.6x); 68 / 70 in two lanes (1.6x)
+    assert m["steps"] <= 2.0 * straight_steps(sc)
 
 
 def test_slowdown_limit_is_validated():

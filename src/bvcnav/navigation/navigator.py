@@ -419,6 +419,11 @@ class DeadlockOptions:
         ``(d - 2 r_bar) / (2 max_speed dt)`` of full speed at spacing ``d``, lengthens its trip by
         more than this share (:mod:`bvcnav.navigation.ring_fit`; ``r_bar`` the fleet's mean
         radius). Packing members keep their paths. ``inf``: off.
+    roundabout_lanes : int
+        Most concentric lanes of a roundabout whose one ring would be too slow (above): its
+        crowd alternates between lanes one full-speed ring spacing apart, in the order of the
+        starts round the crowd point (:func:`bvcnav.navigation.ring_fit.fit_rings`); robots
+        still too slow keep their via points. 1: no lanes.
     roundabout_mean_radius : bool
         Space roundabout rings in the fleet's mean radius, ``2 r_bar + roundabout_gap_steps *
         max_speed * dt``, instead of ``r_s``, the smallest radius (same in a uniform fleet).
@@ -531,6 +536,7 @@ class DeadlockOptions:
     # Roundabout rings that fit (ring_fit.py).
     roundabout_max_slowdown: float = 1.0
     roundabout_mean_radius: bool = False
+    roundabout_lanes: int = 2
 
     def __post_init__(self):
         for f in fields(self):
@@ -634,6 +640,7 @@ class DeadlockOptions:
         _require(self, "offset_wait_steps", _integer, lambda v: v >= 1, "an integer >= 1")
         _require(self, "head_on_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "roundabout_max_slowdown", _number, lambda v: v >= 0, "a number >= 0 (inf: off)")
+        _require(self, "roundabout_lanes", _integer, lambda v: 1 <= v <= 8, "an integer in [1, 8]")
 
     @property
     def resolution(self) -> bool:
@@ -761,14 +768,15 @@ class Navigator:
             # K_i = 2 pi b_i / c from the via point's right offset b_i (flow.via_points)
             crowd = 2 * np.pi * self.paths.radius / ring
             self._path_active &= crowd >= options.roundabout_min_crowd - 1e-9
-            if options.roundabout_max_slowdown < np.inf:  # a capped disc too small for its ring: via point
-                from .ring_fit import slow_rings
+            if options.roundabout_max_slowdown < np.inf:  # a capped disc too dense for its ring: lanes, else via
+                from .ring_fit import fit_rings
 
-                goals, limit = self._goal_targets(), options.roundabout_max_slowdown
-                slow = slow_rings(scenario, goals, self.via, self.paths, self._path_active, ring, self._via_clearance,
-                                  options.via_min_crowd, limit)  # fmt: skip
-                if self.packings is not None:  # packing members: the spread copy sets their crowds
-                    slow &= self.packings.member < 0
+                exempt = None if self.packings is None else self.packings.member >= 0  # spread sets their crowds
+                self.paths, slow = fit_rings(
+                    scenario, self._goal_targets(), self.via, self.paths, self._path_active, ring,
+                    self._via_clearance, options.via_min_crowd, options.roundabout_max_slowdown,
+                    options.roundabout_lanes, ring / self._via_clearance, options.roundabout_max_fraction, exempt,
+                )  # fmt: skip
                 self._path_active &= ~slow
             if scenario.workspace is not None:  # the disc must fit the workspace (r_s clear of its walls)
                 from ..geometry.polygon import polygon_halfplanes

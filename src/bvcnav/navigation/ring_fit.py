@@ -47,7 +47,17 @@ if TYPE_CHECKING:
     from ..scenarios.model import Scenario
     from .flow import RoundaboutPaths
 
-__all__ = ["ring_slowdowns", "ring_spacing", "ring_speed_fractions", "slow_rings", "via_offsets"]
+__all__ = [
+    "crowd_sizes",
+    "fit_rings",
+    "lane_counts",
+    "lane_ranks",
+    "ring_slowdowns",
+    "ring_spacing",
+    "ring_speed_fractions",
+    "slow_rings",
+    "via_offsets",
+]
 
 
 def ring_spacing(safety_radius: float, gap_steps: float, step: float, radii: np.ndarray | None = None) -> float:
@@ -174,6 +184,178 @@ def ring_slowdowns(l1: np.ndarray, arc: np.ndarray, l2: np.ndarray, fraction: np
         slow = np.where(a > 0, a / f, 0.0)
         out = np.where(total > 0, (ends + slow) / total - 1.0, 0.0)
     return out
+
+
+def crowd_sizes(
+    starts: np.ndarray, goals: np.ndarray, speed: float, via_clearance: float, min_crowd: int
+) -> np.ndarray:
+    """(N,) crowd ``K_i = 2 pi b_i / c`` of each robot's via point without its cap (0: no via point).
+
+    Parameters
+    ----------
+    starts, goals : (N, 2) array-like, m
+    speed : float, m/s
+    via_clearance : float, m
+        ``c`` of :func:`bvcnav.navigation.flow.via_points`.
+    min_crowd : int
+    """
+    from .flow import via_points
+
+    s = np.asarray(starts, dtype=float).reshape(-1, 2)
+    g = np.asarray(goals, dtype=float).reshape(-1, 2)
+    b = via_offsets(s, g, via_points(s, g, speed, via_clearance, min_crowd, np.inf))
+    return 2 * np.pi * np.maximum(b, 0.0) / via_clearance
+
+
+def lane_counts(radius: np.ndarray, crowd: np.ndarray, spacing: float, max_lanes: int) -> np.ndarray:
+    """(N,) fewest concentric lanes, ``spacing`` apart, whose rings hold each robot's crowd at ``spacing``.
+
+    Lane ``l`` is the circle of radius ``rho_i - l spacing``; it holds ``2 pi (rho_i - l
+    spacing) / spacing`` robots. The count is the smallest ``L <= max_lanes`` (and with
+    every lane's radius at least ``spacing``) whose lanes together hold ``K_i``; else the
+    most that fit.
+
+    Parameters
+    ----------
+    radius : (N,) array-like, m
+        Outer lane radius ``rho_i`` (the capped disc).
+    crowd : (N,) array-like
+        ``K_i`` (:func:`crowd_sizes`).
+    spacing : float, m
+        Ring spacing at full speed, also the distance between lanes (> 0).
+    max_lanes : int
+
+    Examples
+    --------
+    >>> lane_counts([7.7, 7.7, 1.0], [60, 100, 100], 0.66, 3).tolist()
+    [1, 2, 1]
+    """
+    rho = np.asarray(radius, dtype=float).reshape(-1)
+    k = np.asarray(crowd, dtype=float).reshape(-1)
+    out = np.ones(len(rho), dtype=np.int64)
+    held = 2 * np.pi * rho / spacing
+    for lanes in range(2, int(max_lanes) + 1):
+        inner = rho - (lanes - 1) * spacing
+        grow = (held < k) & (inner >= spacing)
+        out[grow] = lanes
+        held = np.where(grow, held + 2 * np.pi * inner / spacing, held)
+    return out
+
+
+def lane_ranks(starts: np.ndarray, centres: np.ndarray, rows: np.ndarray, lanes: np.ndarray, clearance: float):
+    """(N,) lane of each robot ``rows``: crowds alternate lanes in the order of their starts round the crowd point.
+
+    Robots whose crowd points are within ``clearance`` of one another (transitively) are one
+    crowd. Its members, sorted by the polar angle of their starts about the crowd's mean
+    point, take lanes ``0, 1, .., L - 1, 0, ..`` with ``L`` the crowd's largest lane count
+    (neighbours on a ring go to different lanes). Other robots: lane 0.
+
+    Parameters
+    ----------
+    starts, centres : (N, 2) array-like, m
+    rows : (N,) bool array
+    lanes : (N,) int array
+        Lane counts (:func:`lane_counts`).
+    clearance : float, m
+
+    Returns
+    -------
+    lane : (N,) int array
+    count : (N,) int array
+        The crowd's lane count of each robot (1 outside ``rows``).
+    """
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    s = np.asarray(starts, dtype=float).reshape(-1, 2)
+    m = np.asarray(centres, dtype=float).reshape(-1, 2)
+    idx = np.flatnonzero(rows)
+    lane = np.zeros(len(s), dtype=np.int64)
+    count = np.ones(len(s), dtype=np.int64)
+    if len(idx) == 0:
+        return lane, count
+    graph = cKDTree(m[idx]).sparse_distance_matrix(cKDTree(m[idx]), clearance, output_type="coo_matrix")
+    n_groups, label = connected_components(graph, directed=False)
+    for g in range(n_groups):  # once per crowd at planning time (a few crowds), not per step
+        members = idx[label == g]
+        rel = s[members] - m[members].mean(axis=0)
+        order = members[np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")]
+        big = int(np.asarray(lanes)[members].max())
+        lane[order] = np.arange(len(order)) % big
+        count[members] = big
+    return lane, count
+
+
+def fit_rings(
+    scenario: Scenario,
+    goals: np.ndarray,
+    via: np.ndarray,
+    paths: RoundaboutPaths,
+    active: np.ndarray,
+    ring: float,
+    via_clearance: float,
+    min_crowd: int,
+    max_slowdown: float,
+    max_lanes: int,
+    radius_scale: float,
+    max_radius_fraction: float,
+    exempt: np.ndarray | None = None,
+) -> tuple[RoundaboutPaths, np.ndarray]:
+    """Roundabout paths whose rings circulate: concentric lanes where one ring is too dense, else none.
+
+    Robots whose one-lane ring (:func:`slow_rings`) would slow their trip by more than
+    ``max_slowdown`` are spread over up to ``max_lanes`` concentric lanes one full-speed
+    ring spacing ``2 r_bar + (ring - 2 r_s)`` apart (:func:`lane_counts`,
+    :func:`lane_ranks`): lane ``l`` is the disc shrunk by ``l`` spacings, and each lane
+    carries ``K_i / L`` robots. Those still too slow lose their paths.
+
+    Parameters
+    ----------
+    scenario, goals, via, paths, active, ring, via_clearance, min_crowd, max_slowdown
+        As for :func:`slow_rings`.
+    max_lanes : int
+        Most lanes of one roundabout (1: none added).
+    radius_scale, max_radius_fraction : float
+        The arguments ``paths`` were planned with (:func:`bvcnav.navigation.flow.roundabout_paths`).
+    exempt : (N,) bool array, optional
+        Robots never changed (packing members).
+
+    Returns
+    -------
+    paths : RoundaboutPaths
+        ``paths`` itself if no robot moved to an inner lane.
+    slow : (N,) bool array
+        Robots to take off their paths.
+    """
+    from .flow import roundabout_paths
+
+    n = len(np.asarray(active))
+    keep = np.zeros(n, dtype=bool) if exempt is None else np.asarray(exempt, dtype=bool)
+    slow = slow_rings(scenario, goals, via, paths, active, ring, via_clearance, min_crowd, max_slowdown) & ~keep
+    if not slow.any() or max_lanes <= 1:
+        return paths, slow
+    step = scenario.max_speed * scenario.dt
+    contact = ring_spacing(scenario.safety_radius, 0.0, step, radii=scenario.radii)  # 2 r_bar
+    spacing = contact + (ring - 2 * scenario.safety_radius)  # full-speed ring spacing, and between lanes
+    crowd = crowd_sizes(scenario.starts, goals, scenario.max_speed, via_clearance, min_crowd)
+    lane, count = lane_ranks(
+        scenario.starts, paths.centre, slow, lane_counts(paths.radius, crowd, spacing, max_lanes), via_clearance
+    )
+    inner = slow & (lane > 0)
+    if inner.any():
+        s = np.asarray(scenario.starts, dtype=float)
+        g = np.asarray(goals, dtype=float)
+        reach = np.minimum(np.hypot(*(s - paths.centre).T), np.hypot(*(g - paths.centre).T))
+        rho = paths.radius - lane * spacing
+        b = via_offsets(s, g, via)
+        scale = np.where(inner, rho / np.where(b > 0, b, 1.0), radius_scale)
+        frac = np.where(inner, rho / np.where(reach > 0, reach, 1.0), max_radius_fraction)
+        # per-robot scale and cap: roundabout_paths' radius min(scale b, fraction reach) is elementwise
+        paths = roundabout_paths(s, g, via, radius_scale=scale, max_radius_fraction=frac)  # type: ignore[arg-type]
+    # each lane carries K_i / L robots: the slowdown test again on the lane discs
+    f = ring_speed_fractions(paths.radius, crowd / count, 2 * np.pi, contact, step)
+    still = slow & (ring_slowdowns(paths.l1, paths.arc, paths.l2, f) > max_slowdown)
+    return paths, still
 
 
 def slow_rings(
