@@ -138,3 +138,15 @@ def test_ring_rule_keeps_every_robot_in_its_cell(n, seed, spacing, jitter, contr
                 assert inside(poly, nxt[i]), (controller, i)
         d = np.linalg.norm(nxt[:, None] - nxt[None], axis=2)[np.triu_indices(n, 1)]
         assert (d >= need - 1e-9).all(), controller
+
+
+def test_crowd_labels_join_close_crowd_points_and_keep_far_ones_apart():
+    from bvcnav.navigation.ring_fit import crowd_labels
+
+    m = np.zeros((2000, 2))  # a symmetric ring: every crowd point at the centre (one square, no N^2 pairs)
+    m[1000:] = [[10.0, 0.0]]
+    m[1999] = [10.3, 0.2]  # within the clearance of the second crowd, across a square edge
+    m.setflags(write=False)
+    label = crowd_labels(m, 0.5)
+    assert len(np.unique(label[:1000])) == 1 and len(np.unique(label[1000:])) == 1
+    assert label[0] != label[1000]

@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from .flow import RoundaboutPaths
 
 __all__ = [
+    "crowd_labels",
     "crowd_sizes",
     "fit_rings",
     "lane_counts",
@@ -242,13 +243,47 @@ def lane_counts(radius: np.ndarray, crowd: np.ndarray, spacing: float, max_lanes
     return out
 
 
+def crowd_labels(centres: np.ndarray, clearance: float) -> np.ndarray:
+    """(N,) crowd label of each crowd point: points in the same or neighbouring grid squares of side ``clearance``.
+
+    Squares sharing an edge or a corner are joined transitively, so two points within
+    ``clearance`` of each other always share a label (coincident points, such as the
+    centre of a symmetric ring, cost one square, not ``N^2`` pairs).
+
+    Parameters
+    ----------
+    centres : (N, 2) array-like, m
+    clearance : float, m (> 0)
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    m = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if len(m) == 0:
+        return np.zeros(0, dtype=np.int64)
+    keys = np.floor(m / float(clearance)).astype(np.int64)
+    cells, cell_of = np.unique(keys, axis=0, return_inverse=True)
+    index = {(int(x), int(y)): k for k, (x, y) in enumerate(cells)}
+    rows, cols = [], []
+    for k, (x, y) in enumerate(cells):  # once per occupied square at planning time
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                j = index.get((int(x) + dx, int(y) + dy))
+                if j is not None:
+                    rows.append(k)
+                    cols.append(j)
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(cells), len(cells)))
+    _, label = connected_components(graph, directed=False)
+    return label[np.asarray(cell_of).reshape(-1)]
+
+
 def lane_ranks(starts: np.ndarray, centres: np.ndarray, rows: np.ndarray, lanes: np.ndarray, clearance: float):
     """(N,) lane of each robot ``rows``: crowds alternate lanes in the order of their starts round the crowd point.
 
-    Robots whose crowd points are within ``clearance`` of one another (transitively) are one
-    crowd. Its members, sorted by the polar angle of their starts about the crowd's mean
-    point, take lanes ``0, 1, .., L - 1, 0, ..`` with ``L`` the crowd's largest lane count
-    (neighbours on a ring go to different lanes). Other robots: lane 0.
+    Robots of one crowd (:func:`crowd_labels` of their crowd points), sorted by the polar
+    angle of their starts about the crowd's mean point, take lanes ``0, 1, .., L - 1, 0,
+    ..`` with ``L`` the crowd's largest lane count (neighbours on a ring go to different
+    lanes). Other robots: lane 0.
 
     Parameters
     ----------
@@ -264,9 +299,6 @@ def lane_ranks(starts: np.ndarray, centres: np.ndarray, rows: np.ndarray, lanes:
     count : (N,) int array
         The crowd's lane count of each robot (1 outside ``rows``).
     """
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     s = np.asarray(starts, dtype=float).reshape(-1, 2)
     m = np.asarray(centres, dtype=float).reshape(-1, 2)
     idx = np.flatnonzero(rows)
@@ -274,9 +306,8 @@ def lane_ranks(starts: np.ndarray, centres: np.ndarray, rows: np.ndarray, lanes:
     count = np.ones(len(s), dtype=np.int64)
     if len(idx) == 0:
         return lane, count
-    graph = cKDTree(m[idx]).sparse_distance_matrix(cKDTree(m[idx]), clearance, output_type="coo_matrix")
-    n_groups, label = connected_components(graph, directed=False)
-    for g in range(n_groups):  # once per crowd at planning time (a few crowds), not per step
+    label = crowd_labels(m[idx], clearance)
+    for g in np.unique(label):  # once per crowd at planning time (a few crowds), not per step
         members = idx[label == g]
         rel = s[members] - m[members].mean(axis=0)
         order = members[np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")]
@@ -331,13 +362,14 @@ def fit_rings(
 
     n = len(np.asarray(active))
     keep = np.zeros(n, dtype=bool) if exempt is None else np.asarray(exempt, dtype=bool)
-    slow = slow_rings(scenario, goals, via, paths, active, ring, via_clearance, min_crowd, max_slowdown) & ~keep
+    slow, crowd = _slow_rings(scenario, goals, via, paths, active, ring, via_clearance, min_crowd, max_slowdown)
+    slow &= ~keep
     if not slow.any() or max_lanes <= 1:
         return paths, slow
+    assert crowd is not None  # computed whenever a disc is capped
     step = scenario.max_speed * scenario.dt
     contact = ring_spacing(scenario.safety_radius, 0.0, step, radii=scenario.radii)  # 2 r_bar
     spacing = contact + (ring - 2 * scenario.safety_radius)  # full-speed ring spacing, and between lanes
-    crowd = crowd_sizes(scenario.starts, goals, scenario.max_speed, via_clearance, min_crowd)
     lane, count = lane_ranks(
         scenario.starts, paths.centre, slow, lane_counts(paths.radius, crowd, spacing, max_lanes), via_clearance
     )
@@ -399,8 +431,11 @@ def slow_rings(
     -------
     (N,) bool array
     """
-    from .flow import via_points
+    return _slow_rings(scenario, goals, via, paths, active, ring, via_clearance, min_crowd, max_slowdown)[0]
 
+
+def _slow_rings(scenario, goals, via, paths, active, ring, via_clearance, min_crowd, max_slowdown):
+    """:func:`slow_rings` and the uncapped crowds ``K_i`` (None when no disc is capped)."""
     starts = np.asarray(scenario.starts, dtype=float)
     g = np.asarray(goals, dtype=float)
     step = scenario.max_speed * scenario.dt
@@ -409,8 +444,8 @@ def slow_rings(
     capped = (paths.radius < (ring / via_clearance) * b * (1 - 1e-9)) | (b >= 0.5 * length * (1 - 1e-9))
     capped &= np.asarray(active, dtype=bool)
     if not capped.any():
-        return capped
-    b = via_offsets(starts, g, via_points(starts, g, scenario.max_speed, via_clearance, min_crowd, np.inf))
+        return capped, None
+    crowd = crowd_sizes(starts, g, scenario.max_speed, via_clearance, min_crowd)
     contact = ring_spacing(scenario.safety_radius, 0.0, step, radii=scenario.radii)  # 2 r_bar
-    f = ring_speed_fractions(paths.radius, b, via_clearance, contact, step)
-    return capped & (ring_slowdowns(paths.l1, paths.arc, paths.l2, f) > max_slowdown)
+    f = ring_speed_fractions(paths.radius, crowd, 2 * np.pi, contact, step)  # d = 2 pi rho / K
+    return capped & (ring_slowdowns(paths.l1, paths.arc, paths.l2, f) > max_slowdown), crowd
