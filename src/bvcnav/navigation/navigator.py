@@ -413,6 +413,20 @@ class DeadlockOptions:
     detour_release : bool
         A right-hand detour ends as soon as the robot presses on no robot in contact (its line
         ahead is open) instead of after its ``detour_steps`` (:mod:`bvcnav.navigation.head_on`).
+    open_carrot_steps : float, units of max_speed * dt
+        Uniform fleets in the open plane or a convex workspace, without routes or a center region: a
+        robot heading for its (possibly offset) target whose straight step conflicts with no
+        neighbour (``open_carrot_gap_steps``, ``open_carrot_horizon_steps``) aims at most this far
+        ahead on the line to it (:mod:`bvcnav.navigation.open_carrot`),
+        not at the closest point of its cell to a goal metres away, which lies far along a
+        neighbour's edge (a slide 30-50 degrees off its line). 0: off (measured in
+        docs/liveness_square.md: sparse crowds gain, dense ones vary both ways).
+    open_carrot_gap_steps : float, units of max_speed * dt
+        Conflict distance of the open carrot's test: ``2 r_s + open_carrot_gap_steps * max_speed * dt`` (>= 0).
+    open_carrot_horizon_steps : float, steps
+        The open carrot is taken only when the straight step meets no neighbour (moving on at its last
+        step) within this many steps; otherwise the robot keeps its far target and slides along the
+        edge, the turn that avoids the neighbour (>= 0).
     """
 
     right_hand: bool = True
@@ -517,6 +531,10 @@ class DeadlockOptions:
     head_on_stall_steps: int = 0
     head_on_gap_steps: float = 0.5
     detour_release: bool = False
+    # Open crowds: robots whose straight step is free aim a few steps ahead, not at the far goal (open_carrot.py).
+    open_carrot_steps: float = 0.0
+    open_carrot_gap_steps: float = 1.0
+    open_carrot_horizon_steps: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -619,6 +637,9 @@ class DeadlockOptions:
         _require(self, "offset_speeds", _integer, lambda v: 0 <= v <= 16, "an integer in [0, 16] (0: off)")
         _require(self, "offset_wait_steps", _integer, lambda v: v >= 1, "an integer >= 1")
         _require(self, "head_on_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "open_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0 (0: off)")
+        _require(self, "open_carrot_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "open_carrot_horizon_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
 
     @property
     def resolution(self) -> bool:
@@ -967,7 +988,20 @@ class Navigator:
 
             free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
             out = own_carrot_targets(positions, out, free, self.options.fleet_carrot_steps * self._step_lengths)
+        elif self.router is None and self.options.open_carrot_steps > 0 and self.scenario.center is None:
+            out = self._open_carrot(positions, out)
         return out
+
+    def _open_carrot(self, positions: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Robots whose straight step is free aim ``open_carrot_steps`` ahead (:mod:`.open_carrot`)."""
+        from .open_carrot import open_carrot_targets
+
+        sc, opt = self.scenario, self.options
+        step = sc.max_speed * sc.dt
+        rows = self._free_targets & ~self._reached & ~self._holding
+        clearance = 2 * sc.safety_radius + opt.open_carrot_gap_steps * step
+        reach, horizon = opt.open_carrot_steps * step, opt.open_carrot_horizon_steps
+        return open_carrot_targets(positions, out, rows, self.velocity, reach, clearance, horizon, step)
 
     def _targets(self, positions: np.ndarray) -> np.ndarray:
         nominal = self.nominal_targets()
@@ -979,6 +1013,7 @@ class Navigator:
             self.detour_left, self.rotating, self.yield_left, self.step, self.last_progress,
             self.options.progress_window, self._reached, self._holding, self._aside,
         )  # fmt: skip
+        self._free_targets = free & ~yielding & ~detour  # the open carrot's robots (.open_carrot)
         offset = self._offset_targets(positions, nominal, free)
         if self._way_rows:
             way = ~np.isnan(self._way_target[:, 0]) & ~yielding

@@ -1,0 +1,125 @@
+"""Carrot targets in open crowds: robots clear of every neighbour aim a few steps ahead.
+
+The geometric BVC step goes to the point of the buffered Voronoi cell closest
+to the target (Zhou et al. 2017, Algorithm 1). With the goal metres away and
+a neighbour's edge between, that point is the projection of the goal on the
+edge, far along it: the robot slides along the bisector of a neighbour
+2-3 m away at full speed, 30-50 degrees off its line, long before the two
+could meet (CrowdNav's ``square_crossing``: 5 humans, one 9.6 m trip walked
+as 11.8 m with nobody within 2.4 m). A carrot ``k`` steps ahead on the line
+to the target lies inside the cell until that edge is within ``k`` steps, so
+the robot keeps its line and turns late, as velocity obstacles with a finite
+time horizon do (van den Berg, Lin & Manocha 2008).
+
+Where the robot is about to meet a neighbour the slide is useful: it is the
+turn that avoids it (and, in contact, what keeps the robot moving: a carrot
+projected on an edge it touches is a short step, and two robots pressing on
+each other then stand until the stall rule flags them). So the carrot is
+taken only where the straight motion is free: no conflict with the ``k``
+nearest neighbours within ``H`` steps, a conflict being a predicted distance
+below ``c = 2 r_s + g v dt`` with the neighbour moving on at its last step
+(velocity obstacle of Fiorini & Shiller 1998, truncated at ``H``).
+
+Notation: ``p_i`` position, ``t_i`` target, ``L_i = |t_i - p_i|``, ``s_i =
+min(1, v dt / L_i) (t_i - p_i)`` the straight step, ``w_j`` neighbour ``j``'s
+last step, ``k v dt`` the carrot length (m). The carrot of robot ``i`` is ``p_i
++ min(1, k v dt / L_i) (t_i - p_i)`` when ``|p_j - p_i + t (w_j - s_i)| >= c``
+for all ``t in [0, H]`` and its neighbours ``j``, else ``t_i``. Only targets
+change, so the controller still moves every robot inside its buffered Voronoi
+cell (Zhou et al. 2017, Theorem 1).
+
+With ``H = 0`` (the default of ``DeadlockOptions.open_carrot_horizon_steps``)
+the test is contact only: a robot keeps its far target while a neighbour is
+closer than ``c`` and the two are closing. Longer horizons keep the slide as an
+early turn for more robots; measured on CrowdNav's square crossings and
+``scenarios.random(100)`` they gained less (docs/liveness_square.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..validation import as_points
+from .flow import first_conflict_times
+
+__all__ = ["open_carrot_targets", "straight_conflict_free"]
+
+
+def straight_conflict_free(positions, steps, velocities, clearance: float, horizon: float, k: int = 8) -> np.ndarray:
+    """Whether each robot's straight motion meets none of its ``k`` nearest neighbours within ``horizon``.
+
+    Parameters
+    ----------
+    positions : (N, 2) array-like, m
+    steps : (N, 2) array-like, m per step
+        The robot's own next step ``s_i``.
+    velocities : (N, 2) array-like, m per step
+        Every robot's last step ``w_j`` (neighbours are predicted to move on at it).
+    clearance : float, m
+        Centre distance below which two robots conflict.
+    horizon : float, steps
+    k : int
+        Neighbours checked per robot.
+
+    Returns
+    -------
+    (N,) bool new array; True when ``|p_j - p_i + t (w_j - s_i)| >= clearance`` for every
+    ``t in [0, horizon]`` and each of the ``k`` nearest ``j``.
+    """
+    p = as_points(positions, "positions")
+    s = as_points(steps, "steps", len(p))
+    w = as_points(velocities, "velocities", len(p))
+    n = len(p)
+    if n < 2:
+        return np.ones(n, dtype=bool)
+    kk = min(int(k), n - 1)
+    if kk <= 0:
+        return np.ones(n, dtype=bool)
+    _, j = cKDTree(p).query(p, k=kk + 1)
+    j = np.asarray(j)[:, 1:]  # (N, kk) neighbour indices, self excluded
+    d = p[j] - p[:, None, :]
+    r = w[j] - s[:, None, :]
+    t = first_conflict_times(d, r, float(clearance), float(horizon))
+    return np.asarray(np.isinf(t).all(axis=1))
+
+
+def open_carrot_targets(
+    positions, targets, rows, velocities, reach: float, clearance: float, horizon: float, step: float
+) -> np.ndarray:
+    """``targets`` of the robots ``rows`` whose straight motion is free pulled to at most ``reach`` ahead.
+
+    Parameters
+    ----------
+    positions, targets : (N, 2) array-likes, m
+    rows : (N,) bool array-like
+        Robots heading for their (possibly offset) nominal target (no detour, waypoint or parking).
+    velocities : (N, 2) array-like, m per step
+        Last step of every robot.
+    reach : float, m
+        Carrot length ``k v dt`` (> 0).
+    clearance : float, m
+        Conflict distance ``2 r_s + g v dt``.
+    horizon : float, steps
+        Look-ahead ``H`` of the conflict test.
+    step : float, m
+        One step ``v dt``.
+
+    Returns
+    -------
+    (N, 2) new array, m
+    """
+    p = as_points(positions, "positions")
+    t = np.array(as_points(targets, "targets", len(p)), dtype=float)
+    sel = np.asarray(rows, dtype=bool).reshape(-1)
+    if len(sel) != len(p):
+        raise ValueError(f"rows: expected {len(p)} flags, got {len(sel)}")
+    rel = t - p
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    cand = sel & (dist > reach)
+    if not cand.any():
+        return t
+    s = rel * (np.minimum(dist, step) / np.where(dist > 0, dist, 1.0))[:, None]
+    pull = cand & straight_conflict_free(p, s, velocities, clearance, horizon)
+    t[pull] = p[pull] + rel[pull] * (reach / dist[pull])[:, None]
+    return t
