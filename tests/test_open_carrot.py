@@ -125,3 +125,19 @@ def test_carrot_options_are_validated(bad):
 def test_rows_must_match_the_robots():
     with pytest.raises(ValueError, match="rows"):
         open_carrot_targets(np.zeros((2, 2)), np.ones((2, 2)), [True], np.zeros((2, 2)), 0.5, 0.9, 0.0, 0.2)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [lambda: scenarios.mixed(12, seed=0), lambda: scenarios.obstacles(8, 3, seed=0), lambda: scenarios.circle(12)],
+)
+def test_scenes_outside_the_scope_move_exactly_as_without_the_carrot(make):
+    # mixed fleets (their own carrot), routed scenes (route carrots) and a circle with a center region
+    sc = make()
+    runs = []
+    for opt in (DeadlockOptions(), DeadlockOptions(open_carrot_steps=0.0)):
+        sim = bvcnav.Simulator(sc, deadlock=opt)
+        for _ in range(15):
+            sim.step()
+        runs.append(np.array(sim.positions))
+    np.testing.assert_array_equal(runs[0], runs[1])

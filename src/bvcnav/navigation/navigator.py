@@ -427,6 +427,12 @@ class DeadlockOptions:
         The open carrot is taken only when the straight step meets no neighbour (moving on at its last
         step) within this many steps; otherwise the robot keeps its far target and slides along the
         edge, the turn that avoids the neighbour (>= 0).
+    open_carrot_head_on_steps : int
+        Where the open carrot is on, the head-on rules (:mod:`bvcnav.navigation.head_on`) are too:
+        two robots in contact pressing on each other head on are flagged after this many stalled
+        steps, and a detour ends once the way ahead is open (``head_on_stall_steps`` and
+        ``detour_release`` in that scope only; robots keep their lines until contact, so contacts are
+        resolved by the rule instead of an early slide). 0: only the global head-on settings.
     """
 
     right_hand: bool = True
@@ -532,9 +538,10 @@ class DeadlockOptions:
     head_on_gap_steps: float = 0.5
     detour_release: bool = False
     # Open crowds: robots whose straight step is free aim a few steps ahead, not at the far goal (open_carrot.py).
-    open_carrot_steps: float = 0.0
-    open_carrot_gap_steps: float = 1.0
+    open_carrot_steps: float = 2.0
+    open_carrot_gap_steps: float = 2.0
     open_carrot_horizon_steps: float = 0.0
+    open_carrot_head_on_steps: int = 2
 
     def __post_init__(self):
         for f in fields(self):
@@ -640,6 +647,7 @@ class DeadlockOptions:
         _require(self, "open_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0 (0: off)")
         _require(self, "open_carrot_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "open_carrot_horizon_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "open_carrot_head_on_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
 
     @property
     def resolution(self) -> bool:
@@ -708,6 +716,13 @@ class Navigator:
             )
             router = Router(scenario, workspace=self.world.model, **kw)
         self.router = router
+        # the open carrot's scope (.open_carrot): uniform fleets without routes or a center region;
+        # there contacts are resolved by the head-on rules instead of an early slide (.head_on)
+        carrot = options.open_carrot_steps > 0 and self.router is None and scenario.center is None
+        self._open_carrot_on = carrot and not self._fleet_mixed
+        bundle = options.open_carrot_head_on_steps if self._open_carrot_on else 0
+        self._head_on_steps = options.head_on_stall_steps or bundle
+        self._detour_release = options.detour_release or bundle > 0
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
         self._nominal: np.ndarray | None = None  # cached center/goal targets, reset on a phase switch
@@ -988,7 +1003,7 @@ class Navigator:
 
             free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
             out = own_carrot_targets(positions, out, free, self.options.fleet_carrot_steps * self._step_lengths)
-        elif self.router is None and self.options.open_carrot_steps > 0 and self.scenario.center is None:
+        elif self._open_carrot_on:
             out = self._open_carrot(positions, out)
         return out
 
@@ -1298,10 +1313,10 @@ class Navigator:
             return
         # not with a center region: robots converge on it on purpose and jam there (measured on
         # circle(): 364 -> 495 steps with these rules, 563 with them in phase 2 only)
-        if (opt.head_on_stall_steps > 0 or opt.detour_release) and sc.center is None:
+        if (self._head_on_steps > 0 or self._detour_release) and sc.center is None:
             self._head_on_pass(after, nominal, flagged)
         trigger = flagged if opt.resolve_livelock else self.stuck
-        if opt.head_on_stall_steps > 0 and opt.resolve_livelock:
+        if self._head_on_steps > 0 and opt.resolve_livelock:
             trigger = trigger | self.stuck  # head-on pairs flagged early this step start now
         if not trigger.any():
             return
@@ -1351,14 +1366,14 @@ class Navigator:
         rs = sc.safety_radius if radii is None else float(np.min(radii))
         early, free = head_on_state(
             p, nominal, self.stall_count, self.detour_left, idle,
-            contact=2 * rs + opt.head_on_gap_steps * step, min_stall=opt.head_on_stall_steps, radii=radii,
+            contact=2 * rs + opt.head_on_gap_steps * step, min_stall=self._head_on_steps, radii=radii,
         )  # fmt: skip
-        if opt.head_on_stall_steps > 0 and early.any():
+        if self._head_on_steps > 0 and early.any():
             new = early & ~flagged
             self.deadlock_events += int(new.sum())
             self.ever_stuck |= early
             self.stall_count[early] = np.maximum(self.stall_count[early], opt.stall_steps)
-        if opt.detour_release:
+        if self._detour_release:
             done = free & ~idle & self.rotating & (self.detour_left > 0) & np.isnan(self.waypoint[:, 0])
             if done.any():
                 self.detour_left[done] = 0
