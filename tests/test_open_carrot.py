@@ -64,14 +64,14 @@ def test_carrots_lie_on_the_line_to_the_target_and_only_for_robots_whose_straigh
             np.testing.assert_array_equal(out[i], t[i])
 
 
-def test_straight_conflict_free_checks_the_nearest_neighbours_only():
+def test_straight_conflict_free_looks_ahead_the_horizon_only():
     # robot 0 heads east at 0.2 m per step; robot 1 stands 1 m ahead on its line, robot 2 far behind
     p = np.array([[0.0, 0.0], [1.0, 0.0], [-5.0, 0.0]])
     s = np.array([[0.2, 0.0], [0.0, 0.0], [0.0, 0.0]])
     free_short = straight_conflict_free(p, s, np.zeros((3, 2)), clearance=0.5, horizon=2.0)
     free_long = straight_conflict_free(p, s, np.zeros((3, 2)), clearance=0.5, horizon=4.0)
     assert free_short[0] and not free_long[0]  # reaches 0.5 m of robot 1 after 2.5 steps
-    assert straight_conflict_free(p, s, np.zeros((3, 2)), clearance=0.5, horizon=4.0, k=0)[0]  # no neighbour checked
+    assert straight_conflict_free(p, s, np.zeros((3, 2)), 0.5, 4.0, rows=[False, True, True]).all()  # 1, 2 stand
     assert straight_conflict_free(p[:1], s[:1], np.zeros((1, 2)), 0.5, 4.0).all()
 
 

@@ -15,8 +15,8 @@ Where the robot is about to meet a neighbour the slide is useful: it is the
 turn that avoids it (and, in contact, what keeps the robot moving: a carrot
 projected on an edge it touches is a short step, and two robots pressing on
 each other then stand until the stall rule flags them). So the carrot is
-taken only where the straight motion is free: no conflict with the ``k``
-nearest neighbours within ``H`` steps, a conflict being a predicted distance
+taken only where the straight motion is free: no conflict with any
+neighbour within ``H`` steps, a conflict being a predicted distance
 below ``c = 2 r_s + g v dt`` with the neighbour moving on at its last step
 (velocity obstacle of Fiorini & Shiller 1998, truncated at ``H``).
 
@@ -46,8 +46,8 @@ from .flow import first_conflict_times
 __all__ = ["open_carrot_targets", "straight_conflict_free"]
 
 
-def straight_conflict_free(positions, steps, velocities, clearance: float, horizon: float, k: int = 8) -> np.ndarray:
-    """Whether each robot's straight motion meets none of its ``k`` nearest neighbours within ``horizon``.
+def straight_conflict_free(positions, steps, velocities, clearance: float, horizon: float, rows=None) -> np.ndarray:
+    """Whether each robot's straight motion meets no other robot within ``horizon`` steps.
 
     Parameters
     ----------
@@ -59,29 +59,35 @@ def straight_conflict_free(positions, steps, velocities, clearance: float, horiz
     clearance : float, m
         Centre distance below which two robots conflict.
     horizon : float, steps
-    k : int
-        Neighbours checked per robot.
+    rows : (N,) bool array-like, optional
+        Only these robots are tested (default: all).
 
     Returns
     -------
-    (N,) bool new array; True when ``|p_j - p_i + t (w_j - s_i)| >= clearance`` for every
-    ``t in [0, horizon]`` and each of the ``k`` nearest ``j``.
+    (M,) bool new array for the M robots tested; True when ``|p_j - p_i + t (w_j - s_i)| >=
+    clearance`` for every ``t in [0, horizon]`` and every other robot ``j`` (already closer: only
+    if the two are closing, :func:`bvcnav.navigation.flow.first_conflict_times`).
     """
     p = as_points(positions, "positions")
     s = as_points(steps, "steps", len(p))
     w = as_points(velocities, "velocities", len(p))
     n = len(p)
-    if n < 2:
-        return np.ones(n, dtype=bool)
-    kk = min(int(k), n - 1)
-    if kk <= 0:
-        return np.ones(n, dtype=bool)
-    _, j = cKDTree(p).query(p, k=kk + 1)
-    j = np.asarray(j)[:, 1:]  # (N, kk) neighbour indices, self excluded
-    d = p[j] - p[:, None, :]
-    r = w[j] - s[:, None, :]
-    t = first_conflict_times(d, r, float(clearance), float(horizon))
-    return np.asarray(np.isinf(t).all(axis=1))
+    test = np.ones(n, dtype=bool) if rows is None else np.asarray(rows, dtype=bool).reshape(-1)
+    if n < 2 or not test.any():
+        return np.ones(int(test.sum()), dtype=bool)
+    # only pairs that can come within the clearance in the horizon: |d| < c + H (|s_i| + |w_j|)
+    speed = float(np.hypot(s[:, 0], s[:, 1]).max()) + float(np.hypot(w[:, 0], w[:, 1]).max())
+    pairs = cKDTree(p, balanced_tree=False, compact_nodes=False).query_pairs(
+        float(clearance) + float(horizon) * speed, output_type="ndarray"
+    )
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])  # each pair in both orders: robot i, neighbour j
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    keep = test[i]
+    i, j = i[keep], j[keep]
+    t = first_conflict_times(p[j] - p[i], w[j] - s[i], float(clearance), float(horizon))
+    conflict = np.zeros(n, dtype=bool)
+    conflict[i[np.isfinite(t)]] = True
+    return ~conflict[test]
 
 
 def open_carrot_targets(
@@ -120,6 +126,7 @@ def open_carrot_targets(
     if not cand.any():
         return t
     s = rel * (np.minimum(dist, step) / np.where(dist > 0, dist, 1.0))[:, None]
-    pull = cand & straight_conflict_free(p, s, velocities, clearance, horizon)
+    pull = cand.copy()
+    pull[cand] = straight_conflict_free(p, s, velocities, clearance, horizon, rows=cand)
     t[pull] = p[pull] + rel[pull] * (reach / dist[pull])[:, None]
     return t
