@@ -135,7 +135,7 @@ def test_scenes_outside_the_scope_move_exactly_as_without_the_carrot(make):
     # mixed fleets (their own carrot), routed scenes (route carrots) and a circle with a center region
     sc = make()
     runs = []
-    for opt in (DeadlockOptions(), DeadlockOptions(open_carrot_steps=0.0)):
+    for opt in (CARROT, DeadlockOptions()):
         sim = bvcnav.Simulator(sc, deadlock=opt)
         for _ in range(15):
             sim.step()

@@ -538,7 +538,7 @@ class DeadlockOptions:
     head_on_gap_steps: float = 0.5
     detour_release: bool = False
     # Open crowds: robots whose straight step is free aim a few steps ahead, not at the far goal (open_carrot.py).
-    open_carrot_steps: float = 2.0
+    open_carrot_steps: float = 0.0
     open_carrot_gap_steps: float = 2.0
     open_carrot_horizon_steps: float = 0.0
     open_carrot_head_on_steps: int = 2
