@@ -429,6 +429,26 @@ class DeadlockOptions:
         max_speed * dt``, instead of ``r_s``, the smallest radius (same in a uniform fleet).
         Measured: ``menge_circle(60)`` 21.2 -> 17.3 s, but ``mixed(60)`` (mixed speeds too)
         slower on 5 of 8 seeds (74.4 -> 78.0 s at most); off by default.
+    open_carrot_steps : float, units of max_speed * dt
+        Uniform fleets in the open plane or a convex workspace, without routes or a center region: a
+        robot heading for its (possibly offset) target whose straight step conflicts with no
+        neighbour (``open_carrot_gap_steps``, ``open_carrot_horizon_steps``) aims at most this far
+        ahead on the line to it (:mod:`bvcnav.navigation.open_carrot`),
+        not at the closest point of its cell to a goal metres away, which lies far along a
+        neighbour's edge (a slide 30-50 degrees off its line). 0: off (measured in
+        docs/liveness_square.md: sparse crowds gain, dense ones vary both ways).
+    open_carrot_gap_steps : float, units of max_speed * dt
+        Conflict distance of the open carrot's test: ``2 r_s + open_carrot_gap_steps * max_speed * dt`` (>= 0).
+    open_carrot_horizon_steps : float, steps
+        The open carrot is taken only when the straight step meets no neighbour (moving on at its last
+        step) within this many steps; otherwise the robot keeps its far target and slides along the
+        edge, the turn that avoids the neighbour (>= 0).
+    open_carrot_head_on_steps : int
+        Where the open carrot is on, the head-on rules (:mod:`bvcnav.navigation.head_on`) are too:
+        two robots in contact pressing on each other head on are flagged after this many stalled
+        steps, and a detour ends once the way ahead is open (``head_on_stall_steps`` and
+        ``detour_release`` in that scope only; robots keep their lines until contact, so contacts are
+        resolved by the rule instead of an early slide). 0: only the global head-on settings.
     """
 
     right_hand: bool = True
@@ -537,6 +557,11 @@ class DeadlockOptions:
     roundabout_max_slowdown: float = 1.0
     roundabout_mean_radius: bool = False
     roundabout_lanes: int = 2
+    # Open crowds: robots whose straight step is free aim a few steps ahead, not at the far goal (open_carrot.py).
+    open_carrot_steps: float = 0.0
+    open_carrot_gap_steps: float = 2.0
+    open_carrot_horizon_steps: float = 0.0
+    open_carrot_head_on_steps: int = 2
 
     def __post_init__(self):
         for f in fields(self):
@@ -641,6 +666,10 @@ class DeadlockOptions:
         _require(self, "head_on_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "roundabout_max_slowdown", _number, lambda v: v >= 0, "a number >= 0 (inf: off)")
         _require(self, "roundabout_lanes", _integer, lambda v: 1 <= v <= 8, "an integer in [1, 8]")
+        _require(self, "open_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0 (0: off)")
+        _require(self, "open_carrot_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "open_carrot_horizon_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "open_carrot_head_on_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
 
     @property
     def resolution(self) -> bool:
@@ -709,6 +738,13 @@ class Navigator:
             )
             router = Router(scenario, workspace=self.world.model, **kw)
         self.router = router
+        # the open carrot's scope (.open_carrot): uniform fleets without routes or a center region;
+        # there contacts are resolved by the head-on rules instead of an early slide (.head_on)
+        carrot = options.open_carrot_steps > 0 and self.router is None and scenario.center is None
+        self._open_carrot_on = carrot and not self._fleet_mixed
+        bundle = options.open_carrot_head_on_steps if self._open_carrot_on else 0
+        self._head_on_steps = options.head_on_stall_steps or bundle
+        self._detour_release = options.detour_release or bundle > 0
         n = scenario.n_robots
         self.goal_phase = np.ones(n, dtype=bool)
         self._nominal: np.ndarray | None = None  # cached center/goal targets, reset on a phase switch
@@ -1002,7 +1038,20 @@ class Navigator:
 
             free = np.all(out == self.nominal_targets(), axis=1) & ~self._reached
             out = own_carrot_targets(positions, out, free, self.options.fleet_carrot_steps * self._step_lengths)
+        elif self._open_carrot_on:
+            out = self._open_carrot(positions, out)
         return out
+
+    def _open_carrot(self, positions: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Robots whose straight step is free aim ``open_carrot_steps`` ahead (:mod:`.open_carrot`)."""
+        from .open_carrot import open_carrot_targets
+
+        sc, opt = self.scenario, self.options
+        step = sc.max_speed * sc.dt
+        rows = self._free_targets & ~self._reached & ~self._holding
+        clearance = 2 * sc.safety_radius + opt.open_carrot_gap_steps * step
+        reach, horizon = opt.open_carrot_steps * step, opt.open_carrot_horizon_steps
+        return open_carrot_targets(positions, out, rows, self.velocity, reach, clearance, horizon, step)
 
     def _targets(self, positions: np.ndarray) -> np.ndarray:
         nominal = self.nominal_targets()
@@ -1014,6 +1063,7 @@ class Navigator:
             self.detour_left, self.rotating, self.yield_left, self.step, self.last_progress,
             self.options.progress_window, self._reached, self._holding, self._aside,
         )  # fmt: skip
+        self._free_targets = free & ~yielding & ~detour  # the open carrot's robots (.open_carrot)
         offset = self._offset_targets(positions, nominal, free)
         if self._way_rows:
             way = ~np.isnan(self._way_target[:, 0]) & ~yielding
@@ -1298,10 +1348,10 @@ class Navigator:
             return
         # not with a center region: robots converge on it on purpose and jam there (measured on
         # circle(): 364 -> 495 steps with these rules, 563 with them in phase 2 only)
-        if (opt.head_on_stall_steps > 0 or opt.detour_release) and sc.center is None:
+        if (self._head_on_steps > 0 or self._detour_release) and sc.center is None:
             self._head_on_pass(after, nominal, flagged)
         trigger = flagged if opt.resolve_livelock else self.stuck
-        if opt.head_on_stall_steps > 0 and opt.resolve_livelock:
+        if self._head_on_steps > 0 and opt.resolve_livelock:
             trigger = trigger | self.stuck  # head-on pairs flagged early this step start now
         if not trigger.any():
             return
@@ -1351,14 +1401,14 @@ class Navigator:
         rs = sc.safety_radius if radii is None else float(np.min(radii))
         early, free = head_on_state(
             p, nominal, self.stall_count, self.detour_left, idle,
-            contact=2 * rs + opt.head_on_gap_steps * step, min_stall=opt.head_on_stall_steps, radii=radii,
+            contact=2 * rs + opt.head_on_gap_steps * step, min_stall=self._head_on_steps, radii=radii,
         )  # fmt: skip
-        if opt.head_on_stall_steps > 0 and early.any():
+        if self._head_on_steps > 0 and early.any():
             new = early & ~flagged
             self.deadlock_events += int(new.sum())
             self.ever_stuck |= early
             self.stall_count[early] = np.maximum(self.stall_count[early], opt.stall_steps)
-        if opt.detour_release:
+        if self._detour_release:
             done = free & ~idle & self.rotating & (self.detour_left > 0) & np.isnan(self.waypoint[:, 0])
             if done.any():
                 self.detour_left[done] = 0
