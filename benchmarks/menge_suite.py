@@ -92,23 +92,40 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def build_times(names, repeat: int) -> str:
-    """Median wall time of building each scene (validation builds its roadmap), s: the segment tests of
-    :func:`bvcnav.geometry.convex.segments_clear` in the numba kernel against the array form (one run)."""
-    from bvcnav.geometry import convex
+def _clear_route_caches() -> None:
     from bvcnav.navigation import routing
 
-    lines = ["| scene | obstacles | kernel (s, median) | array form (s) | ratio |", "|---|---|---|---|---|"]
+    routing._PLANS.clear()
+    routing._ROADMAPS.clear()
+
+
+def build_times(names, repeat: int) -> str:
+    """Median wall times of building each scene (validation builds its roadmaps) and then a
+    :class:`bvcnav.Simulator` on it (the navigator's router, other options: the same roadmaps), s;
+    the segment tests of :func:`bvcnav.geometry.convex.segments_clear` in the numba kernel against the
+    array form (one scene build)."""
+    from bvcnav import Simulator
+    from bvcnav.geometry import convex
+
+    Simulator(scenarios.MENGE_BUILTINS["menge_swap"](), "geometric")  # compile the kernels first
+    lines = [
+        "| scene | obstacles | scene (s, median) | + Simulator (s, median) | array form (s) | ratio |",
+        "|---|---|---|---|---|---|",
+    ]
     for name in names:
         gen = scenarios.MENGE_BUILTINS[name]
-        times = []
+        times, sims = [], []
         for _ in range(repeat):
-            routing._PLANS.clear()
+            _clear_route_caches()
             t0 = time.perf_counter()
             sc = gen()
-            times.append(time.perf_counter() - t0)
+            t1 = time.perf_counter()
+            Simulator(sc, "geometric")
+            times.append(t1 - t0)
+            sims.append(time.perf_counter() - t1)
         kernel, size = sorted(times)[len(times) // 2], convex._KERNEL_SIZE
-        routing._PLANS.clear()
+        sim = sorted(sims)[len(sims) // 2]
+        _clear_route_caches()
         convex._KERNEL_SIZE = 10**18  # the array form everywhere
         try:
             t0 = time.perf_counter()
@@ -117,7 +134,7 @@ def build_times(names, repeat: int) -> str:
         finally:
             convex._KERNEL_SIZE = size
         n_obs = len(sc.obstacles or ())
-        lines.append(f"| {name} | {n_obs} | {kernel:.2f} | {array:.1f} | {array / kernel:.0f}x |")
+        lines.append(f"| {name} | {n_obs} | {kernel:.2f} | {sim:.2f} | {array:.1f} | {array / kernel:.0f}x |")
     return "\n".join(lines)
 
 

@@ -33,6 +33,7 @@ so safety (module :mod:`bvcnav.workspace`) holds across the switch.
 
 from __future__ import annotations
 
+import hashlib
 import weakref
 
 import numpy as np
@@ -245,12 +246,49 @@ class Roadmap:
         return weights, region
 
 
-def build_roadmap(ws: Workspace, clearance: float) -> Roadmap:
-    """The static roadmap of a workspace (see the module docstring)."""
-    return Roadmap(ws, clearance)
+def _workspace_key(ws: Workspace) -> bytes:
+    """Digest of what a roadmap depends on: the margin, the regions and the obstacles (their vertices)."""
+    h = hashlib.sha1(np.float64(ws.margin).tobytes())
+    for group in (ws.regions, ws.obstacles):
+        h.update(np.int64(len(group)).tobytes())
+        for poly in group:
+            v = np.ascontiguousarray(poly, dtype=np.float64)
+            h.update(np.int64(len(v)).tobytes())
+            h.update(v.tobytes())
+    return h.digest()
 
 
-#: Plans per scenario (routes are read-only once planned; followers keep their own legs).
+#: Roadmaps by workspace content and clearance, while some router or plan holds them: a scenario's
+#: validation, the navigator's router (other options, same roadmaps) and a copy of the scenario with
+#: other goals (an unlabelled assignment) build each roadmap once.
+_ROADMAPS: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def build_roadmap(ws: Workspace, clearance: float, *, cache: bool = True) -> Roadmap:
+    """The static roadmap of a workspace (see the module docstring).
+
+    Parameters
+    ----------
+    ws : Workspace
+    clearance : float, m
+    cache : bool
+        Reuse the roadmap of a workspace with the same regions, obstacles and margin and the same
+        clearance while one is alive (its arrays are read-only); False: always build a new one.
+    """
+    if not cache:
+        return Roadmap(ws, clearance)
+    key = (_workspace_key(ws), float(clearance))
+    rm = _ROADMAPS.get(key)
+    if rm is None:
+        rm = Roadmap(ws, clearance)
+        for a in (rm.nodes, rm.weights, rm.leg_region):
+            a.flags.writeable = False  # shared by every router of the workspace
+        _ROADMAPS[key] = rm
+    return rm
+
+
+#: Plans per scenario (routes are read-only once planned; followers keep their own legs), with the
+#: roadmaps the planning built (kept alive for the scenario's other routers).
 _PLANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -378,14 +416,15 @@ class Router:
         cached = _PLANS.get(scenario) if ws is workspace_of(scenario) else None
         if cached is not None and cached[0] == key:
             # planned already (validation builds a router for every accepted scenario)
-            _, self.clearance_used, self.roadmap, self.routes, self.leg_regions = cached
+            _, self.clearance_used, self.roadmap, self.routes, self.leg_regions, _ = cached
         else:
             starts, goals = np.asarray(scenario.starts), np.asarray(scenario.goals)
             finest = None  # shortest route lengths on the narrowest roadmap, m
             slack = self.detour_slack_rs * max(rs, 0.1)
+            built: dict[float, Roadmap] = {}  # each clearance's roadmap, built once (the narrowest twice before)
             for k in range(5):
                 self.clearance_used = self.clearance / 4**k
-                self.roadmap = build_roadmap(ws, self.clearance_used)
+                self.roadmap = self._roadmap(built, self.clearance_used)
                 try:
                     lengths, turns = self._shortest_lengths(starts, goals)
                 except NoRouteError:
@@ -394,7 +433,7 @@ class Router:
                     continue
                 if k < 4 and self.detour_slack_rs < np.inf:
                     if finest is None:
-                        finest = self._narrowest_lengths(ws, starts, goals)
+                        finest = self._narrowest_lengths(built, starts, goals)
                     # Rounding a corner of turn theta ``dc`` closer shortens a route by at most
                     # ``2 dc tan(theta / 2)``: that much per corner is the same way, only tighter (a maze's
                     # 260 m routes of 50 corners), more than that plus the slack is a gap this clearance closes.
@@ -404,7 +443,7 @@ class Router:
                 self.routes, self.leg_regions = self._plan(starts, goals)
                 break
             if ws is workspace_of(scenario):
-                _PLANS[scenario] = (key, self.clearance_used, self.roadmap, self.routes, self.leg_regions)
+                _PLANS[scenario] = (key, self.clearance_used, self.roadmap, self.routes, self.leg_regions, built)
         n = scenario.n_robots
         self.leg = np.zeros(n, dtype=np.int64)
         self._tables()
@@ -432,10 +471,16 @@ class Router:
                 turns[i] = float(2 * np.tan(np.minimum(theta, 2 * np.pi / 3) / 2).sum())
         return lengths, turns
 
-    def _narrowest_lengths(self, ws: Workspace, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def _roadmap(self, built: dict, clearance: float) -> Roadmap:
+        """The roadmap of ``clearance``, from ``built`` (clearance -> Roadmap, filled in) or new."""
+        if clearance not in built:
+            built[clearance] = build_roadmap(self.ws, clearance)
+        return built[clearance]
+
+    def _narrowest_lengths(self, built: dict, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Shortest route lengths on the roadmap of the smallest clearance tried, ``clearance / 256``, m."""
         keep = self.roadmap
-        self.roadmap = build_roadmap(ws, self.clearance / 4**4)
+        self.roadmap = self._roadmap(built, self.clearance / 4**4)
         try:
             return self._shortest_lengths(starts, goals)[0]
         finally:
