@@ -81,9 +81,4 @@ def route_hold(rule) -> np.ndarray:
     (N,) bool array (new)
         ``rule.holding`` less the staging robots whose staging point is out of sight.
     """
-    hold = np.array(rule.holding, dtype=bool, copy=True)
-    rows = np.flatnonzero(rule.staging)
-    if len(rows):
-        stage = rule._stage[rule.admitted[rows], (1 - rule.direction[rows]) // 2]
-        hold[rows[~rule._in_sight(rows, stage)]] = False
-    return hold
+    return np.asarray(rule.holding, dtype=bool) & ~(rule.staging & ~rule.staging_in_sight)

@@ -759,6 +759,22 @@ class PassageRule:
         staging &= last - self._robot_active <= self.patience
         return (waiting & live) | staging
 
+    def staging_points(self, rows) -> np.ndarray:
+        """(R, 2) the staging point of each admitted robot of ``rows (R,)``: on its passage's axis, before
+        the mouth on the side it enters from, m."""
+        rows = np.asarray(rows, dtype=np.int64)
+        return self._stage[self.admitted[rows], (1 - self.direction[rows]) // 2]
+
+    @property
+    def staging_in_sight(self) -> np.ndarray:
+        """(N,) bool, staging robots (:attr:`staging`) whose staging point they see: the segment to it
+        lies in the free space, as of the last :meth:`update`."""
+        out = np.zeros(len(self.admitted), dtype=bool)
+        rows = np.flatnonzero(self.staging)
+        if len(rows):
+            out[rows] = self._in_sight(rows, self.staging_points(rows))
+        return out
+
     def targets(self, targets: np.ndarray) -> np.ndarray:
         """(N, 2) ``targets`` with waiting robots sent to their parking slots and admitted robots not yet
         staged (queue mode) to the staging point on the passage axis, m."""
@@ -768,14 +784,11 @@ class PassageRule:
             return targets
         out = np.array(targets, dtype=float, copy=True)
         out[w] = self.slot[w]
-        if g.any():
-            rows = np.flatnonzero(g)
-            stage = self._stage[self.admitted[rows], (1 - self.direction[rows]) // 2]
-            # a staging point hidden behind an obstacle corner would hold the robot at the corner
-            # (a target it can never reach, while counted as waiting on purpose): until the point is
-            # in sight the robot follows its route, which leads round the corner
-            seen = self._in_sight(rows, stage)
-            out[rows[seen]] = stage[seen]
+        # a staging point hidden behind an obstacle corner would hold the robot at the corner
+        # (a target it can never reach, while counted as waiting on purpose): until the point is
+        # in sight the robot follows its route, which leads round the corner
+        rows = np.flatnonzero(self.staging_in_sight)
+        out[rows] = self.staging_points(rows)
         return out
 
     def _in_sight(self, rows: np.ndarray, points: np.ndarray, samples: int = 16) -> np.ndarray:
