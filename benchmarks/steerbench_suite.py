@@ -26,9 +26,6 @@ collision and no violation.
 
 from __future__ import annotations
 
-import argparse
-import multiprocessing as mp
-import platform
 import sys
 import time
 from pathlib import Path
@@ -36,14 +33,20 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bvcnav import simulate
+from _port_suite import (
+    BVC_CONTROLLERS,
+    MENGE_ORCA,
+    common_arguments,
+    jobs_of,
+    report,
+    run_jobs,
+    scenario_of,
+    simulate_row,
+)
 from bvcnav.scenarios import STEERBENCH_BUILTINS
 from bvcnav.scenarios.steerbench import SEEDED
-from liveness_suite import NO_RESOLUTION
 
-CONTROLLERS = ("geometric", "mpc", "ilqr")
-#: Menge's ORCA agent profile of the SteerBench scenes (``tauObst`` 0.1 s in doorwayTwoway).
-MENGE_ORCA = dict(neighbor_dist=5.0, max_neighbors=10, time_horizon=3.0, time_horizon_obst=0.15)
+CONTROLLERS = BVC_CONTROLLERS
 
 
 def orca_options(name: str) -> dict:
@@ -124,98 +127,29 @@ def menge_orca_run(sc, opts: dict) -> dict:
 
 def run_one(job) -> dict:
     name, seed, controller = job
-    sc = STEERBENCH_BUILTINS[name](seed=seed) if seed is not None else STEERBENCH_BUILTINS[name]()
+    sc = scenario_of(STEERBENCH_BUILTINS, name, seed)
+    if controller != "orca_menge":
+        return simulate_row(sc, name, seed, controller, orca_options(name))
     t0 = time.perf_counter()
-    if controller == "orca_menge":
-        out = menge_orca_run(sc, orca_options(name))
-        return {
-            "name": name,
-            "seed": seed,
-            "controller": controller,
-            "n": sc.n_robots,
-            **out,
-            "collisions": -1,
-            "violations": -1,
-            "wall_s": time.perf_counter() - t0,
-        }
-    if controller == "orca":
-        res = simulate(sc, controller="orca", deadlock=NO_RESOLUTION, **orca_options(name))
-    else:
-        res = simulate(sc, controller=controller)
-    m = res.metrics
-    return {
-        "name": name,
-        "seed": seed,
-        "controller": controller,
-        "n": sc.n_robots,
-        "success": bool(m["success"]),
-        "reached": int(m["reached"]),
-        "makespan": m["makespan_s"],
-        "min_normalised": float(m["min_normalised_distance"]),
-        "collisions": int(m["collisions"]),
-        "violations": int(m["workspace_violations"]),
-        "wall_s": time.perf_counter() - t0,
+    out = menge_orca_run(sc, orca_options(name))
+    wall = time.perf_counter() - t0
+    # collisions and violations are not measured for Menge's ORCA run (-1)
+    return {"name": name, "seed": seed, "controller": controller, "n": sc.n_robots, **out} | {
+        "collisions": -1,
+        "violations": -1,
+        "wall_s": wall,
     }
 
 
-def _f(x, fmt="{:.2f}") -> str:
-    return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else fmt.format(x)
-
-
-def _ratio(r: dict, o: dict | None):
-    if r["controller"].startswith("orca") or not (o and o["success"] and r["success"]):
-        return None
-    return r["makespan"] / o["makespan"]
-
-
-def markdown(rows: list[dict]) -> str:
-    orca = {(r["name"], r["seed"]): r for r in rows if r["controller"] == "orca"}
-    menge = {(r["name"], r["seed"]): r for r in rows if r["controller"] == "orca_menge"}
-    head = (
-        "| scene | seed | N | controller | success | makespan s | makespan / ORCA (Menge) | makespan / ORCA (routes) "
-        "| min d / (r_i + r_j) | collisions | workspace violations | wall s |"
-    )
-    lines = [head, "|" + "---|" * (head.count("|") - 1)]
-    order = {c: k for k, c in enumerate((*CONTROLLERS, "orca", "orca_menge"))}
-    for r in sorted(rows, key=lambda r: (r["name"], r["seed"], order.get(r["controller"], 9))):
-        key = (r["name"], r["seed"])
-        ok = "yes" if r["success"] else f"NO {r['reached']}/{r['n']}"
-        unmeasured = r["collisions"] < 0
-        seed = "-" if r["seed"] is None else r["seed"]
-        lines.append(
-            f"| {r['name'].removeprefix('steerbench_')} | {seed} | {r['n']} | {r['controller']} | {ok} "
-            f"| {_f(r['makespan'], '{:.1f}')} | {_f(_ratio(r, menge.get(key)))} | {_f(_ratio(r, orca.get(key)))} "
-            f"| {_f(r['min_normalised'], '{:.3f}')} | {'-' if unmeasured else r['collisions']} "
-            f"| {'-' if unmeasured else r['violations']} | {r['wall_s']:.1f} |"
-        )
-    return "\n".join(lines)
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--only", nargs="+", choices=sorted(STEERBENCH_BUILTINS), help="scenes to run")
-    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="seeds of the displaced starts")
+    ap = common_arguments(__doc__, STEERBENCH_BUILTINS, CONTROLLERS)
     ap.add_argument("--no-orca", action="store_true", help="skip the ORCA runs")
-    ap.add_argument("--workers", type=int, default=1, help="worker processes (at most 2)")
     args = ap.parse_args(argv)
-    names = args.only or list(STEERBENCH_BUILTINS)
     labels = list(args.controllers) + ([] if args.no_orca else ["orca", "orca_menge"])
-    seeds_of = {name: args.seeds if name in SEEDED else [None] for name in names}  # fixed scenes run once
-    jobs = [(name, seed, c) for name in names for seed in seeds_of[name] for c in labels]
     t0 = time.perf_counter()
-    if args.workers <= 1:
-        rows = [run_one(j) for j in jobs]
-    else:
-        with mp.get_context("fork").Pool(min(args.workers, 2)) as pool:
-            rows = pool.map(run_one, jobs, chunksize=1)
-    print(markdown(rows))
-    print(
-        f"\nwall {time.perf_counter() - t0:.0f} s, {platform.processor() or platform.machine()}, "
-        f"{mp.cpu_count()} cores, Python {sys.version.split()[0]}"
-    )
-    bvc = [r for r in rows if not r["controller"].startswith("orca")]
-    return 0 if all(r["success"] and r["collisions"] == 0 and r["violations"] == 0 for r in bvc) else 1
+    rows = run_jobs(run_one, jobs_of(args.only or list(STEERBENCH_BUILTINS), SEEDED, args.seeds, labels), args.workers)
+    baselines = {"orca_menge": "ORCA (Menge)", "orca": "ORCA (routes)"}
+    return report(rows, t0, baselines, (*CONTROLLERS, "orca", "orca_menge"), prefix="steerbench_")
 
 
 if __name__ == "__main__":
