@@ -3,9 +3,9 @@
 A suite is a list of jobs ``(scene name, seed or None, controller label)``; each job runs to a row
 (a dict with ``name``, ``seed``, ``controller``, ``n``, ``success``, ``reached``, ``makespan`` (s or
 None), ``min_normalised`` (min over the run of ``d_ij / (r_i + r_j)``), ``collisions`` and
-``violations`` (-1: not measured), ``wall_s``). This module runs the jobs (serially or in at most
-two forked workers), turns rows into one markdown table with a makespan ratio column per baseline,
-and gives the suites' exit status.
+``violations`` (-1: not measured), ``wall_s``; ``error`` when an ORCA run stopped). This module
+runs the jobs (serially or in at most two forked workers), turns rows into one markdown table with
+a makespan ratio column per baseline, and gives the suites' exit status.
 
 The ORCA baseline of both suites uses Menge's own ORCA agent parameters (every core example,
 ``examples/core/*/*S.xml``: ``neighbor_dist`` 5 m, ``max_neighbors`` 10, ``<ORCA tau="3.0"
@@ -57,7 +57,23 @@ def simulate_row(sc, name: str, seed, controller: str, orca: dict) -> dict:
     """Run ``sc`` with ``controller`` (``"orca"``: RVO2 with ``orca`` parameters, navigation rules off)."""
     t0 = time.perf_counter()
     if controller == "orca":
-        res = simulate(sc, controller="orca", deadlock=NO_RESOLUTION, **orca)
+        try:
+            res = simulate(sc, controller="orca", deadlock=NO_RESOLUTION, **orca)
+        except ValueError as exc:  # ORCA pushed a robot off the free space: the simulator refused a new goal
+            return {
+                "name": name,
+                "seed": seed,
+                "controller": controller,
+                "n": sc.n_robots,
+                "success": False,
+                "reached": 0,
+                "makespan": None,
+                "min_normalised": float("nan"),
+                "collisions": -1,
+                "violations": -1,
+                "wall_s": time.perf_counter() - t0,
+                "error": str(exc),
+            }
     else:
         res = simulate(sc, controller=controller)
     m = res.metrics
@@ -143,6 +159,9 @@ def machine() -> str:
 def report(rows: list[dict], t0: float, baselines: dict[str, str], order: Sequence[str], prefix: str = "") -> int:
     """Print the table and the footer; 0 when every BVC run arrived with no collision and no violation, else 1."""
     print(markdown(rows, baselines, order, prefix))
+    for r in rows:
+        if "error" in r:
+            print(f"\n{r['name']} seed {r['seed']} {r['controller']}: stopped: {r['error']}")
     print(f"\nwall {time.perf_counter() - t0:.0f} s, {machine()}")
     bvc = [r for r in rows if not r["controller"].startswith("orca")]
     return 0 if all(r["success"] and r["collisions"] == 0 and r["violations"] == 0 for r in bvc) else 1

@@ -7,6 +7,7 @@ Usage::
     python benchmarks/menge_suite.py --seeds 0 1 2       # seeded scenes (swap, concave) over seeds
     python benchmarks/menge_suite.py --only menge_maze --controllers geometric orca   # slow: not in the default set
     python benchmarks/menge_suite.py --build-times --repeat 3   # scene + roadmap build, numba kernel vs array form
+    python benchmarks/menge_suite.py --build-times --no-array   # the same without the array form (minutes of it)
 
 Each scene runs with the geometric, MPC and iLQR BVC controllers (default
 :class:`bvcnav.DeadlockOptions`) and with ORCA (RVO2's C++ core through
@@ -60,11 +61,11 @@ def _clear_route_caches() -> None:
     routing._ROADMAPS.clear()
 
 
-def build_times(names, repeat: int) -> str:
+def build_times(names, repeat: int, array: bool = True) -> str:
     """Median wall times of building each scene (validation builds its roadmaps) and then a
     :class:`bvcnav.Simulator` on it (the navigator's router, other options: the same roadmaps), s;
     the segment tests of :func:`bvcnav.geometry.convex.segments_clear` in the numba kernel against the
-    array form (one scene build)."""
+    array form (one scene build; ``array=False``: not timed, ``-``)."""
     from bvcnav import Simulator
     from bvcnav.geometry import convex
 
@@ -86,16 +87,19 @@ def build_times(names, repeat: int) -> str:
             sims.append(time.perf_counter() - t1)
         kernel, size = sorted(times)[len(times) // 2], convex._KERNEL_SIZE
         sim = sorted(sims)[len(sims) // 2]
+        n_obs = len(sc.obstacles or ())
+        if not array:
+            lines.append(f"| {name} | {n_obs} | {kernel:.2f} | {sim:.2f} | - | - |")
+            continue
         _clear_route_caches()
         convex._KERNEL_SIZE = 10**18  # the array form everywhere
         try:
             t0 = time.perf_counter()
             gen()
-            array = time.perf_counter() - t0
+            dense = time.perf_counter() - t0
         finally:
             convex._KERNEL_SIZE = size
-        n_obs = len(sc.obstacles or ())
-        lines.append(f"| {name} | {n_obs} | {kernel:.2f} | {sim:.2f} | {array:.1f} | {array / kernel:.0f}x |")
+        lines.append(f"| {name} | {n_obs} | {kernel:.2f} | {sim:.2f} | {dense:.1f} | {dense / kernel:.0f}x |")
     return "\n".join(lines)
 
 
@@ -104,9 +108,11 @@ def main(argv=None) -> int:
     ap.set_defaults(controllers=list(CONTROLLERS))
     ap.add_argument("--build-times", action="store_true", help="only time building the scenes (see build_times)")
     ap.add_argument("--repeat", type=int, default=3, help="builds per scene for --build-times")
+    ap.add_argument("--no-array", action="store_true", help="--build-times without the (slow) array form")
     args = ap.parse_args(argv)
     if args.build_times:
-        print(build_times(args.only or ["menge_maze", "menge_stadium", "menge_bottleneck"], args.repeat))
+        names = args.only or ["menge_maze", "menge_stadium", "menge_bottleneck"]
+        print(build_times(names, args.repeat, array=not args.no_array))
         print(f"\n{machine()}")
         return 0
     names = args.only or [k for k in scenarios.MENGE_BUILTINS if k not in SLOW]
