@@ -15,7 +15,9 @@ Each scene runs with the geometric, MPC and iLQR BVC controllers (default
 workspace boundary as walls, deadlock resolution off, so it is plain ORCA
 following the same roadmap waypoints) with Menge's own ORCA parameters of these
 examples (``neighbor_dist`` 5 m, ``max_neighbors`` 10, ``tau`` 3 s, ``tauObst``
-0.15 s; ``_port_suite.MENGE_ORCA``). Columns: success (every robot arrived
+0.15 s; ``_port_suite.MENGE_ORCA``), keeping its CAPT goal slots as Menge's
+agents keep their goals (the BVC runs swap goals between stuck robots,
+:class:`bvcnav.missions.GoalSwapMission`). Columns: success (every robot arrived
 within the time limit), makespan (s), makespan / ORCA's on the same scene and
 seed, min over pairs of ``d_ij / (r_i + r_j)`` (>= 1 is collision-free),
 collisions, workspace violations (steps with a disc centre outside the eroded
@@ -27,6 +29,8 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _port_suite import (
@@ -51,7 +55,12 @@ SLOW = {"menge_maze"}
 
 def run_one(job) -> dict:
     name, seed, controller = job
-    return simulate_row(scenario_of(scenarios.MENGE_BUILTINS, name, seed), name, seed, controller, MENGE_ORCA)
+    sc = scenario_of(scenarios.MENGE_BUILTINS, name, seed)
+    if controller == "orca" and sc.assignment == "unlabelled":
+        # Menge's agents keep their goals: ORCA keeps the CAPT slots (no goal swaps between stuck robots,
+        # which also fail once ORCA has pushed a robot off the free space: no route from there)
+        sc = sc.replace(group=np.full(sc.n_robots, -1))
+    return simulate_row(sc, name, seed, controller, MENGE_ORCA)
 
 
 def _clear_route_caches() -> None:
