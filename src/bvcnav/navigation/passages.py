@@ -161,9 +161,19 @@ def find_passages(obstacles, margin: float, width: float, walls=None) -> list[Pa
     if walls is not None:
         poly = np.asarray(walls, dtype=float)
         obs += [np.array([poly[k], poly[(k + 1) % len(poly)]]) for k in range(len(poly))]
-    out = []
+    out: list[Passage] = []
+    if not n_obs:
+        return out
+    # The gap between two polygons is at least the gap between their bounding boxes: pairs whose boxes
+    # are one lane plus both margins apart (and a micrometre, for rounding) need no exact distance.
+    lo = np.array([o.min(axis=0) for o in obs])
+    hi = np.array([o.max(axis=0) for o in obs])
+    box_gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo[None] - hi[:, None], lo[:, None] - hi[None])), axis=2)
+    near = box_gap < 2 * margin + width + 1e-6
     for i in range(n_obs):
         for j in range(i + 1, len(obs)):
+            if not near[i, j]:
+                continue
             w, a, b = _polygon_gap(obs[i], obs[j])
             if not (w > 2 * margin and w - 2 * margin < width):
                 continue
