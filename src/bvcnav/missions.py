@@ -245,12 +245,15 @@ class GoalSwapMission(Mission):
                 if swapped < now - 1e-12:
                     goals[[int(i), j]] = goals[[j, int(i)]]
                     changed.update((int(i), j))
-                    self.swaps += 1
                     break
         if changed:
             rows = np.array(sorted(changed))
             self._last_swap[rows] = sim.step_count
-            sim.set_goals(goals[rows], robots=rows)
+            try:
+                sim.set_goals(goals[rows], robots=rows)
+            except ValueError:  # a robot a baseline pushed off the free space has no route from there: no swap
+                return
+            self.swaps += len(rows) // 2
 
     def metrics(self, sim: Simulator) -> dict:
         return {"goal_swaps": int(self.swaps)}
