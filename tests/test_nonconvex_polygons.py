@@ -141,3 +141,16 @@ def test_random_star_workspaces_keep_robots_inside_their_cells(radii, seed, cont
             cell = Polygon(cells.cell(i)).buffer(1e-7)
             assert cell.contains(Point(after[i]))
         assert shapely.contains_xy(room, after[:, 0], after[:, 1]).all()
+
+
+def test_the_t_hall_example_crosses_with_every_disc_inside_the_hall():
+    from pathlib import Path
+
+    from bvcnav.scenarios.loader import load_scenario
+
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "t_hall.toml")
+    hall = Polygon([[-8, 0], [-1.5, 0], [-1.5, -8], [1.5, -8], [1.5, 0], [8, 0], [8, 3], [-8, 3]])
+    result = simulate(sc, "geometric")
+    assert result.metrics["success"] and result.metrics["collisions"] == 0
+    pts = result.positions.reshape(-1, 2)
+    assert shapely.contains_xy(hall.buffer(-0.2 + 1e-7), pts[:, 0], pts[:, 1]).all()  # erode = true: whole discs
