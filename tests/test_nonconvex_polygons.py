@@ -154,3 +154,75 @@ def test_the_t_hall_example_crosses_with_every_disc_inside_the_hall():
     assert result.metrics["success"] and result.metrics["collisions"] == 0
     pts = result.positions.reshape(-1, 2)
     assert shapely.contains_xy(hall.buffer(-0.2 + 1e-7), pts[:, 0], pts[:, 1]).all()  # erode = true: whole discs
+
+
+COMB = (
+    [[0.0, 0.0], [0.03, 0.0], [0.03, 0.02]]
+    + [
+        p
+        for k in range(15)
+        for p in ([0.03 - 0.002 * k, 0.02], [0.03 - 0.002 * k - 0.001, 0.03], [0.03 - 0.002 * (k + 1), 0.02])
+    ]
+    + [[0.0, 0.02]]
+)
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (5e5, 4.2e6)])
+def test_pieces_keep_every_tooth_at_utm_coordinates(offset):
+    """Slivers are judged by their area in a local frame: at 4e6 m the absolute one rounds to 1e-3 m^2."""
+    comb = np.array(COMB) + offset
+    pieces = obstacle_pieces(comb)
+    local = [p - comb[0] for p in pieces]
+    oracle = Polygon(comb - comb[0])
+    assert sum(Polygon(p).area for p in local) == pytest.approx(oracle.area, rel=1e-6)
+    tips = np.array([[0.03 - 0.002 * k - 0.001, 0.029] for k in range(15)])  # inside each tooth, near its tip
+    covered = np.zeros(len(tips), dtype=bool)
+    for p in local:
+        covered |= shapely.contains_xy(Polygon(p).buffer(1e-9), tips[:, 0], tips[:, 1])
+    assert covered.all()
+
+
+def test_replace_starts_again_from_the_users_polygons():
+    sc = Scenario(name="l", starts=[[9, 1]], goals=[[1, 9]], workspace=L_HALL, safety_radius=0.2)
+    with pytest.raises(ScenarioError, match=r"^robots\[0\]\.goal: \[5\.0, 5\.0\] is outside the workspace polygon$"):
+        sc.replace(goals=[[5.0, 5.0]], obstacles=[[[1, 1], [1.5, 1], [1.5, 1.5]]])  # the L's wall stays
+    square = sc.replace(workspace=[[0, 0], [10, 0], [10, 10], [0, 10]], goals=[[5.0, 5.0]])
+    assert square.obstacles is None  # no pocket of the L left behind
+    moved = sc.replace(starts=[[8, 1]])
+    assert len(moved.obstacles) == len(sc.obstacles) and np.array_equal(moved.workspace, sc.workspace)
+
+
+ROOM_WITH_NOTCH = [[0, 0], [6, 0], [6, 6], [5, 6], [5, 4], [3, 4], [3, 2], [1, 2], [1, 6], [0, 6]]
+
+
+def test_a_point_on_the_seam_of_two_pieces_is_refused():
+    """A seam between pieces is in no piece's interior, yet outside the room / inside the obstacle."""
+    with pytest.raises(ScenarioError, match=r"^robots\[0\]\.start: \[2\.0, 4\.0\] is outside the workspace polygon$"):
+        Scenario(
+            name="seam", starts=[[2.0, 4.0], [0.5, 0.5]], goals=[[2.0, 4.0], [5.5, 0.5]], workspace=ROOM_WITH_NOTCH
+        )
+    u = [[1, 1], [5, 1], [5, 5], [4, 5], [4, 3], [2, 3], [2, 5], [1, 5]]
+    with pytest.raises(ScenarioError, match=r"^robots\[0\]\.start: inside obstacles\[0\]$"):
+        Scenario(
+            name="seam",
+            starts=[[1.5, 3.0], [0.5, 0.5]],
+            goals=[[1.5, 3.0], [5.5, 0.5]],
+            workspace=[[0, 0], [6, 0], [6, 6], [0, 6]],
+            obstacles=[u],
+            erode=False,
+        )
+    # on the room's own boundary is inside (as for a convex polygon)
+    sc = Scenario(name="edge", starts=[[0.0, 3.0]], goals=[[0.5, 5.5]], workspace=ROOM_WITH_NOTCH)
+    assert simulate(sc, "geometric").metrics["success"]
+
+
+def test_validating_a_long_boundary_is_fast_and_small():
+    """Edge pairs are tested in blocks after a bounding-box filter, not all m^2 at once."""
+    import tracemalloc
+
+    poly = star_polygon(list(3 + np.sin(np.arange(4000) * 0.37)))
+    tracemalloc.start()
+    as_simple_polygon(poly)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 100e6  # bytes; all pairs at once took about 1 GB

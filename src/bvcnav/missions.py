@@ -243,17 +243,16 @@ class GoalSwapMission(Mission):
                 now = np.sum((p[i] - goals[i]) ** 2) + np.sum((p[j] - goals[j]) ** 2)
                 swapped = np.sum((p[i] - goals[j]) ** 2) + np.sum((p[j] - goals[i]) ** 2)
                 if swapped < now - 1e-12:
-                    goals[[int(i), j]] = goals[[j, int(i)]]
-                    changed.update((int(i), j))
+                    pair = np.array([int(i), j])
+                    changed.update(pair.tolist())
+                    self._last_swap[pair] = sim.step_count  # swapped or not: not planned again at once
+                    try:
+                        sim.set_goals(goals[pair[::-1]], robots=pair)
+                    except ValueError:  # a robot a baseline pushed off the free space has no route from there
+                        break
+                    goals[pair] = goals[pair[::-1]]
+                    self.swaps += 1
                     break
-        if changed:
-            rows = np.array(sorted(changed))
-            self._last_swap[rows] = sim.step_count
-            try:
-                sim.set_goals(goals[rows], robots=rows)
-            except ValueError:  # a robot a baseline pushed off the free space has no route from there: no swap
-                return
-            self.swaps += len(rows) // 2
 
     def metrics(self, sim: Simulator) -> dict:
         return {"goal_swaps": int(self.swaps)}

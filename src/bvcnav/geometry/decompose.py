@@ -109,7 +109,8 @@ def _slab_pieces(loops, min_area: float) -> list[np.ndarray]:
     out = []
     for p in pieces:
         if len(p) >= 3:
-            x, y = p[:, 0], p[:, 1]
+            q = p - p[0]  # area in a local frame: at UTM-size coordinates the absolute one rounds to 1e-3 m^2
+            x, y = q[:, 0], q[:, 1]
             if 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) > min_area:
                 out.append(p)
     return out

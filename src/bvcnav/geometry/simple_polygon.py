@@ -23,7 +23,7 @@ from scipy.spatial import ConvexHull
 from .decompose import convex_pieces
 from .polygon import NotConvexError, as_convex_polygon, vertex_tolerance
 
-__all__ = ["as_simple_polygon", "hull_and_pockets", "obstacle_pieces"]
+__all__ = ["as_simple_polygon", "hull_and_pockets", "obstacle_pieces", "point_locations"]
 
 
 def as_simple_polygon(vertices, name: str = "polygon") -> np.ndarray:
@@ -64,10 +64,30 @@ def as_simple_polygon(vertices, name: str = "polygon") -> np.ndarray:
     a = v
     b = np.roll(v, -1, axis=0)
     m = len(v)
-    # Every pair of edges that do not share a vertex must not meet (orientation signs, with tol).
-    i, j = np.triu_indices(m, k=2)
-    pair = ~((i == 0) & (j == m - 1))  # the last edge and the first share vertex 0
-    i, j = i[pair], j[pair]
+    lo, hi = np.minimum(a, b) - tol, np.maximum(a, b) + tol
+    block = max(1, 2_000_000 // m)  # (block, m) candidate masks: bounded memory for long boundaries
+    for start in range(0, m, block):
+        rows = np.arange(start, min(start + block, m))
+        # candidate pairs: edges that share no vertex and whose bounding boxes overlap
+        cand = (rows[:, None] + 2 <= np.arange(m)[None, :]) & ~((rows[:, None] == 0) & (np.arange(m)[None, :] == m - 1))
+        cand &= np.all((lo[rows, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[rows, None, :]), axis=2)
+        ii, j = np.nonzero(cand)
+        i = rows[ii]
+        hit = _edges_meet(a, b, i, j, tol)
+        if hit.any():
+            k = int(np.flatnonzero(hit)[0])
+            raise ValueError(f"{name}: polygon is not simple (its edges {int(i[k])} and {int(j[k])} cross or touch)")
+    qa, qb = a - a[0], b - a[0]  # orientation in a local frame (exact enough at UTM-size coordinates)
+    area2 = float(np.sum(qa[:, 0] * qb[:, 1] - qb[:, 0] * qa[:, 1]))
+    if area2 < 0:
+        v = np.roll(v[::-1], 1, axis=0)  # counter-clockwise, the same first vertex
+    v = np.ascontiguousarray(v)
+    v.setflags(write=False)
+    return v
+
+
+def _edges_meet(a: np.ndarray, b: np.ndarray, i: np.ndarray, j: np.ndarray, tol: float) -> np.ndarray:
+    """(K,) bool: segments ``a[i] b[i]`` and ``a[j] b[j]`` meet (orientation signs, ``tol`` m slack)."""
 
     def side(p, q, r):
         cross = (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
@@ -79,22 +99,14 @@ def as_simple_polygon(vertices, name: str = "polygon") -> np.ndarray:
     d3 = side(a[j], b[j], a[i])
     d4 = side(a[j], b[j], b[i])
     meet = (d1 * d2 <= 0) & (d3 * d4 <= 0)
-    # Collinear pairs meet only if their extents overlap (the sign test alone accepts any collinear pair).
+    # collinear pairs meet only if their extents overlap (the sign test alone accepts any collinear pair)
     collinear = (d1 == 0) & (d2 == 0)
     if collinear.any():
         lo_i, hi_i = np.minimum(a[i], b[i]), np.maximum(a[i], b[i])
         lo_j, hi_j = np.minimum(a[j], b[j]), np.maximum(a[j], b[j])
         overlap = np.all((lo_i <= hi_j + tol) & (lo_j <= hi_i + tol), axis=1)
         meet &= ~collinear | overlap
-    if meet.any():
-        k = int(np.flatnonzero(meet)[0])
-        raise ValueError(f"{name}: polygon is not simple (its edges {int(i[k])} and {int(j[k])} cross or touch)")
-    area2 = float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
-    if area2 < 0:
-        v = np.roll(v[::-1], 1, axis=0)  # counter-clockwise, the same first vertex
-    v = np.ascontiguousarray(v)
-    v.setflags(write=False)
-    return v
+    return meet
 
 
 def hull_and_pockets(vertices, name: str = "workspace.polygon") -> tuple[np.ndarray, list[np.ndarray]]:
@@ -124,7 +136,7 @@ def hull_and_pockets(vertices, name: str = "workspace.polygon") -> tuple[np.ndar
     hull = as_convex_polygon(poly[ConvexHull(poly).vertices], name)
     if len(hull) == len(poly):
         return hull, []
-    return hull, [as_convex_polygon(p, name) for p in convex_pieces([hull, poly])]
+    return hull, _convex_or_nothing(convex_pieces([hull, poly]), name)
 
 
 def obstacle_pieces(vertices, name: str = "obstacles[0].polygon") -> list[np.ndarray]:
@@ -150,4 +162,53 @@ def obstacle_pieces(vertices, name: str = "obstacles[0].polygon") -> list[np.nda
     try:
         return [as_convex_polygon(poly, name)]
     except NotConvexError:
-        return [as_convex_polygon(p, name) for p in convex_pieces([poly])]
+        return _convex_or_nothing(convex_pieces([poly]), name)
+
+
+def _convex_or_nothing(pieces: list[np.ndarray], name: str) -> list[np.ndarray]:
+    """The pieces as validated convex polygons; slivers thinner than the coordinate resolution are dropped."""
+    out = []
+    for p in pieces:
+        try:
+            out.append(as_convex_polygon(p, name))
+        except ValueError as exc:  # only "fewer than 3 distinct vertices" / "zero area" slivers reach here
+            if "zero area" not in str(exc) and "distinct vertices" not in str(exc):
+                raise
+    return out
+
+
+def point_locations(points, polygon, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where points lie relative to a simple polygon: (strictly inside, on the boundary within ``tol``).
+
+    Parameters
+    ----------
+    points : (N, 2) array_like, m
+    polygon : (M, 2) array_like, m
+        A simple polygon (either orientation).
+    tol : float, m
+        Points within ``tol`` of an edge are on the boundary (and not inside).
+
+    Returns
+    -------
+    inside, on_boundary : (N,) bool arrays
+        Even-odd crossing test (exact for points off the boundary), and the boundary band.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    a = np.asarray(polygon, dtype=float).reshape(-1, 2)
+    b = np.roll(a, -1, axis=0)
+    inside = np.zeros(len(p), dtype=bool)
+    near = np.zeros(len(p), dtype=bool)
+    block = max(1, 2_000_000 // max(len(a), 1))  # bounded (block, M) temporaries
+    e = b - a
+    ee = np.maximum(np.einsum("ij,ij->i", e, e), np.finfo(float).tiny)
+    for lo in range(0, len(p), block):
+        q = p[lo : lo + block, None, :]
+        t = np.clip(np.einsum("nmj,mj->nm", q - a, e) / ee, 0.0, 1.0)
+        d = np.hypot(*(q - (a + t[..., None] * e)).transpose(2, 0, 1))
+        near[lo : lo + block] = (d <= tol).any(axis=1)
+        y, x = q[..., 1], q[..., 0]
+        straddle = (a[:, 1] > y) != (b[:, 1] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross_x = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+        inside[lo : lo + block] = (np.count_nonzero(straddle & (x < cross_x), axis=1) % 2) == 1
+    return inside & ~near, near

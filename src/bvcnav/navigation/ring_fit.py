@@ -370,9 +370,11 @@ def fit_rings(
     step = scenario.max_speed * scenario.dt
     contact = ring_spacing(scenario.safety_radius, 0.0, step, radii=scenario.radii)  # 2 r_bar
     spacing = contact + (ring - 2 * scenario.safety_radius)  # full-speed ring spacing, and between lanes
-    lane, count = lane_ranks(
-        scenario.starts, paths.centre, slow, lane_counts(paths.radius, crowd, spacing, max_lanes), via_clearance
-    )
+    own = lane_counts(paths.radius, crowd, spacing, max_lanes)
+    lane, count = lane_ranks(scenario.starts, paths.centre, slow, own, via_clearance)
+    # a member whose own disc holds fewer lanes than its crowd's largest count keeps to its own
+    # (else its lane radius rho_i - l spacing could be <= 0)
+    lane = np.minimum(lane, own - 1)
     inner = slow & (lane > 0)
     if inner.any():
         s = np.asarray(scenario.starts, dtype=float)

@@ -168,7 +168,7 @@ def inflated_obstacles(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndar
     through the free space. Padding rows are ``0 . x <= 1``.
 
     The obstacles are static, so the result is computed once per workspace and
-    ``extra`` and then shared: callers must not modify the arrays.
+    ``extra`` and then shared (read-only arrays).
     """
     memo = ws.__dict__.setdefault("_inflated_memo", {})  # a per-workspace cache (the dataclass is frozen)
     key = float(extra)
@@ -184,6 +184,8 @@ def inflated_obstacles(ws: Workspace, extra: float) -> tuple[np.ndarray, np.ndar
     for j, (a, c) in enumerate(planes):
         A[j, : len(c)] = a
         b[j, : len(c)] = c
+    A.setflags(write=False)  # shared by every caller of this workspace
+    b.setflags(write=False)
     memo[key] = (A, b)
     return A, b
 

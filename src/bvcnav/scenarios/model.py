@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..geometry.polygon import as_convex_polygon, points_in_polygon, polygon_halfplanes
-from ..geometry.simple_polygon import as_simple_polygon, hull_and_pockets, obstacle_pieces
+from ..geometry.polygon import as_convex_polygon, points_in_polygon
+from ..geometry.simple_polygon import as_simple_polygon, hull_and_pockets, obstacle_pieces, point_locations
 from ..tolerances import INSIDE_TOL
 
 if TYPE_CHECKING:
@@ -325,21 +325,25 @@ def _checked_polygon(value, field: str, make) -> np.ndarray:
         raise ScenarioError(str(exc)) from None
 
 
-def _set_obstacles(sc: Scenario, set_, pockets: list[np.ndarray], fields: list) -> None:
+def _set_obstacles(sc: Scenario, set_, pockets: list[np.ndarray], fields: list) -> list[tuple[str, np.ndarray]]:
     """Obstacles as convex pieces: the user's (a non-convex one cut into pieces), then the workspace's pockets.
 
     ``sc._obstacle_labels[j]`` names the field obstacle ``j`` came from, for messages.
     A plain non-convex ``workspace.polygon`` keeps Guo & Zuo's centres-only default
-    (``erode = false``) like a convex one.
+    (``erode = false``) like a convex one. Returns the user's non-convex obstacles
+    (label, polygon), whose seams between pieces :func:`_check_nonconvex_points` covers.
     """
     pieces: list[np.ndarray] = []
     labels: list[str] = []
+    nonconvex: list[tuple[str, np.ndarray]] = []
     if sc.obstacles is not None:
         user = _polygons(sc.obstacles, "obstacles", "obstacles[{}].polygon", check=_simple)
         for k, poly in enumerate(user):
             parts = obstacle_pieces(poly, f"obstacles[{k}].polygon")
             pieces += parts
             labels += [f"obstacles[{k}]"] * len(parts)
+            if len(parts) != 1 or len(parts[0]) != len(poly):
+                nonconvex.append((f"obstacles[{k}]", poly))
         fields += [(f"obstacles[{k}].polygon", o) for k, o in enumerate(user)]
     elif sc.erode is None:
         set_("erode", False)
@@ -347,15 +351,27 @@ def _set_obstacles(sc: Scenario, set_, pockets: list[np.ndarray], fields: list) 
     labels += ["the wall of workspace.polygon"] * len(pockets)
     set_("obstacles", tuple(pieces))
     set_("_obstacle_labels", tuple(labels))
+    return nonconvex
 
 
-def _in_any_interior(points: np.ndarray, polygons: list[np.ndarray], tol: float) -> np.ndarray:
-    """(N,) bool: the point lies more than ``tol`` inside one of the convex ``polygons``."""
-    inside = np.zeros(len(points), dtype=bool)
-    for poly in polygons:  # a handful of pockets per workspace
-        A, b = polygon_halfplanes(poly)
-        inside |= np.max(points @ A.T - b, axis=1) < -tol
-    return inside
+def _check_nonconvex_points(sc: Scenario, polygon, obstacles: list[tuple[str, np.ndarray]], tol: float) -> None:
+    """Starts and goals against the user's own non-convex polygons (their pieces' seams included).
+
+    A point on the seam of two pockets is in no piece's interior, yet outside the
+    user's room; one on the seam of an obstacle's pieces is inside the obstacle.
+    """
+    for kind, pts in (("start", sc.starts), ("goal", sc.goals)):
+        if polygon is not None:
+            inside, near = point_locations(pts, polygon, tol)
+            out = np.flatnonzero(~(inside | near))
+            if len(out):
+                i = int(out[0])
+                raise ScenarioError(f"robots[{i}].{kind}: {pts[i].tolist()} is outside the workspace polygon")
+        for label, poly in obstacles:
+            inside, _ = point_locations(pts, poly, tol)
+            if inside.any():
+                i = int(np.flatnonzero(inside)[0])
+                raise ScenarioError(f"robots[{i}].{kind}: inside {label}")
 
 
 def _obstacle_label(sc: Scenario, j: int) -> str:
@@ -701,17 +717,24 @@ class Scenario:
         check_run_size(len(starts), self.max_steps)  # trajectories are (max_steps + 1, N, 2) float64
         fields: list[tuple[str, np.ndarray]] = [("robots[].start", starts), ("robots[].goal", goals)]
         pockets: list[np.ndarray] = []
+        user_geometry = {"workspace": self.workspace, "obstacles": self.obstacles}
+        nonconvex_room = None
         if self.workspace is not None:
             # A non-convex polygon is its hull minus convex "pockets", which become obstacles.
             polygon = _simple(self.workspace, "workspace.polygon")
             hull, pockets = hull_and_pockets(polygon, "workspace.polygon")
+            nonconvex_room = polygon if pockets else None
             set_("workspace", hull)
             fields.append(("workspace.polygon", self.workspace))
         if self.regions is not None:
             set_("regions", _polygons(self.regions, "workspace.regions", "workspace.regions[{}]"))
             fields += [(f"workspace.regions[{k}]", r) for k, r in enumerate(self.regions)]
+        nonconvex_obstacles: list[tuple[str, np.ndarray]] = []
         if self.obstacles is not None or pockets:
-            _set_obstacles(self, set_, pockets, fields)
+            nonconvex_obstacles = _set_obstacles(self, set_, pockets, fields)
+        if nonconvex_room is not None or nonconvex_obstacles:
+            # replace() starts again from what the user gave, not from the hull and pieces
+            set_("_user_geometry", user_geometry)
         if self.center is not None:
             if not isinstance(self.center, CenterRegion):
                 raise ScenarioError(f"center: expected a CenterRegion, got {type(self.center).__name__}")
@@ -723,7 +746,7 @@ class Scenario:
         ws = self.workspace
         if ws is not None:
             for kind, pts in (("start", starts), ("goal", goals)):
-                out = np.flatnonzero(~points_in_polygon(pts, ws, tol) | _in_any_interior(pts, pockets, tol))
+                out = np.flatnonzero(~points_in_polygon(pts, ws, tol))
                 if len(out):
                     i = int(out[0])
                     raise ScenarioError(f"robots[{i}].{kind}: {pts[i].tolist()} is outside the workspace polygon")
@@ -731,6 +754,8 @@ class Scenario:
                 raise ScenarioError(
                     f"center.position: {self.center.position.tolist()} is outside the workspace polygon"
                 )
+        if nonconvex_room is not None or nonconvex_obstacles:
+            _check_nonconvex_points(self, nonconvex_room, nonconvex_obstacles, tol)
         if self.erode is not None and not isinstance(self.erode, (bool, np.bool_)):
             raise ScenarioError(f"workspace.erode: expected true or false, got {show_value(self.erode)}")
         _check_fleet_erosion(self)
@@ -808,5 +833,13 @@ class Scenario:
         return self.safety_radius if self.radii is None else float(self.radii.max())
 
     def replace(self, **changes) -> Scenario:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again).
+
+        A non-convex ``workspace`` / ``obstacles`` is stored as convex pieces; the copy
+        starts again from the polygons the user gave, so replacing one of them does not
+        keep the other's pieces.
+        """
+        user = getattr(self, "_user_geometry", None)
+        if user is not None:
+            changes = {**user, **changes}
         return dataclasses.replace(self, **changes)
