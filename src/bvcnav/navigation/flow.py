@@ -93,7 +93,7 @@ __all__ = [
 ]
 
 
-def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon: float) -> np.ndarray:
+def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon: float | np.ndarray) -> np.ndarray:
     """First time ``t in [0, horizon]`` with ``|d + t r| < clearance`` (``inf`` if none).
 
     Parameters
@@ -103,7 +103,7 @@ def first_conflict_times(d: np.ndarray, r: np.ndarray, clearance: float, horizon
     r : (..., 2) array, m per step
         Relative velocities ``w_j - w_i``.
     clearance : float, m
-    horizon : float, steps
+    horizon : float or (...) array, steps
 
     Returns
     -------

@@ -449,6 +449,16 @@ class DeadlockOptions:
         steps, and a detour ends once the way ahead is open (``head_on_stall_steps`` and
         ``detour_release`` in that scope only; robots keep their lines until contact, so contacts are
         resolved by the rule instead of an early slide). 0: only the global head-on settings.
+    open_carrot_parked_steps : float, steps
+        Robots parked at their goals do not step aside by themselves (make way moves them only
+        as the mover comes): the open carrot is not taken while the straight motion meets a parked
+        robot within this many steps, so the robot slides along its edge early and reaches the gap
+        make way opens (>= 0; 0: parked robots count as any other).
+    open_carrot_release_attempts : int
+        A right-hand detour ends once the way ahead is open (``detour_release``, the open carrot's
+        head-on rules) only on a robot's first this many attempts without progress in between;
+        later attempts run their escalated ``detour_steps`` (in a jam of three or more the released
+        detours otherwise restart every few steps and never get anyone out). 0: always released.
     """
 
     right_hand: bool = True
@@ -562,6 +572,8 @@ class DeadlockOptions:
     open_carrot_gap_steps: float = 2.0
     open_carrot_horizon_steps: float = 0.0
     open_carrot_head_on_steps: int = 2
+    open_carrot_parked_steps: float = 10.0
+    open_carrot_release_attempts: int = 1
 
     def __post_init__(self):
         for f in fields(self):
@@ -670,6 +682,8 @@ class DeadlockOptions:
         _require(self, "open_carrot_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "open_carrot_horizon_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "open_carrot_head_on_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
+        _require(self, "open_carrot_parked_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "open_carrot_release_attempts", _integer, lambda v: v >= 0, "an integer >= 0 (0: always)")
 
     @property
     def resolution(self) -> bool:
@@ -1051,7 +1065,10 @@ class Navigator:
         rows = self._free_targets & ~self._reached & ~self._holding
         clearance = 2 * sc.safety_radius + opt.open_carrot_gap_steps * step
         reach, horizon = opt.open_carrot_steps * step, opt.open_carrot_horizon_steps
-        return open_carrot_targets(positions, out, rows, self.velocity, reach, clearance, horizon, step)
+        return open_carrot_targets(
+            positions, out, rows, self.velocity, reach, clearance, horizon, step,
+            parked=self._reached, parked_horizon=opt.open_carrot_parked_steps,
+        )  # fmt: skip
 
     def _targets(self, positions: np.ndarray) -> np.ndarray:
         nominal = self.nominal_targets()
@@ -1410,6 +1427,8 @@ class Navigator:
             self.stall_count[early] = np.maximum(self.stall_count[early], opt.stall_steps)
         if self._detour_release:
             done = free & ~idle & self.rotating & (self.detour_left > 0) & np.isnan(self.waypoint[:, 0])
+            if opt.open_carrot_release_attempts > 0:  # repeated attempts: the escalated detour runs out
+                done &= self.attempts <= opt.open_carrot_release_attempts
             if done.any():
                 self.detour_left[done] = 0
 

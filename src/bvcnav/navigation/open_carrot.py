@@ -46,7 +46,9 @@ from .flow import first_conflict_times
 __all__ = ["open_carrot_targets", "straight_conflict_free"]
 
 
-def straight_conflict_free(positions, steps, velocities, clearance: float, horizon: float, rows=None) -> np.ndarray:
+def straight_conflict_free(
+    positions, steps, velocities, clearance: float, horizon: float, rows=None, parked=None, parked_horizon: float = 0.0
+) -> np.ndarray:
     """Whether each robot's straight motion meets no other robot within ``horizon`` steps.
 
     Parameters
@@ -61,6 +63,10 @@ def straight_conflict_free(positions, steps, velocities, clearance: float, horiz
     horizon : float, steps
     rows : (N,) bool array-like, optional
         Only these robots are tested (default: all).
+    parked : (N,) bool array-like, optional
+        Robots parked at their goals: conflicts with them are looked for over
+        ``max(horizon, parked_horizon)`` steps (default: none parked).
+    parked_horizon : float, steps
 
     Returns
     -------
@@ -75,23 +81,35 @@ def straight_conflict_free(positions, steps, velocities, clearance: float, horiz
     test = np.ones(n, dtype=bool) if rows is None else np.asarray(rows, dtype=bool).reshape(-1)
     if n < 2 or not test.any():
         return np.ones(int(test.sum()), dtype=bool)
+    still = np.zeros(n, dtype=bool) if parked is None else np.asarray(parked, dtype=bool).reshape(-1)
+    far = max(float(horizon), float(parked_horizon)) if still.any() else float(horizon)
     # only pairs that can come within the clearance in the horizon: |d| < c + H (|s_i| + |w_j|)
     speed = float(np.hypot(s[:, 0], s[:, 1]).max()) + float(np.hypot(w[:, 0], w[:, 1]).max())
     pairs = cKDTree(p, balanced_tree=False, compact_nodes=False).query_pairs(
-        float(clearance) + float(horizon) * speed, output_type="ndarray"
+        float(clearance) + far * speed, output_type="ndarray"
     )
     i = np.concatenate([pairs[:, 0], pairs[:, 1]])  # each pair in both orders: robot i, neighbour j
     j = np.concatenate([pairs[:, 1], pairs[:, 0]])
     keep = test[i]
     i, j = i[keep], j[keep]
-    t = first_conflict_times(p[j] - p[i], w[j] - s[i], float(clearance), float(horizon))
+    h = np.where(still[j], far, float(horizon))
+    t = first_conflict_times(p[j] - p[i], w[j] - s[i], float(clearance), h)
     conflict = np.zeros(n, dtype=bool)
     conflict[i[np.isfinite(t)]] = True
     return ~conflict[test]
 
 
 def open_carrot_targets(
-    positions, targets, rows, velocities, reach: float, clearance: float, horizon: float, step: float
+    positions,
+    targets,
+    rows,
+    velocities,
+    reach: float,
+    clearance: float,
+    horizon: float,
+    step: float,
+    parked=None,
+    parked_horizon: float = 0.0,
 ) -> np.ndarray:
     """``targets`` of the robots ``rows`` whose straight motion is free pulled to at most ``reach`` ahead.
 
@@ -110,6 +128,9 @@ def open_carrot_targets(
         Look-ahead ``H`` of the conflict test.
     step : float, m
         One step ``v dt``.
+    parked : (N,) bool array-like, optional
+        Robots parked at their goals (looked for over ``parked_horizon`` steps).
+    parked_horizon : float, steps
 
     Returns
     -------
@@ -127,6 +148,8 @@ def open_carrot_targets(
         return t
     s = rel * (np.minimum(dist, step) / np.where(dist > 0, dist, 1.0))[:, None]
     pull = cand.copy()
-    pull[cand] = straight_conflict_free(p, s, velocities, clearance, horizon, rows=cand)
+    pull[cand] = straight_conflict_free(
+        p, s, velocities, clearance, horizon, rows=cand, parked=parked, parked_horizon=parked_horizon
+    )
     t[pull] = p[pull] + rel[pull] * (reach / dist[pull])[:, None]
     return t
