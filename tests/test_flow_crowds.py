@@ -139,11 +139,15 @@ def test_dense_random_crowd_finishes_near_the_straight_line_bound(seed):
 
 
 def test_crowd_rules_speed_up_small_dense_crowds():
-    # 50 robots in an 8 m box (1.3 m^2 each), four seeds: the total makespan drops (335 -> 290 steps)
+    # 50 robots in an 8 m box (1.3 m^2 each), four seeds: the total makespan drops (335 -> 290 steps).
+    # The crowd rules alone (the open carrot off in both runs): with the carrot on, which keeps
+    # robots on their lines until contact, the default runs take 284 steps and the old rule 269
+    # (docs/liveness_square.md).
     new, old = 0, 0
     for seed in range(4):
         sc = scenarios.random(50, seed=seed, box=8.0)
-        a, b = simulate(sc), simulate(sc, deadlock=OLD_RULE)
+        a = simulate(sc, deadlock=dict(open_carrot_steps=0.0))
+        b = simulate(sc, deadlock=dict(OLD_RULE, open_carrot_steps=0.0))
         assert a.metrics["success"] and a.metrics["collisions"] == 0
         new, old = new + a.metrics["steps"], old + b.metrics["steps"]
     assert new < 0.9 * old

@@ -89,7 +89,13 @@ def test_lone_robot_gets_no_via_point_and_no_offset():
     sc = Scenario(name="one", starts=[[0.0, 0.0], [5.0, 5.0]], goals=[[3.0, 0.0], [5.0, 8.0]])
     nav = Navigator(sc, DeadlockOptions())
     assert np.isnan(nav.via).all()
-    assert np.array_equal(nav.targets(np.asarray(sc.starts)), sc.goals)
+    # no offset: each target lies on the straight line to the goal (the open carrot pulls it to
+    # open_carrot_steps ahead on that line, bvcnav.navigation.open_carrot)
+    p, g = np.asarray(sc.starts), np.asarray(sc.goals)
+    a, rel = nav.targets(p) - p, g - p
+    np.testing.assert_allclose(a[:, 0] * rel[:, 1] - a[:, 1] * rel[:, 0], 0.0, atol=1e-12)
+    assert (np.einsum("ij,ij->i", a, rel) > 0).all()
+    assert np.array_equal(Navigator(sc, DeadlockOptions(open_carrot_steps=0.0)).targets(p), sc.goals)
 
 
 @pytest.mark.parametrize("name", ["head_on", "circle_sym_16"])

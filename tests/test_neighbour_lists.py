@@ -162,7 +162,9 @@ def _digest(a) -> str:
 #: simulator step before the neighbour lists (the same on 1 and 2 threads).
 RECORDED = {
     "circle60": ["a4a3456ea16f8cc0", "54bf66a1568c836f", "96e49c78224b89c8", "88b1e89e2615fed1"],
-    "random80": ["ab2473f88759dcbf", "cdb41cf11f9a1974", "eda9ad9f00951614", "eaf3d1ae2b42f2e5"],
+    # random80 re-recorded when the open carrot became the default (other trajectories, same end), from
+    # the step with the offset's neighbour lists switched off (the same digests as with them)
+    "random80": ["e23f394c8567c24b", "815c8fff7cf3656d", "eaf3d1ae2b42f2e5", "eaf3d1ae2b42f2e5"],
     "obstacles30": ["c2fe908139908251", "429901e5b88f6324", "a5ee9dce6fe7f798", "d55afd3addba83e0"],
     "bottleneck5": ["f87693b496dc4b10", "f8caf11ae458f1e2", "7680f27b3fbc61a7", "7680f27b3fbc61a7"],
     "circle3000": ["496630e7edfed592"],

@@ -95,7 +95,9 @@ def test_a_robot_cut_off_by_a_crossing_neighbour_waits_for_it():
 
 
 def test_waiting_is_bounded_and_never_flagged_stuck():
-    opt = DeadlockOptions(offset_speeds=4, offset_wait_steps=3)
+    # The waiting rule alone: with the open carrot's head-on rules two robots of (20, 0) that are
+    # not waiting (slowed 0 steps when flagged) are flagged as a head-on pair after 2 stalled steps, by design.
+    opt = DeadlockOptions(offset_speeds=4, offset_wait_steps=3, open_carrot_steps=0.0)
     for sc in (scenarios.crowdnav_square(20, seed=0), scenarios.crowdnav_square(10, seed=1)):
         sim = bvcnav.Simulator(sc, deadlock=opt)
         nav = sim._nav

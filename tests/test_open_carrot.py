@@ -3,7 +3,7 @@
 Safety: only targets change, so every step of geometric, mpc and ilqr stays in the
 buffered Voronoi cell it started in and pairs stay >= 2 r_s apart (Zhou et al. 2017,
 Theorem 1). Progress: sparse CrowdNav square crossings no longer slide along the
-edges of far neighbours and arrive within 1.1x the straight-line bound.
+edges of far neighbours and arrive within 1.12x the straight-line bound.
 """
 
 from __future__ import annotations
@@ -37,16 +37,27 @@ def _conflict_oracle(d, r, c, h) -> bool:
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**16), n=st.integers(1, 9), horizon=st.sampled_from([0.0, 2.0, 6.0]))
-def test_carrots_lie_on_the_line_to_the_target_and_only_for_robots_whose_straight_step_is_free(seed, n, horizon):
+@given(
+    seed=st.integers(0, 2**16),
+    n=st.integers(1, 9),
+    horizon=st.sampled_from([0.0, 2.0, 6.0]),
+    parked_horizon=st.sampled_from([0.0, 4.0, 10.0]),
+)
+def test_carrots_lie_on_the_line_to_the_target_and_only_for_robots_whose_straight_step_is_free(
+    seed, n, horizon, parked_horizon
+):
     rng = np.random.default_rng(seed)
     p = rng.uniform(-1.5, 1.5, (n, 2))
     t = p + rng.normal(size=(n, 2)) * rng.uniform(0.1, 5.0, (n, 1))
     w = rng.normal(size=(n, 2)) * 0.1
     rows = rng.random(n) < 0.7
+    parked = rng.random(n) < 0.3
     reach, clearance, step = 0.5, 0.7, 0.2
     p_in, t_in = p.copy(), t.copy()
-    out = open_carrot_targets(p.astype(np.float32).tolist(), t[::1], rows, w, reach, clearance, horizon, step)
+    out = open_carrot_targets(
+        p.astype(np.float32).tolist(), t[::1], rows, w, reach, clearance, horizon, step,
+        parked=parked.tolist(), parked_horizon=parked_horizon,
+    )  # fmt: skip
     np.testing.assert_array_equal(p, p_in)  # inputs untouched
     np.testing.assert_array_equal(t, t_in)
     p32 = p.astype(np.float32).astype(float)
@@ -54,7 +65,8 @@ def test_carrots_lie_on_the_line_to_the_target_and_only_for_robots_whose_straigh
         rel = t[i] - p32[i]
         d = np.linalg.norm(rel)
         s_i = rel * min(d, step) / d
-        free = not any(_conflict_oracle(p32[j] - p32[i], w[j] - s_i, clearance, horizon) for j in range(n) if j != i)
+        h = [max(horizon, parked_horizon) if parked[j] else horizon for j in range(n)]
+        free = not any(_conflict_oracle(p32[j] - p32[i], w[j] - s_i, clearance, h[j]) for j in range(n) if j != i)
         if rows[i] and d > reach and free:
             assert np.linalg.norm(out[i] - p32[i]) == pytest.approx(reach, rel=1e-6)
             a = out[i] - p32[i]
@@ -73,6 +85,43 @@ def test_straight_conflict_free_looks_ahead_the_horizon_only():
     assert free_short[0] and not free_long[0]  # reaches 0.5 m of robot 1 after 2.5 steps
     assert straight_conflict_free(p, s, np.zeros((3, 2)), 0.5, 4.0, rows=[False, True, True]).all()  # 1, 2 stand
     assert straight_conflict_free(p[:1], s[:1], np.zeros((1, 2)), 0.5, 4.0).all()
+
+
+def test_parked_robots_are_looked_for_over_the_parked_horizon():
+    # robot 1 parked 2 m ahead on robot 0's line: no conflict within 2 steps, one within 10
+    p = np.array([[0.0, 0.0], [2.0, 0.0]])
+    s = np.array([[0.2, 0.0], [0.0, 0.0]])
+    w = np.zeros((2, 2))
+    assert straight_conflict_free(p, s, w, 0.5, 2.0)[0]
+    assert straight_conflict_free(p, s, w, 0.5, 2.0, parked=[False, False], parked_horizon=10.0)[0]
+    assert not straight_conflict_free(p, s, w, 0.5, 2.0, parked=[False, True], parked_horizon=10.0)[0]
+    assert straight_conflict_free(p, s, w, 0.5, 2.0, parked=[False, True], parked_horizon=5.0)[0]
+
+
+def test_the_carrot_is_on_by_default_and_off_at_zero():
+    sc = scenarios.crowdnav_square(5, seed=1)
+    on, off = simulate(sc).metrics, simulate(sc, deadlock=DeadlockOptions(open_carrot_steps=0.0)).metrics
+    assert DeadlockOptions().open_carrot_steps == 2.0
+    assert on["success"] and on["collisions"] == 0 and off["success"]
+    assert on["steps"] < off["steps"]  # 41 vs 47 steps (ORCA 40, straight-line bound 38)
+
+
+@pytest.mark.parametrize("attempts, released", [(1, True), (2, False)])
+def test_detours_are_released_on_the_first_attempt_only(attempts, released):
+    # a lone robot on a right-hand detour with its way ahead open: released on its first attempt;
+    # a later attempt without progress in between runs its escalated detour out
+    from bvcnav.navigation.navigator import Navigator
+
+    sc = bvcnav.Scenario(name="two", starts=[[0.0, 0.0], [5.0, 5.0]], goals=[[3.0, 0.0], [5.0, 8.0]])
+    nav = Navigator(sc, DeadlockOptions())
+    nav.detour_left[0], nav.rotating[0], nav.attempts[0] = 7, True, attempts
+    p = np.asarray(sc.starts, dtype=float)
+    nav._head_on_pass(p, np.asarray(sc.goals, dtype=float), np.zeros(2, dtype=bool))
+    assert nav.detour_left[0] == (0 if released else 7)
+    nav = Navigator(sc, DeadlockOptions(open_carrot_release_attempts=0))  # 0: always released
+    nav.detour_left[0], nav.rotating[0], nav.attempts[0] = 7, True, attempts
+    nav._head_on_pass(p, np.asarray(sc.goals, dtype=float), np.zeros(2, dtype=bool))
+    assert nav.detour_left[0] == 0
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -115,7 +164,14 @@ def test_sparse_square_crossings_arrive_within_1_12x_the_straight_line_bound(n, 
 
 @pytest.mark.parametrize(
     "bad",
-    [dict(open_carrot_steps=-1.0), dict(open_carrot_gap_steps=float("inf")), dict(open_carrot_horizon_steps=-2.0)],
+    [
+        dict(open_carrot_steps=-1.0),
+        dict(open_carrot_gap_steps=float("inf")),
+        dict(open_carrot_horizon_steps=-2.0),
+        dict(open_carrot_parked_steps=float("nan")),
+        dict(open_carrot_release_attempts=1.5),
+        dict(open_carrot_release_attempts=-1),
+    ],
 )
 def test_carrot_options_are_validated(bad):
     with pytest.raises(ValueError, match="deadlock.open_carrot_"):
@@ -135,7 +191,7 @@ def test_scenes_outside_the_scope_move_exactly_as_without_the_carrot(make):
     # mixed fleets (their own carrot), routed scenes (route carrots) and a circle with a center region
     sc = make()
     runs = []
-    for opt in (CARROT, DeadlockOptions()):
+    for opt in (CARROT, DeadlockOptions(open_carrot_steps=0.0)):
         sim = bvcnav.Simulator(sc, deadlock=opt)
         for _ in range(15):
             sim.step()

@@ -568,7 +568,7 @@ class DeadlockOptions:
     roundabout_mean_radius: bool = False
     roundabout_lanes: int = 2
     # Open crowds: robots whose straight step is free aim a few steps ahead, not at the far goal (open_carrot.py).
-    open_carrot_steps: float = 0.0
+    open_carrot_steps: float = 2.0
     open_carrot_gap_steps: float = 2.0
     open_carrot_horizon_steps: float = 0.0
     open_carrot_head_on_steps: int = 2
