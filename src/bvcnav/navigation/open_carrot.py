@@ -67,6 +67,8 @@ def straight_conflict_free(
         Robots parked at their goals: conflicts with them are looked for over
         ``max(horizon, parked_horizon)`` steps (default: none parked).
     parked_horizon : float, steps
+        (A second neighbour search, tested robots against parked ones, so the long horizon does not
+        widen the search among moving robots.)
 
     Returns
     -------
@@ -82,20 +84,32 @@ def straight_conflict_free(
     if n < 2 or not test.any():
         return np.ones(int(test.sum()), dtype=bool)
     still = np.zeros(n, dtype=bool) if parked is None else np.asarray(parked, dtype=bool).reshape(-1)
-    far = max(float(horizon), float(parked_horizon)) if still.any() else float(horizon)
+    c, h = float(clearance), float(horizon)
+    step_max = float(np.hypot(s[:, 0], s[:, 1])[test].max())
     # only pairs that can come within the clearance in the horizon: |d| < c + H (|s_i| + |w_j|)
-    speed = float(np.hypot(s[:, 0], s[:, 1]).max()) + float(np.hypot(w[:, 0], w[:, 1]).max())
-    pairs = cKDTree(p, balanced_tree=False, compact_nodes=False).query_pairs(
-        float(clearance) + far * speed, output_type="ndarray"
-    )
+    speed = step_max + float(np.hypot(w[:, 0], w[:, 1]).max())
+    pairs = cKDTree(p, balanced_tree=False, compact_nodes=False).query_pairs(c + h * speed, output_type="ndarray")
     i = np.concatenate([pairs[:, 0], pairs[:, 1]])  # each pair in both orders: robot i, neighbour j
     j = np.concatenate([pairs[:, 1], pairs[:, 0]])
     keep = test[i]
     i, j = i[keep], j[keep]
-    h = np.where(still[j], far, float(horizon))
-    t = first_conflict_times(p[j] - p[i], w[j] - s[i], float(clearance), h)
     conflict = np.zeros(n, dtype=bool)
-    conflict[i[np.isfinite(t)]] = True
+    conflict[i[np.isfinite(first_conflict_times(p[j] - p[i], w[j] - s[i], c, h))]] = True
+    far = float(parked_horizon)
+    if far > h and still.any():  # parked neighbours over the longer horizon: tested robots x parked ones
+        rows_i, rows_j = np.flatnonzero(test & ~conflict), np.flatnonzero(still)
+        if len(rows_i):
+            # |p_j + t w_j - p_i - t s_i| < c for some t in [0, T] puts p_j within c + T/2 |s_i| + T |w_j|
+            # of the midpoint p_i + T/2 s_i of the robot's straight path
+            mid = p[rows_i] + (0.5 * far) * s[rows_i]
+            reach = c + 0.5 * far * step_max + far * float(np.hypot(w[rows_j, 0], w[rows_j, 1]).max())
+            near = cKDTree(mid, balanced_tree=False, compact_nodes=False).sparse_distance_matrix(
+                cKDTree(p[rows_j], balanced_tree=False, compact_nodes=False), reach, output_type="ndarray"
+            )
+            i, j = rows_i[near["i"]], rows_j[near["j"]]
+            keep = i != j
+            i, j = i[keep], j[keep]
+            conflict[i[np.isfinite(first_conflict_times(p[j] - p[i], w[j] - s[i], c, far))]] = True
     return ~conflict[test]
 
 
