@@ -963,7 +963,9 @@ def via_points(
     buckets = 1 << max(int(2 * n - 1).bit_length(), 4)  # >= 2n hash buckets
     _crowd_kernel(np.ascontiguousarray(s), u, length, float(speed), times, float(clearance), buckets, best, when)
     has = best >= min_crowd
-    b = np.minimum(best * clearance / (2 * np.pi), max_offset_fraction * length)
+    with np.errstate(invalid="ignore"):  # inf * 0: an uncapped robot at its goal gets no offset
+        cap = np.where(length > 0, max_offset_fraction * length, 0.0)
+    b = np.minimum(best * clearance / (2 * np.pi), cap)
     right = np.column_stack([u[:, 1], -u[:, 0]])
     at = s + (speed * when)[:, None] * u
     out[has] = at[has] + b[has, None] * right[has]
