@@ -33,6 +33,23 @@ P} |g_i - c|``, ``r_s`` the safety radius, ``v dt`` one step.
    over several steps, inside its cell as always). The shared scale is what orders the arrival: the inside
    of the packing fills at the same time as its rim, so no one is walled off.
 
+Three guards keep a packing from freezing a run:
+
+- **Planned with its neighbours.** A goal outside the packing closer than
+  ``gap`` to a member's contraction path (the segment from ``g_i`` to its
+  spread point; at ``s = 1`` this is the packing's own criterion) joins the
+  packing: a robot parked there would otherwise stand on a contraction target,
+  the member could never reach it and the scale could never drop.
+- **Only packings that open gaps.** A packing whose spread copy would itself
+  still be a packing (``k p < gap``, e.g. a workspace caps ``k`` near 1) opens
+  no gap a robot could pass through; its robots navigate as usual (and stay
+  free to make way).
+- **Watchdog.** A packing that makes no progress for ``patience *
+  spread / (v dt)`` steps (spread: its worst member's distance to its spread
+  point does not shrink by ``tol``; contraction: the scale does not drop) is
+  disbanded: its members aim at their goals again and are flagged stuck /
+  yield like everyone else, so no packing holds a run for ever.
+
 A touching permutation (starts on the goals, pitch ``2 r_s``) is the same
 problem: spreading starts by moving the rim outwards first (each cell has no
 room until its outer neighbours moved), the permutation runs at pitch
@@ -99,6 +116,9 @@ class Packings:
     min_robots : int
     tolerance : float, m
         How close to its target a member must be for the scale to drop.
+    patience : float, units of ``spread / step``
+        Steps without progress (module docstring, "Watchdog") before a packing
+        is disbanded.
     workspace : (M, 2) array, m, optional
         Convex CCW workspace polygon: the spread factor ``k`` is capped so that
         every spread point keeps ``r_s`` from its boundary.
@@ -116,6 +136,7 @@ class Packings:
         min_robots: int,
         tolerance: float,
         workspace: np.ndarray | None = None,
+        patience: float = 4.0,
     ):
         g = np.asarray(goals, dtype=float)
         self.goals = g
@@ -123,12 +144,21 @@ class Packings:
         self.step = float(step)
         self.goal_tolerance = float(goal_tolerance)
         self.tolerance = float(tolerance)
+        self.gap = float(gap)
         self.member = packing_components(g, gap, min_robots)  # (N,) packing index or -1
-        # A spread copy must not land on another packing's copy or on a goal outside it:
-        # merge them (one uniform scaling of all their goals keeps every distance >= before).
+        # A spread copy must not land on another packing's copy or on a goal outside it: merge them
+        # (one uniform scaling of all their goals keeps every distance >= before); a goal outside
+        # next to a contraction path joins (module docstring). Each round adds at least one goal
+        # to a packing or joins two: at most 2 N rounds.
         self._plan(spread, workspace)
-        while self._merge_overlaps(spread):  # each merge joins at least two labels: at most N rounds
+        while self._merge_overlaps(spread) or self._join_path_neighbours():
             self._plan(spread, workspace)
+        if self._drop_closed():
+            self._plan(spread, workspace)
+        self.patience = max(1, int(np.ceil(float(patience) * spread / max(self.step, 1e-12))))
+        self._best = np.full(self.n_packings, np.inf)  # (M,) best progress measure so far
+        self._idle = np.zeros(self.n_packings, dtype=np.int64)  # (M,) steps without progress
+        self.disbanded = 0
 
     def _plan(self, spread: float, workspace: np.ndarray | None) -> None:
         """Centre, pitch, radius and spread factor of every packing of ``self.member``."""
@@ -176,6 +206,49 @@ class Packings:
         self.member[keep] = relabel
         return True
 
+    def _join_path_neighbours(self) -> bool:
+        """Add goals outside every packing closer than ``gap`` to a member's contraction path."""
+        out = np.flatnonzero(self.member < 0)
+        rows = np.flatnonzero(self._members)
+        if not len(out) or not len(rows):
+            return False
+        k = self.member[rows]
+        a = self.goals[rows]  # (R, 2) path ends at s = 1 ...
+        d = (self.spread[k] - 1.0)[:, None] * (a - self.centre[k])  # ... and their run to s = k
+        # candidates: within gap of a packing's spread disc (every path lies in it)
+        near = np.zeros(len(out), dtype=bool)
+        tree = cKDTree(self.goals[out])
+        for j in range(self.n_packings):
+            hit = tree.query_ball_point(self.centre[j], self.spread[j] * self.radius[j] + self.gap)
+            near[hit] = True
+        cand = out[near]
+        if not len(cand):
+            return False
+        q = self.goals[cand]  # (C, 2)
+        rel = q[None, :, :] - a[:, None, :]  # (R, C, 2)
+        dd = np.einsum("rk,rk->r", d, d)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(dd[:, None] > 0, np.einsum("rck,rk->rc", rel, d) / dd[:, None], 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        dist = np.linalg.norm(rel - t[:, :, None] * d[:, None, :], axis=2)  # (R, C)
+        closest = dist.argmin(axis=0)
+        joins = dist[closest, np.arange(len(cand))] < self.gap
+        if not joins.any():
+            return False
+        self.member[cand[joins]] = k[closest[joins]]
+        return True
+
+    def _drop_closed(self) -> bool:
+        """Dissolve packings whose spread copy opens no gap (``k p < gap``); relabel the rest."""
+        closed = self.spread * self.pitch < self.gap * (1 - 1e-9)
+        if not closed.any():
+            return False
+        keep = np.flatnonzero(~closed)
+        remap = np.full(self.n_packings, -1, dtype=np.int64)
+        remap[keep] = np.arange(len(keep))
+        self.member = np.where(self.member >= 0, remap[np.maximum(self.member, 0)], -1)
+        return True
+
     def _largest_spread(self, polygon: np.ndarray) -> np.ndarray:
         """(M,) largest ``k >= 1`` keeping every ``c + k (g_i - c)`` ``r_s`` inside a convex CCW polygon."""
         from ..geometry.polygon import polygon_halfplanes
@@ -211,6 +284,7 @@ class Packings:
             j = before.get(key)
             if j is not None:
                 self.phase[k], self.scale[k] = old.phase[j], old.scale[j]
+                self._best[k], self._idle[k] = old._best[j], old._idle[j]
 
     def targets(self, nominal: np.ndarray) -> np.ndarray:
         """(N, 2) ``nominal`` with members of unfinished packings at ``c + s (g_i - c)``, m."""
@@ -256,9 +330,21 @@ class Packings:
         m = self.n_packings
         worst = np.zeros(m)
         np.maximum.at(worst, k, off)
-        spread_done = (self.phase == SPREAD) & (worst <= self.goal_tolerance)
+        spreading = self.phase == SPREAD
+        spread_done = spreading & (worst <= self.goal_tolerance)
         self.phase[spread_done] = CONTRACT
         ready = (self.phase == CONTRACT) & (worst <= self.tolerance) & ~spread_done
+        # Watchdog (module docstring): progress is a shrinking worst offset while spreading, a
+        # dropping scale while contracting (it drops below in every ready step).
+        closer = spreading & (worst < self._best - self.tolerance)
+        progress = closer | spread_done | ready
+        self._best = np.where(closer, worst, np.where(spreading & ~spread_done, self._best, np.inf))
+        self._idle = np.where(progress, 0, self._idle + 1)
+        stalled = (self._idle >= self.patience) & (self.phase != DONE)
+        if stalled.any():
+            self.phase[stalled] = DONE
+            self.disbanded += int(stalled.sum())
+            ready &= ~stalled
         if not ready.any():
             return
         s, R = self.scale[ready], np.maximum(self.radius[ready], 1e-12)
