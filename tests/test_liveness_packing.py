@@ -124,12 +124,13 @@ def test_touching_grid_transpose_finishes():
 
 def test_spread_points_stay_in_a_convex_workspace():
     goals = _grid(4, 2.2 * RS)
-    ws = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    half = 1.3  # caps k at (1.3 - r_s) / 0.66 = 1.67 < 6 r_s / p; k p still opens gaps (>= pack_gap_rs r_s)
+    ws = half * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
     sc = Scenario(name="boxed", starts=goals * 1.0 + 0.0, goals=goals, safety_radius=RS, workspace=ws)
     nav = Navigator(sc, DeadlockOptions())
     spread = nav.nominal_targets()
-    assert nav.packings is not None and nav.packings.spread[0] > 1
-    assert (np.abs(spread) <= 1.0 - RS + 1e-9).all()
+    assert nav.packings is not None and 1 < nav.packings.spread[0] < 6 * RS / (2.2 * RS)
+    assert (np.abs(spread) <= half - RS + 1e-9).all()
 
 
 def test_set_goals_to_a_packing_mid_run_finishes():

@@ -87,7 +87,7 @@ def test_no_goal_outside_a_packing_lies_next_to_a_contraction_path(pitch, side, 
         k = plan.member[i]
         a = goals[i]
         b = plan.centre[k] + plan.spread[k] * (a - plan.centre[k])
-        for j in np.flatnonzero(plan.member < 0):
+        for j in np.flatnonzero((plan.member < 0) & ~plan._closed):  # goals of a dissolved packing stay out
             assert _segment_distance(goals[j], a, b) >= plan.gap - 1e-9, (i, j)
 
 

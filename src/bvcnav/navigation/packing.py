@@ -43,7 +43,7 @@ Three guards keep a packing from freezing a run:
 - **Only packings that open gaps.** A packing whose spread copy would itself
   still be a packing (``k p < gap``, e.g. a workspace caps ``k`` near 1) opens
   no gap a robot could pass through; its robots navigate as usual (and stay
-  free to make way).
+  free to make way), and its goals join no other packing.
 - **Watchdog.** A packing that makes no progress for ``patience *
   spread / (v dt)`` steps (spread: its worst member's distance to its spread
   point does not shrink by ``tol``; contraction: the scale does not drop) is
@@ -118,7 +118,12 @@ class Packings:
         How close to its target a member must be for the scale to drop.
     patience : float, units of ``spread / step``
         Steps without progress (module docstring, "Watchdog") before a packing
-        is disbanded.
+        is disbanded (default 4).
+
+    Attributes
+    ----------
+    disbanded : int
+        Packings the watchdog has disbanded so far.
     workspace : (M, 2) array, m, optional
         Convex CCW workspace polygon: the spread factor ``k`` is capped so that
         every spread point keeps ``r_s`` from its boundary.
@@ -150,10 +155,14 @@ class Packings:
         # (one uniform scaling of all their goals keeps every distance >= before); a goal outside
         # next to a contraction path joins (module docstring). Each round adds at least one goal
         # to a packing or joins two: at most 2 N rounds.
+        # A dissolved packing's goals stay outside for good (``_closed``): at most N more rounds.
+        self._closed = np.zeros(len(g), dtype=bool)
         self._plan(spread, workspace)
-        while self._merge_overlaps(spread) or self._join_path_neighbours():
-            self._plan(spread, workspace)
-        if self._drop_closed():
+        while True:
+            while self._merge_overlaps(spread) or self._join_path_neighbours():
+                self._plan(spread, workspace)
+            if not self._drop_closed():
+                break
             self._plan(spread, workspace)
         self.patience = max(1, int(np.ceil(float(patience) * spread / max(self.step, 1e-12))))
         self._best = np.full(self.n_packings, np.inf)  # (M,) best progress measure so far
@@ -187,6 +196,7 @@ class Packings:
             return False
         a, b = self.member[pairs[:, 0]], self.member[pairs[:, 1]]
         cross = (a != b) & ((a >= 0) | (b >= 0))  # two goals outside every packing stay outside
+        cross &= ~self._closed[pairs[:, 0]] & ~self._closed[pairs[:, 1]]
         if not cross.any():
             return False
         n = len(self.goals)
@@ -208,7 +218,7 @@ class Packings:
 
     def _join_path_neighbours(self) -> bool:
         """Add goals outside every packing closer than ``gap`` to a member's contraction path."""
-        out = np.flatnonzero(self.member < 0)
+        out = np.flatnonzero((self.member < 0) & ~self._closed)
         rows = np.flatnonzero(self._members)
         if not len(out) or not len(rows):
             return False
@@ -243,6 +253,7 @@ class Packings:
         closed = self.spread * self.pitch < self.gap * (1 - 1e-9)
         if not closed.any():
             return False
+        self._closed |= (self.member >= 0) & closed[np.maximum(self.member, 0)]
         keep = np.flatnonzero(~closed)
         remap = np.full(self.n_packings, -1, dtype=np.int64)
         remap[keep] = np.arange(len(keep))
