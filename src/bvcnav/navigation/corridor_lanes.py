@@ -20,6 +20,17 @@ region: the middle of the corridor's right half (right-hand traffic). Within
 the two halves of a corridor, and flows crossing in a square meet in its four
 quadrants one pair at a time instead of all in its centre.
 
+Corridors between obstacles (a workspace polygon with obstacles, or a
+non-convex polygon, whose pockets are obstacles) have no region of their own:
+the hull is one wide region. :func:`obstacle_corridors` finds them as the gaps
+between two obstacles (:func:`bvcnav.navigation.passages.find_passages`, the
+one-lane door finder, at the lane widths) whose free width ``W`` is within
+``[min_width, max_width]`` and whose depth (the overlap of the two obstacles
+along the gap) is at least ``min_aspect * W``; each becomes a rectangle
+``W`` across and that deep, and a robot whose centre lies in it follows the
+same lane rule as in a corridor region (its membership by position, not by
+route region).
+
 Only the target changes: every robot still moves inside its buffered Voronoi
 cell, so safety is untouched (Zhou et al. 2017, Theorem 1).
 """
@@ -28,7 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CorridorLanes", "corridor_axes", "plan_lanes"]
+__all__ = ["CorridorLanes", "corridor_axes", "obstacle_corridors", "plan_lanes"]
 
 
 def corridor_axes(polygon) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -65,6 +76,40 @@ def corridor_axes(polygon) -> tuple[np.ndarray, np.ndarray, float, float]:
     return centre, a, float(widths[k]), float(along.max() - along.min())
 
 
+def obstacle_corridors(obstacles, margin: float, min_width: float, max_width: float, min_aspect: float) -> list:
+    """Two-lane corridors between pairs of obstacles, as rectangles.
+
+    Parameters
+    ----------
+    obstacles : sequence of (E, 2) convex polygons, m
+    margin : float, m
+        Erosion of the free space (``r_s``, or 0 for centres-only scenes).
+    min_width, max_width : float, m
+        Free width (wall to wall) a gap needs to be a corridor.
+    min_aspect : float
+        Depth / width a gap needs.
+
+    Returns
+    -------
+    list of (4, 2) arrays, CCW, m
+        One rectangle per corridor: the gap's width across, its depth along.
+    """
+    from .passages import find_passages
+
+    if len(obstacles) < 2 or max_width <= 2 * margin:
+        return []
+    out = []
+    for p in find_passages(obstacles, margin, max_width - 2 * margin + 1e-9):
+        depth = 2 * p.half_length
+        if not (min_width <= p.width <= max_width and depth >= min_aspect * p.width):
+            continue
+        du, dn = p.half_length * p.u, 0.5 * p.width * p.n
+        rect = np.array([p.center - du - dn, p.center + du - dn, p.center + du + dn, p.center - du + dn])
+        e1, e2 = rect[1] - rect[0], rect[2] - rect[1]
+        out.append(rect if e1[0] * e2[1] - e1[1] * e2[0] > 0 else rect[::-1].copy())
+    return out
+
+
 class CorridorLanes:
     """Lane carrots for robots travelling along corridor regions (see the module docstring).
 
@@ -94,6 +139,10 @@ class CorridorLanes:
         A robot stops claiming a junction this far before it is ``margin`` past
         the far edge (crossing robots waiting at the line need a few steps to
         reach its lanes).
+    extra : sequence of (4, 2) arrays, m, optional
+        Corridors between obstacles (:func:`obstacle_corridors`): always
+        corridors, entered by position (a robot whose centre is inside one
+        follows its lane whatever its route region).
     junction_hold : int, optional
         Steps a corridor keeps a junction while another one waits before its
         robots not yet inside stop too (0: until it has no claimant left).
@@ -119,7 +168,11 @@ class CorridorLanes:
         junction_approach: float = 0.0,
         junction_hold: int = 0,
         junction_clear: float = 0.0,
+        extra=(),
     ):
+        self.n_base = len(regions)
+        extra = [np.asarray(r, dtype=float) for r in extra]
+        regions = [np.asarray(r, dtype=float) for r in regions] + extra
         k = len(regions)
         self.centre = np.zeros((k, 2))
         self.axis = np.zeros((k, 2))
@@ -129,6 +182,11 @@ class CorridorLanes:
             c, a, w, length = corridor_axes(poly)
             self.centre[r], self.axis[r], self.width[r] = c, a, w
             self.corridor[r] = min_width <= w <= max_width and length >= min_aspect * w
+        self.corridor[self.n_base :] = True
+        # corridors between obstacles: the rectangle's half extents along / across its axis
+        ex = slice(self.n_base, k)
+        self._ex_half = np.array([corridor_axes(r)[3] / 2 for r in extra]).reshape(-1)
+        self._ex = ex
         self.margin = float(margin)
         self.look = float(look)
         self.exit = float(exit)
@@ -138,13 +196,14 @@ class CorridorLanes:
         self.clear = float(junction_clear)
         self._junctions(regions)
         self.waiting = np.zeros(0, dtype=bool)
+        self.router = None  # set by plan_lanes: gives the next waypoints (see targets' nxt)
 
     @property
     def active(self) -> bool:
         """Whether any region is a corridor."""
         return bool(self.corridor.any())
 
-    def targets(self, positions, targets, region, rows) -> np.ndarray:
+    def targets(self, positions, targets, region, rows, nxt=None) -> np.ndarray:
         """Targets with lane carrots for robots ``rows`` travelling along a corridor.
 
         Parameters
@@ -156,6 +215,10 @@ class CorridorLanes:
             Base region of each robot.
         rows : (N,) bool array_like
             Robots that may follow a lane (those heading for their route target).
+        nxt : (N, 2) array_like, m, optional
+            Each robot's waypoint after ``targets`` (its route's next corner; the goal on the last leg):
+            robots in front of a corridor between obstacles whose route goes through it take their
+            lane there.
 
         Returns
         -------
@@ -163,7 +226,7 @@ class CorridorLanes:
         """
         p = np.asarray(positions, dtype=float)
         t = np.asarray(targets, dtype=float)
-        reg = np.asarray(region, dtype=np.int64)
+        reg, front = self._member(p, np.asarray(region, dtype=np.int64))
         ok = np.asarray(rows, dtype=bool) & self.corridor[reg]
         self.waiting = np.zeros(len(p), dtype=bool)
         if not ok.any():
@@ -171,13 +234,24 @@ class CorridorLanes:
         idx = np.flatnonzero(ok)
         r = reg[idx]
         a, c, w = self.axis[r], self.centre[r], self.width[r]
-        d = t[idx] - p[idx]
+        aim = t[idx]
+        if nxt is None and self.router is not None and front[idx].any():
+            wp, leg = self.router._wp, self.router.leg  # (N, m, 2) routes, (N,) current legs
+            nxt = wp[np.arange(len(leg)), np.minimum(leg + 1, wp.shape[1] - 1)]
+        if front[idx].any() and nxt is not None:
+            # in front of a mouth: the waypoint is the mouth's corner; the lane follows the next one if it
+            # lies beyond the corridor's middle (the route goes through)
+            t2 = np.asarray(nxt, dtype=float)[idx]
+            through = front[idx] & (np.einsum("ij,ij->i", t2 - c, a) * np.einsum("ij,ij->i", p[idx] - c, a) < 0)
+            aim = np.where(through[:, None], t2, aim)
+        d = aim - p[idx]
         along = np.einsum("ij,ij->i", d, a)
         s = np.where(along >= 0, 1.0, -1.0)
         n = s[:, None] * np.column_stack([a[:, 1], -a[:, 0]])  # right of travel
-        lat_t = np.einsum("ij,ij->i", t[idx] - c, n)
+        lat_t = np.einsum("ij,ij->i", aim - c, n)
         half = w / 2 - self.margin  # centres' lateral room
-        use = (np.abs(along) >= self.exit) & (np.abs(lat_t) <= half + 1e-9)
+        # corridors between obstacles: any target ahead (a goal in the next room is off the strip)
+        use = (np.abs(along) >= self.exit) & ((np.abs(lat_t) <= half + 1e-9) | (r >= self.n_base))
         if not use.any():
             return t
         idx, a, c, w, n, s, along = idx[use], a[use], c[use], w[use], n[use], s[use], along[use]
@@ -194,6 +268,29 @@ class CorridorLanes:
         out = t.copy()
         out[idx] = c + a * x[:, None] + n * y[:, None]
         return out
+
+    def _member(self, p: np.ndarray, reg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Robots in a corridor between obstacles, or within ``exit`` before one of its ends, moved to it.
+
+        Returns the regions ``reg`` (N,) with those robots' corridor, and the
+        (N,) mask of the robots in front of a mouth (not yet inside).
+        """
+        front = np.zeros(len(p), dtype=bool)
+        if not len(self._ex_half):
+            return reg, front
+        c, a, w = self.centre[self._ex], self.axis[self._ex], self.width[self._ex]
+        d = p[:, None, :] - c[None]  # (N, C, 2)
+        along = np.abs(np.einsum("ncj,cj->nc", d, a))
+        across = np.abs(d[..., 0] * a[None, :, 1] - d[..., 1] * a[None, :, 0])
+        near = (along <= self._ex_half[None] + self.exit) & (across <= w[None] / 2)
+        hit = near.any(axis=1)
+        if not hit.any():
+            return reg, front
+        out = reg.copy()
+        k = np.argmax(near[hit], axis=1)
+        out[hit] = self.n_base + k
+        front[hit] = along[hit, k] > self._ex_half[k]
+        return out, front
 
     def _junctions(self, regions) -> None:
         """Overlaps of crossing corridor pairs and their extent along each corridor's axis."""
@@ -312,6 +409,13 @@ def plan_lanes(options, scenario, router, workspace) -> CorridorLanes | None:
         return None
     step = scenario.max_speed * scenario.dt
     unit = scenario.safety_radius if scenario.safety_radius > 0 else step
+    extra = obstacle_corridors(
+        workspace.obstacles,
+        workspace.margin,  # one-lane gaps are the passage rule's (navigation.passages)
+        max(options.lane_min_width_rs * unit, 2 * workspace.margin + options.passage_width_rs * unit),
+        options.lane_max_width_rs * unit,
+        options.lane_min_aspect,
+    )
     lanes = CorridorLanes(
         workspace.regions,
         margin=workspace.margin,
@@ -324,5 +428,7 @@ def plan_lanes(options, scenario, router, workspace) -> CorridorLanes | None:
         junction_approach=options.lane_junction_rs * unit,
         junction_hold=options.lane_junction_hold,
         junction_clear=options.lane_junction_clear_rs * unit,
+        extra=extra,
     )
+    lanes.router = router
     return lanes if lanes.active else None
