@@ -409,13 +409,16 @@ def plan_lanes(options, scenario, router, workspace) -> CorridorLanes | None:
         return None
     step = scenario.max_speed * scenario.dt
     unit = scenario.safety_radius if scenario.safety_radius > 0 else step
-    extra = obstacle_corridors(
-        workspace.obstacles,
-        workspace.margin,  # one-lane gaps are the passage rule's (navigation.passages)
+    # one-lane gaps are the passage rule's (navigation.passages)
+    args = (
         max(options.lane_min_width_rs * unit, 2 * workspace.margin + options.passage_width_rs * unit),
         options.lane_max_width_rs * unit,
         options.lane_min_aspect,
     )
+    memo = workspace.__dict__.setdefault("_corridor_memo", {})  # per workspace (frozen dataclass), read-only
+    if args not in memo:
+        memo[args] = obstacle_corridors(workspace.obstacles, workspace.margin, *args)
+    extra = memo[args]
     lanes = CorridorLanes(
         workspace.regions,
         margin=workspace.margin,
