@@ -98,16 +98,53 @@ def obstacle_corridors(obstacles, margin: float, min_width: float, max_width: fl
 
     if len(obstacles) < 2 or max_width <= 2 * margin:
         return []
+    obs = [np.asarray(o, dtype=float) for o in obstacles]
+    lo = np.array([o.min(axis=0) for o in obs])
+    hi = np.array([o.max(axis=0) for o in obs])
     out = []
-    for p in find_passages(obstacles, margin, max_width - 2 * margin + 1e-9):
+    for p in find_passages(obs, margin, max_width - 2 * margin + 1e-9):
         depth = 2 * p.half_length
         if not (min_width <= p.width <= max_width and depth >= min_aspect * p.width):
+            continue
+        reach = p.half_length + p.width  # obstacles whose boxes come near the rectangle
+        near = np.flatnonzero(((lo <= p.center + reach) & (hi >= p.center - reach)).all(axis=1))
+        if not _walled([obs[k] for k in near], p.center, p.u, p.n, p.half_length, p.width):
             continue
         du, dn = p.half_length * p.u, 0.5 * p.width * p.n
         rect = np.array([p.center - du - dn, p.center + du - dn, p.center + du + dn, p.center - du + dn])
         e1, e2 = rect[1] - rect[0], rect[2] - rect[1]
         out.append(rect if e1[0] * e2[1] - e1[1] * e2[0] > 0 else rect[::-1].copy())
     return out
+
+
+def _walled(obstacles, c, u, n, half_length: float, width: float, samples: int = 9) -> bool:
+    """Whether the rectangle ``c + s u + t n`` (``|s| <= half_length``, ``|t| <= width / 2``) is a corridor.
+
+    Its two long sides must be wall (just outside each, at ``samples`` points
+    along it, some obstacle) and its inside free (no obstacle at its centre
+    line or near either side). Gaps between obstacles that only meet at
+    corners (two blocks across a crossing's diagonal) are no corridors.
+    """
+    s = np.linspace(-0.95, 0.95, samples) * half_length
+    eps = 1e-3 * width
+    side = np.array([0.5 * width + eps, -(0.5 * width + eps)])
+    inner = np.array([0.5 * width - 4 * eps, 0.0, -(0.5 * width - 4 * eps)])
+    wall = c + s[:, None, None] * u + side[None, :, None] * n  # (S, 2, 2)
+    free = c + s[:, None, None] * u + inner[None, :, None] * n  # (S, 3, 2)
+    in_wall = np.zeros(wall.shape[:2], dtype=bool)
+    in_free = np.zeros(free.shape[:2], dtype=bool)
+    for o in obstacles:
+        in_wall |= _in_convex(o, wall)
+        in_free |= _in_convex(o, free)
+    return bool(in_wall.all() and not in_free.any())
+
+
+def _in_convex(poly: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``q (..., 2)`` strictly inside the convex polygon ``poly (E, 2)`` (either orientation)."""
+    e = np.roll(poly, -1, axis=0) - poly
+    w = q[..., None, :] - poly  # (..., E, 2)
+    cr = e[:, 0] * w[..., 1] - e[:, 1] * w[..., 0]
+    return (cr > 0).all(axis=-1) | (cr < 0).all(axis=-1)
 
 
 class CorridorLanes:
@@ -250,8 +287,14 @@ class CorridorLanes:
         n = s[:, None] * np.column_stack([a[:, 1], -a[:, 0]])  # right of travel
         lat_t = np.einsum("ij,ij->i", aim - c, n)
         half = w / 2 - self.margin  # centres' lateral room
-        # corridors between obstacles: any target ahead (a goal in the next room is off the strip)
-        use = (np.abs(along) >= self.exit) & ((np.abs(lat_t) <= half + 1e-9) | (r >= self.n_base))
+        # corridors between obstacles: any target ahead (a goal in the next room is off the strip), and
+        # only with oncoming traffic (one direction keeps the whole width)
+        ex = r >= self.n_base
+        use = (np.abs(along) >= self.exit) & ((np.abs(lat_t) <= half + 1e-9) | ex)
+        if ex.any():
+            k = len(self.width)
+            both = (np.bincount(r[use & (s > 0)], minlength=k) > 0) & (np.bincount(r[use & (s < 0)], minlength=k) > 0)
+            use &= ~ex | both[r]
         if not use.any():
             return t
         idx, a, c, w, n, s, along = idx[use], a[use], c[use], w[use], n[use], s[use], along[use]
