@@ -3,7 +3,8 @@
 Geometry: two rooms joined by a corridor, given as a non-convex workspace
 polygon (its pockets are obstacles), have one corridor rectangle at 6 r_s,
 none at 5 r_s (one lane: the passage rule's) and none without the corridor;
-a robot in front of the mouth whose route goes through takes its lane there.
+a robot in front of the mouth whose route goes through takes its lane there,
+with oncoming traffic only.
 Progress: two groups of 6 swap rooms through the 6 r_s corridor within 180
 steps (measured 116; 405 before, with both groups entering the corridor in
 either half and jamming head-on). Safety: the rule only moves targets, so
@@ -65,12 +66,18 @@ def test_the_corridor_between_the_pockets_is_found_at_two_lanes_only():
 def test_a_robot_before_the_mouth_takes_its_lane_when_its_route_goes_through():
     (rect,) = _found(6.0)
     lanes = CorridorLanes([[[0, 0], [14, 0], [14, 5], [0, 5]]], RS, 5 * RS, 12 * RS, 2.0, 1.0, 4 * RS, extra=[rect])
-    p = np.array([[4.6, 2.8], [4.6, 2.8], [2.0, 2.8]])  # before the west mouth (x = 5); the last far from it
-    t = np.array([[5.0, 2.8], [5.0, 2.8], [5.0, 2.8]])  # waypoint: the mouth
-    nxt = np.array([[9.5, 2.5], [3.0, 4.0], [9.5, 2.5]])  # through; back into the room; through
-    out = lanes.targets(p, t, np.zeros(3, dtype=int), np.ones(3, dtype=bool), nxt=nxt)
+    # before the west mouth (x = 5): through, back into the room, far from the mouth; one robot oncoming
+    p = np.array([[4.6, 2.8], [4.6, 2.8], [2.0, 2.8], [7.0, 2.5]])
+    t = np.array([[5.0, 2.8], [5.0, 2.8], [5.0, 2.8], [4.0, 2.5]])  # waypoint: the mouth (the last: west room)
+    nxt = np.array([[9.5, 2.5], [3.0, 4.0], [9.5, 2.5], [4.0, 2.5]])
+    rows = np.ones(4, dtype=bool)
+    out = lanes.targets(p, t, np.zeros(4, dtype=int), rows, nxt=nxt)
     assert out[0, 0] > p[0, 0] and out[0, 1] == pytest.approx(2.5 - 0.3)  # the right (south) lane, ahead
-    np.testing.assert_allclose(out[1:], t[1:])
+    np.testing.assert_allclose(out[1:3], t[1:3])
+    assert out[3, 0] < p[3, 0] and out[3, 1] == pytest.approx(2.5 + 0.3)  # oncoming: its right (north) lane
+    # one direction only: the whole width (no lanes)
+    alone = lanes.targets(p[:3], t[:3], np.zeros(3, dtype=int), rows[:3], nxt=nxt[:3])
+    np.testing.assert_allclose(alone, t[:3])
 
 
 # ------------------------------------------------------------------ progress
