@@ -45,7 +45,8 @@ and ``2 approach`` across it (beyond the free width) it requests the passage:
 * the token of ``p`` is a direction; robots of the token's direction are
   *admitted* and follow their route; an admitted robot is released once it
   is ``exit`` beyond the far mouth (or off its route and ``exit`` from the
-  passage's box in the plane);
+  passage's box in the plane, or parked at the end of its route wherever
+  that is: a goal inside the passage would otherwise hold the token for ever);
 * others *wait*: their target becomes a parking slot ``park`` back from the
   mouth and to their right (outside the exit path, which is the strip of
   the passage's width in front of the mouth); waiting robots are "holding"
@@ -414,6 +415,8 @@ class PassageRule:
                 self._slots_behind_deck(p, sl, dk, free) for p, sl, dk in zip(self.passages, self._slots, self._deck)
             ]
         self._deck_clear = np.ones((P, 2), dtype=bool)  # per direction +1, -1
+        self._geom: tuple[np.ndarray, ...] | None = None  # stacked centres, u, n, half lengths, widths
+        self._ends: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 2)), np.zeros((0, 2)))  # gate ends a, b
         # first-come turns count robots that queued within a switch of the other side's first waiter as
         # no later: a switch costs the time the last passer needs to clear the far mouth and the other
         # side's head to reach the near one, (2 half_length + exit + park) / step steps (queue files: 0)
@@ -558,9 +561,14 @@ class PassageRule:
         here = (k == leg[:, None])[..., None]
         start = np.where(here, x[:, None, :], np.roll(np.asarray(wp, dtype=float), 1, axis=1))
         live = k >= leg[:, None]
-        for q, p in enumerate(self.passages):
+        # a robot at the end of its route (parked at its goal) passes nothing: admitted and off its route, it
+        # is released where it stands, even inside the passage (else a goal in a dead-end aisle holds the
+        # token for ever and the other side waits for ever; the navigator's give-way moves a parked robot)
+        parked = np.hypot(*(x - np.asarray(wp, dtype=float)[:, -1]).T) <= self.step
+        visit, uses_of = self._active(x, start, np.asarray(wp), live)
+        for q, uses in zip(visit.tolist(), uses_of):
+            p = self.passages[q]
             s = (x - p.center) @ p.u
-            uses: np.ndarray = np.asarray((_crosses(start, wp, p.a, p.b) & live).any(axis=1))
             # the approach and exit tests look across the axis too, not along u alone (else a robot 20 m off to
             # the side of a passage its route reaches later requests it now, and one leaving sideways is never
             # released): ``dist`` to the passage's box (depth 2 half_length along u, width w across)
@@ -578,7 +586,7 @@ class PassageRule:
             # release admitted robots beyond the far mouth (or no longer using it and outside)
             mine = self.admitted == q
             out = dist > self._exit
-            done = mine & ((self.direction * s > p.half_length + self._exit) | (~uses & out))
+            done = mine & ((self.direction * s > p.half_length + self._exit) | (~uses & (out | parked)))
             self.admitted[done] = -1
             if done.any():
                 self._passage_active[q] = self._clock
@@ -663,6 +671,69 @@ class PassageRule:
         self.slot[self.waiting < 0] = np.nan
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
+
+    def _active(self, x: np.ndarray, start: np.ndarray, wp: np.ndarray, live: np.ndarray):
+        """The passages :meth:`update` must visit, in order, and their ``uses``; the others are set idle here.
+
+        A passage with no admitted or waiting robot and no robot within its request box (``approach``
+        along the axis beyond the mouth, ``2 approach`` across beyond the free width, plus a step) whose
+        remaining route crosses its gate can only go idle: no request, release or admission, so its token
+        returns to 0 (its turn count with it) and both decks are clear. That is what the loop body does for
+        it; here it costs one array test over all passages instead of a Python pass over each (a maze has
+        hundreds). The route tests use the same arithmetic as the per-passage test (identical decisions).
+
+        Parameters
+        ----------
+        x : (N, 2) array, m
+        start, wp : (N, m, 2) arrays, m
+            Start and end of each robot's route segments.
+        live : (N, m) bool array
+            Segments still ahead of the robot.
+
+        Returns
+        -------
+        visit : (V,) int array
+            Passage indices, increasing.
+        uses : (V, N) bool array
+            Whether each robot's remaining route crosses the gate of ``visit[j]``, for the robots in its box,
+            admitted to it or waiting at it (False for the others: the rule does not read them).
+        """
+        P, N = len(self.passages), len(x)
+        if not P:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, N), dtype=bool)
+        if self._geom is None:
+            self._geom = (
+                np.array([p.center for p in self.passages]),
+                np.array([p.u for p in self.passages]),
+                np.array([p.n for p in self.passages]),
+                np.array([p.half_length for p in self.passages]),
+                np.array([p.width for p in self.passages]),
+            )
+            self._ends = (np.array([p.a for p in self.passages]), np.array([p.b for p in self.passages]))
+        c, u, n, hl, w = self._geom
+        rel = x[None, :, :] - c[:, None, :]  # (P, N, 2)
+        s = np.abs(np.einsum("pnk,pk->pn", rel, u))
+        lateral = np.abs(np.einsum("pnk,pk->pn", rel, n)) - 0.5 * w[:, None]
+        slack = self.step  # a conservative box: an extra passage visited runs the exact rule
+        box = (s <= hl[:, None] + self._approach + slack) & (lateral <= 2 * self._approach + slack)
+        # the rule reads ``uses`` of robot i at passage q only where i is in q's box or admitted to or
+        # waiting at q: the route tests run over those pairs alone
+        held = np.zeros((P, N), dtype=bool)
+        for state in (self.admitted, self.waiting):
+            i = np.flatnonzero(state >= 0)
+            held[state[i], i] = True
+        pq, pi = np.nonzero(box | held)
+        hit = _crosses(start[pi], wp[pi], self._ends[0][pq][:, None, :], self._ends[1][pq][:, None, :])
+        pair_uses = (hit & live[pi]).any(axis=1)
+        busy = np.zeros(P, dtype=bool)
+        busy[pq[(pair_uses & box[pq, pi]) | held[pq, pi]]] = True
+        self.turn[~busy & (self.token != 0)] = 0
+        self.token[~busy] = 0
+        self._deck_clear[~busy] = True
+        visit = np.flatnonzero(busy)
+        uses = np.zeros((P, N), dtype=bool)
+        uses[pq, pi] = pair_uses
+        return visit, uses[visit]
 
     def _hand_over(self, q: int, x: np.ndarray, mine: np.ndarray, uses: np.ndarray) -> bool:
         """On deck: an admitted robot not yet in line hands its admission to a waiter of its side that is
