@@ -107,7 +107,7 @@ from .bookkeeping import (
     target_flags,
 )
 from .flow import right_offset_angles_until, right_offset_velocities
-from .yielding import make_way_inputs, make_way_targets
+from .yielding import make_way_inputs, make_way_stalls, make_way_targets
 
 __all__ = ["DeadlockOptions", "Navigator"]
 
@@ -855,6 +855,8 @@ class Navigator:
         self._way_reach = options.make_way_horizon_steps * step
         self._aside = np.zeros(n, dtype=bool)  # parked robots off their goals to make way (or returning)
         self._way_target = np.full((n, 2), np.nan)  # their make-way points this step (NaN: none), m
+        self._way_stall = np.zeros(n, dtype=np.int64)  # steps stalled short of the make-way point
+        self._way_off = np.zeros(n, dtype=np.int64)  # steps left making way for nobody (yielding.make_way_stalls)
         self.velocity = np.zeros((n, 2))  # last step of each robot, m per step
         self.offset_angle = np.zeros(n)  # clockwise right-offset of this step's target, rad
         self.offset_speed = np.ones(n)  # chosen speed of this step's target, fraction of the nominal step
@@ -1353,7 +1355,7 @@ class Navigator:
             self.last_progress, self.detour_left, self.attempts,
         )  # fmt: skip
         if opt.make_way:
-            self._update_make_way(after, nominal, dist)
+            self._update_make_way(after, nominal, dist, moved)
         # A yielding robot waiting at its waypoint is where it was sent: not stalled.
         self.stall_count, self.detour_left, self.yield_left, flagged, events = stall_pass(
             moved, self._step_lengths, float(opt.stall_speed_fraction), self._reached, hold,
@@ -1383,9 +1385,18 @@ class Navigator:
         if start.any():
             self._start_resolution(np.flatnonzero(start), after, nominal, dist)
 
-    def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray) -> None:
+    def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray, moved: np.ndarray) -> None:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
         goals = np.asarray(self.scenario.goals, dtype=float)
+        opt = self.options
+        # an episode stalled short of its point for stall_steps ends: back to the goal as a mover,
+        # no make way for the next stall_steps steps (yielding.make_way_stalls)
+        gap = np.hypot(*(np.asarray(p, dtype=float) - self._way_target).T)
+        self._way_stall, self._way_off, ended = make_way_stalls(
+            moved, self._step_lengths, float(opt.stall_speed_fraction), gap, self._step_lengths,
+            self._way_stall, self._way_off, opt.stall_steps, opt.stall_steps,
+        )  # fmt: skip
+        self._aside[ended] = False  # a mover again: it stalls, is flagged and the deadlock rules act
         # back at the goal: parked again; parked robots that are busy (holding, yielding, detouring,
         # moved by a contraction) do not make way; movers predict min(max(dist, |p - g|), reach)
         p = np.asarray(p, dtype=float)
@@ -1398,6 +1409,7 @@ class Navigator:
         if self._way_rows:
             self._way_target[:] = np.nan
             self._way_rows = 0
+        parked &= self._way_off == 0
         if not parked.any():  # nobody to make way (make_way_targets would return no rows)
             return
         mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance, self._way_extra)

@@ -35,6 +35,19 @@ moves every robot inside its own buffered Voronoi cell, so Zhou et al.
 (2017), Theorem 1, keeps every pair ``>= 2 r_s`` apart whatever this rule
 decides.
 
+A make-way point need not be reachable: in a corridor two lanes wide whose
+goals fill both lanes it lies ``< 2 r_s`` from the robot parked in the other
+lane (or past the wall), so ``j`` stops half way, on the axis, closing both
+lanes, and (being aside on purpose) is never flagged. :func:`make_way_stalls`
+ends such an episode: a robot that moved less than a fraction of its step
+for ``W`` steps in a row while more than a step short of its make-way point
+is no longer aside: it heads back to its goal as a mover (its stalls count,
+so it is flagged and the detour rules act on it) and makes way for nobody for
+``T`` steps; the mover behind it then meets robots at their goals, where the
+reactive yield acts. The navigator uses ``W = T = stall_steps`` (measured on
+closed two-lane corridor swaps: cooldowns of 20 and 30 steps jam again, 10
+and 25 do not).
+
 Notation: ``p`` positions, ``g`` goals, ``v dt`` one step at full speed,
 ``r_s`` the safety radius; lengths in m.
 """
@@ -46,7 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["MakeWay", "make_way_targets"]
+__all__ = ["MakeWay", "make_way_stalls", "make_way_targets"]
 
 #: Floor of a strip's half width, m (a pair of point robots with no extra clearance).
 _MIN_WIDTH = 1e-12
@@ -229,6 +242,42 @@ def _make_way_kernel(p, u, length, movers, parked, g, c0, e):
         served[k] = i
         k += 1
     return rows, targets, served
+
+
+def make_way_stalls(moved, step_lengths, fraction, gap, tolerance, count, off, window, cooldown):
+    """Stall counters of robots making way, and the episodes that end (module docstring).
+
+    Parameters
+    ----------
+    moved : (N,) array_like, m
+        How far each robot moved this step.
+    step_lengths : (N,) array_like, m
+        One step at each robot's full speed, ``v dt``.
+    fraction : float
+        A robot that moved less than ``fraction`` of its step stalled.
+    gap : (N,) array_like, m
+        Distance from each robot to the make-way point it had this step (NaN: none).
+    tolerance : float or (N,) array_like, m
+        Closer than this to its make-way point a robot is there (waiting, not stalled).
+    count : (N,) int array_like
+        Consecutive stalled steps so far.
+    off : (N,) int array_like
+        Steps left during which each robot makes way for nobody.
+    window : int, steps
+        ``W``: an episode stalled this long ends.
+    cooldown : int, steps
+        ``T``: how long a robot whose episode ended makes way for nobody.
+
+    Returns
+    -------
+    count, off : (N,) int arrays (new); ended : (N,) bool, episodes ended this step
+    """
+    g = np.asarray(gap, dtype=float)
+    stalled = (g > tolerance) & (np.asarray(moved, dtype=float) < fraction * np.asarray(step_lengths, dtype=float))
+    count = np.where(stalled, np.asarray(count) + 1, 0)
+    ended = count >= window
+    off = np.where(ended, cooldown, np.maximum(np.asarray(off) - 1, 0))
+    return np.where(ended, 0, count), off, ended
 
 
 @njit(cache=True)
