@@ -118,7 +118,9 @@ class Packings:
         How close to its target a member must be for the scale to drop.
     patience : float, units of ``spread / step``
         Steps without progress (module docstring, "Watchdog") before a packing
-        is disbanded (default 4).
+        is disbanded (default 16: a backstop; at 4 it disbanded the touching 5 x 5
+        transpose's packing while it waited to contract, 119 -> 664-1770 steps; 8 was
+        the least that kept it).
 
     Attributes
     ----------
@@ -141,7 +143,7 @@ class Packings:
         min_robots: int,
         tolerance: float,
         workspace: np.ndarray | None = None,
-        patience: float = 4.0,
+        patience: float = 16.0,
     ):
         g = np.asarray(goals, dtype=float)
         self.goals = g
