@@ -21,6 +21,8 @@ import bvcnav
 from bvcnav import Scenario, simulate
 from bvcnav.navigation.corridor_lanes import CorridorLanes, obstacle_corridors
 
+from .stepchecks import assert_steps_stay_in_cells
+
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc", "ilqr") if c in bvcnav.available_controllers()]
 
@@ -35,16 +37,6 @@ def _dumbbell(per_side=6, width_rs=6.0, clen=4.0, room=5.0, **kw):
     b = [[2 * room + clen - 0.8 - 0.7 * (i // 4), 1.0 + 1.0 * (i % 4)] for i in range(per_side)]
     kw.setdefault("max_steps", 400)
     return Scenario(name="dumbbell", starts=a + b, goals=b + a, workspace=poly, erode=True, safety_radius=RS, **kw)
-
-
-def _inside(poly, q, tol=1e-7):
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
-
-
-def _min_pair(p):
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 def _found(width_rs):
@@ -103,11 +95,4 @@ def test_lanes_between_obstacles_keep_every_robot_in_its_cell(controller, seed, 
     assert sim._nav.lanes is not None
     for _ in range(warmup):
         sim.step()
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(sc.n_robots):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
-        assert _min_pair(nxt) >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, tol=1e-7, label=controller)
