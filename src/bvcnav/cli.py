@@ -729,6 +729,12 @@ def _summary(result, out: Path, files: list[str], timings: dict[str, float], wal
     sc = result.scenario
     status = np.asarray(result.status)
     counts = ", ".join(f"{s} {int(np.count_nonzero(status == s))}" for s in ("reached", "deadlock", "timeout"))
+    held = getattr(result, "held_by", None)
+    if held is not None and not m["success"]:  # why the unfinished robots stand: the rules holding them
+        held = np.asarray(held)[status != "reached"]
+        names, n_held = np.unique(held[held != ""], return_counts=True)
+        if len(names):
+            counts += "; held by " + ", ".join(f"{k} {c}" for k, c in zip(names, n_held, strict=True))
     limit = 2 * sc.safety_radius
     dmin = m["min_distance"]
     ok = "ok" if not m["collisions"] else "VIOLATED"

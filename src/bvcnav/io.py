@@ -5,7 +5,7 @@ Layout of a result directory (what ``bvcnav run`` writes)::
     trajectory.npz   everything needed to rebuild the SimulationResult (no cells)
     trajectory.csv   step,t,robot,x,y  -- one row per recorded step per robot, M*N rows
                      (step,t,robot,x,y,theta for robots with headings, theta in rad)
-    metrics.json     result.metrics + scenario, controller, status_counts, bvcnav_version
+    metrics.json     result.metrics + scenario, controller, status_counts, held_counts, bvcnav_version
     *.png, *.gif     pictures (see :mod:`bvcnav.viz`)
 
 Every file is written to a temporary name in the same directory and then
@@ -252,6 +252,16 @@ def _status_counts(status: np.ndarray) -> dict[str, int]:
     return {s: int(np.count_nonzero(status == s)) for s in _STATUSES}
 
 
+def _held_counts(result: SimulationResult) -> dict[str, int]:
+    """Unfinished robots held by each navigation rule at the end (rules holding nobody left out)."""
+    held = getattr(result, "held_by", None)
+    if held is None:
+        return {}
+    held = np.asarray(held)[np.asarray(result.status) != "reached"]
+    names, counts = np.unique(held[held != ""], return_counts=True)
+    return {str(k): int(c) for k, c in zip(names, counts, strict=True)}
+
+
 def metrics_record(result: SimulationResult) -> dict:
     """The content of ``metrics.json``: ``result.metrics`` plus provenance.
 
@@ -264,7 +274,9 @@ def metrics_record(result: SimulationResult) -> dict:
     dict
         Every key of ``result.metrics`` (non-finite floats as None), plus
         ``scenario``, ``controller``, ``controller_options``, ``status_counts``
-        (status -> number of robots) and ``bvcnav_version``.
+        (status -> number of robots), ``held_counts`` (navigation rule ->
+        number of unfinished robots it holds at the end: why they stand,
+        :data:`bvcnav.navigation.HOLD_RULES`) and ``bvcnav_version``.
     """
     from . import __version__
 
@@ -274,6 +286,7 @@ def metrics_record(result: SimulationResult) -> dict:
         controller=result.controller,
         controller_options=_json_value(_controller_options(result)),
         status_counts=_status_counts(np.asarray(result.status)),
+        held_counts=_held_counts(result),
         bvcnav_version=__version__,
     )
     return record

@@ -94,6 +94,11 @@ class SimulationResult:
         Step index of each row of ``positions`` when not every step was kept
         (``record_every`` > 1): the multiples of K, the last step, and any
         step at which :meth:`Simulator.result` was taken. None: every step.
+    held_by : (N,) array of str or None
+        The navigation rule holding each robot on purpose at the end of the
+        run (:data:`bvcnav.navigation.HOLD_RULES`; ``""``: none), e.g. why a
+        ``timeout`` robot was not moving on. None where there is no
+        navigation layer (3D swarms).
     """
 
     scenario: Scenario
@@ -110,6 +115,7 @@ class SimulationResult:
     goal_history: np.ndarray | None = None
     headings: np.ndarray | None = None
     recorded_steps: np.ndarray | None = None
+    held_by: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -473,6 +479,16 @@ class Simulator:
     def status(self) -> np.ndarray:
         """(N,) str: ``reached``, ``stuck`` (flagged by deadlock detection) or ``moving``."""
         return np.where(self.reached, "reached", np.where(self._nav.flagged, "stuck", "moving")).astype("<U8")
+
+    @property
+    def holds(self) -> np.ndarray:
+        """(N,) str: the navigation rule holding each robot on purpose now, ``""`` when none.
+
+        One of :data:`bvcnav.navigation.HOLD_RULES`: ``passage``, ``packing``, ``junction``,
+        ``make_way``, ``detour``, ``yield`` (:meth:`bvcnav.navigation.Navigator.holds`). A robot
+        ``moving`` in :attr:`status` that stands still with a rule here waits on purpose.
+        """
+        return self._nav.holds(self._p)
 
     @property
     def done(self) -> bool:
@@ -853,6 +869,11 @@ class Simulator:
         rec = self._rec
         rec.pin()
         positions, targets, regions, result_sc, status = self._padded(status_now)
+        held = self._nav.holds(p)
+        if not self._uniform_fleet():  # robots left or joined: by id, "" for the absent
+            padded = np.full(len(status), "", dtype="<U8")
+            padded[self._ids] = held
+            held = padded
         cells_log = None
         if rec.cells is not None:
             cells_log = [*rec.cells, self._compute_cells(p, self._nav.targets(p))]
@@ -898,6 +919,7 @@ class Simulator:
             regions=regions,
             goal_history=self._goal_history(),
             headings=self._padded_headings(),
+            held_by=held,
             recorded_steps=None if every_step else kept,
         )
 

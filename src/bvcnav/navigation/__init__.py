@@ -13,6 +13,6 @@ Lemma 1 / Theorem 1).
     around obstacles (region graph + visibility roadmap).
 """
 
-from .navigator import DeadlockOptions, Navigator
+from .navigator import HOLD_RULES, DeadlockOptions, Navigator
 
-__all__ = ["DeadlockOptions", "Navigator"]
+__all__ = ["DeadlockOptions", "Navigator", "HOLD_RULES"]

@@ -109,7 +109,10 @@ from .bookkeeping import (
 from .flow import right_offset_angles_until, right_offset_velocities
 from .yielding import make_way_inputs, make_way_stalls, make_way_targets
 
-__all__ = ["DeadlockOptions", "Navigator"]
+__all__ = ["DeadlockOptions", "Navigator", "HOLD_RULES"]
+
+#: Rules that hold a robot on purpose (:meth:`Navigator.holds`; ``""`` when none does).
+HOLD_RULES = ("passage", "packing", "junction", "make_way", "detour", "yield")
 
 
 @dataclass(frozen=True)
@@ -1288,6 +1291,31 @@ class Navigator:
         """(N,) str status at the end of a run: reached, deadlock or timeout."""
         reached = self.reached(positions)
         return np.where(reached, "reached", np.where(self.flagged, "deadlock", "timeout")).astype("<U8")
+
+    def holds(self, positions: np.ndarray) -> np.ndarray:
+        """(N,) str, the rule holding each robot on purpose now (``""``: none; one of :data:`HOLD_RULES`).
+
+        ``passage`` (waiting for, or staging at, a one-lane passage), ``packing`` (a member of a dense
+        goal packing waiting at its spread point or contracting), ``junction`` (stopped before a
+        corridor junction), ``make_way`` (a parked robot stepped off its goal for a mover, or returning),
+        ``detour`` (a flagged robot on its right-hand detour), ``yield`` (stepping aside for a flagged
+        robot). The first that applies, in that order, is given.
+        """
+        n = len(self.stall_count)
+        out = np.full(n, "", dtype="<U8")
+        rules: list[tuple[str, np.ndarray | None]] = [
+            ("yield", self.yield_left > 0),
+            ("detour", self.detour_left > 0),
+            ("make_way", self._aside),
+            ("junction", self.lanes.waiting if self.lanes is not None and len(self.lanes.waiting) == n else None),
+            ("packing", self.packings.holding(np.asarray(positions)) if self.packings is not None else None),
+            ("passage", self.passages.holding if self.passages is not None else None),
+        ]
+        for name, on in rules:  # later rules win: the order of the docstring
+            if on is not None:
+                out[np.asarray(on, dtype=bool)] = name
+        out[self.reached(positions) & (out != "make_way")] = ""  # at the goal: nothing holds it
+        return out
 
     def metrics(self) -> dict:
         """Deadlock metrics of the run so far (``deadlock_events``, ``robots_ever_stuck``)."""
