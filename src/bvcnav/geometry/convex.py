@@ -229,6 +229,8 @@ def pad_vertices(polys) -> tuple[np.ndarray, np.ndarray]:
 
 #: Segment x edge count above which :func:`segments_clear` runs the numba kernel (early exits).
 _KERNEL_SIZE = 200_000
+#: Polygons from which the kernel bins them in a uniform grid (each segment tests those along it).
+_GRID_MIN_POLYGONS = 24
 
 
 def segments_clear(a: np.ndarray, b: np.ndarray, A: np.ndarray, c: np.ndarray, eps: float = INSIDE_TOL) -> np.ndarray:
@@ -251,15 +253,15 @@ def segments_clear(a: np.ndarray, b: np.ndarray, A: np.ndarray, c: np.ndarray, e
     if A.shape[0] == 0 or len(a) == 0:
         return np.ones(len(a), dtype=bool)
     if len(a) * A.shape[0] * A.shape[1] > _KERNEL_SIZE:
-        from .segment_kernels import segments_clear_kernel  # numba: loaded only for large scenes
+        from .segment_kernels import polygon_boxes, segments_clear_grid_kernel, segments_clear_kernel
 
-        return segments_clear_kernel(
-            np.ascontiguousarray(a.reshape(-1, 2)),
-            np.ascontiguousarray(b.reshape(-1, 2)),
-            np.ascontiguousarray(A, dtype=float),
-            np.ascontiguousarray(c, dtype=float),
-            float(eps),
-        )
+        # numba, loaded only for large scenes; many polygons: binned in a grid (same result)
+        A = np.ascontiguousarray(A, dtype=float)
+        c = np.ascontiguousarray(c, dtype=float)
+        a2, b2 = np.ascontiguousarray(a.reshape(-1, 2)), np.ascontiguousarray(b.reshape(-1, 2))
+        if A.shape[0] >= _GRID_MIN_POLYGONS:
+            return segments_clear_grid_kernel(a2, b2, A, c, polygon_boxes(A, c), float(eps))
+        return segments_clear_kernel(a2, b2, A, c, float(eps))
     d = b - a
     na = np.einsum("kej,sj->ske", A, a)  # (S, K, E)
     nd = np.einsum("kej,sj->ske", A, d)
