@@ -211,9 +211,6 @@ def assign_routes(
 
     def plan(k: int, factor: float) -> list[int]:
         fw, bw = edges.costs(grid, factor, same_direction)
-        W = np.zeros((M + 2, M + 2))
-        W[ia, ib] = weights[ia, ib] + fw
-        W[ib, ia] = weights[ia, ib] + bw
         js, jg = s_leg[k], g_leg[k]
         own = _Sampled(
             np.concatenate([np.repeat(starts[k][None], len(js), 0), nodes[jg], starts[k][None]]),
@@ -221,17 +218,23 @@ def assign_routes(
             grid,
         )
         extra, _ = own.costs(grid, factor, same_direction)
-        W[M, js] = w_sn[k, js] + extra[: len(js)]
-        W[jg, M + 1] = w_ng[jg, k] + extra[len(js) : len(js) + len(jg)]
-        if np.isfinite(direct[k]):
-            W[M, M + 1] = direct[k] + extra[-1]
-        # zero-length legs must stay edges: csr_matrix drops explicit zeros
-        E = np.zeros_like(W, dtype=bool)
-        E[ia, ib] = E[ib, ia] = True
-        E[M, js] = E[jg, M + 1] = True
-        E[M, M + 1] = np.isfinite(direct[k])
-        W[E & (W <= 0)] = 1e-12
-        _, pred = dijkstra(csr_matrix(W), directed=True, indices=M, return_predecessors=True)
+        # the graph's edges, each once: roadmap legs both ways, start (node M) -> nodes, nodes -> goal
+        # (node M + 1), start -> goal; built as a sparse matrix in canonical (sorted) form, as from
+        # the dense matrix before (same Dijkstra), without the dense (M + 2)^2 matrix per plan
+        direct_ok = bool(np.isfinite(direct[k]))
+        row = np.concatenate([ia, ib, np.full(len(js), M), jg, [M] if direct_ok else []]).astype(np.int64)
+        col = np.concatenate([ib, ia, js, np.full(len(jg), M + 1), [M + 1] if direct_ok else []]).astype(np.int64)
+        data = np.concatenate([
+            weights[ia, ib] + fw,
+            weights[ia, ib] + bw,
+            w_sn[k, js] + extra[: len(js)],
+            w_ng[jg, k] + extra[len(js) : len(js) + len(jg)],
+            [direct[k] + extra[-1]] if direct_ok else [],
+        ])  # fmt: skip
+        data[data <= 0] = 1e-12  # zero-length legs must stay edges (a sparse graph drops explicit zeros)
+        graph = csr_matrix((data, (row, col)), shape=(M + 2, M + 2))
+        graph.sum_duplicates()  # canonical: sorted column indices (no duplicates: each edge once)
+        _, pred = dijkstra(graph, directed=True, indices=M, return_predecessors=True)
         path: list[int] = []
         j = int(pred[M + 1])
         while j != M and j >= 0:

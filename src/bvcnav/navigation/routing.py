@@ -214,6 +214,34 @@ class Roadmap:
         self.weights, self.leg_region = self.connect(pts, pts)
         np.fill_diagonal(self.weights, np.inf)
 
+    def shortest_paths(self, sources: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Shortest distances (m) and predecessors from roadmap nodes ``sources`` to every node.
+
+        Dijkstra (:func:`scipy.sparse.csgraph.dijkstra`, undirected) on the visibility weights,
+        one row per source, each computed once: the weights are static, so every plan on this
+        roadmap shares the rows. Returns the full ``(M, M)`` tables (read-only); only the rows
+        of sources asked for so far are filled.
+        """
+        sh = self.__dict__.get("_shortest")
+        m = len(self.nodes)
+        if sh is None:
+            w = np.where(np.isfinite(self.weights), self.weights, 0.0)
+            sh = self._shortest = {
+                "graph": csr_matrix(w),
+                "dist": np.full((m, m), np.inf),
+                "pred": np.full((m, m), -9999, dtype=np.int32),
+                "done": np.zeros(m, dtype=bool),
+            }
+        src = np.asarray(sources, dtype=np.int64)
+        todo = np.unique(src[~sh["done"][src]])
+        if len(todo):
+            d, p = dijkstra(sh["graph"], directed=False, indices=todo, return_predecessors=True)
+            sh["dist"][todo], sh["pred"][todo], sh["done"][todo] = d, p, True
+        dist, pred = sh["dist"].view(), sh["pred"].view()
+        dist.flags.writeable = False
+        pred.flags.writeable = False
+        return dist, pred
+
     def _blocked_points(self, pts: np.ndarray) -> np.ndarray:
         if self.block_A.shape[0] == 0:
             return np.zeros(len(pts), dtype=bool)
@@ -548,9 +576,7 @@ class Router:
         rm = self.roadmap
         n = len(starts)
         dist = pred = None
-        if len(rm.nodes):
-            w = np.where(np.isfinite(rm.weights), rm.weights, 0.0)
-            dist, pred = dijkstra(csr_matrix(w), directed=False, return_predecessors=True)
+        have_nodes = len(rm.nodes) > 0
         routes: list = [None] * n
         regions: list = [None] * n
         todo = np.arange(n)
@@ -560,6 +586,8 @@ class Router:
         # the margin (a robot may stand closer to an obstacle than the clearance).
         for exact in (False, True):
             legs = self._endpoint_legs(starts[todo], goals[todo], exact)
+            if have_nodes:  # shortest paths from the nodes some start sees (all a route can begin with)
+                dist, pred = rm.shortest_paths(np.flatnonzero(np.isfinite(legs[0][0]).any(axis=0)))
             failed = []
             for k, i in enumerate(todo):
                 found = self._route(k, goals[i], legs, dist, pred)
@@ -649,11 +677,20 @@ class Router:
         best = direct[k]
         path = None
         if dist is not None:
-            # cost via nodes a -> ... -> b: start-a + D(a, b) + b-goal
-            total = w_sn[k][:, None] + dist + w_ng[:, k][None, :]
-            a, b = np.unravel_index(np.argmin(total), total.shape)
-            if total[a, b] < best:
-                best = total[a, b]
+            # cost via nodes a -> ... -> b: start-a + D(a, b) + b-goal, over the nodes the start and
+            # the goal see (the others cost inf); both index lists increase, so the first minimum in
+            # row-major order is the full matrix's first minimum (the same route as over all nodes)
+            ia = np.flatnonzero(np.isfinite(w_sn[k]))
+            ib = np.flatnonzero(np.isfinite(w_ng[:, k]))
+            if len(ia) and len(ib):
+                total = w_sn[k][ia, None] + dist[np.ix_(ia, ib)] + w_ng[ib, k][None, :]
+                r, c = np.unravel_index(np.argmin(total), total.shape)
+                a, b = ia[r], ib[c]
+                cost = total[r, c]
+            else:
+                cost = np.inf
+            if cost < best:
+                best = cost
                 path = [b]
                 while path[-1] != a:
                     path.append(pred[a, path[-1]])
