@@ -385,6 +385,16 @@ class DeadlockOptions:
         that runs into an obstacle. Not in scenes with one-lane passages.
     give_way_gap_steps : float, units of max_speed * dt
         Contact: centre distance below ``2 r_s + give_way_gap_steps * max_speed * dt`` (>= 0).
+    crossing_yield : bool
+        Of two robots whose paths cross (``sin theta >= crossing_yield_sin``) and that would meet in
+        the crossing zone, the one farther from it slows so that it reaches the zone no sooner than
+        the other clears it (:mod:`bvcnav.navigation.crossing_yield`; first come, first served).
+    crossing_yield_gap_steps : float, units of max_speed * dt
+        Extra clearance of the crossing zone (>= 0).
+    crossing_yield_reach_steps : float, units of max_speed * dt
+        Only crossings this close along both paths count (> 0).
+    crossing_yield_sin : float
+        Smallest sine of the crossing angle (in (0, 1]); flatter crossings are give way's.
     fleet_carrot_steps : float, units of each robot's own step ``v_i dt``
         In a mixed fleet (radii, weights or speeds differ) in the open plane or a convex workspace
         without a center region (``mixed_circle(40)``: 537 -> 576 steps with it), a
@@ -554,6 +564,11 @@ class DeadlockOptions:
     # Routed robots in contact whose targets cross: one gives way side by side, both keep right head on.
     give_way: bool = True
     give_way_gap_steps: float = 0.5
+    # Crossing paths: the later robot slows to pass behind the earlier one (navigation.crossing_yield).
+    crossing_yield: bool = False
+    crossing_yield_gap_steps: float = 1.0
+    crossing_yield_reach_steps: float = 20.0
+    crossing_yield_sin: float = 0.5
     # Mixed fleets in the open plane: a carrot a few of each robot's own steps ahead (navigation.fleet).
     fleet_carrot_steps: float = 10.0
     route_sight_rs: float = 0.5
@@ -670,6 +685,9 @@ class DeadlockOptions:
             _require(self, name, _integer, lambda v: v >= 0, "an integer >= 0")
         _require(self, "route_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "give_way_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "crossing_yield_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "crossing_yield_reach_steps", _finite_number, lambda v: v > 0, "a finite number > 0")
+        _require(self, "crossing_yield_sin", _finite_number, lambda v: 0 < v <= 1, "a number in (0, 1]")
         _require(self, "fleet_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "route_sight_rs", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "head_on_stall_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
@@ -1056,6 +1074,23 @@ class Navigator:
             out = own_carrot_targets(positions, out, free, self.options.fleet_carrot_steps * self._step_lengths)
         elif self._open_carrot_on:
             out = self._open_carrot(positions, out)
+        if self.options.crossing_yield:
+            out = self._crossing_yield(positions, out)
+        return out
+
+    def _crossing_yield(self, positions: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Robots whose path crosses an earlier robot's slow down to pass behind it (:mod:`.crossing_yield`)."""
+        from .crossing_yield import crossing_yield_targets
+
+        sc, opt = self.scenario, self.options
+        step = sc.max_speed * sc.dt
+        rows = ~self._reached & ~self._holding
+        out, _ = crossing_yield_targets(
+            positions, out, rows,
+            safety_radius=sc.safety_radius, gap=opt.crossing_yield_gap_steps * step,
+            reach=opt.crossing_yield_reach_steps * step, step=step, moves=self.velocity, moving=0.5 * step,
+            sin_min=opt.crossing_yield_sin,
+        )  # fmt: skip
         return out
 
     def _open_carrot(self, positions: np.ndarray, out: np.ndarray) -> np.ndarray:
