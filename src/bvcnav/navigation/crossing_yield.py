@@ -12,8 +12,9 @@ At equal speeds the robots meet in the zone when ``|s_i - s_j| < c``
 (priority to the right is a traffic rule; this one is first come, first
 served, the order in which ORCA's velocity obstacles let the pair pass at a
 blind corner). The pair *conflicts* when both still have the zone ahead on
-their way (``-c < s``, ``s - c < L``: the target lies beyond the zone's near
-edge) within ``reach``, and they would meet there. The robot with the
+their way and pass through all of it (``-c < s``, ``s + c < L``: paths that
+end in the zone converge on one waypoint, a door or a corner, and merge
+there) within ``reach``, and they would meet there. The robot with the
 larger ``s`` (ties: the larger index) *yields* when it is still outside the
 zone (``s_y >= c``) and the leader moves (its last step along ``u_l`` at
 least ``moving``; one held by a third robot or an obstacle would never clear
@@ -109,7 +110,9 @@ def crossing_yield_targets(
     si = (d[:, 0] * uj[:, 1] - d[:, 1] * uj[:, 0]) / cross
     sj = (d[:, 0] * ui[:, 1] - d[:, 1] * ui[:, 0]) / cross
     c = (2 * safety_radius + gap) / sin
-    ahead = (si > -c) & (sj > -c) & (si - c < length[i]) & (sj - c < length[j]) & (si <= reach) & (sj <= reach)
+    # both pass through the whole zone before their targets: paths converging on one waypoint (a door,
+    # a corner) merge there, they do not cross
+    ahead = (si > -c) & (sj > -c) & (si + c < length[i]) & (sj + c < length[j]) & (si <= reach) & (sj <= reach)
     meet = ahead & (np.abs(si - sj) < c)
     later_i = (si > sj) | ((si == sj) & (i > j))
     y = np.where(later_i, i, j)
