@@ -95,3 +95,13 @@ def test_yielding_keeps_robots_in_their_cells(controller, seed):
     sc = Scenario(name="crossing", starts=starts, goals=goals, safety_radius=RS, workspace=_box(-5, -5, 5, 5))
     sim = Simulator(sc, controller, deadlock={"crossing_yield": True})
     assert_steps_stay_in_cells(sim, 25, RS, label=(controller, seed))
+
+
+@pytest.mark.parametrize(
+    "field, value", [("crossing_yield_sin", 0.0), ("crossing_yield_reach_steps", 0.0), ("crossing_yield_gap_steps", -1)]
+)
+def test_bad_options_name_the_field(field, value):
+    from bvcnav import DeadlockOptions
+
+    with pytest.raises(ValueError, match=field):
+        DeadlockOptions(**{field: value})
