@@ -107,7 +107,7 @@ from .bookkeeping import (
     target_flags,
 )
 from .flow import right_offset_angles_until, right_offset_velocities
-from .yielding import make_way_inputs, make_way_stalls, make_way_targets
+from .yielding import make_way_in_free_space, make_way_inputs, make_way_stalls, make_way_targets
 
 __all__ = ["DeadlockOptions", "Navigator"]
 
@@ -255,6 +255,10 @@ class DeadlockOptions:
         Strip half width beyond ``2 r_s``.
     make_way_horizon_steps : float, units of max_speed * dt
         Length of each mover's predicted motion.
+    make_way_walls : bool
+        Make-way points past a wall move back into the free space, or across
+        the mover's line if that leaves it no room, or are dropped
+        (:func:`~bvcnav.navigation.yielding.make_way_in_free_space`).
     offset_ignores_parked : bool
         The predictive right offset does not count robots parked at their
         goals (or making way) as conflicts: those in the way make way, the
@@ -513,6 +517,7 @@ class DeadlockOptions:
     make_way: bool = True
     make_way_clearance_steps: float = 1.0
     make_way_horizon_steps: float = 10.0
+    make_way_walls: bool = True
     offset_ignores_parked: bool = True
     # Roundabouts at route junctions (navigation.junctions).
     junction_roundabout: bool = False
@@ -852,6 +857,8 @@ class Navigator:
         self._way_clearance = 2 * scenario.safety_radius + options.make_way_clearance_steps * step
         # a mixed fleet's strips are as wide as each pair needs (r_i + r_j + the same steps)
         self._way_extra = None if scenario.radii is None else scenario.robot_radii - scenario.safety_radius
+        # a mover needs (pair_i + pair_j) / 2 of room beside a robot making way (yielding.make_way_in_free_space), m
+        self._way_pair = 2 * np.asarray(scenario.robot_radii, dtype=float)
         self._way_reach = options.make_way_horizon_steps * step
         self._aside = np.zeros(n, dtype=bool)  # parked robots off their goals to make way (or returning)
         self._way_target = np.full((n, 2), np.nan)  # their make-way points this step (NaN: none), m
@@ -1413,6 +1420,8 @@ class Navigator:
         if not parked.any():  # nobody to make way (make_way_targets would return no rows)
             return
         mw = make_way_targets(p, u, length, movers, parked, goals, self._way_clearance, self._way_extra)
+        if opt.make_way_walls and self.world.model is not None:
+            mw = make_way_in_free_space(mw, p, goals, self._way_pair, self.world.model)
         self._way_target[mw.rows] = mw.targets
         self._aside[mw.rows] = True
         self._way_rows = len(mw.rows)

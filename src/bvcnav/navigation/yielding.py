@@ -39,14 +39,23 @@ A make-way point need not be reachable: in a corridor two lanes wide whose
 goals fill both lanes it lies ``< 2 r_s`` from the robot parked in the other
 lane (or past the wall), so ``j`` stops half way, on the axis, closing both
 lanes, and (being aside on purpose) is never flagged. :func:`make_way_stalls`
-ends such an episode: a robot that moved less than a fraction of its step
-for ``W`` steps in a row while more than a step short of its make-way point
+ends such an episode: a robot that moved less than a fraction
+of its step for ``W`` steps in a row while more than a step short of its make-way point
 is no longer aside: it heads back to its goal as a mover (its stalls count,
 so it is flagged and the detour rules act on it) and makes way for nobody for
 ``T`` steps; the mover behind it then meets robots at their goals, where the
 reactive yield acts. The navigator uses ``W = T = stall_steps`` (measured on
 closed two-lane corridor swaps: cooldowns of 20 and 30 steps jam again, 10
 and 25 do not).
+
+Walls. Near a wall ``x_j`` may lie outside the free space: the robot stops
+at the wall, still inside the mover's strip, and both stall (in a closed
+corridor three lanes wide nearly every point of a robot in an outer lane is
+past the wall). :func:`make_way_in_free_space` moves such a point back along
+``n`` to the wall; if the mover then has less than ``r_i + r_j`` of room,
+the robot makes way across the mover's line instead (lateral ``-sigma c``,
+the strip's other edge), and if that is past a wall too it does not make way
+(it stays parked; the mover stalls and the reactive yield acts).
 
 Notation: ``p`` positions, ``g`` goals, ``v dt`` one step at full speed,
 ``r_s`` the safety radius; lengths in m.
@@ -59,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["MakeWay", "make_way_stalls", "make_way_targets"]
+__all__ = ["MakeWay", "make_way_in_free_space", "make_way_stalls", "make_way_targets"]
 
 #: Floor of a strip's half width, m (a pair of point robots with no extra clearance).
 _MIN_WIDTH = 1e-12
@@ -242,6 +251,73 @@ def _make_way_kernel(p, u, length, movers, parked, g, c0, e):
         served[k] = i
         k += 1
     return rows, targets, served
+
+
+def _outside(workspace, x: np.ndarray) -> np.ndarray:
+    """(K,) bool: points ``x (K, 2)`` outside the eroded free space of ``workspace``."""
+    out = ~workspace.in_regions(x).any(axis=1)
+    if len(workspace.obstacles):
+        dist, _ = workspace.obstacle_distances(x)
+        out |= (dist < workspace.margin).any(axis=1)
+    return out
+
+
+def make_way_in_free_space(mw: MakeWay, positions, anchors, pair, workspace, bisections: int = 10) -> MakeWay:
+    """Make-way points moved off walls: as far as the free space allows on the robot's side, else across.
+
+    A point ``x_j = g_j + s n`` (``s`` the shift across the mover's line) past
+    a wall cannot be reached: the robot stops at the wall, still in the mover's
+    strip. It moves back along ``n`` to the last free point (``bisections``
+    halvings); if that leaves the mover less than ``pair`` of room
+    (``|lateral| < r_i + r_j``), the robot makes way across the line instead,
+    to ``g_j + (s - 2 c sign(s)) n`` (the strip's other edge); if that is past
+    a wall too, it does not make way (it stays parked: the mover stalls, and
+    the reactive yield and the detours act).
+
+    Parameters
+    ----------
+    mw : MakeWay
+        From :func:`make_way_targets`.
+    positions : (N, 2) array_like, m
+        Robot positions (the movers' lines go through them).
+    anchors : (N, 2) array_like, m
+        The parked robots' goals ``g_j``.
+    pair : (N,) array_like, m
+        ``2 r_i`` of each robot; ``(pair_i + pair_j) / 2`` is the room mover ``i`` needs.
+    workspace : bvcnav.workspace.Workspace
+
+    Returns
+    -------
+    MakeWay (new arrays; rows without a free point dropped)
+    """
+    if not len(mw.rows):
+        return mw
+    p = np.asarray(positions, dtype=float)
+    g = np.asarray(anchors, dtype=float)[mw.rows]
+    x = np.array(mw.targets, dtype=float)
+    bad = _outside(workspace, x)
+    if not bad.any():
+        return mw
+    need = (np.asarray(pair, dtype=float)[mw.rows] + np.asarray(pair, dtype=float)[mw.movers]) / 2
+    k = np.flatnonzero(bad)
+    d = x[k] - g[k]
+    shift = np.hypot(d[:, 0], d[:, 1])
+    n = d / np.maximum(shift, 1e-300)[:, None]
+    lat0 = np.einsum("ij,ij->i", g[k] - p[mw.movers[k]], n)  # signed distance of g from the line, along n
+    lo, hi = np.zeros(len(k)), np.ones(len(k))  # fraction of the shift: lo free (g itself is free), hi not
+    for _ in range(bisections):
+        mid = (lo + hi) / 2
+        free = ~_outside(workspace, g[k] + (mid * shift)[:, None] * n)
+        lo, hi = np.where(free, mid, lo), np.where(free, hi, mid)
+    near = g[k] + (lo * shift)[:, None] * n
+    room = lat0 + lo * shift >= need[k] - shift / 2**bisections  # within the bisection's resolution
+    c = shift + lat0  # the strip's half width c_ij (g is lat0 >= 0 off the line on the shift's side)
+    across = g[k] + (shift - 2 * c)[:, None] * n  # lateral -c: the strip's other edge
+    ok_across = ~_outside(workspace, across)
+    x[k] = np.where(room[:, None], near, across)
+    keep = np.ones(len(x), dtype=bool)
+    keep[k] = room | ok_across
+    return MakeWay(mw.rows[keep], x[keep], mw.movers[keep])
 
 
 def make_way_stalls(moved, step_lengths, fraction, gap, tolerance, count, off, window, cooldown):
