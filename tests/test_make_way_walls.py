@@ -86,7 +86,7 @@ def _closed(per_side, width_rs, length=4.0, max_steps=3000):
 
 def test_three_lane_closed_corridor_swap_finishes_for_ilqr():
     # measured 159 steps; 6/12 arrived in 3000 steps with points past the walls (make_way_walls=False)
-    m = simulate(_closed(6, 8.0, max_steps=LIMIT), "ilqr").metrics
+    m = simulate(_closed(6, 8.0, max_steps=LIMIT), "ilqr", deadlock=DeadlockOptions(make_way_walls=True)).metrics
     assert m["success"] and m["collisions"] == 0
     assert m["min_normalised_distance"] >= 1.0 - 1e-9
 

@@ -258,7 +258,9 @@ class DeadlockOptions:
     make_way_walls : bool
         Make-way points past a wall move back into the free space, or across
         the mover's line if that leaves it no room, or are dropped
-        (:func:`~bvcnav.navigation.yielding.make_way_in_free_space`).
+        (:func:`~bvcnav.navigation.yielding.make_way_in_free_space`). Off by
+        default: it helps mpc and ilqr in closed corridors but costs the
+        liveness suite's two-lane hallway 57 -> 62 steps (docs/corridors_closed.md).
     offset_ignores_parked : bool
         The predictive right offset does not count robots parked at their
         goals (or making way) as conflicts: those in the way make way, the
@@ -517,7 +519,7 @@ class DeadlockOptions:
     make_way: bool = True
     make_way_clearance_steps: float = 1.0
     make_way_horizon_steps: float = 10.0
-    make_way_walls: bool = True
+    make_way_walls: bool = False
     offset_ignores_parked: bool = True
     # Roundabouts at route junctions (navigation.junctions).
     junction_roundabout: bool = False
