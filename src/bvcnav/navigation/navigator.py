@@ -396,6 +396,10 @@ class DeadlockOptions:
     route_sight_rs : float, units of r_s
         A routed robot skips ahead to a waypoint on sight only when the segment misses the obstacles
         grown by ``margin + min(route_sight_rs r_s, clearance / 2)`` (0: the margin only).
+    route_reroute_steps : int
+        A routed robot that has seen neither its waypoint nor the one before for this many steps in
+        a row (pushed into a concave pocket of an obstacle: the corner between a wall and its fin)
+        gets a new shortest route from where it stands (:mod:`bvcnav.navigation.reroute`). 0: off.
     route_detour_bound : bool
         Congestion-aware routes longer (in free-flow time) than the longest shortest route are
         replaced by the shortest (:class:`bvcnav.navigation.routing.Router`); off by default.
@@ -557,6 +561,7 @@ class DeadlockOptions:
     # Mixed fleets in the open plane: a carrot a few of each robot's own steps ahead (navigation.fleet).
     fleet_carrot_steps: float = 10.0
     route_sight_rs: float = 0.5
+    route_reroute_steps: int = 3
     route_detour_bound: bool = False
     route_slowest_bound: bool = True
     # Head-on stalls: flagged after head_on_stall_steps; detours end once the way ahead is open (head_on.py).
@@ -672,6 +677,7 @@ class DeadlockOptions:
         _require(self, "give_way_gap_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "fleet_carrot_steps", _finite_number, lambda v: v >= 0, "a finite number >= 0")
         _require(self, "route_sight_rs", _finite_number, lambda v: v >= 0, "a finite number >= 0")
+        _require(self, "route_reroute_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
         _require(self, "head_on_stall_steps", _integer, lambda v: v >= 0, "an integer >= 0 (0: off)")
         _require(self, "offset_speeds", _integer, lambda v: 0 <= v <= 16, "an integer in [0, 16] (0: off)")
         _require(self, "offset_wait_steps", _integer, lambda v: v >= 1, "an integer >= 1")
@@ -752,6 +758,11 @@ class Navigator:
             )
             router = Router(scenario, workspace=self.world.model, **kw)
         self.router = router
+        self._rerouter = None
+        if router is not None and options.route_reroute_steps > 0 and len(router.ws.obstacles):
+            from .reroute import Rerouter
+
+            self._rerouter = Rerouter(scenario.n_robots, options.route_reroute_steps)
         # the open carrot's scope (.open_carrot): uniform fleets without routes or a center region;
         # there contacts are resolved by the head-on rules instead of an early slide (.head_on)
         carrot = options.open_carrot_steps > 0 and self.router is None and scenario.center is None
@@ -1325,6 +1336,13 @@ class Navigator:
             sight = self.options.route_sight_rs * self.scenario.safety_radius
             switched = self.router.update(after, hold=hold, steady=steady, sight=sight)
             self.best_distance[switched] = np.inf  # a new waypoint
+            if self._rerouter is not None:  # waypoint hidden in a pocket of an obstacle: route anew (.reroute)
+                follow = ~self._reached & ~self._holding & (self.detour_left == 0) & (self.yield_left == 0)
+                if hold is not None:
+                    follow &= ~hold
+                if self._way_rows:
+                    follow &= np.isnan(self._way_target[:, 0])
+                self.best_distance[self._rerouter.update(self.router, after, follow)] = np.inf
         if self.passages is not None:
             assert self.router is not None  # passages come with routes
             self.passages.update(after, self.router._wp, self.router.leg)

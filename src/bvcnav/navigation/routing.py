@@ -255,6 +255,16 @@ class Roadmap:
         region = np.where(np.isfinite(weights), region, -1)
         return weights, region
 
+    def shortest_paths(self) -> tuple[np.ndarray, np.ndarray]:
+        """All-pairs shortest distances (M, M), m, and predecessors (M, M) on the roadmap (computed once)."""
+        if getattr(self, "_apsp", None) is None:
+            w = np.where(np.isfinite(self.weights), self.weights, 0.0)
+            dist, pred = dijkstra(csr_matrix(w), directed=False, return_predecessors=True)
+            dist.setflags(write=False)
+            pred.setflags(write=False)
+            self._apsp = dist, pred
+        return self._apsp
+
 
 def _workspace_key(ws: Workspace) -> bytes:
     """Digest of what a roadmap depends on: the margin, the regions and the obstacles (their vertices)."""
@@ -549,8 +559,7 @@ class Router:
         n = len(starts)
         dist = pred = None
         if len(rm.nodes):
-            w = np.where(np.isfinite(rm.weights), rm.weights, 0.0)
-            dist, pred = dijkstra(csr_matrix(w), directed=False, return_predecessors=True)
+            dist, pred = rm.shortest_paths()  # shared by every plan and re-plan on this roadmap
         routes: list = [None] * n
         regions: list = [None] * n
         todo = np.arange(n)

@@ -1,0 +1,125 @@
+"""Re-routing robots whose route waypoint is hidden behind an obstacle.
+
+A routed robot aims at the point of its buffered Voronoi cell closest to its
+waypoint ``w_k`` (Zhou et al. 2017, Algorithm 1). While the segment from the
+robot to ``w_k`` misses every obstacle grown by the margin ``O^m``, that
+point moves it along the leg. Neighbours can push a robot off its leg, out of
+sight of ``w_k``; usually the closest point then slides along the obstacle's
+edge and round its corner. In a concave pocket of an obstacle (the corner
+between a wall and a fin, a U-shaped shelf) it does not: the closest point of
+the cell to a waypoint behind the pocket's far side is the robot's own
+position, and the robot waits there until the deadlock rules detour it
+(dozens of steps). :meth:`bvcnav.navigation.routing.Router.update` sends a
+robot back a leg when it sees ``w_{k-1}``; in the pocket it sees neither.
+
+The rule here: a robot that has seen neither ``w_k`` nor ``w_{k-1}`` for
+``patience`` consecutive steps gets a new shortest route from where it
+stands (:meth:`Router.replan`): the visibility graph's first leg from the
+robot is, by construction, a segment it can follow (it misses ``O^m``), so
+the new waypoint is in sight and the closest point leads out of the pocket
+round the obstacle's corners.
+
+Notation: ``p`` (N, 2) positions, m; ``w`` (N, m, 2) the router's padded
+waypoint table, m; ``leg`` (N,) the waypoint each robot aims at.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry.convex import segments_clear
+from ..tolerances import INSIDE_TOL
+
+__all__ = ["hidden_waypoints", "Rerouter"]
+
+
+def hidden_waypoints(router, positions, rows=None) -> np.ndarray:
+    """(N,) bool: robots that see neither their waypoint nor (past leg 0) the one before.
+
+    Sight is the router's margin test (the segment misses every obstacle grown by
+    ``margin``, mitered), with ``2 INSIDE_TOL`` of slack for robots on the margin.
+
+    Parameters
+    ----------
+    router : bvcnav.navigation.routing.Router
+    positions : (N, 2) array_like, m
+    rows : (N,) bool array_like, optional
+        Robots to test (default: all); the others are reported as not hidden.
+
+    Returns
+    -------
+    (N,) bool array
+    """
+    from .routing import inflated_obstacles
+
+    p = np.asarray(positions, dtype=float)
+    n = len(p)
+    out = np.zeros(n, dtype=bool)
+    if not len(router.ws.obstacles):
+        return out
+    idx = np.arange(n) if rows is None else np.flatnonzero(np.asarray(rows, dtype=bool))
+    if not len(idx):
+        return out
+    A, b = inflated_obstacles(router.ws, 0.0)
+    eps = 2 * INSIDE_TOL
+    k = router.leg[idx]
+    hidden = ~segments_clear(p[idx], router._wp[idx, k], A, b, eps=eps)
+    prev = idx[hidden & (k > 0)]
+    if len(prev):
+        sees_prev = segments_clear(p[prev], router._wp[prev, router.leg[prev] - 1], A, b, eps=eps)
+        hidden[np.searchsorted(idx, prev[sees_prev])] = False
+    out[idx[hidden]] = True
+    return out
+
+
+class Rerouter:
+    """Counts the steps each robot's waypoint has been hidden; re-plans after ``patience``.
+
+    Parameters
+    ----------
+    n : int
+        Number of robots.
+    patience : int
+        Consecutive hidden steps before a robot is re-routed (>= 1).
+
+    Attributes
+    ----------
+    hidden_steps : (N,) int array
+    reroutes : int
+        Robots re-routed so far.
+    """
+
+    def __init__(self, n: int, patience: int):
+        self.patience = int(patience)
+        self.hidden_steps = np.zeros(int(n), dtype=np.int64)
+        self.reroutes = 0
+
+    def update(self, router, positions, rows) -> np.ndarray:
+        """Count hidden waypoints of robots ``rows`` and re-route the patient ones.
+
+        Parameters
+        ----------
+        router : bvcnav.navigation.routing.Router
+            Re-routed in place (:meth:`~bvcnav.navigation.routing.Router.replan` to each robot's
+            final waypoint, its goal).
+        positions : (N, 2) array_like, m
+        rows : (N,) bool array_like
+            Robots that follow their route this step (not parked, held or guided elsewhere);
+            the others' counts restart.
+
+        Returns
+        -------
+        (K,) int array
+            The robots re-routed this step.
+        """
+        p = np.asarray(positions, dtype=float)
+        hidden = hidden_waypoints(router, p, rows)
+        self.hidden_steps = np.where(hidden, self.hidden_steps + 1, 0)
+        due = np.flatnonzero(self.hidden_steps >= self.patience)
+        if not len(due):
+            return due
+        goals = router._wp[due, router._last[due]]
+        router.replan(due, p, goals)
+        self.hidden_steps[due] = 0
+        self.reroutes += len(due)
+        return due
