@@ -159,12 +159,11 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", default=None, help="substrings of scene labels")
     ap.add_argument("--deadlock", nargs="*", default=[], help="navigator options key=value for the BVC controllers")
     args = ap.parse_args()
-    deadlock = {}
+    deadlock: dict = {}
     for kv in args.deadlock:
         k, v = kv.split("=", 1)
-        deadlock[k] = {"true": True, "false": False}.get(v.lower(), None)
-        if deadlock[k] is None:
-            deadlock[k] = float(v)
+        flag = {"true": True, "false": False}.get(v.lower())
+        deadlock[k] = flag if flag is not None else (int(v) if v.lstrip("-").isdigit() else float(v))
     cols = args.controllers
     print("| scene | N | " + " | ".join(cols) + " | geo/best |")
     print("|---|---:|" + "---:|" * len(cols) + "---:|")
