@@ -11,6 +11,7 @@ Scenes (rebuilt from an unseen-scene probe; each builder returns a Scenario):
 
 Columns: reached / N, makespan (s) per controller, ``geo/best``: geometric makespan over the better of
 ORCA and ORCA + shield (plain ORCA collides in most of these; ``cK`` = K colliding pair-steps).
+The baselines run without re-routing (``route_reroute_steps = 0``), as in the probe.
 
 Usage::
 
@@ -173,7 +174,8 @@ def main() -> None:
         sc = f(*a, **k)
         res = {}
         for c in cols:
-            kw = {"deadlock": deadlock} if deadlock and not c.startswith("orca") else {}
+            # the baselines keep the navigation of the probe's runs (no re-routing)
+            kw = {"deadlock": {"route_reroute_steps": 0} if c.startswith("orca") else deadlock}
             t0 = time.perf_counter()
             res[c] = simulate(sc, c, **kw).metrics
             res[c]["wall"] = time.perf_counter() - t0

@@ -91,6 +91,18 @@ def test_a_robot_pushed_into_the_pocket_arrives_near_free_flow_and_is_never_stuc
     assert m_off["success"] and n_off > free_flow + 30 and m_off["robots_ever_stuck"] == 1
 
 
+def test_a_robot_with_no_route_from_where_it_stands_keeps_its_route():
+    # a controller without cells (plain ORCA) can push a robot into an obstacle's margin
+    sc = _fin_wall([[4.0, 1.5], [4.0, 0.5]], [[-4.0, -4.0], [-4.0, -3.0]])
+    r = Router(sc)
+    before = [w.copy() for w in r.routes]
+    p = np.array([[0.8, -0.45], [0.45, -0.15]])  # inside the fin; in the pocket
+    rr = Rerouter(2, patience=1)
+    assert list(rr.update(r, p, [True, True])) == [1]
+    assert np.array_equal(r.routes[0], before[0]) and r.leg[0] == 0
+    assert rr.hidden_steps.tolist() == [0, 0]
+
+
 _POINT = st.tuples(st.floats(0.45, 1.9), st.floats(-0.15, 1.2))
 
 

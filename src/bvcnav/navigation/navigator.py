@@ -399,7 +399,8 @@ class DeadlockOptions:
     route_reroute_steps : int
         A routed robot that has seen neither its waypoint nor the one before for this many steps in
         a row (pushed into a concave pocket of an obstacle: the corner between a wall and its fin)
-        gets a new shortest route from where it stands (:mod:`bvcnav.navigation.reroute`). 0: off.
+        gets a new shortest route from where it stands (:mod:`bvcnav.navigation.reroute`); with
+        ``route_recover`` only (going back a leg is the first remedy for lost sight). 0: off.
     route_detour_bound : bool
         Congestion-aware routes longer (in free-flow time) than the longest shortest route are
         replaced by the shortest (:class:`bvcnav.navigation.routing.Router`); off by default.
@@ -759,7 +760,8 @@ class Navigator:
             router = Router(scenario, workspace=self.world.model, **kw)
         self.router = router
         self._rerouter = None
-        if router is not None and options.route_reroute_steps > 0 and len(router.ws.obstacles):
+        reroute = options.route_recover and options.route_reroute_steps > 0
+        if router is not None and reroute and len(router.ws.obstacles):
             from .reroute import Rerouter
 
             self._rerouter = Rerouter(scenario.n_robots, options.route_reroute_steps)

@@ -17,7 +17,8 @@ The rule here: a robot that has seen neither ``w_k`` nor ``w_{k-1}`` for
 stands (:meth:`Router.replan`): the visibility graph's first leg from the
 robot is, by construction, a segment it can follow (it misses ``O^m``), so
 the new waypoint is in sight and the closest point leads out of the pocket
-round the obstacle's corners.
+round the obstacle's corners. A robot with no route from where it stands (a
+controller without cells let it into an obstacle's margin) keeps its route.
 
 Notation: ``p`` (N, 2) positions, m; ``w`` (N, m, 2) the router's padded
 waypoint table, m; ``leg`` (N,) the waypoint each robot aims at.
@@ -29,6 +30,7 @@ import numpy as np
 
 from ..geometry.convex import segments_clear
 from ..tolerances import INSIDE_TOL
+from .routing import NoRouteError, inflated_obstacles
 
 __all__ = ["hidden_waypoints", "Rerouter"]
 
@@ -50,8 +52,6 @@ def hidden_waypoints(router, positions, rows=None) -> np.ndarray:
     -------
     (N,) bool array
     """
-    from .routing import inflated_obstacles
-
     p = np.asarray(positions, dtype=float)
     n = len(p)
     out = np.zeros(n, dtype=bool)
@@ -119,7 +119,18 @@ class Rerouter:
         if not len(due):
             return due
         goals = router._wp[due, router._last[due]]
-        router.replan(due, p, goals)
+        try:
+            router.replan(due, p, goals)
+        except NoRouteError:  # one by one: a robot with no route from where it is keeps its route
+            ok = np.zeros(len(due), dtype=bool)
+            for k in range(len(due)):
+                try:
+                    router.replan(due[k : k + 1], p, goals[k : k + 1])
+                    ok[k] = True
+                except NoRouteError:
+                    pass
+            self.hidden_steps[due] = 0
+            due = due[ok]
         self.hidden_steps[due] = 0
         self.reroutes += len(due)
         return due
