@@ -80,12 +80,13 @@ def _from_the_pocket(steps: int):
 def test_a_robot_pushed_into_the_pocket_arrives_near_free_flow_and_is_never_stuck():
     sc = _fin_wall([[4.0, 1.5]], [[-4.0, -4.0]])
     step = sc.max_speed * sc.dt
-    n, route, m = _from_the_pocket(3)
+    patience = 5  # the default
+    n, route, m = _from_the_pocket(patience)
     assert m["success"] and m["collisions"] == 0 and m["workspace_violations"] == 0
     assert m["robots_ever_stuck"] == 0
     assert len(route) > 3  # re-routed round the fin's tip
     free_flow = _route_length(POCKET, route) / step
-    assert n <= free_flow + 3 + 5
+    assert n <= free_flow + patience + 5
     # without re-routing it presses against the fin until the deadlock rules detour it
     n_off, _, m_off = _from_the_pocket(0)
     assert m_off["success"] and n_off > free_flow + 30 and m_off["robots_ever_stuck"] == 1

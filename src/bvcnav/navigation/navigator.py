@@ -562,7 +562,7 @@ class DeadlockOptions:
     # Mixed fleets in the open plane: a carrot a few of each robot's own steps ahead (navigation.fleet).
     fleet_carrot_steps: float = 10.0
     route_sight_rs: float = 0.5
-    route_reroute_steps: int = 3
+    route_reroute_steps: int = 5
     route_detour_bound: bool = False
     route_slowest_bound: bool = True
     # Head-on stalls: flagged after head_on_stall_steps; detours end once the way ahead is open (head_on.py).
