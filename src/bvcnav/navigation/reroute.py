@@ -28,9 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry.convex import segments_clear
 from ..tolerances import INSIDE_TOL
-from .routing import NoRouteError, inflated_obstacles
+from .routing import NoRouteError, segments_clear_of_discs
 
 __all__ = ["hidden_waypoints", "Rerouter"]
 
@@ -38,8 +37,10 @@ __all__ = ["hidden_waypoints", "Rerouter"]
 def hidden_waypoints(router, positions, rows=None) -> np.ndarray:
     """(N,) bool: robots that see neither their waypoint nor (past leg 0) the one before.
 
-    Sight is the router's margin test (the segment misses every obstacle grown by
-    ``margin``, mitered), with ``2 INSIDE_TOL`` of slack for robots on the margin.
+    Sight is the exact disc test (:func:`~bvcnav.navigation.routing.segments_clear_of_discs`: the
+    segment keeps ``margin - 2 INSIDE_TOL`` from every obstacle), the test of the roadmap's legs
+    from where robots stand. The mitered offset would hide every waypoint from a robot on the
+    margin beside an obstacle's corner (a door post), which sees them.
 
     Parameters
     ----------
@@ -60,13 +61,12 @@ def hidden_waypoints(router, positions, rows=None) -> np.ndarray:
     idx = np.arange(n) if rows is None else np.flatnonzero(np.asarray(rows, dtype=bool))
     if not len(idx):
         return out
-    A, b = inflated_obstacles(router.ws, 0.0)
-    eps = 2 * INSIDE_TOL
+    ws, tol = router.ws, 2 * INSIDE_TOL
     k = router.leg[idx]
-    hidden = ~segments_clear(p[idx], router._wp[idx, k], A, b, eps=eps)
+    hidden = ~segments_clear_of_discs(p[idx], router._wp[idx, k], ws, tol)
     prev = idx[hidden & (k > 0)]
     if len(prev):
-        sees_prev = segments_clear(p[prev], router._wp[prev, router.leg[prev] - 1], A, b, eps=eps)
+        sees_prev = segments_clear_of_discs(p[prev], router._wp[prev, router.leg[prev] - 1], ws, tol)
         hidden[np.searchsorted(idx, prev[sees_prev])] = False
     out[idx[hidden]] = True
     return out
