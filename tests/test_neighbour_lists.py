@@ -184,7 +184,9 @@ def test_runs_end_where_they_ended_before_the_lists(name):
     sc = make()
     set_threads(threads)
     try:
-        sim = Simulator(sc)
+        # re-routing out of pockets (a later navigation rule) off: the digests are those of the code
+        # before the neighbour lists, which had no such rule (it re-routes a robot of obstacles30)
+        sim = Simulator(sc, deadlock={"route_reroute_steps": 0})
         marks = []
         for k in range(steps):
             sim.step()
