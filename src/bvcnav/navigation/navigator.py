@@ -303,7 +303,11 @@ class DeadlockOptions:
         the others stop at the line (0: no junction token).
     lane_junction_hold : int
         Steps a corridor keeps a junction while another waits before its robots
-        outside stop too (0: while it has claimants).
+        outside stop too (0: while it has claimants). 15 by default: both axes of
+        a busy cross flow (40 robots at a 3 m cross, geometric 68 -> 52 s; a 1.6 m
+        cross no longer gridlocks for geometric and mpc), at 5 % on a lone
+        4-arm cross of 16 (the liveness suite's ``crossing``: 109 -> 114 steps);
+        docs/junctions.md.
     lane_junction_clear_rs : float, units of r_s
         A robot frees the junction this far before it is ``r_s`` past the far edge (>= 0).
     passage_queue : bool
@@ -553,7 +557,7 @@ class DeadlockOptions:
     lane_follow: bool = True
     lane_gap_steps: float = 0.5
     lane_junction_rs: float = 10.0
-    lane_junction_hold: int = 0
+    lane_junction_hold: int = 15
     lane_junction_clear_rs: float = 3.0
     # Single-file queues at one-lane passage mouths (navigation.passages, queue mode).
     passage_queue: bool = True
