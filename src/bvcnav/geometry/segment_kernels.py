@@ -167,33 +167,31 @@ def segments_clear_grid_kernel(
         gx0, gy0, h, span = 0.0, 0.0, 1.0, 1.0
     nx = max(1, min(2048, int((gx1 - gx0) / h) + 1)) if n_fin else 1
     ny = max(1, min(2048, int((gy1 - gy0) / h) + 1)) if n_fin else 1
-    # CSR cell -> polygons
+    # CSR cell -> polygons: count (phase 0), then fill (phase 1)
     counts = np.zeros(nx * ny + 1, dtype=np.int64)
-    for k in range(K):
-        if not (np.isfinite(boxes[k, 0]) and np.isfinite(boxes[k, 2])):
-            continue
-        i0 = min(max(int(np.floor((boxes[k, 0] - gx0) / h)), 0), nx - 1)
-        i1 = min(max(int(np.floor((boxes[k, 2] - gx0) / h)), 0), nx - 1)
-        j0 = min(max(int(np.floor((boxes[k, 1] - gy0) / h)), 0), ny - 1)
-        j1 = min(max(int(np.floor((boxes[k, 3] - gy0) / h)), 0), ny - 1)
-        for j in range(j0, j1 + 1):
-            for i in range(i0, i1 + 1):
-                counts[j * nx + i + 1] += 1
-    for q in range(nx * ny):
-        counts[q + 1] += counts[q]
-    items = np.empty(counts[nx * ny], dtype=np.int64)
-    fill = counts[:-1].copy()
-    for k in range(K):
-        if not (np.isfinite(boxes[k, 0]) and np.isfinite(boxes[k, 2])):
-            continue
-        i0 = min(max(int(np.floor((boxes[k, 0] - gx0) / h)), 0), nx - 1)
-        i1 = min(max(int(np.floor((boxes[k, 2] - gx0) / h)), 0), nx - 1)
-        j0 = min(max(int(np.floor((boxes[k, 1] - gy0) / h)), 0), ny - 1)
-        j1 = min(max(int(np.floor((boxes[k, 3] - gy0) / h)), 0), ny - 1)
-        for j in range(j0, j1 + 1):
-            for i in range(i0, i1 + 1):
-                items[fill[j * nx + i]] = k
-                fill[j * nx + i] += 1
+    items = np.empty(0, dtype=np.int64)
+    fill = np.empty(0, dtype=np.int64)
+    for phase in range(2):
+        for k in range(K):
+            if not (np.isfinite(boxes[k, 0]) and np.isfinite(boxes[k, 2])):
+                continue
+            i0 = min(max(int(np.floor((boxes[k, 0] - gx0) / h)), 0), nx - 1)
+            i1 = min(max(int(np.floor((boxes[k, 2] - gx0) / h)), 0), nx - 1)
+            j0 = min(max(int(np.floor((boxes[k, 1] - gy0) / h)), 0), ny - 1)
+            j1 = min(max(int(np.floor((boxes[k, 3] - gy0) / h)), 0), ny - 1)
+            for j in range(j0, j1 + 1):
+                for i in range(i0, i1 + 1):
+                    q = j * nx + i
+                    if phase == 0:
+                        counts[q + 1] += 1
+                    else:
+                        items[fill[q]] = k
+                        fill[q] += 1
+        if phase == 0:
+            for q in range(nx * ny):
+                counts[q + 1] += counts[q]
+            items = np.empty(counts[nx * ny], dtype=np.int64)
+            fill = counts[:-1].copy()
     cell_seen = np.full(nx * ny, -1, dtype=np.int64)
     poly_seen = np.full(K, -1, dtype=np.int64)
     for s in range(S):
