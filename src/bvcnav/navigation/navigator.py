@@ -321,6 +321,14 @@ class DeadlockOptions:
         Doors without queue files: the waiter nearest the mouth waits on deck, beside the exit strip
         at the mouth (:meth:`.passages.PassageRule._make_deck`), the next one in the hole right behind it,
         instead of in the first parking slots; admission goes to the waiter nearest the staging point.
+    passage_goal_slots : bool
+        Goals inside one-lane passages (:mod:`.goal_slots`): a robot whose route ends in a passage's lane
+        requests it like one passing through; a non-admitted robot in the lane that does not use it
+        occupies it; a robot parked in the lane with a mover behind it leaves on the mover's far side
+        and comes back after it (grid maps: goals in one-cell slots).
+    passage_goal_slot_width_rs : float, units of r_s
+        Goal slots apply to one-lane passages whose free width (wall to wall) is below this plus one
+        ``max_speed * dt``: two robots abreast need ``4 r_s``.
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -540,6 +548,8 @@ class DeadlockOptions:
     passage_queue_side_rs: float = 1.0
     passage_queue_batch: int = 0
     passage_door_deck: bool = True
+    passage_goal_slots: bool = True
+    passage_goal_slot_width_rs: float = 4.0
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
@@ -617,6 +627,7 @@ class DeadlockOptions:
             "passage_approach_rs",
             "passage_park_rs",
             "passage_exit_rs",
+            "passage_goal_slot_width_rs",
             "route_congestion",
             "route_lane_rs",
         ):
@@ -967,6 +978,8 @@ class Navigator:
             batch=opt.passage_queue_batch,
             deck=opt.passage_door_deck,
             patience=opt.progress_window,
+            goal_slots=opt.passage_goal_slots,
+            slot_width=opt.passage_goal_slot_width_rs,
         )
 
     def _plan_packings(self, scenario: Scenario):

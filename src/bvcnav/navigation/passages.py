@@ -84,6 +84,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry.convex import intersect_convex
+from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .routing import _centroid, _point_segment_distance, region_graph
 
 __all__ = ["Passage", "find_passages", "find_region_passages", "find_all_passages", "PassageRule"]
@@ -361,6 +362,13 @@ class PassageRule:
         Updates a waiting or staging robot counts as holding without activity of its passage (an
         admission, a release, an admitted robot moving) or, staging, of its own (:attr:`holding`).
         None: no limit.
+    goal_slots : bool
+        Goals inside a lane (:mod:`.goal_slots`): a robot whose route ends in a passage's lane uses it until
+        parked there; a non-admitted robot in the lane that does not use it occupies it; a robot parked in
+        the lane with a mover behind it leaves on the mover's far side and comes back after it.
+    slot_width : float, units of r_s
+        Goal slots apply to passages whose free width is below ``slot_width r_s + step`` (two robots abreast
+        need ``4 r_s``: below it, or at it, neither can pass the other).
     """
 
     def __init__(
@@ -380,8 +388,15 @@ class PassageRule:
         batch: int = 0,
         deck: bool = False,
         patience: int | None = None,
+        goal_slots: bool = False,
+        slot_width: float = 4.0,
     ):
         self.passages = list(passages)
+        self.goal_slots = bool(goal_slots)
+        # goal slots apply to lanes no two robots can share abreast: free width below slot_width r_s + step
+        self._slot_lane = np.array([p.width < slot_width * unit + step for p in self.passages], dtype=bool)
+        # goal slots (navigation.goal_slots): the passage each robot left its goal in for a mover, -1 none
+        self.evicted = np.full(n_robots, -1, dtype=np.int64)
         P = len(self.passages)
         self.unit = float(unit)
         self.step = float(step)
@@ -565,10 +580,13 @@ class PassageRule:
         # is released where it stands, even inside the passage (else a goal in a dead-end aisle holds the
         # token for ever and the other side waits for ever; the navigator's give-way moves a parked robot)
         parked = np.hypot(*(x - np.asarray(wp, dtype=float)[:, -1]).T) <= self.step
-        visit, uses_of = self._active(x, start, np.asarray(wp), live)
+        goal = np.asarray(wp, dtype=float)[:, -1]
+        visit, uses_of = self._active(x, start, np.asarray(wp), live, goal if self.goal_slots else None)
         for q, uses in zip(visit.tolist(), uses_of):
             p = self.passages[q]
             s = (x - p.center) @ p.u
+            if self.goal_slots:
+                uses = uses | (self.evicted == q)  # out of the lane for a mover: it waits to come back
             # the approach and exit tests look across the axis too, not along u alone (else a robot 20 m off to
             # the side of a passage its route reaches later requests it now, and one leaving sideways is never
             # released): ``dist`` to the passage's box (depth 2 half_length along u, width w across)
@@ -597,14 +615,23 @@ class PassageRule:
             # requests
             # along the axis as far as ``approach``; across it twice that (robots spread over a room join the
             # queue of its door in time), not from the next corridor over and beyond
-            near = uses & (np.abs(s) <= p.half_length + self._approach) & (lateral <= 2 * self._approach)
-            near &= self.admitted < 0
+            box = (np.abs(s) <= p.half_length + self._approach) & (lateral <= 2 * self._approach)
+            near = uses & box
             d = np.where(s < 0, 1, -1)
+            held_back = lane_users = None
+            if self.goal_slots and self._slot_lane[q]:
+                lane_users, held_back = self._goal_slots(q, p, x, s, d, near, goal)
+                uses = uses | (self.evicted == q)
+                near = uses & box
+            near &= self.admitted < 0
             self.direction[near] = d[near]
             req = near | ((self.waiting == q) & uses & (self.admitted < 0))
             self.waiting[(self.waiting == q) & ~uses] = -1
+            req_all = req
+            if held_back is not None:  # evicted robots with a mover still behind them wait, requesting nothing
+                req = req & ~held_back
             waiting_dirs = set(np.unique(d[req]).tolist())
-            occupied = mine.any()
+            occupied = mine.any() or bool(lane_users)
             t = self.token[q]
             # queue mode, first come first served across the sides: the token's side keeps the turn for
             # the robots that queued no later than the other side's first waiter (at most ``batch`` a turn)
@@ -637,8 +664,9 @@ class PassageRule:
                 self.admissions += int(grant.sum())
                 self._passage_active[q] = self._clock
                 self._robot_active[grant] = self._clock
-            wait = req & ~grant
+            wait = req_all & ~grant
             self.waiting[grant] = -1
+            self.evicted[grant] = -1
             new = wait & (self.waiting != q)
             self.waiting[wait] = q
             self.joined[new] = self._clock
@@ -668,11 +696,12 @@ class PassageRule:
                         order = w[np.argsort(np.abs(s[w]))]
                         self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
         self.waiting[self.admitted >= 0] = -1
+        self.evicted[self.waiting < 0] = -1
         self.slot[self.waiting < 0] = np.nan
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
 
-    def _active(self, x: np.ndarray, start: np.ndarray, wp: np.ndarray, live: np.ndarray):
+    def _active(self, x: np.ndarray, start: np.ndarray, wp: np.ndarray, live: np.ndarray, goal=None):
         """The passages :meth:`update` must visit, in order, and their ``uses``; the others are set idle here.
 
         A passage with no admitted or waiting robot and no robot within its request box (``approach``
@@ -689,6 +718,9 @@ class PassageRule:
             Start and end of each robot's route segments.
         live : (N, m) bool array
             Segments still ahead of the robot.
+        goal : (N, 2) array, m, optional
+            Route ends: with them, a robot outside a passage's lane whose route ends in it uses it too
+            (:func:`.goal_slots.goal_inside`; slot lanes only), unless it crosses another gate nearby first.
 
         Returns
         -------
@@ -725,6 +757,15 @@ class PassageRule:
         pq, pi = np.nonzero(box | held)
         hit = _crosses(start[pi], wp[pi], self._ends[0][pq][:, None, :], self._ends[1][pq][:, None, :])
         pair_uses = (hit & live[pi]).any(axis=1)
+        if goal is not None:
+            # a goal in a lane: the robot uses it once it crosses no other gate nearby first (it holds one
+            # admission at a time, and the passages on its way come first)
+            crossing = np.zeros(N, dtype=bool)
+            crossing[pi[pair_uses]] = True
+            # (from outside the lane: one in it is there, or was pushed off its goal and is evicted or stays)
+            ends = goal_inside(goal[pi], c[pq], u[pq], n[pq], hl[pq], w[pq], self.unit)
+            inside = (s[pq, pi] <= hl[pq] + self.unit) & (lateral[pq, pi] <= 0)
+            pair_uses |= ends & ~inside & ~crossing[pi] & self._slot_lane[pq]
         busy = np.zeros(P, dtype=bool)
         busy[pq[(pair_uses & box[pq, pi]) | held[pq, pi]]] = True
         self.turn[~busy & (self.token != 0)] = 0
@@ -734,6 +775,45 @@ class PassageRule:
         uses = np.zeros((P, N), dtype=bool)
         uses[pq, pi] = pair_uses
         return visit, uses[visit]
+
+    def _goal_slots(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, d: np.ndarray, near, goal):
+        """Goals inside the lane of ``q`` (:mod:`.goal_slots`): residents leave it for a mover.
+
+        Residents (robots in the lane their goal is in, not waiting) with a mover behind them (:func:`.goal_slots.
+        lane_evictions`) drop any token and become waiters of ``q`` in the direction away from the mover (their
+        parking slot is on its far side); one driving in with ``q``'s token leaves only for a mover already in
+        the lane. ``d`` is set to the stored direction of every robot evicted from ``q`` (it may stand on the
+        gate).
+
+        Returns
+        -------
+        occupied : bool
+            A robot in the lane holding no token of ``q``, not waiting for it and not living there.
+        held_back : (N,) bool array
+            Evicted robots with a robot of the other direction still behind them (not admitted back yet).
+        """
+        lane = in_lane(s, (x - p.center) @ p.n, p.half_length, p.width, self.unit)
+        rel = goal - p.center
+        home = in_lane(rel @ p.u, rel @ p.n, p.half_length, p.width, self.unit)
+        # residents: in the lane their goal is in (parked, pushed off the goal a little, or still driving in
+        # with a token of this or an overlapping passage); movers: robots near that must cross the gate
+        resident = lane & home & (self.waiting < 0)
+        movers = near & (self.waiting != q) & ~resident
+        # one driving in with q's token leaves only for a mover already in the lane (one meeting it there
+        # with an overlapping passage's token); the others wait for q
+        driving = resident & (self.admitted == q)
+        leave = lane_evictions(s, resident & ~driving, movers, self.unit)
+        leave += lane_evictions(s, driving, movers & lane, self.unit)
+        rows = np.flatnonzero(leave)
+        if len(rows):  # they drop any token and request (and wait) below
+            self.evicted[rows], self.direction[rows], self.admitted[rows] = q, leave[rows], -1
+            self._passage_active[q] = self._clock
+        ev = self.evicted == q
+        d[ev] = self.direction[ev]
+        # a robot in the lane holding no token of q (none, or one of an overlapping passage), not waiting
+        # for q and not living there: q is occupied, no admission meanwhile
+        occupant = lane & ~ev & ~resident & (self.admitted != q) & (self.waiting != q)
+        return bool(occupant.any()), still_behind(s, self.direction, ev, near & ~ev)
 
     def _hand_over(self, q: int, x: np.ndarray, mine: np.ndarray, uses: np.ndarray) -> bool:
         """On deck: an admitted robot not yet in line hands its admission to a waiter of its side that is
@@ -814,6 +894,7 @@ class PassageRule:
         """Robots ``rows`` got new goals: they hold no token and wait nowhere."""
         self.admitted[rows] = -1
         self.waiting[rows] = -1
+        self.evicted[rows] = -1
         self.slot[rows] = np.nan
         self.joined[rows] = np.iinfo(np.int64).max
 
