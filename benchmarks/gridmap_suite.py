@@ -128,10 +128,9 @@ def map_obstacles(blocked: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def gridmap_scenario(name: str, blocked: np.ndarray, n: int, rs: float, seed: int) -> Scenario:
+def gridmap_scenario(name: str, blocked: np.ndarray, n: int, rs: float, rng: np.random.Generator) -> Scenario:
     """Robots at distinct free cell centres of the largest component of ``blocked`` (starts, then goals)."""
-    rng = np.random.default_rng(seed)
-    cells = np.argwhere(_largest_component(~blocked))[:, ::-1] + 0.5  # (x, y) centres
+    cells = np.argwhere(_largest_component(~blocked))[:, ::-1] + 0.5  # (x, y) centres, row by row
     if len(cells) < 2 * n:
         raise ValueError(f"{name}: {len(cells)} free cells, need {2 * n}")
     pick = cells[rng.permutation(len(cells))[: 2 * n]]
@@ -143,20 +142,40 @@ def gridmap_scenario(name: str, blocked: np.ndarray, n: int, rs: float, seed: in
     )  # fmt: skip
 
 
+def random_scenario(size: int, density: float, n: int, rs: float, seed: int) -> Scenario:
+    """``random-size-size-density``: the map, then the robots, drawn from one generator seeded ``seed``."""
+    rng = np.random.default_rng(seed)
+    blocked = random_map(size, density, rng)
+    return gridmap_scenario(f"random-{size}-{density}-n{n}-rs{rs}-s{seed}", blocked, n, rs, rng)
+
+
+#: (size, density, robots, seeds) of the random maps per r_s; 32 x 32 / 0.15 / 40 seeds 11, 15, 17 (r_s 0.25) and
+#: 0.2 / 40 seed 4 (r_s 0.35) are scenes where goals in one-cell slots jammed before goal slots (38, 38, 37, 39
+#: of 40 arrived).
+RANDOM_QUICK = {
+    0.25: [(16, 0.2, 10, (0,)), (24, 0.2, 20, (0,)), (32, 0.15, 40, (11, 15, 17))],
+    0.35: [(16, 0.2, 10, (0,)), (32, 0.2, 40, (4,))],
+}
+RANDOM_FULL = [
+    (16, 0.1, 10), (16, 0.2, 20), (24, 0.15, 20), (24, 0.25, 20), (32, 0.15, 40), (32, 0.2, 40), (32, 0.1, 60),
+]  # fmt: skip
+
+
 def scenes(quick: bool, seeds) -> list[Scenario]:
     out = []
-    random_cases = [(16, 0.2, 10), (24, 0.2, 20), (32, 0.15, 40)] if quick else [
-        (16, 0.1, 10), (16, 0.2, 20), (24, 0.15, 20), (24, 0.25, 20), (32, 0.15, 40), (32, 0.2, 40), (32, 0.1, 60),
-    ]  # fmt: skip
     for rs in (0.25, 0.35):
-        for size, dens, n in random_cases:
-            for s in seeds:
-                blocked = random_map(size, dens, np.random.default_rng(1000 + s))
-                out.append(gridmap_scenario(f"random-{size}-{dens}-n{n}-rs{rs}-s{s}", blocked, n, rs, s))
+        if quick:
+            cases = [(size, dens, n, s) for size, dens, n, ss in RANDOM_QUICK[rs] for s in ss]
+        else:
+            cases = [(size, dens, n, s) for size, dens, n in RANDOM_FULL for s in seeds]
+            cases += [(size, dens, n, s) for size, dens, n, ss in RANDOM_QUICK[rs] for s in ss if s not in seeds]
+        out += [random_scenario(size, dens, n, rs, s) for size, dens, n, s in cases]
+        n = 20 if quick else 30
         for s in seeds:
-            n = 20 if quick else 30
-            out.append(gridmap_scenario(f"room-32-32-4-n{n}-rs{rs}-s{s}", room_map(32, 3, s), n, rs, s))
-            out.append(gridmap_scenario(f"warehouse-n{n}-rs{rs}-s{s}", warehouse_map(), n, rs, s))
+            rng = np.random.default_rng(s)
+            out.append(gridmap_scenario(f"room-32-32-4-n{n}-rs{rs}-s{s}", room_map(32, 3, rng), n, rs, rng))
+            rng = np.random.default_rng(s)
+            out.append(gridmap_scenario(f"warehouse-n{n}-rs{rs}-s{s}", warehouse_map(), n, rs, rng))
     return out
 
 

@@ -75,9 +75,9 @@ def test_slot_scene_steps_stay_in_cells(controller, seed, rs):
 def test_lane_kernels():
     # a goal at the slot's centre is inside; one a cell beyond is not
     c, u, n = np.array([[3.5, 2.5]] * 2), np.array([[0.0, 1.0]] * 2), np.array([[-1.0, 0.0]] * 2)
-    got = goal_inside(np.array([[3.5, 2.5], [3.5, 3.6]]), c, u, n, np.full(2, 0.5), np.ones(2), 0.25)
+    got = goal_inside(np.array([[3.5, 2.5], [3.5, 3.6]]), c, u, n, np.full(2, 0.5), np.ones(2), 0.5)
     assert got.tolist() == [True, False]
-    assert in_lane(np.array([0.7, 0.8]), np.array([0.0, 0.0]), 0.5, 1.0, 0.25).tolist() == [True, False]
+    assert in_lane(np.array([0.7, 1.1]), np.array([0.0, 0.0]), 0.5, 1.0, 0.5).tolist() == [True, False]
     # a parked robot at s = 0 with a mover behind it at s = -1 (direction +1) leaves towards -1's far side
     s = np.array([0.0, -1.0, 2.0])
     out = lane_evictions(s, np.array([True, False, False]), np.array([False, True, False]))

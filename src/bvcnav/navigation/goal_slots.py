@@ -17,7 +17,8 @@ crossing direction ``u`` from the gate's centre, ``l`` across it along ``n``,
 half depth ``h``, free width ``w``):
 
 * **goal inside** (:func:`goal_inside`): the route ends in the lane's box,
-  ``|s_g| <= h + r_s`` and ``|l_g| <= w / 2``. Such a robot uses the passage
+  ``|s_g| <= h + 2 r_s`` and ``|l_g| <= w / 2`` (a centre within ``2 r_s`` of
+  a mouth blocks a robot on the gate). Such a robot uses the passage
   until it is parked at its goal: it requests it, waits for the token and is
   admitted like a robot passing through.
 * **in the lane** (:func:`in_lane`): a robot centre in the same box; a
@@ -43,8 +44,8 @@ import numpy as np
 __all__ = ["goal_inside", "in_lane", "lane_evictions", "still_behind"]
 
 
-def in_lane(s: np.ndarray, lat: np.ndarray, half_length, width, unit: float) -> np.ndarray:
-    """(K,) bool: points within ``half_length + unit`` of the gate along ``u`` and ``width / 2`` across.
+def in_lane(s: np.ndarray, lat: np.ndarray, half_length, width, reach: float) -> np.ndarray:
+    """(K,) bool: points within ``half_length + reach`` of the gate along ``u`` and ``width / 2`` across.
 
     Parameters
     ----------
@@ -52,13 +53,13 @@ def in_lane(s: np.ndarray, lat: np.ndarray, half_length, width, unit: float) -> 
         Signed offsets along the crossing direction and along the gate.
     half_length, width : float or (K,) array, m
         Half depth and free width of the passage (of each row's passage).
-    unit : float, m
-        ``r_s``.
+    reach : float, m
+        How far the lane reaches beyond each mouth (``2 r_s``).
     """
-    return (np.abs(s) <= half_length + unit) & (np.abs(lat) <= 0.5 * width)
+    return (np.abs(s) <= half_length + reach) & (np.abs(lat) <= 0.5 * width)
 
 
-def goal_inside(goal: np.ndarray, center: np.ndarray, u: np.ndarray, n: np.ndarray, hl, w, unit: float) -> np.ndarray:
+def goal_inside(goal: np.ndarray, center: np.ndarray, u: np.ndarray, n: np.ndarray, hl, w, reach: float) -> np.ndarray:
     """(K,) bool: route ends ``goal (K, 2)`` inside the lanes of passages ``(K,)`` (one passage per row).
 
     Parameters
@@ -68,13 +69,13 @@ def goal_inside(goal: np.ndarray, center: np.ndarray, u: np.ndarray, n: np.ndarr
         Gate centres (m), crossing and gate directions (unit) of each row's passage.
     hl, w : (K,) arrays, m
         Half depths and free widths.
-    unit : float, m
-        ``r_s``.
+    reach : float, m
+        How far a lane reaches beyond each mouth (``2 r_s``).
     """
     rel = np.asarray(goal, dtype=float) - center
     s = np.einsum("kj,kj->k", rel, u)
     lat = np.einsum("kj,kj->k", rel, n)
-    return in_lane(s, lat, np.asarray(hl), np.asarray(w), unit)
+    return in_lane(s, lat, np.asarray(hl), np.asarray(w), reach)
 
 
 def _direction(s: np.ndarray) -> np.ndarray:

@@ -395,6 +395,8 @@ class PassageRule:
         self.goal_slots = bool(goal_slots)
         # goal slots apply to lanes no two robots can share abreast: free width below slot_width r_s + step
         self._slot_lane = np.array([p.width < slot_width * unit + step for p in self.passages], dtype=bool)
+        # a lane reaches 2 r_s beyond each mouth: a centre there blocks a robot on the gate
+        self._lane_reach = 2.0 * float(unit)
         # goal slots (navigation.goal_slots): the passage each robot left its goal in for a mover, -1 none
         self.evicted = np.full(n_robots, -1, dtype=np.int64)
         P = len(self.passages)
@@ -763,8 +765,8 @@ class PassageRule:
             crossing = np.zeros(N, dtype=bool)
             crossing[pi[pair_uses]] = True
             # (from outside the lane: one in it is there, or was pushed off its goal and is evicted or stays)
-            ends = goal_inside(goal[pi], c[pq], u[pq], n[pq], hl[pq], w[pq], self.unit)
-            inside = (s[pq, pi] <= hl[pq] + self.unit) & (lateral[pq, pi] <= 0)
+            ends = goal_inside(goal[pi], c[pq], u[pq], n[pq], hl[pq], w[pq], self._lane_reach)
+            inside = (s[pq, pi] <= hl[pq] + self._lane_reach) & (lateral[pq, pi] <= 0)
             pair_uses |= ends & ~inside & ~crossing[pi] & self._slot_lane[pq]
         busy = np.zeros(P, dtype=bool)
         busy[pq[(pair_uses & box[pq, pi]) | held[pq, pi]]] = True
@@ -792,9 +794,9 @@ class PassageRule:
         held_back : (N,) bool array
             Evicted robots with a robot of the other direction still behind them (not admitted back yet).
         """
-        lane = in_lane(s, (x - p.center) @ p.n, p.half_length, p.width, self.unit)
+        lane = in_lane(s, (x - p.center) @ p.n, p.half_length, p.width, self._lane_reach)
         rel = goal - p.center
-        home = in_lane(rel @ p.u, rel @ p.n, p.half_length, p.width, self.unit)
+        home = in_lane(rel @ p.u, rel @ p.n, p.half_length, p.width, self._lane_reach)
         # residents: in the lane their goal is in (parked, pushed off the goal a little, or still driving in
         # with a token of this or an overlapping passage); movers: robots near that must cross the gate
         resident = lane & home & (self.waiting < 0)
