@@ -583,7 +583,9 @@ class PassageRule:
         # token for ever and the other side waits for ever; the navigator's give-way moves a parked robot)
         parked = np.hypot(*(x - np.asarray(wp, dtype=float)[:, -1]).T) <= self.step
         goal = np.asarray(wp, dtype=float)[:, -1]
-        visit, uses_of = self._active(x, start, np.asarray(wp), live, goal if self.goal_slots else None)
+        visit, uses_of = self._active(x, start, np.asarray(wp), live)
+        if self.goal_slots:
+            visit, uses_of = self._goal_uses(x, goal, visit, uses_of)
         for q, uses in zip(visit.tolist(), uses_of):
             p = self.passages[q]
             s = (x - p.center) @ p.u
@@ -703,7 +705,7 @@ class PassageRule:
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
 
-    def _active(self, x: np.ndarray, start: np.ndarray, wp: np.ndarray, live: np.ndarray, goal=None):
+    def _active(self, x: np.ndarray, start: np.ndarray, wp: np.ndarray, live: np.ndarray):
         """The passages :meth:`update` must visit, in order, and their ``uses``; the others are set idle here.
 
         A passage with no admitted or waiting robot and no robot within its request box (``approach``
@@ -720,9 +722,6 @@ class PassageRule:
             Start and end of each robot's route segments.
         live : (N, m) bool array
             Segments still ahead of the robot.
-        goal : (N, 2) array, m, optional
-            Route ends: with them, a robot outside a passage's lane whose route ends in it uses it too
-            (:func:`.goal_slots.goal_inside`; slot lanes only), unless it crosses another gate nearby first.
 
         Returns
         -------
@@ -759,15 +758,6 @@ class PassageRule:
         pq, pi = np.nonzero(box | held)
         hit = _crosses(start[pi], wp[pi], self._ends[0][pq][:, None, :], self._ends[1][pq][:, None, :])
         pair_uses = (hit & live[pi]).any(axis=1)
-        if goal is not None:
-            # a goal in a lane: the robot uses it once it crosses no other gate nearby first (it holds one
-            # admission at a time, and the passages on its way come first)
-            crossing = np.zeros(N, dtype=bool)
-            crossing[pi[pair_uses]] = True
-            # (from outside the lane: one in it is there, or was pushed off its goal and is evicted or stays)
-            ends = goal_inside(goal[pi], c[pq], u[pq], n[pq], hl[pq], w[pq], self._lane_reach)
-            inside = (s[pq, pi] <= hl[pq] + self._lane_reach) & (lateral[pq, pi] <= 0)
-            pair_uses |= ends & ~inside & ~crossing[pi] & self._slot_lane[pq]
         busy = np.zeros(P, dtype=bool)
         busy[pq[(pair_uses & box[pq, pi]) | held[pq, pi]]] = True
         self.turn[~busy & (self.token != 0)] = 0
@@ -777,6 +767,49 @@ class PassageRule:
         uses = np.zeros((P, N), dtype=bool)
         uses[pq, pi] = pair_uses
         return visit, uses[visit]
+
+    def _goal_uses(self, x: np.ndarray, goal: np.ndarray, visit: np.ndarray, uses: np.ndarray):
+        """``visit`` and ``uses`` of :meth:`_active` with goals in slot lanes (:func:`.goal_slots.goal_inside`).
+
+        A robot outside a slot lane, within its request box, whose route ends in the lane uses the passage
+        too, once its route crosses no gate of a visited passage first (it holds one admission at a time, and
+        the passages on its way come first); a passage it uses so is visited.
+
+        Returns
+        -------
+        visit : (V',) int array
+            Passage indices, increasing.
+        uses : (V', N) bool array
+        """
+        lanes = np.flatnonzero(self._slot_lane)
+        if not len(lanes) or self._geom is None:
+            return visit, uses
+        c, u, n, hl, w = (a[lanes] for a in self._geom)
+        rel = x[None, :, :] - c[:, None, :]  # (L, N, 2)
+        s = np.abs(np.einsum("lnk,lk->ln", rel, u))
+        lateral = np.abs(np.einsum("lnk,lk->ln", rel, n)) - 0.5 * w[:, None]
+        slack = self.step
+        box = (s <= hl[:, None] + self._approach + slack) & (lateral <= 2 * self._approach + slack)
+        # (from outside the lane: one in it is there, or was pushed off its goal and is evicted or stays)
+        inside = (s <= hl[:, None] + self._lane_reach) & (lateral <= 0)
+        crossing = np.zeros(len(x), dtype=bool)  # (N,) robots crossing the gate of a visited passage
+        crossing[np.nonzero(uses)[1]] = True
+        lq, li = np.nonzero(box & ~inside & ~crossing[None, :])
+        if not len(lq):
+            return visit, uses
+        ends = np.asarray(goal_inside(goal[li], c[lq], u[lq], n[lq], hl[lq], w[lq], self._lane_reach), dtype=bool)
+        lq, li = lanes[lq[ends]], li[ends]
+        if not len(lq):
+            return visit, uses
+        P = len(self.passages)
+        full = np.zeros((P, len(x)), dtype=bool)
+        full[visit] = uses
+        full[lq, li] = True
+        busy = np.zeros(P, dtype=bool)
+        busy[visit] = True
+        busy[lq] = True
+        out = np.flatnonzero(busy)
+        return out, full[out]
 
     def _goal_slots(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, d: np.ndarray, near, goal):
         """Goals inside the lane of ``q`` (:mod:`.goal_slots`): residents leave it for a mover.
