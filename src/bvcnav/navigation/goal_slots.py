@@ -17,8 +17,7 @@ crossing direction ``u`` from the gate's centre, ``l`` across it along ``n``,
 half depth ``h``, free width ``w``):
 
 * **goal inside** (:func:`goal_inside`): the route ends in the lane's box,
-  ``|s_g| <= h + 2 r_s`` and ``|l_g| <= w / 2`` (a centre within ``2 r_s`` of
-  a mouth blocks a robot on the gate). Such a robot uses the passage
+  ``|s_g| <= h + reach`` (``reach`` = ``r_s`` by default) and ``|l_g| <= w / 2``. Such a robot uses the passage
   until it is parked at its goal: it requests it, waits for the token and is
   admitted like a robot passing through.
 * **in the lane** (:func:`in_lane`): a robot centre in the same box; a
@@ -54,7 +53,7 @@ def in_lane(s: np.ndarray, lat: np.ndarray, half_length, width, reach: float) ->
     half_length, width : float or (K,) array, m
         Half depth and free width of the passage (of each row's passage).
     reach : float, m
-        How far the lane reaches beyond each mouth (``2 r_s``).
+        How far the lane reaches beyond each mouth (``r_s``).
     """
     return (np.abs(s) <= half_length + reach) & (np.abs(lat) <= 0.5 * width)
 
@@ -70,7 +69,7 @@ def goal_inside(goal: np.ndarray, center: np.ndarray, u: np.ndarray, n: np.ndarr
     hl, w : (K,) arrays, m
         Half depths and free widths.
     reach : float, m
-        How far a lane reaches beyond each mouth (``2 r_s``).
+        How far a lane reaches beyond each mouth (``r_s``).
     """
     rel = np.asarray(goal, dtype=float) - center
     s = np.einsum("kj,kj->k", rel, u)

@@ -329,6 +329,9 @@ class DeadlockOptions:
     passage_goal_slot_width_rs : float, units of r_s
         Goal slots apply to one-lane passages whose free width (wall to wall) is below this plus one
         ``max_speed * dt``: two robots abreast need ``4 r_s``.
+    passage_goal_slot_reach_rs : float, units of r_s
+        A slot lane reaches this far beyond each mouth (1: measured on the grid-map suite, 2 solved one
+        more scene there and lost two of the probe scenes).
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -550,6 +553,7 @@ class DeadlockOptions:
     passage_door_deck: bool = True
     passage_goal_slots: bool = True
     passage_goal_slot_width_rs: float = 4.0
+    passage_goal_slot_reach_rs: float = 1.0
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
@@ -628,6 +632,7 @@ class DeadlockOptions:
             "passage_park_rs",
             "passage_exit_rs",
             "passage_goal_slot_width_rs",
+            "passage_goal_slot_reach_rs",
             "route_congestion",
             "route_lane_rs",
         ):
@@ -980,6 +985,7 @@ class Navigator:
             patience=opt.progress_window,
             goal_slots=opt.passage_goal_slots,
             slot_width=opt.passage_goal_slot_width_rs,
+            slot_reach=opt.passage_goal_slot_reach_rs,
         )
 
     def _plan_packings(self, scenario: Scenario):

@@ -369,6 +369,8 @@ class PassageRule:
     slot_width : float, units of r_s
         Goal slots apply to passages whose free width is below ``slot_width r_s + step`` (two robots abreast
         need ``4 r_s``: below it, or at it, neither can pass the other).
+    slot_reach : float, units of r_s
+        A slot lane reaches this far beyond each mouth (goals, residents and occupants in it).
     """
 
     def __init__(
@@ -390,13 +392,14 @@ class PassageRule:
         patience: int | None = None,
         goal_slots: bool = False,
         slot_width: float = 4.0,
+        slot_reach: float = 1.0,
     ):
         self.passages = list(passages)
         self.goal_slots = bool(goal_slots)
         # goal slots apply to lanes no two robots can share abreast: free width below slot_width r_s + step
         self._slot_lane = np.array([p.width < slot_width * unit + step for p in self.passages], dtype=bool)
-        # a lane reaches 2 r_s beyond each mouth: a centre there blocks a robot on the gate
-        self._lane_reach = 2.0 * float(unit)
+        # how far a lane reaches beyond each mouth
+        self._lane_reach = float(slot_reach) * float(unit)
         # goal slots (navigation.goal_slots): the passage each robot left its goal in for a mover, -1 none
         self.evicted = np.full(n_robots, -1, dtype=np.int64)
         P = len(self.passages)
