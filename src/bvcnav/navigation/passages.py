@@ -631,6 +631,10 @@ class PassageRule:
                 uses = uses | (self.evicted == q)
                 near = uses & box
             near &= self.admitted < 0
+            # one request at a time: a robot waiting for another passage (the one its route met first this
+            # step, or one it queues at) is not admitted here meanwhile (else it drives through that
+            # passage, waiting for it, on this one's token and meets a robot admitted there the other way)
+            near &= (self.waiting < 0) | (self.waiting == q)
             self.direction[near] = d[near]
             req = near | ((self.waiting == q) & uses & (self.admitted < 0))
             self.waiting[(self.waiting == q) & ~uses] = -1
