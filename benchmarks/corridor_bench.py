@@ -35,6 +35,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from bvcnav import DeadlockOptions, Scenario, simulate
+from liveness_suite import parse_set  # the script's directory is on sys.path
 
 RS = 0.2
 CAP = 3000
@@ -124,16 +125,6 @@ def run_one(job):
     return name, controller, int(m["reached"]), sc.n_robots, float(m["steps"] * sc.dt), int(m["collisions"]), wall
 
 
-def _value(text: str):
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    try:
-        return int(text)
-    except ValueError:
-        return float(text)
-
-
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="*", help="variant names (default: all)")
@@ -143,7 +134,7 @@ def main(argv=None) -> None:
     ap.add_argument("--set", nargs="*", default=[], help="DeadlockOptions overrides key=value")
     ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args(argv)
-    overrides = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    overrides = parse_set(args.set)
     names = args.only or list(variants(args.full))
     ctrls = list(args.controllers) + ([] if args.no_refs else ["orca", "orca+shield"])
     jobs = [(n, c, overrides) for n in names for c in ctrls]

@@ -42,6 +42,7 @@ from collections import Counter
 import numpy as np
 
 from bvcnav import DeadlockOptions, Scenario, Simulator
+from liveness_suite import parse_set  # the script's directory is on sys.path
 
 #: ORCA parameters in units of r_s and r_s / v (as liveness_suite.py).
 ORCA_SCALED = dict(neighbor_dist=15.0, time_horizon=10.0, time_horizon_obst=5.0)
@@ -245,16 +246,6 @@ def summary(rows: list[dict], controllers) -> str:
     return "\n".join(out)
 
 
-def _value(text: str):
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    try:
-        return int(text)
-    except ValueError:
-        return float(text)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="three random maps, one room and one warehouse map")
@@ -266,7 +257,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="write the rows here")
     args = ap.parse_args(argv)
     seeds = args.seeds if args.seeds is not None else ([0] if args.quick else [0, 1, 2])
-    overrides = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    overrides = parse_set(args.set)
     deadlock = DeadlockOptions(**overrides)
     scs = scenes(args.quick, seeds)
     if args.only:

@@ -605,12 +605,22 @@ def per_run_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _parse_set(items) -> dict:
-    out = {}
+def parse_set(items) -> dict:
+    """``KEY=VALUE`` pairs -> DeadlockOptions overrides (true / false, integers, floats), validated.
+
+    Shared by the benchmark scripts' ``--set`` (corridor_bench.py, gridmap_suite.py).
+    """
+    out: dict = {}
     for kv in items:
         key, _, val = kv.partition("=")
         low = val.lower()
-        out[key] = True if low == "true" else False if low == "false" else (float(val) if "." in val else int(val))
+        if low in ("true", "false"):
+            out[key] = low == "true"
+        else:
+            try:
+                out[key] = int(val)
+            except ValueError:
+                out[key] = float(val)
     DeadlockOptions(**out)  # validate early
     return out
 
@@ -624,7 +634,7 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", action="store_true", help="also print one row per run")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="DeadlockOptions of the BVC runs")
     args = ap.parse_args(argv)
-    deadlock = _parse_set(args.set)
+    deadlock = parse_set(args.set)
     fams = families(args.full)
     if args.only:
         unknown = sorted(set(args.only) - set(fams))
