@@ -131,7 +131,7 @@ def test_the_crossing_has_one_junction_and_one_corridor_enters_it_at_a_time():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_crossing_arrives_within_the_measured_makespan(seed):
-    # measured 111 steps on both seeds (ORCA: 102-103; 413 / 359 before the lanes)
+    # measured 114 steps on both seeds (109 with lane_junction_hold = 0; ORCA: 102-103; 413 / 359 before the lanes)
     m = simulate(_crossing(seed, max_steps=140)).metrics
     assert m["success"] and m["collisions"] == 0 and m["workspace_violations"] == 0
     assert m["robots_ever_stuck"] == 0
