@@ -17,6 +17,7 @@ import bvcnav
 from bvcnav import DeadlockOptions, Scenario, simulate
 from bvcnav.navigation.yielding import make_way_stalls
 
+from .corridor_scenes import closed_corridor_swap, corridor_with_parked
 from .stepchecks import assert_steps_stay_in_cells
 
 RS = 0.2
@@ -24,21 +25,7 @@ RS = 0.2
 
 def _corridor_swap(per_side: int, width_rs: float = 6.0, length: float = 4.0) -> Scenario:
     """A closed corridor (a region), ``per_side`` robots at each end in two lanes; the groups swap ends."""
-    w = width_rs * RS
-    lanes = max(1, int((w - 2 * RS) / (2 * RS + 0.05)) + 1)
-    ys = np.linspace(-(w / 2 - RS - 0.01), w / 2 - RS - 0.01, lanes)
-    a = [[-length / 2 + 0.3 + 0.5 * (i // lanes), ys[i % lanes]] for i in range(per_side)]
-    b = [[length / 2 - 0.3 - 0.5 * (i // lanes), ys[i % lanes]] for i in range(per_side)]
-    h, x = w / 2, length / 2
-    return Scenario(
-        name=f"corridor_swap_{2 * per_side}",
-        starts=np.array(a + b),
-        goals=np.array(b + a),
-        regions=[[[-x, -h], [x, -h], [x, h], [-x, h]]],
-        erode=True,
-        safety_radius=RS,
-        max_steps=3000,
-    )
+    return closed_corridor_swap(per_side, width_rs, RS, length=length, name=f"corridor_swap_{2 * per_side}")
 
 
 @pytest.mark.parametrize(
@@ -90,13 +77,6 @@ def test_ending_episodes_keeps_every_robot_in_its_cell(controller, jitter, stall
     y = 0.39
     parked = np.array([[0.0, y], [0.0, -y]]) + [[jitter[0], 0.0], [jitter[1], 0.0]]
     movers = np.array([[-1.2, y + jitter[2] * 0.1], [-1.2, -y + jitter[3] * 0.1]])
-    sc = Scenario(
-        name="corridor_stall",
-        starts=np.vstack([movers, parked]),
-        goals=np.vstack([movers * [-1.0, 1.0], parked]),
-        regions=[[[-2.0, -0.6], [2.0, -0.6], [2.0, 0.6], [-2.0, 0.6]]],
-        erode=True,
-        safety_radius=RS,
-    )
+    sc = corridor_with_parked(movers, parked, 0.6, RS, name="corridor_stall")
     sim = bvcnav.Simulator(sc, controller, deadlock=DeadlockOptions(stall_steps=stall_steps))
     assert_steps_stay_in_cells(sim, 25, RS, label=controller)

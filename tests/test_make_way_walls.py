@@ -16,10 +16,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import bvcnav
-from bvcnav import DeadlockOptions, Scenario, simulate
+from bvcnav import DeadlockOptions, simulate
 from bvcnav.navigation.yielding import MakeWay, make_way_in_free_space, make_way_targets
 from bvcnav.workspace import Workspace
 
+from .corridor_scenes import closed_corridor_swap, corridor_with_parked
 from .stepchecks import assert_steps_stay_in_cells
 
 RS = 0.2
@@ -67,21 +68,7 @@ def test_no_rows_pass_through():
 
 
 def _closed(per_side, width_rs, length=4.0, max_steps=3000):
-    w = width_rs * RS
-    lanes = max(1, int((w - 2 * RS) / (2 * RS + 0.05)) + 1)
-    ys = np.linspace(-(w / 2 - RS - 0.01), w / 2 - RS - 0.01, lanes)
-    a = [[-length / 2 + 0.3 + 0.5 * (i // lanes), ys[i % lanes]] for i in range(per_side)]
-    b = [[length / 2 - 0.3 - 0.5 * (i // lanes), ys[i % lanes]] for i in range(per_side)]
-    h, x = w / 2, length / 2
-    return Scenario(
-        name="closed_corridor",
-        starts=np.array(a + b),
-        goals=np.array(b + a),
-        regions=[[[-x, -h], [x, -h], [x, h], [-x, h]]],
-        erode=True,
-        safety_radius=RS,
-        max_steps=max_steps,
-    )
+    return closed_corridor_swap(per_side, width_rs, RS, length=length, max_steps=max_steps, name="closed_corridor")
 
 
 def test_three_lane_closed_corridor_swap_finishes_for_ilqr():
@@ -103,13 +90,6 @@ def test_points_moved_off_walls_keep_every_robot_in_its_cell(controller, jitter)
     y = 0.59
     parked = np.array([[0.0, -y], [0.0, 0.0], [0.0, y]]) + np.column_stack([jitter[:3], np.zeros(3)])
     movers = np.array([[-1.2, -y + jitter[3] * 0.1], [1.2, y + jitter[4] * 0.1]])
-    sc = Scenario(
-        name="corridor_walls",
-        starts=np.vstack([movers, parked]),
-        goals=np.vstack([movers * [-1.0, 1.0], parked]),
-        regions=[[[-2.0, -0.8], [2.0, -0.8], [2.0, 0.8], [-2.0, 0.8]]],
-        erode=True,
-        safety_radius=RS,
-    )
+    sc = corridor_with_parked(movers, parked, 0.8, RS, name="corridor_walls")
     sim = bvcnav.Simulator(sc, controller, deadlock=DeadlockOptions(make_way_walls=True))
     assert_steps_stay_in_cells(sim, 25, RS, label=controller)
