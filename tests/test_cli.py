@@ -52,7 +52,7 @@ def test_run_intersection_succeeds_and_writes_every_file(intersection_run):
     assert metrics["success"] is True
     assert metrics["min_distance"] >= 0.4  # 2 r_s: no pair ever closer
     assert metrics["collisions"] == 0
-    assert metrics["status_counts"] == {"reached": 3, "deadlock": 0, "timeout": 0}
+    assert metrics["status_counts"] == {"reached": 3, "deadlock": 0, "timeout": 0, "removed": 0}
     assert metrics["scenario"] == "intersection" and metrics["controller"] == "geometric"
     assert metrics["bvcnav_version"] == bvcnav.__version__
 

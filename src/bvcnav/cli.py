@@ -727,8 +727,11 @@ def _summary(result, out: Path, files: list[str], timings: dict[str, float], wal
 
     m = result.metrics
     sc = result.scenario
+    from .simulation import STATUSES
+
     status = np.asarray(result.status)
-    counts = ", ".join(f"{s} {int(np.count_nonzero(status == s))}" for s in ("reached", "deadlock", "timeout"))
+    shown = [s for s in STATUSES if s != "removed" or (status == s).any()]  # "removed": fleet changes only
+    counts = ", ".join(f"{s} {int(np.count_nonzero(status == s))}" for s in shown)
     held = getattr(result, "held_by", None)
     if held is not None and not m["success"]:  # why the unfinished robots stand: the rules holding them
         held = np.asarray(held)[status != "reached"]

@@ -91,7 +91,7 @@ GOALS_CSV = "goals.csv"
 METRICS_JSON = "metrics.json"
 FORMAT_VERSION = 1
 #: Final statuses of a robot (as in :data:`bvcnav.simulation.STATUSES`).
-_STATUSES = ("reached", "deadlock", "timeout")
+_STATUSES = ("reached", "deadlock", "timeout", "removed")
 #: The files of a result directory; only their temporaries are ever cleaned up.
 RESULT_FILES = (
     TRAJECTORY_NPZ,

@@ -5,9 +5,12 @@ Definitions (keys of ``SimulationResult.metrics``):
 ``n_robots``
     N.
 ``success``
-    True when every robot ended within ``goal_tolerance`` of its goal.
-``reached``, ``deadlocked``, ``timed_out``
-    Robots per final status (``reached`` / ``deadlock`` / ``timeout``).
+    True when every robot ended within ``goal_tolerance`` of its goal
+    (robots removed from the run before they arrived,
+    :meth:`bvcnav.Simulator.remove_robots`, are not counted).
+``reached``, ``deadlocked``, ``timed_out``, ``removed``
+    Robots per final status (``reached`` / ``deadlock`` / ``timeout`` /
+    ``removed``: taken out of the run before arriving).
 ``steps``
     Simulation steps run (T); the run stops as soon as all robots are home.
 ``makespan_s``
@@ -263,7 +266,7 @@ def run_metrics(
         NaN where a robot was absent; every configuration (M = T+1) unless
         ``steps``, ``path_lengths`` and ``smoothness`` are given.
     status : (N,) str array
-        ``reached`` / ``deadlock`` / ``timeout``.
+        ``reached`` / ``deadlock`` / ``timeout`` / ``removed``.
     min_distance, collisions, workspace_violations
         Measured during the run (every configuration).
     min_normalised_distance : float, optional
@@ -287,13 +290,15 @@ def run_metrics(
     lengths = path_lengths(positions) if lengths is None else np.asarray(lengths, dtype=float)
     straight = float(np.linalg.norm(scenario.goals - scenario.starts, axis=1).sum())
     reached = status == "reached"
-    success = bool(reached.all())
+    removed = status == "removed"
+    success = bool((reached | removed).all() and reached.any())
     return {
         "n_robots": len(status),
         "success": success,
         "reached": int(reached.sum()),
         "deadlocked": int((status == "deadlock").sum()),
         "timed_out": int((status == "timeout").sum()),
+        "removed": int(removed.sum()),
         "steps": steps,
         "makespan_s": steps * scenario.dt if success else None,
         "min_distance": float(min_distance),

@@ -23,6 +23,7 @@ import dataclasses
 import functools
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
@@ -48,7 +49,7 @@ from .world import World
 __all__ = ["simulate", "Simulator", "SimulationResult", "STATUSES", "KINETIC_MIN_N"]
 
 #: Final per-robot statuses.
-STATUSES = ("reached", "deadlock", "timeout")
+STATUSES = ("reached", "deadlock", "timeout", "removed")
 
 
 @dataclass(frozen=True, eq=False)
@@ -395,6 +396,7 @@ class Simulator:
         }
         self._min_norm = np.inf
         self._left: dict[int, str] = {}  # id -> status when it was removed
+        self._recovering = False  # a robot was outside its cell last step: limit steps to max_speed * dt
         if scenario.assignment == "unlabelled":
             self._current = scenario.replace(goals=_unlabelled_goals(scenario))
             self._goal_of = np.array(self._current.goals, dtype=float)
@@ -577,8 +579,12 @@ class Simulator:
         positions : (N, 2) array_like, m, optional
             Measured positions to step from (replacing the simulated ones,
             also in the recorded trajectory); default: where the last step
-            left the robots. They should be ``>= 2 r_s`` apart: a robot whose
-            cell is empty (only in a colliding configuration) stays put.
+            left the robots. They should be ``>= 2 r_s`` apart and in the
+            free space. If they are not (a :class:`RuntimeWarning` says so),
+            the cells need not contain the robots: a robot outside its cell
+            moves towards it at most ``max_speed * dt`` (no faster than its
+            speed allows), a robot whose cell is empty stays put, and the
+            pairwise guarantee holds again once every robot is inside its cell.
 
         Returns
         -------
@@ -593,6 +599,7 @@ class Simulator:
             v = self.world.violations(p)
             self._violations += v - self._last_violations
             self._last_violations = v
+            self._warn_unsafe(p, v)
         p = self._p
         ctrl = self.controller
         t0 = time.perf_counter()
@@ -613,6 +620,8 @@ class Simulator:
             inp = StepInput(seen, aim, cells if ctrl.uses_cells else None, self.step_count, self.world, region)
             out = ctrl.step(inp)
         p_next = np.array(out.positions, dtype=float) + (p - seen)
+        if positions is not None or self._recovering:  # robots outside their cells recover at their speed
+            self._recovering = _limit_steps(p, p_next, self._current.robot_speeds * self.scenario.dt)
         self._nav.update(p, p_next)  # also advances the router's waypoints and regions
         self._times.append(time.perf_counter() - t0)
 
@@ -632,6 +641,20 @@ class Simulator:
         if self.mission is not None:
             self.mission.update(self)
         return self.positions
+
+    def _warn_unsafe(self, p: np.ndarray, violations: int) -> None:
+        """Warn once per call site when measured positions ``p`` overlap or leave the free space."""
+        if self._current.radii is None:
+            d, close = separation(p, self._threshold)
+        else:
+            d, _, close = fleet_separation(p, self._current.radii, COLLISION_TOL)
+        if close or violations:
+            warnings.warn(
+                f"positions: {close} pair(s) closer than r_i + r_j (smallest distance {d:.4g} m) and "
+                f"{violations} robot(s) outside the workspace: the cells need not contain them this step",
+                RuntimeWarning,
+                stacklevel=3,
+            )
 
     def run(self, max_steps: int | None = None, progress: Callable[[int, int], None] | None = None) -> SimulationResult:
         """Step until every robot is home or ``max_steps`` more steps ran; then :meth:`result`.
@@ -747,14 +770,25 @@ class Simulator:
         return new_ids
 
     def remove_robots(self, robots) -> None:
-        """Remove robots (current rows) from the run; their trajectories end here."""
+        """Remove robots from the run; their trajectories end here.
+
+        Parameters
+        ----------
+        robots : (K,) int array_like
+            Current rows of the robots. Rows shift after a removal (the
+            robots after a removed one move up): to name robots across
+            changes use their ids, ``np.flatnonzero(np.isin(sim.ids, ids))``.
+
+        A removed robot keeps the status ``reached`` if it had arrived, else
+        it ends ``removed``: it does not count against ``success``.
+        """
         rows = self._rows(robots, "robots")
         keep = np.setdiff1d(np.arange(self.n_robots), rows)
         if len(keep) == 0:
             raise ValueError("robots: cannot remove every robot")
         final = self._final_status()
         for r in rows:
-            self._left[int(self._ids[r])] = str(final[r])
+            self._left[int(self._ids[r])] = "reached" if final[r] == "reached" else "removed"
         self._rebuild(self._p[keep], self._current.goals[keep], keep, np.zeros(len(keep), dtype=bool))
         self._ids = self._ids[keep]  # the last recorded configuration still shows the removed robots
         self._last_violations = self.world.violations(self._p)
@@ -967,6 +1001,17 @@ class Simulator:
         starts, goals = self._start_of[:m], self._goal_of[:m]
         fleet = {a: self._fleet_of[a] for a in ("radii", "speeds", "weights") if getattr(self._current, a) is not None}
         return positions, targets, regions, _unchecked_scenario(self.scenario, starts, goals, fleet), status
+
+
+def _limit_steps(p: np.ndarray, p_next: np.ndarray, max_step: np.ndarray) -> bool:
+    """Shorten, in place, every step ``p_next - p`` longer than its robot's ``max_step`` (m); whether any was."""
+    step = p_next - p
+    length = np.hypot(step[:, 0], step[:, 1])
+    over = length > max_step * (1.0 + 1e-12)
+    if not over.any():
+        return False
+    p_next[over] = p[over] + step[over] * (max_step[over] / length[over])[:, None]
+    return True
 
 
 def simulate(

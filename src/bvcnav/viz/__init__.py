@@ -175,7 +175,9 @@ def plot_trajectories(result, ax=None, *, view=None):
     scene.robots.set_edgecolors(edges)
     scene.robots.set_linewidths(np.where(failed, 1.5, scene.robots.get_linewidths()[0]))
     _draw_goal_changes(ax, result)
-    counts = {s: int(np.count_nonzero(np.asarray(result.status) == s)) for s in ("reached", "deadlock", "timeout")}
+    from ..simulation import STATUSES
+
+    counts = {s: int(np.count_nonzero(np.asarray(result.status) == s)) for s in STATUSES}
     summary = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
     steps = getattr(result, "steps", last)  # steps run (rows are the kept steps with record_every)
     scene.title.set_text(f"{display_name(result.scenario.name)}: trajectories, {steps} steps ({summary})")

@@ -79,7 +79,7 @@ CELL_BUDGET = 200_000
 #: Per-step status codes of the page.
 MOVING, STUCK, ARRIVED, ABSENT = 0, 1, 2, 3
 #: Final status codes (the order of :data:`bvcnav.simulation.STATUSES`).
-_FINAL = ("reached", "deadlock", "timeout")
+_FINAL = ("reached", "deadlock", "timeout", "removed")
 
 
 # --------------------------------------------------------------------- which steps

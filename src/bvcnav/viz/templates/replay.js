@@ -41,7 +41,7 @@
   const STATUS_NAMES = ["moving", "stuck", "arrived", "absent"];
   const STATUS_COLORS = ["#3b7dd8", "#e8590c", "#2f9e44", "#999999"];
   const CELL_FILLS = ["rgba(59,125,216,0.13)", "rgba(232,89,12,0.20)", "rgba(47,158,68,0.13)", "rgba(0,0,0,0)"];
-  const FINAL_NAMES = ["reached", "deadlock", "timeout"];
+  const FINAL_NAMES = ["reached", "deadlock", "timeout", "removed"];
 
   const $ = (id) => document.getElementById(id);
   const canvas = $("view"); // front: moving things
