@@ -221,7 +221,8 @@ def test_simulator_fused_path_counts_collisions_of_measured_positions(monkeypatc
         if not fused:
             monkeypatch.setattr(Simulator, "_fused_step", lambda self, p, t: None)
         sim = Simulator(sc)
-        sim.step(positions=p)
+        with pytest.warns(RuntimeWarning, match="1 pair"):
+            sim.step(positions=p)
         for _ in range(5):
             sim.step()
         got.append(sim.result())

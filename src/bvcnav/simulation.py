@@ -533,15 +533,30 @@ class Simulator:
         self._min_dist, self._min_norm = min(self._min_dist, d), min(self._min_norm, lam)
         self._collisions += c
 
-    def _compute_cells(self, p: np.ndarray, targets: np.ndarray) -> Cells:
+    def _cell_regions(self, p: np.ndarray, targets: np.ndarray) -> np.ndarray | None:
+        """(N,) base region of each robot's cell this step (worlds with routes), else None.
+
+        The router's leg region, or for a robot whose target left it (a parking
+        slot, a detour point) a region holding both it and its target
+        (:meth:`bvcnav.workspace.Workspace.regions_towards`).
+        """
         router = self._nav.router
+        if router is None:
+            return None
+        model = self.world.model
+        if model is None or model.n_regions < 2:
+            return router.region
+        return model.regions_towards(p, targets, router.region)
+
+    def _compute_cells(self, p: np.ndarray, targets: np.ndarray) -> Cells:
+        region = self._cell_regions(p, targets)
         if self._sensing is not None:  # each robot's cell from its own estimates (bvcnav.uncertain_cells)
-            base = self.world.base(p, targets, None if router is None else router.region)
+            base = self.world.base(p, targets, region)
             return self._sensing.cells(self._current, p, base, self._neighbours)
         return self.world.cells(
             p,
             targets,
-            region=None if router is None else router.region,
+            region=region,
             neighbours=self._neighbours,
             graph=None if self._kinetic is None else self._graph,
         )
@@ -559,14 +574,13 @@ class Simulator:
             return None
         if self._sensing is not None or self._record_cells:
             return None
-        router = self._nav.router
         # the two-pass path's aim, targets + (seen - p) with seen = p: + 0.0 (bit for bit, -0.0 included)
         aim = targets + 0.0
         return self.world.geometric_step(
             p,
             aim,
             ctrl.max_step_of(len(p)),
-            region=None if router is None else router.region,
+            region=self._cell_regions(p, targets),
             neighbours=self._neighbours,
             graph=None if self._kinetic is None else self._graph,
         )
@@ -609,8 +623,7 @@ class Simulator:
         if fused is None and (ctrl.uses_cells or self._record_cells):
             cells = self._cells if self._cells is not None else self._compute_cells(p, targets)
         self._separation(p, cells if fused is None else fused)
-        router = self._nav.router
-        region = None if router is None else router.region
+        region = self._cell_regions(p, targets)
         # controllers without cells (baselines) decide from the sensed positions; their step is a displacement
         seen = p if self._sensing is None or ctrl.uses_cells else self._sensing.snapshot(p)
         aim = targets + (seen - p)  # navigation stays on the true positions

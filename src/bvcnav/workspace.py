@@ -288,6 +288,33 @@ class Workspace:
         ok = (pref >= 0) & inside[np.arange(len(pref)), np.clip(pref, 0, None)]
         return np.where(ok, pref, first)
 
+    def regions_towards(self, points, targets, region) -> np.ndarray:
+        """(N,) int: ``region``, except for a robot whose target lies outside its region: a region holding both.
+
+        A robot in the overlap of two eroded regions whose target (a parking
+        slot, a detour point) lies in the other one would otherwise have its
+        cell clipped to a region that the target is not in. Any eroded region
+        holding the robot is a valid base polygon (the cell stays in the free
+        space), so the choice leaves the guarantee untouched.
+
+        Parameters
+        ----------
+        points, targets : (N, 2) array, m
+        region : (N,) int array
+            Each robot's region (the router's leg region).
+        """
+        reg = np.asarray(region, dtype=np.int64)
+        aim = self.in_regions(targets)
+        keep = (reg >= 0) & aim[np.arange(len(reg)), np.clip(reg, 0, None)]
+        if keep.all():
+            return reg
+        rows = np.flatnonzero(~keep)
+        both = self.in_regions(np.asarray(points, dtype=float)[rows]) & aim[rows]
+        moved = both.any(axis=1)
+        out = reg.copy()
+        out[rows[moved]] = np.argmax(both[moved], axis=1)
+        return out
+
     def base_polygons(self, points, region_index=None) -> tuple[np.ndarray, np.ndarray]:
         """Per-robot convex starting polygons for :func:`bvcnav.compute_cells`.
 
