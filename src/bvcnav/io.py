@@ -644,8 +644,19 @@ def load_result(path) -> SimulationResult:
     scenario = _scenario_of(path, saved)
     n = scenario.n_robots
     positions = saved["positions"].astype(float)
-    if positions.shape[1:] != (n, 2) or len(positions) < 1 or not np.isfinite(positions).all():
-        raise ValueError(f"{path}: positions: expected finite values of shape (T+1, {n}, 2), got {positions.shape}")
+    # NaN marks a robot absent at that step (fleet changes: Simulator.add_robots / remove_robots)
+    present = ~np.isnan(positions).any(axis=-1) if positions.ndim == 3 else np.zeros((0, 0), dtype=bool)
+    if (
+        positions.shape[1:] != (n, 2)
+        or len(positions) < 1
+        or np.isinf(positions).any()
+        or not present.any(axis=0).all()
+        or not np.array_equal(np.isnan(positions[..., 0]), np.isnan(positions[..., 1]))
+    ):
+        raise ValueError(
+            f"{path}: positions: expected values of shape (T+1, {n}, 2), finite or NaN while a robot is absent "
+            f"(each robot present at some step), got shape {positions.shape}"
+        )
     rows = len(positions)
     recorded = _recorded_steps(path, saved, rows)
     steps = rows - 1 if recorded is None else int(recorded[-1])  # T

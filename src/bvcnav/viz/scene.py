@@ -13,6 +13,8 @@ moved with ``set_offsets``).
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
 from matplotlib.colors import hsv_to_rgb
@@ -60,8 +62,8 @@ def view_box(result) -> np.ndarray:
             c, r = sc.center.position, sc.center.radius
             parts.append(np.array([c - r, c + r]))
         pts = np.concatenate(parts)
-        margin = max(0.05 * float(np.ptp(pts, axis=0).max()), 4 * sc.max_radius, 0.5)
-    return np.array([pts.min(axis=0) - margin, pts.max(axis=0) + margin])
+        margin = max(0.05 * float((np.nanmax(pts, axis=0) - np.nanmin(pts, axis=0)).max()), 4 * sc.max_radius, 0.5)
+    return np.array([np.nanmin(pts, axis=0) - margin, np.nanmax(pts, axis=0) + margin])
 
 
 def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
@@ -95,15 +97,39 @@ def cells_at(result, step: int, view: np.ndarray | None = None) -> Cells:
     world = World(sc)
     p = np.asarray(result.positions[step], dtype=float)
     targets = np.asarray(result.targets[min(step, len(result.targets) - 1)]) if len(result.targets) else sc.goals
+    region = None if result.regions is None else np.asarray(result.regions[step])
+    present = ~np.isnan(p[:, 0])  # robots absent at this step (fleet changes) have no cell
+    if not present.all():
+        rows = np.flatnonzero(present)
+        world = copy.copy(world)
+        for name in ("radii", "weights"):
+            value = getattr(world, name)
+            if isinstance(value, np.ndarray):
+                setattr(world, name, value[rows])
+        p, targets = p[rows], np.asarray(targets)[rows]
+        region = None if region is None else region[rows]
+    targets = np.where(np.isnan(targets), p, targets)  # a robot that joined this step has no target yet
     if world.kind != "open":
-        region = None if result.regions is None else result.regions[step]
-        return world.cells(p, targets, region=region)
+        return _padded_cells(world.cells(p, targets, region=region), present)
     view = view_box(result) if view is None else np.asarray(view, dtype=float)
     box = open_plane_bounds(p, targets)
     lo = np.maximum(box[0], view[0])
     hi = np.minimum(box[2], view[1])
     bounds = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    return compute_cells(p, world.radii, None, bounds=bounds, weights=world.weights)
+    return _padded_cells(compute_cells(p, world.radii, None, bounds=bounds, weights=world.weights), present)
+
+
+def _padded_cells(cells: Cells, present: np.ndarray) -> Cells:
+    """``cells`` of the robots ``present`` (N,) bool, with empty cells for the absent ones."""
+    if present.all():
+        return cells
+    rows = np.flatnonzero(present)
+    n = len(present)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    offsets[rows + 1] = np.diff(cells.offsets)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    ptr[rows + 1] = np.diff(cells.neighbour_ptr)
+    return Cells(cells.vertices, np.cumsum(offsets), np.cumsum(ptr), rows[cells.neighbour_idx].astype(np.int64))
 
 
 def draw_workspace_model(ax, scenario) -> None:
