@@ -112,7 +112,7 @@ from .yielding import make_way_in_free_space, make_way_inputs, make_way_stalls, 
 __all__ = ["DeadlockOptions", "Navigator", "HOLD_RULES"]
 
 #: Rules that hold a robot on purpose (:meth:`Navigator.holds`; ``""`` when none does).
-HOLD_RULES = ("passage", "packing", "junction", "make_way", "detour", "yield")
+HOLD_RULES = ("passage", "packing", "order", "junction", "make_way", "detour", "yield")
 
 
 @dataclass(frozen=True)
@@ -264,6 +264,22 @@ class DeadlockOptions:
         (:func:`~bvcnav.navigation.yielding.make_way_in_free_space`). Off by
         default: it helps mpc and ilqr in closed corridors but costs the
         liveness suite's two-lane hallway 57 -> 62 steps (docs/corridors_closed.md).
+    arrival_order : bool
+        A robot whose goal lies in the lane of a deeper robot of its direction
+        does not park yet: it waits in a staggered queue short of its goal until
+        the deeper one has passed (:mod:`bvcnav.navigation.arrival_order`; held
+        robots report ``order`` in :meth:`Navigator.holds`). Off by default
+        (docs/corridors_closed.md, "Arrival order").
+    arrival_order_hold_rs : float, units of r_s
+        Distance of the queue's first place short of the goal.
+    arrival_order_patience : float, units of (hold + 2 r_s + v dt) / (v dt)
+        Most steps a robot waits in the queue in all (cycles release).
+    arrival_order_reach_rs : float, units of r_s
+        Robots farther than this from a goal do not hold it up.
+    arrival_order_gap_rs : float, units of r_s
+        Places in the queue keep ``gap r_s + v dt`` apart and from parked robots.
+    arrival_order_queue_rs : float, units of r_s
+        How far the queue reaches past its first place.
     offset_ignores_parked : bool
         The predictive right offset does not count robots parked at their
         goals (or making way) as conflicts: those in the way make way, the
@@ -553,6 +569,13 @@ class DeadlockOptions:
     make_way_clearance_steps: float = 1.0
     make_way_horizon_steps: float = 10.0
     make_way_walls: bool = False
+    # Arrival order: goals on a deeper follower's lane park last (navigation/arrival_order.py).
+    arrival_order: bool = False
+    arrival_order_hold_rs: float = 2.0
+    arrival_order_patience: float = 30.0
+    arrival_order_reach_rs: float = 40.0
+    arrival_order_gap_rs: float = 4.0
+    arrival_order_queue_rs: float = 20.0
     offset_ignores_parked: bool = True
     # Roundabouts at route junctions (navigation.junctions).
     junction_roundabout: bool = False
@@ -667,6 +690,11 @@ class DeadlockOptions:
             "passage_goal_slot_reach_rs",
             "route_congestion",
             "route_lane_rs",
+            "arrival_order_hold_rs",
+            "arrival_order_patience",
+            "arrival_order_reach_rs",
+            "arrival_order_gap_rs",
+            "arrival_order_queue_rs",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"deadlock.{name}: expected a number >= 0, got {getattr(self, name)}")
@@ -840,6 +868,7 @@ class Navigator:
         self.vertex_detours = 0
         self.step = 0
         self.packings = self._plan_packings(scenario)
+        self.order = self._plan_order(scenario)
         self.passages = self._plan_passages(scenario)
         from .corridor_lanes import plan_lanes
 
@@ -965,6 +994,8 @@ class Navigator:
         if old is not None and self.packings is not None:
             self.packings.carry_from(old)
         self._holding = np.zeros(scenario.n_robots, dtype=bool) if self.packings is None else self._holding
+        if self.order is not None:
+            self.order.retarget(rows, positions, scenario.goals)
         if scenario.center is not None:
             self.goal_phase[rows] = self._in_center(np.asarray(positions)[rows])
         self.stall_count[rows] = 0
@@ -1055,10 +1086,32 @@ class Navigator:
         )
         return plan if plan.n_packings else None
 
+    def _plan_order(self, scenario: Scenario):
+        """The :class:`.arrival_order.ArrivalOrder` of ``scenario`` (``arrival_order``), or None."""
+        opt = self.options
+        if not opt.arrival_order or scenario.center is not None:
+            return None
+        from .arrival_order import ArrivalOrder
+
+        return ArrivalOrder(
+            scenario.starts,
+            scenario.goals,
+            safety_radius=scenario.safety_radius,
+            step=float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt)),
+            goal_tolerance=scenario.goal_tolerance,
+            hold_rs=opt.arrival_order_hold_rs,
+            patience=opt.arrival_order_patience,
+            reach_rs=opt.arrival_order_reach_rs,
+            gap_rs=opt.arrival_order_gap_rs,
+            queue_rs=opt.arrival_order_queue_rs,
+            workspace=self.world.model,
+        )
+
     def _goal_targets(self) -> np.ndarray:
         """(N, 2) goals, members of unfinished packings at their spread / contracting point, m."""
         goals = np.asarray(self.scenario.goals)
-        return goals if self.packings is None else self.packings.targets(goals)
+        out = goals if self.packings is None else self.packings.targets(goals)
+        return out if self.order is None else self.order.targets(out)
 
     def _in_center(self, positions: np.ndarray) -> np.ndarray:
         c = self.scenario.center
@@ -1069,7 +1122,11 @@ class Navigator:
         """(N, 2) the route waypoint, else the center (phase 1) or goal (phase 2) of each robot, m."""
         sc = self.scenario
         if self.router is not None:
-            return self.router.targets()
+            out = self.router.targets()
+            if self.order is not None:  # on the last leg (the waypoint is the goal): hold short of it
+                last = np.all(out == np.asarray(sc.goals), axis=1)
+                out = np.where(last[:, None], self.order.targets(out), out)
+            return out
         if sc.center is None:
             out = self._goal_targets()
             via, path = self._via_active.any(), self._path_active.any()
@@ -1376,7 +1433,8 @@ class Navigator:
         """(N,) str, the rule holding each robot on purpose now (``""``: none; one of :data:`HOLD_RULES`).
 
         ``passage`` (waiting for, or staging at, a one-lane passage), ``packing`` (a member of a dense
-        goal packing waiting at its spread point or contracting), ``junction`` (stopped before a
+        goal packing waiting at its spread point or contracting), ``order`` (kept short of its goal
+        until a deeper robot has passed, :mod:`.arrival_order`), ``junction`` (stopped before a
         corridor junction), ``make_way`` (a parked robot stepped off its goal for a mover, or returning),
         ``detour`` (a flagged robot on its right-hand detour), ``yield`` (stepping aside for a flagged
         robot). The first that applies, in that order, is given.
@@ -1388,6 +1446,7 @@ class Navigator:
             ("detour", self.detour_left > 0),
             ("make_way", self._aside),
             ("junction", self.lanes.waiting if self.lanes is not None and len(self.lanes.waiting) == n else None),
+            ("order", self.order.held if self.order is not None else None),
             ("packing", self.packings.holding(np.asarray(positions)) if self.packings is not None else None),
             ("passage", self.passages.holding if self.passages is not None else None),
         ]
@@ -1449,6 +1508,13 @@ class Navigator:
             self.packings.update(after)
             self._holding = self.packings.holding(after)
             self.best_distance[self._holding] = np.inf  # the contraction moves their targets
+        if self.order is not None:  # goals on a deeper follower's lane park last (.arrival_order)
+            held = self.order.held.copy()
+            exempt = self._aside if self.packings is None else self._aside | (self.packings.member >= 0)
+            self.order.update(after, self._reached, exempt)
+            base = self._holding if self.packings is not None or self.passages is not None else False
+            self._holding = base | self.order.holding(after)  # the other rules set theirs anew this step
+            self.best_distance[held != self.order.held] = np.inf  # a new target
         lane_wait = self.lanes.waiting if self.lanes is not None and len(self.lanes.waiting) else None
         if lane_wait is not None:  # stopped before a corridor junction on purpose
             self.best_distance[lane_wait] = np.inf
