@@ -40,3 +40,24 @@ def corridor_with_parked(movers, parked, half_width: float, rs: float, *, name: 
         erode=True,
         safety_radius=rs,
     )
+
+
+def dead_end_entry(
+    per_side: int, width_rs: float, rs: float, *, length: float = 4.0, max_steps: int = 1500, name: str
+) -> Scenario:
+    """One group enters a closed corridor's far end: the left group of :func:`closed_corridor_swap` alone.
+
+    Each robot goes to the mirror slot of its start, so the robot at the front has the shallowest
+    goal: parked there first, it walls off every deeper robot (docs/corridors_closed.md).
+    """
+    sc = closed_corridor_swap(per_side, width_rs, rs, length=length, max_steps=max_steps, name=name)
+    n = sc.n_robots // 2
+    return Scenario(
+        name=name,
+        starts=np.asarray(sc.starts)[:n],
+        goals=np.asarray(sc.goals)[:n],
+        regions=sc.regions,
+        erode=True,
+        safety_radius=rs,
+        max_steps=max_steps,
+    )
