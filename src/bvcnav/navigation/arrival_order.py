@@ -287,7 +287,8 @@ class ArrivalOrder:
         left = np.hypot(*(p - self.goals).T)
         rows = rows[np.lexsort((rows, left[rows]))]
         m = np.arange(self.queue_steps + 1) * self.rs
-        taken = [p[done]]
+        parked = cKDTree(p[done]) if done.any() else None
+        taken: list[np.ndarray] = []
         for i in rows:
             off = self.hold_distance + m
             cand = self.goals[i] - off[:, None] * self.approach[i]  # (M, 2)
@@ -299,8 +300,10 @@ class ArrivalOrder:
                     cand[ok], np.full(int(ok.sum()), i), p, self.goals, ~done, self.lane, self.reach,
                     end=0.0, approach=self.approach, opposite=True,
                 )  # fmt: skip
-            other = np.concatenate(taken)
-            if len(other):
+            if parked is not None and ok.any():
+                ok[ok] = parked.query(cand[ok], distance_upper_bound=self.gap)[0] >= self.gap
+            if taken:
+                other = np.asarray(taken)  # (T, 2) places taken this step
                 d = np.hypot(*(cand[:, None, :] - other[None, :, :]).transpose(2, 0, 1))
                 ok &= (d >= self.gap).all(axis=1)
             first = np.flatnonzero(ok)
@@ -308,7 +311,7 @@ class ArrivalOrder:
                 self.held[i] = False
                 continue
             self.hold_targets[i] = cand[first[0]]
-            taken.append(cand[first[0]][None, :])
+            taken.append(cand[first[0]])
 
     def update(self, positions: np.ndarray, reached: np.ndarray, exempt: np.ndarray | None = None) -> None:
         """Hold or release every robot after a step.
