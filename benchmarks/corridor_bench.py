@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/corridor_bench.py                       # every variant, geometric mpc ilqr + ORCA refs
     python benchmarks/corridor_bench.py --only closed_10_w6_L8 --controllers ilqr
-    python benchmarks/corridor_bench.py --set make_way_room=false   # DeadlockOptions override
+    python benchmarks/corridor_bench.py --set arrival_order=true   # DeadlockOptions override
     python benchmarks/corridor_bench.py --no-refs --workers 2
 
 Variants (``r_s = 0.2 m``, ``v = 1 m/s``, ``dt = 0.2 s``, 3000-step cap):
@@ -16,6 +16,10 @@ Variants (``r_s = 0.2 m``, ``v = 1 m/s``, ``dt = 0.2 s``, 3000-step cap):
     swap ends, each robot to the mirror slot of its own (its goal is a start of
     the other group). Goals fill the width, so robots parked at goals close
     lanes: the robot deepest in its group goes deepest.
+``deadend_K_wW_LL``
+    The left group of ``closed_K_wW_LL`` alone (``K`` robots) enters the far
+    end of the closed corridor, each robot to the mirror slot of its start:
+    the arrival-order problem without oncoming robots (1500-step cap).
 ``open_K_wW``
     The two-room dumbbell: two 5 m rooms joined by a 4 m corridor ``W r_s``
     wide, a non-convex workspace polygon; ``K`` robots per room swap rooms.
@@ -63,6 +67,21 @@ def closed(per_side: int, width_rs: float, length: float, seed: int = 0) -> Scen
     )
 
 
+def dead_end(per_side: int, width_rs: float, length: float, seed: int = 0) -> Scenario:
+    """The left group of :func:`closed` alone enters the corridor's far end (1500-step cap)."""
+    sc = closed(per_side, width_rs, length, seed)
+    n = sc.n_robots // 2
+    return Scenario(
+        name=f"deadend_{per_side}_w{width_rs:g}_L{length:g}" + (f"_s{seed}" if seed else ""),
+        starts=np.asarray(sc.starts)[:n],
+        goals=np.asarray(sc.goals)[:n],
+        regions=sc.regions,
+        erode=True,
+        safety_radius=RS,
+        max_steps=CAP // 2,
+    )
+
+
 def dumbbell(per_side: int, width_rs: float, seed: int = 0, clen: float = 4.0, room: float = 5.0) -> Scenario:
     """Two ``room`` m square rooms joined by a corridor ``clen`` m long; the groups swap rooms."""
     w, h = width_rs * RS, room
@@ -103,6 +122,9 @@ def variants(full: bool = False) -> dict[str, Scenario]:
             (10, 10.0, 6.0),
         ):
             out.append(closed(k, w, length, seed))
+        for k, w, length in ((4, 6.0, 4.0), (6, 6.0, 4.0), (8, 6.0, 6.0), (8, 5.5, 8.0), (10, 6.5, 8.0),
+                             (10, 8.0, 6.0), (10, 10.0, 6.0)):  # fmt: skip
+            out.append(dead_end(k, w, length, seed))
         for k, w in ((5, 4.0), (6, 6.0), (10, 6.0), (10, 8.0), (10, 10.0)):
             out.append(dumbbell(k, w, seed))
     return {s.name: s for s in out}
