@@ -486,7 +486,7 @@ class Simulator:
     def holds(self) -> np.ndarray:
         """(N,) str: the navigation rule holding each robot on purpose now, ``""`` when none.
 
-        One of :data:`bvcnav.navigation.HOLD_RULES`: ``passage``, ``packing``, ``junction``,
+        One of :data:`bvcnav.navigation.HOLD_RULES`: ``passage``, ``packing``, ``order``, ``junction``,
         ``make_way``, ``detour``, ``yield`` (:meth:`bvcnav.navigation.Navigator.holds`). A robot
         ``moving`` in :attr:`status` that stands still with a rule here waits on purpose.
         """
