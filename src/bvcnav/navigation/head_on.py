@@ -29,7 +29,8 @@ every pair ``>= 2 r_s`` apart whatever this module decides.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from .contact_kernels import head_on_flags
 
 __all__ = ["head_on_state"]
 
@@ -83,27 +84,8 @@ def head_on_state(
         return early, free
     r = None if radii is None else np.asarray(radii, dtype=float)
     extra = 0.0 if r is None else 2 * float(r.max() - r.min())
-    pairs = cKDTree(p).query_pairs(contact + extra, output_type="ndarray")
-    if not len(pairs):
-        return early, free
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = p[j] - p[i]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    if r is not None:
-        near = dist < contact + r[i] + r[j] - 2 * r.min()
-        i, j, d, dist = i[near], j[near], d[near], dist[near]
-    rel = np.asarray(nominal, dtype=float) - p
-    length = np.hypot(rel[:, 0], rel[:, 1])
-    u = rel / np.maximum(length, 1e-300)[:, None]
-    nn = d / np.maximum(dist, 1e-300)[:, None]
-    press_i = (np.einsum("ij,ij->i", u[i], nn) > toward) & (length[i] > 0) & (dist > 0)
-    press_j = (np.einsum("ij,ij->i", u[j], -nn) > toward) & (length[j] > 0) & (dist > 0)
-    free[i[press_i]] = False
-    free[j[press_j]] = False
     stalled = (np.asarray(stall_count) >= min_stall) & ~np.asarray(idle, dtype=bool)
     stalled &= np.asarray(detour_left) == 0
-    opposed = np.einsum("ij,ij->i", u[i], u[j]) < 0
-    hit = press_i & press_j & opposed & stalled[i] & stalled[j]
-    early[i[hit]] = True
-    early[j[hit]] = True
-    return early, free
+    pc = np.ascontiguousarray(p)
+    nom = np.ascontiguousarray(nominal, dtype=np.float64)
+    return head_on_flags(pc, nom, np.ascontiguousarray(stalled), contact + extra, contact, r, toward)

@@ -38,12 +38,16 @@ early turn for more robots; measured on CrowdNav's square crossings and
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..validation import as_points
-from .flow import first_conflict_times
+from .contact_kernels import parked_conflicts, straight_conflicts
 
 __all__ = ["open_carrot_targets", "straight_conflict_free"]
+
+
+def _c_points(a) -> np.ndarray:
+    """``a`` as a C-contiguous float64 (N, 2) array (no copy when it is one)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def straight_conflict_free(
@@ -88,13 +92,8 @@ def straight_conflict_free(
     step_max = float(np.hypot(s[:, 0], s[:, 1])[test].max())
     # only pairs that can come within the clearance in the horizon: |d| < c + H (|s_i| + |w_j|)
     speed = step_max + float(np.hypot(w[:, 0], w[:, 1]).max())
-    pairs = cKDTree(p, balanced_tree=False, compact_nodes=False).query_pairs(c + h * speed, output_type="ndarray")
-    i = np.concatenate([pairs[:, 0], pairs[:, 1]])  # each pair in both orders: robot i, neighbour j
-    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    keep = test[i]
-    i, j = i[keep], j[keep]
-    conflict = np.zeros(n, dtype=bool)
-    conflict[i[np.isfinite(first_conflict_times(p[j] - p[i], w[j] - s[i], c, h))]] = True
+    pc, sc, wc = _c_points(p), _c_points(s), _c_points(w)
+    conflict = straight_conflicts(pc, sc, wc, np.flatnonzero(test), c + h * speed, c, h)
     far = float(parked_horizon)
     if far > h and still.any():  # parked neighbours over the longer horizon: tested robots x parked ones
         rows_i, rows_j = np.flatnonzero(test & ~conflict), np.flatnonzero(still)
@@ -103,13 +102,7 @@ def straight_conflict_free(
             # of the midpoint p_i + T/2 s_i of the robot's straight path
             mid = p[rows_i] + (0.5 * far) * s[rows_i]
             reach = c + 0.5 * far * step_max + far * float(np.hypot(w[rows_j, 0], w[rows_j, 1]).max())
-            near = cKDTree(mid, balanced_tree=False, compact_nodes=False).sparse_distance_matrix(
-                cKDTree(p[rows_j], balanced_tree=False, compact_nodes=False), reach, output_type="ndarray"
-            )
-            i, j = rows_i[near["i"]], rows_j[near["j"]]
-            keep = i != j
-            i, j = i[keep], j[keep]
-            conflict[i[np.isfinite(first_conflict_times(p[j] - p[i], w[j] - s[i], c, far))]] = True
+            conflict |= parked_conflicts(mid, rows_i, pc, sc, wc, rows_j, reach, c, far)
     return ~conflict[test]
 
 
