@@ -3,10 +3,11 @@
 Both rules look at every pair of robots closer than a radius ``R`` (the
 open carrot: ``c + H (max |s_i| + max |w_j|)``, :mod:`.open_carrot`; the
 head-on rules: the contact distance, :mod:`.head_on`) and reduce each robot's
-pairs to a flag. Here each robot scans the 3 x 3 block of grid cells of side
-``R (1 + 1e-9)`` around it in a hashed uniform grid
-(:func:`bvcnav.geometry.hashgrid.hash_grid`), so no k-d tree is built and no
-pair array is made: O(N) work and memory a call.
+pairs to a flag. Here the robots are counting-sorted into a dense uniform grid
+of cells of side at least ``R (1 + 1e-9)`` and each scans the 3 x 3 block of
+cells around it (three contiguous ranges of the sorted arrays), the robots
+visited in grid order so that consecutive blocks share the cache: no k-d tree
+is built and no pair array is made, O(N) work and memory a call.
 
 A pair is taken when ``|p_j - p_i|^2 <= R^2`` (``dx^2 + dy^2`` against
 ``R * R``: the comparison of SciPy's ``cKDTree.query_pairs`` and
@@ -23,29 +24,71 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..geometry.hashgrid import bucket, hash_grid
-
 __all__ = ["head_on_flags", "straight_conflicts", "parked_conflicts"]
 
 #: Relative margin of the grid cell side over the pair radius (rounding of the floor of the cell index).
 _CELL_MARGIN = 1e-9
+#: Most grid cells per point (the cells grow past the radius where the points are sparse).
+_CELLS_PER_POINT = 4.0
 
 
 @njit(cache=True)
 def _grid(q, radius):
-    """Hashed grid of the points ``q`` (M, 2), cells of side ``radius (1 + margin)``: ``(x0, y0, h, mask, grid)``."""
+    """Dense uniform grid of the points ``q`` (M, 2), cells of side ``h >= radius (1 + margin)``.
+
+    Returns ``(x0, y0, h, nx, ny, start, sid, sx, sy)``: cell ``(cx, cy)`` is
+    ``cx + nx cy``, its points at ``start[c]:start[c + 1]`` of the sorted arrays
+    (index ``sid``, position ``sx, sy``). The side grows to keep at most
+    ``_CELLS_PER_POINT M`` cells in the bounding box plus two rows, so sparse or
+    far-spread points cost no more memory than dense ones (a larger cell only
+    adds candidates; the pair test is the same).
+    """
     m = q.shape[0]
-    x0, y0 = np.inf, np.inf
+    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
     for i in range(m):
-        x0, y0 = min(x0, q[i, 0]), min(y0, q[i, 1])
+        x0, x1 = min(x0, q[i, 0]), max(x1, q[i, 0])
+        y0, y1 = min(y0, q[i, 1]), max(y1, q[i, 1])
     h = radius * (1.0 + _CELL_MARGIN)
+    width, height = max(x1 - x0, 0.0), max(y1 - y0, 0.0)
+    cells = _CELLS_PER_POINT * max(m, 1)
+    h = max(h, np.sqrt(width * height / cells), max(width, height) / cells)
     if not h > 0:
-        h = 1.0  # radius 0: only coincident points pair, and they share a cell
-    n_buckets = 16
-    while n_buckets < 2 * m:
-        n_buckets *= 2
-    mask = n_buckets - 1
-    return x0, y0, h, mask, hash_grid(q, x0, y0, h, mask)
+        h = 1.0  # every point at one place (or radius 0): one cell
+    nx = np.int64(width / h) + 1
+    ny = np.int64(height / h) + 1
+    cell = np.empty(m, dtype=np.int64)
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(m):
+        cx = min(np.int64(np.floor((q[i, 0] - x0) / h)), nx - 1)
+        cy = min(np.int64(np.floor((q[i, 1] - y0) / h)), ny - 1)
+        cell[i] = cx + nx * cy
+        start[cell[i] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    sid = np.empty(m, dtype=np.int64)
+    sx = np.empty(m)
+    sy = np.empty(m)
+    for i in range(m):
+        e = fill[cell[i]]
+        fill[cell[i]] += 1
+        sid[e], sx[e], sy[e] = i, q[i, 0], q[i, 1]
+    return x0, y0, h, nx, ny, start, sid, sx, sy
+
+
+@njit(cache=True, inline="always")
+def _block(x, y, x0, y0, h, nx, ny):
+    """Cell columns ``gx_lo..gx_hi`` and rows ``gy_lo..gy_hi`` of the 3 x 3 block around point ``(x, y)``.
+
+    Clipped to the grid (empty when the point is more than a cell outside it). The
+    top cells also hold the points the floor put one past them (the bounding box's
+    far side), so a point's block covers every point within one cell side.
+    """
+    fx, fy = np.floor((x - x0) / h), np.floor((y - y0) / h)
+    if not (fx >= -2.0 and fx <= nx + 1.0 and fy >= -2.0 and fy <= ny + 1.0):
+        return 0, -1, 0, -1  # also NaN
+    cx, cy = np.int64(fx), np.int64(fy)
+    return max(cx - 1, 0), min(cx + 1, nx - 1), max(cy - 1, 0), min(cy + 1, ny - 1)
 
 
 @njit(cache=True, inline="always")
@@ -61,6 +104,24 @@ def _conflicts(dx, dy, rx, ry, c2, horizon):
     return False
 
 
+@njit(cache=True, inline="always")
+def _one_conflicts(i, xi, yi, grid, targets, r2, p, s, w, c2, horizon):
+    """Whether a target robot ``j != i`` within ``sqrt(r2)`` of ``(xi, yi)`` conflicts with robot ``i``."""
+    x0, y0, h, nx, ny, start, sid, sx, sy = grid
+    gx_lo, gx_hi, gy_lo, gy_hi = _block(xi, yi, x0, y0, h, nx, ny)
+    for gy in range(gy_lo, gy_hi + 1):
+        for e in range(start[gx_lo + nx * gy], start[gx_hi + 1 + nx * gy]):  # a row of the block: one range
+            dx, dy = sx[e] - xi, sy[e] - yi
+            if not dx * dx + dy * dy <= r2:
+                continue
+            j = targets[sid[e]]
+            if j == i:
+                continue
+            if _conflicts(p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], w[j, 0] - s[i, 0], w[j, 1] - s[i, 1], c2, horizon):
+                return True
+    return False
+
+
 @njit(cache=True)
 def _conflict_pass(q, rows, p, s, w, targets, radius, c2, horizon, out):
     """``out[i] = True`` for rows ``i`` with a target ``j != i``, ``|p_j - q_i| <= radius``, in conflict with ``i``.
@@ -71,36 +132,23 @@ def _conflict_pass(q, rows, p, s, w, targets, radius, c2, horizon, out):
     pts = np.empty((len(targets), 2))
     for t in range(len(targets)):
         pts[t, 0], pts[t, 1] = p[targets[t], 0], p[targets[t], 1]
-    x0, y0, h, mask, grid = _grid(pts, radius)
-    _, _, start, sid, sx, sy, scx, scy = grid
+    grid = _grid(pts, radius)
     r2 = radius * radius
     for m in range(len(rows)):
-        i = rows[m]
-        xi, yi = q[m, 0], q[m, 1]
-        hx = np.int64(np.floor((xi - x0) / h))
-        hy = np.int64(np.floor((yi - y0) / h))
-        hit = False
-        for gx in range(hx - 1, hx + 2):
-            for gy in range(hy - 1, hy + 2):
-                b = bucket(gx, gy, mask)
-                for e in range(start[b], start[b + 1]):
-                    if scx[e] != gx or scy[e] != gy:
-                        continue
-                    dx, dy = sx[e] - xi, sy[e] - yi
-                    if not dx * dx + dy * dy <= r2:
-                        continue
-                    j = targets[sid[e]]
-                    if j == i:
-                        continue
-                    ddx, ddy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
-                    if _conflicts(ddx, ddy, w[j, 0] - s[i, 0], w[j, 1] - s[i, 1], c2, horizon):
-                        hit = True
-                        break
-                if hit:
-                    break
-            if hit:
-                break
-        out[i] = hit
+        out[rows[m]] = _one_conflicts(rows[m], q[m, 0], q[m, 1], grid, targets, r2, p, s, w, c2, horizon)
+
+
+@njit(cache=True)
+def _self_conflict_pass(p, s, w, test, radius, c2, horizon, out):
+    """:func:`_conflict_pass` of robots ``test`` against all robots, visited in grid order (neighbours in cache)."""
+    grid = _grid(p, radius)
+    sid, sx, sy = grid[6], grid[7], grid[8]
+    targets = np.arange(p.shape[0])
+    r2 = radius * radius
+    for e0 in range(len(sid)):
+        i = sid[e0]
+        if test[i]:
+            out[i] = _one_conflicts(i, sx[e0], sy[e0], grid, targets, r2, p, s, w, c2, horizon)
 
 
 def straight_conflicts(p, s, w, rows, radius: float, clearance: float, horizon: float) -> np.ndarray:
@@ -122,7 +170,9 @@ def straight_conflicts(p, s, w, rows, radius: float, clearance: float, horizon: 
     (N,) bool array: True for the tested robots with a conflict within the horizon.
     """
     out = np.zeros(len(p), dtype=bool)
-    _conflict_pass(p[rows], rows, p, s, w, np.arange(len(p)), float(radius), clearance * clearance, float(horizon), out)
+    test = np.zeros(len(p), dtype=bool)
+    test[rows] = True
+    _self_conflict_pass(p, s, w, test, float(radius), clearance * clearance, float(horizon), out)
     return out
 
 
@@ -160,46 +210,49 @@ def _maximum(a, b):
 
 @njit(cache=True)
 def _head_on_pass(p, nominal, stalled, radius, contact, radii, r_min, toward, early, free):
-    """Pairs closer than ``radius`` (mixed fleets: then closer than their contact distance): flags of head_on_state."""
+    """Pairs closer than ``radius`` (mixed fleets: then closer than their contact distance): flags of head_on_state.
+
+    Robots are visited in grid order; each pair once, as ``i < j``.
+    """
     n = p.shape[0]
-    _, _, _, mask, grid = _grid(p, radius)
-    cx, cy, start, sid, sx, sy, scx, scy = grid
+    grid = _grid(p, radius)
+    x0, y0, h, nx, ny, start, sid, sx, sy = grid
     r2 = radius * radius
     mixed = radii.shape[0] == n
-    for i in range(n):
-        xi, yi = p[i, 0], p[i, 1]
+    for e0 in range(n):
+        i = sid[e0]
+        xi, yi = sx[e0], sy[e0]
         ux, uy = nominal[i, 0] - xi, nominal[i, 1] - yi
         len_i = np.hypot(ux, uy)
         li = _maximum(len_i, 1e-300)
         ux, uy = ux / li, uy / li
-        for gx in range(cx[i] - 1, cx[i] + 2):
-            for gy in range(cy[i] - 1, cy[i] + 2):
-                b = bucket(gx, gy, mask)
-                for e in range(start[b], start[b + 1]):
-                    j = sid[e]
-                    if j <= i or scx[e] != gx or scy[e] != gy:
-                        continue  # each pair once, as i < j
-                    dx, dy = sx[e] - xi, sy[e] - yi
-                    if not dx * dx + dy * dy <= r2:
-                        continue
-                    dist = np.hypot(dx, dy)
-                    if mixed and not dist < contact + radii[i] + radii[j] - 2 * r_min:
-                        continue
-                    vx, vy = nominal[j, 0] - p[j, 0], nominal[j, 1] - p[j, 1]
-                    len_j = np.hypot(vx, vy)
-                    lj = _maximum(len_j, 1e-300)
-                    vx, vy = vx / lj, vy / lj
-                    dm = _maximum(dist, 1e-300)
-                    nx, ny = dx / dm, dy / dm
-                    press_i = ux * nx + uy * ny > toward and len_i > 0 and dist > 0
-                    press_j = vx * -nx + vy * -ny > toward and len_j > 0 and dist > 0
-                    if press_i:
-                        free[i] = False
-                    if press_j:
-                        free[j] = False
-                    if press_i and press_j and ux * vx + uy * vy < 0 and stalled[i] and stalled[j]:
-                        early[i] = True
-                        early[j] = True
+        gx_lo, gx_hi, gy_lo, gy_hi = _block(xi, yi, x0, y0, h, nx, ny)
+        for gy in range(gy_lo, gy_hi + 1):
+            for e in range(start[gx_lo + nx * gy], start[gx_hi + 1 + nx * gy]):
+                j = sid[e]
+                if j <= i:
+                    continue
+                dx, dy = sx[e] - xi, sy[e] - yi
+                if not dx * dx + dy * dy <= r2:
+                    continue
+                dist = np.hypot(dx, dy)
+                if mixed and not dist < contact + radii[i] + radii[j] - 2 * r_min:
+                    continue
+                vx, vy = nominal[j, 0] - p[j, 0], nominal[j, 1] - p[j, 1]
+                len_j = np.hypot(vx, vy)
+                lj = _maximum(len_j, 1e-300)
+                vx, vy = vx / lj, vy / lj
+                dm = _maximum(dist, 1e-300)
+                nx_, ny_ = dx / dm, dy / dm
+                press_i = ux * nx_ + uy * ny_ > toward and len_i > 0 and dist > 0
+                press_j = vx * -nx_ + vy * -ny_ > toward and len_j > 0 and dist > 0
+                if press_i:
+                    free[i] = False
+                if press_j:
+                    free[j] = False
+                if press_i and press_j and ux * vx + uy * vy < 0 and stalled[i] and stalled[j]:
+                    early[i] = True
+                    early[j] = True
 
 
 def head_on_flags(p, nominal, stalled, radius: float, contact: float, radii, toward: float):
