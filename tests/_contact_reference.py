@@ -152,3 +152,59 @@ def head_on_state_reference(
     early[i[hit]] = True
     early[j[hit]] = True
     return early, free
+
+
+def open_carrot_targets_reference(
+    positions,
+    targets,
+    rows,
+    velocities,
+    reach: float,
+    clearance: float,
+    horizon: float,
+    step: float,
+    parked=None,
+    parked_horizon: float = 0.0,
+) -> np.ndarray:
+    """``targets`` of the robots ``rows`` whose straight motion is free pulled to at most ``reach`` ahead.
+
+    Parameters
+    ----------
+    positions, targets : (N, 2) array-likes, m
+    rows : (N,) bool array-like
+        Robots heading for their (possibly offset) nominal target (no detour, waypoint or parking).
+    velocities : (N, 2) array-like, m per step
+        Last step of every robot.
+    reach : float, m
+        Carrot length ``k v dt`` (> 0).
+    clearance : float, m
+        Conflict distance ``2 r_s + g v dt``.
+    horizon : float, steps
+        Look-ahead ``H`` of the conflict test.
+    step : float, m
+        One step ``v dt``.
+    parked : (N,) bool array-like, optional
+        Robots parked at their goals (looked for over ``parked_horizon`` steps).
+    parked_horizon : float, steps
+
+    Returns
+    -------
+    (N, 2) new array, m
+    """
+    p = as_points(positions, "positions")
+    t = np.array(as_points(targets, "targets", len(p)), dtype=float)
+    sel = np.asarray(rows, dtype=bool).reshape(-1)
+    if len(sel) != len(p):
+        raise ValueError(f"rows: expected {len(p)} flags, got {len(sel)}")
+    rel = t - p
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    cand = sel & (dist > reach)
+    if not cand.any():
+        return t
+    s = rel * (np.minimum(dist, step) / np.where(dist > 0, dist, 1.0))[:, None]
+    pull = cand.copy()
+    pull[cand] = straight_conflict_free_reference(
+        p, s, velocities, clearance, horizon, rows=cand, parked=parked, parked_horizon=parked_horizon
+    )
+    t[pull] = p[pull] + rel[pull] * (reach / dist[pull])[:, None]
+    return t

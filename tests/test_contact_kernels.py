@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 
 from bvcnav import Simulator, scenarios
 from bvcnav.navigation.head_on import head_on_state
-from bvcnav.navigation.open_carrot import straight_conflict_free
+from bvcnav.navigation.open_carrot import open_carrot_targets, straight_conflict_free
 
-from ._contact_reference import head_on_state_reference, straight_conflict_free_reference
+from ._contact_reference import head_on_state_reference, open_carrot_targets_reference, straight_conflict_free_reference
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -56,6 +56,22 @@ def test_straight_conflict_free_equals_the_kd_tree_reference(crowd, horizon, par
     got32 = straight_conflict_free(p32, s32, w32[::1], clearance, horizon, **args)
     want32 = straight_conflict_free_reference(p32, s32, w32, clearance, horizon, **args)
     np.testing.assert_array_equal(got32, want32)
+
+
+@SETTINGS
+@given(crowds(), st.sampled_from([0.0, 1.0]), st.sampled_from([0.0, 10.0]), st.sampled_from([0.0, 0.3]))
+def test_open_carrot_targets_equal_the_kd_tree_reference(crowd, horizon, parked_h, reach):
+    p, _, w, rng = crowd
+    n = len(p)
+    targets = p + rng.choice([0.0, 0.1, 2.0], (n, 1)) * rng.standard_normal((n, 2))
+    rows, parked = rng.random(n) < 0.8, rng.random(n) < 0.2
+    args = (p, targets, rows, w, reach, 0.5, horizon, 0.2)
+    got = open_carrot_targets(*args, parked=parked, parked_horizon=parked_h)
+    want = open_carrot_targets_reference(*args, parked=parked, parked_horizon=parked_h)
+    np.testing.assert_array_equal(got, want)
+    # on the line to the target, at most reach ahead (or the target itself)
+    moved = np.any(got != targets, axis=1)
+    assert np.all(np.linalg.norm(got[moved] - p[moved], axis=1) <= reach * (1 + 1e-12))
 
 
 @SETTINGS
@@ -107,7 +123,7 @@ def test_random_crowd_runs_unchanged_with_the_reference_passes(monkeypatch):
 
     sc = scenarios.random(150, seed=3)
     new, status_new = _run_digest(Simulator(sc), 60)
-    monkeypatch.setattr(oc, "straight_conflict_free", straight_conflict_free_reference)
+    monkeypatch.setattr(oc, "open_carrot_targets", open_carrot_targets_reference)
     monkeypatch.setattr(ho, "head_on_state", head_on_state_reference)
     old, status_old = _run_digest(Simulator(sc), 60)
     np.testing.assert_array_equal(new, old)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["head_on_flags", "straight_conflicts", "parked_conflicts"]
+__all__ = ["carrot_steps", "head_on_flags", "max_norm", "parked_conflicts", "pull_carrots", "straight_conflicts"]
 
 #: Relative margin of the grid cell side over the pair radius (rounding of the floor of the cell index).
 _CELL_MARGIN = 1e-9
@@ -123,24 +123,12 @@ def _one_conflicts(i, xi, yi, grid, targets, r2, p, s, w, c2, horizon):
 
 
 @njit(cache=True)
-def _conflict_pass(q, rows, p, s, w, targets, radius, c2, horizon, out):
-    """``out[i] = True`` for rows ``i`` with a target ``j != i``, ``|p_j - q_i| <= radius``, in conflict with ``i``.
+def _self_conflict_pass(p, s, w, test, radius, c2, horizon, out):
+    """``out[i] = True`` for robots ``test[i]`` with another robot within ``radius`` in conflict with ``i``.
 
-    ``targets`` (K,) the indices of the robots looked for; the conflict is that of
+    Visited in grid order (consecutive robots' blocks share the cache); the conflict is that of
     ``d = p_j - p_i``, ``r = w_j - s_i`` over ``horizon`` steps.
     """
-    pts = np.empty((len(targets), 2))
-    for t in range(len(targets)):
-        pts[t, 0], pts[t, 1] = p[targets[t], 0], p[targets[t], 1]
-    grid = _grid(pts, radius)
-    r2 = radius * radius
-    for m in range(len(rows)):
-        out[rows[m]] = _one_conflicts(rows[m], q[m, 0], q[m, 1], grid, targets, r2, p, s, w, c2, horizon)
-
-
-@njit(cache=True)
-def _self_conflict_pass(p, s, w, test, radius, c2, horizon, out):
-    """:func:`_conflict_pass` of robots ``test`` against all robots, visited in grid order (neighbours in cache)."""
     grid = _grid(p, radius)
     sid, sx, sy = grid[6], grid[7], grid[8]
     targets = np.arange(p.shape[0])
@@ -151,14 +139,43 @@ def _self_conflict_pass(p, s, w, test, radius, c2, horizon, out):
             out[i] = _one_conflicts(i, sx[e0], sy[e0], grid, targets, r2, p, s, w, c2, horizon)
 
 
-def straight_conflicts(p, s, w, rows, radius: float, clearance: float, horizon: float) -> np.ndarray:
-    """Robots ``rows`` whose straight motion conflicts with a robot closer than ``radius``.
+@njit(cache=True)
+def _parked_pass(p, s, w, free, parked, half, radius, c2, horizon, out):
+    """``out[i]``: robot ``free[i]`` conflicts with a parked robot within ``radius`` of ``p_i + half s_i``."""
+    grid = _grid(_rows_of(p, parked), radius)
+    r2 = radius * radius
+    for i in range(p.shape[0]):
+        if free[i]:
+            xi, yi = p[i, 0] + half * s[i, 0], p[i, 1] + half * s[i, 1]  # the path's midpoint
+            out[i] = _one_conflicts(i, xi, yi, grid, parked, r2, p, s, w, c2, horizon)
+
+
+@njit(cache=True)
+def _rows_of(p, rows):
+    """``p[rows]`` (K, 2)."""
+    q = np.empty((len(rows), 2))
+    for t in range(len(rows)):
+        q[t, 0], q[t, 1] = p[rows[t], 0], p[rows[t], 1]
+    return q
+
+
+@njit(cache=True)
+def max_norm(v, rows):
+    """``max |v_i|`` over ``rows`` (``np.hypot`` of the rows, as ``np.hypot(v[rows, 0], v[rows, 1]).max()``)."""
+    m = -np.inf
+    for t in range(len(rows)):
+        m = max(m, np.hypot(v[rows[t], 0], v[rows[t], 1]))
+    return m
+
+
+def straight_conflicts(p, s, w, test, radius: float, clearance: float, horizon: float) -> np.ndarray:
+    """Robots ``test`` whose straight motion conflicts with a robot closer than ``radius``.
 
     Parameters
     ----------
     p, s, w : (N, 2) C-contiguous float64 arrays
         Positions (m), own steps ``s_i`` and last steps ``w_j`` (m per step).
-    rows : (M,) int64 array
+    test : (N,) bool array
         Robots tested.
     radius : float, m
         Pair radius (``clearance + horizon (max |s_i| + max |w_j|)``: no farther pair can conflict).
@@ -170,23 +187,23 @@ def straight_conflicts(p, s, w, rows, radius: float, clearance: float, horizon: 
     (N,) bool array: True for the tested robots with a conflict within the horizon.
     """
     out = np.zeros(len(p), dtype=bool)
-    test = np.zeros(len(p), dtype=bool)
-    test[rows] = True
     _self_conflict_pass(p, s, w, test, float(radius), clearance * clearance, float(horizon), out)
     return out
 
 
-def parked_conflicts(mid, rows, p, s, w, parked, radius: float, clearance: float, horizon: float) -> np.ndarray:
-    """Robots ``rows`` in conflict with a parked robot ``parked`` within ``radius`` of their midpoint ``mid``.
+def parked_conflicts(p, s, w, free, parked, half: float, radius: float, clearance: float, horizon: float):
+    """Robots ``free`` in conflict with a parked robot within ``radius`` of their path's midpoint ``p_i + half s_i``.
 
     Parameters
     ----------
-    mid : (M, 2) float64 array, m
-        Midpoint of each tested robot's straight path over the horizon.
-    rows, parked : (M,), (K,) int64 arrays
-        Tested robots and parked robots.
     p, s, w, clearance, horizon
         As for :func:`straight_conflicts`.
+    free : (N,) bool array
+        Robots tested.
+    parked : (K,) int64 array
+        Parked robots.
+    half : float, steps
+        Half the horizon.
     radius : float, m
 
     Returns
@@ -194,10 +211,42 @@ def parked_conflicts(mid, rows, p, s, w, parked, radius: float, clearance: float
     (N,) bool array.
     """
     out = np.zeros(len(p), dtype=bool)
-    _conflict_pass(
-        np.ascontiguousarray(mid), rows, p, s, w, parked, float(radius), clearance * clearance, float(horizon), out
-    )
+    _parked_pass(p, s, w, free, parked, float(half), float(radius), clearance * clearance, float(horizon), out)
     return out
+
+
+@njit(cache=True)
+def carrot_steps(p, t, sel, reach, step, s, cand):
+    """The open carrot's straight steps ``s_i`` (into ``s``) and candidates (into ``cand``).
+
+    ``rel = t_i - p_i``, ``L_i = |rel|``, ``s_i = rel min(L_i, step) / L_i`` (``rel``
+    itself where ``L_i = 0``), candidates: ``sel[i]`` and ``L_i > reach``; the
+    arithmetic of :func:`bvcnav.navigation.open_carrot.open_carrot_targets`' arrays.
+    Returns the number of candidates and the largest ``|s_i|`` among them.
+    """
+    count = 0
+    step_max = -np.inf
+    for i in range(p.shape[0]):
+        rx, ry = t[i, 0] - p[i, 0], t[i, 1] - p[i, 1]
+        dist = np.hypot(rx, ry)
+        f = min(dist, step) / (dist if dist > 0 else 1.0)
+        s[i, 0], s[i, 1] = rx * f, ry * f
+        c = sel[i] and dist > reach
+        cand[i] = c
+        if c:
+            count += 1
+            step_max = max(step_max, np.hypot(s[i, 0], s[i, 1]))
+    return count, step_max
+
+
+@njit(cache=True)
+def pull_carrots(p, t, pull, reach):
+    """``t_i <- p_i + (t_i - p_i) reach / |t_i - p_i|`` for the robots ``pull`` (in place)."""
+    for i in range(p.shape[0]):
+        if pull[i]:
+            rx, ry = t[i, 0] - p[i, 0], t[i, 1] - p[i, 1]
+            f = reach / np.hypot(rx, ry)
+            t[i, 0], t[i, 1] = p[i, 0] + rx * f, p[i, 1] + ry * f
 
 
 @njit(cache=True, inline="always")

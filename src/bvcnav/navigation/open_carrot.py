@@ -40,14 +40,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..validation import as_points
-from .contact_kernels import parked_conflicts, straight_conflicts
+from .contact_kernels import carrot_steps, max_norm, parked_conflicts, pull_carrots, straight_conflicts
 
 __all__ = ["open_carrot_targets", "straight_conflict_free"]
-
-
-def _c_points(a) -> np.ndarray:
-    """``a`` as a C-contiguous float64 (N, 2) array (no copy when it is one)."""
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def straight_conflict_free(
@@ -88,22 +83,24 @@ def straight_conflict_free(
     if n < 2 or not test.any():
         return np.ones(int(test.sum()), dtype=bool)
     still = np.zeros(n, dtype=bool) if parked is None else np.asarray(parked, dtype=bool).reshape(-1)
-    c, h = float(clearance), float(horizon)
     step_max = float(np.hypot(s[:, 0], s[:, 1])[test].max())
+    return ~_conflicts(p, s, w, test, still, float(clearance), float(horizon), float(parked_horizon), step_max)[test]
+
+
+def _conflicts(p, s, w, test, still, c: float, h: float, far: float, step_max: float) -> np.ndarray:
+    """(N,) robots ``test`` whose straight motion conflicts (:func:`straight_conflict_free`); ``step_max``: max s_i."""
     # only pairs that can come within the clearance in the horizon: |d| < c + H (|s_i| + |w_j|)
-    speed = step_max + float(np.hypot(w[:, 0], w[:, 1]).max())
-    pc, sc, wc = _c_points(p), _c_points(s), _c_points(w)
-    conflict = straight_conflicts(pc, sc, wc, np.flatnonzero(test), c + h * speed, c, h)
-    far = float(parked_horizon)
+    speed = step_max + float(max_norm(w, np.arange(len(w))))
+    conflict = straight_conflicts(p, s, w, np.ascontiguousarray(test), c + h * speed, c, h)
     if far > h and still.any():  # parked neighbours over the longer horizon: tested robots x parked ones
-        rows_i, rows_j = np.flatnonzero(test & ~conflict), np.flatnonzero(still)
-        if len(rows_i):
+        free = test & ~conflict
+        if free.any():
+            parked = np.flatnonzero(still)
             # |p_j + t w_j - p_i - t s_i| < c for some t in [0, T] puts p_j within c + T/2 |s_i| + T |w_j|
             # of the midpoint p_i + T/2 s_i of the robot's straight path
-            mid = p[rows_i] + (0.5 * far) * s[rows_i]
-            reach = c + 0.5 * far * step_max + far * float(np.hypot(w[rows_j, 0], w[rows_j, 1]).max())
-            conflict |= parked_conflicts(mid, rows_i, pc, sc, wc, rows_j, reach, c, far)
-    return ~conflict[test]
+            reach = c + 0.5 * far * step_max + far * float(max_norm(w, parked))
+            conflict |= parked_conflicts(p, s, w, free, parked, 0.5 * far, reach, c, far)
+    return conflict
 
 
 def open_carrot_targets(
@@ -148,15 +145,18 @@ def open_carrot_targets(
     sel = np.asarray(rows, dtype=bool).reshape(-1)
     if len(sel) != len(p):
         raise ValueError(f"rows: expected {len(p)} flags, got {len(sel)}")
-    rel = t - p
-    dist = np.hypot(rel[:, 0], rel[:, 1])
-    cand = sel & (dist > reach)
-    if not cand.any():
+    n = len(p)
+    s = np.empty((n, 2))
+    cand = np.empty(n, dtype=bool)
+    count, step_max = carrot_steps(p, t, np.ascontiguousarray(sel), float(reach), float(step), s, cand)
+    if count == 0:
         return t
-    s = rel * (np.minimum(dist, step) / np.where(dist > 0, dist, 1.0))[:, None]
-    pull = cand.copy()
-    pull[cand] = straight_conflict_free(
-        p, s, velocities, clearance, horizon, rows=cand, parked=parked, parked_horizon=parked_horizon
-    )
-    t[pull] = p[pull] + rel[pull] * (reach / dist[pull])[:, None]
+    w = as_points(velocities, "velocities", n)
+    if n < 2:
+        pull = cand
+    else:
+        still = np.zeros(n, dtype=bool) if parked is None else np.asarray(parked, dtype=bool).reshape(-1)
+        conflict = _conflicts(p, s, w, cand, still, float(clearance), float(horizon), float(parked_horizon), step_max)
+        pull = cand & ~conflict
+    pull_carrots(p, t, pull, float(reach))
     return t
