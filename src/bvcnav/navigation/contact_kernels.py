@@ -271,10 +271,7 @@ def _head_on_pass(p, nominal, stalled, radius, contact, radii, r_min, toward, ea
     for e0 in range(n):
         i = sid[e0]
         xi, yi = sx[e0], sy[e0]
-        ux, uy = nominal[i, 0] - xi, nominal[i, 1] - yi
-        len_i = np.hypot(ux, uy)
-        li = _maximum(len_i, 1e-300)
-        ux, uy = ux / li, uy / li
+        ux, uy, len_i = 0.0, 0.0, -1.0  # robot i's unit heading, made at its first pair (most robots have none)
         gx_lo, gx_hi, gy_lo, gy_hi = _block(xi, yi, x0, y0, h, nx, ny)
         for gy in range(gy_lo, gy_hi + 1):
             for e in range(start[gx_lo + nx * gy], start[gx_hi + 1 + nx * gy]):
@@ -287,6 +284,11 @@ def _head_on_pass(p, nominal, stalled, radius, contact, radii, r_min, toward, ea
                 dist = np.hypot(dx, dy)
                 if mixed and not dist < contact + radii[i] + radii[j] - 2 * r_min:
                     continue
+                if len_i < 0:
+                    ux, uy = nominal[i, 0] - xi, nominal[i, 1] - yi
+                    len_i = np.hypot(ux, uy)
+                    li = _maximum(len_i, 1e-300)
+                    ux, uy = ux / li, uy / li
                 vx, vy = nominal[j, 0] - p[j, 0], nominal[j, 1] - p[j, 1]
                 len_j = np.hypot(vx, vy)
                 lj = _maximum(len_j, 1e-300)
