@@ -364,7 +364,9 @@ def _offset_range(
     big_j = np.empty(cand.shape[1], dtype=np.int64)
     refreshed = 0  # lists made anew by a grid search
     sin_ccw = -sin_a  # R(+a): the counter-clockwise candidates
-    gx_max, gy_max = grid[0].max(), grid[1].max()  # the cells of the robots are 0..gx_max, 0..gy_max
+    gx_max, gy_max = 0, 0  # the cells of the robots are 0..gx_max, 0..gy_max (an empty grid: no search)
+    if grid[0].shape[0] > 0:
+        gx_max, gy_max = grid[0].max(), grid[1].max()
     for m in range(lo, hi):
         i = idx[m]
         if listed and list_holds(i, reach, built, r_k, r_cover, drift):
@@ -414,13 +416,15 @@ def _offset_range(
 
 
 @njit(cache=True)
-def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
+def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets, lists):
     """Reach, grid cell side and hashed grid of the robots.
 
     The reach ``clearance + horizon * (max |s_i| + max |w_j|)`` bounds where a
     neighbour can conflict within the horizon (relative speed at most the
     sum); the cell side is the reach, at most ``_CELL_OF_SPACING`` mean
     spacings of the bounding box, at least ``1 / _MAX_RINGS`` of the reach.
+    When every active robot's neighbour list holds (``lists``, the usual step
+    on a steady crowd), no query searches the grid: it is left empty.
     """
     speed = 0.0
     for m in range(len(idx)):
@@ -439,7 +443,21 @@ def _offset_setup(idx, p, steps, vel, clearance, horizon, n_buckets):
     if not h > 0:
         h = 1.0  # every robot at one point and nothing moving: any cell side
     mask = n_buckets - 1
+    if _lists_hold(idx, p, reach, lists):
+        return reach, x0, y0, h, mask, _hash_grid(p[:0], x0, y0, h, 0)
     return reach, x0, y0, h, mask, _hash_grid(p, x0, y0, h, mask)
+
+
+@njit(cache=True)
+def _lists_hold(idx, p, reach, lists):
+    """Whether every robot ``idx`` has a neighbour list that holds its answer (:func:`list_holds`)."""
+    cand, _, built, r_k, r_cover, drift, _ = lists
+    if cand.shape[0] != p.shape[0]:
+        return False  # no lists this round: every query searches the grid
+    for m in range(len(idx)):
+        if not list_holds(idx[m], reach, built, r_k, r_cover, drift):
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -451,7 +469,7 @@ def _offset_kernel(
 
     Returns the number of neighbour lists made anew.
     """
-    reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets)
+    reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets, lists)
     c2 = clearance * clearance
     return _offset_range(
         0,
@@ -505,7 +523,7 @@ def _offset_kernel_threaded(
     chunks,
 ):
     """:func:`_offset_kernel` over ``chunks`` contiguous blocks of active robots, one per thread."""
-    reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets)
+    reach, x0, y0, h, mask, grid = _offset_setup(idx, p, steps, vel, clearance, horizons.max(), n_buckets, lists)
     c2 = clearance * clearance
     n = len(idx)
     refreshed = np.zeros(chunks, dtype=np.int64)
