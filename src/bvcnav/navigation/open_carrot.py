@@ -38,10 +38,9 @@ early turn for more robots; measured on CrowdNav's square crossings and
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..validation import as_points
-from .flow import first_conflict_times
+from .contact_kernels import carrot_steps, max_norm, parked_conflicts, pull_carrots, straight_conflicts
 
 __all__ = ["open_carrot_targets", "straight_conflict_free"]
 
@@ -84,33 +83,24 @@ def straight_conflict_free(
     if n < 2 or not test.any():
         return np.ones(int(test.sum()), dtype=bool)
     still = np.zeros(n, dtype=bool) if parked is None else np.asarray(parked, dtype=bool).reshape(-1)
-    c, h = float(clearance), float(horizon)
     step_max = float(np.hypot(s[:, 0], s[:, 1])[test].max())
+    return ~_conflicts(p, s, w, test, still, float(clearance), float(horizon), float(parked_horizon), step_max)[test]
+
+
+def _conflicts(p, s, w, test, still, c: float, h: float, far: float, step_max: float) -> np.ndarray:
+    """(N,) robots ``test`` whose straight motion conflicts (:func:`straight_conflict_free`); ``step_max``: max s_i."""
     # only pairs that can come within the clearance in the horizon: |d| < c + H (|s_i| + |w_j|)
-    speed = step_max + float(np.hypot(w[:, 0], w[:, 1]).max())
-    pairs = cKDTree(p, balanced_tree=False, compact_nodes=False).query_pairs(c + h * speed, output_type="ndarray")
-    i = np.concatenate([pairs[:, 0], pairs[:, 1]])  # each pair in both orders: robot i, neighbour j
-    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    keep = test[i]
-    i, j = i[keep], j[keep]
-    conflict = np.zeros(n, dtype=bool)
-    conflict[i[np.isfinite(first_conflict_times(p[j] - p[i], w[j] - s[i], c, h))]] = True
-    far = float(parked_horizon)
+    speed = step_max + float(max_norm(w, np.arange(len(w))))
+    conflict = straight_conflicts(p, s, w, np.ascontiguousarray(test), c + h * speed, c, h)
     if far > h and still.any():  # parked neighbours over the longer horizon: tested robots x parked ones
-        rows_i, rows_j = np.flatnonzero(test & ~conflict), np.flatnonzero(still)
-        if len(rows_i):
+        free = test & ~conflict
+        if free.any():
+            parked = np.flatnonzero(still)
             # |p_j + t w_j - p_i - t s_i| < c for some t in [0, T] puts p_j within c + T/2 |s_i| + T |w_j|
             # of the midpoint p_i + T/2 s_i of the robot's straight path
-            mid = p[rows_i] + (0.5 * far) * s[rows_i]
-            reach = c + 0.5 * far * step_max + far * float(np.hypot(w[rows_j, 0], w[rows_j, 1]).max())
-            near = cKDTree(mid, balanced_tree=False, compact_nodes=False).sparse_distance_matrix(
-                cKDTree(p[rows_j], balanced_tree=False, compact_nodes=False), reach, output_type="ndarray"
-            )
-            i, j = rows_i[near["i"]], rows_j[near["j"]]
-            keep = i != j
-            i, j = i[keep], j[keep]
-            conflict[i[np.isfinite(first_conflict_times(p[j] - p[i], w[j] - s[i], c, far))]] = True
-    return ~conflict[test]
+            reach = c + 0.5 * far * step_max + far * float(max_norm(w, parked))
+            conflict |= parked_conflicts(p, s, w, free, parked, 0.5 * far, reach, c, far)
+    return conflict
 
 
 def open_carrot_targets(
@@ -155,15 +145,18 @@ def open_carrot_targets(
     sel = np.asarray(rows, dtype=bool).reshape(-1)
     if len(sel) != len(p):
         raise ValueError(f"rows: expected {len(p)} flags, got {len(sel)}")
-    rel = t - p
-    dist = np.hypot(rel[:, 0], rel[:, 1])
-    cand = sel & (dist > reach)
-    if not cand.any():
+    n = len(p)
+    s = np.empty((n, 2))
+    cand = np.empty(n, dtype=bool)
+    count, step_max = carrot_steps(p, t, np.ascontiguousarray(sel), float(reach), float(step), s, cand)
+    if count == 0:
         return t
-    s = rel * (np.minimum(dist, step) / np.where(dist > 0, dist, 1.0))[:, None]
-    pull = cand.copy()
-    pull[cand] = straight_conflict_free(
-        p, s, velocities, clearance, horizon, rows=cand, parked=parked, parked_horizon=parked_horizon
-    )
-    t[pull] = p[pull] + rel[pull] * (reach / dist[pull])[:, None]
+    w = as_points(velocities, "velocities", n)
+    if n < 2:
+        pull = cand
+    else:
+        still = np.zeros(n, dtype=bool) if parked is None else np.asarray(parked, dtype=bool).reshape(-1)
+        conflict = _conflicts(p, s, w, cand, still, float(clearance), float(horizon), float(parked_horizon), step_max)
+        pull = cand & ~conflict
+    pull_carrots(p, t, pull, float(reach))
     return t
