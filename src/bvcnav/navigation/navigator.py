@@ -342,6 +342,10 @@ class DeadlockOptions:
     passage_goal_slot_reach_rs : float, units of r_s
         A slot lane reaches this far beyond each mouth (1: measured on the grid-map suite, 2 solved one
         more scene there and lost two of the probe scenes).
+    passage_lane_order : bool
+        Several goals in one slot lane (:mod:`.aisle_order`, with ``passage_goal_slots``): a robot bound for a
+        shallower goal waits for one bound deeper from the same mouth; a resident in the way of a deeper-goal
+        robot waiting at a mouth leaves through that mouth and comes back after it (warehouse aisles).
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -580,6 +584,7 @@ class DeadlockOptions:
     passage_goal_slots: bool = True
     passage_goal_slot_width_rs: float = 4.0
     passage_goal_slot_reach_rs: float = 1.0
+    passage_lane_order: bool = True
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
@@ -1030,6 +1035,7 @@ class Navigator:
             goal_slots=opt.passage_goal_slots,
             slot_width=opt.passage_goal_slot_width_rs,
             slot_reach=opt.passage_goal_slot_reach_rs,
+            lane_order=opt.passage_lane_order,
         )
 
     def _plan_packings(self, scenario: Scenario):

@@ -84,6 +84,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry.convex import intersect_convex
+from .aisle_order import (
+    blocked_drivers,
+    deeper_first_holds,
+    entry_directions,
+    near_mouth_evictions,
+    route_entry_points,
+)
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .routing import _centroid, _point_segment_distance, region_graph
 
@@ -371,6 +378,11 @@ class PassageRule:
         need ``4 r_s``: below it, or at it, neither can pass the other).
     slot_reach : float, units of r_s
         A slot lane reaches this far beyond each mouth (goals, residents and occupants in it).
+    lane_order : bool
+        Several goals in one slot lane (:mod:`.aisle_order`, with ``goal_slots``): a robot bound for a
+        shallower goal waits for a deeper-goal robot entering from its mouth; a resident in the way of a
+        deeper-goal robot waiting at a mouth leaves through that mouth, and no robot of that direction is
+        admitted while it is still in the lane.
     """
 
     def __init__(
@@ -393,9 +405,18 @@ class PassageRule:
         goal_slots: bool = False,
         slot_width: float = 4.0,
         slot_reach: float = 1.0,
+        lane_order: bool = False,
     ):
         self.passages = list(passages)
         self.goal_slots = bool(goal_slots)
+        # several goals in one lane (navigation.aisle_order): who evicted each robot last (-1 none), the
+        # route entry points, parked and moved robots of the current update
+        self.lane_order = bool(lane_order)
+        self._evicted_by = np.full(n_robots, -1, dtype=np.int64)
+        self._entry_pts = np.zeros((n_robots, 2))
+        self._parked = np.zeros(n_robots, dtype=bool)
+        self._moved = np.zeros(n_robots, dtype=bool)
+        self._held_for = np.full(n_robots, -1, dtype=np.int64)  # the lane each robot waits for a deeper one in
         # goal slots apply to lanes no two robots can share abreast: free width below slot_width r_s + step
         self._slot_lane = np.array([p.width < slot_width * unit + step for p in self.passages], dtype=bool)
         # how far a lane reaches beyond each mouth
@@ -586,6 +607,9 @@ class PassageRule:
         # token for ever and the other side waits for ever; the navigator's give-way moves a parked robot)
         parked = np.hypot(*(x - np.asarray(wp, dtype=float)[:, -1]).T) <= self.step
         goal = np.asarray(wp, dtype=float)[:, -1]
+        if self.goal_slots and self.lane_order:
+            self._entry_pts = route_entry_points(x, wp, leg)
+            self._parked, self._moved = parked, moved
         visit, uses_of = self._active(x, start, np.asarray(wp), live)
         if self.goal_slots:
             visit, uses_of = self._goal_uses(x, goal, visit, uses_of)
@@ -626,8 +650,9 @@ class PassageRule:
             near = uses & box
             d = np.where(s < 0, 1, -1)
             held_back = lane_users = None
+            exiting = None
             if self.goal_slots and self._slot_lane[q]:
-                lane_users, held_back = self._goal_slots(q, p, x, s, d, near, goal)
+                lane_users, held_back, exiting = self._goal_slots(q, p, x, s, d, near, goal)
                 uses = uses | (self.evicted == q)
                 near = uses & box
             near &= self.admitted < 0
@@ -665,6 +690,12 @@ class PassageRule:
             t = self.token[q]
             other_waits = bool((req & (d == -t)).any())
             grant = req & (d == t) & (not occupied or not other_waits or early)
+            if exiting is not None:
+                # robots evicted from the lane leave it before they are admitted back, and while one of them is
+                # still in it on its way out of a mouth, no robot enters through that mouth
+                grant &= ~exiting
+                if (exiting & (self.direction == t)).any():
+                    grant[:] = False
             if grant.any():
                 grant = self._head(q, p, x, s, grant, mine)
             if grant.any():
@@ -708,6 +739,7 @@ class PassageRule:
                         self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
         self.waiting[self.admitted >= 0] = -1
         self.evicted[self.waiting < 0] = -1
+        self._held_for[self.waiting < 0] = -1
         self.slot[self.waiting < 0] = np.nan
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
@@ -832,7 +864,12 @@ class PassageRule:
         occupied : bool
             A robot in the lane holding no token of ``q``, not waiting for it and not living there.
         held_back : (N,) bool array
-            Evicted robots with a robot of the other direction still behind them (not admitted back yet).
+            Evicted robots with a robot of the other direction still behind them (not admitted back yet);
+            with ``lane_order``, also goal holders waiting for a deeper one (:func:`.aisle_order.
+            deeper_first_holds`).
+        exiting : (N,) bool array or None
+            With ``lane_order``: robots evicted from ``q`` still in its lane (no other robot of their direction is
+            admitted meanwhile).
         """
         lane = in_lane(s, (x - p.center) @ p.n, p.half_length, p.width, self._lane_reach)
         rel = goal - p.center
@@ -844,8 +881,18 @@ class PassageRule:
         # one driving in with q's token leaves only for a mover already in the lane (one meeting it there
         # with an overlapping passage's token); the others wait for q
         driving = resident & (self.admitted == q)
+        if self.lane_order:  # goal holders outside the lane evict no one out of the far mouth (.aisle_order)
+            movers &= ~home
         leave = lane_evictions(s, resident & ~driving, movers, self.unit)
         leave += lane_evictions(s, driving, movers & lane, self.unit)
+        if self.lane_order:
+            # residents in a deeper-goal arrival's way leave through its mouth; a goal holder driving in with a
+            # parked robot in its way backs out through the mouth it came in
+            near_leave, by = self._near_mouth(q, p, s, d, near, lane, home, resident & ~driving, rel @ p.u)
+            near_leave += blocked_drivers(s, rel @ p.u, driving, resident & ~driving, 2 * self.unit)
+            take = (leave == 0) & (near_leave != 0)
+            leave[take] = near_leave[take]
+            self._evicted_by[take] = by[take]
         rows = np.flatnonzero(leave)
         if len(rows):  # they drop any token and request (and wait) below
             self.evicted[rows], self.direction[rows], self.admitted[rows] = q, leave[rows], -1
@@ -855,7 +902,35 @@ class PassageRule:
         # a robot in the lane holding no token of q (none, or one of an overlapping passage), not waiting
         # for q and not living there: q is occupied, no admission meanwhile
         occupant = lane & ~ev & ~resident & (self.admitted != q) & (self.waiting != q)
-        return bool(occupant.any()), still_behind(s, self.direction, ev, near & ~ev)
+        held_back = still_behind(s, self.direction, ev, near & ~ev)
+        exiting = None
+        if self.lane_order:
+            held_back |= self._deeper_first(q, p, s, d, near, lane, home, rel @ p.u)
+            exiting = ev & lane
+        return bool(occupant.any()), held_back, exiting
+
+    def _near_mouth(self, q, p, s, d, near, lane, home, residents, s_goal):
+        """``leave, by`` of :func:`.aisle_order.near_mouth_evictions` for lane ``q``: arrivals are goal holders
+        in the request box, outside the lane, not admitted to ``q`` (evicted ones on their stored side)."""
+        side = np.where(self.evicted == q, self.direction, d)
+        arrivals = home & near & ~lane & (self.admitted != q)
+        return near_mouth_evictions(s, s_goal, side, residents, arrivals, 2 * self.unit, self._evicted_by)
+
+    def _deeper_first(self, q, p, s, d, near, lane, home, s_goal) -> np.ndarray:
+        """(N,) bool, goal holders of lane ``q`` outside it that wait for a deeper one entering from their
+        mouth (:func:`.aisle_order.deeper_first_holds`); robots in the request box enter from the side they
+        are on, the others from their route's. A hold whose blocker moved counts as activity of ``q``."""
+        s_entry = (self._entry_pts - p.center) @ p.u
+        entry = entry_directions(s, s_entry, s_goal, p.half_length)
+        here = near & ~lane
+        entry[here] = d[here]
+        held = deeper_first_holds(s, s_goal, entry, home, self._parked, 2 * self.unit)
+        held &= ~lane & (self.admitted != q)
+        self._held_for[self._held_for == q] = -1
+        self._held_for[held] = q
+        if held.any() and (self._moved & home & ~self._parked & ~held).any():
+            self._passage_active[q] = self._clock
+        return held
 
     def _hand_over(self, q: int, x: np.ndarray, mine: np.ndarray, uses: np.ndarray) -> bool:
         """On deck: an admitted robot not yet in line hands its admission to a waiter of its side that is
@@ -872,7 +947,8 @@ class PassageRule:
             return False
         a = int(moving[0])
         stage = self._stage[q, (1 - self.direction[a]) // 2]
-        w = np.flatnonzero((self.waiting == q) & (self.direction == self.direction[a]) & uses & (self.admitted < 0))
+        w = (self.waiting == q) & (self.direction == self.direction[a]) & uses & (self.admitted < 0)
+        w = np.flatnonzero(w & (self._held_for != q))  # not to one waiting for a deeper goal (.aisle_order)
         if not len(w):
             return False
         ra = float(np.hypot(*(x[a] - stage)))
@@ -937,6 +1013,7 @@ class PassageRule:
         self.admitted[rows] = -1
         self.waiting[rows] = -1
         self.evicted[rows] = -1
+        self._evicted_by[rows] = -1
         self.slot[rows] = np.nan
         self.joined[rows] = np.iinfo(np.int64).max
 
