@@ -15,6 +15,8 @@ from bvcnav.navigation.aisle_order import (
     near_mouth_evictions,
     route_entry_points,
 )
+from bvcnav.navigation.aisle_route_order import crossing_keys, first_requests
+from bvcnav.navigation.passages import Passage, PassageRule
 
 from .stepchecks import assert_steps_stay_in_cells
 
@@ -134,3 +136,36 @@ def test_route_entry_points():
     got = route_entry_points(x, wp, np.array([0, 1]))
     assert np.allclose(got, [[2.0, 0.0], [3.0, 0.2]])
     assert np.allclose(x, [[0.0, 0.0], [3.0, 0.2]])  # inputs untouched
+
+
+@pytest.mark.parametrize("route_order", [False, True])
+def test_a_robot_requests_the_aisle_its_route_meets_first(route_order):
+    # a one-cell aisle (x 2..8, gate at x = 5) and a two-cell cross-aisle gap beyond its east mouth (gate at
+    # y = 3, listed first); the robot at the west mouth is in both request boxes, its route crosses the aisle
+    # first. Visited in index order it used to take the gap's token and drive through the aisle without the
+    # aisle's; in route order it requests the aisle
+    gap = Passage([8.0, 3.0], [10.0, 3.0], half_length=0.5)
+    aisle = Passage([5.0, 4.0], [5.0, 5.0], half_length=3.0)
+    rule = PassageRule([gap, aisle], 1, unit=0.35, step=0.2, goal_slots=True, lane_order=True, route_order=route_order)
+    x = np.array([[2.0, 4.5]])
+    wp = np.array([[[8.5, 4.5], [9.0, 2.0], [9.0, 0.5]]])
+    rule.update(x, wp, np.zeros(1, dtype=np.int64))
+    if route_order:
+        assert rule.admitted[0] == 1 or rule.waiting[0] == 1
+    else:
+        assert rule.admitted[0] == 0  # the old order: the gap, not the aisle
+
+
+def test_crossing_keys_and_first_requests():
+    # one route of two segments: (0, 0) -> (4, 0) -> (4, -4); gate 0 across the first at x = 2, gate 1 across
+    # the second at y = -1, gate 2 nowhere near it
+    start = np.array([[[0.0, 0.0], [4.0, 0.0]]])
+    end = np.array([[[4.0, 0.0], [4.0, -4.0]]])
+    a = np.array([[2.0, -1.0], [3.0, -1.0], [9.0, 9.0]])
+    b = np.array([[2.0, 1.0], [5.0, -1.0], [9.0, 10.0]])
+    keys = crossing_keys(start, end, np.ones((1, 2), dtype=bool), a, b)
+    assert np.allclose(keys[:, 0], [0.5, 1.25, np.inf])
+    visit = np.array([4, 7, 9])
+    assert first_requests(keys, np.ones((3, 1), dtype=bool), visit).tolist() == [4]
+    assert first_requests(keys, np.array([[False], [True], [True]]), visit).tolist() == [7]
+    assert first_requests(keys, np.zeros((3, 1), dtype=bool), visit).tolist() == [-1]

@@ -346,6 +346,10 @@ class DeadlockOptions:
         Several goals in one slot lane (:mod:`.aisle_order`, with ``passage_goal_slots``): a robot bound for a
         shallower goal waits for one bound deeper from the same mouth; a resident in the way of a deeper-goal
         robot waiting at a mouth leaves through that mouth and comes back after it (warehouse aisles).
+    passage_route_order : bool
+        A robot within the request boxes of several one-lane passages requests only the one its route crosses
+        first (:mod:`.aisle_route_order`; else one at a warehouse aisle's mouth may take the token of the
+        cross-aisle gap beyond it and drive through the aisle without the aisle's).
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -585,6 +589,7 @@ class DeadlockOptions:
     passage_goal_slot_width_rs: float = 4.0
     passage_goal_slot_reach_rs: float = 1.0
     passage_lane_order: bool = True
+    passage_route_order: bool = True
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
@@ -1036,6 +1041,7 @@ class Navigator:
             slot_width=opt.passage_goal_slot_width_rs,
             slot_reach=opt.passage_goal_slot_reach_rs,
             lane_order=opt.passage_lane_order,
+            route_order=opt.passage_route_order,
         )
 
     def _plan_packings(self, scenario: Scenario):

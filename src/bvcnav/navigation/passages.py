@@ -91,6 +91,7 @@ from .aisle_order import (
     near_mouth_evictions,
     route_entry_points,
 )
+from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .routing import _centroid, _point_segment_distance, region_graph
 
@@ -383,6 +384,9 @@ class PassageRule:
         shallower goal waits for a deeper-goal robot entering from its mouth; a resident in the way of a
         deeper-goal robot waiting at a mouth leaves through that mouth, and no robot of that direction is
         admitted while it is still in the lane.
+    route_order : bool
+        A robot within the request boxes of several passages requests only the one whose gate its route
+        crosses first (:mod:`.aisle_route_order`).
     """
 
     def __init__(
@@ -406,17 +410,20 @@ class PassageRule:
         slot_width: float = 4.0,
         slot_reach: float = 1.0,
         lane_order: bool = False,
+        route_order: bool = False,
     ):
         self.passages = list(passages)
         self.goal_slots = bool(goal_slots)
         # several goals in one lane (navigation.aisle_order): who evicted each robot last (-1 none), the
         # route entry points, parked and moved robots of the current update
         self.lane_order = bool(lane_order)
+        self.route_order = bool(route_order)
         self._evicted_by = np.full(n_robots, -1, dtype=np.int64)
         self._entry_pts = np.zeros((n_robots, 2))
         self._parked = np.zeros(n_robots, dtype=bool)
         self._moved = np.zeros(n_robots, dtype=bool)
         self._held_for = np.full(n_robots, -1, dtype=np.int64)  # the lane each robot waits for a deeper one in
+        self._order_evicted = np.zeros(n_robots, dtype=bool)  # evicted by the lane order (not the resident rule)
         # goal slots apply to lanes no two robots can share abreast: free width below slot_width r_s + step
         self._slot_lane = np.array([p.width < slot_width * unit + step for p in self.passages], dtype=bool)
         # how far a lane reaches beyond each mouth
@@ -613,6 +620,7 @@ class PassageRule:
         visit, uses_of = self._active(x, start, np.asarray(wp), live)
         if self.goal_slots:
             visit, uses_of = self._goal_uses(x, goal, visit, uses_of)
+        first_req = self._first_requests(x, start, np.asarray(wp, dtype=float), live, visit, uses_of)
         for q, uses in zip(visit.tolist(), uses_of):
             p = self.passages[q]
             s = (x - p.center) @ p.u
@@ -660,6 +668,8 @@ class PassageRule:
             # step, or one it queues at) is not admitted here meanwhile (else it drives through that
             # passage, waiting for it, on this one's token and meets a robot admitted there the other way)
             near &= (self.waiting < 0) | (self.waiting == q)
+            if first_req is not None:  # requests in route order: the passage its route meets first (.aisle_route_order)
+                near &= (first_req < 0) | (first_req == q) | (self.evicted == q)
             self.direction[near] = d[near]
             req = near | ((self.waiting == q) & uses & (self.admitted < 0))
             self.waiting[(self.waiting == q) & ~uses] = -1
@@ -709,6 +719,7 @@ class PassageRule:
             wait = req_all & ~grant
             self.waiting[grant] = -1
             self.evicted[grant] = -1
+            self._order_evicted[grant] = False
             new = wait & (self.waiting != q)
             self.waiting[wait] = q
             self.joined[new] = self._clock
@@ -740,6 +751,7 @@ class PassageRule:
         self.waiting[self.admitted >= 0] = -1
         self.evicted[self.waiting < 0] = -1
         self._held_for[self.waiting < 0] = -1
+        self._order_evicted[self.evicted < 0] = False
         self.slot[self.waiting < 0] = np.nan
         self.joined[self.waiting < 0] = np.iinfo(np.int64).max
         self._clock += 1
@@ -807,6 +819,33 @@ class PassageRule:
         uses[pq, pi] = pair_uses
         return visit, uses[visit]
 
+    def _first_requests(self, x, start, wp, live, visit, uses):
+        """(N,) int, the slot lane each robot in several request boxes requests first (-1: any), or None.
+
+        :func:`.aisle_route_order.first_requests` over the robots within the request boxes of two or more
+        visited passages they use; a goal inside a lane the route crosses no gate of counts as its end. Only a
+        slot lane (a passage two robots cannot share abreast) met first binds: the cross-aisle gaps of a
+        warehouse map are several overlapping passages with separate tokens, and requesting only the first of
+        them jams the cross aisle (measured on ``warehouse-n30-rs0.35-s0``: 10 robots held).
+        """
+        if not self.route_order or len(visit) < 2 or self._geom is None:
+            return None
+        c, u, n, hl, w = (g[visit] for g in self._geom)
+        rel = x[None, :, :] - c[:, None, :]
+        s = np.abs(np.einsum("vnk,vk->vn", rel, u))
+        lateral = np.abs(np.einsum("vnk,vk->vn", rel, n)) - 0.5 * w[:, None]
+        near = (s <= hl[:, None] + self._approach) & (lateral <= 2 * self._approach) & uses
+        rows = np.flatnonzero(near.sum(axis=0) > 1)
+        if not len(rows):
+            return None
+        keys = crossing_keys(start[rows], wp[rows], live[rows], self._ends[0][visit], self._ends[1][visit])
+        keys = np.where(np.isinf(keys) & near[:, rows], float(wp.shape[1]), keys)
+        out = np.full(len(x), -1, dtype=np.int64)
+        got = first_requests(keys, near[:, rows], visit)
+        # only a one-lane aisle met first binds (overlapping gaps of a wider cross aisle keep visiting order)
+        out[rows] = np.where((got >= 0) & self._slot_lane[np.maximum(got, 0)], got, -1)
+        return out
+
     def _goal_uses(self, x: np.ndarray, goal: np.ndarray, visit: np.ndarray, uses: np.ndarray):
         """``visit`` and ``uses`` of :meth:`_active` with goals in slot lanes (:func:`.goal_slots.goal_inside`).
 
@@ -868,8 +907,8 @@ class PassageRule:
             with ``lane_order``, also goal holders waiting for a deeper one (:func:`.aisle_order.
             deeper_first_holds`).
         exiting : (N,) bool array or None
-            With ``lane_order``: robots evicted from ``q`` still in its lane (no other robot of their direction is
-            admitted meanwhile).
+            With ``lane_order``: robots the lane order evicted from ``q`` still in its lane (no other robot of their
+            direction is admitted meanwhile).
         """
         lane = in_lane(s, (x - p.center) @ p.n, p.half_length, p.width, self._lane_reach)
         rel = goal - p.center
@@ -881,18 +920,23 @@ class PassageRule:
         # one driving in with q's token leaves only for a mover already in the lane (one meeting it there
         # with an overlapping passage's token); the others wait for q
         driving = resident & (self.admitted == q)
-        if self.lane_order:  # goal holders outside the lane evict no one out of the far mouth (.aisle_order)
-            movers &= ~home
+        # lane order (.aisle_order) for goals parked wholly inside the passage (r_s within its mouths): only
+        # there can a parked robot block another goal of the same lane (a diagonal gap's box reaches the
+        # two cells it joins, a door's holds one goal)
+        deep = home & (np.abs(rel @ p.u) <= p.half_length - self.unit) if self.lane_order else home
+        if self.lane_order:  # goal holders outside the lane evict no one out of the far mouth
+            movers &= ~deep
         leave = lane_evictions(s, resident & ~driving, movers, self.unit)
         leave += lane_evictions(s, driving, movers & lane, self.unit)
         if self.lane_order:
             # residents in a deeper-goal arrival's way leave through its mouth; a goal holder driving in with a
             # parked robot in its way backs out through the mouth it came in
-            near_leave, by = self._near_mouth(q, p, s, d, near, lane, home, resident & ~driving, rel @ p.u)
-            near_leave += blocked_drivers(s, rel @ p.u, driving, resident & ~driving, 2 * self.unit)
+            near_leave, by = self._near_mouth(q, p, s, d, near, lane, deep, deep & resident & ~driving, rel @ p.u)
+            near_leave += blocked_drivers(s, rel @ p.u, deep & driving, resident & ~driving, 2 * self.unit)
             take = (leave == 0) & (near_leave != 0)
             leave[take] = near_leave[take]
             self._evicted_by[take] = by[take]
+            self._order_evicted[take] = True
         rows = np.flatnonzero(leave)
         if len(rows):  # they drop any token and request (and wait) below
             self.evicted[rows], self.direction[rows], self.admitted[rows] = q, leave[rows], -1
@@ -905,8 +949,8 @@ class PassageRule:
         held_back = still_behind(s, self.direction, ev, near & ~ev)
         exiting = None
         if self.lane_order:
-            held_back |= self._deeper_first(q, p, s, d, near, lane, home, rel @ p.u)
-            exiting = ev & lane
+            held_back |= self._deeper_first(q, p, s, d, near, lane, deep, rel @ p.u)
+            exiting = ev & lane & self._order_evicted
         return bool(occupant.any()), held_back, exiting
 
     def _near_mouth(self, q, p, s, d, near, lane, home, residents, s_goal):
@@ -1014,6 +1058,7 @@ class PassageRule:
         self.waiting[rows] = -1
         self.evicted[rows] = -1
         self._evicted_by[rows] = -1
+        self._order_evicted[rows] = False
         self.slot[rows] = np.nan
         self.joined[rows] = np.iinfo(np.int64).max
 
