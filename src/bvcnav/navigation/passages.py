@@ -830,18 +830,22 @@ class PassageRule:
         """
         if not self.route_order or len(visit) < 2 or self._geom is None:
             return None
+        cand = np.flatnonzero(uses.sum(axis=0) > 1)  # robots using two visited passages or more
+        if not len(cand):
+            return None
         c, u, n, hl, w = (g[visit] for g in self._geom)
-        rel = x[None, :, :] - c[:, None, :]
+        rel = x[cand][None, :, :] - c[:, None, :]  # (V, C, 2)
         s = np.abs(np.einsum("vnk,vk->vn", rel, u))
         lateral = np.abs(np.einsum("vnk,vk->vn", rel, n)) - 0.5 * w[:, None]
-        near = (s <= hl[:, None] + self._approach) & (lateral <= 2 * self._approach) & uses
-        rows = np.flatnonzero(near.sum(axis=0) > 1)
+        near = (s <= hl[:, None] + self._approach) & (lateral <= 2 * self._approach) & uses[:, cand]
+        keep = near.sum(axis=0) > 1
+        rows, near = cand[keep], near[:, keep]
         if not len(rows):
             return None
         keys = crossing_keys(start[rows], wp[rows], live[rows], self._ends[0][visit], self._ends[1][visit])
-        keys = np.where(np.isinf(keys) & near[:, rows], float(wp.shape[1]), keys)
+        keys = np.where(np.isinf(keys) & near, float(wp.shape[1]), keys)
         out = np.full(len(x), -1, dtype=np.int64)
-        got = first_requests(keys, near[:, rows], visit)
+        got = first_requests(keys, near, visit)
         # only a one-lane aisle met first binds (overlapping gaps of a wider cross aisle keep visiting order)
         out[rows] = np.where((got >= 0) & self._slot_lane[np.maximum(got, 0)], got, -1)
         return out
