@@ -147,7 +147,7 @@ def test_a_robot_requests_the_aisle_its_route_meets_first(route_order):
     gap = Passage([8.0, 3.0], [10.0, 3.0], half_length=0.5)
     aisle = Passage([5.0, 4.0], [5.0, 5.0], half_length=3.0)
     rule = PassageRule([gap, aisle], 1, unit=0.35, step=0.2, goal_slots=True, lane_order=True, route_order=route_order)
-    x = np.array([[2.0, 4.5]])
+    x = np.array([[1.8, 4.5]])
     wp = np.array([[[8.5, 4.5], [9.0, 2.0], [9.0, 0.5]]])
     rule.update(x, wp, np.zeros(1, dtype=np.int64))
     if route_order:

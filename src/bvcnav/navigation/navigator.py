@@ -347,9 +347,12 @@ class DeadlockOptions:
         shallower goal waits for one bound deeper from the same mouth; a resident in the way of a deeper-goal
         robot waiting at a mouth leaves through that mouth and comes back after it (warehouse aisles).
     passage_route_order : bool
-        A robot within the request boxes of several one-lane passages requests only the one its route crosses
-        first (:mod:`.aisle_route_order`; else one at a warehouse aisle's mouth may take the token of the
-        cross-aisle gap beyond it and drive through the aisle without the aisle's).
+        A robot within the request boxes of several one-lane passages requests only the slot lane its route
+        crosses first (:mod:`.aisle_route_order`; else one at a warehouse aisle's mouth may take the token of
+        the cross-aisle gap beyond it and drive through the aisle without the aisle's). Off: measured on the
+        grid-map suite it brought two more runs home but slowed others, and exempting robots already inside
+        the aisle (needed by the two-robot aisle scene of ``tests/test_passage_one_request.py``) lost one of
+        those runs again (docs/gridmaps.md).
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -589,7 +592,7 @@ class DeadlockOptions:
     passage_goal_slot_width_rs: float = 4.0
     passage_goal_slot_reach_rs: float = 1.0
     passage_lane_order: bool = True
-    passage_route_order: bool = True
+    passage_route_order: bool = False
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0

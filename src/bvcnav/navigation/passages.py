@@ -846,8 +846,14 @@ class PassageRule:
         keys = np.where(np.isinf(keys) & near, float(wp.shape[1]), keys)
         out = np.full(len(x), -1, dtype=np.int64)
         got = first_requests(keys, near, visit)
-        # only a one-lane aisle met first binds (overlapping gaps of a wider cross aisle keep visiting order)
-        out[rows] = np.where((got >= 0) & self._slot_lane[np.maximum(got, 0)], got, -1)
+        # only a one-lane aisle met first binds (overlapping gaps of a wider cross aisle keep visiting order),
+        # and only a robot outside its mouths (one starting in the aisle past its gate keeps the old order: it occupies
+        # the aisle until it is out, as a robot without its token)
+        g = np.maximum(got, 0)
+        c, u, n, hl, w = (a[g] for a in self._geom)
+        rel = x[rows] - c
+        inside = in_lane(np.einsum("kj,kj->k", rel, u), np.einsum("kj,kj->k", rel, n), hl, w, 0.0)
+        out[rows] = np.where((got >= 0) & self._slot_lane[g] & ~inside, got, -1)
         return out
 
     def _goal_uses(self, x: np.ndarray, goal: np.ndarray, visit: np.ndarray, uses: np.ndarray):
