@@ -6,7 +6,9 @@ groups meet head-on on the same line and crossing corridors bring every flow
 into the centre square at once. A *corridor region* is a convex region whose
 minimum width ``W`` (rotating calipers: the smallest extent across one of its
 edges) is between ``min_width`` (room for two lanes) and ``max_width`` (wider: a room) and whose length along
-that edge is at least ``min_aspect * W``. Its axis ``a`` is the direction of
+that edge is at least ``min_aspect * W``, and that no obstacle overlaps (its free
+cross-section is ``W`` all along: :mod:`bvcnav.navigation.corridor_classes`; a door
+wall across a box makes two rooms). Its axis ``a`` is the direction of
 that edge, its centre line the line through the region's centroid along
 ``a``.
 
@@ -180,6 +182,9 @@ class CorridorLanes:
         Corridors between obstacles (:func:`obstacle_corridors`): always
         corridors, entered by position (a robot whose centre is inside one
         follows its lane whatever its route region).
+    obstacles : sequence of (E, 2) arrays, m, optional
+        The workspace's obstacles: a region that one of them overlaps is no
+        corridor (:func:`bvcnav.navigation.corridor_classes.region_corridors`).
     junction_hold : int, optional
         Steps a corridor keeps a junction while another one waits before its
         robots not yet inside stop too (0: until it has no claimant left).
@@ -206,7 +211,10 @@ class CorridorLanes:
         junction_hold: int = 0,
         junction_clear: float = 0.0,
         extra=(),
+        obstacles=(),
     ):
+        from .corridor_classes import region_corridors
+
         self.n_base = len(regions)
         extra = [np.asarray(r, dtype=float) for r in extra]
         regions = [np.asarray(r, dtype=float) for r in regions] + extra
@@ -216,9 +224,10 @@ class CorridorLanes:
         self.width = np.zeros(k)
         self.corridor = np.zeros(k, dtype=bool)
         for r, poly in enumerate(regions):
-            c, a, w, length = corridor_axes(poly)
-            self.centre[r], self.axis[r], self.width[r] = c, a, w
-            self.corridor[r] = min_width <= w <= max_width and length >= min_aspect * w
+            self.centre[r], self.axis[r], self.width[r], _ = corridor_axes(poly)
+        # base regions: corridors along their whole length (no obstacle inside); extras: always
+        base = regions[: self.n_base]
+        self.corridor[: self.n_base] = region_corridors(base, obstacles, min_width, max_width, min_aspect)
         self.corridor[self.n_base :] = True
         # corridors between obstacles: the rectangle's half extents along / across its axis
         ex = slice(self.n_base, k)
@@ -475,6 +484,7 @@ def plan_lanes(options, scenario, router, workspace) -> CorridorLanes | None:
         junction_hold=options.lane_junction_hold,
         junction_clear=options.lane_junction_clear_rs * unit,
         extra=extra,
+        obstacles=workspace.obstacles,
     )
     lanes.router = router
     return lanes if lanes.active else None
