@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 import bvcnav
 from bvcnav import Scenario, simulate
 from bvcnav.navigation.corridor_classes import obstacle_free, region_corridors
-from bvcnav.navigation.corridor_lanes import CorridorLanes
+from bvcnav.navigation.corridor_lanes import CorridorLanes, obstacle_corridors
 
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc", "ilqr") if c in bvcnav.available_controllers()]
@@ -186,6 +186,23 @@ def test_corridors_between_obstacles_stay_corridors_inside_a_declassified_hull()
         obstacles=blocks,
     )
     assert lanes.corridor.tolist() == [False, True]
+
+
+def _walls_and_gap(extra=()):
+    # two blocks 8 m long, 10 r_s apart: a corridor between obstacles, unless something stands in it
+    blocks = [_box(-4.0, -2.0, 4.0, -1.0), _box(-4.0, 1.0, 4.0, 2.0), *extra]
+    return obstacle_corridors(blocks, RS, *LANE_ARGS)
+
+
+def test_a_gap_between_two_walls_is_a_corridor_unless_a_wall_crosses_or_splits_it():
+    (rect,) = _walls_and_gap()
+    np.testing.assert_allclose(np.sort(rect[:, 1]), [-1.0, -1.0, 1.0, 1.0])
+    # a door wall across it (door 5 r_s, between the 9 samples of the wall test) makes two rooms
+    assert _walls_and_gap(_door_walls(2.0, 1.0, thick=0.1, x=0.5)) == []
+    # so does a thin wall along its axis (two one-lane gaps, lanes W / 4 off the axis would graze it)
+    assert _walls_and_gap([_box(-4.0, -0.05, 4.0, 0.05)]) == []
+    # a block beside it (outside the gap) changes nothing
+    assert len(_walls_and_gap([_box(-4.0, 2.5, 4.0, 3.0)])) == 1
 
 
 def test_scenes_get_no_lanes_in_a_door_box_and_lanes_in_a_plain_hall():

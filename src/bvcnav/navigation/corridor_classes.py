@@ -33,9 +33,9 @@ def obstacle_free(region, obstacles, tol: float) -> bool:
 
     Parameters
     ----------
-    region : (M, 2) array_like, CCW, m
-        A convex region.
-    obstacles : sequence of (E_j, 2) array_like convex polygons, CCW, m
+    region : (M, 2) array_like, m
+        A convex region (either orientation).
+    obstacles : sequence of (E_j, 2) array_like convex polygons, m (either orientation)
     tol : float, m
         Overlaps whose minimum width (rotating calipers) is at most ``tol`` are
         slivers (an obstacle touching the region's boundary), not obstacles inside.
@@ -46,6 +46,7 @@ def obstacle_free(region, obstacles, tol: float) -> bool:
         True when every cross-section of the region is free of obstacles.
     """
     from ..geometry.convex import intersect_convex
+    from ..geometry.polygon import polygon_area
     from .corridor_lanes import corridor_axes
 
     r = np.asarray(region, dtype=float)
@@ -56,6 +57,8 @@ def obstacle_free(region, obstacles, tol: float) -> bool:
         o = np.asarray(o, dtype=float)
         if (o.min(axis=0) >= hi).any() or (o.max(axis=0) <= lo).any():
             continue  # bounding boxes apart (or only touching)
+        if polygon_area(o) < 0:
+            o = o[::-1]  # the clipping half-planes need it CCW
         piece = intersect_convex(r, o)
         if len(piece) >= 3 and corridor_axes(piece)[2] > tol:
             return False

@@ -123,10 +123,14 @@ def _walled(obstacles, c, u, n, half_length: float, width: float, samples: int =
     """Whether the rectangle ``c + s u + t n`` (``|s| <= half_length``, ``|t| <= width / 2``) is a corridor.
 
     Its two long sides must be wall (just outside each, at ``samples`` points
-    along it, some obstacle) and its inside free (no obstacle at its centre
-    line or near either side). Gaps between obstacles that only meet at
-    corners (two blocks across a crossing's diagonal) are no corridors.
+    along it, some obstacle) and its inside free (no obstacle overlaps it:
+    :func:`bvcnav.navigation.corridor_classes.obstacle_free`, so a wall with a
+    door across it, or a thin wall along it, is no corridor). Gaps between
+    obstacles that only meet at corners (two blocks across a crossing's
+    diagonal) are no corridors.
     """
+    from .corridor_classes import obstacle_free
+
     s = np.linspace(-0.95, 0.95, samples) * half_length
     eps = 1e-3 * width
     side = np.array([0.5 * width + eps, -(0.5 * width + eps)])
@@ -138,7 +142,11 @@ def _walled(obstacles, c, u, n, half_length: float, width: float, samples: int =
     for o in obstacles:
         in_wall |= _in_convex(o, wall)
         in_free |= _in_convex(o, free)
-    return bool(in_wall.all() and not in_free.any())
+    if not in_wall.all() or in_free.any():
+        return False
+    du, dn = half_length * u, 0.5 * width * n
+    rect = np.array([c - du - dn, c + du - dn, c + du + dn, c - du + dn])
+    return obstacle_free(rect, obstacles, 1e-6 * width)  # the walls only touch its long sides
 
 
 def _in_convex(poly: np.ndarray, q: np.ndarray) -> np.ndarray:
