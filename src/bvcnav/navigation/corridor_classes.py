@@ -52,11 +52,12 @@ def obstacle_free(region, obstacles, tol: float) -> bool:
     r = np.asarray(region, dtype=float)
     if not len(obstacles):
         return True
-    lo, hi = r.min(axis=0) + tol, r.max(axis=0) - tol
-    for o in obstacles:
-        o = np.asarray(o, dtype=float)
-        if (o.min(axis=0) >= hi).any() or (o.max(axis=0) <= lo).any():
-            continue  # bounding boxes apart (or only touching)
+    obs = [np.asarray(o, dtype=float) for o in obstacles]
+    o_lo = np.array([o.min(axis=0) for o in obs])  # (K, 2) bounding boxes
+    o_hi = np.array([o.max(axis=0) for o in obs])
+    near = ((o_lo < r.max(axis=0) - tol) & (o_hi > r.min(axis=0) + tol)).all(axis=1)
+    for k in np.flatnonzero(near):  # the others' boxes are apart from the region's (or only touch it)
+        o = obs[k]
         if polygon_area(o) < 0:
             o = o[::-1]  # the clipping half-planes need it CCW
         piece = intersect_convex(r, o)
