@@ -57,11 +57,13 @@ and ``2 approach`` across it (beyond the free width) it requests the passage:
   was not served last (alternation). While the other side waits, no new
   robot of the current direction is admitted, so the passage empties.
 
-Queue mode (``queue=True``): waiters park in a single file along the
-approach (slot ``i`` is ``park + i (2 r_s + gap)`` back, ``w/2 + side`` to the
-right of the axis), first come first served; only the head is admitted, once
-every robot admitted before it has reached the *staging point* on the axis
-``stage`` before the mouth, where it aims before following its route; the
+Queue mode (``queue=True``): waiters park in a file beside the mouth
+(:mod:`.passage_queue`: rows along the wall face from ``w/2 + side`` right of
+the axis outward, the first ``max(park, 4 r_s + step)`` back, every slot in
+sight of the approach), in the order they came; the waiter nearest the
+*staging point* on the axis ``stage`` before the mouth (the file's head once
+the file has formed) is admitted, once every robot admitted before it has
+reached the staging point, where it aims before following its route; the
 token side keeps its turn for robots that queued no later than the other
 side's first waiter (at most ``batch`` per turn, 0: no cap).
 
@@ -423,11 +425,17 @@ class PassageRule:
         self._clock = 0
         self._free = free  # free-space test of points (None: everywhere free)
         self._positions: np.ndarray | None = None  # where the last update left the robots
+        self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
+        files = [
+            self._make_queue(p, park * unit, gap * step, side * unit, free, self._stage[q])
+            for q, p in enumerate(self.passages)
+        ] if self.queue else []  # fmt: skip
+        # a mouth with no slot in sight of its approach has no file: no queue files (parking slots, decks)
+        self.queue = self.queue and all(f is not None for f in files)
         if self.queue:
-            self._slots = [self._make_queue(p, park * unit, gap * step, side * unit, free) for p in self.passages]
+            self._slots = [f for f in files if f is not None]
         else:
             self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
-        self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
         # no-file mode: the head waiter of each side waits on deck, right at the mouth beside the exit strip
         self._deck = [self._make_deck(p, free) for p in self.passages] if deck and not self.queue else None
         if self._deck is not None:
@@ -532,27 +540,23 @@ class PassageRule:
             out.append(pt if free is None or free(pt[None])[0] else mouth)
         return np.array(out)
 
-    def _make_queue(self, p: Passage, back: float, gap: float, side: float, free) -> dict:
-        """Queue slots per direction, head first: a single file along the approach.
-
-        Slot ``i`` is ``back + i (2 r_s + gap)`` behind the mouth and ``w / 2 + side`` to the right of
-        the axis (for the approaching robot), clear of the exit strip; a file that leaves the free
-        space continues in a second file ``2 r_s + gap`` further out, then on the left.
+    def _make_queue(self, p: Passage, back: float, gap: float, side: float, free, stages=None) -> dict | None:
+        """Queue slots per direction, head first (:func:`.passage_queue.queue_file`): rows along the wall face
+        beside the mouth, ``max(back, 4 r_s + step)`` and more behind it, filled outward from the exit strip
+        and back inward (serpentine), the right of the approaching robot first; only slots in sight of the
+        approach on the axis (none behind a wall). ``stages (2, 2)``: the staging points of directions +1, -1.
+        None if a side has no such slot (the rule then parks without files).
         """
-        u = self.unit
-        pitch = 2 * u + gap
+        from .passage_queue import queue_file
+
         out = {}
-        for d in (1, -1):
-            mouth = p.center - d * (p.half_length + back) * p.u
-            right = -d * p.n
-            pts = []
-            for sgn in (1, -1):
-                for col in range(3):
-                    lat = p.width / 2 + side + pitch * col
-                    rows = mouth[None] - d * pitch * np.arange(16)[:, None] * p.u + sgn * lat * right
-                    pts.append(rows[free(rows)] if free is not None else rows)
-            cat = np.concatenate(pts)
-            out[d] = cat if len(cat) else mouth[None]
+        for k, d in enumerate((1, -1)):
+            stage = p.center - d * p.half_length * p.u if stages is None else stages[k]
+            pts = queue_file(p.center, p.u, p.n, p.width, p.half_length, d, self.unit, self.step, back, gap, side,
+                             stage, free)  # fmt: skip
+            if not len(pts):
+                return None
+            out[d] = pts
         return out
 
     def update(self, positions: np.ndarray, wp: np.ndarray, leg: np.ndarray) -> None:
@@ -908,15 +912,18 @@ class PassageRule:
         return out
 
     def _head(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, grant: np.ndarray, mine: np.ndarray):
-        """Queue mode: of the robots ``grant`` may admit, only the head of the queue, once every robot
-        admitted before it has reached the staging point (one robot at a time leaves the file)."""
+        """Queue mode and on deck: of the robots ``grant`` may admit, only the one nearest the staging point,
+        once every robot admitted before it has reached the staging point (one robot at a time leaves the
+        file); without either, the first come (ties: nearest the mouth)."""
         out = np.zeros_like(grant)
         if (mine & ~self.staged).any():
             return out
         g = np.flatnonzero(grant)
-        if self._deck is not None:
-            # on deck: the robot nearest the staging point goes (the one on deck, or whoever is ahead of it:
-            # admitting one behind another waiter would send it through the waiter)
+        if self._deck is not None or self.queue:
+            # the robot nearest the staging point goes: on deck, the one on deck or whoever is ahead of it; in a
+            # queue file, its head once the file has formed and, in a crowd still walking to its slots, the one
+            # ahead of the others (admitting one behind other waiters sends it through them, and they wait for
+            # it: a circular wait at the mouth)
             stage = self._stage[q, (1 - self.direction[g]) // 2]
             out[g[np.argmin(np.hypot(*(x[g] - stage).T))]] = True
             return out
