@@ -57,10 +57,10 @@ and ``2 approach`` across it (beyond the free width) it requests the passage:
   was not served last (alternation). While the other side waits, no new
   robot of the current direction is admitted, so the passage empties.
 
-Queue mode (``queue=True``): waiters park in a file beside the mouth
-(:mod:`.passage_queue`: rows along the wall face from ``w/2 + side`` right of
-the axis outward, the first ``max(park, 4 r_s + step)`` back, every slot in
-sight of the approach), in the order they came; the waiter nearest the
+Queue mode (``queue=True``): waiters park in a single file along the
+approach (:mod:`.passage_queue`: slot ``i`` is ``max(park, 4 r_s + step) +
+i (2 r_s + gap)`` back, ``w/2 + side`` to the right of the axis, every slot
+in sight of the approach), in the order they came; the waiter nearest the
 *staging point* on the axis ``stage`` before the mouth (the file's head once
 the file has formed) is admitted, once every robot admitted before it has
 reached the staging point, where it aims before following its route; the
@@ -541,11 +541,11 @@ class PassageRule:
         return np.array(out)
 
     def _make_queue(self, p: Passage, back: float, gap: float, side: float, free, stages=None) -> dict | None:
-        """Queue slots per direction, head first (:func:`.passage_queue.queue_file`): rows along the wall face
-        beside the mouth, ``max(back, 4 r_s + step)`` and more behind it, filled outward from the exit strip
-        and back inward (serpentine), the right of the approaching robot first; only slots in sight of the
-        approach on the axis (none behind a wall). ``stages (2, 2)``: the staging points of directions +1, -1.
-        None if a side has no such slot (the rule then parks without files).
+        """Queue slots per direction, head first (:func:`.passage_queue.queue_file`): files along the approach
+        ``w / 2 + side`` and further to the right of the axis (then the left), the first slots ``max(back,
+        4 r_s + step)`` behind the mouth (a lane along the wall face), each file ending at its first slot out
+        of sight of the approach on the axis (none behind a wall). ``stages (2, 2)``: the staging points of
+        directions +1, -1. None if a side has no such slot (the rule then parks without files).
         """
         from .passage_queue import queue_file
 
