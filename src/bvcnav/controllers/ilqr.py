@@ -27,6 +27,16 @@ accepted one, which is the one the batched search picks). The stopping test
 (every robot's expected decrease below ``tol``) stays global, as in the
 reference.
 
+Units: :class:`ILQRController` solves the problem in coordinates relative to
+each robot's position, with lengths in units of one full-speed step
+``ell = max_speed * dt``. Every term of J but the barriers scales as ``ell^2``
+under a scaling of all lengths and the barriers change by a constant, so with
+``mu`` (and the stopping tolerance) in units of ``ell^2`` the minimiser is the
+same in units of ``ell`` at every scale: a scene scaled by any factor (or
+shifted by any offset) gets the same plans, up to rounding. The solver
+functions (:func:`ilqr_solve`, :func:`ilqr_solve_numpy`) take the problem as
+given.
+
 Safety: the executed position is checked against the cell (tolerance
 1e-9 m) and projected into it if needed (``projections``); a robot without a
 strictly feasible starting trajectory takes the geometric step
@@ -79,6 +89,12 @@ WARM_SHRINK = 0.8
 LAND_STEPS = 0.5
 #: Armijo constant of the line search.
 _ARMIJO = 1e-4
+#: The controller's default barrier weights, in units of ``(max_speed dt)^2``: the former absolute
+#: (1e-1, 1e-2, 1e-3) m^2 at the default step of 0.2 m (same plans there, up to rounding).
+MU_SCHEDULE = (2.5, 0.25, 0.025)
+#: The controller's stopping tolerance on the expected decrease, in units of ``(max_speed dt)^2``
+#: (the former 1e-7 m^2 at a 0.2 m step).
+TOL = 2.5e-6
 
 
 #: Longest planning horizon (steps): the dense matrices grow as T^2 per robot.
@@ -589,7 +605,11 @@ class ILQRController(Controller):
         (:func:`bvcnav.controllers.mpc.input_weight`; Guo & Zuo's 0.1 braked for
         the navigator's carrots, docs/tracking.md).
     mu_schedule : tuple of float
-        Barrier weights, decreasing.
+        Barrier weights, decreasing, in units of ``(max_speed dt)^2`` (the
+        cost's unit in the solver's coordinates, module docstring), so that
+        the plans do not depend on the scene's length scale. Default
+        (2.5, 0.25, 0.025): the former absolute (0.1, 0.01, 0.001) m^2 at the
+        default step ``max_speed dt = 0.2 m``.
     iters_per_mu : int
         iLQR iterations per barrier weight.
     speed_fraction : float
@@ -609,7 +629,7 @@ class ILQRController(Controller):
         q: float = 1.0,
         r: float | None = None,
         qf: float = 10.0,
-        mu_schedule: tuple = (1e-1, 1e-2, 1e-3),
+        mu_schedule: tuple = MU_SCHEDULE,
         iters_per_mu: int = 6,
         speed_fraction: float = 1.0,
         compiled: bool = True,
@@ -653,9 +673,16 @@ class ILQRController(Controller):
         T = int(self.horizon)
         vmax = sc.max_speed * self.speed_fraction
         hp = cell_halfplanes(cells)
-        pb = BarrierProblem(hp.A, hp.b, hp.mask, p, tg, dt, vmax, self.q, self.r_, self.qf, self.mu_schedule[0])
+        # the solve's coordinates: relative to each robot, lengths in units of one step (module docstring)
+        ell = sc.max_speed * dt
+        zero = np.zeros_like(p)
+        A = hp.A
+        b = (hp.b - np.einsum("nkd,nd->nk", A, p)) / ell  # padded rows stay +inf
+        goal = (tg - p) / ell
+        mus = tuple(float(m) for m in self.mu_schedule)
+        pb = BarrierProblem(A, b, hp.mask, zero, goal, dt, vmax / ell, self.q, self.r_, self.qf, mus[0])
         t0 = time.perf_counter()
-        u0 = interior_inputs(cells, hp, p, T, dt, vmax)
+        u0 = interior_inputs(cells, hp, p, T, dt, vmax) / ell
         if self._u is not None and self._u.shape == u0.shape:
             # warm start: the previous plan advanced one stage and pulled into the interior
             # (WARM_SHRINK), if still strictly feasible
@@ -664,18 +691,18 @@ class ILQRController(Controller):
             u0 = np.where(feas[:, None, None], uw, u0)
         usable = _strictly_feasible(pb, u0) & ~hp.empty
         u0 = np.where(usable[:, None, None], u0, 0.0)
-        # robots without a strictly feasible start are solved on a dummy problem and replaced
-        A = np.where(usable[:, None, None], hp.A, np.array([1.0, 0.0]))
-        b = np.where(usable[:, None], hp.b, np.inf)
+        # robots without a strictly feasible start are solved on a dummy problem (x_0 = 0 < 1) and replaced
+        A = np.where(usable[:, None, None], A, np.array([1.0, 0.0]))
+        b = np.where(usable[:, None], b, np.inf)
         mask = hp.mask & usable[:, None]
         mask[~usable, 0] = True
-        b[~usable, 0] = p[~usable, 0] + 1.0
-        pb = BarrierProblem(A, b, mask, p, tg, dt, vmax, self.q, self.r_, self.qf, self.mu_schedule[0])
+        b[~usable, 0] = 1.0
+        pb = BarrierProblem(A, b, mask, zero, goal, dt, vmax / ell, self.q, self.r_, self.qf, mus[0])
         solve = ilqr_solve if self.compiled else ilqr_solve_numpy
-        res = solve(pb, u0, mu_schedule=self.mu_schedule, iters_per_mu=int(self.iters_per_mu))
+        res = solve(pb, u0, mu_schedule=mus, iters_per_mu=int(self.iters_per_mu), tol=TOL)
         self.diagnostics.solve_times.append(time.perf_counter() - t0)
         ok = usable & np.isfinite(res.cost) & np.isfinite(res.x).all(axis=(1, 2))
-        p1 = np.where(ok[:, None], res.x[:, 1], p)
+        p1 = np.where(ok[:, None], p + ell * res.x[:, 1], p)
         speeds = sc.robot_speeds if len(p) == sc.n_robots else sc.max_speed
         # landing: the barrier stops the plan short of a target near the cell boundary (~0.01 m
         # at mu = 1e-3 in a contracting packing, above its tolerance); a robot this close to its

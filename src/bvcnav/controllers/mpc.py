@@ -41,8 +41,14 @@ integrator keeps ``r = 0.1`` (its input is an acceleration).
 
 The QP is written in coordinates relative to the robot's current position,
 so OSQP's relative tolerances act on metres of motion, not on the workspace
-size. Every cell is padded to ``K`` half-planes (padded rows ``(1, 0) . p <=
-+inf``), so the sparsity pattern never changes: each step only updates ``q``,
+size. With the robot-relative coordinates the QP is homogeneous in the
+lengths (scaling every length and speed by ``L`` scales the solution by
+``L``), so its length-valued constants (``cell_margin``, the solvers'
+absolute tolerances) default to fixed fractions of one step
+``max_speed dt``: a scene scaled by any factor, or shifted by any offset,
+gets the same plans up to rounding (``max_accel`` is the robot's, in
+m/s^2). Every cell is padded to ``K`` half-planes (padded rows
+``(1, 0) . p <= +inf``), so the sparsity pattern never changes: each step only updates ``q``,
 ``l``, ``u`` and the values of ``A`` and warm-starts from the shifted previous
 plan. ``K`` grows (and the solver is rebuilt) only when a cell has more edges.
 
@@ -140,9 +146,16 @@ def _osqp():
     return osqp, osqp.SolverStatus.OSQP_SOLVED.value, osqp.SolverStatus.OSQP_SOLVED_INACCURATE.value
 
 
-#: A plan from an inaccurate solve is used only if it violates the cell by less (m).
-_INACCURATE_TOL = 1e-6
-#: Inside-cell tolerance of the executed position (m).
+#: A plan from an inaccurate OSQP solve is used only if it violates the cell by less, in units of
+#: ``max_speed dt`` (the former 1e-6 m at the default 0.2 m step).
+INACCURATE_TOL_STEPS = 5e-6
+#: Default ``cell_margin``, in units of ``max_speed dt`` (the former 1e-3 m at the default 0.2 m step).
+CELL_MARGIN_STEPS = 5e-3
+#: Default OSQP ``eps_abs``, in units of ``max_speed dt`` (the former 1e-3 m at the default 0.2 m step).
+EPS_ABS_STEPS = 5e-3
+#: Primal tolerance of the batched active-set solve (m, m/s rows), in units of ``max_speed dt``
+#: (the former 1e-9 at the default 0.2 m step).
+PRIMAL_TOL_STEPS = 5e-9
 
 
 #: Longest planning horizon (steps): the dense matrices grow as T^2 per robot.
@@ -404,12 +417,16 @@ class MPCController(Controller):
         ``"batch"`` and ``"daqp"``: start each robot's solve from its previous active set.
     layout : {"batched", "per_robot"}
         OSQP: one block-diagonal problem for all robots, or one per robot.
-    cell_margin : float, m
+    cell_margin : float or None, m
         The plan is kept this far inside the cell, so that OSQP's tolerance
         rarely puts the executed point outside (it would be projected).
+        ``None`` (default): ``0.005 max_speed dt`` (1 mm at the default
+        0.2 m step), so that the plans do not depend on the length scale.
     max_iter, eps_abs, eps_rel, polish, adaptive_rho
         OSQP settings. The defaults (loose ``eps`` 1e-3 plus polishing) were
         the fastest setting that kept projections rare (docs/controllers.md).
+        ``eps_abs = None`` (default): ``0.005 max_speed dt`` (1e-3 m at the
+        default step); a number is in m.
     refine : bool
         ``per_robot`` layout only: when polishing fails and the plan leaves
         the cell, continue the solve with 100x tighter tolerances.
@@ -429,9 +446,9 @@ class MPCController(Controller):
         octagon: str | None = None,
         max_accel: float = 2.0,
         layout: str = "per_robot",
-        cell_margin: float = 1e-3,
+        cell_margin: float | None = None,
         max_iter: int = 4000,
-        eps_abs: float = 1e-3,
+        eps_abs: float | None = None,
         eps_rel: float = 1e-3,
         polish: bool = True,
         adaptive_rho: bool = True,
@@ -491,11 +508,13 @@ class MPCController(Controller):
             raise ValueError("octagon: 'circumscribed' needs dynamics='single_integrator' (hint: octagon=None)")
         if not input_weight(self.r, self.q, self.scenario.dt, self.dynamics) > 0 and not self.q > 0:
             raise ValueError("q, r: at least one must be > 0 (hint: q=1.0, r=None)")
+        if self.eps_abs is not None and not self.eps_abs >= 0:
+            raise ValueError(f"eps_abs: expected a number >= 0 or None, got {self.eps_abs!r}")
         if not self.max_accel > 0:
             raise ValueError(f"max_accel: expected a number > 0, got {self.max_accel!r}")
         if isinstance(self.iter_limit, bool) or int(self.iter_limit) != self.iter_limit or self.iter_limit < 1:
             raise ValueError(f"iter_limit: expected an integer >= 1, got {self.iter_limit!r}")
-        if not self.cell_margin >= 0:
+        if self.cell_margin is not None and not self.cell_margin >= 0:
             raise ValueError(f"cell_margin: expected a number >= 0, got {self.cell_margin!r}")
 
     def reset(self, scenario) -> None:
@@ -507,6 +526,13 @@ class MPCController(Controller):
         self.r_ = input_weight(self.r, self.q, scenario.dt, self.dynamics)
         #: speed octagon bound / max_speed fed to the QP (apothem = bound cos(pi/8))
         self._speed_scale = speed_octagon_scale(self.octagon, self.dynamics)
+        step = scenario.max_speed * scenario.dt  # the length unit of the defaults (module docstring)
+        #: the cell margin in use, m (``cell_margin``, or its default in units of a step)
+        self.cell_margin_ = CELL_MARGIN_STEPS * step if self.cell_margin is None else float(self.cell_margin)
+        #: OSQP's eps_abs in use
+        self.eps_abs_ = EPS_ABS_STEPS * step if self.eps_abs is None else float(self.eps_abs)
+        self._inaccurate_tol = INACCURATE_TOL_STEPS * step
+        self._primal_tol = PRIMAL_TOL_STEPS * step
         n = scenario.n_robots
         self.velocities = np.zeros((n, 2))
         self._K = 0
@@ -543,7 +569,7 @@ class MPCController(Controller):
             self._solvers = []
             return
         settings = _osqp_settings(
-            self.max_iter, self.eps_abs, self.eps_rel, self.polish, self.adaptive_rho, self.check_termination
+            self.max_iter, self.eps_abs_, self.eps_rel, self.polish, self.adaptive_rho, self.check_termination
         )
         A1 = L.marker_matrix().tocsc()
         A1.data = L.fixed[L.csc_perm].copy()
@@ -597,7 +623,7 @@ class MPCController(Controller):
         assert solvers is not None  # built above
         hp = cell_halfplanes(cells, self._K)
         vmax = sc.max_speed * self._speed_scale
-        q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, vmax, self.max_accel, self.cell_margin)
+        q, lo, hi, Ax = qp_vectors(L, hp, p, self.velocities, tg, dt, vmax, self.max_accel, self.cell_margin_)
         # empty cells: the robot stays put; give its block a trivially feasible problem
         lo[hp.empty] = np.where(np.isfinite(lo[hp.empty]), 0.0, -np.inf)
         hi[hp.empty] = np.where(np.isfinite(hi[hp.empty]), 0.0, np.inf)
@@ -641,9 +667,9 @@ class MPCController(Controller):
                 ):
                     # polishing failed and the plan leaves the (unshrunk) cell:
                     # continue ADMM from this iterate with 100x tighter tolerances
-                    s.update_settings(eps_abs=self.eps_abs * 1e-2, eps_rel=self.eps_rel * 1e-2)
+                    s.update_settings(eps_abs=self.eps_abs_ * 1e-2, eps_rel=self.eps_rel * 1e-2)
                     res = s.solve(raise_error=False)
-                    s.update_settings(eps_abs=self.eps_abs, eps_rel=self.eps_rel)
+                    s.update_settings(eps_abs=self.eps_abs_, eps_rel=self.eps_rel)
                     st = res.info.status_val
                     self.diagnostics.refinements += 1
                 if st in (_SOLVED, _SOLVED_INACCURATE) and res.x is not None:
@@ -684,12 +710,14 @@ class MPCController(Controller):
         double = self.dynamics == "double_integrator"
         if self._batch is None:
             self._cqp = condensed_qp(self.dynamics, self.horizon, dt, self.q, self.r_, self.qf)
-            self._batch = BatchedQP(self._cqp.pattern, self.iter_limit, hot_start=self.hot_start)
+            self._batch = BatchedQP(
+                self._cqp.pattern, self.iter_limit, primal_tol=self._primal_tol, hot_start=self.hot_start
+            )
         cq = self._cqp
         T = cq.horizon
         hp = cell_halfplanes(cells)
         v0 = self.velocities if (double and self.velocities.shape == (n, 2)) else np.zeros((n, 2))
-        b_rel = np.where(hp.mask, hp.b - np.einsum("nkd,nd->nk", hp.A, p) - self.cell_margin, np.inf)
+        b_rel = np.where(hp.mask, hp.b - np.einsum("nkd,nd->nk", hp.A, p) - self.cell_margin_, np.inf)
         t0 = time.perf_counter()
         sol = self._batch.solve(
             cq.linear_cost(tg - p, v0),
@@ -731,10 +759,11 @@ class MPCController(Controller):
     def _step_daqp(self, inp, p, tg, cells, n, dt, max_step):
         """One step with the condensed DAQP backend (single integrator)."""
         D = self._dense
+        sc = self.scenario
         T = self.horizon
         hp = cell_halfplanes(cells, self._K)
         t0 = time.perf_counter()
-        u, ok = D.solve(hp, p, tg, self.cell_margin, self.diagnostics.robot_solve_times)
+        u, ok = D.solve(hp, p, tg, self.cell_margin_, self.diagnostics.robot_solve_times, unit=sc.max_speed * dt)
         self.diagnostics.solve_times.append(time.perf_counter() - t0)
         self.diagnostics.iterations.append(D.iterations.copy())
         ok &= ~hp.empty & np.isfinite(u).all(axis=1)
@@ -758,11 +787,11 @@ class MPCController(Controller):
         return float(np.max(np.where(hp.mask[i], s, -np.inf)))
 
     def _plan_ok(self, z, hp, p):
-        """Per robot: planned positions violate the cell by at most 1e-6 m."""
+        """Per robot: planned positions violate the cell by at most ``INACCURATE_TOL_STEPS`` steps."""
         L = self._qp
         rel = z[:, : L.horizon * L.nx].reshape(len(p), L.horizon, L.nx)[:, :, :2]
         viol = max_violation(hp, rel + p[:, None, :])
-        return np.nan_to_num(viol, nan=np.inf).max(axis=1) <= _INACCURATE_TOL
+        return np.nan_to_num(viol, nan=np.inf).max(axis=1) <= self._inaccurate_tol
 
 
 def _brake(p, v0, failed, p1, v1, dt, max_accel):

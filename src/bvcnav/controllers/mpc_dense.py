@@ -272,24 +272,28 @@ class CondensedSingleIntegrator:
         #: DAQP exit flag of the last solve of each robot (0: not solved)
         self.exitflags = np.zeros(self.n, dtype=np.int64)
 
-    def problem_data(self, hp: HalfPlanes, positions: np.ndarray, targets: np.ndarray, cell_margin: float):
+    def problem_data(
+        self, hp: HalfPlanes, positions: np.ndarray, targets: np.ndarray, cell_margin: float, unit: float = 1.0
+    ):
         """Batched per-step LDP data: ``f_v (N, 2T)``, rows ``A R^-1 (N, mA, 2T)``, ``bu, bl (N, mA)``.
 
         Row order: the ``4T`` octagon rows (fixed), then the cell rows of
         ``p_1..p_T`` (``K`` each). The returned ``A`` is an internal buffer
-        (DAQP copies what it is given).
+        (DAQP copies what it is given). Lengths (``f_v``, bounds) are in units
+        of ``unit`` m (the QP is homogeneous in them: the solution scales
+        with ``unit``), so that DAQP's absolute tolerances act on that unit.
         """
         T = self.T
         N = len(positions)
-        fv = (targets - positions) @ self.Fv.T
+        fv = (targets - positions) @ self.Fv.T / unit
         A = self._A
         np.einsum("nkd,tdj->ntkj", hp.A, self.SR, out=self._A_cell)
-        b_rel = hp.b - np.einsum("nkd,nd->nk", hp.A, positions) - cell_margin
+        b_rel = (hp.b - np.einsum("nkd,nd->nk", hp.A, positions) - cell_margin) / unit
         b_rel = np.where(hp.mask, np.minimum(b_rel, _INF), _INF)
         bu = np.empty((N, self.mA))
         bl = np.empty_like(bu)
-        bu[:, : self.m_fix] = self.umax
-        bl[:, : self.m_fix] = -self.umax
+        bu[:, : self.m_fix] = self.umax / unit
+        bl[:, : self.m_fix] = -self.umax / unit
         bu[:, self.m_fix :] = np.tile(b_rel, (1, T))
         bl[:, self.m_fix :] = -_INF
         return fv, A, bu, bl
@@ -301,8 +305,12 @@ class CondensedSingleIntegrator:
         targets: np.ndarray,
         cell_margin: float,
         robot_times: list | None = None,
+        unit: float = 1.0,
     ):
         """Solve every non-empty robot's QP.
+
+        ``unit`` (m): the length unit of the problem handed to DAQP
+        (:meth:`problem_data`); the returned inputs are in m/s.
 
         Returns
         -------
@@ -311,7 +319,7 @@ class CondensedSingleIntegrator:
         """
         import time
 
-        f, A, bu, bl = self.problem_data(hp, positions, targets, cell_margin)
+        f, A, bu, bl = self.problem_data(hp, positions, targets, cell_margin, unit)
         N = len(positions)
         u = np.full((N, 2 * self.T), np.nan)
         ok = np.zeros(N, dtype=bool)
@@ -325,7 +333,7 @@ class CondensedSingleIntegrator:
             self.iterations[i] = iters
             self.exitflags[i] = flag
             if flag >= 1:
-                u[i] = self.Rinv @ x
+                u[i] = self.Rinv @ x * unit
                 ok[i] = True
             if robot_times is not None:
                 robot_times.append(time.perf_counter() - ti)
