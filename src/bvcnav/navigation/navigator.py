@@ -1000,8 +1000,10 @@ class Navigator:
         step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
         unit = rs if rs > 0 else step
         from .passage_gates import open_passages
+        from .passage_shapes import workspace_passages
 
-        found = open_passages(find_all_passages(ws, opt.passage_width_rs * unit, walls=walls), ws)
+        width = opt.passage_width_rs * unit  # stretches, open mouths, no duplicates (passage_shapes)
+        found = workspace_passages(open_passages(find_all_passages(ws, width, walls=walls), ws), ws, width)
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls

@@ -1,11 +1,16 @@
 """One-lane passages: detection and a direction token per passage.
 
 Two buffered Voronoi cells cannot pass each other where the free width
-(wall to wall) is below ``4 r_s``: the centres would need ``2 r_s`` across
-after each wall's ``r_s`` margin. In a door one robot wide, robots from both
+``w`` (wall to wall) is below ``4 r_s``: the centres would need ``2 r_s``
+across after each wall's ``r_s`` margin; they pass only slowly until the
+eroded width ``w - 2 r_s`` is twice that. The test below is on the eroded
+width: one lane while ``w - 2 r_s < width`` (``passage_width_rs r_s``,
+default ``4 r_s``, i.e. free widths below ``6 r_s``). In a door one robot wide, robots from both
 sides meet head-on in the middle and stay there (every cell is safe, none
 makes progress). This module serialises such passages, like a single-lane
-bridge with traffic lights on both ends.
+bridge with traffic lights on both ends. What the navigator calls a passage
+(a straight one-lane stretch with two open mouths, no duplicates) is
+decided from these gates by :mod:`bvcnav.navigation.passage_shapes`.
 
 Detection
 ---------

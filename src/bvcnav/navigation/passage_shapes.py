@@ -1,0 +1,319 @@
+"""The shape of a one-lane passage: its stretch, its mouths, and duplicates.
+
+:func:`bvcnav.navigation.passages.find_passages` finds *gates*: the closest
+points ``a, b`` of two obstacles (or an obstacle and a wall) whose free width
+``w = ||b - a||`` is one lane. This module decides what a robot would call the
+passage through such a gate, in a free space ``F = W \\ (O_1 u ... u O_K)``
+(a convex workspace ``W``, convex obstacles ``O_k``; a non-convex workspace
+polygon is its hull minus convex pocket pieces, :mod:`bvcnav.geometry.simple_polygon`).
+
+Notation
+--------
+``g``
+    the gate's midpoint; the *axis* is ``x(t) = g + t u`` (``u`` the
+    crossing direction, ``n`` along the gate).
+``c(t)``
+    the free *chord* across the axis: the length of the segment through
+    ``x(t)`` along ``n`` that stays in ``F`` (wall to wall).
+``L = 2 r_s + width``
+    the one-lane bound (``width`` is ``passage_width_rs r_s``, default
+    ``4 r_s``): a chord below ``L`` leaves an eroded width ``c - 2 r_s`` below
+    ``width``, the same test that accepts the gate.
+``d(x)``
+    the clearance of ``x``: its distance to the boundary of ``F``.
+
+Rules
+-----
+* **Stretch.** The passage is the interval ``[t_0, t_1]`` around ``t = 0``
+  on which ``x(t)`` is free and ``c(t) < L``; its centre is
+  ``x((t_0 + t_1) / 2)`` and its half length ``(t_1 - t_0) / 2``. Both ends
+  are found by bisection after a walk of ``L / 16`` steps. (For a straight
+  door between two wall blocks this is the blocks' overlap along ``u``; for a
+  V-shaped funnel it is the exit's own depth, not the V's.)
+* **Mouths.** Each end must lead somewhere free: beyond it the chord is
+  wider than one lane, and the axis stays free with room for a centre
+  (``d >= r_s``) for a further ``L`` (the exit point, ``exit r_s + step``
+  beyond the mouth, lies there). A stretch whose axis runs into a wall (a
+  dead end, or the bend of a one-lane corridor, whose straight axis meets the
+  outer wall) is no passage: there is no room beyond it for the other side
+  to wait, and its exit point would lie behind the wall.
+* **Duplicates.** A gate found twice (two convex pieces of one pocket, two
+  orientations of ``u``) gives two passages whose boxes
+  ``|(x - c).u| <= h, |(x - c).n| <= w / 2`` overlap: the longer one is kept,
+  with the union of the stretches when the two are parallel.
+
+Everything here is geometry of the static workspace, computed once per
+scenario; robots are untouched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .routing import _point_segment_distance
+
+__all__ = ["boundary_edges", "free_chords", "clearances", "shape_passages", "workspace_passages"]
+
+#: Walk step along the axis, as a fraction of the one-lane bound L.
+_STEPS_PER_BOUND = 16
+#: Bisection steps for each end of a stretch (L / 16 / 2**30: far below any tolerance).
+_BISECTIONS = 30
+#: Passages closer than this to parallel (|u . u'|) merge their stretches.
+_PARALLEL = float(np.cos(np.radians(15.0)))
+
+
+def boundary_edges(obstacles, walls) -> tuple[np.ndarray, np.ndarray]:
+    """Every boundary edge of ``F``: obstacle edges and wall edges.
+
+    Parameters
+    ----------
+    obstacles : sequence of (E_k, 2) convex polygons, m
+    walls : (V, 2) convex CCW polygon, m
+
+    Returns
+    -------
+    a, b : (E, 2) arrays, m
+        Edge end points.
+    """
+    polys = [np.asarray(p, dtype=float) for p in obstacles] + [np.asarray(walls, dtype=float)]
+    a = np.concatenate(polys)
+    b = np.concatenate([np.roll(p, -1, axis=0) for p in polys])
+    return a, b
+
+
+def _inside(points: np.ndarray, poly: np.ndarray, strict: bool) -> np.ndarray:
+    """(S,) bool: points inside the convex CCW polygon (``strict``: interior only)."""
+    e = np.roll(poly, -1, axis=0) - poly
+    w = points[:, None, :] - poly[None]
+    cr = e[None, :, 0] * w[..., 1] - e[None, :, 1] * w[..., 0]
+    tol = 1e-12 * (1.0 + np.hypot(e[:, 0], e[:, 1]))[None]
+    return (cr > tol).all(axis=1) if strict else (cr >= -tol).all(axis=1)
+
+
+def _free(points: np.ndarray, obstacles, walls: np.ndarray) -> np.ndarray:
+    """(S,) bool: points in the workspace and in no obstacle's interior."""
+    ok = _inside(points, walls, strict=False)
+    for o in obstacles:
+        ok &= ~_inside(points, o, strict=True)
+    return ok
+
+
+def free_chords(points, n, a, b, cap: float) -> np.ndarray:
+    """Length of the free chord through each point along ``n``, capped.
+
+    Parameters
+    ----------
+    points : (S, 2) array, m
+        Free points.
+    n : (2,) array
+        Unit chord direction.
+    a, b : (E, 2) arrays, m
+        Boundary edges (:func:`boundary_edges`).
+    cap : float, m
+        Each half of the chord (towards ``+n`` and ``-n``) is at most this.
+
+    Returns
+    -------
+    (S,) array, m
+        Distance to the first edge along ``+n`` plus along ``-n``.
+    """
+    x = np.asarray(points, dtype=float).reshape(-1, 2)
+    n = np.asarray(n, dtype=float)
+    e = b - a  # (E, 2)
+    den = n[0] * e[:, 1] - n[1] * e[:, 0]  # cross(n, e)
+    r = a[None] - x[:, None]  # (S, E, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (r[..., 0] * e[None, :, 1] - r[..., 1] * e[None, :, 0]) / den[None]  # along n
+        tau = (r[..., 0] * n[1] - r[..., 1] * n[0]) / den[None]  # along the edge
+    hit = (np.abs(den)[None] > 1e-300) & (tau >= 0.0) & (tau <= 1.0)
+    fwd = np.where(hit & (s >= 0.0), s, cap).min(axis=1, initial=cap)
+    bwd = np.where(hit & (s <= 0.0), -s, cap).min(axis=1, initial=cap)
+    return np.minimum(fwd, cap) + np.minimum(bwd, cap)
+
+
+def clearances(points, a, b) -> np.ndarray:
+    """(S,) distance from each point to the nearest boundary edge, m."""
+    x = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not len(a):
+        return np.full(len(x), np.inf)
+    return _point_segment_distance(x[:, None, :], a[None], b[None]).min(axis=1)
+
+
+class _Axis:
+    """Chord and freedom along one passage axis ``g + t u`` (edges near the axis only)."""
+
+    def __init__(self, g, u, n, obstacles, walls, a, b, bound):
+        self.g, self.u, self.n, self.bound = g, u, n, bound
+        self.obstacles, self.walls, self.a, self.b = obstacles, walls, a, b
+
+    def points(self, t: np.ndarray) -> np.ndarray:
+        return self.g[None] + np.asarray(t, dtype=float)[:, None] * self.u[None]
+
+    def narrow(self, t: np.ndarray, gate_width: float) -> tuple[np.ndarray, np.ndarray]:
+        """(narrow, free) at offsets ``t``: free and chord one lane (the gate's own width counts as one lane)."""
+        x = self.points(t)
+        free = _free(x, self.obstacles, self.walls)
+        c = free_chords(x, self.n, self.a, self.b, self.bound)
+        tol = 1e-9 * (1.0 + gate_width)
+        return free & ((c < self.bound) | (c <= gate_width + tol)), free
+
+
+def _stretch_end(axis: _Axis, sign: float, gate_width: float, max_t: float) -> tuple[float, bool]:
+    """Where the one-lane stretch ends on the ``sign`` side of the gate, and whether the axis is blocked there."""
+    ds = axis.bound / _STEPS_PER_BOUND
+    k = np.arange(1, 65, dtype=float)
+    last = 0.0
+    while last < max_t:
+        t = sign * (last + ds * k)
+        ok, free = axis.narrow(t, gate_width)
+        if ok.all():
+            last += ds * k[-1]
+            continue
+        i = int(np.argmin(ok))
+        lo, hi = (last + ds * i, last + ds * (i + 1))
+        blocked = not free[i]
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if axis.narrow(np.array([sign * mid]), gate_width)[0][0]:
+                lo = mid
+            else:
+                hi = mid
+        return lo, blocked
+    return max_t, True
+
+
+def _mouth_open(axis: _Axis, sign: float, end: float, margin: float) -> bool:
+    """Whether the axis beyond ``end`` stays free, with room for a centre (clearance ``>= margin``), for ``L``."""
+    ds = axis.bound / _STEPS_PER_BOUND
+    x = axis.points(sign * (end + ds * np.arange(1, _STEPS_PER_BOUND + 1)))
+    return bool((_free(x, axis.obstacles, axis.walls) & (clearances(x, axis.a, axis.b) >= margin)).all())
+
+
+def _near_edges(a, b, g, u, reach: float, cap: float):
+    """Edges within ``cap`` of the axis segment ``g +- reach u`` (bounding boxes)."""
+    ends = np.array([g - reach * u, g + reach * u])
+    lo, hi = ends.min(axis=0) - cap, ends.max(axis=0) + cap
+    elo, ehi = np.minimum(a, b), np.maximum(a, b)
+    keep = (ehi >= lo).all(axis=1) & (elo <= hi).all(axis=1)
+    return a[keep], b[keep]
+
+
+def _near_polygons(polys, g, u, reach: float, cap: float) -> list:
+    """Polygons within ``cap`` of the axis segment ``g +- reach u`` (bounding boxes)."""
+    ends = np.array([g - reach * u, g + reach * u])
+    lo, hi = ends.min(axis=0) - cap, ends.max(axis=0) + cap
+    return [o for o in polys if (o.max(axis=0) >= lo).all() and (o.min(axis=0) <= hi).all()]
+
+
+def _box_hits(p, q, tol: float) -> bool:
+    """Whether the gate of ``q`` (its segment ``a -> b``) meets the box of ``p``."""
+    s = np.linspace(0.0, 1.0, 9)[:, None]
+    pts = q.a[None] + s * (q.b - q.a)[None]
+    along = np.abs((pts - p.center) @ p.u) <= p.half_length + tol
+    across = np.abs((pts - p.center) @ p.n) <= 0.5 * p.width + tol
+    return bool((along & across).any())
+
+
+def _merge(passages, tol: float) -> list:
+    """Passages with no duplicate: the longest of each overlapping group, its stretch the union of parallel ones."""
+    from .passages import Passage, _gate
+
+    order = sorted(range(len(passages)), key=lambda i: (-passages[i].half_length, passages[i].width, i))
+    kept: dict[int, Passage] = {}  # index of the group's first passage -> the group's passage
+    for i in order:
+        q = passages[i]
+        dup = next((k for k, p in kept.items() if _box_hits(p, q, tol) or _box_hits(q, p, tol)), None)
+        if dup is None:
+            kept[i] = q
+            continue
+        p = kept[dup]
+        if abs(float(p.u @ q.u)) < _PARALLEL:
+            continue  # a cross gate inside a longer passage: not a passage of its own
+        s = float((q.center - p.center) @ p.u)
+        lo, hi = min(-p.half_length, s - q.half_length), max(p.half_length, s + q.half_length)
+        if lo < -p.half_length or hi > p.half_length:
+            kept[dup] = _gate(p.center + 0.5 * (lo + hi) * p.u, p.u, min(p.width, q.width), 0.5 * (hi - lo))
+    return [kept[i] for i in sorted(kept)]
+
+
+def shape_passages(passages, obstacles, walls, margin: float, width: float) -> list:
+    """The one-lane passages through the gates ``passages``: stretches, open mouths, no duplicates.
+
+    Parameters
+    ----------
+    passages : list of Passage
+        Gates from :func:`bvcnav.navigation.passages.find_passages`, their
+        ``center`` and ``half_length`` the overlap of the two obstacles along ``u``.
+    obstacles : sequence of (E_k, 2) convex CCW polygons, m
+    walls : (V, 2) convex CCW polygon, m
+        The workspace (or a box around everything in the open plane).
+    margin : float, m
+        ``r_s`` (the erosion of the free space).
+    width : float, m
+        One-lane eroded width (``passage_width_rs r_s``); ``L = 2 margin + width``.
+
+    Returns
+    -------
+    list of Passage
+        The passages whose both mouths are open (module docstring), each
+        centred on its stretch; a passage whose stretch is its overlap (a
+        straight door) is returned as given.
+    """
+    from .passages import Passage
+
+    passages = list(passages)
+    if not passages:
+        return passages
+    obstacles = [np.asarray(o, dtype=float) for o in obstacles]
+    walls = np.asarray(walls, dtype=float)
+    bound = 2.0 * margin + width
+    a_all, b_all = boundary_edges(obstacles, walls)
+    max_t = float(np.hypot(*(walls.max(axis=0) - walls.min(axis=0))))
+    out = []
+    for p in passages:
+        g = 0.5 * (p.a + p.b)
+        a, b = _near_edges(a_all, b_all, g, p.u, max_t, bound)
+        axis = _Axis(g, p.u, p.n, _near_polygons(obstacles, g, p.u, max_t, bound), walls, a, b, bound)
+        ends = []
+        for sign in (-1.0, 1.0):
+            end, blocked = _stretch_end(axis, sign, p.width, max_t)
+            if blocked or not _mouth_open(axis, sign, end, margin):
+                break
+            ends.append(end)
+        if len(ends) < 2:
+            continue  # a dead end on one side
+        t0, t1 = -ends[0], ends[1]
+        s = float((p.center - g) @ p.u)
+        o0, o1 = s - p.half_length, s + p.half_length  # the overlap the gate was found with
+        snap = 1e-6 * bound
+        if abs(t0 - o0) <= snap and abs(t1 - o1) <= snap:
+            out.append(p)
+            continue
+        q = Passage(p.a, p.b, 0.5 * (t1 - t0))
+        q.center = g + 0.5 * (t0 + t1) * p.u
+        out.append(q)
+    return _merge(out, 1e-9 * (1.0 + bound))
+
+
+def workspace_passages(passages, ws, width: float) -> list:
+    """:func:`shape_passages` in a workspace bounded by one convex region (else ``passages`` as given).
+
+    Parameters
+    ----------
+    passages : list of Passage
+        Open gates (:func:`bvcnav.navigation.passage_gates.open_passages`).
+    ws : Workspace
+        Its one region (a convex workspace, the hull of a non-convex one, or
+        the open plane's box) and its obstacles bound the free space; in a
+        union of several regions the region edges are walls too, and the
+        gates are kept as found.
+    width : float, m
+        One-lane eroded width.
+
+    Returns
+    -------
+    list of Passage
+    """
+    if ws is None or ws.n_regions != 1:
+        return list(passages)
+    return shape_passages(passages, ws.obstacles, ws.regions[0], ws.margin, width)
