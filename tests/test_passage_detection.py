@@ -176,7 +176,7 @@ def test_a_gate_found_twice_is_one_passage():
     found = find_passages(pieces, RS, WIDTH, walls=ws_poly)
     assert len(found) == 2
     (p,) = shape_passages(found, pieces, ws_poly, RS, WIDTH)
-    assert p.half_length == pytest.approx(0.5) and p.center[0] == pytest.approx(0.0, abs=1e-9)
+    assert p.half_length == pytest.approx(0.5, abs=1e-6) and p.center[0] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_the_zigzag_one_way_file_arrives():

@@ -27,7 +27,7 @@ Rules
 * **Stretch.** The passage is the interval ``[t_0, t_1]`` around ``t = 0``
   on which ``x(t)`` is free and ``c(t) < L``; its centre is
   ``x((t_0 + t_1) / 2)`` and its half length ``(t_1 - t_0) / 2``. Both ends
-  are found by bisection after a walk of ``L / 16`` steps. (For a straight
+  are found by a walk of ``L / 8`` steps, refined on finer grids. (For a straight
   door between two wall blocks this is the blocks' overlap along ``u``; for a
   V-shaped funnel it is the exit's own depth, not the V's.)
 * **Mouths.** Each end must lead somewhere free: beyond it the chord is
@@ -48,6 +48,8 @@ scenario; robots are untouched.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from .routing import _point_segment_distance
@@ -55,9 +57,9 @@ from .routing import _point_segment_distance
 __all__ = ["boundary_edges", "free_chords", "clearances", "shape_passages", "workspace_passages"]
 
 #: Walk step along the axis, as a fraction of the one-lane bound L.
-_STEPS_PER_BOUND = 16
-#: Bisection steps for each end of a stretch (L / 16 / 2**30: far below any tolerance).
-_BISECTIONS = 30
+_STEPS_PER_BOUND = 8
+#: Grid refinements of each end of a stretch (L / 8 / 64**3: below the 1e-6 L that snaps an end to the overlap).
+_REFINES = 3
 #: Passages closer than this to parallel (|u . u'|) merge their stretches.
 _PARALLEL = float(np.cos(np.radians(15.0)))
 
@@ -79,23 +81,6 @@ def boundary_edges(obstacles, walls) -> tuple[np.ndarray, np.ndarray]:
     a = np.concatenate(polys)
     b = np.concatenate([np.roll(p, -1, axis=0) for p in polys])
     return a, b
-
-
-def _inside(points: np.ndarray, poly: np.ndarray, strict: bool) -> np.ndarray:
-    """(S,) bool: points inside the convex CCW polygon (``strict``: interior only)."""
-    e = np.roll(poly, -1, axis=0) - poly
-    w = points[:, None, :] - poly[None]
-    cr = e[None, :, 0] * w[..., 1] - e[None, :, 1] * w[..., 0]
-    tol = 1e-12 * (1.0 + np.hypot(e[:, 0], e[:, 1]))[None]
-    return (cr > tol).all(axis=1) if strict else (cr >= -tol).all(axis=1)
-
-
-def _free(points: np.ndarray, obstacles, walls: np.ndarray) -> np.ndarray:
-    """(S,) bool: points in the workspace and in no obstacle's interior."""
-    ok = _inside(points, walls, strict=False)
-    for o in obstacles:
-        ok &= ~_inside(points, o, strict=True)
-    return ok
 
 
 def free_chords(points, n, a, b, cap: float) -> np.ndarray:
@@ -131,6 +116,18 @@ def free_chords(points, n, a, b, cap: float) -> np.ndarray:
     return np.minimum(fwd, cap) + np.minimum(bwd, cap)
 
 
+def _ray(x, d, a, b, cap: float) -> float:
+    """Distance from ``x (2,)`` along unit ``d`` to the first edge ``a -> b (E, 2)``, at most ``cap``, m."""
+    e = b - a
+    den = d[0] * e[:, 1] - d[1] * e[:, 0]
+    r = a - x[None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (r[:, 0] * e[:, 1] - r[:, 1] * e[:, 0]) / den
+        tau = (r[:, 0] * d[1] - r[:, 1] * d[0]) / den
+    ok = (np.abs(den) > 1e-300) & (tau >= 0.0) & (tau <= 1.0) & (s >= 0.0)
+    return float(np.min(s[ok], initial=cap))
+
+
 def clearances(points, a, b) -> np.ndarray:
     """(S,) distance from each point to the nearest boundary edge, m."""
     x = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -139,45 +136,86 @@ def clearances(points, a, b) -> np.ndarray:
     return _point_segment_distance(x[:, None, :], a[None], b[None]).min(axis=1)
 
 
+class _Space:
+    """The free space ``F``: boundary edges and obstacle half-planes, queried near the points asked about."""
+
+    def __init__(self, obstacles, walls, bound: float):
+        from ..geometry.convex import pad_halfplanes
+        from ..geometry.polygon import polygon_halfplanes
+
+        self.bound = float(bound)
+        self.a, self.b = boundary_edges(obstacles, walls)
+        self.elo, self.ehi = np.minimum(self.a, self.b), np.maximum(self.a, self.b)
+        self.wA, self.wb = polygon_halfplanes(np.asarray(walls, dtype=float))
+        self.oA: np.ndarray = np.zeros((0, 1, 2))
+        self.ob: np.ndarray = np.zeros((0, 1))
+        if len(obstacles):
+            self.oA, self.ob = pad_halfplanes(obstacles)
+        self.olo = np.array([o.min(axis=0) for o in obstacles]).reshape(-1, 2)
+        self.ohi = np.array([o.max(axis=0) for o in obstacles]).reshape(-1, 2)
+        self.tol = 1e-12 * (1.0 + float(np.abs(walls).max()))
+
+    def _near(self, x: np.ndarray, reach: float):
+        (x0, y0), (x1, y1) = x.min(axis=0) - reach, x.max(axis=0) + reach
+        e = (self.ehi[:, 0] >= x0) & (self.ehi[:, 1] >= y0) & (self.elo[:, 0] <= x1) & (self.elo[:, 1] <= y1)
+        o = (self.ohi[:, 0] >= x0) & (self.ohi[:, 1] >= y0) & (self.olo[:, 0] <= x1) & (self.olo[:, 1] <= y1)
+        return e, o
+
+    def query(self, x: np.ndarray, n: np.ndarray, clearance: bool = False):
+        """(free, chord, clearance) at points ``x (S, 2)``: chords along ``n`` capped at ``L`` per side,
+        clearances (if asked, else None) capped at ``L``."""
+        e, o = self._near(x, self.bound)
+        free = (x @ self.wA.T - self.wb[None] <= self.tol).all(axis=1)
+        if o.any():
+            s = np.einsum("kej,nj->nke", self.oA[o], x) - self.ob[o][None]
+            free &= ~(s < -self.tol).all(axis=2).any(axis=1)
+        a, b = self.a[e], self.b[e]
+        chord = free_chords(x, n, a, b, self.bound)
+        clear = np.minimum(clearances(x, a, b), self.bound) if clearance else None
+        return free, chord, clear
+
+
 class _Axis:
-    """Chord and freedom along one passage axis ``g + t u`` (edges near the axis only)."""
+    """The axis ``g + t u`` of one gate in the free space."""
 
-    def __init__(self, g, u, n, obstacles, walls, a, b, bound):
-        self.g, self.u, self.n, self.bound = g, u, n, bound
-        self.obstacles, self.walls, self.a, self.b = obstacles, walls, a, b
+    def __init__(self, space: _Space, g, u, n, gate_width: float, max_t: float):
+        self.space, self.g, self.u, self.n = space, g, u, n
+        self.bound = space.bound
+        self.gate_width = float(gate_width)
+        # the first boundary the axis meets on each side: beyond it the axis is blocked, however thin the wall
+        self.wall = {sign: _ray(g, sign * u, space.a, space.b, max_t) for sign in (-1.0, 1.0)}
 
-    def points(self, t: np.ndarray) -> np.ndarray:
+    def points(self, t) -> np.ndarray:
         return self.g[None] + np.asarray(t, dtype=float)[:, None] * self.u[None]
 
-    def narrow(self, t: np.ndarray, gate_width: float) -> tuple[np.ndarray, np.ndarray]:
+    def narrow(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(narrow, free) at offsets ``t``: free and chord one lane (the gate's own width counts as one lane)."""
-        x = self.points(t)
-        free = _free(x, self.obstacles, self.walls)
-        c = free_chords(x, self.n, self.a, self.b, self.bound)
-        tol = 1e-9 * (1.0 + gate_width)
-        return free & ((c < self.bound) | (c <= gate_width + tol)), free
+        t = np.asarray(t, dtype=float)
+        free, c, _ = self.space.query(self.points(t), self.n)
+        free &= np.where(t < 0, -t < self.wall[-1.0], t < self.wall[1.0])
+        tol = 1e-9 * (1.0 + self.gate_width)
+        return free & ((c < self.bound) | (c <= self.gate_width + tol)), free
 
 
-def _stretch_end(axis: _Axis, sign: float, gate_width: float, max_t: float) -> tuple[float, bool]:
+def _stretch_end(axis: _Axis, sign: float, max_t: float) -> tuple[float, bool]:
     """Where the one-lane stretch ends on the ``sign`` side of the gate, and whether the axis is blocked there."""
     ds = axis.bound / _STEPS_PER_BOUND
-    k = np.arange(1, 65, dtype=float)
+    k = np.arange(1, 33, dtype=float)
     last = 0.0
     while last < max_t:
         t = sign * (last + ds * k)
-        ok, free = axis.narrow(t, gate_width)
+        ok, free = axis.narrow(t)
         if ok.all():
             last += ds * k[-1]
             continue
         i = int(np.argmin(ok))
-        lo, hi = (last + ds * i, last + ds * (i + 1))
+        lo, h = last + ds * i, ds
         blocked = not free[i]
-        for _ in range(_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            if axis.narrow(np.array([sign * mid]), gate_width)[0][0]:
-                lo = mid
-            else:
-                hi = mid
+        for _ in range(_REFINES):  # the end lies in (lo, lo + h): a grid of 64 in it, three times
+            f = np.arange(1, 65, dtype=float) / 64.0
+            ok = axis.narrow(sign * (lo + h * f))[0]
+            j = int(np.argmin(ok)) if not ok.all() else 63
+            lo, h = lo + h * j / 64.0, h / 64.0
         return lo, blocked
     return max_t, True
 
@@ -185,24 +223,10 @@ def _stretch_end(axis: _Axis, sign: float, gate_width: float, max_t: float) -> t
 def _mouth_open(axis: _Axis, sign: float, end: float, margin: float) -> bool:
     """Whether the axis beyond ``end`` stays free, with room for a centre (clearance ``>= margin``), for ``L``."""
     ds = axis.bound / _STEPS_PER_BOUND
-    x = axis.points(sign * (end + ds * np.arange(1, _STEPS_PER_BOUND + 1)))
-    return bool((_free(x, axis.obstacles, axis.walls) & (clearances(x, axis.a, axis.b) >= margin)).all())
-
-
-def _near_edges(a, b, g, u, reach: float, cap: float):
-    """Edges within ``cap`` of the axis segment ``g +- reach u`` (bounding boxes)."""
-    ends = np.array([g - reach * u, g + reach * u])
-    lo, hi = ends.min(axis=0) - cap, ends.max(axis=0) + cap
-    elo, ehi = np.minimum(a, b), np.maximum(a, b)
-    keep = (ehi >= lo).all(axis=1) & (elo <= hi).all(axis=1)
-    return a[keep], b[keep]
-
-
-def _near_polygons(polys, g, u, reach: float, cap: float) -> list:
-    """Polygons within ``cap`` of the axis segment ``g +- reach u`` (bounding boxes)."""
-    ends = np.array([g - reach * u, g + reach * u])
-    lo, hi = ends.min(axis=0) - cap, ends.max(axis=0) + cap
-    return [o for o in polys if (o.max(axis=0) >= lo).all() and (o.min(axis=0) <= hi).all()]
+    t = end + ds * np.arange(1, _STEPS_PER_BOUND + 1)
+    free, _, clear = axis.space.query(axis.points(sign * t), axis.n, clearance=True)
+    # samples L / 8 apart, each with a free disc of radius r_s > L / 16 around it: the axis between them is free
+    return bool((free & (clear >= margin)).all() and t[-1] < axis.wall[sign])
 
 
 def _box_hits(p, q, tol: float) -> bool:
@@ -267,22 +291,28 @@ def shape_passages(passages, obstacles, walls, margin: float, width: float) -> l
     obstacles = [np.asarray(o, dtype=float) for o in obstacles]
     walls = np.asarray(walls, dtype=float)
     bound = 2.0 * margin + width
-    a_all, b_all = boundary_edges(obstacles, walls)
+    space = _Space(obstacles, walls, bound)
     max_t = float(np.hypot(*(walls.max(axis=0) - walls.min(axis=0))))
     out = []
+    seen = np.zeros((0, 6))  # every stretch measured: centre (2), u (2), half length, half width
     for p in passages:
         g = 0.5 * (p.a + p.b)
-        a, b = _near_edges(a_all, b_all, g, p.u, max_t, bound)
-        axis = _Axis(g, p.u, p.n, _near_polygons(obstacles, g, p.u, max_t, bound), walls, a, b, bound)
-        ends = []
+        c, u, h, r = seen[:, :2], seen[:, 2:4], seen[:, 4], seen[:, 5]
+        d = g[None] - c
+        along, across = np.einsum("ij,ij->i", d, u), d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0]
+        if ((np.abs(u @ p.u) >= _PARALLEL) & (np.abs(along) <= h) & (np.abs(across) <= r)).any():
+            continue  # on the axis of a stretch already measured: the same passage, or the same dead end
+        axis = _Axis(space, g, p.u, p.n, p.width, max_t)
+        ends, open_ = [], True
         for sign in (-1.0, 1.0):
-            end, blocked = _stretch_end(axis, sign, p.width, max_t)
-            if blocked or not _mouth_open(axis, sign, end, margin):
-                break
+            end, blocked = _stretch_end(axis, sign, max_t)
             ends.append(end)
-        if len(ends) < 2:
-            continue  # a dead end on one side
+            open_ = open_ and not blocked and _mouth_open(axis, sign, end, margin)
         t0, t1 = -ends[0], ends[1]
+        row = np.r_[g + 0.5 * (t0 + t1) * p.u, p.u, 0.5 * (t1 - t0), 0.5 * p.width]
+        seen = np.vstack([seen, row])
+        if not open_:
+            continue  # a dead end on one side
         s = float((p.center - g) @ p.u)
         o0, o1 = s - p.half_length, s + p.half_length  # the overlap the gate was found with
         snap = 1e-6 * bound
@@ -314,6 +344,16 @@ def workspace_passages(passages, ws, width: float) -> list:
     -------
     list of Passage
     """
-    if ws is None or ws.n_regions != 1:
-        return list(passages)
-    return shape_passages(passages, ws.obstacles, ws.regions[0], ws.margin, width)
+    passages = list(passages)
+    if ws is None or ws.n_regions != 1 or not passages:
+        return passages
+    # one measurement per workspace and set of gates (every controller's navigator of a scenario asks)
+    key = (float(width), np.array([np.r_[p.a, p.b, p.center, p.half_length] for p in passages]).tobytes())
+    cache = _SHAPED.setdefault(ws, {})
+    if key not in cache:
+        cache[key] = shape_passages(passages, ws.obstacles, ws.regions[0], ws.margin, width)
+    return list(cache[key])
+
+
+#: The shaped passages of each workspace (immutable, so shared by every navigator of a scenario).
+_SHAPED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
