@@ -1003,7 +1003,13 @@ class Navigator:
         from .passage_shapes import workspace_passages
 
         width = opt.passage_width_rs * unit  # stretches, open mouths, no duplicates (passage_shapes)
-        found = workspace_passages(open_passages(find_all_passages(ws, width, walls=walls), ws), ws, width)
+        # a non-convex workspace polygon (hull minus pockets): its dead-end caps and bends are no passages
+        user = getattr(scenario, "_user_geometry", None) or {}
+        room, hull = user.get("workspace"), scenario.workspace
+        pockets = room is not None and hull is not None and len(room) != len(hull)
+        found = workspace_passages(
+            open_passages(find_all_passages(ws, width, walls=walls), ws), ws, width, dead_ends=pockets
+        )
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls

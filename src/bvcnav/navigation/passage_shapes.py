@@ -32,8 +32,8 @@ Rules
   V-shaped funnel it is the exit's own depth, not the V's.)
 * **Mouths.** Each end must lead somewhere free: beyond it the chord is
   wider than one lane, and the axis stays free with room for a centre
-  (``d >= r_s``) for a further ``L`` (the exit point, ``exit r_s + step``
-  beyond the mouth, lies there). A stretch whose axis runs into a wall (a
+  (``d >= r_s``) as far as the exit point, ``exit r_s + step`` beyond the
+  mouth, where the passage rule releases a robot. A stretch whose axis runs into a wall (a
   dead end, or the bend of a one-lane corridor, whose straight axis meets the
   outer wall) is no passage: there is no room beyond it for the other side
   to wait, and its exit point would lie behind the wall.
@@ -220,10 +220,10 @@ def _stretch_end(axis: _Axis, sign: float, max_t: float) -> tuple[float, bool]:
     return max_t, True
 
 
-def _mouth_open(axis: _Axis, sign: float, end: float, margin: float) -> bool:
-    """Whether the axis beyond ``end`` stays free, with room for a centre (clearance ``>= margin``), for ``L``."""
+def _mouth_open(axis: _Axis, sign: float, end: float, margin: float, reach: float) -> bool:
+    """Whether the axis beyond ``end`` stays free, with room for a centre (clearance ``>= margin``), for ``reach``."""
     ds = axis.bound / _STEPS_PER_BOUND
-    t = end + ds * np.arange(1, _STEPS_PER_BOUND + 1)
+    t = end + ds * np.arange(1, int(np.ceil(reach / ds)) + 1)
     free, _, clear = axis.space.query(axis.points(sign * t), axis.n, clearance=True)
     # samples L / 8 apart, each with a free disc of radius r_s > L / 16 around it: the axis between them is free
     return bool((free & (clear >= margin)).all() and t[-1] < axis.wall[sign])
@@ -260,7 +260,9 @@ def _merge(passages, tol: float) -> list:
     return [kept[i] for i in sorted(kept)]
 
 
-def shape_passages(passages, obstacles, walls, margin: float, width: float) -> list:
+def shape_passages(
+    passages, obstacles, walls, margin: float, width: float, reach: float | None = None, dead_ends: bool = True
+) -> list:
     """The one-lane passages through the gates ``passages``: stretches, open mouths, no duplicates.
 
     Parameters
@@ -275,6 +277,14 @@ def shape_passages(passages, obstacles, walls, margin: float, width: float) -> l
         ``r_s`` (the erosion of the free space).
     width : float, m
         One-lane eroded width (``passage_width_rs r_s``); ``L = 2 margin + width``.
+    reach : float, m, optional
+        How far beyond each mouth the axis must stay free: where the passage
+        rule releases a robot (``exit r_s + step``). None: ``L``.
+    dead_ends : bool
+        Drop passages with a closed mouth and merge duplicates (the module
+        docstring). False: only shorten each passage to the part of its
+        obstacles' overlap where the chord stays one lane (never drop, never
+        lengthen).
 
     Returns
     -------
@@ -291,6 +301,7 @@ def shape_passages(passages, obstacles, walls, margin: float, width: float) -> l
     obstacles = [np.asarray(o, dtype=float) for o in obstacles]
     walls = np.asarray(walls, dtype=float)
     bound = 2.0 * margin + width
+    reach = bound if reach is None else float(reach)
     space = _Space(obstacles, walls, bound)
     max_t = float(np.hypot(*(walls.max(axis=0) - walls.min(axis=0))))
     out = []
@@ -300,21 +311,26 @@ def shape_passages(passages, obstacles, walls, margin: float, width: float) -> l
         c, u, h, r = seen[:, :2], seen[:, 2:4], seen[:, 4], seen[:, 5]
         d = g[None] - c
         along, across = np.einsum("ij,ij->i", d, u), d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0]
-        if ((np.abs(u @ p.u) >= _PARALLEL) & (np.abs(along) <= h) & (np.abs(across) <= r)).any():
+        if dead_ends and ((np.abs(u @ p.u) >= _PARALLEL) & (np.abs(along) <= h) & (np.abs(across) <= r)).any():
             continue  # on the axis of a stretch already measured: the same passage, or the same dead end
         axis = _Axis(space, g, p.u, p.n, p.width, max_t)
         ends, open_ = [], True
         for sign in (-1.0, 1.0):
             end, blocked = _stretch_end(axis, sign, max_t)
             ends.append(end)
-            open_ = open_ and not blocked and _mouth_open(axis, sign, end, margin)
+            open_ = open_ and not blocked and (not dead_ends or _mouth_open(axis, sign, end, margin, reach))
         t0, t1 = -ends[0], ends[1]
+        s = float((p.center - g) @ p.u)
+        o0, o1 = s - p.half_length, s + p.half_length  # the overlap the gate was found with
+        if not dead_ends:  # shorten only: the overlap where the chord stays one lane
+            t0, t1 = max(t0, o0), min(t1, o1)
+            open_ = t1 >= t0
         row = np.r_[g + 0.5 * (t0 + t1) * p.u, p.u, 0.5 * (t1 - t0), 0.5 * p.width]
         seen = np.vstack([seen, row])
         if not open_:
+            if not dead_ends:
+                out.append(p)  # the gate's own width is one lane, whatever the chord beside it
             continue  # a dead end on one side
-        s = float((p.center - g) @ p.u)
-        o0, o1 = s - p.half_length, s + p.half_length  # the overlap the gate was found with
         snap = 1e-6 * bound
         if abs(t0 - o0) <= snap and abs(t1 - o1) <= snap:
             out.append(p)
@@ -322,10 +338,10 @@ def shape_passages(passages, obstacles, walls, margin: float, width: float) -> l
         q = Passage(p.a, p.b, 0.5 * (t1 - t0))
         q.center = g + 0.5 * (t0 + t1) * p.u
         out.append(q)
-    return _merge(out, 1e-9 * (1.0 + bound))
+    return _merge(out, 1e-9 * (1.0 + bound)) if dead_ends else out
 
 
-def workspace_passages(passages, ws, width: float) -> list:
+def workspace_passages(passages, ws, width: float, reach: float | None = None, dead_ends: bool = True) -> list:
     """:func:`shape_passages` in a workspace bounded by one convex region (else ``passages`` as given).
 
     Parameters
@@ -339,6 +355,9 @@ def workspace_passages(passages, ws, width: float) -> list:
         gates are kept as found.
     width : float, m
         One-lane eroded width.
+    reach : float, m, optional
+    dead_ends : bool
+        See :func:`shape_passages`.
 
     Returns
     -------
@@ -348,10 +367,11 @@ def workspace_passages(passages, ws, width: float) -> list:
     if ws is None or ws.n_regions != 1 or not passages:
         return passages
     # one measurement per workspace and set of gates (every controller's navigator of a scenario asks)
-    key = (float(width), np.array([np.r_[p.a, p.b, p.center, p.half_length] for p in passages]).tobytes())
+    gates = np.array([np.r_[p.a, p.b, p.center, p.half_length] for p in passages])
+    key = (float(width), reach, bool(dead_ends), gates.tobytes())
     cache = _SHAPED.setdefault(ws, {})
     if key not in cache:
-        cache[key] = shape_passages(passages, ws.obstacles, ws.regions[0], ws.margin, width)
+        cache[key] = shape_passages(passages, ws.obstacles, ws.regions[0], ws.margin, width, reach, dead_ends)
     return list(cache[key])
 
 
