@@ -179,9 +179,10 @@ def test_a_gate_found_twice_is_one_passage():
     assert p.half_length == pytest.approx(0.5, abs=1e-6) and p.center[0] == pytest.approx(0.0, abs=1e-6)
 
 
-def test_the_zigzag_one_way_file_arrives():
+@pytest.mark.parametrize("controller", ["geometric", "mpc"])
+def test_the_zigzag_one_way_file_arrives(controller):
     """Six robots in single file through a bent one-lane corridor (was 0/6: passages at the dead-end caps)."""
-    m = simulate(_zigzag(6, 4.0, 2, 20.0), "geometric", max_steps=600).metrics
+    m = simulate(_zigzag(6, 4.0, 2, 20.0), controller, max_steps=600).metrics
     assert m["success"] and m["collisions"] == 0 and m["workspace_violations"] == 0
 
 
