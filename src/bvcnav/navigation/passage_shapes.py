@@ -30,10 +30,11 @@ Rules
   are found by a walk of ``L / 8`` steps, refined on finer grids. (For a straight
   door between two wall blocks this is the blocks' overlap along ``u``; for a
   V-shaped funnel it is the exit's own depth, not the V's.)
-* **Mouths.** Each end must lead somewhere free: beyond it the chord is
-  wider than one lane, and the axis stays free with room for a centre
-  (``d >= r_s``) as far as the exit point, ``exit r_s + step`` beyond the
-  mouth, where the passage rule releases a robot. A stretch whose axis runs into a wall (a
+* **Mouths.** Each end must lead somewhere free: the stretch ends where
+  the chord widens (not where the axis meets a wall), and beyond it the axis
+  stays free with room for a centre (``d >= r_s``) for a further ``L``
+  (beyond the exit point, ``exit r_s + step`` past the mouth, where the
+  passage rule releases a robot). A stretch whose axis runs into a wall (a
   dead end, or the bend of a one-lane corridor, whose straight axis meets the
   outer wall) is no passage: there is no room beyond it for the other side
   to wait, and its exit point would lie behind the wall.
@@ -41,6 +42,12 @@ Rules
   orientations of ``u``) gives two passages whose boxes
   ``|(x - c).u| <= h, |(x - c).n| <= w / 2`` overlap: the longer one is kept,
   with the union of the stretches when the two are parallel.
+
+The navigator applies mouths and duplicates in a non-convex workspace polygon,
+where every pocket piece gives gates and most of them are caps and bends
+(``dead_ends=True``). Elsewhere it only shortens each passage to the part of
+its obstacles' overlap where the chord stays one lane: a gate that opens into
+a one-lane cross aisle (a warehouse) is a working passage there.
 
 Everything here is geometry of the static workspace, computed once per
 scenario; robots are untouched.
