@@ -321,14 +321,15 @@ def shape_passages(
         if dead_ends and ((np.abs(u @ p.u) >= _PARALLEL) & (np.abs(along) <= h) & (np.abs(across) <= r)).any():
             continue  # on the axis of a stretch already measured: the same passage, or the same dead end
         axis = _Axis(space, g, p.u, p.n, p.width, max_t)
+        s = float((p.center - g) @ p.u)
+        o0, o1 = s - p.half_length, s + p.half_length  # the overlap the gate was found with
         ends, open_ = [], True
-        for sign in (-1.0, 1.0):
-            end, blocked = _stretch_end(axis, sign, max_t)
+        for sign, o in ((-1.0, -o0), (1.0, o1)):
+            # shortening only: nothing beyond the overlap's end matters
+            end, blocked = _stretch_end(axis, sign, max_t if dead_ends else max(o, 0.0) + bound)
             ends.append(end)
             open_ = open_ and not blocked and (not dead_ends or _mouth_open(axis, sign, end, margin, reach))
         t0, t1 = -ends[0], ends[1]
-        s = float((p.center - g) @ p.u)
-        o0, o1 = s - p.half_length, s + p.half_length  # the overlap the gate was found with
         if not dead_ends:  # shorten only: the overlap where the chord stays one lane
             t0, t1 = max(t0, o0), min(t1, o1)
             open_ = t1 >= t0
