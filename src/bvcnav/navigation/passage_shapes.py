@@ -45,9 +45,11 @@ Rules
 
 The navigator applies mouths and duplicates in a non-convex workspace polygon,
 where every pocket piece gives gates and most of them are caps and bends
-(``dead_ends=True``). Elsewhere it only shortens each passage to the part of
-its obstacles' overlap where the chord stays one lane: a gate that opens into
-a one-lane cross aisle (a warehouse) is a working passage there.
+(``dead_ends=True``). Elsewhere it only shortens each passage deeper than
+``L`` (half length) to the part of its obstacles' overlap where the chord stays
+one lane (a funnel): a gate that opens into a one-lane cross aisle (a
+warehouse) is a working passage there, and shallow gates between grid-map
+blocks are left exactly as found.
 
 Everything here is geometry of the static workspace, computed once per
 scenario; robots are untouched.
@@ -289,9 +291,9 @@ def shape_passages(
         rule releases a robot (``exit r_s + step``). None: ``L``.
     dead_ends : bool
         Drop passages with a closed mouth and merge duplicates (the module
-        docstring). False: only shorten each passage to the part of its
-        obstacles' overlap where the chord stays one lane (never drop, never
-        lengthen).
+        docstring). False: only shorten each passage deeper than ``L``
+        (``half_length > L``) to the part of its obstacles' overlap where the
+        chord stays one lane (never drop, never lengthen).
 
     Returns
     -------
@@ -314,6 +316,9 @@ def shape_passages(
     out = []
     seen = np.zeros((0, 6))  # every stretch measured: centre (2), u (2), half length, half width
     for p in passages:
+        if not dead_ends and p.half_length <= bound:
+            out.append(p)  # shortening only, and only deeper than L (a V), the depth one-at-a-time admission pays for
+            continue
         g = 0.5 * (p.a + p.b)
         c, u, h, r = seen[:, :2], seen[:, 2:4], seen[:, 4], seen[:, 5]
         d = g[None] - c
