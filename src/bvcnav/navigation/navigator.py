@@ -1002,7 +1002,7 @@ class Navigator:
         from .passage_gates import open_passages
         from .passage_shapes import workspace_passages
 
-        width = opt.passage_width_rs * unit  # stretches, open mouths, no duplicates (passage_shapes)
+        width = opt.passage_width_rs * unit  # one-lane stretches of the gates (passage_shapes)
         # a non-convex workspace polygon (hull minus pockets): its dead-end caps and bends are no passages
         user = getattr(scenario, "_user_geometry", None) or {}
         room, hull = user.get("workspace"), scenario.workspace
