@@ -1044,8 +1044,16 @@ class Navigator:
         step = float(self._step_lengths.min(initial=scenario.max_speed * scenario.dt))
         unit = rs if rs > 0 else step
         from .passage_gates import open_passages
+        from .passage_shapes import workspace_passages
 
-        found = open_passages(find_all_passages(ws, opt.passage_width_rs * unit, walls=walls), ws)
+        width = opt.passage_width_rs * unit  # one-lane stretches of the gates (passage_shapes)
+        # a non-convex workspace polygon (hull minus pockets): its dead-end caps and bends are no passages
+        user = getattr(scenario, "_user_geometry", None) or {}
+        room, hull = user.get("workspace"), scenario.workspace
+        pockets = room is not None and hull is not None and len(room) != len(hull)
+        found = workspace_passages(
+            open_passages(find_all_passages(ws, width, walls=walls), ws), ws, width, dead_ends=pockets
+        )
         if not found:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
