@@ -66,8 +66,12 @@ def test_queue_slots_are_a_file_along_the_approach_clear_of_the_exit_strip():
         lateral = (slots - p.center) @ (-d * p.n)  # to the right of the approaching robot
         first = np.isclose(lateral, p.width / 2 + opt.passage_queue_side_rs * RS)
         assert first[:3].all()  # the head of the queue starts the first file
-        # the first slot leaves a lane along the wall face (navigation.passage_queue.LANE_RS)
-        np.testing.assert_allclose(along[first][0], max(opt.passage_park_rs * RS, LANE_RS * RS + step))
+        # the first slot passage_park_rs behind the mouth; with passage_queue_sight a lane along the wall
+        # face (navigation.passage_queue.LANE_RS)
+        back = opt.passage_park_rs * RS
+        if opt.passage_queue_sight:
+            back = max(back, LANE_RS * RS + step)
+        np.testing.assert_allclose(along[first][0], back)
         np.testing.assert_allclose(np.diff(along[first]), 2 * RS + opt.passage_queue_gap_steps * step)
         assert (np.abs(lateral) >= p.width / 2 + RS - 1e-9).all()  # clear of the exit strip
         stage = rule._stage[0, (1 - d) // 2]

@@ -26,6 +26,7 @@ RS = 0.2
 ROOM = 6.0
 #: Steps for the 30-robot rooms to empty (measured 181 regions / 235 open plane, geometric), with margin.
 EVAC_STEPS = 300
+SIGHT = {"passage_queue_sight": True}  # the layout under test (off by default)
 CONTROLLERS = [c for c in ("geometric", "mpc", "ilqr") if c in bvcnav.available_controllers()]
 
 
@@ -83,7 +84,7 @@ def _segment_clearance(a, b, pts):
 
 @pytest.mark.parametrize("build", [_evac_regions, _evac_open])
 def test_every_slot_is_reachable_on_the_approach_side_and_leaves_the_head_its_way(build):
-    sim = bvcnav.Simulator(build())
+    sim = bvcnav.Simulator(build(), deadlock=SIGHT)
     rule = sim._nav.passages
     assert rule is not None and rule.queue
     step = sim.scenario.max_speed * sim.scenario.dt
@@ -132,7 +133,7 @@ def test_a_file_ends_at_a_wall_and_a_mouth_with_no_slot_in_sight_gets_none():
 
 @pytest.mark.parametrize("build", [_evac_regions, _evac_open])
 def test_thirty_leave_a_room_through_a_one_lane_exit_within_the_measured_bound(build):
-    res = bvcnav.simulate(build(), "geometric", max_steps=EVAC_STEPS)
+    res = bvcnav.simulate(build(), "geometric", max_steps=EVAC_STEPS, deadlock=SIGHT)
     assert res.metrics["reached"] == 30, res.metrics["reached"]
     assert res.metrics["collisions"] == 0
     assert res.metrics["min_distance"] >= 2 * RS - 1e-9
@@ -153,7 +154,7 @@ def test_queue_files_keep_every_robot_in_its_cell(controller, open_plane, n, see
     starts = np.column_stack([rng.uniform(3.5, 5.6, n), rng.uniform(0.5, 5.5, n)])
     assume(_min_pair(starts) >= 2 * RS + 1e-3)
     sc = (_evac_open if open_plane else _evac_regions)(n, starts=starts)
-    sim = bvcnav.Simulator(sc, controller)
+    sim = bvcnav.Simulator(sc, controller, deadlock=SIGHT)
     for _ in range(warmup):
         sim.step()
     assert_steps_stay_in_cells(sim, steps, RS, label=controller)

@@ -418,6 +418,7 @@ class PassageRule:
         slot_reach: float = 1.0,
         lane_order: bool = False,
         route_order: bool = False,
+        queue_sight: bool = False,
     ):
         self.passages = list(passages)
         self.goal_slots = bool(goal_slots)
@@ -425,6 +426,7 @@ class PassageRule:
         # route entry points, parked and moved robots of the current update
         self.lane_order = bool(lane_order)
         self.route_order = bool(route_order)
+        self.queue_sight = bool(queue_sight)  # queue files in sight of the approach (.passage_queue)
         self._evicted_by = np.full(n_robots, -1, dtype=np.int64)
         self._entry_pts = np.zeros((n_robots, 2))
         self._parked = np.zeros(n_robots, dtype=bool)
@@ -582,6 +584,8 @@ class PassageRule:
         """
         from .passage_queue import queue_file
 
+        if not self.queue_sight:
+            return self._plain_queue(p, back, gap, side, free)
         out = {}
         for k, d in enumerate((1, -1)):
             stage = p.center - d * p.half_length * p.u if stages is None else stages[k]
@@ -590,6 +594,28 @@ class PassageRule:
             if not len(pts):
                 return None
             out[d] = pts
+        return out
+
+    def _plain_queue(self, p: Passage, back: float, gap: float, side: float, free) -> dict:
+        """Queue slots per direction, head first, without the sight test: a single file along the approach.
+
+        Slot ``i`` is ``back + i (2 r_s + gap)`` behind the mouth and ``w / 2 + side`` to the right of
+        the axis (for the approaching robot), clear of the exit strip; a file that leaves the free
+        space continues in a second file ``2 r_s + gap`` further out, then on the left.
+        """
+        pitch = 2 * self.unit + gap
+        out = {}
+        for d in (1, -1):
+            mouth = p.center - d * (p.half_length + back) * p.u
+            right = -d * p.n
+            pts = []
+            for sgn in (1, -1):
+                for col in range(3):
+                    lat = p.width / 2 + side + pitch * col
+                    rows = mouth[None] - d * pitch * np.arange(16)[:, None] * p.u + sgn * lat * right
+                    pts.append(rows[free(rows)] if free is not None else rows)
+            cat = np.concatenate(pts)
+            out[d] = cat if len(cat) else mouth[None]
         return out
 
     def update(self, positions: np.ndarray, wp: np.ndarray, leg: np.ndarray) -> None:
@@ -1054,7 +1080,7 @@ class PassageRule:
         if (mine & ~self.staged).any():
             return out
         g = np.flatnonzero(grant)
-        if self._deck is not None or self.queue:
+        if self._deck is not None or (self.queue and self.queue_sight):
             # the robot nearest the staging point goes: on deck, the one on deck or whoever is ahead of it; in a
             # queue file, its head once the file has formed and, in a crowd still walking to its slots, the one
             # ahead of the others (admitting one behind other waiters sends it through them, and they wait for
