@@ -58,19 +58,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .yielding import _outside  # the eroded free-space test of make way
+
 __all__ = ["ArrivalOrder", "blocking_pairs", "in_lanes"]
 
 #: cos 60 deg: robots whose travel directions differ by less than this are of one direction.
 _SAME_DIRECTION = 0.5
-
-
-def _outside(workspace, x: np.ndarray) -> np.ndarray:
-    """(K,) bool: points ``x (K, 2)`` outside the eroded free space of ``workspace``."""
-    out = ~workspace.in_regions(x).any(axis=1)
-    if len(workspace.obstacles):
-        dist, _ = workspace.obstacle_distances(x)
-        out |= (dist < workspace.margin).any(axis=1)
-    return out
 
 
 def in_lanes(
