@@ -21,6 +21,9 @@ from bvcnav import Scenario, simulate
 from bvcnav.navigation.corridor_classes import obstacle_free, region_corridors
 from bvcnav.navigation.corridor_lanes import CorridorLanes, obstacle_corridors
 
+from .stepchecks import inside
+from .stepchecks import min_pair as _min_pair
+
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc", "ilqr") if c in bvcnav.available_controllers()]
 LANE_ARGS = (5 * RS, 12 * RS, 2.0)  # the DeadlockOptions defaults, in m at r_s = 0.2
@@ -101,16 +104,6 @@ def hall(per_side=3, width=2.0, half_length=4.0):
         safety_radius=RS,
         max_steps=300,
     )
-
-
-def _inside(poly, q, tol=1e-7):
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
-
-
-def _min_pair(p):
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 # ------------------------------------------------------------------ classification
@@ -263,5 +256,5 @@ def test_every_robot_stays_in_its_cell(controller, seed, warmup, steps, lanes):
         for i in range(sc.n_robots):
             poly = before.cell(i)
             if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
+                assert inside(poly, nxt[i], tol=1e-7), (controller, i)
         assert _min_pair(nxt) >= 2 * RS - 1e-9

@@ -20,6 +20,9 @@ from bvcnav import DeadlockOptions, Scenario, simulate
 from bvcnav.navigation.corridor_lanes import CorridorLanes, corridor_axes
 from bvcnav.scenarios.corridors import cross_regions
 
+from .stepchecks import inside
+from .stepchecks import min_pair as _min_pair
+
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc", "orca+shield") if c in bvcnav.available_controllers()]
 
@@ -54,16 +57,6 @@ def _lanes(regions, **kw):
     args = dict(margin=RS, min_width=5 * RS, max_width=12 * RS, min_aspect=2.0, look=1.0, exit=4 * RS)
     args.update(kw)
     return CorridorLanes(regions, **args)
-
-
-def _inside(poly, q, tol=1e-7):
-    e = np.roll(poly, -1, axis=0) - poly
-    w = q - poly
-    return bool((e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= -tol * (1 + np.hypot(e[:, 0], e[:, 1]))).all())
-
-
-def _min_pair(p):
-    return float(np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)].min())
 
 
 # ------------------------------------------------------------------ geometry
@@ -172,5 +165,5 @@ def test_lane_rules_keep_every_robot_in_its_cell(controller, seed, warmup, steps
         for i in range(sc.n_robots):
             poly = before.cell(i)
             if len(poly) >= 3:
-                assert _inside(poly, nxt[i]), (controller, i)
+                assert inside(poly, nxt[i], tol=1e-7), (controller, i)
         assert _min_pair(nxt) >= 2 * RS - 1e-9

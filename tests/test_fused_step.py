@@ -166,7 +166,7 @@ def test_fused_step_threaded_equals_serial():
 
 def _run(sc, fused: bool, steps: int, monkeypatch):
     if not fused:
-        monkeypatch.setattr(Simulator, "_fused_step", lambda self, p, t: None)
+        monkeypatch.setattr(Simulator, "_fused_step", lambda self, p, t, region: None)
     sim = Simulator(sc)
     for _ in range(steps):
         if sim.done:
@@ -219,7 +219,7 @@ def test_simulator_fused_path_counts_collisions_of_measured_positions(monkeypatc
     got = []
     for fused in (True, False):
         if not fused:
-            monkeypatch.setattr(Simulator, "_fused_step", lambda self, p, t: None)
+            monkeypatch.setattr(Simulator, "_fused_step", lambda self, p, t, region: None)
         sim = Simulator(sc)
         with pytest.warns(RuntimeWarning, match="1 pair"):
             sim.step(positions=p)

@@ -469,7 +469,8 @@ class Simulator:
     def cells(self) -> Cells:
         """Buffered Voronoi cells of the current positions (the ones the next step uses)."""
         if self._cells is None:
-            self._cells = self._compute_cells(self._p, self.targets)
+            targets = self.targets
+            self._cells = self._compute_cells(self._p, targets, self._cell_regions(self._p, targets))
         return self._cells
 
     @property
@@ -548,8 +549,8 @@ class Simulator:
             return router.region
         return model.regions_towards(p, targets, router.region)
 
-    def _compute_cells(self, p: np.ndarray, targets: np.ndarray) -> Cells:
-        region = self._cell_regions(p, targets)
+    def _compute_cells(self, p: np.ndarray, targets: np.ndarray, region: np.ndarray | None) -> Cells:
+        """Cells of ``p`` aiming at ``targets``, each from base region ``region`` (:meth:`_cell_regions`)."""
         if self._sensing is not None:  # each robot's cell from its own estimates (bvcnav.uncertain_cells)
             base = self.world.base(p, targets, region)
             return self._sensing.cells(self._current, p, base, self._neighbours)
@@ -561,7 +562,7 @@ class Simulator:
             graph=None if self._kinetic is None else self._graph,
         )
 
-    def _fused_step(self, p: np.ndarray, targets: np.ndarray) -> FusedStep | None:
+    def _fused_step(self, p: np.ndarray, targets: np.ndarray, region: np.ndarray | None) -> FusedStep | None:
         """The geometric controller's step with its cells clipped in the same pass, or None.
 
         Only for the plain geometric controller (Zhou's rule) on true positions
@@ -580,7 +581,7 @@ class Simulator:
             p,
             aim,
             ctrl.max_step_of(len(p)),
-            region=self._cell_regions(p, targets),
+            region=region,
             neighbours=self._neighbours,
             graph=None if self._kinetic is None else self._graph,
         )
@@ -619,11 +620,11 @@ class Simulator:
         t0 = time.perf_counter()
         targets = self._nav.targets(p)
         cells = None
-        fused = self._fused_step(p, targets) if self._cells is None else None
-        if fused is None and (ctrl.uses_cells or self._record_cells):
-            cells = self._cells if self._cells is not None else self._compute_cells(p, targets)
-        self._separation(p, cells if fused is None else fused)
         region = self._cell_regions(p, targets)
+        fused = self._fused_step(p, targets, region) if self._cells is None else None
+        if fused is None and (ctrl.uses_cells or self._record_cells):
+            cells = self._cells if self._cells is not None else self._compute_cells(p, targets, region)
+        self._separation(p, cells if fused is None else fused)
         # controllers without cells (baselines) decide from the sensed positions; their step is a displacement
         seen = p if self._sensing is None or ctrl.uses_cells else self._sensing.snapshot(p)
         aim = targets + (seen - p)  # navigation stays on the true positions
@@ -923,7 +924,8 @@ class Simulator:
             held = padded
         cells_log = None
         if rec.cells is not None:
-            cells_log = [*rec.cells, self._compute_cells(p, self._nav.targets(p))]
+            targets = self._nav.targets(p)
+            cells_log = [*rec.cells, self._compute_cells(p, targets, self._cell_regions(p, targets))]
         motion = rec.motion_with_tail(self._next_id)
         online: dict = {}
         if motion is not None:  # thinned or streamed rows: motion measured at every step
