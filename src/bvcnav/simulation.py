@@ -924,8 +924,8 @@ class Simulator:
             held = padded
         cells_log = None
         if rec.cells is not None:
-            targets = self._nav.targets(p)
-            cells_log = [*rec.cells, self._compute_cells(p, targets, self._cell_regions(p, targets))]
+            aim = self._nav.targets(p)  # (not ``targets``: the recorded ones go into the result below)
+            cells_log = [*rec.cells, self._compute_cells(p, aim, self._cell_regions(p, aim))]
         motion = rec.motion_with_tail(self._next_id)
         online: dict = {}
         if motion is not None:  # thinned or streamed rows: motion measured at every step
