@@ -113,3 +113,38 @@ def test_every_step_stays_in_its_cell_at_any_scale(log_scale, offset, name, seed
         assert d.min() >= 2 * sc.safety_radius - COLLISION_TOL
         if sim.done:
             break
+
+
+def _scaled_3d(sc, L: float):
+    """A 3D scene with every length (and the speed) times ``L``."""
+    import dataclasses
+
+    lengths = ("starts", "goals", "safety_radius", "max_speed", "goal_tolerance")
+    return dataclasses.replace(sc, **{k: getattr(sc, k) * L for k in lengths})
+
+
+def test_3d_mpc_takes_the_same_steps_at_any_scale():
+    pytest.importorskip("daqp")
+    from bvcnav.space3d import builtin, simulate_3d
+
+    base = builtin.sphere(n=12, radius=1.6, max_steps=300)
+    ref = simulate_3d(base, "mpc").metrics
+    assert ref["success"]
+    for L in (0.01, 100.0):
+        sc = _scaled_3d(base, L)
+        m = simulate_3d(sc, "mpc").metrics
+        assert m["success"] and m["collisions"] == 0, L
+        assert m["steps"] == ref["steps"], L  # was 58 vs 48 steps at scale 0.01 with a 1 mm margin
+        assert m["min_distance"] >= 2 * sc.safety_radius - COLLISION_TOL * L, L
+
+
+@pytest.mark.parametrize("controller", ["diffdrive", "diffdrive_mpc"])
+def test_differential_drive_takes_the_same_steps_at_any_scale(controller):
+    runs = []
+    for L in (0.01, 1.0, 100.0):
+        sc = scaled(BASE, L).replace(kinematics="diff_drive", max_steps=200)
+        m = Simulator(sc, controller).run().metrics
+        assert m["reached"] == sc.n_robots and m["collisions"] == 0, (controller, L)
+        assert m["min_distance"] >= 2 * sc.safety_radius - COLLISION_TOL, (controller, L)
+        runs.append(m["steps"])
+    assert len(set(runs)) == 1, runs

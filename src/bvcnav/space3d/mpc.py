@@ -15,6 +15,11 @@ the 26 normals ``(a, b, c) / ||(a, b, c)||``, ``a, b, c in {-1, 0, 1}``, and
 robot. The executed step is the plan's first position; a failed solve, an
 empty cell or a point outside the cell falls back to the geometric step
 (:mod:`bvcnav.space3d.geometric`), which is always inside.
+
+The QP is solved in units of one step ``l = v_max dt`` (positions relative to
+the robot divided by ``l``), as the 2D MPC does (docs/controllers.md, "Scale
+invariance"): a scene scaled by any factor gets the same plans, and the
+default ``cell_margin`` is ``0.005 l`` (1e-3 m at the default 0.2 m step).
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ from .geometric import geometric_step_3d
 __all__ = ["MPC3D", "speed_polytope"]
 
 _INF = 1e30
+#: Default ``cell_margin``, in units of ``max_speed dt``.
+CELL_MARGIN_STEPS = 0.005
 
 
 def speed_polytope() -> tuple[np.ndarray, float]:
@@ -52,8 +59,10 @@ class MPC3D:
         T, planned steps.
     weight_position, weight_terminal, weight_input : float
         ``q``, ``qf`` (1/m^2) and ``r`` (s^2/m^2) of the cost.
-    cell_margin : float, m
+    cell_margin : float or None, m
         Planned positions keep this far inside the cell (absorbs solver tolerance).
+        ``None`` (default): ``0.005 max_speed dt`` (1e-3 m at the default 0.2 m
+        step); a number given is in metres.
     """
 
     def __init__(
@@ -62,7 +71,7 @@ class MPC3D:
         weight_position: float = 1.0,
         weight_terminal: float = 10.0,
         weight_input: float = 0.1,
-        cell_margin: float = 1e-3,
+        cell_margin: float | None = None,
     ):
         import daqp  # noqa: F401  (fail early with a clear ImportError)
 
@@ -73,11 +82,11 @@ class MPC3D:
                 raise ValueError(f"{name}: expected a number >= 0, got {v!r}")
         if not (math.isfinite(weight_input) and weight_input > 0):
             raise ValueError(f"weight_input: expected a number > 0, got {weight_input!r}")
-        if not (math.isfinite(cell_margin) and cell_margin >= 0):
-            raise ValueError(f"cell_margin: expected a number >= 0, got {cell_margin!r}")
+        if cell_margin is not None and not (math.isfinite(cell_margin) and cell_margin >= 0):
+            raise ValueError(f"cell_margin: expected a number >= 0 or None, got {cell_margin!r}")
         self.T = horizon
         self.q, self.qf, self.r = float(weight_position), float(weight_terminal), float(weight_input)
-        self.cell_margin = float(cell_margin)
+        self.cell_margin = None if cell_margin is None else float(cell_margin)
         self._D, self._beta = speed_polytope()
         self._dt: float | None = None
 
@@ -105,16 +114,18 @@ class MPC3D:
             self._setup(dt)
         T = self.T
         p = cells.positions
-        fallback, _ = geometric_step_3d(cells, targets, max_speed * dt)
+        ell = max_speed * dt  # the length unit of the QP (module docstring)
+        margin = CELL_MARGIN_STEPS if self.cell_margin is None else self.cell_margin / ell
+        fallback, _ = geometric_step_3d(cells, targets, ell)
         out = fallback.copy()
-        fv = (np.asarray(targets) - p) @ self._Fv.T
+        fv = ((np.asarray(targets) - p) / ell) @ self._Fv.T
         n_speed = len(self._speed_rows)
-        b_speed = np.full(n_speed, max_speed * self._beta)
+        b_speed = np.full(n_speed, self._beta / dt)  # the speed bound in steps per second
         failures = 0
         for i in range(cells.n_robots):
             lo, hi = cells.ptr[i], cells.ptr[i + 1]
             a = cells.normals[lo:hi]
-            h = cells.offsets[lo:hi] - self.cell_margin
+            h = cells.offsets[lo:hi] / ell - margin
             if hi == lo or h.min() < 0:  # no room for a plan (a tight or empty cell)
                 failures += 1
                 continue
@@ -127,7 +138,7 @@ class MPC3D:
                 failures += 1
                 continue
             u0 = self._Rinv[:3] @ np.asarray(x)
-            step = u0 * dt
+            step = u0 * (dt * ell)
             length = float(np.linalg.norm(step))
             if length > max_speed * dt:
                 step *= max_speed * dt / length
