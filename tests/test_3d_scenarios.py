@@ -216,3 +216,20 @@ def test_touching_crowd_stays_apart_over_many_steps():
     assert 0.5 <= worst <= 0.5 + 1e-6  # touching, never closer
     m = sim.result().metrics
     assert m["collisions"] == 0 and m["path_length_total"] > 5.0  # they did press against each other
+
+
+def test_rvo2_sphere_port_keeps_the_examples_agents_apart_and_steps_safely():
+    sc = builtin.rvo2_sphere()
+    assert sc.n_robots == 809  # 812 agents of Sphere.cc; the later agent of each of its 3 overlapping pairs left out
+    assert np.abs(np.linalg.norm(sc.starts, axis=1) - 100.0).max() < 1e-3  # on the example's 100 m sphere
+    np.testing.assert_array_equal(sc.goals, -sc.starts)  # antipodes
+    assert (sc.dt, sc.safety_radius, sc.goal_tolerance) == (0.125, 1.5, 3.0)
+    assert _min_scaled_distance(sc.starts[None], 1.0) >= 2 * sc.safety_radius
+    sim = Simulator3D(sc)
+    before = sim.positions.copy()
+    for _ in range(15):
+        sim.step()
+    steps = np.linalg.norm(sim.positions - before, axis=1)
+    assert 0.9 * 15 * sc.max_speed * sc.dt < steps.min()  # far apart at the start: every agent flies at full speed
+    assert steps.max() <= 15 * sc.max_speed * sc.dt * (1 + 1e-12)
+    assert _min_scaled_distance(sim.positions[None], 1.0) >= 2 * sc.safety_radius

@@ -891,7 +891,9 @@ def _add_run_parser(sub) -> None:
     p.add_argument(
         "scenario",
         metavar="SCENARIO",
-        help="TOML file or built-in name (" + ", ".join(BUILTIN_NAMES) + "; 3D: sphere, formation3d, layers)",
+        help="TOML file or built-in name ("
+        + ", ".join(BUILTIN_NAMES)
+        + "; 3D: sphere, formation3d, layers, rvo2_sphere)",
     )
     p.add_argument("--controller", default="geometric", metavar="NAME", help=f"controller: {CONTROLLER_HELP}")
     p.add_argument(

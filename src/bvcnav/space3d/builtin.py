@@ -1,4 +1,4 @@
-"""Built-in 3D scenarios: a sphere swap, a formation change, two crossing layers.
+"""Built-in 3D scenarios: a sphere swap, a formation change, two crossing layers, RVO2-3D's Sphere.
 
 Distances are in units of the robot spacing ``2 r_s`` or stated in metres.
 """
@@ -12,7 +12,7 @@ import numpy as np
 from ..scenarios.model import ScenarioError, builtin_count, builtin_length
 from .scenario import CenterBall, Scenario3D
 
-__all__ = ["sphere", "formation", "layers", "BUILTINS_3D", "fibonacci_sphere"]
+__all__ = ["sphere", "formation", "layers", "rvo2_sphere", "BUILTINS_3D", "fibonacci_sphere"]
 
 
 def _rng(seed) -> np.random.Generator:
@@ -183,5 +183,56 @@ def layers(
     )
 
 
+def _rvo2_sphere_points() -> np.ndarray:
+    """(812, 3) start positions of RVO2-3D's ``examples/Sphere.cc``, m, in its float32 arithmetic."""
+    f = np.float32
+    two_pi = f(6.28318530717958647692)
+    points = []
+    i = 0
+    while f(i) < f(5.0) * two_pi:  # latitude rings 0.1 rad apart on a 100 m sphere
+        z = f(100.0) * np.cos(f(i) / f(10.0), dtype=f)
+        r = f(100.0) * np.sin(f(i) / f(10.0), dtype=f)
+        j = 0
+        while f(j) < r / f(2.5):  # agents 2.5 m apart along the ring
+            a = f(j) * two_pi / (r / f(2.5))
+            points.append((r * np.cos(a, dtype=f), r * np.sin(a, dtype=f), z))
+            j += 1
+        i += 1
+    return np.array(points, dtype=float)
+
+
+def rvo2_sphere(*, max_steps: int = 6000) -> Scenario3D:
+    """RVO2-3D's ``Sphere`` example: agents on a 100 m sphere fly to their antipodes.
+
+    A port of ``examples/Sphere.cc`` of RVO2-3D (van den Berg, Guy, Snape, Lin &
+    Manocha): time step 0.125 s, agent radius 1.5 m (``r_s``), preferred speed
+    1 m/s (the example's preferred velocity has unit length; its ``maxSpeed``
+    of 2 m/s is never asked for), goals the antipodes, an agent counts as
+    arrived within two radii (3 m) as in its ``reachedGoal``. Starts are the
+    example's rings of latitude (0.1 rad apart, agents 2.5 m apart along each
+    ring, computed in float32 as the C++ does). The example overlaps three
+    pairs of agents (a ring's last agent lands within 0.3-2.8 m of its first:
+    ``r / 2.5`` is not an integer); ORCA pushes them apart, BVC needs
+    ``>= 2 r_s`` at the start, so the later agent of each overlapping pair is
+    left out: 809 of 812 agents. No workspace bounds (the example has none).
+    """
+    points = _rvo2_sphere_points()
+    keep: list[int] = []
+    for k, p in enumerate(points):  # ring order, as the example adds them
+        if not keep or np.min(np.linalg.norm(points[keep] - p, axis=1)) >= 3.0:
+            keep.append(k)
+    starts = points[keep]
+    return Scenario3D(
+        name="rvo2_sphere",
+        starts=starts,
+        goals=-starts,
+        dt=0.125,
+        safety_radius=1.5,
+        max_speed=1.0,
+        goal_tolerance=3.0,
+        max_steps=max_steps,
+    )
+
+
 #: Built-in 3D scenarios by name.
-BUILTINS_3D = {"sphere": sphere, "formation3d": formation, "layers": layers}
+BUILTINS_3D = {"sphere": sphere, "formation3d": formation, "layers": layers, "rvo2_sphere": rvo2_sphere}

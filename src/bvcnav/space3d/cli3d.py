@@ -18,7 +18,7 @@ from pathlib import Path
 __all__ = ["BUILTIN_NAMES_3D", "wants_3d", "run_3d"]
 
 #: Built-in 3D scenarios of ``bvcnav run``.
-BUILTIN_NAMES_3D = ("sphere", "formation3d", "layers")
+BUILTIN_NAMES_3D = ("sphere", "formation3d", "layers", "rvo2_sphere")
 
 
 def wants_3d(spec: str) -> bool:
@@ -48,6 +48,10 @@ def _builtin(spec: str, n: int | None, seed: int | None):
         return builtin.sphere(**kwargs)
     if seed is not None:
         raise UsageError(f"--seed: the {spec} scenario has no randomness")
+    if spec == "rvo2_sphere":
+        if n is not None:
+            raise UsageError("--n: the rvo2_sphere scenario has a fixed number of agents (809)")
+        return builtin.rvo2_sphere()
     if spec == "formation3d":
         return builtin.formation() if n is None else builtin.formation(max(2, round(n ** (1 / 3))))
     return builtin.layers() if n is None else builtin.layers(max(1, round((n / 2) ** 0.5)))
