@@ -17,6 +17,12 @@ whatever it decides.
   heading has no right in that sense; it uses ``w = u x e_x``, so two robots
   meeting head-on vertically still turn opposite ways. Attempts escalate and
   alternate sides after ``flip_after`` failures, as in 2D.
+* **Via points on a shell** (:mod:`bvcnav.space3d.via`, ``via_offset``): robots
+  whose straight flights would meet ``via_min_crowd`` (at least 11: a shell
+  at least one clearance in radius) or more robots within
+  ``2 r_s + via_gap_steps * v dt`` at once first fly to a via point beside that
+  crowd, spread over a sphere round it, then to their goal (open space or a
+  box, without a center ball).
 """
 
 from __future__ import annotations
@@ -51,13 +57,20 @@ class Navigator3D:
     scenario : Scenario3D
     options : DeadlockOptions
         The 2D settings; ``right_hand``, ``stall_*``, ``detour_*``,
-        ``max_escalation``, ``flip_after``, ``progress_*`` are used.
+        ``max_escalation``, ``flip_after``, ``progress_*``, ``via_offset``,
+        ``via_gap_steps``, ``via_min_crowd`` are used.
+    positions : (N, 3) array, m, optional
+        Where the robots are (default the scenario's starts): via points are
+        planned from here.
     """
 
-    def __init__(self, scenario, options: DeadlockOptions):
+    def __init__(self, scenario, options: DeadlockOptions, positions: np.ndarray | None = None):
         self.scenario = scenario
         self.options = options
         n = scenario.n_robots
+        here = np.asarray(scenario.starts if positions is None else positions, dtype=float)
+        #: (N, 3) via point of each robot, m (NaN: none); dropped once passed
+        self.via = self._plan_via(here)
         self.goal_phase = np.ones(n, dtype=bool)
         if scenario.center is not None:
             self.goal_phase = self._in_center(scenario.starts)
@@ -71,6 +84,35 @@ class Navigator3D:
         self.best_distance = _distances(scenario.starts, self.nominal_targets())
         self.last_progress = np.zeros(n, dtype=np.int64)
         self._reached = np.zeros(n, dtype=bool)
+
+    def _plan_via(self, positions: np.ndarray) -> np.ndarray:
+        sc, opt = self.scenario, self.options
+        n = len(positions)
+        if not opt.via_offset or sc.center is not None:
+            return np.full((n, 3), np.nan)
+        from .via import via_points_3d
+
+        clearance = 2 * sc.safety_radius + opt.via_gap_steps * sc.max_speed * sc.dt
+        via = via_points_3d(positions, sc.goals, sc.max_speed, clearance, opt.via_min_crowd, downwash=sc.downwash)
+        ws = sc.workspace_halfspaces
+        if ws is not None:  # a via point must leave the robot room inside the workspace (unit rows)
+            A, b = ws
+            with np.errstate(invalid="ignore"):
+                inside = (via @ A.T <= b - sc.safety_radius * max(sc.downwash, 1.0)).all(axis=1)
+            via[~inside] = np.nan
+        return via
+
+    def _drop_passed_via(self, positions: np.ndarray) -> None:
+        """Forget via points a robot has passed (beyond the plane through it normal to its heading)."""
+        has = np.isfinite(self.via[:, 0])
+        if not has.any():
+            return
+        sc = self.scenario
+        idx = np.flatnonzero(has)
+        u = sc.goals[idx] - self.via[idx]
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
+        ahead = ((positions[idx] - self.via[idx]) * u).sum(axis=1) > -sc.max_speed * sc.dt
+        self.via[idx[ahead]] = np.nan
 
     def _in_center(self, positions: np.ndarray) -> np.ndarray:
         c = self.scenario.center
@@ -86,6 +128,10 @@ class Navigator3D:
     def targets(self, positions: np.ndarray) -> np.ndarray:
         """(N, 3) target points for this step, m (detouring robots turned to their right)."""
         nominal = self.nominal_targets()
+        self._drop_passed_via(positions)
+        via = np.isfinite(self.via[:, 0])
+        if via.any():
+            nominal = np.where(via[:, None], self.via, nominal)
         detour = self.detour_left > 0
         if not detour.any():
             return nominal

@@ -324,9 +324,10 @@ class Simulator3D:
         new[rows] = g
         self.scenario = self.scenario.replace(goals=new)
         old = self._nav
-        self._nav = Navigator3D(self.scenario, self._deadlock)
+        self._nav = Navigator3D(self.scenario, self._deadlock, positions=self._p)
         keep = np.ones(self.n_robots, dtype=bool)
         keep[rows] = False
+        self._nav.via[keep] = old.via[keep]  # via points planned from here for the new goals only
         for name in ("stall_count", "detour_left", "detour_side", "attempts", "best_distance", "goal_phase"):
             getattr(self._nav, name)[keep] = getattr(old, name)[keep]
         self._nav.best_distance[rows] = np.inf
