@@ -92,7 +92,6 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..geometry.hashgrid import NeighbourLists
 from ..geometry.vectors import distances
@@ -107,6 +106,7 @@ from .bookkeeping import (
     target_flags,
 )
 from .flow import right_offset_angles_until, right_offset_velocities
+from .yield_kernels import blockers_yield
 from .yielding import make_way_in_free_space, make_way_inputs, make_way_stalls, make_way_targets
 
 __all__ = ["DeadlockOptions", "Navigator", "HOLD_RULES"]
@@ -1712,33 +1712,12 @@ class Navigator:
         if not can.any():
             return
         remaining = distances(p, self.scenario.goals)
-        tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
-        for i, near in zip(idx, tree.query_ball_point(p[idx], self._yield_radius, return_sorted=True)):
-            if dist[i] <= 0:
-                continue
-            u = (nominal[i] - p[i]) / dist[i]
-            for j in near:
-                if j == i or self.yield_left[j] > 0 or self.detour_left[j] > 0:
-                    continue
-                if contracting[j]:
-                    continue  # the contraction waits for it; moving it away only stalls the packing
-                if self._reached[j] or self._holding[j]:
-                    if not opt.yield_parked:
-                        continue
-                elif not opt.priority:
-                    continue
-                elif (remaining[j], -j) >= (remaining[i], -i):  # j has priority over i
-                    continue
-                off = p[j] - p[i]
-                ahead = off @ u
-                lateral = u[0] * off[1] - u[1] * off[0]  # > 0: j left of i's path
-                if ahead <= 0 or abs(lateral) >= self._yield_radius:
-                    continue
-                side = 1.0 if lateral >= 0 else -1.0
-                perp = np.array([-u[1], u[0]]) * side
-                self.waypoint[j] = p[j] + self._yield_distance * perp
-                self.yield_left[j] = opt.yield_steps
-                self.stall_count[j] = 0
-                self.last_progress[j] = self.step
-                self.best_distance[j] = np.inf
-                self.yield_events += 1
+        # one compiled pass over the flagged robots and their neighbours within the yield radius
+        # (.yield_kernels; the loop it replaced is tests/_yield_reference.py)
+        self.yield_events += blockers_yield(
+            np.asarray(idx, dtype=np.int64), np.ascontiguousarray(p, dtype=float),
+            np.ascontiguousarray(nominal, dtype=float), np.ascontiguousarray(dist, dtype=float), remaining,
+            self._reached, self._holding, contracting, self.detour_left, self.yield_left,
+            opt.yield_parked, opt.priority, self._yield_radius, self._yield_distance, opt.yield_steps, self.step,
+            self.waypoint, self.stall_count, self.last_progress, self.best_distance,
+        )  # fmt: skip
