@@ -45,6 +45,8 @@ __all__ = ["blockers_yield"]
 
 #: Relative bound on the rounding of a two-term dot product under any evaluation order or FMA.
 _DOT_SLACK = 4.0 * np.finfo(float).eps
+#: Up to this many flagged robots each robot is tested against all of them (no grid).
+_FEW_QUERIES = 24
 
 
 @njit(cache=True)
@@ -53,13 +55,32 @@ def _candidates(p, q, radius):
 
     Returns ``(start, near)``: the robots ``j`` with ``|p_j - q_k|^2 <= radius^2``
     are ``near[start[k]:start[k + 1]]``, ascending (every robot, in index order,
-    adds itself to the queries in its grid block).
+    adds itself to the queries in its grid block, or, for at most
+    ``_FEW_QUERIES`` queries, to every query it is near).
     """
-    grid = _grid(q, radius)
-    x0, y0, h, nx, ny, gstart, sid, sx, sy = grid
     r2 = radius * radius
     m = q.shape[0]
     count = np.zeros(m + 1, dtype=np.int64)
+    if m <= _FEW_QUERIES:  # every robot against every query: cheaper than a grid block per robot
+        for sweep in range(2):
+            if sweep == 1:
+                for k in range(m):
+                    count[k + 1] += count[k]
+                fill = count[:-1].copy()
+                near = np.empty(count[m], dtype=np.int64)
+            for j in range(p.shape[0]):
+                xj, yj = p[j, 0], p[j, 1]
+                for k in range(m):
+                    dx, dy = xj - q[k, 0], yj - q[k, 1]
+                    if dx * dx + dy * dy <= r2:
+                        if sweep == 0:
+                            count[k + 1] += 1
+                        else:
+                            near[fill[k]] = j
+                            fill[k] += 1
+        return count, near
+    grid = _grid(q, radius)
+    x0, y0, h, nx, ny, gstart, sid, sx, sy = grid
     for sweep in range(2):  # count, then fill
         if sweep == 1:
             for k in range(m):

@@ -72,6 +72,8 @@ __all__ = ["MakeWay", "make_way_in_free_space", "make_way_stalls", "make_way_tar
 
 #: Floor of a strip's half width, m (a pair of point robots with no extra clearance).
 _MIN_WIDTH = 1e-12
+#: Margin of a disc's cell range, relative to the coordinates' magnitude over the cell side (rounding).
+_CELL_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -150,8 +152,9 @@ def _make_way_kernel(p, u, length, movers, parked, g, c0, e):
 
     The parked anchors are hashed into square grid cells of side at least the
     largest search radius ``L_i + c``; each mover (in index order) scans the
-    cells its disc ``|g_j - p_i| <= L_i + c`` overlaps (one ring more, against
-    rounding of the cell bounds), tests the strip and keeps, per parked robot,
+    cells its disc ``|g_j - p_i| <= L_i + c`` overlaps (widened by a margin
+    against the rounding of the cell bounds; each row of cells one contiguous
+    range of the sorted anchors), tests the strip and keeps, per parked robot,
     the smallest ``along`` (ties: the smallest mover index, the first met).
     """
     n = p.shape[0]
@@ -190,9 +193,12 @@ def _make_way_kernel(p, u, length, movers, parked, g, c0, e):
         start[k + 1] += start[k]
     fill = start[:-1].copy()
     members = np.empty(n_pk, np.int64)
-    for j in range(n):  # index order within a cell
+    mx = np.empty(n_pk)
+    my = np.empty(n_pk)
+    for j in range(n):  # index order within a cell; positions sorted alongside (contiguous reads)
         if parked[j]:
             members[fill[cell[j]]] = j
+            mx[fill[cell[j]]], my[fill[cell[j]]] = g[j, 0], g[j, 1]
             fill[cell[j]] += 1
     best_along = np.full(n, np.inf)
     best_lat = np.zeros(n)
@@ -203,34 +209,34 @@ def _make_way_kernel(p, u, length, movers, parked, g, c0, e):
             continue
         r = length[i] + max(c0 + e[i] + e_max, _MIN_WIDTH)
         r2 = r * r
-        lo_x = int(np.floor((p[i, 0] - r - x0) / h)) - 1
-        hi_x = int(np.floor((p[i, 0] + r - x0) / h)) + 1
-        lo_y = int(np.floor((p[i, 1] - r - y0) / h)) - 1
-        hi_y = int(np.floor((p[i, 1] + r - y0) / h)) + 1
-        if hi_x < 0 or hi_y < 0 or lo_x >= nx or lo_y >= ny:
-            continue
-        lo_x, hi_x = max(lo_x, 0), min(hi_x, nx - 1)
-        lo_y, hi_y = max(lo_y, 0), min(hi_y, ny - 1)
+        # the cells the disc overlaps, widened by a margin far above the rounding of the cell
+        # coordinates (a wider range only adds candidates; the disc test below is exact)
+        xi, yi = p[i, 0], p[i, 1]
+        slack = _CELL_SLACK * (abs(xi) + abs(yi) + abs(x0) + abs(y0) + r) / h + _CELL_SLACK
+        fx_lo, fx_hi = (xi - r - x0) / h - slack, (xi + r - x0) / h + slack
+        fy_lo, fy_hi = (yi - r - y0) / h - slack, (yi + r - y0) / h + slack
+        if not (fx_hi >= 0 and fy_hi >= 0 and fx_lo < nx and fy_lo < ny):
+            continue  # also NaN
+        lo_x, hi_x = max(int(np.floor(fx_lo)), 0), min(int(np.floor(fx_hi)), nx - 1)
+        lo_y, hi_y = max(int(np.floor(fy_lo)), 0), min(int(np.floor(fy_hi)), ny - 1)
         ux, uy = u[i, 0], u[i, 1]
         for cy in range(lo_y, hi_y + 1):
-            for cx in range(lo_x, hi_x + 1):
-                k = cy * nx + cx
-                for m in range(start[k], start[k + 1]):
-                    j = members[m]
-                    if j == i:
-                        continue
-                    dx = g[j, 0] - p[i, 0]
-                    dy = g[j, 1] - p[i, 1]
-                    if dx * dx + dy * dy > r2:  # the disc holding the strip
-                        continue
-                    c = max(c0 + e[i] + e[j], _MIN_WIDTH)
-                    along = dx * ux + dy * uy
-                    lateral = ux * dy - uy * dx  # > 0: j left of i's line
-                    if along > -c and along <= length[i] and abs(lateral) < c and along < best_along[j]:
-                        best_along[j] = along
-                        best_lat[j] = lateral
-                        best_c[j] = c
-                        best_i[j] = i
+            for m in range(start[cy * nx + lo_x], start[cy * nx + hi_x + 1]):  # a row of cells: one range
+                dx = mx[m] - xi
+                dy = my[m] - yi
+                if dx * dx + dy * dy > r2:  # the disc holding the strip
+                    continue
+                j = members[m]
+                if j == i:
+                    continue
+                c = max(c0 + e[i] + e[j], _MIN_WIDTH)
+                along = dx * ux + dy * uy
+                lateral = ux * dy - uy * dx  # > 0: j left of i's line
+                if along > -c and along <= length[i] and abs(lateral) < c and along < best_along[j]:
+                    best_along[j] = along
+                    best_lat[j] = lateral
+                    best_c[j] = c
+                    best_i[j] = i
     k_out = 0
     for j in range(n):
         if best_i[j] >= 0:
