@@ -1711,7 +1711,8 @@ class Navigator:
         can &= (parked & opt.yield_parked) | (~parked & opt.priority)
         if not can.any():
             return
-        remaining = distances(p, self.scenario.goals)
+        # the distances to the goals rank moving robots (priority); parked robots need none
+        remaining = distances(p, self.scenario.goals) if opt.priority else np.zeros(0)
         # one compiled pass over the flagged robots and their neighbours within the yield radius
         # (.yield_kernels; the loop it replaced is tests/_yield_reference.py)
         self.yield_events += blockers_yield(

@@ -199,7 +199,8 @@ def blockers_yield(
     dist : (N,) float array, m
         ``|nominal - p|``.
     remaining : (N,) float array, m
-        Distance of each robot to its goal (priority: the smaller goes first).
+        Distance of each robot to its goal (priority: the smaller goes first);
+        read only with ``priority`` (without it any array, e.g. empty).
     reached, holding, contracting : (N,) bool arrays
     detour_left, yield_left : (N,) int arrays, steps
         ``yield_left`` is written.
