@@ -10,6 +10,12 @@ times (what each costs on a core of its own). Alternate the versions::
         PYTHONPATH=$src python benchmarks/step_cpu.py circle 10000 30
     done
 
+``--rules`` also prints the median main-thread CPU time per step of the
+navigation rules of the serial simulator (the navigator's ``targets`` and
+``update``, make way, the reactive yield), timed by wrapping those methods::
+
+    PYTHONPATH=src python benchmarks/step_cpu.py random 10000 30 --rules
+
 Needs the ``orca`` extra.
 """
 
@@ -27,14 +33,43 @@ from bvcnav import Simulator
 from bvcnav.threads import set_threads
 from scaling import ORCA_SETS, Orca, scene
 
+#: Navigator methods timed by ``--rules`` (name printed, method).
+RULES = {
+    "navigation targets": "targets",
+    "navigation update": "update",
+    "make way": "_update_make_way",
+    "blockers' yield": "_make_blockers_yield",
+}
 
-def main(kind: str, n: int, steps: int) -> None:
+
+def _timed_rules(nav, acc: dict) -> None:
+    """Wrap ``nav``'s rule methods so that each adds its thread CPU time to ``acc[name][-1]``."""
+    for name, attr in RULES.items():
+        method = getattr(nav, attr)
+
+        def timed(*args, _method=method, _name=name, **kwargs):
+            c0 = time.thread_time()
+            try:
+                return _method(*args, **kwargs)
+            finally:
+                acc[_name][-1] += time.thread_time() - c0
+
+        setattr(nav, attr, timed)
+        acc[name] = []
+
+
+def main(kind: str, n: int, steps: int, rules: bool = False) -> None:
     sc = scene(kind, n)
     serial, threaded = Simulator(sc), Simulator(sc)
+    acc: dict[str, list[float]] = {}
+    if rules:
+        _timed_rules(serial._nav, acc)
     orca = Orca(sc, ORCA_SETS["4r/10/5"])
     cpu1, wall2, orca_cpu, orca_wall = [], [], [], []
     for k in range(steps + 3):  # the first 3: the triangulation is built, the repair kernels load
         set_threads(1)
+        for v in acc.values():
+            v.append(0.0)
         c0 = time.thread_time()
         serial.step()
         c = time.thread_time() - c0
@@ -59,9 +94,13 @@ def main(kind: str, n: int, steps: int) -> None:
         f"2 threads / ORCA (wall) {med(wall2) / med(orca_wall):.2f}; load {os.getloadavg()[0]:.1f}",
         flush=True,
     )
+    if rules:
+        parts = ", ".join(f"{k} {med(v[3:]):.3f}" for k, v in acc.items())
+        print(f"  rules, 1 thread, ms CPU a step (median; the update includes make way and the yield): {parts}")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 4:
-        sys.exit("usage: step_cpu.py {circle,random} N STEPS")
-    main(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]))
+    args = [a for a in sys.argv[1:] if a != "--rules"]
+    if len(args) != 3:
+        sys.exit("usage: step_cpu.py {circle,random} N STEPS [--rules]")
+    main(args[0], int(args[1]), int(args[2]), rules="--rules" in sys.argv[1:])
