@@ -99,3 +99,29 @@ def test_runs_with_the_previous_pass_patched_in_are_unchanged(monkeypatch):
     assert got_aside == want_aside > 0  # robots made way
     assert min(pdist(q).min() for q in got) >= 2 * sc.safety_radius - 1e-9  # Zhou et al. 2017, Theorem 1
     assert distances(got[-1], sc.goals).mean() < 0.5 * distances(sc.starts, sc.goals).mean()
+
+
+@SETTINGS
+@given(st.integers(0, 2**32 - 1), st.integers(1, 60), st.sampled_from([1, 3, 10]), st.sampled_from([0, 2, 10]))
+def test_make_way_stall_pass_equals_make_way_stalls(seed, n, window, cooldown):
+    """The compiled stall counters equal :func:`make_way_stalls` of the hypot gaps, at exact ties too."""
+    from bvcnav.navigation.yielding import make_way_stall_pass, make_way_stalls
+
+    rng = np.random.default_rng(seed)
+    step = rng.choice([0.1, 0.25], n)
+    p = rng.integers(0, 4, (n, 2)) * 0.05
+    target = p + rng.choice([0.0, 1.0], (n, 1)) * rng.integers(-3, 4, (n, 2)) * 0.05  # gaps of exactly one step
+    target[rng.random(n) < 0.3] = np.nan  # no make-way point
+    moved = rng.choice([0.0, 0.01, 0.1], n) * step  # exactly fraction * step: not stalled
+    count = rng.integers(0, window + 1, n)
+    off = rng.integers(0, 4, n)
+    aside = rng.random(n) < 0.5
+    want_count, want_off, ended = make_way_stalls(
+        moved, step, 0.1, np.hypot(*(p - target).T), step, count, off, window, cooldown
+    )
+    want_aside = aside & ~ended
+    got_count, got_off = make_way_stall_pass(p, target, moved, step, 0.1, count, off, window, cooldown, aside)
+    np.testing.assert_array_equal(got_count, want_count)
+    np.testing.assert_array_equal(got_off, want_off)
+    np.testing.assert_array_equal(aside, want_aside)  # an ended episode: the robot is a mover again
+    assert (got_off >= 0).all() and (got_count < window).all()

@@ -107,7 +107,7 @@ from .bookkeeping import (
 )
 from .flow import right_offset_angles_until, right_offset_velocities
 from .yield_kernels import blockers_yield
-from .yielding import make_way_in_free_space, make_way_inputs, make_way_stalls, make_way_targets
+from .yielding import make_way_in_free_space, make_way_inputs, make_way_stall_pass, make_way_targets
 
 __all__ = ["DeadlockOptions", "Navigator", "HOLD_RULES"]
 
@@ -1601,26 +1601,28 @@ class Navigator:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
         goals = np.asarray(self.scenario.goals, dtype=float)
         opt = self.options
-        # an episode stalled short of its point for stall_steps ends: back to the goal as a mover,
-        # no make way for the next stall_steps steps (yielding.make_way_stalls)
-        gap = np.hypot(*(np.asarray(p, dtype=float) - self._way_target).T)
-        self._way_stall, self._way_off, ended = make_way_stalls(
-            moved, self._step_lengths, float(opt.stall_speed_fraction), gap, self._step_lengths,
-            self._way_stall, self._way_off, opt.stall_steps, opt.stall_steps,
+        # an episode stalled short of its point for stall_steps ends: back to the goal as a mover (it
+        # stalls, is flagged and the deadlock rules act), no make way for the next stall_steps steps
+        # (yielding.make_way_stalls, in one compiled pass)
+        p = np.ascontiguousarray(p, dtype=float)
+        self._way_stall, self._way_off = make_way_stall_pass(
+            p, self._way_target, np.ascontiguousarray(moved, dtype=float), self._step_lengths,
+            float(opt.stall_speed_fraction), self._way_stall, self._way_off, int(opt.stall_steps),
+            int(opt.stall_steps), self._aside,
         )  # fmt: skip
-        self._aside[ended] = False  # a mover again: it stalls, is flagged and the deadlock rules act
+        if self._way_rows:
+            self._way_target[:] = np.nan
+            self._way_rows = 0
+        if not (self._reached.any() or self._aside.any()):  # nobody parked (make_way_inputs would find none)
+            return
         # back at the goal: parked again; parked robots that are busy (holding, yielding, detouring,
         # moved by a contraction) do not make way; movers predict min(max(dist, |p - g|), reach)
-        p = np.asarray(p, dtype=float)
         u, length, movers, parked = make_way_inputs(
             p, np.asarray(nominal, dtype=float), np.asarray(dist, dtype=float), goals, self._reached,
             self._aside, self._holding, self.yield_left, self.detour_left,
             np.zeros(0, dtype=bool) if self.packings is None else self.packings.contracting(),
             float(self._way_reach),
         )  # fmt: skip
-        if self._way_rows:
-            self._way_target[:] = np.nan
-            self._way_rows = 0
         parked &= self._way_off == 0
         if not parked.any():  # nobody to make way (make_way_targets would return no rows)
             return

@@ -63,6 +63,7 @@ Notation: ``p`` positions, ``g`` goals, ``v dt`` one step at full speed,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -360,6 +361,42 @@ def make_way_stalls(moved, step_lengths, fraction, gap, tolerance, count, off, w
     ended = count >= window
     off = np.where(ended, cooldown, np.maximum(np.asarray(off) - 1, 0))
     return np.where(ended, 0, count), off, ended
+
+
+@njit(cache=True)
+def make_way_stall_pass(p, way_target, moved, step_lengths, fraction, count, off, window, cooldown, aside):
+    """:func:`make_way_stalls` of the navigator's state, one compiled pass (bit for bit).
+
+    The gap to each robot's make-way point is ``hypot(p - way_target)`` (NaN
+    rows: none) and the tolerance one step, ``step_lengths``; robots whose
+    episode ends are no longer aside (``aside`` cleared, in place).
+
+    Parameters
+    ----------
+    p, way_target : (N, 2) float arrays, m
+    moved, step_lengths : (N,) float arrays, m
+    fraction : float
+    count, off : (N,) int arrays, steps
+    window, cooldown : int, steps
+    aside : (N,) bool array (modified)
+
+    Returns
+    -------
+    count, off : (N,) int arrays (new)
+    """
+    n = p.shape[0]
+    new_count = np.empty(n, dtype=np.int64)
+    new_off = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        gap = math.hypot(p[i, 0] - way_target[i, 0], p[i, 1] - way_target[i, 1])
+        stalled = gap > step_lengths[i] and moved[i] < fraction * step_lengths[i]
+        c = count[i] + 1 if stalled else 0
+        if c >= window:  # the episode ends
+            new_count[i], new_off[i] = 0, cooldown
+            aside[i] = False
+        else:
+            new_count[i], new_off[i] = c, max(off[i] - 1, 0)
+    return new_count, new_off
 
 
 @njit(cache=True)
