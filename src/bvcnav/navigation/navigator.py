@@ -92,7 +92,6 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..geometry.hashgrid import NeighbourLists
 from ..geometry.vectors import distances
@@ -107,7 +106,8 @@ from .bookkeeping import (
     target_flags,
 )
 from .flow import right_offset_angles_until, right_offset_velocities
-from .yielding import make_way_in_free_space, make_way_inputs, make_way_stalls, make_way_targets
+from .yield_kernels import blockers_yield
+from .yielding import make_way_in_free_space, make_way_inputs, make_way_stall_pass, make_way_targets
 
 __all__ = ["DeadlockOptions", "Navigator", "HOLD_RULES"]
 
@@ -1601,26 +1601,28 @@ class Navigator:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
         goals = np.asarray(self.scenario.goals, dtype=float)
         opt = self.options
-        # an episode stalled short of its point for stall_steps ends: back to the goal as a mover,
-        # no make way for the next stall_steps steps (yielding.make_way_stalls)
-        gap = np.hypot(*(np.asarray(p, dtype=float) - self._way_target).T)
-        self._way_stall, self._way_off, ended = make_way_stalls(
-            moved, self._step_lengths, float(opt.stall_speed_fraction), gap, self._step_lengths,
-            self._way_stall, self._way_off, opt.stall_steps, opt.stall_steps,
+        # an episode stalled short of its point for stall_steps ends: back to the goal as a mover (it
+        # stalls, is flagged and the deadlock rules act), no make way for the next stall_steps steps
+        # (yielding.make_way_stalls, in one compiled pass)
+        p = np.ascontiguousarray(p, dtype=float)
+        self._way_stall, self._way_off = make_way_stall_pass(
+            p, self._way_target, np.ascontiguousarray(moved, dtype=float), self._step_lengths,
+            float(opt.stall_speed_fraction), self._way_stall, self._way_off, int(opt.stall_steps),
+            int(opt.stall_steps), self._aside,
         )  # fmt: skip
-        self._aside[ended] = False  # a mover again: it stalls, is flagged and the deadlock rules act
+        if self._way_rows:
+            self._way_target[:] = np.nan
+            self._way_rows = 0
+        if not (self._reached.any() or self._aside.any()):  # nobody parked (make_way_inputs would find none)
+            return
         # back at the goal: parked again; parked robots that are busy (holding, yielding, detouring,
         # moved by a contraction) do not make way; movers predict min(max(dist, |p - g|), reach)
-        p = np.asarray(p, dtype=float)
         u, length, movers, parked = make_way_inputs(
             p, np.asarray(nominal, dtype=float), np.asarray(dist, dtype=float), goals, self._reached,
             self._aside, self._holding, self.yield_left, self.detour_left,
             np.zeros(0, dtype=bool) if self.packings is None else self.packings.contracting(),
             float(self._way_reach),
         )  # fmt: skip
-        if self._way_rows:
-            self._way_target[:] = np.nan
-            self._way_rows = 0
         parked &= self._way_off == 0
         if not parked.any():  # nobody to make way (make_way_targets would return no rows)
             return
@@ -1711,34 +1713,14 @@ class Navigator:
         can &= (parked & opt.yield_parked) | (~parked & opt.priority)
         if not can.any():
             return
-        remaining = distances(p, self.scenario.goals)
-        tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
-        for i, near in zip(idx, tree.query_ball_point(p[idx], self._yield_radius, return_sorted=True)):
-            if dist[i] <= 0:
-                continue
-            u = (nominal[i] - p[i]) / dist[i]
-            for j in near:
-                if j == i or self.yield_left[j] > 0 or self.detour_left[j] > 0:
-                    continue
-                if contracting[j]:
-                    continue  # the contraction waits for it; moving it away only stalls the packing
-                if self._reached[j] or self._holding[j]:
-                    if not opt.yield_parked:
-                        continue
-                elif not opt.priority:
-                    continue
-                elif (remaining[j], -j) >= (remaining[i], -i):  # j has priority over i
-                    continue
-                off = p[j] - p[i]
-                ahead = off @ u
-                lateral = u[0] * off[1] - u[1] * off[0]  # > 0: j left of i's path
-                if ahead <= 0 or abs(lateral) >= self._yield_radius:
-                    continue
-                side = 1.0 if lateral >= 0 else -1.0
-                perp = np.array([-u[1], u[0]]) * side
-                self.waypoint[j] = p[j] + self._yield_distance * perp
-                self.yield_left[j] = opt.yield_steps
-                self.stall_count[j] = 0
-                self.last_progress[j] = self.step
-                self.best_distance[j] = np.inf
-                self.yield_events += 1
+        # the distances to the goals rank moving robots (priority); parked robots need none
+        remaining = distances(p, self.scenario.goals) if opt.priority else np.zeros(0)
+        # one compiled pass over the flagged robots and their neighbours within the yield radius
+        # (.yield_kernels; the loop it replaced is tests/_yield_reference.py)
+        self.yield_events += blockers_yield(
+            np.asarray(idx, dtype=np.int64), np.ascontiguousarray(p, dtype=float),
+            np.ascontiguousarray(nominal, dtype=float), np.ascontiguousarray(dist, dtype=float), remaining,
+            self._reached, self._holding, contracting, self.detour_left, self.yield_left,
+            opt.yield_parked, opt.priority, self._yield_radius, self._yield_distance, opt.yield_steps, self.step,
+            self.waypoint, self.stall_count, self.last_progress, self.best_distance,
+        )  # fmt: skip
