@@ -53,6 +53,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from .base import Controller, StepInput, StepOutput
+from .orca_params import orca_defaults, wall_rings
 
 __all__ = [
     "u_goal",
@@ -250,14 +251,20 @@ class ORCAController(Controller):
 
     Parameters
     ----------
-    neighbor_dist : float, m
-        Agents within this distance are considered.
-    time_horizon : float, s
-        Horizon of the velocity obstacles of other agents.
-    time_horizon_obst : float, s
-        Horizon for the workspace walls.
+    neighbor_dist : float, m, optional
+        Agents within this distance are considered; default
+        ``max(15 r_s, 2 v_max dt + 2 r_s)`` (:func:`.orca_params.orca_defaults`).
+    time_horizon : float, s, optional
+        Horizon of the velocity obstacles of other agents; default ``max(10 r_s / v_max, dt)``.
+    time_horizon_obst : float, s, optional
+        Horizon for the workspace walls; default ``max(5 r_s / v_max, dt)``.
     max_neighbors : int
         At most this many nearest agents are considered.
+
+    The defaults are RVO2's 3 m, 2 s and 1 s at ``r_s = 0.2 m``, ``v_max = 1 m/s``
+    and scale with the scene. In an ``erode = false`` scene RVO2's walls are
+    moved ``r_s`` outward (:func:`.orca_params.wall_rings`): only the centre must
+    stay in the free space, so a goal may lie on a wall.
     """
 
     name = "orca"
@@ -265,9 +272,9 @@ class ORCAController(Controller):
 
     def __init__(
         self,
-        neighbor_dist: float = 3.0,
-        time_horizon: float = 2.0,
-        time_horizon_obst: float = 1.0,
+        neighbor_dist: float | None = None,
+        time_horizon: float | None = None,
+        time_horizon_obst: float | None = None,
         max_neighbors: int = 10,
     ):
         self.neighbor_dist = neighbor_dist
@@ -283,19 +290,23 @@ class ORCAController(Controller):
             raise ImportError("controller 'orca' needs the optional extra: pip install bvcnav[orca]") from None
         for key in ("neighbor_dist", "time_horizon", "time_horizon_obst"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
                 raise ValueError(f"controller 'orca': option {key}: expected a number > 0, got {value!r}")
         if isinstance(self.max_neighbors, bool) or not isinstance(self.max_neighbors, int) or self.max_neighbors < 1:
             raise ValueError(
                 f"controller 'orca': option max_neighbors: expected an integer >= 1, got {self.max_neighbors!r}"
             )
         sc = scenario
+        # r_s of the scene (a mixed fleet may state safety_radius 0 and per-robot radii)
+        rs = float(sc.safety_radius) if sc.safety_radius > 0 else float(np.min(sc.robot_radii))
+        opts = orca_defaults(rs, sc.max_speed, sc.dt)
+        opts.update({k: float(v) for k in opts if (v := getattr(self, k)) is not None})
         sim = pyrvo.RVOSimulator(
             sc.dt,
-            float(self.neighbor_dist),
+            opts["neighbor_dist"],
             int(self.max_neighbors),
-            float(self.time_horizon),
-            float(self.time_horizon_obst),
+            opts["time_horizon"],
+            opts["time_horizon_obst"],
             sc.safety_radius,
             sc.max_speed,
         )
@@ -305,14 +316,19 @@ class ORCAController(Controller):
                 sim.set_agent_radius(k, float(sc.robot_radii[k]))
                 sim.set_agent_max_speed(k, float(sc.robot_speeds[k]))
         walls = False
-        if sc.workspace is not None:
+        if not sc.erode and (sc.workspace is not None or sc.regions is not None or getattr(sc, "obstacles", None)):
+            # centres-only free space: RVO2's walls one agent radius beyond it
+            for ring in wall_rings(sc, float(np.min(sc.robot_radii))):
+                sim.add_obstacle([(float(x), float(y)) for x, y in ring])
+            walls = True
+        elif sc.workspace is not None:
             # RVO2: vertices in clockwise order make a bounding ("negative") obstacle.
             sim.add_obstacle([(float(x), float(y)) for x, y in sc.workspace[::-1]])
             walls = True
-        if sc.regions is not None:
+        if sc.erode and sc.regions is not None:
             _add_region_walls(sim, sc.regions)
             walls = True
-        for poly in getattr(sc, "obstacles", None) or ():
+        for poly in (getattr(sc, "obstacles", None) or ()) if sc.erode else ():
             # Static obstacles are stored CCW, RVO2's order for a solid obstacle.
             sim.add_obstacle([(float(x), float(y)) for x, y in poly])
             walls = True

@@ -136,13 +136,39 @@ def safe_velocities(
     return (q - p) / dt
 
 
+#: What a shielded base controller steers to (:class:`ShieldedController`).
+AIMS = ("cell", "target")
+
+
 class ShieldedController(Controller):
-    """Run ``base`` without cells, then project its next positions into the cells."""
+    """Run ``base`` without cells, then project its next positions into the cells.
+
+    Parameters
+    ----------
+    base : Controller
+        A controller that does not use the cells (``uses_cells = False``).
+    aim : {"cell", "target"}
+        What ``base`` steers to. ``"target"``: the navigation layer's target.
+        ``"cell"`` (default): the point of the robot's buffered Voronoi cell
+        closest to that target, the goal point of the geometric BVC step
+        (Zhou et al. 2017, Algorithm 1). The navigation layer's targets
+        assume that step: a robot whose waypoint is hidden behind a wall or a
+        neighbour slides along the cell's edge at full speed, round the
+        corner. A velocity-space planner given the far target instead keeps
+        only the component of its preferred velocity along the wall (RVO2's
+        linear program, van den Berg et al. 2011, Sec. 5): against a wall
+        nearly square to the target it creeps, stalls and never turns the
+        corner of a door. The base controller still avoids its neighbours
+        its own way; the shield then projects its step into the cell.
+    """
 
     uses_cells = True
 
-    def __init__(self, base: Controller):
+    def __init__(self, base: Controller, aim: str = "cell"):
+        if aim not in AIMS:
+            raise ValueError(f"shield: option aim: expected one of {', '.join(AIMS)}, got {aim!r}")
         self.base = base
+        self.aim = aim
         self.name = f"{base.name}+shield"
 
     def reset(self, scenario) -> None:
@@ -150,7 +176,12 @@ class ShieldedController(Controller):
         self.base.reset(scenario)
 
     def step(self, inp: StepInput) -> StepOutput:
-        out = self.base.step(StepInput(inp.positions, inp.targets, None, inp.step, inp.world, inp.region))
+        aim = inp.targets
+        if self.aim == "cell" and inp.cells is not None:
+            aim, _ = closest_points(inp.cells, inp.targets)
+            empty = ~np.isfinite(aim).all(axis=1)
+            aim[empty] = inp.targets[empty]
+        out = self.base.step(StepInput(inp.positions, aim, None, inp.step, inp.world, inp.region))
         desired = np.array(out.positions, dtype=float)
         broken = ~np.isfinite(desired).all(axis=1)  # a base controller's NaN: stay put
         desired[broken] = inp.positions[broken]
@@ -183,9 +214,16 @@ def shielded(factory):
     callable(**options) -> ShieldedController
     """
 
-    def make(**options):
-        return ShieldedController(factory(**options))
+    def make(aim: str = "cell", **options):
+        return ShieldedController(factory(**options), aim=aim)
 
-    make.__signature__ = inspect.signature(factory)
+    sig = inspect.signature(factory)
+    aim = inspect.Parameter("aim", inspect.Parameter.KEYWORD_ONLY, default="cell", annotation=str)
+    params = [
+        q.replace(kind=q.KEYWORD_ONLY) if q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD) else q
+        for q in sig.parameters.values()
+    ]
+    var = [q for q in params if q.kind is q.VAR_KEYWORD]
+    make.__signature__ = sig.replace(parameters=[*(q for q in params if q not in var), aim, *var])
     make.__doc__ = f"{factory.__name__} wrapped by the BVC shield."
     return make
