@@ -137,7 +137,7 @@ def safe_velocities(
 
 
 #: What a shielded base controller steers to (:class:`ShieldedController`).
-AIMS = ("cell", "target")
+AIMS = ("cell", "wall", "target")
 
 
 class ShieldedController(Controller):
@@ -147,19 +147,29 @@ class ShieldedController(Controller):
     ----------
     base : Controller
         A controller that does not use the cells (``uses_cells = False``).
-    aim : {"cell", "target"}
-        What ``base`` steers to. ``"target"``: the navigation layer's target.
-        ``"cell"`` (default): the point of the robot's buffered Voronoi cell
-        closest to that target, the goal point of the geometric BVC step
-        (Zhou et al. 2017, Algorithm 1). The navigation layer's targets
-        assume that step: a robot whose waypoint is hidden behind a wall or a
-        neighbour slides along the cell's edge at full speed, round the
-        corner. A velocity-space planner given the far target instead keeps
-        only the component of its preferred velocity along the wall (RVO2's
-        linear program, van den Berg et al. 2011, Sec. 5): against a wall
-        nearly square to the target it creeps, stalls and never turns the
-        corner of a door. The base controller still avoids its neighbours
-        its own way; the shield then projects its step into the cell.
+    aim : {"cell", "wall", "target"}
+        What ``base`` steers to:
+
+        ``"target"``
+            the navigation layer's target.
+        ``"cell"`` (default)
+            the point of the robot's buffered Voronoi cell closest to the
+            target, the goal point of the geometric BVC step (Zhou et al.
+            2017, Algorithm 1).
+        ``"wall"``
+            the point of the robot's free-space polygon (the base polygon of
+            its cell: region and obstacle half-planes, :meth:`bvcnav.World.base`)
+            closest to the target; the target itself where the polygon holds it.
+
+        The navigation layer's targets assume the BVC step: a robot whose
+        waypoint is hidden behind a wall slides along the wall at full speed
+        and round the corner. A velocity-space planner given the far target
+        keeps only the component of its preferred velocity along the wall
+        (RVO2's linear program, van den Berg et al. 2011, Sec. 5): against a
+        wall nearly square to the target it creeps, stalls and never turns the
+        corner of a door. ``"wall"`` slides along walls only and leaves the
+        neighbours to the base controller; ``"cell"`` also slides along the
+        neighbours' bisectors.
     """
 
     uses_cells = True
@@ -176,11 +186,7 @@ class ShieldedController(Controller):
         self.base.reset(scenario)
 
     def step(self, inp: StepInput) -> StepOutput:
-        aim = inp.targets
-        if self.aim == "cell" and inp.cells is not None:
-            aim, _ = closest_points(inp.cells, inp.targets)
-            empty = ~np.isfinite(aim).all(axis=1)
-            aim[empty] = inp.targets[empty]
+        aim = self._aim(inp)
         out = self.base.step(StepInput(inp.positions, aim, None, inp.step, inp.world, inp.region))
         desired = np.array(out.positions, dtype=float)
         broken = ~np.isfinite(desired).all(axis=1)  # a base controller's NaN: stay put
@@ -200,6 +206,26 @@ class ShieldedController(Controller):
             cells = world.cells(inp.positions, desired, region=inp.region)
         q, projected = shielded_positions(cells, inp.positions, desired)
         return StepOutput(q, solver_failures=out.solver_failures, projections=projected)
+
+    def _aim(self, inp: StepInput) -> np.ndarray:
+        """(N, 2) points the base controller steers to (see ``aim``), m."""
+        t = np.asarray(inp.targets, dtype=float)
+        if self.aim == "target" or inp.cells is None:
+            return t
+        if self.aim == "cell":
+            cells = inp.cells
+        else:
+            world = inp.world if inp.world is not None else World(self.scenario)
+            base = world.base(inp.positions, t, inp.region)
+            if "base_polygons" not in base:  # one convex polygon (or the open plane): no wall hides a target
+                return t
+            verts, offsets = base["base_polygons"]
+            n = len(offsets) - 1
+            cells = Cells(verts, offsets, np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+        q, _ = closest_points(cells, t)
+        empty = ~np.isfinite(q).all(axis=1)
+        q[empty] = t[empty]
+        return q
 
 
 def shielded(factory):
