@@ -47,8 +47,8 @@ def tunnel(n=10, w_rs=4.0, regions=False):
     return Scenario(name="tunnel", starts=starts, goals=goals, erode=True, max_steps=1000, **kw)
 
 
-def _assert_arrives_safely(sc, controller="orca+shield"):
-    r = bvcnav.simulate(sc, controller)
+def _assert_arrives_safely(sc, controller="orca+shield", **options):
+    r = bvcnav.simulate(sc, controller, **options)
     m = r.metrics
     assert m["collisions"] == 0 and m["workspace_violations"] == 0
     assert m["min_distance"] >= 2 * sc.safety_radius - 1e-9
@@ -58,9 +58,9 @@ def _assert_arrives_safely(sc, controller="orca+shield"):
 
 @pytest.mark.parametrize("regions", [False, True])
 def test_one_way_tunnel_everyone_arrives(regions):
-    # Robots whose route waypoint is hidden behind the tunnel's wall slide along it to the
-    # mouth (the cell's closest point), instead of creeping against the wall and stalling.
-    m = _assert_arrives_safely(tunnel(regions=regions))
+    # aim="cell": robots whose route waypoint is hidden behind the tunnel's wall slide along it to
+    # the mouth (the cell's closest point) instead of creeping against the wall and stalling.
+    m = _assert_arrives_safely(tunnel(regions=regions), aim="cell")
     bound = 8.8  # s: the straight line at 1 m/s
     assert m["makespan_s"] <= 4 * bound
 
@@ -181,12 +181,17 @@ def test_shielded_step_stays_in_the_cell(crowd, aim):
 
 
 def test_orca_shield_steps_stay_in_cells_in_the_tunnel():
-    sim = bvcnav.Simulator(tunnel(n=6), controller="orca+shield")
+    sim = bvcnav.Simulator(tunnel(n=6), controller="orca+shield", aim="cell")
     assert_steps_stay_in_cells(sim, 60, RS, label="orca+shield tunnel")
 
 
-def test_aim_option_is_validated_and_target_keeps_the_old_behaviour():
+def test_aim_option_is_validated_and_defaults_to_the_target():
     with pytest.raises(ValueError, match="aim"):
         bvcnav.controllers.make_controller("orca+shield", aim="goal")
-    ctrl = bvcnav.controllers.make_controller("orca+shield", aim="target")
-    assert ctrl.aim == "target"
+    assert bvcnav.controllers.make_controller("orca+shield").aim == "target"
+    assert bvcnav.controllers.make_controller("orca+shield", aim="wall").aim == "wall"
+
+
+def test_aim_wall_slides_along_the_tunnel_wall():
+    # the obstacle tunnel: robot 6 creeps against the wall face beside the mouth with aim="target"
+    _assert_arrives_safely(tunnel(), aim="wall")

@@ -137,7 +137,7 @@ def safe_velocities(
 
 
 #: What a shielded base controller steers to (:class:`ShieldedController`).
-AIMS = ("cell", "wall", "target")
+AIMS = ("target", "cell", "wall")
 
 
 class ShieldedController(Controller):
@@ -147,12 +147,12 @@ class ShieldedController(Controller):
     ----------
     base : Controller
         A controller that does not use the cells (``uses_cells = False``).
-    aim : {"cell", "wall", "target"}
+    aim : {"target", "cell", "wall"}
         What ``base`` steers to:
 
-        ``"target"``
+        ``"target"`` (default)
             the navigation layer's target.
-        ``"cell"`` (default)
+        ``"cell"``
             the point of the robot's buffered Voronoi cell closest to the
             target, the goal point of the geometric BVC step (Zhou et al.
             2017, Algorithm 1).
@@ -169,12 +169,14 @@ class ShieldedController(Controller):
         wall nearly square to the target it creeps, stalls and never turns the
         corner of a door. ``"wall"`` slides along walls only and leaves the
         neighbours to the base controller; ``"cell"`` also slides along the
-        neighbours' bisectors.
+        neighbours' bisectors. Both help in one-way tunnels and closed
+        corridors and cost robots on grid maps and in dead ends (docs/shield.md),
+        so the default stays ``"target"``.
     """
 
     uses_cells = True
 
-    def __init__(self, base: Controller, aim: str = "cell"):
+    def __init__(self, base: Controller, aim: str = "target"):
         if aim not in AIMS:
             raise ValueError(f"shield: option aim: expected one of {', '.join(AIMS)}, got {aim!r}")
         self.base = base
@@ -240,11 +242,11 @@ def shielded(factory):
     callable(**options) -> ShieldedController
     """
 
-    def make(aim: str = "cell", **options):
+    def make(aim: str = "target", **options):
         return ShieldedController(factory(**options), aim=aim)
 
     sig = inspect.signature(factory)
-    aim = inspect.Parameter("aim", inspect.Parameter.KEYWORD_ONLY, default="cell", annotation=str)
+    aim = inspect.Parameter("aim", inspect.Parameter.KEYWORD_ONLY, default="target", annotation=str)
     params = [
         q.replace(kind=q.KEYWORD_ONLY) if q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD) else q
         for q in sig.parameters.values()
