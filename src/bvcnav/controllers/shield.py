@@ -136,13 +136,51 @@ def safe_velocities(
     return (q - p) / dt
 
 
+#: What a shielded base controller steers to (:class:`ShieldedController`).
+AIMS = ("target", "cell", "wall")
+
+
 class ShieldedController(Controller):
-    """Run ``base`` without cells, then project its next positions into the cells."""
+    """Run ``base`` without cells, then project its next positions into the cells.
+
+    Parameters
+    ----------
+    base : Controller
+        A controller that does not use the cells (``uses_cells = False``).
+    aim : {"target", "cell", "wall"}
+        What ``base`` steers to:
+
+        ``"target"`` (default)
+            the navigation layer's target.
+        ``"cell"``
+            the point of the robot's buffered Voronoi cell closest to the
+            target, the goal point of the geometric BVC step (Zhou et al.
+            2017, Algorithm 1).
+        ``"wall"``
+            the point of the robot's free-space polygon (the base polygon of
+            its cell: region and obstacle half-planes, :meth:`bvcnav.World.base`)
+            closest to the target; the target itself where the polygon holds it.
+
+        The navigation layer's targets assume the BVC step: a robot whose
+        waypoint is hidden behind a wall slides along the wall at full speed
+        and round the corner. A velocity-space planner given the far target
+        keeps only the component of its preferred velocity along the wall
+        (RVO2's linear program, van den Berg et al. 2011, Sec. 5): against a
+        wall nearly square to the target it creeps, stalls and never turns the
+        corner of a door. ``"wall"`` slides along walls only and leaves the
+        neighbours to the base controller; ``"cell"`` also slides along the
+        neighbours' bisectors. Both help in one-way tunnels and closed
+        corridors and cost robots on grid maps and in dead ends (docs/shield.md),
+        so the default stays ``"target"``.
+    """
 
     uses_cells = True
 
-    def __init__(self, base: Controller):
+    def __init__(self, base: Controller, aim: str = "target"):
+        if aim not in AIMS:
+            raise ValueError(f"shield: option aim: expected one of {', '.join(AIMS)}, got {aim!r}")
         self.base = base
+        self.aim = aim
         self.name = f"{base.name}+shield"
 
     def reset(self, scenario) -> None:
@@ -150,7 +188,8 @@ class ShieldedController(Controller):
         self.base.reset(scenario)
 
     def step(self, inp: StepInput) -> StepOutput:
-        out = self.base.step(StepInput(inp.positions, inp.targets, None, inp.step, inp.world, inp.region))
+        aim = self._aim(inp)
+        out = self.base.step(StepInput(inp.positions, aim, None, inp.step, inp.world, inp.region))
         desired = np.array(out.positions, dtype=float)
         broken = ~np.isfinite(desired).all(axis=1)  # a base controller's NaN: stay put
         desired[broken] = inp.positions[broken]
@@ -170,6 +209,26 @@ class ShieldedController(Controller):
         q, projected = shielded_positions(cells, inp.positions, desired)
         return StepOutput(q, solver_failures=out.solver_failures, projections=projected)
 
+    def _aim(self, inp: StepInput) -> np.ndarray:
+        """(N, 2) points the base controller steers to (see ``aim``), m."""
+        t = np.asarray(inp.targets, dtype=float)
+        if self.aim == "target" or inp.cells is None:
+            return t
+        if self.aim == "cell":
+            cells = inp.cells
+        else:
+            world = inp.world if inp.world is not None else World(self.scenario)
+            base = world.base(inp.positions, t, inp.region)
+            if "base_polygons" not in base:  # one convex polygon (or the open plane): no wall hides a target
+                return t
+            verts, offsets = base["base_polygons"]
+            n = len(offsets) - 1
+            cells = Cells(verts, offsets, np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+        q, _ = closest_points(cells, t)
+        empty = ~np.isfinite(q).all(axis=1)
+        q[empty] = t[empty]
+        return q
+
 
 def shielded(factory):
     """A controller factory ``NAME+shield`` with the same options as ``factory``.
@@ -183,9 +242,16 @@ def shielded(factory):
     callable(**options) -> ShieldedController
     """
 
-    def make(**options):
-        return ShieldedController(factory(**options))
+    def make(aim: str = "target", **options):
+        return ShieldedController(factory(**options), aim=aim)
 
-    make.__signature__ = inspect.signature(factory)
+    sig = inspect.signature(factory)
+    aim = inspect.Parameter("aim", inspect.Parameter.KEYWORD_ONLY, default="target", annotation=str)
+    params = [
+        q.replace(kind=q.KEYWORD_ONLY) if q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD) else q
+        for q in sig.parameters.values()
+    ]
+    var = [q for q in params if q.kind is q.VAR_KEYWORD]
+    make.__signature__ = sig.replace(parameters=[*(q for q in params if q not in var), aim, *var])
     make.__doc__ = f"{factory.__name__} wrapped by the BVC shield."
     return make
