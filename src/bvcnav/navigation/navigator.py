@@ -344,11 +344,13 @@ class DeadlockOptions:
         Most robots admitted in one turn while the other side waits (0: every robot that queued
         before the other side's first waiter; first come, first served).
     passage_queue_sight : bool
-        Queue files for crowded rooms (:mod:`.passage_queue`, off by default): slots only in sight of
-        the approach (none behind a wall), the first row ``4 r_s + max_speed dt`` behind the mouth (a lane
-        along the wall face), the waiter nearest the staging point admitted first, and no files at all
-        where a side has no such slot. Empties rooms of 20-40 robots through one-lane exits that freeze
-        otherwise, but Menge's maze arrives 15/30 with it (30/30 without): docs/passage_queues.md.
+        Queue files for crowded rooms (:mod:`.passage_queue`) at mouths whose approach has room for a
+        file (:func:`.passage_queue.has_room`: at least one file's worth of slots in sight; a room, not
+        a corridor): slots only in sight of the approach (none behind a wall), the first row
+        ``4 r_s + max_speed dt`` behind the mouth (a lane along the wall face), the waiter nearest the
+        staging point admitted first. Other mouths keep the plain file (Menge's maze: all but one of
+        its 349). Empties rooms of 20-40 robots through one-lane exits that froze with the plain file
+        everywhere: docs/passage_queues.md.
     passage_door_deck : bool
         Doors without queue files: the waiter nearest the mouth waits on deck, beside the exit strip
         at the mouth (:meth:`.passages.PassageRule._make_deck`), the next one in the hole right behind it,
@@ -616,7 +618,7 @@ class DeadlockOptions:
     passage_queue_gap_steps: float = 1.0
     passage_queue_side_rs: float = 1.0
     passage_queue_batch: int = 0
-    passage_queue_sight: bool = False
+    passage_queue_sight: bool = True
     passage_door_deck: bool = True
     passage_goal_slots: bool = True
     passage_goal_slot_width_rs: float = 4.0

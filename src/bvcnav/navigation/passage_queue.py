@@ -42,12 +42,28 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["queue_file", "in_sight"]
+__all__ = ["queue_file", "in_sight", "has_room"]
 
 #: Slots per file and files per side (at most ``2 ROWS COLS`` slots per direction).
 ROWS, COLS = 16, 3
 #: The first row is at least ``LANE_RS r_s + step`` behind the mouth (module docstring).
 LANE_RS = 4.0
+#: A mouth's approach has room for a file when its layout holds at least this many slots in sight.
+ROOM_SLOTS = ROWS
+
+
+def has_room(slots) -> bool:
+    """Whether the queue layout ``slots (K, 2)`` of one mouth (:func:`queue_file`) makes a file: at least
+    ``ROOM_SLOTS`` (one whole file, ``ROWS (2 r_s + gap)`` long) free slots in sight of the approach.
+
+    A mouth whose approach is a room has that; one whose approach is a corridor about as wide as the
+    passage has none (slots ``w / 2 + side`` off the axis lie in its walls), and a mouth beside a short
+    stub of open space has a few, too few for a crowd (the extra waiters would share the last slot).
+    Such mouths keep the plain file (``PassageRule._plain_queue``): measured on Menge's maze (1 m
+    corridors, ``5.3 r_s``, 349 one-lane passages), where the sight layout everywhere arrived 15 of 30
+    robots and 347 of its passages have no slot in sight on either side.
+    """
+    return len(np.asarray(slots).reshape(-1, 2)) >= ROOM_SLOTS
 
 
 def in_sight(origin, points, free: Callable | None, spacing: float) -> np.ndarray:

@@ -63,12 +63,16 @@ and ``2 approach`` across it (beyond the free width) it requests the passage:
   robot of the current direction is admitted, so the passage empties.
 
 Queue mode (``queue=True``): waiters park in a single file along the
-approach (:mod:`.passage_queue`: slot ``i`` is ``max(park, 4 r_s + step) +
-i (2 r_s + gap)`` back, ``w/2 + side`` to the right of the axis, every slot
-in sight of the approach), in the order they came; the waiter nearest the
-*staging point* on the axis ``stage`` before the mouth (the file's head once
-the file has formed) is admitted, once every robot admitted before it has
-reached the staging point, where it aims before following its route; the
+approach (slot ``i`` is ``park + i (2 r_s + gap)`` back, ``w/2 + side`` to
+the right of the axis), in the order they came, and the first come is
+admitted once every robot admitted before it has reached the *staging
+point* on the axis ``stage`` before the mouth, where it aims before
+following its route. With ``queue_sight``, a mouth whose approach has room
+for a file (a room, not a corridor: :func:`.passage_queue.has_room`) gets
+files that never block their own head (:mod:`.passage_queue`: the first
+slots ``max(park, 4 r_s + step)`` back, every slot in sight of the
+approach) and admits the waiter nearest the staging point (the file's head
+once the file has formed); the
 token side keeps its turn for robots that queued no later than the other
 side's first waiter (at most ``batch`` per turn, 0: no cap).
 
@@ -461,14 +465,14 @@ class PassageRule:
         self._free = free  # free-space test of points (None: everywhere free)
         self._positions: np.ndarray | None = None  # where the last update left the robots
         self._stage = np.array([self._make_stages(p, stage * unit, free) for p in self.passages]).reshape(P, 2, 2)
-        files = [
-            self._make_queue(p, park * unit, gap * step, side * unit, free, self._stage[q])
-            for q, p in enumerate(self.passages)
-        ] if self.queue else []  # fmt: skip
-        # a mouth with no slot in sight of its approach has no file: no queue files (parking slots, decks)
-        self.queue = self.queue and all(f is not None for f in files)
+        # per passage and direction (+1, -1): the mouth's approach has room for a file in sight of it
+        # (.passage_queue.has_room; those get the sight layout and nearest-waiter admission)
+        self._sight = np.zeros((P, 2), dtype=bool)
         if self.queue:
-            self._slots = [f for f in files if f is not None]
+            self._slots = [
+                self._make_queue(q, p, park * unit, gap * step, side * unit, free, self._stage[q])
+                for q, p in enumerate(self.passages)
+            ]
         else:
             self._slots = [self._make_slots(p, park * unit, free) for p in self.passages]
         # no-file mode: the head waiter of each side waits on deck, right at the mouth beside the exit strip
@@ -575,25 +579,26 @@ class PassageRule:
             out.append(pt if free is None or free(pt[None])[0] else mouth)
         return np.array(out)
 
-    def _make_queue(self, p: Passage, back: float, gap: float, side: float, free, stages=None) -> dict | None:
-        """Queue slots per direction, head first (:func:`.passage_queue.queue_file`): files along the approach
-        ``w / 2 + side`` and further to the right of the axis (then the left), the first slots ``max(back,
-        4 r_s + step)`` behind the mouth (a lane along the wall face), each file ending at its first slot out
-        of sight of the approach on the axis (none behind a wall). ``stages (2, 2)``: the staging points of
-        directions +1, -1. None if a side has no such slot (the rule then parks without files).
+    def _make_queue(self, q: int, p: Passage, back: float, gap: float, side: float, free, stages=None) -> dict:
+        """Queue slots per direction, head first. With ``queue_sight``, a mouth whose approach has room for a
+        file (:func:`.passage_queue.has_room`: a room, not a corridor) gets the files of
+        :func:`.passage_queue.queue_file` (``w / 2 + side`` and further to the right of the axis, then the
+        left, the first slots ``max(back, 4 r_s + step)`` behind the mouth, each file ending at its first slot
+        out of sight of the approach) and ``self._sight[q]`` is set for it; every other mouth gets the plain
+        file (:meth:`_plain_queue`). ``stages (2, 2)``: the staging points of directions +1, -1.
         """
-        from .passage_queue import queue_file
+        from .passage_queue import has_room, queue_file
 
+        out = self._plain_queue(p, back, gap, side, free)
         if not self.queue_sight:
-            return self._plain_queue(p, back, gap, side, free)
-        out = {}
+            return out
         for k, d in enumerate((1, -1)):
             stage = p.center - d * p.half_length * p.u if stages is None else stages[k]
             pts = queue_file(p.center, p.u, p.n, p.width, p.half_length, d, self.unit, self.step, back, gap, side,
                              stage, free)  # fmt: skip
-            if not len(pts):
-                return None
-            out[d] = pts
+            if has_room(pts):
+                out[d] = pts
+                self._sight[q, k] = True
         return out
 
     def _plain_queue(self, p: Passage, back: float, gap: float, side: float, free) -> dict:
@@ -1073,14 +1078,15 @@ class PassageRule:
         return out
 
     def _head(self, q: int, p: Passage, x: np.ndarray, s: np.ndarray, grant: np.ndarray, mine: np.ndarray):
-        """Queue mode and on deck: of the robots ``grant`` may admit, only the one nearest the staging point,
-        once every robot admitted before it has reached the staging point (one robot at a time leaves the
-        file); without either, the first come (ties: nearest the mouth)."""
+        """On deck and at queue files in sight (``self._sight``, the grant's direction): of the robots ``grant``
+        may admit, only the one nearest the staging point, once every robot admitted before it has reached
+        the staging point (one robot at a time leaves the file); otherwise the first come (ties: nearest the
+        mouth), once every robot admitted before it has reached the staging point."""
         out = np.zeros_like(grant)
         if (mine & ~self.staged).any():
             return out
         g = np.flatnonzero(grant)
-        if self._deck is not None or (self.queue and self.queue_sight):
+        if self._deck is not None or (self.queue and self._sight[q, (1 - self.direction[g[0]]) // 2]):
             # the robot nearest the staging point goes: on deck, the one on deck or whoever is ahead of it; in a
             # queue file, its head once the file has formed and, in a crowd still walking to its slots, the one
             # ahead of the others (admitting one behind other waiters sends it through them, and they wait for
