@@ -5,9 +5,12 @@ given as regions (room | door | outside) or as four wall slabs in the open
 plane. Layout: every slot is free, in sight of the approach on the axis (no
 slot behind the room's back wall), at least ``4 r_s + step`` behind the mouth
 (a lane along the wall face), and the head's way to the staging point and
-every move up one slot pass no other slot. Progress: both rooms empty within
-a measured bound (see ``EVAC_STEPS``). Safety: targets
-only, so geometric, mpc and ilqr steps land in their cells (hypothesis).
+every move up one slot pass no other slot. Scope: only a mouth whose
+approach has room for a file gets this layout (``has_room``); a mouth whose
+approach is a corridor keeps the plain file and first-come admission.
+Progress: both rooms empty within a measured bound (see ``EVAC_STEPS``) by
+default. Safety: targets only, so geometric, mpc and ilqr steps land in
+their cells (hypothesis).
 """
 
 import numpy as np
@@ -16,8 +19,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import bvcnav
-from bvcnav import Scenario
-from bvcnav.navigation.passage_queue import LANE_RS, in_sight, queue_file
+from bvcnav import DeadlockOptions, Scenario
+from bvcnav.navigation.passage_queue import LANE_RS, ROOM_SLOTS, has_room, in_sight, queue_file
 
 from .stepchecks import assert_steps_stay_in_cells
 from .stepchecks import min_pair as _min_pair
@@ -26,7 +29,7 @@ RS = 0.2
 ROOM = 6.0
 #: Steps for the 30-robot rooms to empty (measured 181 regions / 235 open plane, geometric), with margin.
 EVAC_STEPS = 300
-SIGHT = {"passage_queue_sight": True}  # the layout under test (off by default)
+SIGHT = {"passage_queue_sight": True}  # the layout under test (the default)
 CONTROLLERS = [c for c in ("geometric", "mpc", "ilqr") if c in bvcnav.available_controllers()]
 
 
@@ -75,6 +78,20 @@ def _evac_open(n=30, exit_rs=4.0, starts=None, seed=0):
     )  # fmt: skip
 
 
+def _room_to_corridor(n=6, corridor_rs=5.3):
+    """The room's exit (4 r_s) opens into a corridor ``corridor_rs r_s`` wide (Menge's maze: 5.3), not a room."""
+    w, c = 4.0 * RS, corridor_rs * RS
+    regions = (
+        _box(0.0, 0.0, ROOM, ROOM),
+        _box(ROOM - 0.6, ROOM / 2 - w / 2, ROOM + 0.9, ROOM / 2 + w / 2),
+        _box(ROOM + 0.3, ROOM / 2 - c / 2, ROOM + 8.0, ROOM / 2 + c / 2),
+    )
+    s, _ = _crowd(n, np.random.default_rng(0))
+    goals = np.column_stack([ROOM + 7.5 - 0.6 * np.arange(n), np.full(n, ROOM / 2)])
+    return Scenario(name="room_to_corridor", starts=s, goals=goals, regions=regions, erode=True, safety_radius=RS,
+                    max_steps=1000)  # fmt: skip
+
+
 def _segment_clearance(a, b, pts):
     """(K,) distance from each of ``pts (K, 2)`` to the segment ``a -> b``, m."""
     ab = b - a
@@ -115,6 +132,44 @@ def test_every_slot_is_reachable_on_the_approach_side_and_leaves_the_head_its_wa
         assert (_segment_clearance(slots[k], slots[k - 1], others) >= 2 * RS - 1e-9).all()
 
 
+def test_only_a_mouth_with_room_for_a_file_gets_the_sight_layout():
+    """Room side: files in sight (every slot in the room); corridor side: the plain file, first come first."""
+    sim = bvcnav.Simulator(_room_to_corridor())
+    rule = sim._nav.passages
+    assert rule is not None and rule.queue
+    (q,) = [k for k, p in enumerate(rule.passages) if abs(p.center[1] - ROOM / 2) < 0.1]
+    p = rule.passages[q]
+    d_room = int(np.sign(p.u[0]))  # direction of the robots leaving the room (+x)
+    k_room = (1 - d_room) // 2
+    assert rule._sight[q, k_room] and not rule._sight[q, 1 - k_room]
+    assert has_room(rule._slots[q][d_room]) and (rule._slots[q][d_room][:, 0] < ROOM).all()
+    plain = rule._plain_queue(p, DeadlockOptions().passage_park_rs * RS, rule.step, RS, rule._free)
+    np.testing.assert_array_equal(rule._slots[q][-d_room], plain[-d_room])
+    assert not has_room(np.zeros((ROOM_SLOTS - 1, 2))) and has_room(np.zeros((ROOM_SLOTS, 2)))
+
+
+def test_a_corridor_maze_keeps_the_plain_files_everywhere():
+    """Two 1 m corridors (5.3 r_s at r_s 0.19) joined by a one-lane door: no mouth has room for a file, so
+    the run is the plain file's, step for step, and every robot arrives."""
+    rs, c, w = 0.19, 1.0, 0.6
+    regions = (
+        _box(0.0, 0.0, 6.0, c),
+        _box(5.5, c / 2 - w / 2, 7.0, c / 2 + w / 2),
+        _box(6.5, 0.0, 12.5, c),
+    )
+    starts = np.array([[0.5, 0.5], [1.5, 0.5], [2.5, 0.5]])
+    goals = np.array([[10.0, 0.5], [11.0, 0.5], [12.0, 0.5]])
+    sc = Scenario(name="corridors", starts=starts, goals=goals, regions=regions, erode=True, safety_radius=rs,
+                  max_steps=400)  # fmt: skip
+    rule = bvcnav.Simulator(sc)._nav.passages
+    assert rule is not None and rule.passages and rule.queue
+    assert not rule._sight.any()
+    res = bvcnav.simulate(sc, "geometric")
+    plain = bvcnav.simulate(sc, "geometric", deadlock={"passage_queue_sight": False})
+    assert res.metrics["success"] and res.metrics["min_distance"] >= 2 * rs - 1e-9
+    np.testing.assert_array_equal(res.positions, plain.positions)
+
+
 def test_a_file_ends_at_a_wall_and_a_mouth_with_no_slot_in_sight_gets_none():
     """Slots out of sight end their file; a side with none at all gets an empty file."""
     c, u, n = np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([0.0, 1.0])
@@ -133,7 +188,7 @@ def test_a_file_ends_at_a_wall_and_a_mouth_with_no_slot_in_sight_gets_none():
 
 @pytest.mark.parametrize("build", [_evac_regions, _evac_open])
 def test_thirty_leave_a_room_through_a_one_lane_exit_within_the_measured_bound(build):
-    res = bvcnav.simulate(build(), "geometric", max_steps=EVAC_STEPS, deadlock=SIGHT)
+    res = bvcnav.simulate(build(), "geometric", max_steps=EVAC_STEPS)  # the default layout
     assert res.metrics["reached"] == 30, res.metrics["reached"]
     assert res.metrics["collisions"] == 0
     assert res.metrics["min_distance"] >= 2 * RS - 1e-9
