@@ -139,14 +139,18 @@ def queue_file(
     # sight from the axis at the first row's depth (the door's corners, closer than a parking centre may
     # be to a wall, are out of the way there), else from the staging point
     origin = mouth if free is None or free(mouth[None])[0] else np.asarray(stage, dtype=float)
+    sgn = np.repeat([1.0, -1.0], COLS)  # (F,) right of the approaching robot first, then left
+    lat_f = np.tile(lat, 2)  # (F,)
+    # (F, ROWS, 2) every file, head first
+    pts = mouth - d * pitch * rows[None, :, None] * u_ + (sgn * lat_f)[:, None, None] * right
+    if free is None:
+        return pts.reshape(-1, 2)
+    # a file ends at the first slot it cannot reach (a wall or a pillar between): the free prefix of each
+    # file, then the part of it in sight (the sight test, the costly one, only on free prefixes)
+    ok = np.asarray(free(pts.reshape(-1, 2)), dtype=bool).reshape(pts.shape[:2])
+    n_free = np.where(ok.all(axis=1), ROWS, np.argmin(ok, axis=1))  # (F,)
     out = []
-    for sgn in (1, -1):  # right of the approaching robot first
-        for col in range(COLS):
-            pts = mouth[None] - d * pitch * rows[:, None] * u_ + sgn * lat[col] * right  # (ROWS, 2), head first
-            if free is not None:
-                ok = np.asarray(free(pts), dtype=bool)
-                ok[ok] = in_sight(origin, pts[ok], free, 0.5 * unit)
-                # a file ends at the first slot it cannot reach (a wall or a pillar between)
-                pts = pts[: int(np.argmin(ok)) if not ok.all() else len(pts)]
-            out.append(pts)
-    return np.concatenate(out)
+    for f in np.flatnonzero(n_free):  # (the sight samples per file: spacing from its own length)
+        seen = in_sight(origin, pts[f, : n_free[f]], free, 0.5 * unit)
+        out.append(pts[f, : int(np.argmin(seen)) if not seen.all() else len(seen)])
+    return np.concatenate(out) if out else np.zeros((0, 2))
