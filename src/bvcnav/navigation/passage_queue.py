@@ -42,12 +42,28 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["queue_file", "in_sight"]
+__all__ = ["queue_file", "in_sight", "has_room"]
 
 #: Slots per file and files per side (at most ``2 ROWS COLS`` slots per direction).
 ROWS, COLS = 16, 3
 #: The first row is at least ``LANE_RS r_s + step`` behind the mouth (module docstring).
 LANE_RS = 4.0
+#: A mouth's approach has room for a file when its layout holds at least this many slots in sight.
+ROOM_SLOTS = ROWS
+
+
+def has_room(slots) -> bool:
+    """Whether the queue layout ``slots (K, 2)`` of one mouth (:func:`queue_file`) makes a file: at least
+    ``ROOM_SLOTS`` (one whole file, ``ROWS (2 r_s + gap)`` long) free slots in sight of the approach.
+
+    A mouth whose approach is a room has that; one whose approach is a corridor about as wide as the
+    passage has none (slots ``w / 2 + side`` off the axis lie in its walls), and a mouth beside a short
+    stub of open space has a few, too few for a crowd (the extra waiters would share the last slot).
+    Such mouths keep the plain file (``PassageRule._plain_queue``): measured on Menge's maze (1 m
+    corridors, ``5.3 r_s``, 349 one-lane passages), where the sight layout everywhere arrived 15 of 30
+    robots and 347 of its passages have no slot in sight on either side.
+    """
+    return len(np.asarray(slots).reshape(-1, 2)) >= ROOM_SLOTS
 
 
 def in_sight(origin, points, free: Callable | None, spacing: float) -> np.ndarray:
@@ -123,14 +139,18 @@ def queue_file(
     # sight from the axis at the first row's depth (the door's corners, closer than a parking centre may
     # be to a wall, are out of the way there), else from the staging point
     origin = mouth if free is None or free(mouth[None])[0] else np.asarray(stage, dtype=float)
+    sgn = np.repeat([1.0, -1.0], COLS)  # (F,) right of the approaching robot first, then left
+    lat_f = np.tile(lat, 2)  # (F,)
+    # (F, ROWS, 2) every file, head first
+    pts = mouth - d * pitch * rows[None, :, None] * u_ + (sgn * lat_f)[:, None, None] * right
+    if free is None:
+        return pts.reshape(-1, 2)
+    # a file ends at the first slot it cannot reach (a wall or a pillar between): the free prefix of each
+    # file, then the part of it in sight (the sight test, the costly one, only on free prefixes)
+    ok = np.asarray(free(pts.reshape(-1, 2)), dtype=bool).reshape(pts.shape[:2])
+    n_free = np.where(ok.all(axis=1), ROWS, np.argmin(ok, axis=1))  # (F,)
     out = []
-    for sgn in (1, -1):  # right of the approaching robot first
-        for col in range(COLS):
-            pts = mouth[None] - d * pitch * rows[:, None] * u_ + sgn * lat[col] * right  # (ROWS, 2), head first
-            if free is not None:
-                ok = np.asarray(free(pts), dtype=bool)
-                ok[ok] = in_sight(origin, pts[ok], free, 0.5 * unit)
-                # a file ends at the first slot it cannot reach (a wall or a pillar between)
-                pts = pts[: int(np.argmin(ok)) if not ok.all() else len(pts)]
-            out.append(pts)
-    return np.concatenate(out)
+    for f in np.flatnonzero(n_free):  # (the sight samples per file: spacing from its own length)
+        seen = in_sight(origin, pts[f, : n_free[f]], free, 0.5 * unit)
+        out.append(pts[f, : int(np.argmin(seen)) if not seen.all() else len(seen)])
+    return np.concatenate(out) if out else np.zeros((0, 2))
