@@ -100,6 +100,7 @@ from .aisle_order import (
 )
 from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
+from .lane_occupants import against_occupants, next_waypoints
 from .routing import _centroid, _point_segment_distance, region_graph
 
 __all__ = ["Passage", "find_passages", "find_region_passages", "find_all_passages", "PassageRule"]
@@ -433,6 +434,7 @@ class PassageRule:
         self._moved = np.zeros(n_robots, dtype=bool)
         self._held_for = np.full(n_robots, -1, dtype=np.int64)  # the lane each robot waits for a deeper one in
         self._order_evicted = np.zeros(n_robots, dtype=bool)  # evicted by the lane order (not the resident rule)
+        self._ahead = np.zeros((n_robots, 2))  # each robot's next waypoint (.lane_occupants)
         # goal slots apply to lanes no two robots can share abreast: free width below slot_width r_s + step
         self._slot_lane = np.array([p.width < slot_width * unit + step for p in self.passages], dtype=bool)
         # how far a lane reaches beyond each mouth
@@ -651,6 +653,7 @@ class PassageRule:
         goal = np.asarray(wp, dtype=float)[:, -1]
         if self.goal_slots and self.lane_order:
             self._entry_pts = route_entry_points(x, wp, leg)
+            self._ahead = next_waypoints(wp, leg)
             self._parked, self._moved = parked, moved
         visit, uses_of = self._active(x, start, np.asarray(wp), live)
         if self.goal_slots:
@@ -693,9 +696,11 @@ class PassageRule:
             near = uses & box
             d = np.where(s < 0, 1, -1)
             held_back = lane_users = None
-            exiting = None
+            exiting = against = None
             if self.goal_slots and self._slot_lane[q]:
-                lane_users, held_back, exiting = self._goal_slots(q, p, x, s, d, near, goal)
+                lane_users, held_back, exiting, against = self._goal_slots(q, p, x, s, d, near, goal)
+                if against is not None and against.any():
+                    mine = self.admitted == q  # admissions taken back (.lane_occupants): they request again
                 uses = uses | (self.evicted == q)
                 near = uses & box
             near &= self.admitted < 0
@@ -741,6 +746,8 @@ class PassageRule:
                 grant &= ~exiting
                 if (exiting & (self.direction == t)).any():
                     grant[:] = False
+            if against is not None and t and against[(1 - t) // 2]:
+                grant[:] = False  # an occupant inside heads against direction t (.lane_occupants)
             if grant.any():
                 grant = self._head(q, p, x, s, grant, mine)
             if grant.any():
@@ -954,6 +961,10 @@ class PassageRule:
         exiting : (N,) bool array or None
             With ``lane_order``: robots the lane order evicted from ``q`` still in its lane (no other robot of their
             direction is admitted meanwhile).
+        against : (2,) bool array or None
+            With ``lane_order``, per direction of travel +1, -1: an occupant inside the passage heads the other way
+            (:func:`.lane_occupants.against_occupants`); robots of that direction admitted to ``q`` and still outside
+            the lane lose their admission here and none is admitted meanwhile.
         """
         lane = in_lane(s, (x - p.center) @ p.n, p.half_length, p.width, self._lane_reach)
         rel = goal - p.center
@@ -992,11 +1003,34 @@ class PassageRule:
         # for q and not living there: q is occupied, no admission meanwhile
         occupant = lane & ~ev & ~resident & (self.admitted != q) & (self.waiting != q)
         held_back = still_behind(s, self.direction, ev, near & ~ev)
-        exiting = None
+        exiting = against = None
         if self.lane_order:
             held_back |= self._deeper_first(q, p, s, d, near, lane, deep, rel @ p.u)
             exiting = ev & lane & self._order_evicted
-        return bool(occupant.any()), held_back, exiting
+            # an occupant more than a robot diameter inside the passage (it cannot step out of a mouth) heading
+            # against admitted robots still outside the lane: they wait again (occupants driving through on the
+            # token of an overlapping passage they are in keep the old rule)
+            against = against_occupants(
+                s, np.sign((self._ahead - x) @ p.u), occupant & ~self._in_own_passage(x), p.half_length - 2 * self.unit
+            )
+            if against.any():
+                back = (self.admitted == q) & ~lane & against[(1 - self.direction) // 2]
+                if back.any():
+                    self.admitted[back] = -1
+                    self._passage_active[q] = self._clock
+        return bool(occupant.any()), held_back, exiting, against
+
+    def _in_own_passage(self, x: np.ndarray) -> np.ndarray:
+        """(N,) bool, robots within the lane (``r_s`` beyond the mouths) of the passage they are admitted to."""
+        out = np.zeros(len(x), dtype=bool)
+        rows = np.flatnonzero(self.admitted >= 0)
+        if not len(rows) or self._geom is None:
+            return out
+        c, u, n, hl, w = (g[self.admitted[rows]] for g in self._geom)
+        rel = x[rows] - c
+        s, lat = np.einsum("kj,kj->k", rel, u), np.einsum("kj,kj->k", rel, n)
+        out[rows] = in_lane(s, lat, hl, w, self._lane_reach)
+        return out
 
     def _near_mouth(self, q, p, s, d, near, lane, home, residents, s_goal):
         """``leave, by`` of :func:`.aisle_order.near_mouth_evictions` for lane ``q``: arrivals are goal holders
