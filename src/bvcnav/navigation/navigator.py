@@ -375,6 +375,10 @@ class DeadlockOptions:
         grid-map suite it brought two more runs home but slowed others, and exempting robots already inside
         the aisle (needed by the two-robot aisle scene of ``tests/test_passage_one_request.py``) lost one of
         those runs again (docs/gridmaps.md).
+    passage_bends : bool
+        Bent one-lane corridors (L, U, zigzag legs chained at their bends, :mod:`.passage_bends`) get one
+        direction token each, requested at their two mouths (:mod:`.passage_bend_rule`); their legs are no
+        straight passages then (docs/passages_found.md).
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -623,6 +627,7 @@ class DeadlockOptions:
     passage_goal_slot_reach_rs: float = 1.0
     passage_lane_order: bool = True
     passage_route_order: bool = False
+    passage_bends: bool = True
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
@@ -1058,10 +1063,15 @@ class Navigator:
         user = getattr(scenario, "_user_geometry", None) or {}
         room, hull = user.get("workspace"), scenario.workspace
         pockets = room is not None and hull is not None and len(room) != len(hull)
-        found = workspace_passages(
-            open_passages(find_all_passages(ws, width, walls=walls), ws), ws, width, dead_ends=pockets
-        )
-        if not found:
+        gates = open_passages(find_all_passages(ws, width, walls=walls), ws)
+        found = workspace_passages(gates, ws, width, dead_ends=pockets)
+        bends = []
+        if opt.passage_bends:  # bent one-lane corridors: one token per chain of legs (.passage_bends)
+            from .passage_bends import find_bend_corridors, outside_bends
+
+            bends = find_bend_corridors(gates, found, ws, width)
+            found = outside_bends(found, bends)
+        if not found and not bends:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
 
@@ -1069,30 +1079,42 @@ class Navigator:
             s = np.einsum("kej,nj->nke", A, pts) - b[None]
             return ws.in_regions(pts).any(axis=1) & ~(s.max(axis=2) < 0).any(axis=1)
 
-        return PassageRule(
-            found,
-            scenario.n_robots,
-            unit,
-            step,
-            approach=opt.passage_approach_rs,
-            park=opt.passage_park_rs,
-            exit=opt.passage_exit_rs,
-            free=free,
-            # queues need room beside both mouths: not at a gap between an obstacle and the wall
-            queue=opt.passage_queue and walls is None,
-            stage=opt.passage_stage_rs,
-            gap=opt.passage_queue_gap_steps,
-            side=opt.passage_queue_side_rs,
-            batch=opt.passage_queue_batch,
-            deck=opt.passage_door_deck,
-            patience=opt.progress_window,
-            goal_slots=opt.passage_goal_slots,
-            slot_width=opt.passage_goal_slot_width_rs,
-            slot_reach=opt.passage_goal_slot_reach_rs,
-            lane_order=opt.passage_lane_order,
-            route_order=opt.passage_route_order,
-            queue_sight=opt.passage_queue_sight,
+        straight = (
+            None
+            if not found
+            else PassageRule(
+                found,
+                scenario.n_robots,
+                unit,
+                step,
+                approach=opt.passage_approach_rs,
+                park=opt.passage_park_rs,
+                exit=opt.passage_exit_rs,
+                free=free,
+                # queues need room beside both mouths: not at a gap between an obstacle and the wall
+                queue=opt.passage_queue and walls is None,
+                stage=opt.passage_stage_rs,
+                gap=opt.passage_queue_gap_steps,
+                side=opt.passage_queue_side_rs,
+                batch=opt.passage_queue_batch,
+                deck=opt.passage_door_deck,
+                patience=opt.progress_window,
+                goal_slots=opt.passage_goal_slots,
+                slot_width=opt.passage_goal_slot_width_rs,
+                slot_reach=opt.passage_goal_slot_reach_rs,
+                lane_order=opt.passage_lane_order,
+                route_order=opt.passage_route_order,
+                queue_sight=opt.passage_queue_sight,
+            )
         )
+        if not bends:
+            return straight
+        from .passage_bend_rule import BendRule, PassageRules
+
+        rule = BendRule(bends, scenario.n_robots, unit, step, approach=opt.passage_approach_rs,
+                        park=opt.passage_park_rs, exit=opt.passage_exit_rs, free=free,
+                        patience=opt.progress_window)  # fmt: skip
+        return PassageRules(straight, rule)
 
     def _plan_packings(self, scenario: Scenario):
         """The :class:`.packing.Packings` of ``scenario``'s goals, or None (off, routes, center region)."""
