@@ -1065,13 +1065,12 @@ class Navigator:
         pockets = room is not None and hull is not None and len(room) != len(hull)
         gates = open_passages(find_all_passages(ws, width, walls=walls), ws)
         found = workspace_passages(gates, ws, width, dead_ends=pockets)
-        bends = []
-        if opt.passage_bends:  # bent one-lane corridors: one token per chain of legs (.passage_bends)
-            from .passage_bends import find_bend_corridors, outside_bends
+        bends = None
+        if opt.passage_bends:  # bent one-lane corridors: one token per chain of legs (.passage_bend_rule)
+            from .passage_bend_rule import plan_bends
 
-            bends = find_bend_corridors(gates, found, ws, width)
-            found = outside_bends(found, bends)
-        if not found and not bends:
+            bends, found = plan_bends(gates, found, ws, width, unit, step, scenario.n_robots, opt)
+        if not found and bends is None:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
 
@@ -1107,14 +1106,11 @@ class Navigator:
                 queue_sight=opt.passage_queue_sight,
             )
         )
-        if not bends:
+        if bends is None:
             return straight
-        from .passage_bend_rule import BendRule, PassageRules
+        from .passage_bend_rule import PassageRules
 
-        rule = BendRule(bends, scenario.n_robots, unit, step, approach=opt.passage_approach_rs,
-                        park=opt.passage_park_rs, exit=opt.passage_exit_rs, free=free,
-                        patience=opt.progress_window)  # fmt: skip
-        return PassageRules(straight, rule)
+        return PassageRules(straight, bends)
 
     def _plan_packings(self, scenario: Scenario):
         """The :class:`.packing.Packings` of ``scenario``'s goals, or None (off, routes, center region)."""

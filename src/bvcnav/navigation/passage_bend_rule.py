@@ -35,12 +35,55 @@ import numpy as np
 
 from .passages import _crosses
 
-__all__ = ["BendRule", "PassageRules"]
+__all__ = ["BendRule", "PassageRules", "free_space_test", "mouth_slots", "plan_bends"]
+
+#: Slots a mouth needs (:func:`mouth_slots`) for its corridor to get a token: room to wait beside it.
+_MIN_SLOTS = 4
 
 #: Slot rows per mouth (along the outward direction) and columns per side of the exit strip.
 _ROWS, _COLS = 6, 4
 #: Spacing of the slot grid, units of r_s (two parked robots 2 r_s apart, plus a lane's slack).
 _SPACING_RS = 2.5
+
+
+def free_space_test(ws, extra: float):
+    """``free(points (K, 2)) -> (K,) bool``: in a region and ``extra`` beyond every obstacle's margin."""
+    from .routing import inflated_obstacles
+
+    A, b = inflated_obstacles(ws, extra)
+
+    def free(pts):
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        s = np.einsum("kej,nj->nke", A, pts) - b[None]
+        return ws.in_regions(pts).any(axis=1) & ~(s.max(axis=2) < 0).any(axis=1)
+
+    return free
+
+
+def mouth_slots(bend, e: int, unit: float, step: float, back: float, free=None, sight=None) -> np.ndarray:
+    """(S, 2) parking slots in front of mouth ``e`` of ``bend``, nearest the mouth first, m.
+
+    A grid ``_ROWS x 2 _COLS``, ``2.5 r_s`` apart, at least ``back`` (and ``2 r_s + step``) out of the
+    mouth and beside the exit strip (``w / 2 + 2 r_s`` off the axis), each slot ``free`` and in sight of
+    the mouth (``sight``, a centre's free space, on 16 points of the segment to it; None: ``free``).
+    """
+    sight = free if sight is None else sight
+    m, o = bend.mouths[e], bend.out[e]
+    n = np.array([-o[1], o[0]])
+    gap = _SPACING_RS * unit
+    strip = 0.5 * bend.width + 2.0 * unit
+    a = max(back, 2.0 * unit + step) + gap * np.arange(_ROWS)
+    c = strip + gap * np.arange(_COLS)
+    c = np.r_[-c, c]
+    pts = (m[None, None] + a[:, None, None] * o[None, None] + c[None, :, None] * n[None, None]).reshape(-1, 2)
+    if free is not None:
+        pts = pts[np.asarray(free(pts), dtype=bool)]
+    if sight is not None and len(pts):
+        t = np.linspace(0.0, 1.0, 16)[None, :, None]
+        seg = m[None, None] + t * (pts[:, None] - m[None, None])
+        ok = np.asarray(sight(seg.reshape(-1, 2)), dtype=bool).reshape(len(pts), -1)[:, 1:].all(axis=1)
+        pts = pts[ok]
+    return pts[np.argsort(np.hypot(*(pts - m).T), kind="stable")]
 
 
 class BendRule:
@@ -59,15 +102,18 @@ class BendRule:
         ``free(points (K, 2)) -> (K,) bool``: where a centre may park.
     patience : int, optional
         Updates a waiter counts as holding without an admission or release at its corridor (None: always).
+    sight : callable, optional
+        Like ``free``: where a centre may pass (slots in sight of their mouth). None: ``free``.
     """
 
     def __init__(self, bends, n_robots: int, unit: float, step: float, approach=8.0, park=3.0, exit=2.0,
-                 free=None, patience: int | None = None):  # fmt: skip
+                 free=None, patience: int | None = None, sight=None):  # fmt: skip
         self.bends = list(bends)
         self.unit, self.step = float(unit), float(step)
         self._approach = approach * unit + 2 * step
         self._exit = exit * unit + step
         self._free = free
+        self._sight = sight
         B = len(self.bends)
         self.token = np.zeros(B, dtype=np.int64)
         self.last_served = np.zeros(B, dtype=np.int64)
@@ -82,21 +128,8 @@ class BendRule:
         self.admissions = 0
 
     def _make_slots(self, bend, e: int, back: float) -> np.ndarray:
-        """(S, 2) parking slots in front of mouth ``e``, nearest the mouth first, m."""
-        m, o = bend.mouths[e], bend.out[e]
-        n = np.array([-o[1], o[0]])
-        gap = _SPACING_RS * self.unit
-        strip = 0.5 * bend.width + 2.0 * self.unit
-        a = max(back, 2.0 * self.unit + self.step) + gap * np.arange(_ROWS)
-        c = strip + gap * np.arange(_COLS)
-        c = np.r_[-c, c]
-        pts = (m[None, None] + a[:, None, None] * o[None, None] + c[None, :, None] * n[None, None]).reshape(-1, 2)
-        if self._free is not None:
-            t = np.linspace(0.0, 1.0, 16)[None, :, None]
-            seg = m[None, None] + t * (pts[:, None] - m[None, None])  # in sight of the mouth
-            ok = np.asarray(self._free(seg.reshape(-1, 2)), dtype=bool).reshape(len(pts), -1)[:, 1:].all(axis=1)
-            pts = pts[ok]
-        return pts[np.argsort(np.hypot(*(pts - m).T), kind="stable")]
+        """(S, 2) parking slots in front of mouth ``e`` (:func:`mouth_slots`), m."""
+        return mouth_slots(bend, e, self.unit, self.step, back, self._free, self._sight)
 
     def update(self, positions: np.ndarray, wp: np.ndarray, leg: np.ndarray, busy=None) -> None:
         """Requests, releases and token passes after a step.
@@ -199,6 +232,45 @@ class BendRule:
         out = np.array(targets, dtype=float, copy=True)
         out[w] = self.slot[w]
         return out
+
+
+def plan_bends(gates, found, ws, width: float, unit: float, step: float, n_robots: int, options):
+    """The bend corridors' rule of a workspace and the straight passages not on them.
+
+    Parameters
+    ----------
+    gates, found : list of Passage
+        Open gates and the straight passages planned from them (:func:`.passage_bends.find_bend_corridors`).
+    ws : Workspace
+    width : float, m
+        One-lane eroded width.
+    unit, step : float, m
+        ``r_s`` and ``max_speed * dt``.
+    n_robots : int
+    options : DeadlockOptions
+        ``passage_approach_rs``, ``passage_park_rs``, ``passage_exit_rs``, ``progress_window``.
+
+    Returns
+    -------
+    rule : BendRule or None
+        None when no corridor has room to wait at both mouths (``_MIN_SLOTS`` slots each: a corridor
+        between two junctions of a maze, whose mouths open into other corridors, keeps its straight passages).
+    found : list of Passage
+    """
+    from .passage_bends import find_bend_corridors, outside_bends
+
+    bends = find_bend_corridors(gates, found, ws, width)
+    if not bends:
+        return None, found
+    free, sight = free_space_test(ws, unit), free_space_test(ws, 0.0)
+    back = options.passage_park_rs * unit
+    room = [[len(mouth_slots(b, e, unit, step, back, free, sight)) for e in (0, 1)] for b in bends]
+    roomy = [b for b, r in zip(bends, room) if min(r) >= _MIN_SLOTS]
+    if not roomy:
+        return None, found
+    rule = BendRule(roomy, n_robots, unit, step, approach=options.passage_approach_rs, park=options.passage_park_rs,
+                    exit=options.passage_exit_rs, free=free, patience=options.progress_window, sight=sight)  # fmt: skip
+    return rule, outside_bends(found, roomy)
 
 
 class PassageRules:

@@ -100,6 +100,7 @@ from .aisle_order import (
 )
 from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
+from .passage_admission import abreast_width, file_grant
 from .routing import _centroid, _point_segment_distance, region_graph
 
 __all__ = ["Passage", "find_passages", "find_region_passages", "find_all_passages", "PassageRule"]
@@ -394,6 +395,9 @@ class PassageRule:
     route_order : bool
         A robot within the request boxes of several passages requests only the one whose gate its route
         crosses first (:mod:`.aisle_route_order`).
+    file_admission : bool
+        One-way traffic through a passage at least ``4 r_s + step`` wide is admitted as a whole file, not one
+        robot at a time (:mod:`.passage_admission`).
     """
 
     def __init__(
@@ -419,8 +423,12 @@ class PassageRule:
         lane_order: bool = False,
         route_order: bool = False,
         queue_sight: bool = False,
+        file_admission: bool = True,
     ):
         self.passages = list(passages)
+        # a one-way file through a passage two robots wide is admitted at once (.passage_admission)
+        self.file_admission = bool(file_admission)
+        self._abreast = abreast_width(unit, step)
         self.goal_slots = bool(goal_slots)
         # several goals in one lane (navigation.aisle_order): who evicted each robot last (-1 none), the
         # route entry points, parked and moved robots of the current update
@@ -742,7 +750,11 @@ class PassageRule:
                 if (exiting & (self.direction == t)).any():
                     grant[:] = False
             if grant.any():
-                grant = self._head(q, p, x, s, grant, mine)
+                # one-way traffic through a passage two robots wide: the whole file (.passage_admission)
+                file = file_grant(
+                    p.width, self._abreast, grant, other_waits, bool((mine & (self.direction == -t)).any())
+                )
+                grant = self._head(q, p, x, s, grant, mine) | (file if self.file_admission else False)
             if grant.any():
                 self.admitted[grant] = q
                 self.staged[grant] = False
