@@ -6,7 +6,7 @@ regions or obstacles in a box; a T junction of one-lane aisles and a straight do
 moves with the scene (translation, rotation; hypothesis). Progress: three robots each way through such
 corridors all arrive with zero collisions (without the rule they freeze at the bend); every step lands
 in the cell it started in (Zhou et al. 2017, Lemma 1). A one-way crowd through a funnel exit 6 r_s wide
-is admitted as a file: as fast as with no passage rule.
+is admitted as a file (``passage_file_admission``): as fast as with no passage rule.
 """
 
 import itertools
@@ -161,12 +161,12 @@ def test_bend_rule_moves_targets_only():
 
 def test_file_grant_only_one_way_and_two_abreast():
     g = np.array([True, False, True])
-    wide = abreast_width(RS, 0.2)
-    assert wide == pytest.approx(4 * RS + 0.2)
-    assert file_grant(wide, wide, g, False, False).tolist() == g.tolist()
-    assert not file_grant(wide - 1e-9, wide, g, False, False).any()  # one lane: one at a time
-    assert not file_grant(wide, wide, g, True, False).any()  # the other side waits
-    assert not file_grant(wide, wide, g, False, True).any()
+    wide = abreast_width(RS)
+    assert wide == pytest.approx(6 * RS)
+    assert file_grant(6 * RS, wide, g, False, False).tolist() == g.tolist()
+    assert not file_grant(5 * RS, wide, g, False, False).any()  # fed in line, one at a time
+    assert not file_grant(6 * RS, wide, g, True, False).any()  # the other side waits
+    assert not file_grant(6 * RS, wide, g, False, True).any()
 
 
 def _funnel(n, exit_rs):
@@ -185,7 +185,7 @@ def _funnel(n, exit_rs):
 
 def test_one_way_file_through_a_funnel_6rs_is_as_fast_as_no_rule():
     sc = _funnel(20, 6.0)
-    r = simulate(sc, "geometric")
+    r = simulate(sc, "geometric", deadlock={"passage_file_admission": True})
     free = simulate(sc, "geometric", deadlock={"passage_rule": False})
     assert r.metrics["reached"] == sc.n_robots and r.metrics["collisions"] == 0
     assert r.metrics["makespan_s"] <= 1.1 * free.metrics["makespan_s"]

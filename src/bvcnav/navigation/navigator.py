@@ -379,6 +379,10 @@ class DeadlockOptions:
         Bent one-lane corridors (L, U, zigzag legs chained at their bends, :mod:`.passage_bends`) get one
         direction token each, requested at their two mouths (:mod:`.passage_bend_rule`); their legs are no
         straight passages then (docs/passages_found.md).
+    passage_file_admission : bool
+        One-way traffic through a passage ``6 r_s`` wide is admitted as a whole file, not one robot at a
+        time (:mod:`.passage_admission`). Off: a funnel exit 6 r_s wide (50 robots) 70.8 -> 33.0 s, but a
+        room's door 6 r_s wide in a flat wall (100 robots) 79.4 -> 173.4 s (the file jams in the mouth).
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -628,6 +632,7 @@ class DeadlockOptions:
     passage_lane_order: bool = True
     passage_route_order: bool = False
     passage_bends: bool = True
+    passage_file_admission: bool = False
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
@@ -1104,6 +1109,7 @@ class Navigator:
                 lane_order=opt.passage_lane_order,
                 route_order=opt.passage_route_order,
                 queue_sight=opt.passage_queue_sight,
+                file_admission=opt.passage_file_admission,
             )
         )
         if bends is None:

@@ -270,7 +270,7 @@ def plan_bends(gates, found, ws, width: float, unit: float, step: float, n_robot
         return None, found
     rule = BendRule(roomy, n_robots, unit, step, approach=options.passage_approach_rs, park=options.passage_park_rs,
                     exit=options.passage_exit_rs, free=free, patience=options.progress_window, sight=sight)  # fmt: skip
-    return rule, outside_bends(found, roomy)
+    return rule, outside_bends(found, roomy, 2.0 * unit + width)
 
 
 class PassageRules:

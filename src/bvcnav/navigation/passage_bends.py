@@ -251,13 +251,19 @@ def find_bend_corridors(gates, found, ws, width: float) -> list[BendCorridor]:
     return _chains(pieces)
 
 
-def outside_bends(found, bends: list[BendCorridor]) -> list:
-    """The straight passages ``found`` whose centre is not on a bend corridor (within half its width of the axis)."""
+def outside_bends(found, bends: list[BendCorridor], bound: float = 0.0) -> list:
+    """The straight passages ``found`` whose centre is neither on a bend corridor (within half its width of
+    the axis) nor within ``bound`` (m, the one-lane bound ``L``) of one of its mouths: a gap right at a
+    mouth would hold the robots the corridor's rule admits or parks."""
     if not bends:
         return list(found)
     keep = []
     for p in found:
-        on = any(float(b.axis_distance(p.center)[0]) <= 0.5 * b.width + 1e-9 for b in bends)
+        on = any(
+            float(b.axis_distance(p.center)[0]) <= 0.5 * b.width + 1e-9
+            or float(np.hypot(*(b.mouths - p.center).T).min()) <= bound
+            for b in bends
+        )
         if not on:
             keep.append(p)
     return keep

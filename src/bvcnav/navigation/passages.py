@@ -396,8 +396,9 @@ class PassageRule:
         A robot within the request boxes of several passages requests only the one whose gate its route
         crosses first (:mod:`.aisle_route_order`).
     file_admission : bool
-        One-way traffic through a passage at least ``4 r_s + step`` wide is admitted as a whole file, not one
-        robot at a time (:mod:`.passage_admission`).
+        One-way traffic through a passage ``6 r_s`` wide (the one-lane bound, to rounding) is admitted as a
+        whole file, not one robot at a time (:mod:`.passage_admission`; off by default: measured faster
+        through a funnel, slower through a door in a flat wall).
     """
 
     def __init__(
@@ -423,12 +424,12 @@ class PassageRule:
         lane_order: bool = False,
         route_order: bool = False,
         queue_sight: bool = False,
-        file_admission: bool = True,
+        file_admission: bool = False,
     ):
         self.passages = list(passages)
         # a one-way file through a passage two robots wide is admitted at once (.passage_admission)
         self.file_admission = bool(file_admission)
-        self._abreast = abreast_width(unit, step)
+        self._abreast = abreast_width(unit)
         self.goal_slots = bool(goal_slots)
         # several goals in one lane (navigation.aisle_order): who evicted each robot last (-1 none), the
         # route entry points, parked and moved robots of the current update
