@@ -1083,40 +1083,36 @@ class Navigator:
             s = np.einsum("kej,nj->nke", A, pts) - b[None]
             return ws.in_regions(pts).any(axis=1) & ~(s.max(axis=2) < 0).any(axis=1)
 
-        straight = (
-            None
-            if not found
-            else PassageRule(
-                found,
-                scenario.n_robots,
-                unit,
-                step,
-                approach=opt.passage_approach_rs,
-                park=opt.passage_park_rs,
-                exit=opt.passage_exit_rs,
-                free=free,
-                # queues need room beside both mouths: not at a gap between an obstacle and the wall
-                queue=opt.passage_queue and walls is None,
-                stage=opt.passage_stage_rs,
-                gap=opt.passage_queue_gap_steps,
-                side=opt.passage_queue_side_rs,
-                batch=opt.passage_queue_batch,
-                deck=opt.passage_door_deck,
-                patience=opt.progress_window,
-                goal_slots=opt.passage_goal_slots,
-                slot_width=opt.passage_goal_slot_width_rs,
-                slot_reach=opt.passage_goal_slot_reach_rs,
-                lane_order=opt.passage_lane_order,
-                route_order=opt.passage_route_order,
-                queue_sight=opt.passage_queue_sight,
-                file_admission=opt.passage_file_admission,
-            )
+        straight = PassageRule(
+            found,
+            scenario.n_robots,
+            unit,
+            step,
+            approach=opt.passage_approach_rs,
+            park=opt.passage_park_rs,
+            exit=opt.passage_exit_rs,
+            free=free,
+            # queues need room beside both mouths: not at a gap between an obstacle and the wall
+            queue=opt.passage_queue and walls is None,
+            stage=opt.passage_stage_rs,
+            gap=opt.passage_queue_gap_steps,
+            side=opt.passage_queue_side_rs,
+            batch=opt.passage_queue_batch,
+            deck=opt.passage_door_deck,
+            patience=opt.progress_window,
+            goal_slots=opt.passage_goal_slots,
+            slot_width=opt.passage_goal_slot_width_rs,
+            slot_reach=opt.passage_goal_slot_reach_rs,
+            lane_order=opt.passage_lane_order,
+            route_order=opt.passage_route_order,
+            queue_sight=opt.passage_queue_sight,
+            file_admission=opt.passage_file_admission,
         )
         if bends is None:
             return straight
         from .passage_bend_rule import PassageRules
 
-        return PassageRules(straight, bends)
+        return PassageRules(straight if found else None, bends)
 
     def _plan_packings(self, scenario: Scenario):
         """The :class:`.packing.Packings` of ``scenario``'s goals, or None (off, routes, center region)."""
