@@ -377,6 +377,14 @@ class DeadlockOptions:
         grid-map suite it brought two more runs home but slowed others, and exempting robots already inside
         the aisle (needed by the two-robot aisle scene of ``tests/test_passage_one_request.py``) lost one of
         those runs again (docs/gridmaps.md).
+    passage_bends : bool
+        Bent one-lane corridors (L, U, zigzag legs chained at their bends, :mod:`.passage_bends`) get one
+        direction token each, requested at their two mouths (:mod:`.passage_bend_rule`); their legs are no
+        straight passages then (docs/passages_found.md).
+    passage_file_admission : bool
+        One-way traffic through a passage ``6 r_s`` wide is admitted as a whole file, not one robot at a
+        time (:mod:`.passage_admission`). Off: a funnel exit 6 r_s wide (50 robots) 70.8 -> 33.0 s, but a
+        room's door 6 r_s wide in a flat wall (100 robots) 79.4 -> 173.4 s (the file jams in the mouth).
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
@@ -625,6 +633,8 @@ class DeadlockOptions:
     passage_goal_slot_reach_rs: float = 1.0
     passage_lane_order: bool = True
     passage_route_order: bool = False
+    passage_bends: bool = True
+    passage_file_admission: bool = False
     # Routed robots pushed out of sight of their waypoint go back a leg; carrots (navigation.routing).
     route_recover: bool = True
     route_carrot_steps: float = 3.0
@@ -1060,10 +1070,14 @@ class Navigator:
         user = getattr(scenario, "_user_geometry", None) or {}
         room, hull = user.get("workspace"), scenario.workspace
         pockets = room is not None and hull is not None and len(room) != len(hull)
-        found = workspace_passages(
-            open_passages(find_all_passages(ws, width, walls=walls), ws), ws, width, dead_ends=pockets
-        )
-        if not found:
+        gates = open_passages(find_all_passages(ws, width, walls=walls), ws)
+        found = workspace_passages(gates, ws, width, dead_ends=pockets)
+        bends = None
+        if opt.passage_bends:  # bent one-lane corridors: one token per chain of legs (.passage_bend_rule)
+            from .passage_bend_rule import plan_bends
+
+            bends, found = plan_bends(gates, found, ws, width, unit, step, scenario.n_robots, opt)
+        if not found and bends is None:
             return None
         A, b = inflated_obstacles(ws, unit)  # parking slots keep r_s beyond the margin from walls
 
@@ -1071,7 +1085,7 @@ class Navigator:
             s = np.einsum("kej,nj->nke", A, pts) - b[None]
             return ws.in_regions(pts).any(axis=1) & ~(s.max(axis=2) < 0).any(axis=1)
 
-        return PassageRule(
+        straight = PassageRule(
             found,
             scenario.n_robots,
             unit,
@@ -1094,7 +1108,13 @@ class Navigator:
             lane_order=opt.passage_lane_order,
             route_order=opt.passage_route_order,
             queue_sight=opt.passage_queue_sight,
+            file_admission=opt.passage_file_admission,
         )
+        if bends is None:
+            return straight
+        from .passage_bend_rule import PassageRules
+
+        return PassageRules(straight if found else None, bends)
 
     def _plan_packings(self, scenario: Scenario):
         """The :class:`.packing.Packings` of ``scenario``'s goals, or None (off, routes, center region)."""

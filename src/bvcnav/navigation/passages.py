@@ -105,6 +105,7 @@ from .aisle_order import (
 from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .lane_occupants import against_occupants, next_waypoints
+from .passage_admission import abreast_width, file_grant
 from .routing import _centroid, _point_segment_distance, region_graph
 
 __all__ = ["Passage", "find_passages", "find_region_passages", "find_all_passages", "PassageRule"]
@@ -399,6 +400,10 @@ class PassageRule:
     route_order : bool
         A robot within the request boxes of several passages requests only the one whose gate its route
         crosses first (:mod:`.aisle_route_order`).
+    file_admission : bool
+        One-way traffic through a passage ``6 r_s`` wide (the one-lane bound, to rounding) is admitted as a
+        whole file, not one robot at a time (:mod:`.passage_admission`; off by default: measured faster
+        through a funnel, slower through a door in a flat wall).
     """
 
     def __init__(
@@ -424,8 +429,12 @@ class PassageRule:
         lane_order: bool = False,
         route_order: bool = False,
         queue_sight: bool = False,
+        file_admission: bool = False,
     ):
         self.passages = list(passages)
+        # a one-way file through a passage two robots wide is admitted at once (.passage_admission)
+        self.file_admission = bool(file_admission)
+        self._abreast = abreast_width(unit)
         self.goal_slots = bool(goal_slots)
         # several goals in one lane (navigation.aisle_order): who evicted each robot last (-1 none), the
         # route entry points, parked and moved robots of the current update
@@ -754,7 +763,11 @@ class PassageRule:
             if against is not None and t and against[(1 - t) // 2]:
                 grant[:] = False  # an occupant inside heads against direction t (.lane_occupants)
             if grant.any():
-                grant = self._head(q, p, x, s, grant, mine)
+                # one-way traffic through a passage two robots wide: the whole file (.passage_admission)
+                file = file_grant(
+                    p.width, self._abreast, grant, other_waits, bool((mine & (self.direction == -t)).any())
+                )
+                grant = self._head(q, p, x, s, grant, mine) | (file if self.file_admission else False)
             if grant.any():
                 self.admitted[grant] = q
                 self.staged[grant] = False
