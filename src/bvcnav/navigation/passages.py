@@ -81,6 +81,10 @@ row of parking slots is at least ``3 r_s + step`` back, a lane along the wall fo
 On deck (``deck=True``, the navigator's default for such doors) the waiter nearest the mouth waits
 beside the exit strip at the mouth and the next one ``2 r_s + step`` behind it; the robot nearest the
 staging point is admitted, and hands its admission to a waiter that is ahead of it and in its way.
+In queue mode an admitted robot hands its admission over the same way: in corridors one robot wide
+(a maze of 1 m corridors at ``r_s = 0.19`` m) the file's slots lie in the approach itself, and a
+robot that requested first from further back (the one ahead was still admitted to the previous
+passage) cannot pass the waiter parked ahead of it: their cells touch across the whole free width.
 
 Everything here moves targets only, so safety (Zhou et al. 2017, Lemma 1)
 is untouched.
@@ -1022,14 +1026,16 @@ class PassageRule:
         return held
 
     def _hand_over(self, q: int, x: np.ndarray, mine: np.ndarray, uses: np.ndarray) -> bool:
-        """On deck: an admitted robot not yet in line hands its admission to a waiter of its side that is
-        nearer the staging point (by more than a step) and within ``2 r_s + step`` of its way there; it
-        takes the waiter's place in the queue. Returns whether it did (the waiters' slots need updating).
+        """On deck or in queue mode: an admitted robot not yet in line (not staged) hands its admission to
+        a waiter of its side that is nearer the staging point (by more than a step) and within
+        ``2 r_s + step`` of its way there; it takes the waiter's place in the queue. Returns whether it did
+        (the waiters' slots need updating).
 
-        Admission goes to the waiter nearest the staging point, but waiters still walking to their slots
-        can end up between it and the mouth; the one in the way goes first instead of blocking.
+        Admission goes to the waiter nearest the staging point (on deck) or to the first come (a queue
+        file), but waiters still walking to their slots, or parked in a one-robot-wide approach, can be
+        between it and the mouth; the one in the way goes first instead of blocking.
         """
-        if self._deck is None:
+        if self._deck is None and not self.queue:
             return False
         moving = np.flatnonzero(mine & ~self.staged)
         if len(moving) != 1:
