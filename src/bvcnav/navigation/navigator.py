@@ -206,6 +206,13 @@ class DeadlockOptions:
         A gap between two obstacles is one lane when its width minus
         ``2 r_s`` (where centres may be) is below this (two robots side by
         side need ``2 r_s`` between centres plus room to pass).
+    passage_two_way_rs : float, units of r_s
+        Gaps whose eroded width is at least this (and below
+        ``passage_width_rs``) are two-way unless a goal lies in them or
+        within ``passage_exit_rs`` of a mouth (an aisle robots park in) or
+        they are shorter than the one-lane bound ``(2 + passage_width_rs) r_s``
+        (a door: :func:`bvcnav.navigation.passage_shapes.two_way_gaps`); at or
+        above ``passage_width_rs``: off.
     passage_approach_rs : float, units of r_s
         Robots request a passage this far (plus two steps) from its mouth.
     passage_park_rs : float, units of r_s
@@ -577,6 +584,7 @@ class DeadlockOptions:
     pack_tolerance_steps: float = 0.05
     passage_rule: bool = True
     passage_width_rs: float = 4.0
+    passage_two_way_rs: float = 2.75
     passage_approach_rs: float = 8.0
     passage_park_rs: float = 3.0
     passage_exit_rs: float = 2.0
@@ -715,6 +723,7 @@ class DeadlockOptions:
             "offset_horizon_steps",
             "pack_tolerance_steps",
             "passage_width_rs",
+            "passage_two_way_rs",
             "passage_approach_rs",
             "passage_park_rs",
             "passage_exit_rs",
@@ -1072,6 +1081,16 @@ class Navigator:
         pockets = room is not None and hull is not None and len(room) != len(hull)
         gates = open_passages(find_all_passages(ws, width, walls=walls), ws)
         found = workspace_passages(gates, ws, width, dead_ends=pockets)
+        if opt.passage_two_way_rs < opt.passage_width_rs and found:  # wide gaps with no goal: two-way
+            from .passage_shapes import in_passage_boxes, two_way_gaps
+
+            # gaps shorter than the one-lane bound (doors between junctions) keep their token
+            depth = 2 * ws.margin + width
+            args = (scenario.goals, ws.margin, opt.passage_two_way_rs * unit, opt.passage_exit_rs * unit, depth)
+            wide = two_way_gaps(found, *args)
+            found = [p for p, w in zip(found, wide) if not w]
+            keep = ~two_way_gaps(gates, *args) | in_passage_boxes([g.center for g in gates], found)
+            gates = [g for g, k in zip(gates, keep) if k]
         bends = None
         if opt.passage_bends:  # bent one-lane corridors: one token per chain of legs (.passage_bend_rule)
             from .passage_bend_rule import plan_bends

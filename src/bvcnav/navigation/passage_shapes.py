@@ -63,7 +63,15 @@ import numpy as np
 
 from .routing import _point_segment_distance
 
-__all__ = ["boundary_edges", "free_chords", "clearances", "shape_passages", "workspace_passages"]
+__all__ = [
+    "boundary_edges",
+    "free_chords",
+    "clearances",
+    "in_passage_boxes",
+    "shape_passages",
+    "two_way_gaps",
+    "workspace_passages",
+]
 
 #: Walk step along the axis, as a fraction of the one-lane bound L.
 _STEPS_PER_BOUND = 8
@@ -386,6 +394,70 @@ def workspace_passages(passages, ws, width: float, reach: float | None = None, d
     if key not in cache:
         cache[key] = shape_passages(passages, ws.obstacles, ws.regions[0], ws.margin, width, reach, dead_ends)
     return list(cache[key])
+
+
+def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, min_depth: float = 0.0) -> np.ndarray:
+    """Which passages are wide enough for two-way traffic and hold no goal.
+
+    Two buffered Voronoi cells pass each other once the eroded width
+    ``w - 2 r_s`` leaves each centre ``r_s`` beside the other with room to
+    spare; between ``two_way`` and the one-lane bound they pass slowly, but a
+    direction token costs more (one side waits for the whole file). A gap
+    in that band stays one lane only while a goal lies in it (an aisle
+    robots park in: a parked robot takes one of the two lanes, so the gap is
+    one lane in effect) or while it is shorter than ``min_depth`` (a door
+    between junctions, such as a warehouse's cross aisle between two shelf
+    aisles: its token costs a few steps and keeps the junctions clear).
+
+    Parameters
+    ----------
+    passages : list of Passage
+        One-lane passages (gates or shaped stretches).
+    goals : (N, 2) array_like, m
+        The robots' goals.
+    margin : float, m
+        The walls' margin (``r_s``).
+    two_way : float, m
+        Eroded widths ``w - 2 margin`` of at least this are two-way.
+    reach : float, m
+        A goal this far beyond a mouth (along the axis) is in the gap.
+    min_depth : float, m
+        Gaps shorter than this (depth ``2 half_length``) stay one lane.
+
+    Returns
+    -------
+    (P,) bool array
+        True where the passage is two-way (no token).
+    """
+    g = np.asarray(goals, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(passages), dtype=bool)
+    for k, p in enumerate(passages):
+        if p.width - 2 * margin < two_way or 2 * p.half_length < min_depth:
+            continue
+        rel = g - p.center
+        inside = (np.abs(rel @ p.u) <= p.half_length + reach) & (np.abs(rel @ p.n) <= 0.5 * p.width)
+        out[k] = not inside.any()
+    return out
+
+
+def in_passage_boxes(points, passages) -> np.ndarray:
+    """Which points lie in the box of some passage (``|(x - c).u| <= h``, ``|(x - c).n| <= w / 2``).
+
+    Parameters
+    ----------
+    points : (M, 2) array_like, m
+    passages : list of Passage
+
+    Returns
+    -------
+    (M,) bool array
+    """
+    x = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(x), dtype=bool)
+    for p in passages:
+        rel = x - p.center
+        out |= (np.abs(rel @ p.u) <= p.half_length) & (np.abs(rel @ p.n) <= 0.5 * p.width)
+    return out
 
 
 #: The shaped passages of each workspace (immutable, so shared by every navigator of a scenario).
