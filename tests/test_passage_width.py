@@ -57,6 +57,17 @@ def test_gaps_in_the_band_with_no_goal_are_two_way(w_rs, two_way):
     assert two_way_gaps([_gap(w_rs)], goals, RS, 2.75 * RS, 2 * RS).tolist() == [two_way]
 
 
+@pytest.mark.parametrize(("gap_rs", "two_way"), [(0.5, False), (5.5, False), (6.5, True)])
+def test_gaps_next_to_a_narrower_one_lane_passage_keep_their_token(gap_rs, two_way):
+    """A 5 r_s gap whose mouth is ``gap_rs`` r_s from a 3 r_s one-lane aisle (a warehouse cross aisle)."""
+    wide = _gap(5.0, 2 * RS)
+    y0 = 0.5 * 5.0 * RS + gap_rs * RS + 0.5 * 3.0 * RS  # the aisle's axis, beside the gap's box
+    aisle = Passage(np.array([0.0, y0 - 1.5 * RS]), np.array([0.0, y0 + 1.5 * RS]), 2.0)
+    goals = np.array([[9.0, 9.0]])
+    out = two_way_gaps([wide, aisle], goals, RS, 2.75 * RS, 2 * RS, 6 * RS)
+    assert out.tolist() == [two_way, False]
+
+
 @pytest.mark.parametrize("goal", [[0.9, 0.3], [-1.3, 0.0], [1.0, -0.45]])
 def test_a_goal_in_the_gap_or_at_its_mouth_keeps_it_one_lane(goal):
     goals = np.array([[5.0, 0.0], goal])

@@ -396,7 +396,7 @@ def workspace_passages(passages, ws, width: float, reach: float | None = None, d
     return list(cache[key])
 
 
-def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, min_depth: float = 0.0) -> np.ndarray:
+def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, join: float = 0.0) -> np.ndarray:
     """Which passages are wide enough for two-way traffic and hold no goal.
 
     Two buffered Voronoi cells pass each other once the eroded width
@@ -405,9 +405,11 @@ def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, m
     direction token costs more (one side waits for the whole file). A gap
     in that band stays one lane only while a goal lies in it (an aisle
     robots park in: a parked robot takes one of the two lanes, so the gap is
-    one lane in effect) or while it is shorter than ``min_depth`` (a door
-    between junctions, such as a warehouse's cross aisle between two shelf
-    aisles: its token costs a few steps and keeps the junctions clear).
+    one lane in effect) or while it opens within ``join`` of a narrower
+    one-lane passage (a warehouse's cross aisle between the mouths of its
+    one-lane shelf aisles: the traffic there is one file anyway, and two-way
+    flow would meet head-on at the junction). A maze whose corridors are all
+    in the band has no such junction, so all of them are two-way.
 
     Parameters
     ----------
@@ -421,8 +423,9 @@ def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, m
         Eroded widths ``w - 2 margin`` of at least this are two-way.
     reach : float, m
         A goal this far beyond a mouth (along the axis) is in the gap.
-    min_depth : float, m
-        Gaps shorter than this (depth ``2 half_length``) stay one lane.
+    join : float, m
+        Gaps whose box comes this close to the box of a narrower one-lane
+        passage (eroded width below ``two_way``) stay one lane.
 
     Returns
     -------
@@ -431,8 +434,16 @@ def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, m
     """
     g = np.asarray(goals, dtype=float).reshape(-1, 2)
     out = np.zeros(len(passages), dtype=bool)
+    s = np.linspace(-1.0, 1.0, 9)[:, None]
+    axes = [p.center + s * p.half_length * p.u for p in passages]  # 9 points along each axis
+    narrow = [k for k, p in enumerate(passages) if p.width - 2 * margin < two_way]
     for k, p in enumerate(passages):
-        if p.width - 2 * margin < two_way or 2 * p.half_length < min_depth:
+        if p.width - 2 * margin < two_way:
+            continue
+        if any(
+            np.linalg.norm(axes[k][:, None] - axes[q][None], axis=2).min() - 0.5 * (p.width + passages[q].width) < join
+            for q in narrow
+        ):
             continue
         rel = g - p.center
         inside = (np.abs(rel @ p.u) <= p.half_length + reach) & (np.abs(rel @ p.n) <= 0.5 * p.width)
