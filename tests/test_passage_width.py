@@ -68,6 +68,19 @@ def test_gaps_next_to_a_narrower_one_lane_passage_keep_their_token(gap_rs, two_w
     assert out.tolist() == [two_way, False]
 
 
+@pytest.mark.parametrize(("half_length_rs", "two_way"), [(0.0, False), (5.9, False), (6.1, True)])
+def test_a_lone_door_shorter_than_twice_the_one_lane_bound_keeps_its_token(half_length_rs, two_way):
+    """A 5 r_s door in a wall between two rooms (bound L = 6 r_s); a second door 10 r_s away is not near."""
+    other = Passage(np.array([0.0, 2.5]), np.array([0.0, 3.5]), half_length_rs * RS)
+    goals = np.array([[9.0, 9.0]])
+    out = two_way_gaps([_gap(5.0, half_length_rs * RS), other], goals, RS, 2.75 * RS, 2 * RS, 6 * RS, 12 * RS)
+    assert out.tolist() == [two_way, two_way]
+    # a piece of a corridor network (another passage within L, not a duplicate): two-way however short
+    piece = Passage(np.array([0.5, 0.6]), np.array([0.5, 1.6]), 0.0)
+    out = two_way_gaps([_gap(5.0, 0.0), piece], goals, RS, 2.75 * RS, 2 * RS, 6 * RS, 12 * RS)
+    assert out.tolist() == [True, True]
+
+
 @pytest.mark.parametrize("goal", [[0.9, 0.3], [-1.3, 0.0], [1.0, -0.45]])
 def test_a_goal_in_the_gap_or_at_its_mouth_keeps_it_one_lane(goal):
     goals = np.array([[5.0, 0.0], goal])

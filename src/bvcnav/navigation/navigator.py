@@ -1084,9 +1084,17 @@ class Navigator:
         if opt.passage_two_way_rs < opt.passage_width_rs and found:  # wide gaps with no goal: two-way
             from .passage_shapes import in_passage_boxes, two_way_gaps
 
-            # gaps within the one-lane bound of a narrower one-lane passage keep their token
+            # gaps within the one-lane bound L of a narrower one-lane passage, and lone doors less than 2 L deep,
+            # keep their token
             join = 2 * ws.margin + width
-            args = (scenario.goals, ws.margin, opt.passage_two_way_rs * unit, opt.passage_exit_rs * unit, join)
+            args = (
+                scenario.goals,
+                ws.margin,
+                opt.passage_two_way_rs * unit,
+                opt.passage_exit_rs * unit,
+                join,
+                2 * join,
+            )
             wide = two_way_gaps(found, *args)
             found = [p for p, w in zip(found, wide) if not w]
             keep = ~two_way_gaps(gates, *args) | in_passage_boxes([g.center for g in gates], found)

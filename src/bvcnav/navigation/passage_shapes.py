@@ -396,7 +396,9 @@ def workspace_passages(passages, ws, width: float, reach: float | None = None, d
     return list(cache[key])
 
 
-def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, join: float = 0.0) -> np.ndarray:
+def two_way_gaps(
+    passages, goals, margin: float, two_way: float, reach: float, join: float = 0.0, door: float = 0.0
+) -> np.ndarray:
     """Which passages are wide enough for two-way traffic and hold no goal.
 
     Two buffered Voronoi cells pass each other once the eroded width
@@ -426,6 +428,10 @@ def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, j
     join : float, m
         Gaps whose box comes this close to the box of a narrower one-lane
         passage (eroded width below ``two_way``) stay one lane.
+    door : float, m
+        A gap with no other passage within ``join`` (a door: not a piece of a
+        network of corridors) stays one lane while its depth ``2 half_length``
+        is below this.
 
     Returns
     -------
@@ -436,15 +442,21 @@ def two_way_gaps(passages, goals, margin: float, two_way: float, reach: float, j
     out = np.zeros(len(passages), dtype=bool)
     s = np.linspace(-1.0, 1.0, 9)[:, None]
     axes = [p.center + s * p.half_length * p.u for p in passages]  # 9 points along each axis
-    narrow = [k for k, p in enumerate(passages) if p.width - 2 * margin < two_way]
+    narrow = np.array([p.width - 2 * margin < two_way for p in passages])
     for k, p in enumerate(passages):
-        if p.width - 2 * margin < two_way:
+        if narrow[k]:
             continue
-        if any(
-            np.linalg.norm(axes[k][:, None] - axes[q][None], axis=2).min() - 0.5 * (p.width + passages[q].width) < join
-            for q in narrow
-        ):
-            continue
+        gap = np.array([np.linalg.norm(axes[k][:, None] - a[None], axis=2).min() for a in axes])
+        near = gap - 0.5 * (p.width + np.array([q.width for q in passages])) < join
+        near[k] = False
+        if (near & narrow).any():
+            continue  # beside a narrower one-lane passage
+        # other passages near this one, but not its duplicates (the same gap found twice: centres in each other's box)
+        dup = in_passage_boxes([q.center for q in passages], [p]) | np.array(
+            [in_passage_boxes([p.center], [q])[0] for q in passages]
+        )
+        if not (near & ~dup).any() and 2 * p.half_length < door:
+            continue  # a lone door
         rel = g - p.center
         inside = (np.abs(rel @ p.u) <= p.half_length + reach) & (np.abs(rel @ p.n) <= 0.5 * p.width)
         out[k] = not inside.any()
