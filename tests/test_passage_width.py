@@ -1,7 +1,7 @@
-"""Gaps 4.75-6 r_s wide: two-way unless a goal lies in them.
+"""Gaps 5-6 r_s wide: two-way unless a goal lies in them.
 
 Criterion (:func:`bvcnav.navigation.passage_shapes.two_way_gaps`): a gap whose eroded width
-``w - 2 r_s`` is at least ``passage_two_way_rs`` (2.75) and below ``passage_width_rs`` (4) gets no
+``w - 2 r_s`` is at least ``passage_two_way_rs`` (3) and below ``passage_width_rs`` (4) gets no
 direction token unless a goal lies in it or within ``passage_exit_rs`` of a mouth (an aisle robots park
 in). Progress: two groups facing each other in a 5 r_s corridor between two rooms all arrive in less
 than half the one-lane time. Safety: targets only, so every step of geometric, mpc and ilqr lands in
@@ -51,10 +51,10 @@ def _gap(w_rs, half_length=1.0):
     return Passage(np.array([0.0, -0.5 * w_rs * RS]), np.array([0.0, 0.5 * w_rs * RS]), half_length)
 
 
-@pytest.mark.parametrize(("w_rs", "two_way"), [(4.5, False), (4.75, True), (5.0, True), (5.9, True)])
+@pytest.mark.parametrize(("w_rs", "two_way"), [(4.5, False), (4.75, False), (4.9, False), (5.0, True), (5.9, True)])
 def test_gaps_in_the_band_with_no_goal_are_two_way(w_rs, two_way):
     goals = np.array([[5.0, 0.0], [-5.0, 0.0]])
-    assert two_way_gaps([_gap(w_rs)], goals, RS, 2.75 * RS, 2 * RS).tolist() == [two_way]
+    assert two_way_gaps([_gap(w_rs)], goals, RS, 3.0 * RS, 2 * RS).tolist() == [two_way]
 
 
 @pytest.mark.parametrize(("gap_rs", "two_way"), [(0.5, False), (5.5, False), (6.5, True)])
@@ -64,7 +64,7 @@ def test_gaps_next_to_a_narrower_one_lane_passage_keep_their_token(gap_rs, two_w
     y0 = 0.5 * 5.0 * RS + gap_rs * RS + 0.5 * 3.0 * RS  # the aisle's axis, beside the gap's box
     aisle = Passage(np.array([0.0, y0 - 1.5 * RS]), np.array([0.0, y0 + 1.5 * RS]), 2.0)
     goals = np.array([[9.0, 9.0]])
-    out = two_way_gaps([wide, aisle], goals, RS, 2.75 * RS, 2 * RS, 6 * RS)
+    out = two_way_gaps([wide, aisle], goals, RS, 3.0 * RS, 2 * RS, 6 * RS)
     assert out.tolist() == [two_way, False]
 
 
@@ -73,22 +73,22 @@ def test_a_lone_door_shorter_than_twice_the_one_lane_bound_keeps_its_token(half_
     """A 5 r_s door in a wall between two rooms (bound L = 6 r_s); a second door 10 r_s away is not near."""
     other = Passage(np.array([0.0, 2.5]), np.array([0.0, 3.5]), half_length_rs * RS)
     goals = np.array([[9.0, 9.0]])
-    out = two_way_gaps([_gap(5.0, half_length_rs * RS), other], goals, RS, 2.75 * RS, 2 * RS, 6 * RS, 12 * RS)
+    out = two_way_gaps([_gap(5.0, half_length_rs * RS), other], goals, RS, 3.0 * RS, 2 * RS, 6 * RS, 12 * RS)
     assert out.tolist() == [two_way, two_way]
     # a piece of a corridor network (another passage within L, not a duplicate): two-way however short
     piece = Passage(np.array([0.5, 0.6]), np.array([0.5, 1.6]), 0.0)
-    out = two_way_gaps([_gap(5.0, 0.0), piece], goals, RS, 2.75 * RS, 2 * RS, 6 * RS, 12 * RS)
+    out = two_way_gaps([_gap(5.0, 0.0), piece], goals, RS, 3.0 * RS, 2 * RS, 6 * RS, 12 * RS)
     assert out.tolist() == [True, True]
 
 
 @pytest.mark.parametrize("goal", [[0.9, 0.3], [-1.3, 0.0], [1.0, -0.45]])
 def test_a_goal_in_the_gap_or_at_its_mouth_keeps_it_one_lane(goal):
     goals = np.array([[5.0, 0.0], goal])
-    assert not two_way_gaps([_gap(5.0)], goals, RS, 2.75 * RS, 2 * RS)[0]
+    assert not two_way_gaps([_gap(5.0)], goals, RS, 3.0 * RS, 2 * RS)[0]
     # read-only float32 input is not modified
     g = np.asarray(goals, dtype=np.float32)
     g.setflags(write=False)
-    assert not two_way_gaps([_gap(5.0)], g, RS, 2.75 * RS, 2 * RS)[0]
+    assert not two_way_gaps([_gap(5.0)], g, RS, 3.0 * RS, 2 * RS)[0]
     assert in_passage_boxes([[0.0, 0.0], [1.1, 0.0]], [_gap(5.0)]).tolist() == [True, False]
 
 

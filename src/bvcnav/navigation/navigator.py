@@ -207,7 +207,9 @@ class DeadlockOptions:
         ``2 r_s`` (where centres may be) is below this (two robots side by
         side need ``2 r_s`` between centres plus room to pass).
     passage_two_way_rs : float, units of r_s
-        Gaps whose eroded width is at least this (and below
+        Gaps whose eroded width is at least this (3: free width 5 r_s, where
+        corridor regions get keep-right lanes, ``lane_min_width_rs``; at 4.85 r_s
+        two-way was slower on the oncoming corridor) (and below
         ``passage_width_rs``) are two-way unless a goal lies in them or
         within ``passage_exit_rs`` of a mouth (an aisle robots park in) or
         they are shorter than the one-lane bound ``(2 + passage_width_rs) r_s``
@@ -584,7 +586,7 @@ class DeadlockOptions:
     pack_tolerance_steps: float = 0.05
     passage_rule: bool = True
     passage_width_rs: float = 4.0
-    passage_two_way_rs: float = 2.75
+    passage_two_way_rs: float = 3.0
     passage_approach_rs: float = 8.0
     passage_park_rs: float = 3.0
     passage_exit_rs: float = 2.0

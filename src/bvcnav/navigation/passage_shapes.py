@@ -442,7 +442,7 @@ def two_way_gaps(
     out = np.zeros(len(passages), dtype=bool)
     s = np.linspace(-1.0, 1.0, 9)[:, None]
     axes = [p.center + s * p.half_length * p.u for p in passages]  # 9 points along each axis
-    narrow = np.array([p.width - 2 * margin < two_way for p in passages])
+    narrow = np.array([p.width - 2 * margin < two_way * (1 - 1e-9) for p in passages])  # 5 r_s wide is 3 r_s
     for k, p in enumerate(passages):
         if narrow[k]:
             continue
