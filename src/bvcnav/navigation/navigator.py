@@ -211,9 +211,10 @@ class DeadlockOptions:
         corridor regions get keep-right lanes, ``lane_min_width_rs``; at 4.85 r_s
         two-way was slower on the oncoming corridor) (and below
         ``passage_width_rs``) are two-way unless a goal lies in them or
-        within ``passage_exit_rs`` of a mouth (an aisle robots park in) or
-        they are shorter than the one-lane bound ``(2 + passage_width_rs) r_s``
-        (a door: :func:`bvcnav.navigation.passage_shapes.two_way_gaps`); at or
+        within ``passage_exit_rs`` of a mouth (an aisle robots park in), they
+        come within the one-lane bound ``L = (2 + passage_width_rs) r_s`` of a
+        narrower one-lane passage, or they are a lone door less than ``2 L``
+        deep (:func:`bvcnav.navigation.passage_shapes.two_way_gaps`); at or
         above ``passage_width_rs``: off.
     passage_approach_rs : float, units of r_s
         Robots request a passage this far (plus two steps) from its mouth.
