@@ -96,7 +96,8 @@ def _maze_corner():
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_the_pair_admitted_in_the_wrong_order_clears_the_corner(controller):
-    sim = bvcnav.Simulator(_maze_corner(), controller=controller)
+    # the corner's 1 m corridor (5.3 r_s) is two-way by default (passage_two_way_rs): keep it one lane
+    sim = bvcnav.Simulator(_maze_corner(), controller=controller, deadlock={"passage_two_way_rs": 4.0})
     rule = sim._nav.passages
     q = next(i for i, p in enumerate(rule.passages) if np.allclose(p.center, (1.0, 17.5)))
     d = -1  # both enter from the west mouth (u points west)
