@@ -21,8 +21,7 @@ from bvcnav import Scenario, simulate
 from bvcnav.navigation.corridor_classes import obstacle_free, region_corridors
 from bvcnav.navigation.corridor_lanes import CorridorLanes, obstacle_corridors
 
-from .stepchecks import inside
-from .stepchecks import min_pair as _min_pair
+from .stepchecks import assert_steps_stay_in_cells
 
 RS = 0.2
 CONTROLLERS = [c for c in ("geometric", "mpc", "ilqr") if c in bvcnav.available_controllers()]
@@ -250,11 +249,4 @@ def test_every_robot_stays_in_its_cell(controller, seed, warmup, steps, lanes):
     assert (sim._nav.lanes is not None) == lanes
     for _ in range(warmup):
         sim.step()
-    for _ in range(steps):
-        before = sim.cells
-        nxt = np.array(sim.step())
-        for i in range(sc.n_robots):
-            poly = before.cell(i)
-            if len(poly) >= 3:
-                assert inside(poly, nxt[i], tol=1e-7), (controller, i)
-        assert _min_pair(nxt) >= 2 * RS - 1e-9
+    assert_steps_stay_in_cells(sim, steps, RS, tol=1e-7, label=controller)
