@@ -459,11 +459,12 @@ class CorridorLanes:
         return np.where(np.isnan(cap), f, np.clip(cap, 0.0, f))
 
 
-def plan_lanes(options, scenario, router, workspace) -> CorridorLanes | None:
+def plan_lanes(options, scenario, router, workspace, gaps=()) -> CorridorLanes | None:
     """The :class:`CorridorLanes` of a routed scene from :class:`DeadlockOptions`, or None.
 
     Lengths: ``lane_min_width_rs`` and ``lane_exit_rs`` in units of ``r_s``,
-    ``lane_look_steps`` in steps ``max_speed * dt``.
+    ``lane_look_steps`` in steps ``max_speed * dt``. ``gaps``: further corridors between
+    obstacles, (4, 2) rectangles (the two-way gaps, :mod:`bvcnav.navigation.two_way_lanes`).
     """
     if not options.corridor_lanes or router is None or workspace is None:
         return None
@@ -478,7 +479,7 @@ def plan_lanes(options, scenario, router, workspace) -> CorridorLanes | None:
     memo = workspace.__dict__.setdefault("_corridor_memo", {})  # per workspace (frozen dataclass), read-only
     if args not in memo:
         memo[args] = obstacle_corridors(workspace.obstacles, workspace.margin, *args)
-    extra = memo[args]
+    extra = memo[args] + list(gaps)
     lanes = CorridorLanes(
         workspace.regions,
         margin=workspace.margin,

@@ -916,7 +916,7 @@ class Navigator:
         self.passages = self._plan_passages(scenario)
         from .corridor_lanes import plan_lanes
 
-        self.lanes = plan_lanes(options, scenario, self.router, self.world.model)
+        self.lanes = plan_lanes(options, scenario, self.router, self.world.model, self._two_way_lanes)
         self.via = np.full((n, 2), np.nan)  # right-offset via points (NaN: none or passed)
         if options.via_offset and router is None and scenario.center is None:
             from .flow import via_points
@@ -1062,8 +1062,12 @@ class Navigator:
         self.last_progress[rows] = self.step
 
     def _plan_passages(self, scenario: Scenario):
-        """The :class:`.passages.PassageRule` of the one-lane gaps between obstacles, or None."""
+        """The :class:`.passages.PassageRule` of the one-lane gaps between obstacles, or None.
+
+        Sets ``_two_way_lanes``: the keep-right lane rectangles of the two-way gaps (:mod:`.two_way_lanes`).
+        """
         opt = self.options
+        self._two_way_lanes: list[np.ndarray] = []
         ws = self.world.model
         walls = None if scenario.regions is not None or scenario.workspace is None else scenario.workspace
         if not opt.passage_rule or self.router is None or ws is None:
@@ -1099,6 +1103,13 @@ class Navigator:
                 2 * join,
             )
             wide = two_way_gaps(found, *args)
+            if scenario.regions is None:  # corridor regions have lanes of their own (corridor_lanes)
+                from .two_way_lanes import crossed_both_ways, two_way_lane_rectangles
+
+                gaps = [p for p, w in zip(found, wide) if w]
+                routes = np.concatenate([np.asarray(scenario.starts, dtype=float)[:, None], self.router._wp], axis=1)
+                gaps = [p for p, b in zip(gaps, crossed_both_ways(gaps, routes)) if b]  # the files meet inside
+                self._two_way_lanes = two_way_lane_rectangles(gaps, opt.lane_min_aspect)
             found = [p for p, w in zip(found, wide) if not w]
             keep = ~two_way_gaps(gates, *args) | in_passage_boxes([g.center for g in gates], found)
             gates = [g for g, k in zip(gates, keep) if k]
