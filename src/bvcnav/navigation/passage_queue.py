@@ -42,7 +42,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["queue_file", "in_sight", "has_room"]
+__all__ = ["queue_file", "in_sight", "has_room", "head_follows"]
 
 #: Slots per file and files per side (at most ``2 ROWS COLS`` slots per direction).
 ROWS, COLS = 16, 3
@@ -50,6 +50,37 @@ ROWS, COLS = 16, 3
 LANE_RS = 4.0
 #: A mouth's approach has room for a file when its layout holds at least this many slots in sight.
 ROOM_SLOTS = ROWS
+#: The head of a file follows the robots admitted before it ``LEAD_RS r_s + step`` behind (:func:`head_follows`).
+LEAD_RS = 2.0
+
+
+def head_follows(head, ahead, unit: float, step: float, lead: float = LEAD_RS) -> bool:
+    """Whether a file's head may leave for the staging point while robots admitted before it still walk there.
+
+    One robot at a time used to leave the file: the next once the last had *reached* the staging point,
+    so the mouth saw one robot per walk from the head slot to the staging point (``~5 r_s`` at
+    ``b = 4 r_s + step``), about ``0.9`` robots/s at ``r_s = step = 0.2 m`` against the file's own
+    ``v / (2 r_s + step) = 1.7``. Instead the head leaves once it is ``lead r_s + step`` (default: the
+    file's pitch, ``2 r_s + step``) further from the staging point than every robot still on its way
+    there: all walk at the same speed, so it arrives a pitch behind the last, in line, and the order of
+    the file is kept (measured: ``lead = 1`` or ``3`` each slower in one of four probe rooms).
+
+    Parameters
+    ----------
+    head : float, m
+        The head's distance to the staging point.
+    ahead : (K,) array-like, m
+        Distances of the admitted robots not yet staged to their staging point.
+    unit, step : float, m
+        ``r_s`` and ``max_speed * dt``.
+    lead : float, units of r_s
+
+    Returns
+    -------
+    bool
+    """
+    far = np.asarray(ahead, dtype=float).reshape(-1)
+    return bool(float(head) >= far.max(initial=-np.inf) + float(lead) * float(unit) + float(step))
 
 
 def has_room(slots) -> bool:

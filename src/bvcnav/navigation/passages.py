@@ -110,6 +110,7 @@ from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .lane_occupants import against_occupants, next_waypoints
 from .passage_admission import abreast_width, file_grant
+from .passage_queue import head_follows
 from .routing import _centroid, _point_segment_distance, region_graph
 
 __all__ = ["Passage", "find_passages", "find_region_passages", "find_all_passages", "PassageRule"]
@@ -1136,10 +1137,20 @@ class PassageRule:
         the staging point (one robot at a time leaves the file); otherwise the first come (ties: nearest the
         mouth), once every robot admitted before it has reached the staging point."""
         out = np.zeros_like(grant)
-        if (mine & ~self.staged).any():
-            return out
         g = np.flatnonzero(grant)
-        if self._deck is not None or (self.queue and self._sight[q, (1 - self.direction[g[0]]) // 2]):
+        nearest = self._deck is not None or (self.queue and self._sight[q, (1 - self.direction[g[0]]) // 2])
+        moving = np.flatnonzero(mine & ~self.staged)
+        if len(moving):
+            # a file in sight of a room, one robot wide or more: its head follows the robots still walking to
+            # the staging point a file's pitch behind (.passage_queue.head_follows)
+            if not (self.queue and nearest and p.width >= 4 * self.unit * (1 - 1e-9)):
+                return out
+            stage = self._stage[q, (1 - self.direction[g]) // 2]
+            c = int(np.argmin(np.hypot(*(x[g] - stage).T)))
+            ahead = np.hypot(*(x[moving] - self._stage[q, (1 - self.direction[moving]) // 2]).T)
+            out[g[c]] = head_follows(float(np.hypot(*(x[g[c]] - stage[c]))), ahead, self.unit, self.step)
+            return out
+        if nearest:
             # the robot nearest the staging point goes: on deck, the one on deck or whoever is ahead of it; in a
             # queue file, its head once the file has formed and, in a crowd still walking to its slots, the one
             # ahead of the others (admitting one behind other waiters sends it through them, and they wait for
