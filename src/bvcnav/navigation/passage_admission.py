@@ -28,6 +28,13 @@ At that bound it is still off by default (``DeadlockOptions.passage_file_admissi
 the funnel of Menge's bottleneck, 50 robots, 70.8 -> 33.0 s (no rule: 33.8 s), but
 100 robots through a door 6 r_s wide in a flat wall 79.4 -> 173.4 s.
 
+Where the approach narrows to the mouth (:func:`narrow_approach`: a funnel, its walls no more than
+the depth off the exit strip at the first queue row's depth on both sides) the file is admitted whole
+even with the option off: the walls bring the crowd in along the axis, two abreast, and the two files
+pass the exit at once (50 robots through a funnel exit 6 r_s wide 70.8 -> 33.0 s); at a door in a flat
+wall the crowd comes from the sides and a whole file arches in the mouth (100 robots 79.4 -> 173.4 s),
+so there the robots are admitted one at a time.
+
 Targets only move, so safety (Zhou et al. 2017, Lemma 1) is untouched.
 """
 
@@ -35,7 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["abreast_width", "file_grant"]
+__all__ = ["abreast_width", "file_grant", "narrow_approach"]
 
 
 def abreast_width(unit: float, abreast: float = 6.0) -> float:
@@ -72,3 +79,38 @@ def file_grant(width: float, bound: float, grant: np.ndarray, other_waits: bool,
     if one_way and width >= bound:
         return np.array(grant, dtype=bool, copy=True)
     return np.zeros(len(grant), dtype=bool)
+
+
+def narrow_approach(center, u, n, width: float, half_length: float, d: int, unit: float, step: float, free) -> bool:
+    """Whether the approach of direction ``d`` narrows to the mouth (a funnel), not a wall face.
+
+    At the depth of the first queue row, ``b = 4 r_s + step`` behind the mouth (``.passage_queue.LANE_RS``),
+    the free space (``free``: where a centre may park, ``2 r_s`` off walls) ends within ``b`` of the exit
+    strip's edge (``w / 2`` off the axis) on both sides: its walls slope in at least as steeply as 45
+    degrees, so the crowd reaches the mouth along the axis. A door in a flat wall (free space the room's
+    width across) or a room's corner is not narrow.
+
+    Parameters
+    ----------
+    center, u, n : (2,) array-likes
+        The gate's centre (m), crossing and gate directions (unit vectors).
+    width, half_length : float, m
+        Free width and half depth of the passage.
+    d : {+1, -1}
+        Approach direction.
+    unit, step : float, m
+        ``r_s`` and ``max_speed * dt``.
+    free : callable or None
+        ``free(points (K, 2)) -> (K,) bool``; None (no walls): not narrow.
+    """
+    if free is None:
+        return False
+    from .passage_queue import LANE_RS
+
+    c, u_, n_ = (np.asarray(v, dtype=float) for v in (center, u, n))
+    b = LANE_RS * float(unit) + float(step)
+    row = c - d * (float(half_length) + b) * u_
+    lat = float(width) / 2 + np.linspace(0.0, b, max(2, int(np.ceil(b / (0.5 * unit))) + 1))  # (K,) m
+    pts = row + np.concatenate([lat, -lat])[:, None] * n_  # both sides
+    ok = np.asarray(free(pts), dtype=bool).reshape(2, -1)
+    return bool((~ok).any(axis=1).all())

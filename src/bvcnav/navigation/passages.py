@@ -109,7 +109,7 @@ from .aisle_order import (
 from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .lane_occupants import against_occupants, next_waypoints
-from .passage_admission import abreast_width, file_grant
+from .passage_admission import abreast_width, file_grant, narrow_approach
 from .passage_queue import head_follows
 from .routing import _centroid, _point_segment_distance, region_graph
 
@@ -440,6 +440,10 @@ class PassageRule:
         # a one-way file through a passage two robots wide is admitted at once (.passage_admission)
         self.file_admission = bool(file_admission)
         self._abreast = abreast_width(unit)
+        # per passage and direction (+1, -1): the approach narrows to the mouth, a whole file goes at once there
+        self._narrow = np.array(
+            [[p.width >= self._abreast and narrow_approach(p.center, p.u, p.n, p.width, p.half_length, d, unit, step,
+              free) for d in (1, -1)] for p in self.passages], dtype=bool).reshape(-1, 2)  # fmt: skip
         self.goal_slots = bool(goal_slots)
         # several goals in one lane (navigation.aisle_order): who evicted each robot last (-1 none), the
         # route entry points, parked and moved robots of the current update
@@ -772,7 +776,8 @@ class PassageRule:
                 file = file_grant(
                     p.width, self._abreast, grant, other_waits, bool((mine & (self.direction == -t)).any())
                 )
-                grant = self._head(q, p, x, s, grant, mine) | (file if self.file_admission else False)
+                whole = self.file_admission or self._narrow[q, (1 - t) // 2]  # a funnel: always
+                grant = self._head(q, p, x, s, grant, mine) | (file if whole else False)
             if grant.any():
                 self.admitted[grant] = q
                 self.staged[grant] = False
