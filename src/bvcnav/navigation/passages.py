@@ -109,7 +109,7 @@ from .aisle_order import (
 from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .lane_occupants import against_occupants, next_waypoints
-from .passage_admission import abreast_width, file_grant, narrow_approach
+from .passage_admission import abreast_width, file_grant, files_abreast, narrow_approach
 from .passage_queue import head_follows
 from .routing import _centroid, _point_segment_distance, region_graph
 
@@ -1140,12 +1140,20 @@ class PassageRule:
         """On deck and at queue files in sight (``self._sight``, the grant's direction): of the robots ``grant``
         may admit, only the one nearest the staging point, once every robot admitted before it has reached
         the staging point (one robot at a time leaves the file); otherwise the first come (ties: nearest the
-        mouth), once every robot admitted before it has reached the staging point."""
+        mouth), once every robot admitted before it has reached the staging point.
+
+        Earlier releases: on deck, up to :func:`.passage_admission.files_abreast` robots (two at ``6 r_s``)
+        walk to the staging point at once; at a file in sight of a room at least ``4 r_s`` wide, the head goes
+        once it is a file's pitch behind every robot still walking there (:func:`.passage_queue.head_follows`).
+        """
         out = np.zeros_like(grant)
         g = np.flatnonzero(grant)
         nearest = self._deck is not None or (self.queue and self._sight[q, (1 - self.direction[g[0]]) // 2])
         moving = np.flatnonzero(mine & ~self.staged)
-        if len(moving):
+        # on deck, as many robots walk to the staging point at once as files fit abreast in the passage
+        # (.passage_admission.files_abreast: two at 6 r_s)
+        lanes = files_abreast(p.width, self.unit) if self._deck is not None else 1
+        if len(moving) >= lanes:
             # a file in sight of a room, one robot wide or more: its head follows the robots still walking to
             # the staging point a file's pitch behind (.passage_queue.head_follows)
             if not (self.queue and nearest and p.width >= 4 * self.unit * (1 - 1e-9)):
