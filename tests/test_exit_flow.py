@@ -3,7 +3,8 @@
 Rule: the head of a queue file in sight of a room leaves for the staging point once it is a file's pitch
 (``2 r_s + step``) further from it than every robot admitted before it that is still on its way there,
 not only once they have reached it; a one-way file is admitted whole at an exit two robots wide
-(``6 r_s``) whose approach narrows to the mouth (a funnel), one at a time at a door in a flat wall.
+(``6 r_s``) whose approach narrows to the mouth (a funnel); at a door in a flat wall as many robots
+walk to the staging point at once as files fit abreast (two at ``6 r_s``, one below).
 Progress: a room of 30 through an exit 5 r_s wide and a funnel of 24 through one 6 r_s wide empty
 within measured bounds. Safety: targets only, so every step lands in its cell and pairs stay
 >= 2 r_s (hypothesis).
@@ -16,7 +17,7 @@ from hypothesis import strategies as st
 
 import bvcnav
 from bvcnav import Scenario
-from bvcnav.navigation.passage_admission import narrow_approach
+from bvcnav.navigation.passage_admission import files_abreast, narrow_approach
 from bvcnav.navigation.passage_queue import LANE_RS, head_follows
 
 from .stepchecks import assert_steps_stay_in_cells
@@ -26,7 +27,8 @@ RS = 0.2
 STEP = 0.2  # max_speed dt at the defaults (1 m/s, 0.2 s)
 #: Steps for 30 robots to leave the 5 r_s room (measured 154; 177 when the head waits for the staging point).
 ROOM_STEPS = 190
-#: Steps for 24 robots to leave the funnel (measured 140; 223 one at a time) and the flat-walled door (156).
+#: Steps for 24 robots to leave the funnel (measured 140; 223 one at a time) and the flat-walled door (148; 156 one at
+#: a time).
 FUNNEL_STEPS = 180
 
 
@@ -82,6 +84,11 @@ def test_the_head_follows_a_pitch_behind_every_robot_still_walking_to_the_stagin
     assert head_follows(head, [], RS, STEP)  # nobody ahead: the plain rule (the head goes)
 
 
+def test_files_abreast_counts_one_file_per_two_rs_of_free_width():
+    assert [files_abreast(k * RS, RS) for k in (3, 4, 5, 6, 7, 8)] == [1, 1, 1, 2, 2, 3]
+    assert files_abreast(6 * 0.19, 0.19) == 2  # to rounding
+
+
 def test_a_funnel_approach_is_narrow_and_a_flat_wall_is_not():
     for flat in (False, True):
         rule = bvcnav.Simulator(_funnel(flat=flat))._nav.passages
@@ -112,7 +119,7 @@ def test_thirty_leave_a_room_through_a_five_rs_exit_within_the_measured_bound():
 
 
 @pytest.mark.parametrize("flat", [False, True])
-def test_a_funnel_admits_the_file_whole_and_a_flat_wall_one_at_a_time(flat):
+def test_a_funnel_admits_the_file_whole_and_a_flat_wall_one_per_file_abreast(flat):
     sim = bvcnav.Simulator(_funnel(flat=flat))
     rule = sim._nav.passages
     most = 0
@@ -124,7 +131,7 @@ def test_a_funnel_admits_the_file_whole_and_a_flat_wall_one_at_a_time(flat):
     m = sim.result().metrics
     assert m["reached"] == 24, m["reached"]
     assert m["collisions"] == 0 and m["min_distance"] >= 2 * RS - 1e-9
-    assert (most <= 1) if flat else (most >= 3)
+    assert (most == files_abreast(6 * RS, RS) == 2) if flat else (most >= 3)
 
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
