@@ -109,7 +109,8 @@ from .aisle_order import (
 from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .lane_occupants import against_occupants, next_waypoints
-from .passage_admission import abreast_width, file_grant
+from .passage_admission import abreast_width, file_grant, files_abreast, narrow_approach
+from .passage_queue import head_follows
 from .routing import _centroid, _point_segment_distance, region_graph
 
 __all__ = ["Passage", "find_passages", "find_region_passages", "find_all_passages", "PassageRule"]
@@ -439,6 +440,10 @@ class PassageRule:
         # a one-way file through a passage two robots wide is admitted at once (.passage_admission)
         self.file_admission = bool(file_admission)
         self._abreast = abreast_width(unit)
+        # per passage and direction (+1, -1): the approach narrows to the mouth, a whole file goes at once there
+        self._narrow = np.array(
+            [[p.width >= self._abreast and narrow_approach(p.center, p.u, p.n, p.width, p.half_length, d, unit, step,
+              free) for d in (1, -1)] for p in self.passages], dtype=bool).reshape(-1, 2)  # fmt: skip
         self.goal_slots = bool(goal_slots)
         # several goals in one lane (navigation.aisle_order): who evicted each robot last (-1 none), the
         # route entry points, parked and moved robots of the current update
@@ -771,7 +776,8 @@ class PassageRule:
                 file = file_grant(
                     p.width, self._abreast, grant, other_waits, bool((mine & (self.direction == -t)).any())
                 )
-                grant = self._head(q, p, x, s, grant, mine) | (file if self.file_admission else False)
+                whole = self.file_admission or self._narrow[q, (1 - t) // 2]  # a funnel: always
+                grant = self._head(q, p, x, s, grant, mine) | (file if whole else False)
             if grant.any():
                 self.admitted[grant] = q
                 self.staged[grant] = False
@@ -1134,12 +1140,30 @@ class PassageRule:
         """On deck and at queue files in sight (``self._sight``, the grant's direction): of the robots ``grant``
         may admit, only the one nearest the staging point, once every robot admitted before it has reached
         the staging point (one robot at a time leaves the file); otherwise the first come (ties: nearest the
-        mouth), once every robot admitted before it has reached the staging point."""
+        mouth), once every robot admitted before it has reached the staging point.
+
+        Earlier releases: on deck, up to :func:`.passage_admission.files_abreast` robots (two at ``6 r_s``)
+        walk to the staging point at once; at a file in sight of a room at least ``4 r_s`` wide, the head goes
+        once it is a file's pitch behind every robot still walking there (:func:`.passage_queue.head_follows`).
+        """
         out = np.zeros_like(grant)
-        if (mine & ~self.staged).any():
-            return out
         g = np.flatnonzero(grant)
-        if self._deck is not None or (self.queue and self._sight[q, (1 - self.direction[g[0]]) // 2]):
+        nearest = self._deck is not None or (self.queue and self._sight[q, (1 - self.direction[g[0]]) // 2])
+        moving = np.flatnonzero(mine & ~self.staged)
+        # on deck, as many robots walk to the staging point at once as files fit abreast in the passage
+        # (.passage_admission.files_abreast: two at 6 r_s)
+        lanes = files_abreast(p.width, self.unit) if self._deck is not None else 1
+        if len(moving) >= lanes:
+            # a file in sight of a room, one robot wide or more: its head follows the robots still walking to
+            # the staging point a file's pitch behind (.passage_queue.head_follows)
+            if not (self.queue and nearest and p.width >= 4 * self.unit * (1 - 1e-9)):
+                return out
+            stage = self._stage[q, (1 - self.direction[g]) // 2]
+            c = int(np.argmin(np.hypot(*(x[g] - stage).T)))
+            ahead = np.hypot(*(x[moving] - self._stage[q, (1 - self.direction[moving]) // 2]).T)
+            out[g[c]] = head_follows(float(np.hypot(*(x[g[c]] - stage[c]))), ahead, self.unit, self.step)
+            return out
+        if nearest:
             # the robot nearest the staging point goes: on deck, the one on deck or whoever is ahead of it; in a
             # queue file, its head once the file has formed and, in a crowd still walking to its slots, the one
             # ahead of the others (admitting one behind other waiters sends it through them, and they wait for
