@@ -91,11 +91,13 @@ class RowPattern:
 
     Parameters
     ----------
-    Y : (C, T, 2, n) float array
-        Channel maps: channel ``c`` at stage ``t`` is ``Y[c, t] @ v + off[c, t]``.
+    Y : (C, T, dim, n) float array
+        Channel maps: channel ``c`` at stage ``t`` is ``Y[c, t] @ v + off[c, t]``;
+        ``dim`` is 2 (the plane; :class:`BatchedQP`) or 3 (space;
+        :class:`bvcnav.space3d.qp_batch3d.BatchedQP3D`).
     channel, stage : (F,) int arrays
         Channel and stage of each fixed row.
-    direction : (F, 2) float array
+    direction : (F, dim) float array
         Direction of each fixed row.
     bound_coef : (F,) float array
         Fixed row ``j`` has the bound ``bound_coef[j] * limits[i, channel[j]]``.
@@ -119,10 +121,12 @@ class RowPattern:
         self.bound_coef = np.ascontiguousarray(bound_coef, dtype=float)
         self.n_eq = int(n_eq)
         self.cell_channel = int(cell_channel)
-        C, T, two, n = self.Y.shape
-        if two != 2 or not (0 <= self.cell_channel < C):
-            raise ValueError(f"Y: expected shape (C, T, 2, n) with cell_channel < C, got {self.Y.shape}")
+        C, T, dim, n = self.Y.shape
+        if dim not in (2, 3) or not (0 <= self.cell_channel < C):
+            raise ValueError(f"Y: expected shape (C, T, 2 or 3, n) with cell_channel < C, got {self.Y.shape}")
         self.n_channels, self.horizon, self.n = C, T, n
+        #: length of a row direction (2 in the plane, 3 in space)
+        self.dim = dim
         self.lags = np.ascontiguousarray(lags, dtype=float)
         conv = np.zeros_like(self.Y)
         for c in range(1, C):
@@ -133,15 +137,16 @@ class RowPattern:
         nz = np.abs(self.Y[0]) > 0.0
         #: first nonzero column of each input row (R^-1 is upper triangular)
         self.first = np.ascontiguousarray(np.where(nz.any(-1), nz.argmax(-1), n), dtype=np.int64)
-        #: channel Gram matrix Y Y' (C, T, 2, C, T, 2): inner products of rows
+        #: channel Gram matrix Y Y' (C, T, dim, C, T, dim): inner products of rows
         self.gram = np.einsum("ctea,sufa->ctesuf", self.Y, self.Y)
-        self.gram2 = np.ascontiguousarray(self.gram.reshape(2 * C * T, 2 * C * T))
-        g = self.gram[self.channel, self.stage, :, self.channel, self.stage, :]  # (F, 2, 2)
-        jb = 2 * (self.channel * T + self.stage)
-        #: d_j' Gamma[jb_j] of each fixed row (F, 2 C T): its inner products with every row
-        self.fixed_gv = np.ascontiguousarray(
-            self.direction[:, 0:1] * self.gram2[jb] + self.direction[:, 1:2] * self.gram2[jb + 1]
-        )
+        self.gram2 = np.ascontiguousarray(self.gram.reshape(dim * C * T, dim * C * T))
+        g = self.gram[self.channel, self.stage, :, self.channel, self.stage, :]  # (F, dim, dim)
+        jb = dim * (self.channel * T + self.stage)
+        #: d_j' Gamma[jb_j] of each fixed row (F, dim C T): its inner products with every row
+        gv = self.direction[:, 0:1] * self.gram2[jb]
+        for e in range(1, dim):
+            gv = gv + self.direction[:, e : e + 1] * self.gram2[jb + e]
+        self.fixed_gv = np.ascontiguousarray(gv)
         #: 1 / norm of each fixed row in v-space
         self.fixed_inv_norm = 1.0 / np.sqrt(np.einsum("fe,feg,fg->f", self.direction, g, self.direction))
 
@@ -166,17 +171,17 @@ def _store_row(G2, GV, q, jb, d0, d1):
 
 @njit(cache=True, fastmath=_FASTMATH)
 def _channels(Y, lags, first, x, off_i, use_off, y):
-    """All channels ``y (C, T, 2)`` of the point ``x (n,)``: inputs ``Y[0] x``, the rest by convolution."""
-    C, T, _, n = Y.shape
+    """All channels ``y (C, T, dim)`` of the point ``x (n,)``: inputs ``Y[0] x``, the rest by convolution."""
+    C, T, dim, n = Y.shape
     for t in range(T):
-        for e in range(2):
+        for e in range(dim):
             s = 0.0
             for a in range(first[t, e], n):
                 s += Y[0, t, e, a] * x[a]
             y[0, t, e] = s
     for c in range(1, C):
         for t in range(T):
-            for e in range(2):
+            for e in range(dim):
                 s = off_i[c, t, e] if use_off else 0.0
                 for q in range(t + 1):
                     s += lags[c, t - q] * y[0, q, e]
@@ -242,8 +247,8 @@ def _drop(q, nw, widx, wc, wt, wd, lam, dW, L, D, GV, w, pb):
         widx[r - 1] = widx[r]
         wc[r - 1] = wc[r]
         wt[r - 1] = wt[r]
-        wd[r - 1, 0] = wd[r, 0]
-        wd[r - 1, 1] = wd[r, 1]
+        for e in range(wd.shape[1]):
+            wd[r - 1, e] = wd[r, e]
         lam[r - 1] = lam[r]
         dW[r - 1] = dW[r]
         D[r - 1] = D[r]
@@ -678,7 +683,7 @@ class QPSolution:
     ----------
     v : (N, n) float array
         Optimal point in least-distance coordinates.
-    channels : (N, C, T, 2) float array
+    channels : (N, C, T, dim) float array
         The channels at the optimum (``Y v + off``: inputs, positions, ...).
     flags, iterations : (N,) int arrays
         Exit flag and active-set iterations of each robot.
@@ -704,13 +709,22 @@ class BatchedQP:
         Start each robot from its previous working set.
     """
 
+    #: the compiled solve over a range of robots, and the row dimensions it handles
+    _kernel = staticmethod(_solve_range)
+    _dims: tuple[int, ...] = (2,)
+
     def __init__(self, pattern: RowPattern, iter_limit: int = 1000, primal_tol: float = 1e-9, hot_start: bool = True):
+        if pattern.dim not in self._dims:
+            raise ValueError(
+                f"pattern: expected rows of dimension {self._dims}, got {pattern.dim}"
+                " (3D rows: bvcnav.space3d.qp_batch3d.BatchedQP3D)"
+            )
         self.pattern = pattern
         self.iter_limit = int(iter_limit)
         self.primal_tol = float(primal_tol)
         self.hot_start = bool(hot_start)
         self._ws = np.zeros((0, pattern.n), dtype=np.int64)
-        self._ws_dir = np.zeros((0, pattern.n, 2))
+        self._ws_dir = np.zeros((0, pattern.n, pattern.dim))
         self._ws_n = np.zeros(0, dtype=np.int64)
         self.reset_warm_start(0)
         #: exit flag and active-set iterations of each robot's last solve
@@ -721,7 +735,7 @@ class BatchedQP:
         """Forget every working set (and size the workspace for ``n_robots``)."""
         n = self.pattern.n
         self._ws = np.zeros((n_robots, n), dtype=np.int64)
-        self._ws_dir = np.zeros((n_robots, n, 2))
+        self._ws_dir = np.zeros((n_robots, n, self.pattern.dim))
         self._ws_n = np.zeros(n_robots, dtype=np.int64)
         # factor of each robot's leading fixed rows (n x n floats per robot: 12.8 kB at T = 20)
         self._pre_n = np.zeros(n_robots, dtype=np.int64)
@@ -736,11 +750,11 @@ class BatchedQP:
         ----------
         f : (N, n) float array
             Linear cost in ``v``.
-        A : (N, K, 2), b : (N, K) float arrays
-            Cell half-planes on the position channel (``b = inf``: absent row).
+        A : (N, K, dim), b : (N, K) float arrays
+            Cell half-planes (half-spaces in 3D) on the position channel (``b = inf``: absent row).
         limits : (N, C) float array
             Per-robot channel limits (fixed rows' bounds are ``bound_coef * limits``).
-        offsets : (N, C, T, 2) float array
+        offsets : (N, C, T, dim) float array
             Initial-state terms of the channels.
         skip : (N,) bool array
             Robots not to solve (flag :data:`SKIPPED`, ``v`` NaN).
@@ -755,7 +769,7 @@ class BatchedQP:
             self.reset_warm_start(N)
         # written by the kernel for solved robots; the rest are set to NaN below
         v = np.empty((N, P.n))
-        y = np.empty((N, P.n_channels, P.horizon, 2))
+        y = np.empty((N, P.n_channels, P.horizon, P.dim))
         flags = np.zeros(N, dtype=np.int64)
         iters = np.zeros(N, dtype=np.int64)
         args = (
@@ -794,7 +808,7 @@ class BatchedQP:
         # threads over chunks of robots (the kernel releases the GIL); a numba prange
         # version measured 1.5x slower per robot (its parfor body is compiled for arrays
         # of unknown layout)
-        run_chunked(_solve_range, N, _chunks(N), args)
+        run_chunked(self._kernel, N, _chunks(N), args)
         bad = flags != SOLVED
         v[bad] = np.nan
         y[bad] = np.nan
