@@ -171,7 +171,7 @@ class MPC3D:
         else:
             u0, ok = self._solve_batch(cells, fv, margin, dt, ell)
         step = u0 * (dt * ell)
-        length = np.linalg.norm(step, axis=1)
+        length = np.sqrt((step[:, None, :] @ step[:, :, None])[:, 0, 0])  # bit for bit np.linalg.norm of each row
         over = length > ell
         step[over] *= (ell / length[over])[:, None]
         # the executed step must lie in the cell (it always does up to the solver's tolerance)

@@ -110,6 +110,34 @@ def _row(j, nF, K, ch, st, dr, coef, lim_i, cell_ch, A_i, b_i, off_i, d):
     return c, t, bound
 
 
+@njit(cache=True)
+def _fixed_groups(ch, st, dr, coef):
+    """Runs of consecutive fixed rows on one channel and stage with one bound coefficient.
+
+    Returns ``grp (G + 1,)``, the first row of each run (and ``nF``), and ``ball (G,)``:
+    the run's directions are unit vectors, so its polytope contains the ball of radius
+    ``bound`` (a point inside that ball violates none of its rows: the check is skipped).
+    """
+    nF = ch.shape[0]
+    starts = [0]
+    for j in range(1, nF):
+        if ch[j] != ch[j - 1] or st[j] != st[j - 1] or coef[j] != coef[j - 1]:
+            starts.append(j)
+    starts.append(nF)
+    grp = np.array(starts, dtype=np.int64)
+    ball = np.zeros(grp.shape[0] - 1, dtype=np.bool_)
+    for gi in range(grp.shape[0] - 1):
+        unit = True
+        for j in range(grp[gi], grp[gi + 1]):
+            nn = 0.0
+            for e in range(dr.shape[1]):
+                nn += dr[j, e] * dr[j, e]
+            if abs(nn - 1.0) > 1e-12:
+                unit = False
+        ball[gi] = unit
+    return grp, ball
+
+
 @njit(cache=True, fastmath=_FASTMATH)
 def _solve_one_3d(
     i,
@@ -153,7 +181,11 @@ def _solve_one_3d(
     lim_i = lim[i]
     off_i = off[i]
     f_i = f[i]
-    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, GV, inW, y0, pb, dj = work
+    L, D, z, widx, wc, wt, wd, lam, lstar, dW, rhs, y, yf, GV, inW, y0, pb, dj, grp, grp_ball = work
+    Ki = 0  # rows past the last finite one are absent (the padding of the cells)
+    for k in range(K):
+        if np.isfinite(b_i[k]):
+            Ki = k + 1
     maxw = D.shape[0] - 1
     v = v_out[i]
     _channels(Y, lags, first, f_i, off_i, False, yf)  # Y f, for M_W f
@@ -183,7 +215,7 @@ def _solve_one_3d(
                 t = j - nF
                 best = -1
                 bc = _MATCH_COS
-                for k in range(K):
+                for k in range(Ki):
                     if np.isfinite(b_i[k]):
                         cs = 0.0
                         for e in range(dim):
@@ -271,19 +303,28 @@ def _solve_one_3d(
                 y_flat[a] -= lq * GV[q, a]
         worst = 0.0
         jw = -1
-        for j in range(nF):
-            if not inW[j]:
-                c = ch[j]
-                t = st[j]
-                g = -coef[j] * lim_i[c]
+        for gi in range(grp.shape[0] - 1):
+            j0 = grp[gi]
+            c = ch[j0]
+            t = st[j0]
+            if grp_ball[gi]:  # unit normals, one bound r: none is violated while ||y|| <= r
+                r = coef[j0] * lim_i[c]
+                yy = 0.0
                 for e in range(dim):
-                    g += dr[j, e] * y[c, t, e]
-                if g > primal_tol and g * fnorm[j] > worst:
-                    worst = g * fnorm[j]
-                    jw = j
+                    yy += y[c, t, e] * y[c, t, e]
+                if r >= 0.0 and yy <= r * r:
+                    continue
+            for j in range(j0, grp[gi + 1]):
+                if not inW[j]:
+                    g = -coef[j] * lim_i[c]
+                    for e in range(dim):
+                        g += dr[j, e] * y[c, t, e]
+                    if g > primal_tol and g * fnorm[j] > worst:
+                        worst = g * fnorm[j]
+                        jw = j
         for t in range(T):
             jb = dim * (cell_ch * T + t)
-            for k in range(K):
+            for k in range(Ki):
                 j = nF + t * K + k
                 if not inW[j]:
                     g = -b_i[k]
@@ -407,6 +448,7 @@ def _solve_range_3d(
     C, T, dim, n = Y.shape
     maxw = n
     K = A.shape[1]
+    grp, grp_ball = _fixed_groups(ch, st, dr, coef)
     work = (
         np.zeros((maxw + 1, maxw + 1)),
         np.empty(maxw + 1),
@@ -426,6 +468,8 @@ def _solve_range_3d(
         np.empty(dim * C * T),
         np.empty((2, maxw + 1)),
         np.empty(dim),
+        grp,
+        grp_ball,
     )
     for i in range(lo, hi):
         if skip[i]:
