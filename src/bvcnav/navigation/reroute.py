@@ -31,11 +31,20 @@ import numpy as np
 from ..tolerances import INSIDE_TOL
 from .routing import NoRouteError, segments_clear_of_discs
 
-__all__ = ["hidden_waypoints", "Rerouter"]
+__all__ = ["hidden_waypoints", "Rerouter", "STILL_STEPS"]
+
+#: A robot past ``w_{k-1}`` is hidden only while its last step was at most this many of its
+#: steps ``v_i dt`` long (0.25: measured on 63 unseen scenes against 0 = always, see docs/deadlock.md).
+STILL_STEPS = 0.25
 
 
-def hidden_waypoints(router, positions, rows=None) -> np.ndarray:
+def hidden_waypoints(router, positions, rows=None, past=None) -> np.ndarray:
     """(N,) bool: robots that see neither their waypoint nor (past leg 0) the one before.
+
+    A robot that sees ``w_{k-1}`` but stands past it along the leg ``w_{k-1} -> w_k`` (pushed along
+    a wall beyond the door post it turned at, behind the wall from ``w_k``) is hidden too: going
+    back a leg would turn it round, so :meth:`~bvcnav.navigation.routing.Router.update` keeps its
+    leg, and the closest point of its cell to ``w_k`` presses it against the wall.
 
     Sight is the exact disc test (:func:`~bvcnav.navigation.routing.segments_clear_of_discs`: the
     segment keeps ``margin - 2 INSIDE_TOL`` from every obstacle), the test of the roadmap's legs
@@ -48,6 +57,8 @@ def hidden_waypoints(router, positions, rows=None) -> np.ndarray:
     positions : (N, 2) array_like, m
     rows : (N,) bool array_like, optional
         Robots to test (default: all); the others are reported as not hidden.
+    past : (N,) bool array, optional
+        Filled in place: True for the hidden robots that see ``w_{k-1}`` but stand past it.
 
     Returns
     -------
@@ -66,8 +77,12 @@ def hidden_waypoints(router, positions, rows=None) -> np.ndarray:
     hidden = ~segments_clear_of_discs(p[idx], router._wp[idx, k], ws, tol)
     prev = idx[hidden & (k > 0)]
     if len(prev):
-        sees_prev = segments_clear_of_discs(p[prev], router._wp[prev, router.leg[prev] - 1], ws, tol)
-        hidden[np.searchsorted(idx, prev[sees_prev])] = False
+        w0, w1 = router._wp[prev, router.leg[prev] - 1], router._wp[prev, router.leg[prev]]
+        sees_prev = segments_clear_of_discs(p[prev], w0, ws, tol)
+        before = np.einsum("ij,ij->i", p[prev] - w0, w1 - w0) < 0
+        hidden[np.searchsorted(idx, prev[sees_prev & before])] = False
+        if past is not None:
+            past[prev[sees_prev & ~before]] = True
     out[idx[hidden]] = True
     return out
 
@@ -93,6 +108,7 @@ class Rerouter:
         self.patience = int(patience)
         self.hidden_steps = np.zeros(int(n), dtype=np.int64)
         self.reroutes = 0
+        self._previous: np.ndarray | None = None
 
     def update(self, router, positions, rows) -> np.ndarray:
         """Count hidden waypoints of robots ``rows`` and re-route the patient ones.
@@ -113,7 +129,16 @@ class Rerouter:
             The robots re-routed this step.
         """
         p = np.asarray(positions, dtype=float)
-        hidden = hidden_waypoints(router, p, rows)
+        past = np.zeros(len(p), dtype=bool)
+        hidden = hidden_waypoints(router, p, rows, past)
+        # one past its w_{k-1} counts only while it stands still (pressed against the wall): a
+        # robot sliding round a corner in a crowd regains sight by itself, and a new route there
+        # measured slower (it may take the other side of an obstacle)
+        sc = router.scenario
+        prev = p if self._previous is None or self._previous.shape != p.shape else self._previous
+        still = np.linalg.norm(p - prev, axis=1) <= STILL_STEPS * np.asarray(sc.robot_speeds, dtype=float) * sc.dt
+        hidden &= ~past | still
+        self._previous = p.copy()
         self.hidden_steps = np.where(hidden, self.hidden_steps + 1, 0)
         due = np.flatnonzero(self.hidden_steps >= self.patience)
         if not len(due):
