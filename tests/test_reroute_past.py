@@ -37,7 +37,9 @@ GOAL = [14.0, 2.8]
 
 
 def _room(starts, goals, max_steps: int = 300) -> Scenario:
-    return Scenario(name="room_door", starts=starts, goals=goals, safety_radius=RS, obstacles=WALLS, max_steps=max_steps)
+    return Scenario(
+        name="room_door", starts=starts, goals=goals, safety_radius=RS, obstacles=WALLS, max_steps=max_steps
+    )
 
 
 def _pushed_past(router: Router) -> np.ndarray:
