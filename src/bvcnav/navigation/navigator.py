@@ -393,8 +393,9 @@ class DeadlockOptions:
         straight passages then (docs/passages_found.md).
     passage_file_admission : bool
         One-way traffic through a passage ``6 r_s`` wide is admitted as a whole file, not one robot at a
-        time (:mod:`.passage_admission`). Off: a funnel exit 6 r_s wide (50 robots) 70.8 -> 33.0 s, but a
-        room's door 6 r_s wide in a flat wall (100 robots) 79.4 -> 173.4 s (the file jams in the mouth).
+        time (:mod:`.passage_admission`), at every passage. Off (the default): only where the approach
+        narrows to the mouth (a funnel, :func:`.passage_admission.narrow_approach`; 50 robots 70.8 -> 33.0 s);
+        at a door in a flat wall (100 robots 79.4 -> 173.4 s with it on) two files abreast go one robot each.
     route_recover : bool
         A routed robot pushed out of sight of its waypoint (a follower slides along its neighbour's
         cell edge behind a door corner) aims at the previous waypoint again while it sees that one
