@@ -625,15 +625,17 @@ class Simulator:
         if fused is None and (ctrl.uses_cells or self._record_cells):
             cells = self._cells if self._cells is not None else self._compute_cells(p, targets, region)
         self._separation(p, cells if fused is None else fused)
-        # controllers without cells (baselines) decide from the sensed positions; their step is a displacement
-        seen = p if self._sensing is None or ctrl.uses_cells else self._sensing.snapshot(p)
-        aim = targets + (seen - p)  # navigation stays on the true positions
         if fused is not None:
             out = StepOutput(fused.positions, projections=fused.projections)
+            # the two-pass path's p_next, out + (p - seen) with seen = p: + 0.0 (bit for bit, -0.0 included)
+            p_next = fused.positions + 0.0
         else:
+            # controllers without cells (baselines) decide from the sensed positions; their step is a displacement
+            seen = p if self._sensing is None or ctrl.uses_cells else self._sensing.snapshot(p)
+            aim = targets + (seen - p)  # navigation stays on the true positions
             inp = StepInput(seen, aim, cells if ctrl.uses_cells else None, self.step_count, self.world, region)
             out = ctrl.step(inp)
-        p_next = np.array(out.positions, dtype=float) + (p - seen)
+            p_next = np.array(out.positions, dtype=float) + (p - seen)
         if positions is not None or self._recovering:  # robots outside their cells recover at their speed
             self._recovering = _limit_steps(p, p_next, self._current.robot_speeds * self.scenario.dt)
         self._nav.update(p, p_next)  # also advances the router's waypoints and regions

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "arrival_pass",
     "compact_rows",
     "flag_pass",
     "offset_inputs",
@@ -277,3 +278,42 @@ def target_flags(detour_left, rotating, yield_left, step, last_progress, window,
         free[i] = not (d or y or detour_left[i] > 0 or stale or aside[i])
         special += d or y
     return detour, yielding, free, special
+
+
+@njit(cache=True)
+def arrival_pass(after, goals, tolerance, centre, radius, goal_phase):
+    """Who is home and who enters the center region this step (``Navigator.update``), one pass.
+
+    ``reached = |p_i - g_i| <= tolerance`` (``Navigator.reached``) and, with a
+    center region (``radius >= 0``), ``switched = |p_i - c| <= radius & ~goal_phase``
+    (``Navigator._in_center``), with the arithmetic of
+    :func:`bvcnav.geometry.vectors.distances`.
+
+    Parameters
+    ----------
+    after, goals : (N, 2) float64, m
+    tolerance : float, m
+    centre : (2,) float64, m
+    radius : float, m (< 0: no center region; nobody switches)
+    goal_phase : (N,) bool
+
+    Returns
+    -------
+    reached : (N,) bool; switched : (N,) bool; n_switched : int
+    """
+    n = after.shape[0]
+    reached = np.empty(n, dtype=np.bool_)
+    switched = np.zeros(n, dtype=np.bool_)
+    count = 0
+    cx, cy = centre[0], centre[1]
+    for i in range(n):
+        dx = after[i, 0] - goals[i, 0]
+        dy = after[i, 1] - goals[i, 1]
+        reached[i] = np.sqrt(dx * dx + dy * dy) <= tolerance
+        if radius >= 0.0 and not goal_phase[i]:
+            ex = after[i, 0] - cx
+            ey = after[i, 1] - cy
+            s = np.sqrt(ex * ex + ey * ey) <= radius
+            switched[i] = s
+            count += s
+    return reached, switched, count

@@ -97,6 +97,7 @@ from ..geometry.hashgrid import NeighbourLists
 from ..geometry.vectors import distances
 from ..scenarios.model import Scenario
 from .bookkeeping import (
+    arrival_pass,
     compact_rows,
     flag_pass,
     offset_inputs,
@@ -1001,6 +1002,7 @@ class Navigator:
         self._rot_left = _rotation(a)
         # per-run constants of the step (the options and speeds do not change during a run)
         self._no_flags = np.zeros(0, dtype=bool)
+        self._set_centre(self.scenario)
         self._one_speed = bool(self._step_lengths.min() == self._step_lengths.max())
         self._offset_kw = dict(
             clearance=self._offset_clearance,
@@ -1017,6 +1019,12 @@ class Navigator:
         self._offset_speeds = np.arange(k - 1, -1, -1) / max(k, 1)
         self._way_rows = 0  # robots with a make-way point this step
 
+    def _set_centre(self, scenario: Scenario) -> None:
+        """The center region as :func:`.bookkeeping.arrival_pass` takes it: (2,) centre, m; radius, m (-1: none)."""
+        c = scenario.center
+        self._centre = np.zeros(2) if c is None else np.array(c.position, dtype=float).reshape(2)
+        self._centre_radius = -1.0 if c is None else float(c.radius)
+
     def retarget(self, rows: np.ndarray, scenario: Scenario, positions: np.ndarray) -> None:
         """Robots ``rows`` got new goals (in ``scenario``): fresh navigation state for them only.
 
@@ -1032,6 +1040,7 @@ class Navigator:
         if self.router is not None:  # first: it may refuse an unreachable goal, changing nothing
             self.router.replan(rows, positions, np.asarray(scenario.goals)[rows])
         self.scenario = scenario
+        self._set_centre(scenario)
         self._nominal = None
         old = self.packings
         self.packings = self._plan_packings(scenario)
@@ -1369,7 +1378,6 @@ class Navigator:
         seen = None
         if opt.offset_ignores_parked and opt.make_way and (self._reached.any() or self._aside.any()):
             seen = ~(self._reached | self._aside)
-        a = np.zeros(len(p))
         # priority by distance to go; not in a fleet of mixed speeds, where distance is not time to
         # go (measured: mixed_circle 784 -> 600 steps without it; ranking by time instead made
         # mixed(60, 2) gridlock)
@@ -1381,12 +1389,10 @@ class Navigator:
         rules = dict(previous=prev, group=group, centres=centres, group_radius=getattr(self, "_via_clearance", 0.0))
         if opt.offset_speeds > 0:  # speed candidates (flow, "Speed candidates"); waiting bounded
             rules["min_speed"] = np.where(self._slowed_steps >= opt.offset_wait_steps, 1.0, 0.0)
-        u = np.ones(len(p))
-        if seen is None:
-            a[:], u[:] = self._offset_angles(
-                p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty, **rules
-            )
+        if seen is None:  # fresh (N,) float64 arrays of the offset kernels' driver (flow._run_offset)
+            a, u = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty, **rules)
         else:
+            a, u = np.zeros(len(p)), np.ones(len(p))
             q, sq, vq, aq, hq = compact_rows(seen, p, steps, self.velocity, active, horizons)
             rq = None if rank is None else rank[seen]
             sub = {k: (v[seen] if isinstance(v, np.ndarray) else v) for k, v in rules.items()}
@@ -1555,14 +1561,15 @@ class Navigator:
         opt = self.options
         was_flagged = self.flagged
         self.step += 1
-        self._reached = self.reached(after)
-        if sc.center is not None:
-            switched = self._in_center(after) & ~self.goal_phase
-            if switched.any():
-                self.goal_phase |= switched
-                self._nominal = None
-            if switched.any():
-                self.best_distance[switched] = np.inf
+        # reached(after) and, with a center region, _in_center(after) & ~goal_phase in one compiled pass
+        self._reached, switched, n_switched = arrival_pass(
+            np.ascontiguousarray(after, dtype=float), np.ascontiguousarray(sc.goals, dtype=float),
+            float(sc.goal_tolerance), self._centre, self._centre_radius, self.goal_phase,
+        )  # fmt: skip
+        if n_switched:
+            self.goal_phase |= switched
+            self._nominal = None
+            self.best_distance[switched] = np.inf
         if self.router is not None:  # robots waiting for a passage keep their leg (its region)
             hold = None
             if self.passages is not None:  # staging robots out of sight of their point follow their route
