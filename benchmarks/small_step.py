@@ -19,9 +19,15 @@ crowded middle of the circle too.
 circle: per robot, whole step and the solver's own share
 (``controller.diagnostics``).
 
+``--calls`` prints instead a call-count profile of the whole step
+(``sys.setprofile``, counts only: the hook's own cost makes its times
+meaningless): Python-level calls, calls into C (numpy, builtins) and calls of
+compiled kernels (numba dispatchers) per step, grouped by module, so the
+fixed costs can be traced to the code that makes them.
+
 Usage::
 
-    python benchmarks/small_step.py [--sizes 50 100 300] [--steps 200] [--warm 20] [--mpc]
+    python benchmarks/small_step.py [--sizes 50 100 300] [--steps 200] [--warm 20] [--mpc] [--calls]
 
 Needs the ``orca`` extra (``pip install bvcnav[orca]``) for the ORCA columns.
 """
@@ -64,6 +70,79 @@ def measure(sc, steps: int, warm: int, have_orca: bool) -> dict:
     return {key: float(np.median(v)) for key, v in times.items()}
 
 
+def call_counts(sc, steps: int, warm: int) -> dict:
+    """Calls per step of the serial whole step, ``{(kind, group): count}``.
+
+    ``kind`` is ``python`` (a Python function, grouped by its module or, outside
+    bvcnav, its package), ``kernel`` (a compiled numba kernel, grouped by the
+    module defining it: numba reports a call of compiled code to an active
+    profiler as a call of its Python function) or ``c`` (any other call into
+    C: numpy functions and methods, builtins). A run of the scene is stepped
+    first, untimed, so that no kernel is compiled or loaded from the cache
+    inside the profile.
+    """
+    from numba.core.registry import CPUDispatcher
+
+    set_threads(1)
+    warm_sim = Simulator(sc)
+    for _ in range(300):  # every rule the run uses fires (and loads its kernels) here
+        warm_sim.step()
+    sim = Simulator(sc)
+    for _ in range(warm):
+        sim.step()
+    where = lambda code: (code.co_filename, code.co_firstlineno, code.co_name)  # noqa: E731
+    kernels = {
+        where(value.py_func.__code__): value.py_func.__module__
+        for name, mod in list(sys.modules.items())
+        if name.startswith("bvcnav")
+        for value in list(vars(mod).values())
+        if isinstance(value, CPUDispatcher)
+    }
+    root = os.path.dirname(os.path.abspath(sys.modules["bvcnav"].__file__))
+    counts: dict = {}
+
+    def group(filename: str) -> str:
+        if filename.startswith(root):
+            return "bvcnav" + filename[len(root) :].replace(os.sep, ".").removesuffix(".py")
+        parts = filename.split(os.sep)
+        if "site-packages" in parts:
+            return parts[parts.index("site-packages") + 1]
+        return "python stdlib" if filename.endswith(".py") else filename  # e.g. <string>: dataclass __init__
+
+    def hook(frame, event, arg):
+        if event == "call":
+            code = frame.f_code
+            k = kernels.get(where(code))
+            key = ("kernel", k) if k is not None else ("python", group(code.co_filename))
+        elif event == "c_call":
+            key = ("c", getattr(arg, "__module__", None) or type(arg).__name__)
+        else:
+            return
+        counts[key] = counts.get(key, 0) + 1
+
+    sys.setprofile(hook)
+    try:
+        for _ in range(steps):
+            sim.step()
+    finally:
+        sys.setprofile(None)
+        set_threads(None)
+    return {key: c / steps for key, c in counts.items()}
+
+
+def print_call_counts(kind: str, n: int, counts: dict, top: int = 16) -> None:
+    """The call-count profile of one scene: totals per kind, then the largest groups."""
+    totals = {k: sum(c for (kk, _), c in counts.items() if kk == k) for k in ("python", "c", "kernel")}
+    print(
+        f"\n{kind} {n}: {sum(totals.values()):.0f} calls a step: {totals['python']:.0f} Python, "
+        f"{totals['c']:.0f} into C (numpy, builtins), {totals['kernel']:.1f} compiled kernels"
+    )
+    print("| kind | module | calls per step |")
+    print("|---|---|---:|")
+    for (k, g), c in sorted(counts.items(), key=lambda kv: -kv[1])[:top]:
+        print(f"| {k} | {g} | {c:.1f} |")
+
+
 def mpc(steps: int, warm: int) -> dict:
     """MPC (batch solver) on the 100-robot circle: median whole step, solver and the rest, wall s."""
     set_threads(1)
@@ -89,7 +168,13 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=200, help="consecutive steps timed per scene")
     ap.add_argument("--warm", type=int, default=20, help="steps run first, untimed")
     ap.add_argument("--mpc", action="store_true", help="also the MPC controller on the 100-robot circle")
+    ap.add_argument("--calls", action="store_true", help="print a call-count profile per step instead of timings")
     args = ap.parse_args()
+    if args.calls:
+        for kind in ("circle", "random"):
+            for n in args.sizes:
+                print_call_counts(kind, n, call_counts(scene(kind, n), args.steps, args.warm))
+        return 0
     try:
         import pyrvo  # noqa: F401
 
