@@ -25,6 +25,7 @@ __all__ = [
     "select_targets",
     "stall_pass",
     "target_flags",
+    "update_core_pass",
 ]
 
 
@@ -317,3 +318,102 @@ def arrival_pass(after, goals, tolerance, centre, radius, goal_phase):
             switched[i] = s
             count += s
     return reached, switched, count
+
+
+@njit(cache=True)
+def update_core_pass(
+    after,
+    before,
+    goals,
+    tolerance,
+    centre,
+    radius,
+    goal_phase,
+    stall_count,
+    stall_steps,
+    step,
+    last_progress,
+    window,
+    reached,
+    holding,
+    aside,
+    best,
+    progress_tol,
+    detour_left,
+    attempts,
+):
+    """The start of ``Navigator.update`` for robots without routes, via points or roundabout paths, one pass.
+
+    Per robot, in the order of the passes it replaces (each reads only the
+    robot's own row, so one loop gives their results bit for bit):
+    :func:`flag_pass` of the state before the step (``was_flagged``, with
+    ``step`` and ``reached`` of before), :func:`arrival_pass` (goal phase
+    switched in place, the best distance of a robot that switched reset to
+    inf in place), the distance to the nominal target (the goal, or in phase 1
+    the center region's centre: ``Navigator.nominal_targets``) and
+    :func:`progress_pass` at step ``step + 1`` (``attempts`` in place).
+
+    Parameters
+    ----------
+    after, before, goals : (N, 2) float64, m
+    tolerance : float, m
+    centre : (2,) float64, m
+    radius : float, m (< 0: no center region)
+    goal_phase : (N,) bool (modified)
+    stall_count : (N,) int; stall_steps : int
+    step : int, the step count before this step
+    last_progress : (N,) int; window : int, steps
+    reached, holding, aside : (N,) bool, before this step
+    best : (N,) float, m (modified: inf where a robot switched phase)
+    progress_tol : float, m
+    detour_left : (N,) int
+    attempts : (N,) int (modified)
+
+    Returns
+    -------
+    was_flagged, reached : (N,) bool; n_switched : int; dist : (N,) distances to the
+    nominal targets, m; best : (N,) m; last_progress : (N,) int; moved : (N,) m;
+    velocity : (N, 2), m per step
+    """
+    n = after.shape[0]
+    was_flagged = np.empty(n, dtype=np.bool_)
+    new_reached = np.empty(n, dtype=np.bool_)
+    dist = np.empty(n)
+    new_best = np.empty(n)
+    new_last = np.empty(n, dtype=np.int64)
+    moved = np.empty(n)
+    velocity = np.empty((n, 2))
+    count = 0
+    now = step + 1
+    cx, cy = centre[0], centre[1]
+    for i in range(n):
+        idle = reached[i] or holding[i] or aside[i]
+        was_flagged[i] = stall_count[i] >= stall_steps or (step - last_progress[i] >= window and not idle)
+        dx = after[i, 0] - goals[i, 0]
+        dy = after[i, 1] - goals[i, 1]
+        to_goal = np.sqrt(dx * dx + dy * dy)
+        home = to_goal <= tolerance
+        new_reached[i] = home
+        if radius >= 0.0 and not goal_phase[i]:
+            ex = after[i, 0] - cx
+            ey = after[i, 1] - cy
+            to_centre = np.sqrt(ex * ex + ey * ey)
+            if to_centre <= radius:
+                goal_phase[i] = True
+                best[i] = np.inf
+                count += 1
+            d = to_goal if goal_phase[i] else to_centre
+        else:
+            d = to_goal
+        dist[i] = d
+        improved = d < best[i] - progress_tol
+        new_best[i] = d if improved else best[i]
+        progressed = improved or home or holding[i] or aside[i]
+        new_last[i] = now if progressed else last_progress[i]
+        if progressed and detour_left[i] == 0:
+            attempts[i] = 0
+        mx = after[i, 0] - before[i, 0]
+        my = after[i, 1] - before[i, 1]
+        moved[i] = np.sqrt(mx * mx + my * my)
+        velocity[i, 0], velocity[i, 1] = mx, my
+    return was_flagged, new_reached, count, dist, new_best, new_last, moved, velocity

@@ -105,6 +105,7 @@ from .bookkeeping import (
     progress_pass,
     stall_pass,
     target_flags,
+    update_core_pass,
 )
 from .flow import right_offset_angles_until, right_offset_velocities
 from .yield_kernels import blockers_yield
@@ -1557,8 +1558,91 @@ class Navigator:
         before, after : (N, 2) arrays, m
             Positions at the start and end of the step.
         """
-        sc = self.scenario
         opt = self.options
+        if self._plain_update():
+            was_flagged, nominal, dist, hold, moved = self._update_plain(before, after)
+        else:
+            was_flagged, nominal, dist, hold, moved = self._update_general(before, after)
+        if opt.make_way:
+            self._update_make_way(after, nominal, dist, moved)
+        # A yielding robot waiting at its waypoint is where it was sent: not stalled.
+        self.stall_count, self.detour_left, self.yield_left, flagged, events = stall_pass(
+            moved, self._step_lengths, float(opt.stall_speed_fraction), self._reached, hold,
+            self._aside, self.stall_count, self.detour_left, self.yield_left, self.waypoint,
+            opt.stall_steps, self.step, self.last_progress, opt.progress_window, was_flagged, self.ever_stuck,
+        )  # fmt: skip
+        self.deadlock_events += int(events)
+        if not opt.resolution:
+            return
+        sc = self.scenario
+        # not with a center region: robots converge on it on purpose and jam there (measured on
+        # circle(): 364 -> 495 steps with these rules, 563 with them in phase 2 only)
+        if (self._head_on_steps > 0 or self._detour_release) and sc.center is None:
+            self._head_on_pass(after, nominal, flagged)
+        trigger = flagged if opt.resolve_livelock else self.stuck
+        if self._head_on_steps > 0 and opt.resolve_livelock:
+            trigger = trigger | self.stuck  # head-on pairs flagged early this step start now
+        if not trigger.any():
+            return
+        start = trigger & (self.detour_left == 0) & (self.yield_left == 0)
+        abandon = start & self._path_active  # a roundabout path that got a robot stuck: head for the goal
+        if abandon.any():
+            self._path_active[abandon] = False
+            self._path_target[abandon] = np.nan
+            self.best_distance[abandon] = np.inf
+            nominal = self.nominal_targets()
+            dist = distances(after, nominal)
+        if start.any():
+            self._start_resolution(np.flatnonzero(start), after, nominal, dist)
+
+    def _plain_update(self) -> bool:
+        """Whether no rule of the update's middle part runs this step (:meth:`_update_plain` applies).
+
+        No routes, passages, packings, arrival order or lanes, and no robot on
+        a via point or a roundabout path.
+        """
+        return (
+            self.router is None
+            and self.passages is None
+            and self.packings is None
+            and self.order is None
+            and self.lanes is None
+            and not self._via_active.any()
+            and not self._path_active.any()
+        )
+
+    def _update_plain(self, before: np.ndarray, after: np.ndarray) -> tuple:
+        """:meth:`_update_general` when :meth:`_plain_update` holds, in one compiled pass (bit for bit).
+
+        Returns
+        -------
+        was_flagged : (N,) bool; nominal : (N, 2) m; dist : (N,) m; hold : (N,) bool; moved : (N,) m
+        """
+        sc, opt = self.scenario, self.options
+        # flag_pass of the state before the step, arrival_pass, the distances to the nominal
+        # targets and progress_pass (bookkeeping.update_core_pass)
+        was_flagged, self._reached, n_switched, dist, self.best_distance, self.last_progress, moved, self.velocity = (
+            update_core_pass(
+                np.ascontiguousarray(after, dtype=float), np.ascontiguousarray(before, dtype=float),
+                np.ascontiguousarray(sc.goals, dtype=float), float(sc.goal_tolerance), self._centre,
+                self._centre_radius, self.goal_phase, self.stall_count, opt.stall_steps, self.step,
+                self.last_progress, opt.progress_window, self._reached, self._holding, self._aside,
+                self.best_distance, float(self._progress_tol), self.detour_left, self.attempts,
+            )
+        )  # fmt: skip
+        self.step += 1
+        if n_switched:
+            self._nominal = None
+        return was_flagged, self.nominal_targets(), dist, self._holding, moved
+
+    def _update_general(self, before: np.ndarray, after: np.ndarray) -> tuple:
+        """The update's first part: flags of before, arrivals, the rules' state, progress.
+
+        Returns
+        -------
+        was_flagged : (N,) bool; nominal : (N, 2) m; dist : (N,) m; hold : (N,) bool; moved : (N,) m
+        """
+        sc = self.scenario
         was_flagged = self.flagged
         self.step += 1
         # reached(after) and, with a center region, _in_center(after) & ~goal_phase in one compiled pass
@@ -1625,36 +1709,7 @@ class Navigator:
             float(self._progress_tol), self._reached, hold, self._aside, self.step,
             self.last_progress, self.detour_left, self.attempts,
         )  # fmt: skip
-        if opt.make_way:
-            self._update_make_way(after, nominal, dist, moved)
-        # A yielding robot waiting at its waypoint is where it was sent: not stalled.
-        self.stall_count, self.detour_left, self.yield_left, flagged, events = stall_pass(
-            moved, self._step_lengths, float(opt.stall_speed_fraction), self._reached, hold,
-            self._aside, self.stall_count, self.detour_left, self.yield_left, self.waypoint,
-            opt.stall_steps, self.step, self.last_progress, opt.progress_window, was_flagged, self.ever_stuck,
-        )  # fmt: skip
-        self.deadlock_events += int(events)
-        if not opt.resolution:
-            return
-        # not with a center region: robots converge on it on purpose and jam there (measured on
-        # circle(): 364 -> 495 steps with these rules, 563 with them in phase 2 only)
-        if (self._head_on_steps > 0 or self._detour_release) and sc.center is None:
-            self._head_on_pass(after, nominal, flagged)
-        trigger = flagged if opt.resolve_livelock else self.stuck
-        if self._head_on_steps > 0 and opt.resolve_livelock:
-            trigger = trigger | self.stuck  # head-on pairs flagged early this step start now
-        if not trigger.any():
-            return
-        start = trigger & (self.detour_left == 0) & (self.yield_left == 0)
-        abandon = start & self._path_active  # a roundabout path that got a robot stuck: head for the goal
-        if abandon.any():
-            self._path_active[abandon] = False
-            self._path_target[abandon] = np.nan
-            self.best_distance[abandon] = np.inf
-            nominal = self.nominal_targets()
-            dist = distances(after, nominal)
-        if start.any():
-            self._start_resolution(np.flatnonzero(start), after, nominal, dist)
+        return was_flagged, nominal, dist, hold, moved
 
     def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray, moved: np.ndarray) -> None:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
