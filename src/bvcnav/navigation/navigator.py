@@ -97,6 +97,7 @@ from ..geometry.hashgrid import NeighbourLists
 from ..geometry.vectors import distances
 from ..scenarios.model import Scenario
 from .bookkeeping import (
+    arrival_pass,
     compact_rows,
     flag_pass,
     offset_inputs,
@@ -104,6 +105,7 @@ from .bookkeeping import (
     progress_pass,
     stall_pass,
     target_flags,
+    update_core_pass,
 )
 from .flow import right_offset_angles_until, right_offset_velocities
 from .yield_kernels import blockers_yield
@@ -1002,6 +1004,7 @@ class Navigator:
         self._rot_left = _rotation(a)
         # per-run constants of the step (the options and speeds do not change during a run)
         self._no_flags = np.zeros(0, dtype=bool)
+        self._set_centre(self.scenario)
         self._one_speed = bool(self._step_lengths.min() == self._step_lengths.max())
         self._offset_kw = dict(
             clearance=self._offset_clearance,
@@ -1018,6 +1021,12 @@ class Navigator:
         self._offset_speeds = np.arange(k - 1, -1, -1) / max(k, 1)
         self._way_rows = 0  # robots with a make-way point this step
 
+    def _set_centre(self, scenario: Scenario) -> None:
+        """The center region as :func:`.bookkeeping.arrival_pass` takes it: (2,) centre, m; radius, m (-1: none)."""
+        c = scenario.center
+        self._centre = np.zeros(2) if c is None else np.array(c.position, dtype=float).reshape(2)
+        self._centre_radius = -1.0 if c is None else float(c.radius)
+
     def retarget(self, rows: np.ndarray, scenario: Scenario, positions: np.ndarray) -> None:
         """Robots ``rows`` got new goals (in ``scenario``): fresh navigation state for them only.
 
@@ -1033,6 +1042,7 @@ class Navigator:
         if self.router is not None:  # first: it may refuse an unreachable goal, changing nothing
             self.router.replan(rows, positions, np.asarray(scenario.goals)[rows])
         self.scenario = scenario
+        self._set_centre(scenario)
         self._nominal = None
         old = self.packings
         self.packings = self._plan_packings(scenario)
@@ -1381,7 +1391,6 @@ class Navigator:
         seen = None
         if opt.offset_ignores_parked and opt.make_way and (self._reached.any() or self._aside.any()):
             seen = ~(self._reached | self._aside)
-        a = np.zeros(len(p))
         # priority by distance to go; not in a fleet of mixed speeds, where distance is not time to
         # go (measured: mixed_circle 784 -> 600 steps without it; ranking by time instead made
         # mixed(60, 2) gridlock)
@@ -1393,12 +1402,10 @@ class Navigator:
         rules = dict(previous=prev, group=group, centres=centres, group_radius=getattr(self, "_via_clearance", 0.0))
         if opt.offset_speeds > 0:  # speed candidates (flow, "Speed candidates"); waiting bounded
             rules["min_speed"] = np.where(self._slowed_steps >= opt.offset_wait_steps, 1.0, 0.0)
-        u = np.ones(len(p))
-        if seen is None:
-            a[:], u[:] = self._offset_angles(
-                p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty, **rules
-            )
+        if seen is None:  # fresh (N,) float64 arrays of the offset kernels' driver (flow._run_offset)
+            a, u = self._offset_angles(p, steps, self.velocity, active, horizons, rank=rank, penalty=penalty, **rules)
         else:
+            a, u = np.zeros(len(p)), np.ones(len(p))
             q, sq, vq, aq, hq = compact_rows(seen, p, steps, self.velocity, active, horizons)
             rq = None if rank is None else rank[seen]
             sub = {k: (v[seen] if isinstance(v, np.ndarray) else v) for k, v in rules.items()}
@@ -1563,18 +1570,102 @@ class Navigator:
         before, after : (N, 2) arrays, m
             Positions at the start and end of the step.
         """
-        sc = self.scenario
         opt = self.options
+        if self._plain_update():
+            was_flagged, nominal, dist, hold, moved = self._update_plain(before, after)
+        else:
+            was_flagged, nominal, dist, hold, moved = self._update_general(before, after)
+        if opt.make_way:
+            self._update_make_way(after, nominal, dist, moved)
+        # A yielding robot waiting at its waypoint is where it was sent: not stalled.
+        self.stall_count, self.detour_left, self.yield_left, flagged, events = stall_pass(
+            moved, self._step_lengths, float(opt.stall_speed_fraction), self._reached, hold,
+            self._aside, self.stall_count, self.detour_left, self.yield_left, self.waypoint,
+            opt.stall_steps, self.step, self.last_progress, opt.progress_window, was_flagged, self.ever_stuck,
+        )  # fmt: skip
+        self.deadlock_events += int(events)
+        if not opt.resolution:
+            return
+        sc = self.scenario
+        # not with a center region: robots converge on it on purpose and jam there (measured on
+        # circle(): 364 -> 495 steps with these rules, 563 with them in phase 2 only)
+        if (self._head_on_steps > 0 or self._detour_release) and sc.center is None:
+            self._head_on_pass(after, nominal, flagged)
+        trigger = flagged if opt.resolve_livelock else self.stuck
+        if self._head_on_steps > 0 and opt.resolve_livelock:
+            trigger = trigger | self.stuck  # head-on pairs flagged early this step start now
+        if not trigger.any():
+            return
+        start = trigger & (self.detour_left == 0) & (self.yield_left == 0)
+        abandon = start & self._path_active  # a roundabout path that got a robot stuck: head for the goal
+        if abandon.any():
+            self._path_active[abandon] = False
+            self._path_target[abandon] = np.nan
+            self.best_distance[abandon] = np.inf
+            nominal = self.nominal_targets()
+            dist = distances(after, nominal)
+        if start.any():
+            self._start_resolution(np.flatnonzero(start), after, nominal, dist)
+
+    def _plain_update(self) -> bool:
+        """Whether no rule of the update's middle part runs this step (:meth:`_update_plain` applies).
+
+        No routes, passages, packings, arrival order or lanes, and no robot on
+        a via point or a roundabout path.
+        """
+        return (
+            self.router is None
+            and self.passages is None
+            and self.packings is None
+            and self.order is None
+            and self.lanes is None
+            and not self._via_active.any()
+            and not self._path_active.any()
+        )
+
+    def _update_plain(self, before: np.ndarray, after: np.ndarray) -> tuple:
+        """:meth:`_update_general` when :meth:`_plain_update` holds, in one compiled pass (bit for bit).
+
+        Returns
+        -------
+        was_flagged : (N,) bool; nominal : (N, 2) m; dist : (N,) m; hold : (N,) bool; moved : (N,) m
+        """
+        sc, opt = self.scenario, self.options
+        # flag_pass of the state before the step, arrival_pass, the distances to the nominal
+        # targets and progress_pass (bookkeeping.update_core_pass)
+        was_flagged, self._reached, n_switched, dist, self.best_distance, self.last_progress, moved, self.velocity = (
+            update_core_pass(
+                np.ascontiguousarray(after, dtype=float), np.ascontiguousarray(before, dtype=float),
+                np.ascontiguousarray(sc.goals, dtype=float), float(sc.goal_tolerance), self._centre,
+                self._centre_radius, self.goal_phase, self.stall_count, opt.stall_steps, self.step,
+                self.last_progress, opt.progress_window, self._reached, self._holding, self._aside,
+                self.best_distance, float(self._progress_tol), self.detour_left, self.attempts,
+            )
+        )  # fmt: skip
+        self.step += 1
+        if n_switched:
+            self._nominal = None
+        return was_flagged, self.nominal_targets(), dist, self._holding, moved
+
+    def _update_general(self, before: np.ndarray, after: np.ndarray) -> tuple:
+        """The update's first part: flags of before, arrivals, the rules' state, progress.
+
+        Returns
+        -------
+        was_flagged : (N,) bool; nominal : (N, 2) m; dist : (N,) m; hold : (N,) bool; moved : (N,) m
+        """
+        sc = self.scenario
         was_flagged = self.flagged
         self.step += 1
-        self._reached = self.reached(after)
-        if sc.center is not None:
-            switched = self._in_center(after) & ~self.goal_phase
-            if switched.any():
-                self.goal_phase |= switched
-                self._nominal = None
-            if switched.any():
-                self.best_distance[switched] = np.inf
+        # reached(after) and, with a center region, _in_center(after) & ~goal_phase in one compiled pass
+        self._reached, switched, n_switched = arrival_pass(
+            np.ascontiguousarray(after, dtype=float), np.ascontiguousarray(sc.goals, dtype=float),
+            float(sc.goal_tolerance), self._centre, self._centre_radius, self.goal_phase,
+        )  # fmt: skip
+        if n_switched:
+            self.goal_phase |= switched
+            self._nominal = None
+            self.best_distance[switched] = np.inf
         if self.router is not None:  # robots waiting for a passage keep their leg (its region)
             hold = None
             if self.passages is not None:  # staging robots out of sight of their point follow their route
@@ -1630,36 +1721,7 @@ class Navigator:
             float(self._progress_tol), self._reached, hold, self._aside, self.step,
             self.last_progress, self.detour_left, self.attempts,
         )  # fmt: skip
-        if opt.make_way:
-            self._update_make_way(after, nominal, dist, moved)
-        # A yielding robot waiting at its waypoint is where it was sent: not stalled.
-        self.stall_count, self.detour_left, self.yield_left, flagged, events = stall_pass(
-            moved, self._step_lengths, float(opt.stall_speed_fraction), self._reached, hold,
-            self._aside, self.stall_count, self.detour_left, self.yield_left, self.waypoint,
-            opt.stall_steps, self.step, self.last_progress, opt.progress_window, was_flagged, self.ever_stuck,
-        )  # fmt: skip
-        self.deadlock_events += int(events)
-        if not opt.resolution:
-            return
-        # not with a center region: robots converge on it on purpose and jam there (measured on
-        # circle(): 364 -> 495 steps with these rules, 563 with them in phase 2 only)
-        if (self._head_on_steps > 0 or self._detour_release) and sc.center is None:
-            self._head_on_pass(after, nominal, flagged)
-        trigger = flagged if opt.resolve_livelock else self.stuck
-        if self._head_on_steps > 0 and opt.resolve_livelock:
-            trigger = trigger | self.stuck  # head-on pairs flagged early this step start now
-        if not trigger.any():
-            return
-        start = trigger & (self.detour_left == 0) & (self.yield_left == 0)
-        abandon = start & self._path_active  # a roundabout path that got a robot stuck: head for the goal
-        if abandon.any():
-            self._path_active[abandon] = False
-            self._path_target[abandon] = np.nan
-            self.best_distance[abandon] = np.inf
-            nominal = self.nominal_targets()
-            dist = distances(after, nominal)
-        if start.any():
-            self._start_resolution(np.flatnonzero(start), after, nominal, dist)
+        return was_flagged, nominal, dist, hold, moved
 
     def _update_make_way(self, p: np.ndarray, nominal: np.ndarray, dist: np.ndarray, moved: np.ndarray) -> None:
         """Make-way points of parked robots in the movers' predicted strips (:mod:`.yielding`)."""
