@@ -94,3 +94,14 @@ def test_every_step_stays_in_its_cell_near_the_door(controller, y, seed):
     sim._nav.router.leg[0] = 1  # robot 0 as if pushed past the mouth after switching to the goal
     assert_steps_stay_in_cells(sim, 40, RS)
     assert min_pair(sim.positions) >= 2 * RS - 1e-9
+
+
+def test_a_robot_held_there_by_a_neighbour_is_left_to_the_deadlock_rules():
+    sc = _room([[3.0, 1.0], [3.0, 2.0]], [GOAL, [14.0, 1.8]])
+    r = Router(sc)
+    r.leg[0] = 1
+    p = np.vstack([_pushed_past(r), [6.0 - RS - 2.1 * RS, 1.8]])  # a neighbour beside it
+    rr = Rerouter(2, patience=2)
+    for _ in range(5):
+        assert 0 not in rr.update(r, p, [True, False])
+    assert r.leg[0] == 1

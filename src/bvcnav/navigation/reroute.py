@@ -34,7 +34,8 @@ from .routing import NoRouteError, segments_clear_of_discs
 __all__ = ["hidden_waypoints", "Rerouter", "STILL_STEPS"]
 
 #: A robot past ``w_{k-1}`` is hidden only while its last step was at most this many of its
-#: steps ``v_i dt`` long (0.25: measured on 63 unseen scenes against 0 = always, see docs/deadlock.md).
+#: steps ``v_i dt`` long and no robot is within ``2 r_s + 2 v_i dt`` of it (0.25: measured on 63
+#: unseen scenes against 0 = always; see docs/deadlock.md, "Re-routing").
 STILL_STEPS = 0.25
 
 
@@ -137,6 +138,14 @@ class Rerouter:
         sc = router.scenario
         prev = p if self._previous is None or self._previous.shape != p.shape else self._previous
         still = np.linalg.norm(p - prev, axis=1) <= STILL_STEPS * np.asarray(sc.robot_speeds, dtype=float) * sc.dt
+        # and only while no robot is in reach: a robot held by its neighbours (a head-on jam in a door
+        # one robot wide hides every waypoint) is the deadlock rules' case, a new route does not help
+        cand = np.flatnonzero(hidden & past & still)
+        if len(cand):
+            reach = 2 * sc.safety_radius + 2 * np.asarray(sc.robot_speeds, dtype=float)[cand] * sc.dt
+            d = np.linalg.norm(p[cand, None] - p[None], axis=2)
+            d[np.arange(len(cand)), cand] = np.inf
+            still[cand[d.min(axis=1) <= reach]] = False
         hidden &= ~past | still
         self._previous = p.copy()
         self.hidden_steps = np.where(hidden, self.hidden_steps + 1, 0)
