@@ -34,7 +34,13 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-__all__ = ["LoadGrid", "sample_segments", "assign_routes", "router_options"]
+from .length_quanta import in_quanta, length_quantum
+
+__all__ = ["LoadGrid", "sample_segments", "assign_routes", "router_options", "GRID_SNAP"]
+
+#: A point within this fraction of a cell side of a load-grid line lies on it (rounding of scaled or
+#: shifted coordinates moves such a point by ulps of its coordinates, far less).
+GRID_SNAP = 1e-6
 
 
 def sample_segments(a: np.ndarray, b: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -57,7 +63,8 @@ def sample_segments(a: np.ndarray, b: np.ndarray, spacing: float) -> tuple[np.nd
     a = np.asarray(a, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).reshape(-1, 2)
     length = np.hypot(*(b - a).T)
-    k = np.maximum(1, np.ceil(length / spacing)).astype(np.int64)
+    # a whole number of pieces (up to GRID_SNAP) is that many, whatever the rounding of a scaled scene
+    k = np.maximum(1, np.ceil(length / spacing - GRID_SNAP)).astype(np.int64)
     seg = np.repeat(np.arange(len(a)), k)
     start = np.cumsum(k) - k
     j = np.arange(len(seg)) - start[seg]
@@ -96,7 +103,11 @@ class LoadGrid:
 
     def cells(self, points: np.ndarray) -> np.ndarray:
         """(P,) int cell index of each point (clipped to the grid)."""
-        ij = np.floor((np.asarray(points, dtype=float) - self.lo) / self.cell).astype(np.int64)
+        q = (np.asarray(points, dtype=float) - self.lo) / self.cell
+        # a point on a cell boundary (routes along a lattice of starts and goals) goes to the upper cell
+        # whatever the rounding of its coordinates: the same cell in a scaled or shifted scene
+        r = np.rint(q)
+        ij = np.floor(np.where(np.abs(q - r) <= GRID_SNAP, r, q)).astype(np.int64)
         ij = np.clip(ij, 0, self.shape - 1)
         return ij[:, 0] * self.shape[1] + ij[:, 1]
 
@@ -203,6 +214,7 @@ def assign_routes(
     s_leg = [np.flatnonzero(np.isfinite(w_sn[k])) for k in range(K)]
     g_leg = [np.flatnonzero(np.isfinite(w_ng[:, k])) for k in range(K)]
     factor = congestion / max(lanes, 1e-12)
+    quantum = length_quantum(cell)
     routes: dict[int, list[int]] = {}
 
     def segments(k: int, path: list[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +243,9 @@ def assign_routes(
             w_ng[jg, k] + extra[len(js) : len(js) + len(jg)],
             [direct[k] + extra[-1]] if direct_ok else [],
         ])  # fmt: skip
-        data[data <= 0] = 1e-12  # zero-length legs must stay edges (a sparse graph drops explicit zeros)
+        data = in_quanta(data, quantum)  # whole quanta: equal costs exactly equal at every scale (.length_quanta)
+        data[data <= 0] = 1.0 if quantum > 0 else 1e-12  # zero-length legs must stay edges (a sparse graph
+        # drops explicit zeros)
         graph = csr_matrix((data, (row, col)), shape=(M + 2, M + 2))
         graph.sum_duplicates()  # canonical: sorted column indices (no duplicates: each edge once)
         _, pred = dijkstra(graph, directed=True, indices=M, return_predecessors=True)

@@ -44,6 +44,7 @@ from ..geometry.convex import capped_offset_halfplanes, intersect_convex, offset
 from ..tolerances import INSIDE_TOL
 from ..validation import check_nonnegative, check_number
 from ..workspace import Workspace, workspace_of
+from .length_quanta import in_quanta, length_quantum
 
 __all__ = ["Router", "Roadmap", "NoRouteError", "build_roadmap", "region_graph", "segments_clear_of_discs"]
 
@@ -203,6 +204,8 @@ class Roadmap:
     def __init__(self, ws: Workspace, clearance: float):
         self.ws = ws
         self.clearance = float(clearance)
+        #: shortest paths run on weights in these quanta, m: exact ties at every scale (:mod:`.length_quanta`)
+        self.quantum = length_quantum(self.clearance)
         _, portals = region_graph(ws)
         corners = [offset_polygon(o, ws.margin + clearance) for o in ws.obstacles]
         pts = np.concatenate([portals] + corners + [np.zeros((0, 2))])
@@ -215,7 +218,7 @@ class Roadmap:
         np.fill_diagonal(self.weights, np.inf)
 
     def shortest_paths(self, sources: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Shortest distances (m) and predecessors from roadmap nodes ``sources`` to every node.
+        """Shortest distances (in quanta, :attr:`quantum`) and predecessors from nodes ``sources`` to every node.
 
         Dijkstra (:func:`scipy.sparse.csgraph.dijkstra`, undirected) on the visibility weights,
         one row per source, each computed once: the weights are static, so every plan on this
@@ -225,7 +228,9 @@ class Roadmap:
         sh = self.__dict__.get("_shortest")
         m = len(self.nodes)
         if sh is None:
-            w = np.where(np.isfinite(self.weights), self.weights, 0.0)
+            # whole quanta (at least one: a sparse graph drops explicit zeros); sums exact (.length_quanta)
+            w = np.where(np.isfinite(self.weights), np.maximum(in_quanta(self.weights, self.quantum), 1.0), 0.0)
+            np.fill_diagonal(w, 0.0)
             sh = self._shortest = {
                 "graph": csr_matrix(w),
                 "dist": np.full((m, m), np.inf),
@@ -339,7 +344,7 @@ class Router:
         Must have ``regions`` or ``obstacles`` (see :func:`bvcnav.workspace.workspace_of`).
     clearance : float, m, optional
         Extra distance of obstacle-corner waypoints beyond ``margin``;
-        default ``max(r_s, 0.1)``. When some robot has no route with it
+        default ``r_s`` (``max_speed * dt`` when ``r_s = 0``). When some robot has no route with it
         (a passage narrower than ``2 margin + 1.5 clearance``), the roadmap is
         rebuilt with ``clearance / 4``, ``/ 16``, ``/ 64``, ``/ 256`` before
         :class:`NoRouteError` is raised; ``clearance_used`` is the one that routed.
@@ -352,7 +357,7 @@ class Router:
         robots already planned through the same place, weighted by heading
         conflict (0: shortest paths).
     congestion_cell : float, m, optional
-        Side of the load grid; default ``5 max(r_s, 0.1)``.
+        Side of the load grid; default ``5 r_s`` (``5 max_speed * dt`` when ``r_s = 0``).
     same_direction : float, optional
         ``kappa``: share of the congestion cost charged for traffic going the same way.
     passes : int, optional
@@ -379,7 +384,7 @@ class Router:
         slowest, which the congestion assignment's slowest-robot bound does not catch
         (Menge's doubleSqueeze: two pairs sent round the ends of 40 m walls, 52 m for 25 m).
     detour_slack_rs : float, optional
-        In units of ``r_s`` (of 0.1 m when ``r_s < 0.1``). The roadmap's
+        In units of ``r_s`` (of ``max_speed * dt`` when ``r_s = 0``). The roadmap's
         clearance is the largest of ``clearance / 4^k`` (k = 0..4) on which
         every robot's shortest route is at most this much longer than on the
         narrowest roadmap (``clearance / 256``): a door a robot fits through
@@ -423,10 +428,13 @@ class Router:
         self.ws = ws
         self.scenario = scenario
         rs = scenario.safety_radius
-        self.clearance = max(rs, 0.1) if clearance is None else float(clearance)
+        # the length unit of the navigation layer: r_s (max_speed * dt without one), so a scene scaled
+        # by any factor gets the same routes scaled by it
+        unit = rs if rs > 0 else scenario.max_speed * scenario.dt
+        self.clearance = unit if clearance is None else float(clearance)
         self.reach = max(scenario.max_speed * scenario.dt, scenario.goal_tolerance) if reach is None else float(reach)
         self.congestion = float(congestion)
-        self.congestion_cell = 5 * max(rs, 0.1) if congestion_cell is None else float(congestion_cell)
+        self.congestion_cell = 5 * unit if congestion_cell is None else float(congestion_cell)
         self.same_direction = float(same_direction)
         self.passes = int(passes)
         self.lane = float(lane)
@@ -458,7 +466,7 @@ class Router:
         else:
             starts, goals = np.asarray(scenario.starts), np.asarray(scenario.goals)
             finest = None  # shortest route lengths on the narrowest roadmap, m
-            slack = self.detour_slack_rs * max(rs, 0.1)
+            slack = self.detour_slack_rs * unit
             built: dict[float, Roadmap] = {}  # each clearance's roadmap, built once (the narrowest twice before)
             for k in range(5):
                 self.clearance_used = self.clearance / 4**k
@@ -674,7 +682,8 @@ class Router:
     def _route(self, k: int, goal: np.ndarray, legs, dist, pred):
         """Shortest route of the k-th robot of ``legs`` (waypoints, leg regions), or None."""
         (w_sn, _), (w_ng, _), (direct, _) = legs
-        best = direct[k]
+        q = self.roadmap.quantum  # costs in whole quanta, as the shortest-path table (exact ties)
+        best = float(in_quanta(direct[k], q))
         path = None
         if dist is not None:
             # cost via nodes a -> ... -> b: start-a + D(a, b) + b-goal, over the nodes the start and
@@ -683,7 +692,7 @@ class Router:
             ia = np.flatnonzero(np.isfinite(w_sn[k]))
             ib = np.flatnonzero(np.isfinite(w_ng[:, k]))
             if len(ia) and len(ib):
-                total = w_sn[k][ia, None] + dist[np.ix_(ia, ib)] + w_ng[ib, k][None, :]
+                total = in_quanta(w_sn[k][ia], q)[:, None] + dist[np.ix_(ia, ib)] + in_quanta(w_ng[ib, k], q)[None, :]
                 r, c = np.unravel_index(np.argmin(total), total.shape)
                 a, b = ia[r], ib[c]
                 cost = total[r, c]
