@@ -9,6 +9,12 @@
     A point at most this far (m) outside a polygon, cell, region or half-plane
     counts as inside: validation of starts and goals, workspace checks, the
     optimisers' cell check before projecting.
+``LENGTH_RTOL``
+    Navigation compares lengths that tie in exact arithmetic (a robot that
+    stopped exactly on a lane carrot, a route along a lattice): two lengths
+    closer than this fraction of the compared length count as equal, so the
+    rounding of a scene shifted far from the origin (``|x| 2^-52``, a few
+    ``1e-12`` m at 1e5 m) decides no tie, at any scale.
 ``COLLISION_TOL``
     A pair closer than ``2 r_s - COLLISION_TOL`` (m) counts as a collision in
     the metrics; so does a robot more than this outside the workspace.
@@ -16,8 +22,9 @@
 
 from __future__ import annotations
 
-__all__ = ["NUMERICAL_MARGIN", "INSIDE_TOL", "COLLISION_TOL"]
+__all__ = ["NUMERICAL_MARGIN", "INSIDE_TOL", "COLLISION_TOL", "LENGTH_RTOL"]
 
 NUMERICAL_MARGIN = 1e-9
 INSIDE_TOL = 1e-9
 COLLISION_TOL = 1e-9
+LENGTH_RTOL = 1e-6

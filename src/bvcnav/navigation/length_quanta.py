@@ -18,7 +18,9 @@ import math
 
 import numpy as np
 
-__all__ = ["QUANTUM_BITS", "length_quantum", "in_quanta"]
+from ..tolerances import LENGTH_RTOL
+
+__all__ = ["QUANTUM_BITS", "length_quantum", "in_quanta", "ceil_ties_up"]
 
 #: Bits of the length unit below the quantum (``q = unit 2^-QUANTUM_BITS``).
 QUANTUM_BITS = 20
@@ -47,3 +49,15 @@ def in_quanta(lengths, quantum: float) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             w = np.where(np.isfinite(w), np.rint(w / quantum), w)
     return w
+
+
+def ceil_ties_up(ratio) -> np.ndarray:
+    """``ceil(ratio)`` of a ratio of lengths, a whole number (to ``LENGTH_RTOL``) counted as the next one (int array).
+
+    ``2.4 / 0.2`` is ``12.000000000000002`` in floating point and ``0.12 / 0.01`` is ``11.999999999999998``;
+    both are 13 here, at every scale: ``floor(ratio (1 + LENGTH_RTOL)) + 1``.
+
+    >>> ceil_ties_up([2.4 / 0.2, 0.12 / 0.01, 12.5]).tolist()
+    [13, 13, 13]
+    """
+    return (np.floor(np.asarray(ratio, dtype=float) * (1.0 + LENGTH_RTOL)) + 1).astype(np.int64)

@@ -1758,7 +1758,7 @@ class Navigator:
                 w = poly[(v + step * k) % m]
                 e = w - p[i]
                 length = np.linalg.norm(e)
-                if length > 1e-6:
+                if length > 5e-6 * self._step_lengths[i]:  # 1e-6 m at the default step
                     break
             else:
                 continue

@@ -99,6 +99,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry.convex import intersect_convex
+from ..tolerances import LENGTH_RTOL
 from .aisle_order import (
     blocked_drivers,
     deeper_first_holds,
@@ -109,6 +110,7 @@ from .aisle_order import (
 from .aisle_route_order import crossing_keys, first_requests
 from .goal_slots import goal_inside, in_lane, lane_evictions, still_behind
 from .lane_occupants import against_occupants, next_waypoints
+from .length_quanta import ceil_ties_up, in_quanta, length_quantum
 from .passage_admission import abreast_width, file_grant
 from .routing import _centroid, _point_segment_distance, region_graph
 
@@ -503,7 +505,7 @@ class PassageRule:
         # no later: a switch costs the time the last passer needs to clear the far mouth and the other
         # side's head to reach the near one, (2 half_length + exit + park) / step steps (queue files: 0)
         clear = np.array([2 * p.half_length for p in self.passages]) + self._exit + max(park * unit, 3 * unit + step)
-        self._window = np.zeros(P, dtype=np.int64) if self.queue else np.ceil(clear / self.step).astype(np.int64)
+        self._window = np.zeros(P, dtype=np.int64) if self.queue else ceil_ties_up(clear / self.step)
         self.admissions = 0
         # waiting and staging count as holding (parked on purpose, not stalled) only while the wait goes
         # somewhere: the passage admitted, released or moved an admitted robot, or the staging robot itself
@@ -710,7 +712,7 @@ class PassageRule:
             # requests
             # along the axis as far as ``approach``; across it twice that (robots spread over a room join the
             # queue of its door in time), not from the next corridor over and beyond
-            box = (np.abs(s) <= p.half_length + self._approach) & (lateral <= 2 * self._approach)
+            box = (np.abs(s) <= (p.half_length + self._approach) * (1 + LENGTH_RTOL)) & (lateral <= 2 * self._approach)
             near = uses & box
             d = np.where(s < 0, 1, -1)
             held_back = lane_users = None
@@ -791,7 +793,7 @@ class PassageRule:
                 for side in (1, -1):
                     w = np.flatnonzero(wait & (d == side))
                     if len(w):  # FIFO; robots that joined in one step: nearest the mouth first
-                        order = w[np.lexsort((np.abs(s[w]), self.joined[w]))]
+                        order = w[np.lexsort((in_quanta(np.abs(s[w]), length_quantum(self.step)), self.joined[w]))]
                         slots = self._slots[q][side]
                         self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
             # parking slots: the waiters of each side, nearest the mouth first
@@ -810,7 +812,7 @@ class PassageRule:
                             head = w[np.argmin(np.hypot(*(x[w] - deck).T))]
                             self.slot[head] = deck
                             w = w[w != head]
-                        order = w[np.argsort(np.abs(s[w]))]
+                        order = w[np.argsort(in_quanta(np.abs(s[w]), length_quantum(self.step)), kind="stable")]
                         self.slot[order] = slots[np.minimum(np.arange(len(order)), len(slots) - 1)]
         self.waiting[self.admitted >= 0] = -1
         self.evicted[self.waiting < 0] = -1
@@ -1157,7 +1159,8 @@ class PassageRule:
         lane = max(p.width / 2 - self.unit, 0.0) + 0.5 * self.unit
         back = np.abs((self._stage[q] - p.center) @ p.u)  # (2,) per direction: +1, -1
         reach = np.where(self.direction > 0, back[0], back[1]) + self.step
-        self.staged |= mine & (np.abs((x - p.center) @ p.n) <= lane) & (self.direction * s >= -reach)
+        tie = 1 + LENGTH_RTOL  # a robot on the staging line exactly is on it at any scale and offset
+        self.staged |= mine & (np.abs((x - p.center) @ p.n) <= lane * tie) & (self.direction * s >= -reach * tie)
 
     def release(self, rows) -> None:
         """Robots ``rows`` got new goals: they hold no token and wait nowhere."""
