@@ -34,7 +34,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .length_quanta import in_quanta, length_quantum
+from .length_quanta import first_leg_tiebreak, in_quanta, length_quantum
 
 __all__ = ["LoadGrid", "sample_segments", "assign_routes", "router_options", "GRID_SNAP"]
 
@@ -244,6 +244,7 @@ def assign_routes(
             [direct[k] + extra[-1]] if direct_ok else [],
         ])  # fmt: skip
         data = in_quanta(data, quantum)  # whole quanta: equal costs exactly equal at every scale (.length_quanta)
+        data[2 * len(ia) : 2 * len(ia) + len(js)] += first_leg_tiebreak(w_sn[k, js], quantum)  # ties: nearest first
         data[data <= 0] = 1.0 if quantum > 0 else 1e-12  # zero-length legs must stay edges (a sparse graph
         # drops explicit zeros)
         graph = csr_matrix((data, (row, col)), shape=(M + 2, M + 2))

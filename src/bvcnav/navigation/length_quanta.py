@@ -20,7 +20,7 @@ import numpy as np
 
 from ..tolerances import LENGTH_RTOL
 
-__all__ = ["QUANTUM_BITS", "length_quantum", "in_quanta", "ceil_ties_up"]
+__all__ = ["QUANTUM_BITS", "length_quantum", "in_quanta", "first_leg_tiebreak", "ceil_ties_up"]
 
 #: Bits of the length unit below the quantum (``q = unit 2^-QUANTUM_BITS``).
 QUANTUM_BITS = 20
@@ -61,3 +61,25 @@ def ceil_ties_up(ratio) -> np.ndarray:
     [13, 13, 13]
     """
     return (np.floor(np.asarray(ratio, dtype=float) * (1.0 + LENGTH_RTOL)) + 1).astype(np.int64)
+
+
+def first_leg_tiebreak(lengths, quantum: float) -> np.ndarray:
+    """A fraction of a quantum to add to the cost of a route's first leg: among routes of equal cost
+    (in whole quanta) the one whose first waypoint is nearest wins.
+
+    ``0.5 l / (l + unit)`` for a first leg of length ``l`` (``unit = quantum 2^QUANTUM_BITS``): below
+    half a quantum, so it never outweighs a real difference of cost, and increasing in ``l``, the
+    same at every scale. Routes to either post of a door that the start sees cost the same round a
+    mirror-symmetric wall; every robot then aims at the near post first (the corner it meets first),
+    whichever the rounding (a one-lane door crossed both ways without the passage rule: 156 steps
+    with route recovery, none cutting across to the far post). ``quantum = 0``: zeros.
+
+    >>> first_leg_tiebreak([0.0, 0.2, np.inf], 0.2 / 2**20).tolist()
+    [0.0, 0.25, 0.5]
+    """
+    w = np.asarray(lengths, dtype=float)
+    if not quantum > 0:
+        return np.zeros(w.shape)
+    with np.errstate(invalid="ignore", over="ignore"):
+        x = w / (quantum * 2.0**QUANTUM_BITS)
+        return np.where(np.isfinite(x), 0.5 * x / (1.0 + x), 0.5)

@@ -44,7 +44,7 @@ from ..geometry.convex import capped_offset_halfplanes, intersect_convex, offset
 from ..tolerances import INSIDE_TOL
 from ..validation import check_nonnegative, check_number
 from ..workspace import Workspace, workspace_of
-from .length_quanta import in_quanta, length_quantum
+from .length_quanta import first_leg_tiebreak, in_quanta, length_quantum
 
 __all__ = ["Router", "Roadmap", "NoRouteError", "build_roadmap", "region_graph", "segments_clear_of_discs"]
 
@@ -692,7 +692,8 @@ class Router:
             ia = np.flatnonzero(np.isfinite(w_sn[k]))
             ib = np.flatnonzero(np.isfinite(w_ng[:, k]))
             if len(ia) and len(ib):
-                total = in_quanta(w_sn[k][ia], q)[:, None] + dist[np.ix_(ia, ib)] + in_quanta(w_ng[ib, k], q)[None, :]
+                first = in_quanta(w_sn[k][ia], q) + first_leg_tiebreak(w_sn[k][ia], q)  # ties: the nearest first
+                total = first[:, None] + dist[np.ix_(ia, ib)] + in_quanta(w_ng[ib, k], q)[None, :]
                 r, c = np.unravel_index(np.argmin(total), total.shape)
                 a, b = ia[r], ib[c]
                 cost = total[r, c]
