@@ -41,8 +41,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..tolerances import LENGTH_RTOL
-
 __all__ = ["CorridorLanes", "corridor_axes", "obstacle_corridors", "plan_lanes"]
 
 
@@ -309,7 +307,7 @@ class CorridorLanes:
         # corridors between obstacles: any target ahead (a goal in the next room is off the strip), and
         # only with oncoming traffic (one direction keeps the whole width)
         ex = r >= self.n_base
-        use = (np.abs(along) > self.exit * (1 + LENGTH_RTOL)) & ((np.abs(lat_t) <= half + 1e-9) | ex)
+        use = (np.abs(along) >= self.exit) & ((np.abs(lat_t) <= half + 1e-9) | ex)
         if ex.any():
             k = len(self.width)
             both = (np.bincount(r[use & (s > 0)], minlength=k) > 0) & (np.bincount(r[use & (s < 0)], minlength=k) > 0)
