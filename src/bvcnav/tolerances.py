@@ -11,10 +11,10 @@
     optimisers' cell check before projecting.
 ``LENGTH_RTOL``
     Navigation compares lengths that tie in exact arithmetic (a robot that
-    stopped exactly on a lane carrot, a route along a lattice): two lengths
+    stopped exactly on a passage's staging line, a whole number of steps): two lengths
     closer than this fraction of the compared length count as equal, so the
-    rounding of a scene shifted far from the origin (``|x| 2^-52``, a few
-    ``1e-12`` m at 1e5 m) decides no tie, at any scale.
+    rounding of a scene shifted far from the origin (``|x| 2^-52``, about
+    ``2e-11`` m at 1e5 m) decides no tie, at any scale.
 ``COLLISION_TOL``
     A pair closer than ``2 r_s - COLLISION_TOL`` (m) counts as a collision in
     the metrics; so does a robot more than this outside the workspace.
