@@ -263,6 +263,7 @@ class NeighbourLists:
         self.width = int(width)
         self.reach_factor = float(reach_factor)
         self._cand = np.zeros((0, 0), dtype=np.int64)
+        self._cap = self._cand  # buffers of the lists (rows :n in use), kept across resets
         self._n = -1
         self._k = -1
         self._skip = 0  # rounds left without lists
@@ -286,24 +287,47 @@ class NeighbourLists:
             self._listed = False
             return without
         width = max(self.width, k)
-        if n != self._n or k != self._k or width != self._cand.shape[1]:
-            self._n, self._k = n, k
-            self._prev = np.full((n, 2), np.nan)
-            self._cand = np.zeros((n, width), dtype=np.int64)
-            self._n_cand = np.zeros(n, dtype=np.int64)
-            self._built = np.full(n, -np.inf)  # no list yet
-            self._r_k = np.zeros(n)
-            self._r_cover = np.zeros(n)
-            self._drift = 0.0
-        # rounded up: the difference of two of these sums bounds the true displacement sum between them
-        self._drift = float(np.nextafter(self._drift + _advance_drift(p, self._prev), np.inf))
-        if self._skip > 0:
+        changed = n != self._n or k != self._k or width != self._cand.shape[1]
+        if self._skip > 0:  # a round without lists: no lists are made or kept for it
             self._skip -= 1
             self._listed = False
+            if changed:
+                self._n = -1  # the robots changed: the next listed round starts anew
+            else:  # the displacement bound still follows every move
+                self._drift = float(np.nextafter(self._drift + _advance_drift(p, self._prev), np.inf))
             return without
+        if changed:
+            self._reset(n, k, width)
+        # rounded up: the difference of two of these sums bounds the true displacement sum between them
+        self._drift = float(np.nextafter(self._drift + _advance_drift(p, self._prev), np.inf))
         self._listed = True
         self.rounds_listed += 1
         return self._cand, self._n_cand, self._built, self._r_k, self._r_cover, self._drift, self.reach_factor
+
+    def _reset(self, n: int, k: int, width: int) -> None:
+        """Fresh lists for ``n`` robots and queries of ``k``: every row's first query searches the grid.
+
+        The buffers of a larger round of the same width are kept (rows ``:n``,
+        C-contiguous views): a crowd whose robots arrive changes ``n`` at almost
+        every step, and making the buffers anew cost as much as the queries.
+        """
+        self._n, self._k = n, k
+        if width != self._cap.shape[1] or n > self._cap.shape[0]:
+            self._cap = np.empty((n, width), dtype=np.int64)
+            self._cap_n = np.empty(n, dtype=np.int64)
+            self._cap_prev = np.empty((n, 2))
+            self._cap_rows = np.empty((3, n))
+        self._cand = self._cap[:n]  # only the first n_cand[i] entries of a row are read
+        self._n_cand = self._cap_n[:n]
+        self._n_cand.fill(0)
+        self._prev = self._cap_prev[:n]
+        self._prev.fill(np.nan)
+        rows = self._cap_rows[:, :n]
+        self._built, self._r_k, self._r_cover = rows[0], rows[1], rows[2]
+        self._built.fill(-np.inf)  # no list yet: every list test fails until the row's grid search
+        self._r_k.fill(0.0)
+        self._r_cover.fill(0.0)
+        self._drift = 0.0
 
     def record(self, queries: int, refreshed: int) -> None:
         """After a round: ``refreshed`` of its ``queries`` lists were made anew (sets the back-off)."""
