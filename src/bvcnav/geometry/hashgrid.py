@@ -266,6 +266,7 @@ class NeighbourLists:
         self._cap = self._cand  # buffers of the lists (rows :n in use), kept across resets
         self._n = -1
         self._k = -1
+        self._drift = 0.0  # running sum of the largest move of each round since the lists were made, m
         self._skip = 0  # rounds left without lists
         self._backoff = 1
         self._recent: list[float] = []  # fraction of lists made anew in each listed round since a (re)start
