@@ -243,6 +243,10 @@ class NeighbourLists:
     ----------
     width : int
         Candidates kept per robot, ``W`` (>= k; more: lists last longer, scans cost more).
+        24 (was 20): on the circles of 1,000 and 10,000 robots the right offset's kernel
+        fell 5-10 % (mean over 90 steps; median 25-35 %), its lists cover ``R_b`` instead
+        of running out of candidates; on the 100-robot circle and the 10,000-robot random
+        crowd (lists mostly backed off) within noise.
     reach_factor : float
         A search for a list reaches ``reach_factor`` times the query's reach, ``R_b``.
     """
@@ -255,7 +259,7 @@ class NeighbourLists:
     #: (measured on the 10,000-robot circle: a renewal costs about 2.2 grid searches, a scan 0.25).
     MAX_REFRESHED = 0.35
 
-    def __init__(self, width: int = 20, reach_factor: float = 1.5):
+    def __init__(self, width: int = 24, reach_factor: float = 1.5):
         if int(width) < 1:
             raise ValueError(f"width: expected a count >= 1, got {width}")
         if not float(reach_factor) >= 1.0:
