@@ -1125,6 +1125,57 @@ def _segment_projection(px, py, ax, ay, bx, by, offset):
     return offset + f * np.sqrt(ee), np.hypot(px - (ax + f * ex), py - (ay + f * ey))
 
 
+#: Relative margin (of the coordinates' magnitude) of :func:`_tangent_projection`'s decisions.
+_ARC_MARGIN = 1e-9
+#: Smallest margin it decides with (below, squares of the differences could lose digits to underflow), m.
+_MIN_MARGIN = 1e-140
+#: Largest distance it decides with (a smaller sum of squares cannot have overflowed), m.
+_MAX_DISTANCE = 1e150
+
+
+@njit(cache=True, inline="always")
+def _tangent_projection(i, px, py, s, t1, t2, g, centre, radius, l1, arc):
+    """``(True, arc length)`` if a tangent of path ``i`` is provably :func:`_project_one`'s answer, else ``(False, 0)``.
+
+    :func:`_project_one` takes the nearest of three pieces by ``np.hypot``
+    distances ``d1, d2, d3`` (first of equals). Here ``d1, d3`` are taken as
+    ``sqrt(dx^2 + dy^2)`` (within two ulps of ``np.hypot``'s) and the arc's
+    ``d2`` by its lower bound ``| |p - c| - rho |`` (no point of the circle is
+    nearer, the triangle inequality; the arc's point as computed there is on it
+    to a few ulps of the coordinates' magnitude ``S``). When the tangents
+    differ by more than ``1e-9 S`` and the nearer one beats the bound by as
+    much, every comparison of :func:`_project_one` comes out the same, so its
+    arc length is returned without a ``hypot``, cosine or sine (most robots on
+    a roundabout path are on a tangent: 98 % at 10,000 random robots). The arc
+    lengths are :func:`_segment_projection`'s arithmetic.
+    """
+    cx, cy, rho = centre[i, 0], centre[i, 1], radius[i]
+    margin = _ARC_MARGIN * (abs(px) + abs(py) + abs(cx) + abs(cy) + rho)
+    if not margin >= _MIN_MARGIN:  # also NaN
+        return False, 0.0
+    ax, ay, bx, by = s[i, 0], s[i, 1], t1[i, 0], t1[i, 1]
+    ex, ey = bx - ax, by - ay
+    ee = ex * ex + ey * ey
+    f = min(max(((px - ax) * ex + (py - ay) * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
+    qx, qy = px - (ax + f * ex), py - (ay + f * ey)
+    d1 = np.sqrt(qx * qx + qy * qy)
+    s1 = 0.0 + f * np.sqrt(ee)  # _segment_projection's offset 0.0 (which also turns -0.0 into 0.0)
+    ax, ay, bx, by = t2[i, 0], t2[i, 1], g[i, 0], g[i, 1]
+    ex, ey = bx - ax, by - ay
+    ee = ex * ex + ey * ey
+    f = min(max(((px - ax) * ex + (py - ay) * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
+    qx, qy = px - (ax + f * ex), py - (ay + f * ey)
+    d3 = np.sqrt(qx * qx + qy * qy)
+    s3 = (l1[i] + arc[i]) + f * np.sqrt(ee)
+    rx, ry = px - cx, py - cy
+    bound = abs(np.sqrt(rx * rx + ry * ry) - rho)
+    if not (d1 < _MAX_DISTANCE and d3 < _MAX_DISTANCE and bound < _MAX_DISTANCE):  # also NaN; no square overflowed
+        return False, 0.0
+    if not (abs(d1 - d3) > margin and min(d1, d3) + margin < bound):
+        return False, 0.0
+    return True, (s1 if d1 < d3 else s3)
+
+
 @njit(cache=True, inline="always")
 def _project_one(i, px, py, angle, s, t1, t2, g, centre, radius, phi, sweep, l1, arc):
     """Arc length of the point of path ``i`` closest to ``(px, py)`` (polar angle ``angle`` about its centre), m."""
@@ -1156,7 +1207,11 @@ def _path_project(p, rows, angle, s, t1, t2, g, centre, radius, phi, sweep, l1, 
     """
     out = np.empty(len(rows))
     for k in range(len(rows)):
-        out[k] = _project_one(rows[k], p[k, 0], p[k, 1], angle[k], s, t1, t2, g, centre, radius, phi, sweep, l1, arc)
+        i = rows[k]
+        decided, sg = _tangent_projection(i, p[k, 0], p[k, 1], s, t1, t2, g, centre, radius, l1, arc)
+        if not decided:
+            sg = _project_one(i, p[k, 0], p[k, 1], angle[k], s, t1, t2, g, centre, radius, phi, sweep, l1, arc)
+        out[k] = sg
     return out
 
 
@@ -1166,7 +1221,9 @@ def _advance_range(lo, hi, p, rows, angle, reach, active, sigma, targets, left, 
     s, t1, t2, g, centre, radius, phi, sweep, l1, arc, l2 = pieces
     for k in range(lo, hi):
         i = rows[k]
-        proj = _project_one(i, p[k, 0], p[k, 1], angle[k], s, t1, t2, g, centre, radius, phi, sweep, l1, arc)
+        decided, proj = _tangent_projection(i, p[k, 0], p[k, 1], s, t1, t2, g, centre, radius, l1, arc)
+        if not decided:  # the arc may be nearest: all three pieces
+            proj = _project_one(i, p[k, 0], p[k, 1], angle[k], s, t1, t2, g, centre, radius, phi, sweep, l1, arc)
         sg = sigma[i]
         if sg != sg or proj != proj:  # np.maximum: NaN wins
             sg = sg + proj
