@@ -105,3 +105,15 @@ def test_a_robot_held_there_by_a_neighbour_is_left_to_the_deadlock_rules():
     for _ in range(5):
         assert 0 not in rr.update(r, p, [True, False])
     assert r.leg[0] == 1
+
+
+def test_a_robot_is_rerouted_so_again_only_after_progress():
+    sc = _room([[3.0, 1.0]], [GOAL])
+    r = Router(sc)
+    r.leg[0] = 1
+    p = _pushed_past(r)
+    rr = Rerouter(1, patience=1)
+    assert list(rr.update(r, p, [True])) == [0]
+    r.leg[0] = len(r.routes[0]) - 1  # pushed past its new mouth point again, at the same place
+    for _ in range(4):  # no closer to its goal: left to the deadlock rules
+        assert len(rr.update(r, p, [True])) == 0

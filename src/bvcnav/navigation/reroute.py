@@ -110,6 +110,7 @@ class Rerouter:
         self.hidden_steps = np.zeros(int(n), dtype=np.int64)
         self.reroutes = 0
         self._previous: np.ndarray | None = None
+        self._past_gap: np.ndarray | None = None  # distance to the goal at the last such re-route, m
 
     def update(self, router, positions, rows) -> np.ndarray:
         """Count hidden waypoints of robots ``rows`` and re-route the patient ones.
@@ -146,6 +147,14 @@ class Rerouter:
             d = np.linalg.norm(p[cand, None] - p[None], axis=2)
             d[np.arange(len(cand)), cand] = np.inf
             still[cand[d.min(axis=1) <= reach]] = False
+        # and once per stretch of progress: again only after it came 2 r_s closer to its goal than
+        # where it was last re-routed so (each re-route restarts the stall count, so robots
+        # re-routed in turn on both sides of a door they jam in never reached the deadlock rules)
+        goal = router._wp[np.arange(len(p)), router._last]
+        if self._past_gap is None or self._past_gap.shape != (len(p),):
+            self._past_gap = np.full(len(p), np.inf)
+        gap = np.linalg.norm(p - goal, axis=1)
+        still &= gap < self._past_gap - 2 * sc.safety_radius
         hidden &= ~past | still
         self._previous = p.copy()
         self.hidden_steps = np.where(hidden, self.hidden_steps + 1, 0)
@@ -166,5 +175,6 @@ class Rerouter:
             self.hidden_steps[due] = 0
             due = due[ok]
         self.hidden_steps[due] = 0
+        self._past_gap[due[past[due]]] = gap[due[past[due]]]
         self.reroutes += len(due)
         return due
