@@ -34,3 +34,11 @@ def assert_steps_stay_in_cells(sim, steps: int, safety_radius: float, *, tol: fl
             if len(poly) >= 3:
                 assert inside(poly, nxt[i], tol), (label, i)
         assert min_pair(nxt) >= 2 * safety_radius - 1e-9, label
+
+
+def crowd_points(n: int, lattice: bool, rng: np.random.Generator) -> np.ndarray:
+    """(n, 2) points: the first n of a unit lattice (exact distance ties) or uniform in a box of the same size."""
+    side = int(np.ceil(np.sqrt(n)))
+    if lattice:
+        return np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n].astype(float)
+    return rng.uniform(0.0, 1.2 * side, (n, 2))

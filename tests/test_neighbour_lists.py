@@ -26,6 +26,8 @@ from bvcnav.geometry.hashgrid import NeighbourLists, hash_grid, list_holds, near
 from bvcnav.navigation.flow import right_offset_angles_until
 from bvcnav.threads import set_threads
 
+from .stepchecks import crowd_points
+
 
 @njit(cache=True)
 def _both(p, h, reach, k, lists):
@@ -81,11 +83,7 @@ def _assert_same(p, lists, h, reach, k):
 def test_listed_neighbours_equal_the_grid_search(n, k, width, lattice, reach, speed, seed):
     """Over 12 rounds of motion (with a jump and a relabelling), every answer is the grid's, in order."""
     rng = np.random.default_rng(seed)
-    side = int(np.ceil(np.sqrt(n)))
-    if lattice:  # exact ties at equal distances: the order by index must survive
-        p = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n].astype(float)
-    else:
-        p = rng.uniform(0.0, 1.2 * side, (n, 2))
+    p = crowd_points(n, lattice, rng)  # lattice: exact ties at equal distances, the order by index must survive
     k = min(k, n - 1)
     lists = NeighbourLists(width=width, reach_factor=1.0 + rng.uniform(0.0, 1.0))
     for rnd in range(12):

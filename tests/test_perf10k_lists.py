@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from bvcnav import Simulator, scenarios
 from bvcnav.geometry.hashgrid import NeighbourLists
 
+from .stepchecks import crowd_points
 from .test_neighbour_lists import _assert_same
 
 _WITHOUT = ("grid only",)
@@ -39,10 +40,7 @@ def test_lists_through_back_off_and_shrinking_crowds_equal_the_grid(n, k, width,
     """14 rounds: robots leave (in listed and in backed-off rounds), others join; every listed answer is the grid's."""
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(n)))
-    if lattice:  # exact ties at equal distances: the order by index must survive
-        p = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n].astype(float)
-    else:
-        p = rng.uniform(0.0, 1.2 * side, (n, 2))
+    p = crowd_points(n, lattice, rng)  # lattice: exact ties at equal distances, the order by index must survive
     lists = NeighbourLists(width=width, reach_factor=1.0 + rng.uniform(0.0, 1.0))
     listed = skipped = 0
     for rnd in range(14):
