@@ -31,6 +31,7 @@ from bvcnav.space3d import Simulator3D, builtin
 from bvcnav.space3d.mpc import MPC3D
 from bvcnav.space3d.scenario import Scenario3D
 from bvcnav.threads import set_threads
+from step3d_bench import _markdown  # the script's directory is on sys.path
 
 R = 0.2
 
@@ -100,15 +101,6 @@ def measure(sc: Scenario3D, warm: int, steps: int) -> dict:
         "max_step_diff_m": diff,
         "mean_iterations": float(np.mean(iters)),
     }
-
-
-def _markdown(rows: list[dict]) -> str:
-    keys = list(rows[0])
-    out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    for r in rows:
-        cells = [f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()]
-        out.append("| " + " | ".join(cells) + " |")
-    return "\n".join(out)
 
 
 def main() -> None:
